@@ -1,0 +1,221 @@
+"""Compile stage: a :class:`Kernel` runs the fixed-step loop of one model structure.
+
+``Backend.COMPILED``: CasADi writes C for the model's ``step`` and ``output`` Functions
+(named with the kernel's unique prefix ``symtrain_<key12>_``), which is compiled with the
+hand-written loop ``runner.c`` into one shared library, cached by content
+(:mod:`symtrain.codegen.cache`) and called through ctypes: the time loop runs in C.
+
+``Backend.VM``: the same loop in Python over CasADi's virtual machine.  It exists as a
+fallback when no C compiler is available (with a warning) and as the reference for the
+compiled == VM test.  It is slow by design.
+"""
+from __future__ import annotations
+
+import ctypes
+import json
+import os
+import shutil
+import subprocess
+import tempfile
+import time
+import uuid
+import warnings
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from ..model import Model
+from ..options import Backend, CompileOptions
+from .cache import cache_dir, compiler_identity, kernel_key, locked, sweep_stale
+
+RUNNER = Path(__file__).with_name("runner.c")
+
+ST_OK, ST_NONFINITE, ST_RUNAWAY, ST_STOPPED, ST_NOMEM, ST_EVAL = range(6)
+
+
+class CompilerMissing(RuntimeError):
+    pass
+
+
+@dataclass
+class RunOutput:
+    """Raw result of one run (SI).  ``status`` is one of the ``ST_*`` codes."""
+
+    status: int
+    T: np.ndarray       # (n_rec,) record times [s]
+    Y: np.ndarray       # (n_rec, nY) outputs
+    S_final: np.ndarray
+    ext: np.ndarray     # (nC, 4) max, t_max, min, t_min of coupler forces
+    steps: int
+    bad_index: int      # state index (or nS + coupler) of a failure, -1 if none
+    bad_step: int
+    wall: float         # seconds spent in the loop
+
+
+class Kernel:
+    """A compiled (or VM) time loop for one :class:`Model`.
+
+    Parameters
+    ----------
+    model : Model
+    backend : Backend
+    options : CompileOptions
+    """
+
+    _loaded: dict[str, ctypes.CDLL] = {}
+
+    def __init__(self, model: Model, backend: Backend = Backend.COMPILED,
+                 options: CompileOptions = CompileOptions()):
+        self.model, self.options = model, options
+        self.key = kernel_key(model.structure, options)
+        self.prefix = f"symtrain_{self.key[:12]}_"
+        self.compiled_now = False
+        self.build_seconds = 0.0
+        self.backend = backend
+        self._lib = None
+        if backend is Backend.COMPILED:
+            try:
+                self._lib = self._load_or_build()
+            except CompilerMissing as err:
+                warnings.warn(f"{err}; falling back to the CasADi VM (much slower)", RuntimeWarning,
+                              stacklevel=2)
+                self.backend = Backend.VM
+
+    # ----------------------------------------------------------------- build
+    @property
+    def folder(self) -> Path:
+        return cache_dir() / self.key[:16]
+
+    def _load_or_build(self):
+        lib = self._loaded.get(self.key)
+        if lib is not None:
+            return lib
+        if not compiler_identity(self.options.compiler):
+            raise CompilerMissing(f"C compiler {self.options.compiler!r} not found")
+        root = cache_dir()
+        so = self.folder / "kernel.so"
+        if not so.exists():
+            with locked(root / f"{self.key[:16]}.lock"):
+                if not so.exists():           # another process may have built it meanwhile
+                    self._build(root)
+        lib = ctypes.CDLL(str(so))
+        fn = getattr(lib, self.prefix + "run")
+        fn.restype = ctypes.c_int
+        D, I, L = ctypes.c_double, ctypes.c_int, ctypes.c_long
+        pd = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")
+        pl = np.ctypeslib.ndpointer(dtype=np.int64, flags="C_CONTIGUOUS")
+        fn.argtypes = [I, I, I, I, I, pd, pd, D, D, L, L, L, D, D, pd, pd, pd, pd, pl]
+        self._loaded[self.key] = lib
+        return lib
+
+    def _build(self, root: Path):
+        t0 = time.perf_counter()
+        sweep_stale(root)
+        root.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f"tmp-{os.getpid()}-{uuid.uuid4().hex[:8]}-", dir=root))
+        try:
+            m = self.model
+            fs = [_renamed(m.step, self.prefix + "step"), _renamed(m.output, self.prefix + "output")]
+            cg = ca.CodeGenerator(f"{self.prefix}model.c", {"with_header": False})
+            for f in fs:
+                cg.add(f)
+            cg.generate(str(tmp) + os.sep)
+            defs = [f"-DSTEP={self.prefix}step", f"-DSTEP_WORK={self.prefix}step_work",
+                    f"-DOUTPUT={self.prefix}output", f"-DOUTPUT_WORK={self.prefix}output_work",
+                    f"-DRUN={self.prefix}run"]
+            cmd = [self.options.compiler, *self.options.flags, *defs, "-o", str(tmp / "kernel.so"),
+                   str(tmp / f"{self.prefix}model.c"), str(RUNNER), "-lm"]
+            proc = subprocess.run(cmd, capture_output=True, text=True)
+            if proc.returncode != 0:
+                raise RuntimeError(f"C compilation failed ({' '.join(cmd)}):\n{proc.stderr[-4000:]}")
+            manifest = {"key": self.key, "prefix": self.prefix, "structure": asdict(m.structure),
+                        "casadi": ca.__version__, "compiler": compiler_identity(self.options.compiler),
+                        "flags": list(self.options.flags), "command": cmd,
+                        "build_seconds": time.perf_counter() - t0}
+            (tmp / "manifest.json").write_text(json.dumps(manifest, indent=1))
+            final = self.folder
+            if final.exists():  # a half-finished folder from a crash: no kernel.so in it
+                shutil.rmtree(final, ignore_errors=True)
+            os.replace(tmp, final)
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+        self.compiled_now = True
+        self.build_seconds = time.perf_counter() - t0
+
+    # ----------------------------------------------------------------- run
+    def run(self, S0, P, t0: float, h: float, nsteps: int, stride: int, delay: int,
+            F_runaway: float = 2e7, v_stop: float = 0.0) -> RunOutput:
+        m = self.model
+        nS, nC, nY = m.states.size, m.nC, m.outputs.size
+        nrec_max = nsteps // stride + 2
+        S0 = np.ascontiguousarray(S0, dtype=float)
+        P = np.ascontiguousarray(P, dtype=float)
+        voff = m.states.blocks["v"].offset
+        if self.backend is Backend.COMPILED:
+            Y = np.zeros((nrec_max, nY))
+            T = np.zeros(nrec_max)
+            ext = np.zeros((max(nC, 1), 4))
+            S_out = np.zeros(nS)
+            info = np.zeros(4, dtype=np.int64)
+            w0 = time.perf_counter()
+            st = getattr(self._lib, self.prefix + "run")(
+                nS, nC, nY, voff, m.N, S0, P, t0, h, nsteps, stride, delay, F_runaway, v_stop,
+                S_out, Y, T, ext, info)
+            wall = time.perf_counter() - w0
+            n = int(info[1])
+            return RunOutput(st, T[:n].copy(), Y[:n].copy(), S_out, ext[:nC], int(info[0]),
+                             int(info[2]), int(info[3]), wall)
+        return _run_vm(m, S0, P, t0, h, nsteps, stride, delay, F_runaway, v_stop)
+
+
+def _renamed(f: ca.Function, name: str) -> ca.Function:
+    ins = [ca.MX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(f.n_in())]
+    return ca.Function(name, ins, f.call(ins), f.name_in(), f.name_out())
+
+
+def _run_vm(m: Model, S0, P, t0, h, nsteps, stride, delay, F_runaway, v_stop) -> RunOutput:
+    """The loop of ``runner.c``, line for line, over the CasADi VM."""
+    step, out = m.step, m.output
+    nS, nC = m.states.size, m.nC
+    voff = m.states.blocks["v"].offset
+    ring = np.zeros(max(delay, 1))
+    ext = np.tile([-np.inf, t0, np.inf, t0], (nC, 1))
+    S = S0.copy()
+    Ys, Ts = [], []
+    status, bad, bad_step, done = ST_OK, -1, -1, 0
+    w0 = time.perf_counter()
+    for k in range(nsteps + 1):
+        t = t0 + k * h
+        udel = ring[k % delay] if delay > 0 else 0.0
+        if k % stride == 0 or k == nsteps:
+            Ys.append(np.array(out(S, P, t, udel)).ravel())
+            Ts.append(t)
+            if v_stop > 0 and k > 0 and np.max(np.abs(S[voff:voff + m.N])) < v_stop:
+                status = ST_STOPPED
+                break
+        if k == nsteps:
+            break
+        Sn, u, F = step(S, P, t, h, udel)
+        Sn, F = np.array(Sn).ravel(), np.array(F).ravel()
+        if delay > 0:
+            ring[k % delay] = float(u)
+        badF = np.nonzero(~(np.abs(F) <= F_runaway))[0]
+        if badF.size:
+            c = int(badF[0])
+            status = ST_RUNAWAY if np.isfinite(F[c]) else ST_NONFINITE
+            bad, bad_step = nS + c, k
+            break
+        up = F > ext[:, 0]
+        ext[up, 0], ext[up, 1] = F[up], t
+        dn = F < ext[:, 2]
+        ext[dn, 2], ext[dn, 3] = F[dn], t
+        nf = np.nonzero(~np.isfinite(Sn))[0]
+        if nf.size:
+            status, bad, bad_step = ST_NONFINITE, int(nf[0]), k
+            break
+        S = Sn
+        done = k + 1
+    wall = time.perf_counter() - w0
+    return RunOutput(status, np.array(Ts), np.array(Ys), S, ext, done, bad, bad_step, wall)

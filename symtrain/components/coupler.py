@@ -1,0 +1,308 @@
+"""Couplings between two vehicles: buffers + draw gear (UIC screw), simple, DAC.
+
+Sign convention (whole package): the coupling deflection is
+
+.. math:: \\delta = (x_i - x_{i+1}) - (L_i + L_{i+1})/2  \\quad [m]
+
+with :math:`x` the vehicle centre and :math:`L` the length over (uncompressed) buffers,
+so :math:`\\delta = 0` when the buffer heads just touch, :math:`\\delta < 0` is buffer
+compression and the coupler force :math:`F` is **positive in tension**.
+
+Every coupler class has the same symbolic signature::
+
+    f(delta [m], ddelta [m/s], s [states], p [runtime]) -> (F [N], s_dot)
+
+so that the train model can map one Function per class over all its interfaces.
+"""
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+import numpy as np
+
+from ._law import Law
+from .base import Component, Param, vector
+
+
+def series_drawgear_table(F_dg0, k_dg, s_dg, k_dg_end, k_sc):
+    """Piecewise-linear tension law of draw gear A + screw coupling + draw gear B in series.
+
+    Each draw gear is preloaded to ``F_dg0`` and stiffens to ``k_dg_end`` beyond its
+    travel ``s_dg``; the screw coupling is a linear link ``k_sc``.  In series the
+    deflections add at equal force, giving three segments of the total extension y:
+
+    * ``0 <= F <= F_dg0``: only the screw stretches, slope ``k_sc``;
+    * then both gears compress: slope ``k2 = 1 / (2/k_dg + 1/k_sc)`` until they reach
+      ``s_dg`` at force ``F_dg0 + k_dg s_dg``;
+    * then ``k3 = 1 / (2/k_dg_end + 1/k_sc)``.
+
+    Returns
+    -------
+    (k1, k2, k3, y1, y2) : floats
+        Slopes [N/m] and knee extensions [m].
+    """
+    k1 = k_sc
+    k2 = 1.0 / (2.0 / k_dg + 1.0 / k_sc)
+    k3 = 1.0 / (2.0 / k_dg_end + 1.0 / k_sc)
+    y1 = F_dg0 / k_sc
+    F2 = F_dg0 + k_dg * s_dg
+    y2 = F2 / k_sc + 2.0 * s_dg
+    return k1, k2, k3, y1, y2
+
+
+def pwl3(law: Law, y, k1, k2, k3, y1, y2):
+    """F(y) = k1 r(y) - (k1-k2) r(y-y1) - (k2-k3) r(y-y2), r = ramp: 0 for y <= 0."""
+    return k1 * law.ramp(y) - (k1 - k2) * law.ramp(y - y1) - (k2 - k3) * law.ramp(y - y2)
+
+
+def pwl3_inverse(F, k1, k2, k3, y1, y2):
+    """Extension y at which :func:`pwl3` reaches force ``F`` (numpy, for pre-tension)."""
+    F1 = k1 * y1
+    F2 = F1 + k2 * (y2 - y1)
+    if F <= F1:
+        return F / k1
+    if F <= F2:
+        return y1 + (F - F1) / k2
+    return y2 + (F - F2) / k3
+
+
+_BUFFER = (
+    Param("buffer_preload", "force", "F_p: buffer preload, per buffer"),
+    Param("buffer_stiffness", "stiffness", "k_s: linear spring, per buffer"),
+    Param("buffer_k1", "stiffness", "k_1: spring of the fast Maxwell element"),
+    Param("buffer_c1", "damping", "c_1: damper of the fast Maxwell element"),
+    Param("buffer_k2", "stiffness", "k_2: spring of the slow Maxwell element"),
+    Param("buffer_c2", "damping", "c_2: damper of the slow Maxwell element"),
+    Param("buffer_friction", "ratio", "mu_f: plunger friction coefficient"),
+    Param("buffer_misalignment", "angle", "phi: load misalignment angle (0 on straight track)"),
+    Param("buffer_friction_speed", "speed", "v_f: friction regularisation speed"),
+    Param("buffer_stroke", "length", "s_max: buffer stroke before the end stop"),
+    Param("buffer_end_stiffness", "stiffness", "k_end: end-stop (solid) stiffness"),
+)
+_DRAW = (
+    Param("drawgear_preload", "force", "F_dg0: draw-gear preload"),
+    Param("drawgear_stiffness", "stiffness", "k_dg: draw-gear spring"),
+    Param("drawgear_travel", "length", "s_dg: draw-gear travel before going solid"),
+    Param("drawgear_end_stiffness", "stiffness", "k_dg,end: draw gear solid"),
+    Param("screw_stiffness", "stiffness", "k_sc: screw coupling and links"),
+    Param("drawgear_hysteresis", "ratio", "beta: F = F_el (1 + beta tanh(y'/v_h))"),
+    Param("drawgear_hysteresis_speed", "speed", "v_h: hysteresis switching speed"),
+    Param("drawgear_damping", "damping", "c_v: small viscous damping of the draw path"),
+    Param("pretension", "force", "F_0: screw pre-tension (0 for a loose coupling)"),
+    Param("slack", "length", "g: free gap of a loose coupling (used when F_0 = 0)"),
+    Param("breaking_load", "force", "minimum breaking load of the screw coupling (flag only)"),
+)
+
+
+def _engagement(phys: dict) -> tuple[float, float]:
+    """Draw-path engagement offset ``e`` [m] and static deflection ``delta_eq`` [m].
+
+    The draw path carries force for ``delta > e``.  A loose coupling (``F_0 = 0``) has
+    ``e = g``.  A tightened screw coupling has the buffers pressed and the draw gear
+    stretched at rest: the buffers compress to ``x0`` with ``2 (F_p + k_s x0) = F_0`` and
+    the draw path stretches to ``y0`` with ``F_draw(y0) = F_0``, so ``delta_eq = -2 x0``
+    and ``e = delta_eq - y0``.
+    """
+    F0 = phys["pretension"]
+    if F0 <= 0.0:
+        return phys["slack"], 0.0
+    x0 = max(0.0, (F0 / 2.0 - phys["buffer_preload"]) / phys["buffer_stiffness"])
+    table = series_drawgear_table(phys["drawgear_preload"], phys["drawgear_stiffness"],
+                                  phys["drawgear_travel"], phys["drawgear_end_stiffness"],
+                                  phys["screw_stiffness"])
+    y0 = pwl3_inverse(F0, *table)
+    delta_eq = -2.0 * x0
+    return delta_eq - y0, delta_eq
+
+
+class BufferScrewCoupler(Component):
+    """UIC coupling: two side buffers (Cheli–Melzi) + draw gear/screw coupling.
+
+    Per buffer, with compression stroke :math:`x = \\max(0, -\\delta)/2` (two buffers in
+    series per side) and heads in contact (:math:`H(x)`):
+
+    .. math::
+
+        F_{buf} = H(x) \\max\\big(0, F_p + k_s x + F_{m1} + F_{m2} + F_f + k_{end}(x - s_{max})^+\\big)
+
+        \\dot F_{mj} = H(x) k_j \\dot x - F_{mj} k_j / c_j, \\quad j = 1, 2
+
+        F_f = \\mu_f \\tan\\varphi (F_p + k_s x + F_{m1} + F_{m2}) \\tanh(\\dot x / v_f)
+
+    The Maxwell forces relax with their own time constant when the heads separate.
+    The two sides act in parallel, so compression force is :math:`2 F_{buf}`.
+
+    Tension (draw gear A + screw + draw gear B in series, :func:`series_drawgear_table`),
+    engaged for :math:`y = \\delta - e > 0`:
+
+    .. math::
+
+        F_{draw} = F_{pwl}(y) (1 + \\beta \\tanh(\\dot y / v_h)) + c_v \\dot y H(y)
+
+    Coupler force :math:`F = F_{draw} - 2 F_{buf}` [N], positive in tension.  With a
+    screw pre-tension :math:`F_0` the engagement offset :math:`e < 0` makes buffers and
+    draw gear pre-loaded against each other at rest; when the vehicles separate far enough
+    to offset the pre-tension the buffer force vanishes (paper, "Couplers").
+    """
+
+    KIND = "uic_screw"
+    PARAMS = _BUFFER + _DRAW
+    STATES = ("buffer_maxwell1", "buffer_maxwell2")
+    RUNTIME = ("F_p", "k_s", "k1", "tau1", "k2", "tau2", "mu_tan", "v_f", "s_max", "k_end",
+               "dk1", "dk2", "dk3", "dy1", "dy2", "beta", "v_h", "c_v", "e")
+
+    @classmethod
+    def pack(cls, phys: dict) -> np.ndarray:
+        k1, k2, k3, y1, y2 = series_drawgear_table(
+            phys["drawgear_preload"], phys["drawgear_stiffness"], phys["drawgear_travel"],
+            phys["drawgear_end_stiffness"], phys["screw_stiffness"])
+        e, _ = _engagement(phys)
+        d = dict(F_p=phys["buffer_preload"], k_s=phys["buffer_stiffness"],
+                 k1=phys["buffer_k1"], tau1=phys["buffer_c1"] / phys["buffer_k1"],
+                 k2=phys["buffer_k2"], tau2=phys["buffer_c2"] / phys["buffer_k2"],
+                 mu_tan=phys["buffer_friction"] * math.tan(phys["buffer_misalignment"]),
+                 v_f=phys["buffer_friction_speed"], s_max=phys["buffer_stroke"],
+                 k_end=phys["buffer_end_stiffness"], dk1=k1, dk2=k2, dk3=k3, dy1=y1, dy2=y2,
+                 beta=phys["drawgear_hysteresis"], v_h=phys["drawgear_hysteresis_speed"],
+                 c_v=phys["drawgear_damping"], e=e)
+        return vector(cls.RUNTIME, d)
+
+    @classmethod
+    def rest_deflection(cls, phys: dict) -> float:
+        """Static deflection at rest [m] (0 for a loose coupling, buffers touching)."""
+        return _engagement(phys)[1]
+
+    @classmethod
+    def function(cls, law: Law) -> ca.Function:
+        delta, ddelta = ca.SX.sym("delta"), ca.SX.sym("ddelta")
+        s = ca.SX.sym("s", 2)
+        p = ca.SX.sym("p", len(cls.RUNTIME))
+        q = dict(zip(cls.RUNTIME, ca.vertsplit(p)))
+        x = law.ramp(-delta) / 2           # per-buffer stroke, two buffers in series
+        xd = -ddelta / 2
+        contact = law.step(-delta)
+        F_el = q["F_p"] + q["k_s"] * x + q["k_end"] * law.ramp(x - q["s_max"])
+        F_m = s[0] + s[1]
+        F_f = q["mu_tan"] * (q["F_p"] + q["k_s"] * x + F_m) * ca.tanh(xd / q["v_f"])
+        F_buf = contact * law.ramp(F_el + F_m + F_f)
+        s_dot = ca.vertcat(contact * q["k1"] * xd - s[0] / q["tau1"],
+                           contact * q["k2"] * xd - s[1] / q["tau2"])
+        y = delta - q["e"]
+        F_pwl = pwl3(law, y, q["dk1"], q["dk2"], q["dk3"], q["dy1"], q["dy2"])
+        F_draw = F_pwl * (1 + q["beta"] * ca.tanh(ddelta / q["v_h"])) + q["c_v"] * ddelta * law.step(y)
+        F = F_draw - 2 * F_buf
+        return ca.Function(cls.KIND, [delta, ddelta, s, p], [F, s_dot],
+                           ["delta", "ddelta", "s", "p"], ["F", "s_dot"])
+
+
+class SimpleCoupler(Component):
+    """Piecewise-linear coupler without rate dependence (TSDYN-like, for comparison).
+
+    Same static characteristic as :class:`BufferScrewCoupler` (buffer preload, linear
+    spring, end stop; draw gear and screw in series; pre-tension or slack) but no Maxwell
+    elements, no friction, no hysteresis: only a small viscous term ``c_v`` on both paths
+    so that oscillations decay.
+    """
+
+    KIND = "simple"
+    PARAMS = tuple(p for p in _BUFFER if p.name in (
+        "buffer_preload", "buffer_stiffness", "buffer_stroke", "buffer_end_stiffness")) + _DRAW
+    STATES = ()
+    RUNTIME = ("F_p", "k_s", "s_max", "k_end", "dk1", "dk2", "dk3", "dy1", "dy2", "c_v", "e")
+
+    @classmethod
+    def pack(cls, phys: dict) -> np.ndarray:
+        k1, k2, k3, y1, y2 = series_drawgear_table(
+            phys["drawgear_preload"], phys["drawgear_stiffness"], phys["drawgear_travel"],
+            phys["drawgear_end_stiffness"], phys["screw_stiffness"])
+        e, _ = _engagement(phys)
+        d = dict(F_p=phys["buffer_preload"], k_s=phys["buffer_stiffness"],
+                 s_max=phys["buffer_stroke"], k_end=phys["buffer_end_stiffness"],
+                 dk1=k1, dk2=k2, dk3=k3, dy1=y1, dy2=y2, c_v=phys["drawgear_damping"], e=e)
+        return vector(cls.RUNTIME, d)
+
+    rest_deflection = BufferScrewCoupler.rest_deflection
+
+    @classmethod
+    def function(cls, law: Law) -> ca.Function:
+        delta, ddelta = ca.SX.sym("delta"), ca.SX.sym("ddelta")
+        s = ca.SX.sym("s", 0)
+        p = ca.SX.sym("p", len(cls.RUNTIME))
+        q = dict(zip(cls.RUNTIME, ca.vertsplit(p)))
+        x = law.ramp(-delta) / 2
+        contact = law.step(-delta)
+        F_buf = contact * (q["F_p"] + q["k_s"] * x + q["k_end"] * law.ramp(x - q["s_max"]))
+        y = delta - q["e"]
+        F_draw = pwl3(law, y, q["dk1"], q["dk2"], q["dk3"], q["dy1"], q["dy2"])
+        engaged = law.step(y) + contact
+        F = F_draw - 2 * F_buf + q["c_v"] * ddelta * engaged
+        return ca.Function(cls.KIND, [delta, ddelta, s, p], [F, ca.SX(0, 1)],
+                           ["delta", "ddelta", "s", "p"], ["F", "s_dot"])
+
+
+class DigitalAutomaticCoupler(Component):
+    """Digital Automatic Coupler: central coupler, elastomer draft gear both ways, no buffers.
+
+    With free play :math:`g` (total, both heads) and :math:`y = |\\delta| - g`:
+
+    .. math::
+
+        F = \\operatorname{sign}(\\delta)\\, H(y) \\big(F_{pre} + k_a y + (k_b - k_a)(y - y_k)^+
+            + (k_{end} - k_b)(y - s)^+\\big)(1 + \\beta \\tanh(\\dot y / v_h))
+
+    :math:`\\beta = (1 - r)/(1 + r)` from the unloading/loading force ratio r of the elastomer.
+    The same law acts in tension and compression (symmetric draft gears).
+    """
+
+    KIND = "dac"
+    PARAMS = (
+        Param("slack", "length", "total free play of the coupler heads"),
+        Param("draftgear_preload", "force", "initial preload of the draft gears"),
+        Param("draftgear_stiffness_initial", "stiffness", "k_a: initial stiffness"),
+        Param("draftgear_stiffness_final", "stiffness", "k_b: stiffness beyond the knee"),
+        Param("draftgear_knee", "length", "y_k: stroke where the stiffness rises"),
+        Param("draftgear_stroke", "length", "s: stroke before the end stop"),
+        Param("draftgear_end_stiffness", "stiffness", "k_end: end stop"),
+        Param("unloading_ratio", "ratio", "r: unloading/loading force ratio"),
+        Param("hysteresis_speed", "speed", "v_h"),
+        Param("damping", "damping", "c_v: small viscous term"),
+        Param("breaking_load", "force", "tension strength (flag only)"),
+    )
+    STATES = ()
+    RUNTIME = ("g", "F_pre", "ka", "kb", "yk", "s", "k_end", "beta", "v_h", "c_v")
+
+    @classmethod
+    def pack(cls, phys: dict) -> np.ndarray:
+        r = phys["unloading_ratio"]
+        d = dict(g=phys["slack"], F_pre=phys["draftgear_preload"],
+                 ka=phys["draftgear_stiffness_initial"], kb=phys["draftgear_stiffness_final"],
+                 yk=phys["draftgear_knee"], s=phys["draftgear_stroke"],
+                 k_end=phys["draftgear_end_stiffness"], beta=(1 - r) / (1 + r),
+                 v_h=phys["hysteresis_speed"], c_v=phys["damping"])
+        return vector(cls.RUNTIME, d)
+
+    @classmethod
+    def rest_deflection(cls, phys: dict) -> float:
+        return 0.0
+
+    @classmethod
+    def function(cls, law: Law) -> ca.Function:
+        delta, ddelta = ca.SX.sym("delta"), ca.SX.sym("ddelta")
+        s = ca.SX.sym("s", 0)
+        p = ca.SX.sym("p", len(cls.RUNTIME))
+        q = dict(zip(cls.RUNTIME, ca.vertsplit(p)))
+        a = law.absv(delta)
+        sgn = ca.tanh(delta / law.eps) if law.smooth else ca.sign(delta)
+        y = a - q["g"]
+        yd = sgn * ddelta
+        F_mag = (q["F_pre"] * law.step(y) + q["ka"] * law.ramp(y)
+                 + (q["kb"] - q["ka"]) * law.ramp(y - q["yk"])
+                 + (q["k_end"] - q["kb"]) * law.ramp(y - q["s"]))
+        F = sgn * F_mag * (1 + q["beta"] * ca.tanh(yd / q["v_h"])) + q["c_v"] * ddelta * law.step(y)
+        return ca.Function(cls.KIND, [delta, ddelta, s, p], [F, ca.SX(0, 1)],
+                           ["delta", "ddelta", "s", "p"], ["F", "s_dot"])
+
+
+COUPLERS: dict[str, type[Component]] = {
+    c.KIND: c for c in (BufferScrewCoupler, SimpleCoupler, DigitalAutomaticCoupler)}

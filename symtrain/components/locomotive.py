@@ -1,0 +1,157 @@
+"""Locomotive: traction and electric-brake curves, four wheelsets with Polach creep,
+the virtual driver (PID) and the semi-implicit slip update.
+
+Wheelset j (slip velocity :math:`w_j = r\\omega_j - v` as state, see below):
+
+.. math::
+
+    J_{eq}\\dot\\omega_j = r (F_{dem}/n_{ax} - F_{x,j}), \\qquad
+    F_{x,j} = 2 F_{Polach}(w_j, v, Q), \\qquad
+    m_{eq}\\dot v = \\sum_j F_{x,j} + F_{rest}
+
+so :math:`\\dot w_j = (r^2/J_{eq})(F_{dem}/n_{ax} - F_{x,j}) - \\dot v`.  ``J_eq`` is the
+wheelset plus gear-reflected motor inertia (:math:`J_{ws} + i_g^2 J_{rotor}`), ``F_dem``
+the tractive (or, negative, electric braking) effort demanded at the wheel rims:
+
+.. math::
+
+    F_{dem} = u^+ \\min(F_{max}, P/|v|) - u^- \\min(F_{ED}, P_{ED}/|v|)\\,
+              \\mathrm{clip}\\big((|v| - v_1)/(v_2 - v_1), 0, 1\\big)
+
+**Stiffness.**  The creep law's slope :math:`\\partial F_x/\\partial w \\sim G a b c_{11}/V`
+makes the slip mode very fast at low speed (rate ~1e4 1/s below 1 m/s for the E.402B),
+far beyond any explicit step that suits the coupler dynamics.  The slip states are
+therefore advanced by a **linearly implicit Euler step** per locomotive, holding the
+other forces on the body (``F_rest``) and the speed frozen, with the exact 4x4 Jacobian
+including the body coupling (:math:`-\\sum_k \\partial F_{x,k}/\\partial w / m_{eq}`).
+This is L-stable for the slip mode.  The rest of the train (positions, speeds, couplers,
+brakes) is then advanced by the explicit scheme with the slips frozen (Lie splitting;
+see :mod:`symtrain.model`).  Step-convergence of the maximum coupler forces is tested.
+"""
+from __future__ import annotations
+
+import casadi as ca
+
+from ._law import Law
+from .adhesion import polach_force
+from .base import Component
+
+N_AXLES = 4
+
+
+class Locomotive(Component):
+    KIND = "locomotive"
+    STATES = tuple(f"slip{j + 1}" for j in range(N_AXLES))
+    RUNTIME = (
+        "r",        # wheel radius [m]
+        "J_eq",     # wheelset + reflected motor inertia per axle [kg m^2]
+        "m_eq",     # body equivalent mass (without the axles' rotation) [kg]
+        "Q",        # static wheel load [N]
+        "F_max",    # max tractive effort [N]
+        "P_max",    # traction power at the rim [W]
+        "F_ed",     # max electric brake effort [N]
+        "P_ed",     # electric brake power [W]
+        "v_ed1",    # ED brake fade: zero below [m/s]
+        "v_ed2",    # ED brake fade: full above [m/s]
+        "a", "b",   # Hertz semi-axes [m]
+        "c11",      # Kalker coefficient [-]
+        "G",        # shear modulus [Pa]
+        "mu0", "A_p", "B_p", "kA", "kS",   # Polach parameters
+        "V_min",    # creepage speed floor [m/s]
+        "remote",   # 1 = takes the radio-delayed command, 0 = the lead's current one
+    )
+
+    @classmethod
+    def _syms(cls):
+        p = ca.SX.sym("p", len(cls.RUNTIME))
+        return p, dict(zip(cls.RUNTIME, ca.vertsplit(p)))
+
+    @staticmethod
+    def demand(law: Law, u, v, q):
+        """Demanded rim effort [N] for command ``u`` in [-1, 1] at speed ``v``."""
+        av = law.absv(v, 1e-3)
+        F_tr = law.fmin(q["F_max"], q["P_max"] / ca.fmax(av, 1e-3), 1e2)
+        F_eb = law.fmin(q["F_ed"], q["P_ed"] / ca.fmax(av, 1e-3), 1e2)
+        fade = law.clip01((av - q["v_ed1"]) / (q["v_ed2"] - q["v_ed1"]))
+        return law.ramp(u, 1e-3) * F_tr - law.ramp(-u, 1e-3) * F_eb * fade
+
+    @staticmethod
+    def axle_force(law: Law, w, v, q):
+        """Creep force of one axle (two wheels) [N]."""
+        return 2 * polach_force(law, w, v, q["Q"], q["a"], q["b"], q["c11"], q["G"], q["mu0"],
+                                q["A_p"], q["B_p"], q["kA"], q["kS"], q["V_min"])
+
+    @classmethod
+    def creep_function(cls, law: Law) -> ca.Function:
+        """``creep(w[4], v, p) -> F_sum [N]``: total creep force on the body."""
+        w, v = ca.SX.sym("w", N_AXLES), ca.SX.sym("v")
+        p, q = cls._syms()
+        F = sum(cls.axle_force(law, w[j], v, q) for j in range(N_AXLES))
+        return ca.Function("loco_creep", [w, v, p], [F], ["w", "v", "p"], ["F"])
+
+    @classmethod
+    def slip_function(cls, law: Law) -> ca.Function:
+        """``slip(w[4], v, F_rest, u, h, p) -> (w_next[4], F_dem)``: linearly implicit Euler."""
+        w, v = ca.SX.sym("w", N_AXLES), ca.SX.sym("v")
+        F_rest, u, h = ca.SX.sym("F_rest"), ca.SX.sym("u"), ca.SX.sym("h")
+        p, q = cls._syms()
+        F_dem = cls.demand(law, u, v, q)
+        Fx = ca.vertcat(*[cls.axle_force(law, w[j], v, q) for j in range(N_AXLES)])
+        vdot = (ca.sum1(Fx) + F_rest) / q["m_eq"]
+        f = q["r"] ** 2 / q["J_eq"] * (F_dem / N_AXLES - Fx) - vdot
+        J = ca.jacobian(f, w)
+        dw = ca.solve(ca.SX.eye(N_AXLES) - h * J, h * f)
+        return ca.Function("loco_slip", [w, v, F_rest, u, h, p], [w + dw, F_dem],
+                           ["w", "v", "F_rest", "u", "h", "p"], ["w_next", "F_dem"])
+
+
+class Driver:
+    """Virtual driver: PID on the lead locomotive's speed, or a command schedule.
+
+    .. math::
+
+        e = v_{ref}(t) - v_{lead}, \\quad u = \\mathrm{clip}\\big(\\sigma (K_p e + K_i I) + u_{ff}(t), -1, 1\\big)
+
+    :math:`\\sigma = \\sum m_{eq} / \\sum F_{max}` [s^2/m] turns an acceleration demand into a
+    command, so the gains ``K_p`` [1/s] and ``K_i`` [1/s^2] set the closed-loop dynamics
+    (:math:`s^2 + K_p s + K_i`) whatever the train mass; in speed-tracking mode ``u_ff``
+    is the feed-forward :math:`\\sigma \\dot v_{ref}`.
+    ``I`` integrates ``e`` once per step (a digital controller at the step rate, as on a
+    real-time target) and is frozen while ``u`` is saturated in the direction of ``e``
+    (anti-windup).  With weight ``w_pid = 0`` the command is the schedule ``u_ff(t)``
+    alone (traction/brake command given directly).  Both ``v_ref`` and ``u_ff`` are
+    piecewise-linear tables of time (runtime data).
+    """
+
+    RUNTIME = ("w_pid", "Kp", "Ki", "scale")
+
+    @staticmethod
+    def function(law: Law, cap: int) -> ca.Function:
+        v_lead, t, I, h = ca.SX.sym("v_lead"), ca.SX.sym("t"), ca.SX.sym("I"), ca.SX.sym("h")
+        p = ca.SX.sym("p", len(Driver.RUNTIME))
+        prof = ca.SX.sym("profile", 3 * cap)   # times, v_ref, u_ff
+        q = dict(zip(Driver.RUNTIME, ca.vertsplit(p)))
+        tt, vr, uf = prof[0:cap], prof[cap:2 * cap], prof[2 * cap:3 * cap]
+        v_ref = pwl_time(law, t, tt, vr, cap)
+        u_ff = pwl_time(law, t, tt, uf, cap)
+        e = v_ref - v_lead
+        raw = q["w_pid"] * q["scale"] * (q["Kp"] * e + q["Ki"] * I) + u_ff
+        u = law.fmin(law.ramp(raw + 1, 1e-3) - 1, 1, 1e-3)
+        sat = ca.if_else(ca.logic_or(ca.logic_and(raw > 1, e > 0), ca.logic_and(raw < -1, e < 0)), 1, 0)
+        I_next = I + h * e * (1 - sat) * q["w_pid"]
+        return ca.Function("driver", [v_lead, t, I, h, p, prof], [u, I_next, v_ref],
+                           ["v_lead", "t", "I", "h", "p", "profile"], ["u", "I_next", "v_ref"])
+
+
+def pwl_time(law: Law, t, tt, yy, cap):
+    """Piecewise-linear interpolation in time, held constant outside the table.
+
+    ``tt`` must be non-decreasing; padding repeats the last point (zero-length segments
+    contribute nothing).  Written as a sum of clipped ramps so it has no branches.
+    """
+    out = yy[0]
+    for k in range(cap - 1):
+        span = tt[k + 1] - tt[k]
+        frac = ca.if_else(span > 0, law.clip01((t - tt[k]) / ca.fmax(span, 1e-12)), 0)
+        out = out + (yy[k + 1] - yy[k]) * frac
+    return out

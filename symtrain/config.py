@@ -1,0 +1,313 @@
+"""Read the single YAML input file into a :class:`~symtrain.train.Train`.
+
+Every check happens here, before anything is built or compiled; each error names the
+file, the field path (``train.consist[3].payload``) and what was expected.  The format is
+documented in ``docs/input-format.md``.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from .catalogue import Catalogue
+from .errors import InputError
+from .options import Smoothing, TableCapacity
+from .schemes import SCHEMES
+from .train import ROLES, Manoeuvre, Simulation, Track, Train, VehicleSpec
+from .units import UnitError, parse_quantity
+
+DEFAULT_TRAIN = Path(__file__).parent / "data" / "trains" / "reference.yaml"
+
+
+class _Node:
+    """A mapping being read: remembers its path and refuses keys nobody asked for."""
+
+    def __init__(self, file, path, raw, allowed):
+        if not isinstance(raw, dict):
+            raise InputError(file, path or "<top>", f"expected a mapping, got {type(raw).__name__}")
+        unknown = set(raw) - set(allowed)
+        if unknown:
+            raise InputError(file, _join(path, sorted(map(str, unknown))[0]),
+                             f"unknown key; expected one of {', '.join(allowed)}")
+        self.file, self.path, self.raw = file, path, raw
+
+    def where(self, key):
+        return _join(self.path, key)
+
+    def has(self, key):
+        return key in self.raw
+
+    def get(self, key, default=None, *, required=False):
+        if key not in self.raw:
+            if required:
+                raise InputError(self.file, self.where(key), "missing required field")
+            return default
+        return self.raw[key]
+
+    def qty(self, key, dim, default=None, *, required=False, minimum=None, maximum=None,
+            strict_min=False):
+        raw = self.get(key, default, required=required)
+        if raw is None:
+            return None
+        if isinstance(raw, float) and raw is default:
+            val = raw
+        else:
+            try:
+                val = parse_quantity(raw, dim, where="")
+            except UnitError as err:
+                raise InputError(self.file, self.where(key), str(err).lstrip(": ")) from None
+        if minimum is not None and (val < minimum or (strict_min and val == minimum)):
+            raise InputError(self.file, self.where(key),
+                             f"must be {'>' if strict_min else '>='} {minimum:g} (SI), got {raw!r}")
+        if maximum is not None and val > maximum:
+            raise InputError(self.file, self.where(key), f"must be <= {maximum:g} (SI), got {raw!r}")
+        return val
+
+    def choice(self, key, options, default):
+        val = self.get(key, default)
+        if val not in options:
+            raise InputError(self.file, self.where(key), f"expected one of {', '.join(map(str, options))}, got {val!r}")
+        return val
+
+    def boolean(self, key, default):
+        val = self.get(key, default)
+        if not isinstance(val, bool):
+            raise InputError(self.file, self.where(key), f"expected true or false, got {val!r}")
+        return val
+
+    def listof(self, key, default=()):
+        val = self.get(key, default)
+        if not isinstance(val, (list, tuple)):
+            raise InputError(self.file, self.where(key), f"expected a list, got {type(val).__name__}")
+        return val
+
+
+def _join(path, key):
+    if isinstance(key, int):
+        return f"{path}[{key}]"
+    return f"{path}.{key}" if path else str(key)
+
+
+def load(path) -> tuple[Train, Catalogue]:
+    """Read and validate a YAML train file.  Returns the train and its catalogue."""
+    file = Path(path)
+    if not file.exists():
+        raise InputError(file, "", "file not found")
+    try:
+        raw = yaml.safe_load(file.read_text(encoding="utf-8"))
+    except yaml.YAMLError as err:
+        raise InputError(file, "", f"not valid YAML: {err}") from None
+    return parse(raw, file)
+
+
+def parse(raw, file="<input>") -> tuple[Train, Catalogue]:
+    top = _Node(file, "", raw, ("name", "catalogue", "vehicle_types", "coupler_types", "train",
+                                "track", "adhesion", "manoeuvre", "simulation"))
+    extra = [(Path(file).parent / p) for p in top.listof("catalogue")]
+    cat = Catalogue(extra)
+    for name, item in (top.get("vehicle_types", {}) or {}).items():
+        n = _Node(file, f"vehicle_types.{name}", item, ("base", "params"))
+        cat.vehicles[name] = cat.derive_vehicle(n.get("base", required=True), name,
+                                                n.get("params", {}), file, n.path)
+    for name, item in (top.get("coupler_types", {}) or {}).items():
+        n = _Node(file, f"coupler_types.{name}", item, ("base", "params"))
+        cat.couplers[name] = cat.derive_coupler(n.get("base", required=True), name,
+                                                n.get("params", {}), file, n.path)
+    tr = _Node(file, "train", top.get("train", required=True),
+               ("consist", "generate", "coupler", "couplers", "brake_mode"))
+    brake_mode = tr.choice("brake_mode", ("G", "P"), "G")
+    if tr.has("consist") == tr.has("generate"):
+        raise InputError(file, "train", "give exactly one of 'consist' (a list) or 'generate' (rules)")
+    vehicles = _consist(tr, cat, file, brake_mode) if tr.has("consist") else _generate(tr, cat, file, brake_mode)
+    couplers = _couplers(tr, cat, file, len(vehicles))
+    track = _track(file, top.get("track", {}) or {})
+    adhesion = top.choice("adhesion", ("dry", "wet"), "dry")
+    man = _manoeuvre(file, top.get("manoeuvre", required=True), cat)
+    sim = _simulation(file, top.get("simulation", {}) or {})
+    tables = TableCapacity(track=_cap(2 * len(track.curves), len(track.gradient) + 1),
+                           profile=_cap(2 * len(man.profile) + 1), brake_events=_cap(len(man.brake_events), 0, 8))
+    try:
+        train = Train(name=str(top.get("name", Path(str(file)).stem)), vehicles=tuple(vehicles),
+                      couplers=tuple(couplers), track=track, manoeuvre=man, simulation=sim,
+                      adhesion=adhesion, source=str(file), tables=tables)
+    except ValueError as err:
+        raise InputError(file, "train", str(err)) from None
+    return train, cat
+
+
+def _cap(*n, base=16):
+    m = max(n + (base,))
+    c = base
+    while c < m:
+        c *= 2
+    return c
+
+
+def _vehicle(node: _Node, cat, file, name, brake_mode):
+    tname = node.get("type", required=True)
+    if tname not in cat.vehicles:
+        raise InputError(file, node.where("type"), f"unknown vehicle type {tname!r}; known: {', '.join(sorted(cat.vehicles))}")
+    entry = cat.vehicles[tname]
+    if entry.kind == "locomotive":
+        role = node.choice("role", ROLES, "multiple")
+        delay = node.qty("radio_delay", "time", 1.0 if role == "remote" else 0.0, minimum=0.0)
+        if node.has("payload"):
+            raise InputError(file, node.where("payload"), "a locomotive carries no payload")
+        return VehicleSpec(name, entry, 0.0, role, delay, node.choice("brake_mode", ("G", "P"), brake_mode))
+    if node.has("role"):
+        raise InputError(file, node.where("role"), "only locomotives have a role")
+    frac = node.qty("payload", "ratio", 0.0, minimum=0.0, maximum=1.0)
+    return VehicleSpec(name, entry, frac * entry.params["capacity"], None, 0.0,
+                       node.choice("brake_mode", ("G", "P"), brake_mode))
+
+
+def _consist(tr: _Node, cat, file, brake_mode):
+    items = tr.listof("consist")
+    if not items:
+        raise InputError(file, "train.consist", "expected at least one vehicle")
+    out, nl, nw = [], 0, 0
+    for k, item in enumerate(items):
+        node = _Node(file, f"train.consist[{k}]", item,
+                     ("type", "payload", "role", "radio_delay", "count", "brake_mode"))
+        count = node.get("count", 1)
+        if not isinstance(count, int) or count < 1:
+            raise InputError(file, node.where("count"), f"expected a positive integer, got {count!r}")
+        for _ in range(count):
+            kind = cat.vehicles.get(node.get("type"), None)
+            if kind is not None and kind.kind == "locomotive":
+                nl += 1
+                name = f"loco{nl}"
+            else:
+                nw += 1
+                name = f"wagon{nw:03d}"
+            out.append(_vehicle(node, cat, file, name, brake_mode))
+    leads = [v for v in out if v.role == "lead"]
+    if len(leads) != 1:
+        raise InputError(file, "train.consist", f"expected exactly one locomotive with role: lead, found {len(leads)}")
+    return out
+
+
+def _generate(tr: _Node, cat, file, brake_mode):
+    """Paper's rule: locomotives at given places, wagons with random payload until the
+    train reaches the mass or the length limit."""
+    g = _Node(file, "train.generate", tr.get("generate"),
+              ("seed", "locomotive", "wagon", "max_mass", "max_length", "payload_min",
+               "payload_max", "head_locomotives", "rear_locomotives", "radio_delay"))
+    seed = g.get("seed", 0)
+    if not isinstance(seed, int):
+        raise InputError(file, g.where("seed"), f"expected an integer seed, got {seed!r}")
+    loco_t, wagon_t = g.get("locomotive", "E402B"), g.get("wagon", "Sgmmns")
+    for key, t, kind in (("locomotive", loco_t, "locomotive"), ("wagon", wagon_t, "wagon")):
+        if t not in cat.vehicles or cat.vehicles[t].kind != kind:
+            raise InputError(file, g.where(key), f"expected a {kind} type from the catalogue, got {t!r}")
+    max_mass = g.qty("max_mass", "mass", "3200 t", minimum=0.0, strict_min=True)
+    max_len = g.qty("max_length", "length", "1500 m", minimum=0.0, strict_min=True)
+    pmin = g.qty("payload_min", "ratio", 0.0, minimum=0.0, maximum=1.0)
+    pmax = g.qty("payload_max", "ratio", 1.0, minimum=pmin, maximum=1.0)
+    n_head, n_rear = g.get("head_locomotives", 2), g.get("rear_locomotives", 1)
+    delay = g.qty("radio_delay", "time", "1 s", minimum=0.0)
+    from .population import generate_consist
+    fr = generate_consist(np.random.default_rng(seed), cat.vehicles[loco_t], cat.vehicles[wagon_t],
+                          max_mass, max_len, pmin, pmax, n_head, n_rear)
+    out = []
+    for j in range(n_head):
+        out.append(VehicleSpec(f"loco{j + 1}", cat.vehicles[loco_t], 0.0, "lead" if j == 0 else "multiple", 0.0, brake_mode))
+    cap = cat.vehicles[wagon_t].params["capacity"]
+    for k, f in enumerate(fr):
+        out.append(VehicleSpec(f"wagon{k + 1:03d}", cat.vehicles[wagon_t], f * cap, None, 0.0, brake_mode))
+    for j in range(n_rear):
+        out.append(VehicleSpec(f"loco{n_head + j + 1}", cat.vehicles[loco_t], 0.0, "remote", delay, brake_mode))
+    return out
+
+
+def _couplers(tr: _Node, cat, file, n):
+    default = tr.get("coupler", "uic_screw")
+    if default not in cat.couplers:
+        raise InputError(file, "train.coupler", f"unknown coupler {default!r}; known: {', '.join(sorted(cat.couplers))}")
+    out = [cat.couplers[default]] * (n - 1)
+    over = tr.get("couplers", {}) or {}
+    if not isinstance(over, dict):
+        raise InputError(file, "train.couplers", "expected a mapping {interface index: coupler type}")
+    for k, name in over.items():
+        if not isinstance(k, int) or not 0 <= k < n - 1:
+            raise InputError(file, f"train.couplers.{k}", f"expected an interface index 0..{n - 2}")
+        if name not in cat.couplers:
+            raise InputError(file, f"train.couplers.{k}", f"unknown coupler {name!r}")
+        out[k] = cat.couplers[name]
+    return out
+
+
+def _track(file, raw):
+    t = _Node(file, "track", raw, ("head_position", "gradient", "curves", "curve_law"))
+    grad = []
+    for k, item in enumerate(t.listof("gradient", [{"from": "0 m", "value": "0 ‰"}])):
+        n = _Node(file, f"track.gradient[{k}]", item, ("from", "value"))
+        grad.append((n.qty("from", "length", required=True), n.qty("value", "ratio", required=True)))
+    curves = []
+    for k, item in enumerate(t.listof("curves")):
+        n = _Node(file, f"track.curves[{k}]", item, ("from", "to", "radius"))
+        a, b = n.qty("from", "length", required=True), n.qty("to", "length", required=True)
+        if b <= a:
+            raise InputError(file, n.where("to"), "must lie beyond 'from'")
+        curves.append((a, b, n.qty("radius", "length", required=True, minimum=50.0)))
+    return Track(gradient=tuple(grad), curves=tuple(curves),
+                 curve_law=t.choice("curve_law", ("rockl", "fs800"), "rockl"),
+                 head_position=t.qty("head_position", "length", "0 m"))
+
+
+def _manoeuvre(file, raw, cat):
+    m = _Node(file, "manoeuvre", raw, ("kind", "acceleration", "initial_speed", "max_speed",
+                                        "duration", "driver", "profile", "brake"))
+    kind = m.choice("kind", ("start", "emergency_brake", "service_brake", "custom"), "custom")
+    drv = _Node(file, "manoeuvre.driver", m.get("driver", {}) or {}, ("kp", "ki"))
+    kp = drv.qty("kp", "rate", "0.9 1/s", minimum=0.0)
+    ki = drv.qty("ki", "rate2", "0.25 1/s2", minimum=0.0)
+    v0 = m.qty("initial_speed", "speed", "0 km/h", minimum=0.0)
+    br = cat.brake
+    if kind == "start":
+        acc = m.qty("acceleration", "acceleration", "0.1 m/s2", minimum=0.0, strict_min=True)
+        vmax = m.qty("max_speed", "speed", "100 km/h", minimum=0.0, strict_min=True)
+        t_end = (vmax - v0) / acc
+        prof = ((0.0, v0, 0.0), (t_end, vmax, 0.0))
+        return Manoeuvre(v0, True, kp, ki, prof, (), False, "start")
+    if kind in ("emergency_brake", "service_brake"):
+        if v0 <= 0:
+            v0 = 30 / 3.6
+        red = br["emergency_reduction"] if kind == "emergency_brake" else br["full_service_reduction"]
+        return Manoeuvre(v0, False, kp, ki, ((0.0, v0, 0.0),), ((0.0, red),), kind == "emergency_brake", kind)
+    prof = []
+    for k, item in enumerate(m.listof("profile", [{"t": "0 s", "command": 0}])):
+        n = _Node(file, f"manoeuvre.profile[{k}]", item, ("t", "speed", "command"))
+        if n.has("speed") == n.has("command"):
+            raise InputError(file, n.path, "give either 'speed' (tracked by the PID driver) or 'command' (-1..1)")
+        prof.append((n.qty("t", "time", required=True, minimum=0.0),
+                     n.qty("speed", "speed", 0.0) or 0.0,
+                     n.qty("command", "ratio", 0.0, minimum=-1.0, maximum=1.0) or 0.0))
+    pid = any(_Node(file, "", it, ("t", "speed", "command")).has("speed") for it in m.listof("profile", []))
+    events, emergency = [], False
+    for k, item in enumerate(m.listof("brake")):
+        n = _Node(file, f"manoeuvre.brake[{k}]", item, ("t", "reduction", "application"))
+        t = n.qty("t", "time", required=True, minimum=0.0)
+        app = n.choice("application", ("emergency", "full_service", "release", None), None)
+        if app is None:
+            red = n.qty("reduction", "pressure", required=True, minimum=0.0, maximum=5e5)
+        else:
+            red = {"emergency": br["emergency_reduction"], "full_service": br["full_service_reduction"], "release": 0.0}[app]
+            emergency = emergency or app == "emergency"
+        events.append((t, red))
+    return Manoeuvre(v0, pid, kp, ki, tuple(prof), tuple(events), emergency, "custom")
+
+
+def _simulation(file, raw):
+    s = _Node(file, "simulation", raw, ("scheme", "step", "duration", "output_step", "smoothing",
+                                         "backend", "stop_when_stopped", "stiction_speed"))
+    step = s.qty("step", "time", "2 ms", minimum=0.0, strict_min=True)
+    out = s.qty("output_step", "time", "0.1 s", minimum=step)
+    return Simulation(scheme=s.choice("scheme", tuple(SCHEMES), "rk4"), step=step,
+                      duration=s.qty("duration", "time", "60 s", minimum=0.0, strict_min=True),
+                      output_step=out, smoothing=Smoothing(enabled=s.boolean("smoothing", False)),
+                      backend=s.choice("backend", ("compiled", "vm"), "compiled"),
+                      stop_when_stopped=s.boolean("stop_when_stopped", False),
+                      stiction_speed=s.qty("stiction_speed", "speed", "0.05 m/s", minimum=0.0, strict_min=True))

@@ -1,0 +1,61 @@
+# Coupler sets.  kind selects the component class; params are its physical parameters.
+uic_screw:
+  kind: uic_screw
+  description: UIC side buffers (Cheli-Melzi structure) + draw gear + screw coupling
+  params:
+    buffer_preload:        {value: 20 kN,      source: "[D] physics.md 2.1"}
+    buffer_stiffness:      {value: 2.3 MN/m,   source: "[D] physics.md 2.1 (262 kN at 105 mm)"}
+    buffer_k1:             {value: 5 MN/m,     source: "[D] physics.md 2.1 (tau1 = 0.02 s)"}
+    buffer_c1:             {value: 100 kN.s/m, source: "[D] physics.md 2.1"}
+    buffer_k2:             {value: 2 MN/m,     source: "[D] physics.md 2.1 (tau2 = 0.5 s)"}
+    buffer_c2:             {value: 1000 kN.s/m, source: "[D] physics.md 2.1"}
+    buffer_friction:       {value: 0.2,        source: "[D] physics.md 2.1 (0.15-0.3)"}
+    buffer_misalignment:   {value: 0 deg,      source: "[D] straight track"}
+    buffer_friction_speed: {value: 0.002 m/s,  source: "[D] physics.md 2.1"}
+    buffer_stroke:         {value: 105 mm,     source: "[V] EN 15551 freight buffers"}
+    buffer_end_stiffness:  {value: 100 MN/m,   source: "[D] physics.md 2.1 (1e8-1e9, low end for the fixed step)"}
+    drawgear_preload:      {value: 20 kN,      source: "[D] physics.md 2.2"}
+    drawgear_stiffness:    {value: 4 MN/m,     source: "[D] physics.md 2.2"}
+    drawgear_travel:       {value: 60 mm,      source: "[D] physics.md 2.2"}
+    drawgear_end_stiffness: {value: 50 MN/m,   source: "[D] physics.md 2.2"}
+    screw_stiffness:       {value: 40 MN/m,    source: "[D] physics.md 2.2 (30-60 MN/m)"}
+    drawgear_hysteresis:   {value: 0.2,        source: "[D] physics.md 2.2 (0.2-0.3)"}
+    drawgear_hysteresis_speed: {value: 0.01 m/s, source: "[D]"}
+    drawgear_damping:      {value: 20 kN.s/m,  source: "[D] small viscous term"}
+    pretension:            {value: 0 kN,       source: "[D] loosely coupled freight train"}
+    slack:                 {value: 10 mm,      source: "[D] physics.md 2.2 (5-20 mm)"}
+    breaking_load:         {value: 850 kN,     source: "[L] EN 15566 / UIC 520 screw coupling"}
+simple:
+  kind: simple
+  description: piecewise-linear coupler, no rate dependence (TSDYN-like)
+  params:
+    buffer_preload:        {value: 20 kN,      source: "[D] as uic_screw"}
+    buffer_stiffness:      {value: 2.3 MN/m,   source: "[D] as uic_screw"}
+    buffer_stroke:         {value: 105 mm,     source: "[V] EN 15551"}
+    buffer_end_stiffness:  {value: 100 MN/m,   source: "[D] as uic_screw"}
+    drawgear_preload:      {value: 20 kN,      source: "[D] as uic_screw"}
+    drawgear_stiffness:    {value: 4 MN/m,     source: "[D] as uic_screw"}
+    drawgear_travel:       {value: 60 mm,      source: "[D] as uic_screw"}
+    drawgear_end_stiffness: {value: 50 MN/m,   source: "[D] as uic_screw"}
+    screw_stiffness:       {value: 40 MN/m,    source: "[D] as uic_screw"}
+    drawgear_hysteresis:   {value: 0,          source: "no rate dependence"}
+    drawgear_hysteresis_speed: {value: 0.01 m/s, source: "unused"}
+    drawgear_damping:      {value: 40 kN.s/m,  source: "[D] small viscous term"}
+    pretension:            {value: 0 kN,       source: "[D]"}
+    slack:                 {value: 10 mm,      source: "[D]"}
+    breaking_load:         {value: 850 kN,     source: "[L] EN 15566"}
+dac:
+  kind: dac
+  description: Digital Automatic Coupler, central coupler with elastomer draft gears
+  params:
+    slack:                      {value: 2 mm,      source: "[D] physics.md 2.3 (1-3 mm)"}
+    draftgear_preload:          {value: 30 kN,     source: "[D] physics.md 2.3 (20-50 kN)"}
+    draftgear_stiffness_initial: {value: 5 MN/m,   source: "[D] physics.md 2.3"}
+    draftgear_stiffness_final:  {value: 20 MN/m,   source: "[D] physics.md 2.3"}
+    draftgear_knee:             {value: 30 mm,     source: "[D]"}
+    draftgear_stroke:           {value: 55 mm,     source: "[D] physics.md 2.3 (50-60 mm)"}
+    draftgear_end_stiffness:    {value: 100 MN/m,  source: "[D]"}
+    unloading_ratio:            {value: 0.6,       source: "[D] physics.md 2.3 (0.5-0.7)"}
+    hysteresis_speed:           {value: 0.01 m/s,  source: "[D]"}
+    damping:                    {value: 20 kN.s/m, source: "[D]"}
+    breaking_load:              {value: 1000 kN,   source: "[D/L] physics.md 2.3"}

@@ -1,0 +1,92 @@
+"""Settings that change the generated code: frozen dataclasses and enums only.
+
+Anything here is *structure*: it enters the kernel cache key.  Numbers that do not
+change the generated C (masses, stiffnesses, gains, tables) are runtime data and live in
+:class:`symtrain.train.Train`, never here.
+"""
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+
+
+@dataclass(frozen=True)
+class Smoothing:
+    """Exact (default) or smooth non-smooth laws.
+
+    Parameters
+    ----------
+    enabled : bool
+        Replace max/min/Heaviside/abs by smooth approximations (for gradients).
+    width : float
+        Transition width used by the smooth variants, in the unit of each argument
+        (metres for gaps, m/s for slip, N for forces are scaled by the caller).
+    """
+
+    enabled: bool = False
+    width: float = 1e-4
+
+
+class Backend(enum.Enum):
+    """Where the time loop runs."""
+
+    COMPILED = "compiled"  # generated C + hand-written C loop, loaded with ctypes
+    VM = "vm"              # CasADi virtual machine, Python loop (fallback, slow)
+
+
+@dataclass(frozen=True)
+class CompileOptions:
+    """C compiler flags.  Part of the kernel identity.
+
+    ``-march=native`` is deliberately not the default: a cached kernel must run on any
+    machine that shares the cache directory.
+    """
+
+    compiler: str = "cc"
+    flags: tuple[str, ...] = ("-O2", "-fPIC", "-shared", "-std=c99", "-ffp-contract=off")
+
+
+@dataclass(frozen=True)
+class TableCapacity:
+    """Fixed sizes of the runtime tables (a larger table means a new kernel).
+
+    Tables are padded to these sizes, so tracks, schedules and brake commands with up to
+    this many entries share one compiled kernel.
+    """
+
+    track: int = 16        # gradient and curve sections
+    profile: int = 16      # speed-target and command breakpoints
+    brake_events: int = 8  # brake-pipe command events
+
+
+@dataclass(frozen=True)
+class Structure:
+    """Everything that shapes the generated C for one train.
+
+    Parameters
+    ----------
+    n_vehicles : int
+        Vehicles in the chain, head first.
+    n_locos : int
+        Locomotives (their positions are runtime data).
+    couplers : tuple of str
+        Coupler class per interface (``n_vehicles - 1`` entries), e.g. ``"uic_screw"``.
+    scheme : str
+        Integration scheme name (see :mod:`symtrain.schemes`).
+    smoothing : Smoothing
+    tables : TableCapacity
+    """
+
+    n_vehicles: int
+    n_locos: int
+    couplers: tuple[str, ...]
+    scheme: str = "rk4"
+    smoothing: Smoothing = field(default_factory=Smoothing)
+    tables: TableCapacity = field(default_factory=TableCapacity)
+
+    def __post_init__(self):
+        if self.n_vehicles < 1:
+            raise ValueError("a train needs at least one vehicle")
+        if len(self.couplers) != self.n_vehicles - 1:
+            raise ValueError(f"{self.n_vehicles} vehicles need {self.n_vehicles - 1} couplers, "
+                             f"got {len(self.couplers)}")

@@ -1,0 +1,191 @@
+"""Runtime data of one train: the parameter vector P and the initial state S0.
+
+This is the only place where catalogue parameters become the runtime vectors that the
+kernel receives.  Nothing here changes the generated C.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .catalogue import Catalogue
+from .components.adhesion import hertz, kalker_c11
+from .components.brake import signal_delays
+from .components.coupler import COUPLERS
+from .components.locomotive import N_AXLES, Driver, Locomotive
+from .components.vehicle import G, Vehicle
+from .model import Model
+from .train import Train
+
+RHO_AIR = 1.225  # [kg/m^3]
+
+
+def curve_resistance(radius: float, law: str) -> float:
+    """Specific curve resistance [-] (N/kN / 1000): Röckl (default) or Italian 800/R."""
+    if law == "fs800":
+        return 0.8 / radius
+    if radius >= 300.0:
+        return 0.650 / (radius - 55.0)
+    return 0.500 / (radius - 30.0)
+
+
+def vehicle_vector(train: Train, cat: Catalogue, delays: np.ndarray, dist: np.ndarray) -> np.ndarray:
+    br = cat.brake
+    mode = "emergency" if train.manoeuvre.emergency else "service"
+    cols = []
+    for k, veh in enumerate(train.vehicles):
+        p = veh.type.params
+        m = veh.mass
+        if veh.is_loco:
+            lam, cda = p["rotating_mass_factor"], p["drag_area_loaded"]
+        else:
+            phi = veh.payload / p["capacity"] if p["capacity"] > 0 else 0.0
+            lam = p["rotating_mass_factor_empty"] + phi * (p["rotating_mass_factor_loaded"] - p["rotating_mass_factor_empty"])
+            cda = p["drag_area_empty"] + phi * (p["drag_area_loaded"] - p["drag_area_empty"])
+        loaded = m >= p["empty_loaded_threshold"]
+        d = dict(
+            m=m, m_eq=m * (1 + lam), L=p["length"],
+            A_run=p["davis_a"] * m * G + p["davis_a_axle"] * p["axles"],
+            B_run=p["davis_b"] * m * G, C_run=0.5 * RHO_AIR * cda,
+            R_start=p["start_resistance"] * m * G, v_start=p["start_speed"],
+            A_cyl=p["brake_cylinder_area"], F_ret=p["brake_return_spring"],
+            rig=p["brake_rigging_ratio"] * p["brake_rigging_efficiency"],
+            n_blocks=p["brake_blocks"], w_ci=1.0 if p["brake_block_type"] == "cast_iron" else 0.0,
+            p_max=p["bc_max_loaded"] if loaded else p["bc_max_empty"],
+            K_d=br["distributor_gain"],
+            tau_fill=br[f"fill_time_{veh.brake_mode}"] / 3.0,          # 95 % in t95
+            tau_rel=br[f"release_time_{veh.brake_mode}"] / math.log(3.8 / 0.4),
+            t_signal=delays[k],
+            tau_bp=br[f"bp_tau0_{mode}"] + br[f"bp_tau_per_m_{mode}"] * dist[k],
+            has_brake=1.0)
+        cols.append([d[n] for n in Vehicle.RUNTIME])
+    return np.array(cols).T
+
+
+def loco_vector(train: Train, cat: Catalogue) -> np.ndarray:
+    adh, con = cat.adhesion[train.adhesion], cat.contact
+    cols = []
+    for i in train.locos:
+        veh = train.vehicles[i]
+        p = veh.type.params
+        r = p["wheel_diameter"] / 2
+        Q = p["mass"] * G / (2 * p["axles"])
+        c = hertz(Q, r, con["rail_crown_radius"], con["youngs_modulus"], con["poisson_ratio"])
+        d = dict(r=r, J_eq=p["wheelset_inertia"] + p["gear_ratio"] ** 2 * p["rotor_inertia"],
+                 m_eq=p["mass"] * (1 + p["rotating_mass_factor"]), Q=Q,
+                 F_max=p["max_tractive_effort"], P_max=p["traction_power"],
+                 F_ed=p["ed_brake_effort"], P_ed=p["ed_brake_power"],
+                 v_ed1=p["ed_fade_low"], v_ed2=p["ed_fade_high"], a=c.a, b=c.b,
+                 c11=kalker_c11(c.a / c.b), G=con["shear_modulus"], mu0=adh["mu0"],
+                 A_p=adh["A"], B_p=adh["B"], kA=adh["kA"], kS=adh["kS"],
+                 V_min=con["creep_speed_floor"], remote=1.0 if veh.role == "remote" else 0.0)
+        cols.append([d[n] for n in Locomotive.RUNTIME])
+    return np.array(cols).T.reshape(len(Locomotive.RUNTIME), len(train.locos))
+
+
+def track_table(train: Train, cap: int) -> np.ndarray:
+    tr = train.track
+    sec = sorted(tr.gradient)
+    s_i, d_i = [-1e9], [sec[0][1]]
+    for (s0, g0), (s1, g1) in zip(sec, sec[1:]):
+        s_i.append(s1)
+        d_i.append(g1 - g0)
+    s_c, d_c = [], []
+    for a, b, R in tr.curves:
+        w = curve_resistance(R, tr.curve_law)
+        s_c += [a, b]
+        d_c += [w, -w]
+    for arr_s, arr_d, what in ((s_i, d_i, "gradient"), (s_c, d_c, "curve")):
+        if len(arr_s) > cap:
+            raise ValueError(f"track {what} table has {len(arr_s)} entries, capacity {cap}")
+        arr_s += [0.0] * (cap - len(arr_s))
+        arr_d += [0.0] * (cap - len(arr_d))
+    return np.array(s_i + d_i + s_c + d_c)
+
+
+def brake_table(train: Train, cap: int) -> np.ndarray:
+    ev = sorted(train.manoeuvre.brake_events)
+    t, dp, prev = [], [], 0.0
+    for tk, red in ev:
+        t.append(tk)
+        dp.append(red - prev)
+        prev = red
+    if len(t) > cap:
+        raise ValueError(f"{len(t)} brake events, capacity {cap}")
+    t += [0.0] * (cap - len(t))
+    dp += [0.0] * (cap - len(dp))
+    return np.array(t + dp)
+
+
+def profile_table(train: Train, cap: int, scale: float) -> np.ndarray:
+    """(t, v_ref, u_ff) columns.  In speed-tracking mode each segment of v_ref gets the
+    feed-forward ``scale * dv_ref/dt``, held constant over the segment (points doubled at
+    the joints 1 ms apart so the interpolation does not blend slopes)."""
+    pr = sorted(train.manoeuvre.profile)
+    if train.manoeuvre.pid:
+        out = []
+        for (t0, v0, _), (t1, v1, _) in zip(pr, pr[1:]):
+            ff = scale * (v1 - v0) / (t1 - t0) if t1 > t0 else 0.0
+            out += [(t0, v0, ff), (max(t0, t1 - 1e-3), v0 + (v1 - v0) * max(0.0, 1 - 1e-3 / max(t1 - t0, 1e-3)), ff)]
+        out.append((pr[-1][0], pr[-1][1], 0.0))
+        pr = out
+    if len(pr) > cap:
+        raise ValueError(f"{len(pr)} profile points, capacity {cap}")
+    pr = pr + [pr[-1]] * (cap - len(pr))
+    a = np.array(pr, dtype=float)
+    return np.concatenate([a[:, 0], a[:, 1], a[:, 2]])
+
+
+def initial_positions(train: Train) -> np.ndarray:
+    """Vehicle centre positions at t = 0 [m]: couplings at rest deflection."""
+    x = np.zeros(len(train.vehicles))
+    x[0] = train.track.head_position - train.vehicles[0].length / 2
+    for i, c in enumerate(train.couplers):
+        d0 = COUPLERS[c.kind].rest_deflection(dict(c.params))
+        x[i + 1] = x[i] - 0.5 * (train.vehicles[i].length + train.vehicles[i + 1].length) - d0
+    return x
+
+
+def pack(model: Model, train: Train, cat: Catalogue) -> tuple[np.ndarray, np.ndarray]:
+    """(S0, P) for ``train`` on ``model`` (whose structure must match)."""
+    if train.structure() != model.structure:
+        raise ValueError("train structure does not match the model")
+    N, nL = len(train.vehicles), len(train.locos)
+    off = train.centre_offsets()
+    m = train.manoeuvre
+    speed = "emergency" if m.emergency else "service"
+    sources = [(off[train.lead], 0.0)] + [(off[i], train.vehicles[i].radio_delay)
+                                          for i in train.locos if train.vehicles[i].role == "remote"]
+    delays = signal_delays(off, sources, cat.brake[f"signal_speed_{speed}"])
+    dist = signal_delays(off, [(s, 0.0) for s, _ in sources], 1.0)
+    sel = np.zeros((N, nL))
+    for j, i in enumerate(train.locos):
+        sel[i, j] = 1.0
+    lead = np.zeros(N)
+    lead[train.lead] = 1.0
+    tc = train.tables
+    veh = vehicle_vector(train, cat, delays, dist)
+    locos = loco_vector(train, cat)
+    F_tot = float(np.sum(locos[Locomotive.RUNTIME.index("F_max"), :])) if nL else 1.0
+    scale = float(np.sum(veh[Vehicle.RUNTIME.index("m_eq"), :])) / F_tot
+    values = {"veh": veh, "loco": locos,
+              "sel": sel, "lead": lead, "track": track_table(train, tc.track),
+              "brake": brake_table(train, tc.brake_events),
+              "driver": np.array([1.0 if m.pid else 0.0, m.kp, m.ki, scale]),
+              "profile": profile_table(train, tc.profile, scale),
+              "v_s": np.array([train.simulation.stiction_speed])}
+    for k in model.kinds:
+        idx = model.groups[k]
+        values[f"cp_{k}"] = np.array([COUPLERS[k].pack(dict(train.couplers[i].params)) for i in idx]).T
+    P = model.params.pack(values)
+    S = {"x": initial_positions(train), "v": np.full(N, m.initial_speed), "p_bc": np.zeros(N),
+         "slip": np.zeros((N_AXLES, nL)), "I": np.zeros(1)}
+    for k in model.kinds:
+        b = model.states.blocks.get(f"cs_{k}")
+        if b is not None:
+            S[f"cs_{k}"] = np.zeros((b.rows, b.cols))
+    return model.states.pack(S), P
+
+
+__all__ = ["pack", "curve_resistance", "Driver"]

@@ -1,0 +1,59 @@
+"""Matplotlib figures of a :class:`~symtrain.results.Result` (Agg backend, files only)."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+
+def plot_coupler_forces(res, ax=None, n=6):
+    """Time histories of the couplers with the largest tension and compression."""
+    ax = ax or plt.figure(figsize=(9, 4.5)).gca()
+    picks = list(dict.fromkeys(list(np.argsort(res.max_tension)[-n // 2:][::-1]) +
+                               list(np.argsort(res.max_compression)[-n // 2:][::-1])))
+    for i in picks:
+        ax.plot(res.t, res["F"][:, i] / 1e3, label=res.couplers[i], lw=1)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("coupler force [kN] (+ tension)")
+    ax.legend(fontsize=7, ncol=2)
+    ax.grid(alpha=0.3)
+    return ax
+
+
+def plot_extremes(res, ax=None):
+    """Max tension and max compression along the train."""
+    ax = ax or plt.figure(figsize=(9, 4.5)).gca()
+    idx = np.arange(len(res.couplers))
+    ax.plot(idx, res.max_tension / 1e3, "o-", ms=3, label="max tension")
+    ax.plot(idx, -res.max_compression / 1e3, "s-", ms=3, label="max compression")
+    ax.set_xlabel("coupler (from the head)")
+    ax.set_ylabel("force [kN]")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    return ax
+
+
+def plot_speed(res, ax=None):
+    ax = ax or plt.figure(figsize=(9, 4.5)).gca()
+    ax.plot(res.t, res["v"][:, 0] * 3.6, label="head")
+    ax.plot(res.t, res["v"][:, -1] * 3.6, label="tail")
+    ax.plot(res.t, res["v_ref"][:, 0] * 3.6, "k--", lw=1, label="target")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("speed [km/h]")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    return ax
+
+
+def plot_all(res, folder: Path):
+    for name, fn in (("coupler_forces", plot_coupler_forces), ("extremes", plot_extremes),
+                     ("speed", plot_speed)):
+        ax = fn(res)
+        ax.set_title(f"{res.train_name}: {name.replace('_', ' ')}")
+        ax.figure.tight_layout()
+        ax.figure.savefig(Path(folder) / f"{name}.png", dpi=110)
+        plt.close(ax.figure)

@@ -1,0 +1,78 @@
+"""Fixed-step integration schemes as data.
+
+An explicit Runge–Kutta scheme is its Butcher tableau; the step is built once from the
+tableau (:func:`explicit_rk_step`) and never unrolled over time.  The semi-implicit
+(symplectic) Euler scheme updates velocities and internal states first and then the
+positions with the new velocities; it is first order and conserves a modified energy of
+a lossless spring chain.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class ButcherTableau:
+    """Explicit RK tableau: ``A`` strictly lower triangular, weights ``b``, nodes ``c``."""
+
+    name: str
+    A: tuple
+    b: tuple
+    c: tuple
+    order: int
+
+    def __post_init__(self):
+        A = np.array(self.A, dtype=float)
+        s = len(self.b)
+        if A.shape != (s, s) or len(self.c) != s:
+            raise ValueError(f"{self.name}: inconsistent tableau sizes")
+        if np.any(np.triu(A) != 0):
+            raise ValueError(f"{self.name}: A must be strictly lower triangular (explicit)")
+
+    @property
+    def stages(self) -> int:
+        return len(self.b)
+
+
+@dataclass(frozen=True)
+class SemiImplicitEuler:
+    name: str = "semi_implicit_euler"
+    order: int = 1
+    stages: int = 1
+
+
+SCHEMES = {
+    "euler": ButcherTableau("euler", ((0.0,),), (1.0,), (0.0,), 1),
+    "heun": ButcherTableau("heun", ((0.0, 0.0), (1.0, 0.0)), (0.5, 0.5), (0.0, 1.0), 2),
+    "midpoint": ButcherTableau("midpoint", ((0.0, 0.0), (0.5, 0.0)), (0.0, 1.0), (0.0, 0.5), 2),
+    "rk3": ButcherTableau("rk3", ((0, 0, 0), (0.5, 0, 0), (-1.0, 2.0, 0)), (1 / 6, 2 / 3, 1 / 6),
+                          (0.0, 0.5, 1.0), 3),
+    "rk4": ButcherTableau("rk4", ((0, 0, 0, 0), (0.5, 0, 0, 0), (0, 0.5, 0, 0), (0, 0, 1.0, 0)),
+                          (1 / 6, 1 / 3, 1 / 3, 1 / 6), (0.0, 0.5, 0.5, 1.0), 4),
+    "semi_implicit_euler": SemiImplicitEuler(),
+}
+
+
+def get(name: str):
+    try:
+        return SCHEMES[name]
+    except KeyError:
+        raise ValueError(f"unknown scheme {name!r}; expected one of {', '.join(SCHEMES)}") from None
+
+
+def explicit_rk_step(tab: ButcherTableau, f, t, y, h):
+    """One explicit RK step ``y + h sum b_i k_i`` for ``f(t, y)`` (symbolic or numeric)."""
+    k = []
+    for i in range(tab.stages):
+        yi = y
+        for j in range(i):
+            if tab.A[i][j] != 0:
+                yi = yi + h * tab.A[i][j] * k[j]
+        k.append(f(t + tab.c[i] * h, yi))
+    out = y
+    for i in range(tab.stages):
+        if tab.b[i] != 0:
+            out = out + h * tab.b[i] * k[i]
+    return out

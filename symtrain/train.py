@@ -1,0 +1,160 @@
+"""Describe stage: a train as plain, immutable data (no CasADi here).
+
+A :class:`Train` is what the YAML file says, resolved against the catalogue and in SI.
+:meth:`Train.structure` extracts the part that shapes the generated C; everything else
+(masses, payloads, stiffnesses, locomotive positions, tables) is runtime data packed by
+:class:`symtrain.model.Model`.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from .catalogue import Entry
+from .options import Smoothing, Structure, TableCapacity
+
+ROLES = ("lead", "multiple", "remote")
+
+
+@dataclass(frozen=True)
+class VehicleSpec:
+    """One vehicle of the consist.
+
+    Parameters
+    ----------
+    name : str
+        Instance name, e.g. ``"loco1"``, ``"wagon007"``.
+    type : Entry
+        Catalogue type (parameters in SI).
+    payload : float
+        Payload [kg] (0 for locomotives).
+    role : str or None
+        ``lead`` (driver's cab), ``multiple`` (wired multiple unit, no delay) or
+        ``remote`` (radio-remote, delayed command); None for wagons.
+    radio_delay : float
+        Command delay of a remote locomotive [s].
+    brake_mode : str
+        ``"G"`` or ``"P"``.
+    """
+
+    name: str
+    type: Entry
+    payload: float = 0.0
+    role: str | None = None
+    radio_delay: float = 0.0
+    brake_mode: str = "G"
+
+    @property
+    def is_loco(self) -> bool:
+        return self.type.kind == "locomotive"
+
+    @property
+    def mass(self) -> float:
+        p = self.type.params
+        return (p["mass"] if self.is_loco else p["tare"] + self.payload)
+
+    @property
+    def length(self) -> float:
+        return self.type.params["length"]
+
+
+@dataclass(frozen=True)
+class Track:
+    """Track along the distance ``s`` [m] (train runs towards increasing s).
+
+    ``gradient``: ((s_from, i), ...) piecewise-constant gradient [-] (+ uphill);
+    ``curves``: ((s_from, s_to, radius), ...); ``curve_law``: ``"rockl"`` or ``"fs800"``.
+    ``head_position``: where the head of the train stands at t = 0 [m].
+    """
+
+    gradient: tuple = ((0.0, 0.0),)
+    curves: tuple = ()
+    curve_law: str = "rockl"
+    head_position: float = 0.0
+
+
+@dataclass(frozen=True)
+class Manoeuvre:
+    """What the driver and the brake do.
+
+    ``profile``: ((t, v_ref, u_ff), ...) piecewise-linear in time; with ``pid`` the
+    driver tracks v_ref, otherwise u_ff is the command (+1 full traction, -1 full
+    electric brake).  ``brake_events``: ((t, reduction), ...): brake-pipe reduction [Pa]
+    demanded from t on (a step each; 0 releases).  ``emergency`` selects the emergency
+    propagation speed and time constants.
+    """
+
+    initial_speed: float = 0.0
+    pid: bool = True
+    kp: float = 0.9    # [1/s]
+    ki: float = 0.25   # [1/s^2]
+    profile: tuple = ((0.0, 0.0, 0.0),)
+    brake_events: tuple = ()
+    emergency: bool = False
+    name: str = "custom"
+
+
+@dataclass(frozen=True)
+class Simulation:
+    """Numerical settings: scheme and step are structure or data as marked."""
+
+    scheme: str = "rk4"                 # structure
+    step: float = 2e-3                  # data [s]
+    duration: float = 60.0              # data [s]
+    output_step: float = 0.1            # data [s]
+    smoothing: Smoothing = field(default_factory=Smoothing)  # structure
+    backend: str = "compiled"
+    stop_when_stopped: bool = False     # end the run once the whole train stands still
+    stiction_speed: float = 0.05        # v_s [m/s] regularising Coulomb terms (data)
+
+
+@dataclass(frozen=True)
+class Train:
+    name: str
+    vehicles: tuple[VehicleSpec, ...]
+    couplers: tuple[Entry, ...]
+    track: Track = field(default_factory=Track)
+    manoeuvre: Manoeuvre = field(default_factory=Manoeuvre)
+    simulation: Simulation = field(default_factory=Simulation)
+    adhesion: str = "dry"
+    source: str = "<python>"
+    tables: TableCapacity = field(default_factory=TableCapacity)
+
+    def __post_init__(self):
+        if len(self.couplers) != len(self.vehicles) - 1:
+            raise ValueError("need one coupler per pair of adjacent vehicles")
+        if not any(v.role == "lead" for v in self.vehicles):
+            raise ValueError("the train needs a lead locomotive")
+
+    @property
+    def locos(self) -> list[int]:
+        """Indices of the locomotives, head first (the lead one is among them)."""
+        return [i for i, v in enumerate(self.vehicles) if v.is_loco]
+
+    @property
+    def lead(self) -> int:
+        return next(i for i, v in enumerate(self.vehicles) if v.role == "lead")
+
+    @property
+    def mass(self) -> float:
+        return float(sum(v.mass for v in self.vehicles))
+
+    @property
+    def length(self) -> float:
+        return float(sum(v.length for v in self.vehicles))
+
+    def centre_offsets(self) -> np.ndarray:
+        """Distance from the train head to each vehicle's centre [m]."""
+        L = np.array([v.length for v in self.vehicles])
+        return np.cumsum(L) - L / 2
+
+    def structure(self) -> Structure:
+        return Structure(n_vehicles=len(self.vehicles), n_locos=len(self.locos),
+                         couplers=tuple(c.kind for c in self.couplers),
+                         scheme=self.simulation.scheme, smoothing=self.simulation.smoothing,
+                         tables=self.tables)
+
+    def with_(self, **changes) -> "Train":
+        """A copy with some fields replaced (trains are immutable)."""
+        return replace(self, **changes)
