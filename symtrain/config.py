@@ -126,8 +126,10 @@ def parse(raw, file="<input>") -> tuple[Train, Catalogue]:
     adhesion = top.choice("adhesion", ("dry", "wet"), "dry")
     man = _manoeuvre(file, top.get("manoeuvre", required=True), cat)
     sim = _simulation(file, top.get("simulation", {}) or {})
-    tables = TableCapacity(track=_cap(2 * len(track.curves), len(track.gradient) + 1),
-                           profile=_cap(2 * len(man.profile) + 1), brake_events=_cap(len(man.brake_events), 0, 8))
+    # table sizes are structure: round up to powers of two so that similar files share a kernel
+    tables = TableCapacity(track=_cap(2 * len(track.curves), len(track.gradient) + 1, base=8),
+                           profile=_cap(2 * len(man.profile) + 1, base=8),
+                           brake_events=_cap(len(man.brake_events), base=4))
     try:
         train = Train(name=str(top.get("name", Path(str(file)).stem)), vehicles=tuple(vehicles),
                       couplers=tuple(couplers), track=track, manoeuvre=man, simulation=sim,

@@ -1,8 +1,8 @@
 """Build stage: one train ODE from the structure, as CasADi Functions.
 
 :class:`Model` depends on a :class:`~symtrain.options.Structure` only.  Every number of
-a particular train is a runtime input packed by :meth:`Model.pack`, so a population of
-trains with the same structure shares one model and one compiled kernel.
+a particular train is a runtime input packed by :func:`symtrain.pack.pack`, so a
+population of trains with the same structure shares one model and one compiled kernel.
 
 Composition.  Per-component SX Functions (vehicle body, coupler classes, locomotive creep
 and slip update, driver) are built once and ``map``-ped over their instances inside an MX
@@ -11,15 +11,20 @@ length.  Locomotive positions enter through a runtime 0/1 selection matrix ``sel
 (N x n_locos): creep forces are scattered with ``sel @ F`` and speeds gathered with
 ``sel.T @ v``.
 
-State vector ``S = [x (N), v (N), p_bc (N), coupler states, slip (4 n_locos), I]``.
+State vector ``S = [x (N), v (N), coupler states, p_bc (N), bp_drop (N), slip (4 n_locos), I]``;
+the first three blocks are the *mechanical* states integrated by the scheme.
 
-One step of size ``h`` (Lie splitting, :mod:`symtrain.components.locomotive`):
+One step of size ``h`` (operator splitting):
 
 1. driver command ``u`` from the PID at the step start (zero-order hold); remote
    locomotives take the command of ``delay`` steps earlier (``u_del``, kept by the loop);
-2. slips: linearly implicit Euler over ``h`` with the other body forces frozen;
-3. everything else: the explicit scheme over ``h`` with the slips frozen;
-4. PID integral update (anti-windup).
+2. slow per-vehicle quantities at the step start, held over the step (gradient, curve and
+   brake forces) and the brake pneumatics advanced by one step
+   (:meth:`~symtrain.components.vehicle.Vehicle.slow`);
+3. slips: linearly implicit Euler over ``h`` with the other body forces frozen
+   (:mod:`symtrain.components.locomotive`);
+4. mechanical states: the explicit scheme over ``h`` with the slips frozen;
+5. PID integral update (anti-windup).
 """
 from __future__ import annotations
 
@@ -97,44 +102,57 @@ class Model:
         self.N, self.nL, self.nC = N, nL, N - 1
         self.kinds = tuple(sorted(set(st.couplers)))
         self.groups = {k: [i for i, c in enumerate(st.couplers) if c == k] for k in self.kinds}
-        blocks = [("x", N, 1), ("v", N, 1), ("p_bc", N, 1)]
+        blocks = [("x", N, 1), ("v", N, 1)]
         for k in self.kinds:
             ns = len(COUPLERS[k].STATES)
             if ns:
                 blocks.append((f"cs_{k}", ns, len(self.groups[k])))
         self.n_mech = sum(r * c for _, r, c in blocks)
-        blocks += [("slip", N_AXLES, nL), ("I", 1, 1)]
+        blocks += [("p_bc", N, 1), ("bp_drop", N, 1), ("slip", N_AXLES, nL), ("I", 1, 1)]
         self.states = Layout(blocks)
         tc = st.tables
         pblocks = [("veh", len(Vehicle.RUNTIME), N), ("loco", len(Locomotive.RUNTIME), nL),
-                   ("sel", N, nL), ("lead", N, 1)]
+                   ("sel", N, nL), ("selT", nL, N), ("lead", N, 1), ("gap0", N - 1, 1)]
         pblocks += [(f"cp_{k}", len(COUPLERS[k].RUNTIME), len(self.groups[k])) for k in self.kinds]
         pblocks += [("track", 4 * tc.track, 1), ("brake", 2 * tc.brake_events, 1),
                     ("driver", len(Driver.RUNTIME), 1), ("profile", 3 * tc.profile, 1),
                     ("v_s", 1, 1)]
         self.params = Layout(pblocks)
         self.outputs = Layout([("x", N, 1), ("v", N, 1), ("delta", N - 1, 1), ("F", N - 1, 1),
-                               ("p_bc", N, 1), ("F_B", N, 1), ("F_dem", nL, 1),
-                               ("F_creep", nL, 1), ("slip", N_AXLES, nL), ("u", 1, 1),
-                               ("v_ref", 1, 1)])
+                               ("p_bc", N, 1), ("bp_drop", N, 1), ("F_B", N, 1),
+                               ("F_dem", nL, 1), ("F_creep", nL, 1), ("slip", N_AXLES, nL),
+                               ("u", 1, 1), ("v_ref", 1, 1)])
 
     # ---------------------------------------------------------------- components
     @cached_property
     def _fn(self):
-        tc, law = self.structure.tables, self.law
-        m = {"vehicle": Vehicle.function(law, tc.track, tc.brake_events).map(self.N, "serial"),
-             "creep": Locomotive.creep_function(law).map(self.nL, "serial") if self.nL else None,
-             "slip": Locomotive.slip_function(law).map(self.nL, "serial") if self.nL else None,
+        tc, law, N, nL = self.structure.tables, self.law, self.N, self.nL
+        # shared inputs (listed) are passed once instead of being copied N times
+        m = {"vehicle": Vehicle.function(law).map("vehicles", "serial", N, [5], []),
+             "slow": Vehicle.slow(law, tc.track, tc.brake_events).map(
+                 "vehicles_slow", "serial", N, [5, 6, 7, 8], []),
              "driver": Driver.function(law, tc.profile)}
+        if nL:
+            m["creep"] = Locomotive.creep_function(law).map(nL, "serial")
+            m["slip"] = Locomotive.slip_function(law).map("locos_slip", "serial", nL, [4], [])
         for k in self.kinds:
             m[k] = COUPLERS[k].function(law).map(len(self.groups[k]), "serial")
         return m
 
-    def _couplers(self, x, v, S, P):
+    def _blocks(self, P) -> dict:
+        """Every parameter block sliced once, so all stages share the same MX nodes
+        (slicing anew per stage would copy the parameter vector at every stage)."""
+        return {n: self.params.sym(P, n) for n in self.params.blocks}
+
+    def _slow(self, t, h, S, pb):
+        """Per-step zero-order-hold inputs and the brake update (each 1 x N)."""
+        st = self.states
+        return self._fn["slow"](st.sym(S, "x").T, st.sym(S, "v").T, st.sym(S, "p_bc").T,
+                                st.sym(S, "bp_drop").T, pb["veh"], t, h, pb["track"], pb["brake"])
+
+    def _couplers(self, x, v, S, pb):
         """Coupler forces F (N-1), deflections and the coupler-state derivatives."""
-        veh = self.params.sym(P, "veh")
-        L = veh[Vehicle.RUNTIME.index("L"), :].T
-        delta = x[:-1] - x[1:] - 0.5 * (L[:-1] + L[1:])
+        delta = x[:-1] - x[1:] - pb["gap0"]
         ddelta = v[:-1] - v[1:]
         parts, sdots = [None] * self.nC, {}
         for k in self.kinds:
@@ -144,7 +162,7 @@ class Model:
             dd = ddelta.T if whole else ca.horzcat(*[ddelta[i] for i in idx])
             ns = len(COUPLERS[k].STATES)
             s = self.states.sym(S, f"cs_{k}") if ns else ca.MX(0, len(idx))
-            F, sd = self._fn[k](d, dd, s, self.params.sym(P, f"cp_{k}"))
+            F, sd = self._fn[k](d, dd, s, pb[f"cp_{k}"])
             if whole:
                 parts = [F.T]
             else:
@@ -155,87 +173,98 @@ class Model:
         F = parts[0] if len(parts) == 1 else ca.vertcat(*parts)
         return F, delta, sdots
 
-    def _forces(self, t, S, P):
-        """Coupler forces and per-vehicle body forces except creep (no slip dependence)."""
-        x, v, pbc = (self.states.sym(S, n) for n in ("x", "v", "p_bc"))
-        F, delta, sdots = self._couplers(x, v, S, P)
-        z = ca.MX.zeros(1)
-        Ff, Fr = ca.vertcat(z, F), ca.vertcat(F, z)
-        return x, v, pbc, F, delta, sdots, Ff, Fr
+    def _vehicle(self, S, pb, F_ext, slow):
+        x, v = self.states.sym(S, "x"), self.states.sym(S, "v")
+        if self.nC:
+            F, delta, sdots = self._couplers(x, v, S, pb)
+            z = ca.MX.zeros(1)
+            Ff, Fr = ca.vertcat(z, F), ca.vertcat(F, z)
+        else:
+            F, delta, sdots = ca.MX(0, 1), ca.MX(0, 1), {}
+            Ff = Fr = ca.MX.zeros(1)
+        F_rest, a = self._fn["vehicle"](v.T, Ff.T, Fr.T, F_ext.T, pb["veh"], pb["v_s"],
+                                        slow[0], slow[1])
+        return dict(x=x, v=v, F=F, delta=delta, sdots=sdots, F_rest=F_rest.T, a=a.T)
 
-    def _vehicle(self, t, S, P, F_ext):
-        x, v, pbc, F, delta, sdots, Ff, Fr = self._forces(t, S, P)
-        out = self._fn["vehicle"](x.T, v.T, pbc.T, Ff.T, Fr.T, F_ext.T, self.params.sym(P, "veh"),
-                                  t, self.params.sym(P, "v_s"), self.params.sym(P, "track"),
-                                  self.params.sym(P, "brake"))
-        F_rest, a, pbc_dot, F_B = (o.T for o in out)
-        return dict(x=x, v=v, F=F, delta=delta, sdots=sdots, F_rest=F_rest, a=a,
-                    pbc_dot=pbc_dot, F_B=F_B)
-
-    def _creep(self, S, P, v):
+    def _creep(self, S, pb, v):
         if not self.nL:
             return ca.MX.zeros(self.N), ca.MX(0, 1)
-        sel = self.params.sym(P, "sel")
-        Fl = self._fn["creep"](self.states.sym(S, "slip"), (ca.mtimes(sel.T, v)).T,
-                               self.params.sym(P, "loco")).T
-        return ca.mtimes(sel, Fl), Fl
+        Fl = self._fn["creep"](self.states.sym(S, "slip"), ca.mtimes(pb["selT"], v).T, pb["loco"]).T
+        return ca.mtimes(pb["sel"], Fl), Fl
 
-    def _mech_rhs(self, t, S, P):
-        """Derivative of the mechanical block of S (slips frozen)."""
-        v = self.states.sym(S, "v")
-        F_ext, _ = self._creep(S, P, v)
-        r = self._vehicle(t, S, P, F_ext)
-        parts = [r["v"], r["a"], r["pbc_dot"]]
-        for k in self.kinds:
-            if k in r["sdots"]:
-                parts.append(ca.vec(r["sdots"][k]))
+    def _derivative(self, r):
+        parts = [r["v"], r["a"]] + [ca.vec(r["sdots"][k]) for k in self.kinds if k in r["sdots"]]
         return ca.vertcat(*parts)
 
-    # ---------------------------------------------------------------- Functions
-    @cached_property
-    def rhs(self) -> ca.Function:
-        """``rhs(t, S, P) -> dS/dt`` of the mechanical block, slips frozen (for tests)."""
-        t, S, P = self._syms()
-        return ca.Function("rhs", [t, S, P], [self._mech_rhs(t, S, P)], ["t", "S", "P"], ["dS"])
+    def _mech_rhs(self, S, pb, slow):
+        """Derivative of the mechanical block of S (slips and slow inputs frozen)."""
+        F_ext, _ = self._creep(S, pb, self.states.sym(S, "v"))
+        return self._derivative(self._vehicle(S, pb, F_ext, slow))
 
+    def _inv_m_eq(self, pb):
+        return pb["veh"][Vehicle.RUNTIME.index("inv_m_eq"), :].T
+
+    def _driver(self, t, S, pb, h):
+        v = self.states.sym(S, "v")
+        return self._fn["driver"](ca.dot(pb["lead"], v), t, self.states.sym(S, "I"), h,
+                                  pb["driver"], pb["profile"])
+
+    def _loco_command(self, pb, u, u_del):
+        remote = pb["loco"][Locomotive.RUNTIME.index("remote"), :]
+        return (1 - remote) * u + remote * u_del
+
+    def _slip(self, S, pb, v, F_rest, u_l, h):
+        return self._fn["slip"](self.states.sym(S, "slip"), ca.mtimes(pb["selT"], v).T,
+                                ca.mtimes(pb["selT"], F_rest).T, u_l, h, pb["loco"])
+
+    # ---------------------------------------------------------------- Functions
     def _syms(self):
         return ca.MX.sym("t"), ca.MX.sym("S", self.states.size), ca.MX.sym("P", self.params.size)
 
-    def _with_mech(self, S, mech):
-        return ca.vertcat(mech, S[self.n_mech:])
+    @cached_property
+    def rhs(self) -> ca.Function:
+        """``rhs(t, S, P) -> dS_mech/dt`` with slips frozen and slow inputs at (t, S)."""
+        t, S, P = self._syms()
+        pb = self._blocks(P)
+        return ca.Function("rhs", [t, S, P], [self._mech_rhs(S, pb, self._slow(t, 0, S, pb))],
+                           ["t", "S", "P"], ["dS"])
 
     @cached_property
     def step(self) -> ca.Function:
         """``step(S, P, t, h, u_del) -> (S_next, u, F)``; F: coupler forces at the step start."""
         t, S, P = self._syms()
         h, u_del = ca.MX.sym("h"), ca.MX.sym("u_del")
-        v = self.states.sym(S, "v")
-        lead = self.params.sym(P, "lead")
-        drv = self._fn["driver"]
-        u, I_next, _ = drv(ca.dot(lead, v), t, self.states.sym(S, "I"), h,
-                           self.params.sym(P, "driver"), self.params.sym(P, "profile"))
-        r0 = self._vehicle(t, S, P, ca.MX.zeros(self.N))
-        S1 = S
+        pb = self._blocks(P)
+        st = self.states
+        v = st.sym(S, "v")
+        u, I_next, _ = self._driver(t, S, pb, h)
+        slow = self._slow(t, h, S, pb)
+        # r0 is the first stage without the creep force: the creep-free forces do not
+        # depend on the slips, so r0 serves both the slip update and stage 1.
+        r0 = self._vehicle(S, pb, ca.MX.zeros(self.N), slow)
+        S1, u_l = S, None
         if self.nL:
-            sel = self.params.sym(P, "sel")
-            lp = self.params.sym(P, "loco")
-            remote = lp[Locomotive.RUNTIME.index("remote"), :]
-            u_l = (1 - remote) * u + remote * u_del
-            w_next, _ = self._fn["slip"](self.states.sym(S, "slip"), ca.mtimes(sel.T, v).T,
-                                         ca.mtimes(sel.T, r0["F_rest"]).T, u_l, h, lp)
-            b = self.states.blocks["slip"]
+            u_l = self._loco_command(pb, u, u_del)
+            w_next, _ = self._slip(S, pb, v, r0["F_rest"], u_l, h)
+            b = st.blocks["slip"]
             S1 = ca.vertcat(S[:b.offset], ca.vec(w_next), S[b.offset + b.size:])
         mech = S1[:self.n_mech]
-        f = lambda tt, y: self._mech_rhs(tt, self._with_mech(S1, y), P)  # noqa: E731
+        F_ext1, _ = self._creep(S1, pb, v)
+        k1 = self._derivative({**r0, "a": r0["a"] + F_ext1 * self._inv_m_eq(pb)})
+
+        def f(tt, y):
+            if y is mech:
+                return k1
+            return self._mech_rhs(ca.vertcat(y, S1[self.n_mech:]), pb, slow)
+
         if isinstance(self.scheme, schemes.ButcherTableau):
             mech_next = schemes.explicit_rk_step(self.scheme, f, t, mech, h)
-        else:
-            d = f(t, mech)
+        else:  # semi-implicit Euler: velocities and internal states first, then positions
             N = self.N
-            rest = mech[N:] + h * d[N:]             # velocities and internal states first
+            rest = mech[N:] + h * k1[N:]
             mech_next = ca.vertcat(mech[:N] + h * rest[:N], rest)
-        bI = self.states.blocks["I"]
-        S_next = ca.vertcat(mech_next, S1[self.n_mech:bI.offset], I_next)
+        bs = st.blocks["slip"]
+        S_next = ca.vertcat(mech_next, slow[3].T, slow[4].T, S1[bs.offset:bs.offset + bs.size], I_next)
         return ca.Function("step", [S, P, t, h, u_del], [S_next, u, r0["F"]],
                            ["S", "P", "t", "h", "u_del"], ["S_next", "u", "F"])
 
@@ -244,23 +273,18 @@ class Model:
         """``output(S, P, t, u_del) -> y`` (recorded every output stride)."""
         t, S, P = self._syms()
         u_del = ca.MX.sym("u_del")
-        v = self.states.sym(S, "v")
-        F_ext, Fl = self._creep(S, P, v)
-        r = self._vehicle(t, S, P, F_ext)
-        u, _, v_ref = self._fn["driver"](ca.dot(self.params.sym(P, "lead"), v), t,
-                                         self.states.sym(S, "I"), 0,
-                                         self.params.sym(P, "driver"), self.params.sym(P, "profile"))
+        pb = self._blocks(P)
+        st = self.states
+        v = st.sym(S, "v")
+        slow = self._slow(t, 0, S, pb)
+        F_ext, Fl = self._creep(S, pb, v)
+        r = self._vehicle(S, pb, F_ext, slow)
+        u, _, v_ref = self._driver(t, S, pb, 0)
         if self.nL:
-            lp = self.params.sym(P, "loco")
-            remote = lp[Locomotive.RUNTIME.index("remote"), :]
-            u_l = (1 - remote) * u + remote * u_del
-            sel = self.params.sym(P, "sel")
-            _, F_dem = self._fn["slip"](self.states.sym(S, "slip"), ca.mtimes(sel.T, v).T,
-                                        ca.mtimes(sel.T, r["F_rest"]).T, u_l, 0, lp)
-            F_dem = F_dem.T
-            slip = ca.vec(self.states.sym(S, "slip"))
+            _, F_dem = self._slip(S, pb, v, r["F_rest"] - F_ext, self._loco_command(pb, u, u_del), 0)
+            F_dem, slip = F_dem.T, ca.vec(st.sym(S, "slip"))
         else:
             F_dem, slip = ca.MX(0, 1), ca.MX(0, 1)
-        y = ca.vertcat(r["x"], v, r["delta"], r["F"], self.states.sym(S, "p_bc"), r["F_B"],
-                       F_dem, Fl, slip, u, v_ref)
+        y = ca.vertcat(r["x"], v, r["delta"], r["F"], st.sym(S, "p_bc"), st.sym(S, "bp_drop"),
+                       slow[2].T, F_dem, Fl, slip, u, v_ref)
         return ca.Function("output", [S, P, t, u_del], [y], ["S", "P", "t", "u_del"], ["y"])

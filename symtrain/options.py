@@ -54,9 +54,9 @@ class TableCapacity:
     this many entries share one compiled kernel.
     """
 
-    track: int = 16        # gradient and curve sections
-    profile: int = 16      # speed-target and command breakpoints
-    brake_events: int = 8  # brake-pipe command events
+    track: int = 8         # gradient and curve section changes
+    profile: int = 8       # speed-target and command breakpoints
+    brake_events: int = 4  # brake-pipe command events
 
 
 @dataclass(frozen=True)

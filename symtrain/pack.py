@@ -14,7 +14,7 @@ from .components.adhesion import hertz, kalker_c11
 from .components.brake import signal_delays
 from .components.coupler import COUPLERS
 from .components.locomotive import N_AXLES, Driver, Locomotive
-from .components.vehicle import G, Vehicle
+from .components.vehicle import BLOCK_LAWS, G, Vehicle
 from .model import Model
 from .train import Train
 
@@ -45,19 +45,19 @@ def vehicle_vector(train: Train, cat: Catalogue, delays: np.ndarray, dist: np.nd
             cda = p["drag_area_empty"] + phi * (p["drag_area_loaded"] - p["drag_area_empty"])
         loaded = m >= p["empty_loaded_threshold"]
         d = dict(
-            m=m, m_eq=m * (1 + lam), L=p["length"],
+            m=m, inv_m_eq=1.0 / (m * (1 + lam)), inv_L=1.0 / p["length"],
             A_run=p["davis_a"] * m * G + p["davis_a_axle"] * p["axles"],
             B_run=p["davis_b"] * m * G, C_run=0.5 * RHO_AIR * cda,
-            R_start=p["start_resistance"] * m * G, v_start=p["start_speed"],
+            R_start=p["start_resistance"] * m * G, inv_v_start=1.0 / p["start_speed"],
             A_cyl=p["brake_cylinder_area"], F_ret=p["brake_return_spring"],
             rig=p["brake_rigging_ratio"] * p["brake_rigging_efficiency"],
-            n_blocks=p["brake_blocks"], w_ci=1.0 if p["brake_block_type"] == "cast_iron" else 0.0,
+            kb=1.0 / (1e3 * p["brake_blocks"]), **BLOCK_LAWS[p["brake_block_type"]],
             p_max=p["bc_max_loaded"] if loaded else p["bc_max_empty"],
             K_d=br["distributor_gain"],
-            tau_fill=br[f"fill_time_{veh.brake_mode}"] / 3.0,          # 95 % in t95
-            tau_rel=br[f"release_time_{veh.brake_mode}"] / math.log(3.8 / 0.4),
+            inv_tau_fill=3.0 / br[f"fill_time_{veh.brake_mode}"],         # 95 % in t95
+            inv_tau_rel=math.log(3.8 / 0.4) / br[f"release_time_{veh.brake_mode}"],
             t_signal=delays[k],
-            tau_bp=br[f"bp_tau0_{mode}"] + br[f"bp_tau_per_m_{mode}"] * dist[k],
+            inv_tau_bp=1.0 / (br[f"bp_tau0_{mode}"] + br[f"bp_tau_per_m_{mode}"] * dist[k]),
             has_brake=1.0)
         cols.append([d[n] for n in Vehicle.RUNTIME])
     return np.array(cols).T
@@ -168,9 +168,10 @@ def pack(model: Model, train: Train, cat: Catalogue) -> tuple[np.ndarray, np.nda
     veh = vehicle_vector(train, cat, delays, dist)
     locos = loco_vector(train, cat)
     F_tot = float(np.sum(locos[Locomotive.RUNTIME.index("F_max"), :])) if nL else 1.0
-    scale = float(np.sum(veh[Vehicle.RUNTIME.index("m_eq"), :])) / F_tot
+    scale = float(np.sum(1.0 / veh[Vehicle.RUNTIME.index("inv_m_eq"), :])) / F_tot
+    L = np.array([v.length for v in train.vehicles])
     values = {"veh": veh, "loco": locos,
-              "sel": sel, "lead": lead, "track": track_table(train, tc.track),
+              "sel": sel, "selT": sel.T, "lead": lead, "gap0": 0.5 * (L[:-1] + L[1:]), "track": track_table(train, tc.track),
               "brake": brake_table(train, tc.brake_events),
               "driver": np.array([1.0 if m.pid else 0.0, m.kp, m.ki, scale]),
               "profile": profile_table(train, tc.profile, scale),
@@ -179,7 +180,7 @@ def pack(model: Model, train: Train, cat: Catalogue) -> tuple[np.ndarray, np.nda
         idx = model.groups[k]
         values[f"cp_{k}"] = np.array([COUPLERS[k].pack(dict(train.couplers[i].params)) for i in idx]).T
     P = model.params.pack(values)
-    S = {"x": initial_positions(train), "v": np.full(N, m.initial_speed), "p_bc": np.zeros(N),
+    S = {"x": initial_positions(train), "v": np.full(N, m.initial_speed), "p_bc": np.zeros(N), "bp_drop": np.zeros(N),
          "slip": np.zeros((N_AXLES, nL)), "I": np.zeros(1)}
     for k in model.kinds:
         b = model.states.blocks.get(f"cs_{k}")

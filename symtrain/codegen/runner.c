@@ -12,6 +12,17 @@
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
+#if defined(__SSE2__)
+#include <xmmintrin.h>
+/* Flush denormals to zero during the run: relaxing internal states (Maxwell forces of
+ * separated buffers) decay into the denormal range, where x86 arithmetic is ~100x
+ * slower.  Values below 1e-308 carry no physics; the caller's mode is restored. */
+#define FTZ_ON unsigned int csr_saved = _mm_getcsr(); _mm_setcsr(csr_saved | 0x8040);
+#define FTZ_OFF _mm_setcsr(csr_saved);
+#else
+#define FTZ_ON
+#define FTZ_OFF
+#endif
 
 #ifndef casadi_real
 #define casadi_real double
@@ -55,6 +66,7 @@ int RUN(int nS, int nC, int nY, int nv_off, int nv,
   long nbuf = delay > 0 ? delay : 1;  /* ring[k % delay] holds u of step k - delay */
   double* ring = malloc(sizeof(double) * nbuf);
   int status = ST_OK;
+  FTZ_ON
   if (!arg || !res || !iw || !w || !S || !Sn || !F || !ring) { status = ST_NOMEM; goto done; }
   memcpy(S, S0, sizeof(double) * nS);
   for (long k = 0; k < nbuf; ++k) ring[k] = 0.0;   /* remotes see no command before t0 */
@@ -101,6 +113,7 @@ int RUN(int nS, int nC, int nY, int nv_off, int nv,
   info[1] = nrec;
   memcpy(S_out, S, sizeof(double) * nS);
 done:
+  FTZ_OFF
   free(arg); free(res); free(iw); free(w); free(S); free(Sn); free(F); free(ring);
   return status;
 }

@@ -31,7 +31,9 @@ class Law:
         if self.smooth:
             e = self.eps if eps is None else eps
             return 0.5 * (x + ca.sqrt(x * x + e * e))
-        return ca.fmax(x, 0)
+        # 0.5 (x + |x|) is exactly max(x, 0) in floating point and propagates NaN; unlike
+        # fmax it compiles to two inline instructions instead of a libm call.
+        return 0.5 * (x + ca.fabs(x))
 
     def step(self, x, eps=None):
         """Heaviside H(x); smooth: 0.5 (1 + tanh(x / eps))."""
@@ -50,6 +52,16 @@ class Law:
             e = self.eps if eps is None else eps
             return ca.sqrt(x * x + e * e)
         return ca.fabs(x)
+
+    @staticmethod
+    def sgn(x, width):
+        """Regularised sign for Coulomb-type laws: x / sqrt(x^2 + width^2).
+
+        Used in both variants (it is part of the physics: stiction band ``width``).  The
+        algebraic form costs one sqrt where tanh costs an exp and a division, which
+        matters: it is evaluated for every vehicle and coupler at every stage.
+        """
+        return x / ca.sqrt(x * x + width * width)
 
     def fmin(self, a, b, eps=None):
         """min(a, b) = a - ramp(a - b)."""

@@ -7,10 +7,12 @@ brake (1D pipe flow, distributors) is a separate piece of work.
   :math:`d_k` the pipe distance to the nearest active source (lead locomotive, or a
   radio-remote locomotive that vents locally after its delay).  Computed per vehicle as
   runtime data by :func:`signal_delays`.
-* Brake-pipe reduction seen at k, for command events ``(t_j, dp_j)`` at the source:
+* Brake-pipe reduction seen at k follows the commanded steps ``(t_j, dp_j)`` with a
+  first-order lag (a state per vehicle):
 
-  .. math:: \\Delta p_{bp,k}(t) = \\sum_j dp_j \\big(1 - e^{-(t - t_j - t_k)/\\tau_{bp,k}}\\big) H(t - t_j - t_k)
+  .. math:: \\tau_{bp,k}\\, \\dot{\\Delta p}_{bp,k} = \\sum_j dp_j H(t - t_j - t_k) - \\Delta p_{bp,k}
 
+  i.e. :math:`\\Delta p = dp (1 - e^{-(t - t_j - t_k)/\\tau})` after each step
   (``dp_j`` is the change of the reduction, negative for a release step).
 * Distributor target (linear law, capped by the load device):
   :math:`p^*_{bc} = \\min(p_{max}, K_d \\Delta p_{bp})^+`, K_d = 3.8 / 1.5.
@@ -23,15 +25,16 @@ import numpy as np
 from ._law import Law
 
 
-def brake_target(law: Law, t, q, brake, cap):
-    """Target brake-cylinder pressure [Pa] at time ``t`` for one vehicle (symbolic)."""
+def commanded_drop(law: Law, t, t_signal, brake, cap):
+    """Brake-pipe reduction commanded at the source, as seen at the vehicle [Pa]:
+    :math:`\\sum_j dp_j H(t - t_j - t_k)` (a step at each event, delayed by the arrival time)."""
     t_ev, dp_ev = brake[0:cap], brake[cap:2 * cap]
-    tau = q["tau_bp"]
-    dt = t - t_ev - q["t_signal"]
-    arrived = law.step(dt, 1e-3)
-    # the exponent is clipped so that events far in the future cannot overflow
-    drop = ca.dot(dp_ev, arrived * (1 - ca.exp(-ca.fmax(dt, 0) / tau)))
-    return law.ramp(law.fmin(q["K_d"] * drop, q["p_max"], 1e2), 1e2)
+    return ca.dot(dp_ev, law.step(t - t_ev - t_signal, 1e-3))
+
+
+def distributor_target(law: Law, drop, q):
+    """Target brake-cylinder pressure [Pa]: :math:`\\min(p_{max}, K_d \\Delta p_{bp})^+`."""
+    return q["has_brake"] * law.ramp(law.fmin(q["K_d"] * drop, q["p_max"], 1e2), 1e2)
 
 
 def signal_delays(positions: np.ndarray, sources: list[tuple[float, float]], c_p: float) -> np.ndarray:

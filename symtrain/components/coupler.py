@@ -69,6 +69,7 @@ def pwl3_inverse(F, k1, k2, k3, y1, y2):
 
 _BUFFER = (
     Param("buffer_preload", "force", "F_p: buffer preload, per buffer"),
+    Param("buffer_preload_onset", "length", "x_p: stroke over which the preload builds up"),
     Param("buffer_stiffness", "stiffness", "k_s: linear spring, per buffer"),
     Param("buffer_k1", "stiffness", "k_1: spring of the fast Maxwell element"),
     Param("buffer_c1", "damping", "c_1: damper of the fast Maxwell element"),
@@ -86,7 +87,7 @@ _DRAW = (
     Param("drawgear_travel", "length", "s_dg: draw-gear travel before going solid"),
     Param("drawgear_end_stiffness", "stiffness", "k_dg,end: draw gear solid"),
     Param("screw_stiffness", "stiffness", "k_sc: screw coupling and links"),
-    Param("drawgear_hysteresis", "ratio", "beta: F = F_el (1 + beta tanh(y'/v_h))"),
+    Param("drawgear_hysteresis", "ratio", "beta: F = F_el (1 + beta sigma(y'/v_h)), sigma = regularised sign"),
     Param("drawgear_hysteresis_speed", "speed", "v_h: hysteresis switching speed"),
     Param("drawgear_damping", "damping", "c_v: small viscous damping of the draw path"),
     Param("pretension", "force", "F_0: screw pre-tension (0 for a loose coupling)"),
@@ -102,12 +103,14 @@ def _engagement(phys: dict) -> tuple[float, float]:
     ``e = g``.  A tightened screw coupling has the buffers pressed and the draw gear
     stretched at rest: the buffers compress to ``x0`` with ``2 (F_p + k_s x0) = F_0`` and
     the draw path stretches to ``y0`` with ``F_draw(y0) = F_0``, so ``delta_eq = -2 x0``
-    and ``e = delta_eq - y0``.
+    and ``e = delta_eq - y0``.  (Buffer law: ``F_p clip(x/x_p, 0, 1) + k_s x``.)
     """
     F0 = phys["pretension"]
     if F0 <= 0.0:
         return phys["slack"], 0.0
-    x0 = max(0.0, (F0 / 2.0 - phys["buffer_preload"]) / phys["buffer_stiffness"])
+    Fp, xp, ks = phys["buffer_preload"], phys["buffer_preload_onset"], phys["buffer_stiffness"]
+    half = F0 / 2.0
+    x0 = half / (Fp / xp + ks) if half <= Fp + ks * xp else (half - Fp) / ks
     table = series_drawgear_table(phys["drawgear_preload"], phys["drawgear_stiffness"],
                                   phys["drawgear_travel"], phys["drawgear_end_stiffness"],
                                   phys["screw_stiffness"])
@@ -124,12 +127,17 @@ class BufferScrewCoupler(Component):
 
     .. math::
 
-        F_{buf} = H(x) \\max\\big(0, F_p + k_s x + F_{m1} + F_{m2} + F_f + k_{end}(x - s_{max})^+\\big)
+        F_{buf} = H(x) \\max\\big(0, F_p\\,\\mathrm{clip}(x/x_p, 0, 1) + k_s x + F_{m1} + F_{m2} + F_f
+                  + k_{end}(x - s_{max})^+\\big)
 
         \\dot F_{mj} = H(x) k_j \\dot x - F_{mj} k_j / c_j, \\quad j = 1, 2
 
-        F_f = \\mu_f \\tan\\varphi (F_p + k_s x + F_{m1} + F_{m2}) \\tanh(\\dot x / v_f)
+        F_f = \\mu_f \\tan\\varphi (F_p\\,\\mathrm{clip}(x/x_p, 0, 1) + k_s x + F_{m1} + F_{m2}) \\sigma(\\dot x / v_f)
 
+    :math:`\\sigma(z) = z/\\sqrt{1+z^2}` is the regularised sign (:meth:`Law.sgn`).  The
+    preload builds up over a small stroke :math:`x_p` (seat compliance of the plunger), so
+    the force is continuous at first contact: a jump of 2 F_p at touching would make the
+    result depend on the step size at every slack closure.
     The Maxwell forces relax with their own time constant when the heads separate.
     The two sides act in parallel, so compression force is :math:`2 F_{buf}`.
 
@@ -138,7 +146,7 @@ class BufferScrewCoupler(Component):
 
     .. math::
 
-        F_{draw} = F_{pwl}(y) (1 + \\beta \\tanh(\\dot y / v_h)) + c_v \\dot y H(y)
+        F_{draw} = F_{pwl}(y) (1 + \\beta \\sigma(\\dot y / v_h)) + c_v \\dot y H(y)
 
     Coupler force :math:`F = F_{draw} - 2 F_{buf}` [N], positive in tension.  With a
     screw pre-tension :math:`F_0` the engagement offset :math:`e < 0` makes buffers and
@@ -149,7 +157,7 @@ class BufferScrewCoupler(Component):
     KIND = "uic_screw"
     PARAMS = _BUFFER + _DRAW
     STATES = ("buffer_maxwell1", "buffer_maxwell2")
-    RUNTIME = ("F_p", "k_s", "k1", "tau1", "k2", "tau2", "mu_tan", "v_f", "s_max", "k_end",
+    RUNTIME = ("F_p", "inv_x_p", "k_s", "k1", "inv_tau1", "k2", "inv_tau2", "mu_tan", "v_f", "s_max", "k_end",
                "dk1", "dk2", "dk3", "dy1", "dy2", "beta", "v_h", "c_v", "e")
 
     @classmethod
@@ -158,9 +166,10 @@ class BufferScrewCoupler(Component):
             phys["drawgear_preload"], phys["drawgear_stiffness"], phys["drawgear_travel"],
             phys["drawgear_end_stiffness"], phys["screw_stiffness"])
         e, _ = _engagement(phys)
-        d = dict(F_p=phys["buffer_preload"], k_s=phys["buffer_stiffness"],
-                 k1=phys["buffer_k1"], tau1=phys["buffer_c1"] / phys["buffer_k1"],
-                 k2=phys["buffer_k2"], tau2=phys["buffer_c2"] / phys["buffer_k2"],
+        d = dict(F_p=phys["buffer_preload"], inv_x_p=1.0 / phys["buffer_preload_onset"],
+                 k_s=phys["buffer_stiffness"], k1=phys["buffer_k1"],
+                 inv_tau1=phys["buffer_k1"] / phys["buffer_c1"],
+                 k2=phys["buffer_k2"], inv_tau2=phys["buffer_k2"] / phys["buffer_c2"],
                  mu_tan=phys["buffer_friction"] * math.tan(phys["buffer_misalignment"]),
                  v_f=phys["buffer_friction_speed"], s_max=phys["buffer_stroke"],
                  k_end=phys["buffer_end_stiffness"], dk1=k1, dk2=k2, dk3=k3, dy1=y1, dy2=y2,
@@ -182,15 +191,16 @@ class BufferScrewCoupler(Component):
         x = law.ramp(-delta) / 2           # per-buffer stroke, two buffers in series
         xd = -ddelta / 2
         contact = law.step(-delta)
-        F_el = q["F_p"] + q["k_s"] * x + q["k_end"] * law.ramp(x - q["s_max"])
+        F_pre = q["F_p"] * law.clip01(x * q["inv_x_p"])
+        F_el = F_pre + q["k_s"] * x + q["k_end"] * law.ramp(x - q["s_max"])
         F_m = s[0] + s[1]
-        F_f = q["mu_tan"] * (q["F_p"] + q["k_s"] * x + F_m) * ca.tanh(xd / q["v_f"])
+        F_f = q["mu_tan"] * (F_pre + q["k_s"] * x + F_m) * law.sgn(xd, q["v_f"])
         F_buf = contact * law.ramp(F_el + F_m + F_f)
-        s_dot = ca.vertcat(contact * q["k1"] * xd - s[0] / q["tau1"],
-                           contact * q["k2"] * xd - s[1] / q["tau2"])
+        s_dot = ca.vertcat(contact * q["k1"] * xd - s[0] * q["inv_tau1"],
+                           contact * q["k2"] * xd - s[1] * q["inv_tau2"])
         y = delta - q["e"]
         F_pwl = pwl3(law, y, q["dk1"], q["dk2"], q["dk3"], q["dy1"], q["dy2"])
-        F_draw = F_pwl * (1 + q["beta"] * ca.tanh(ddelta / q["v_h"])) + q["c_v"] * ddelta * law.step(y)
+        F_draw = F_pwl * (1 + q["beta"] * law.sgn(ddelta, q["v_h"])) + q["c_v"] * ddelta * law.step(y)
         F = F_draw - 2 * F_buf
         return ca.Function(cls.KIND, [delta, ddelta, s, p], [F, s_dot],
                            ["delta", "ddelta", "s", "p"], ["F", "s_dot"])
@@ -207,9 +217,10 @@ class SimpleCoupler(Component):
 
     KIND = "simple"
     PARAMS = tuple(p for p in _BUFFER if p.name in (
-        "buffer_preload", "buffer_stiffness", "buffer_stroke", "buffer_end_stiffness")) + _DRAW
+        "buffer_preload", "buffer_preload_onset", "buffer_stiffness", "buffer_stroke",
+        "buffer_end_stiffness")) + _DRAW
     STATES = ()
-    RUNTIME = ("F_p", "k_s", "s_max", "k_end", "dk1", "dk2", "dk3", "dy1", "dy2", "c_v", "e")
+    RUNTIME = ("F_p", "inv_x_p", "k_s", "s_max", "k_end", "dk1", "dk2", "dk3", "dy1", "dy2", "c_v", "e")
 
     @classmethod
     def pack(cls, phys: dict) -> np.ndarray:
@@ -217,8 +228,8 @@ class SimpleCoupler(Component):
             phys["drawgear_preload"], phys["drawgear_stiffness"], phys["drawgear_travel"],
             phys["drawgear_end_stiffness"], phys["screw_stiffness"])
         e, _ = _engagement(phys)
-        d = dict(F_p=phys["buffer_preload"], k_s=phys["buffer_stiffness"],
-                 s_max=phys["buffer_stroke"], k_end=phys["buffer_end_stiffness"],
+        d = dict(F_p=phys["buffer_preload"], inv_x_p=1.0 / phys["buffer_preload_onset"],
+                 k_s=phys["buffer_stiffness"], s_max=phys["buffer_stroke"], k_end=phys["buffer_end_stiffness"],
                  dk1=k1, dk2=k2, dk3=k3, dy1=y1, dy2=y2, c_v=phys["drawgear_damping"], e=e)
         return vector(cls.RUNTIME, d)
 
@@ -232,7 +243,8 @@ class SimpleCoupler(Component):
         q = dict(zip(cls.RUNTIME, ca.vertsplit(p)))
         x = law.ramp(-delta) / 2
         contact = law.step(-delta)
-        F_buf = contact * (q["F_p"] + q["k_s"] * x + q["k_end"] * law.ramp(x - q["s_max"]))
+        F_buf = contact * (q["F_p"] * law.clip01(x * q["inv_x_p"]) + q["k_s"] * x
+                           + q["k_end"] * law.ramp(x - q["s_max"]))
         y = delta - q["e"]
         F_draw = pwl3(law, y, q["dk1"], q["dk2"], q["dk3"], q["dy1"], q["dy2"])
         engaged = law.step(y) + contact
@@ -248,8 +260,8 @@ class DigitalAutomaticCoupler(Component):
 
     .. math::
 
-        F = \\operatorname{sign}(\\delta)\\, H(y) \\big(F_{pre} + k_a y + (k_b - k_a)(y - y_k)^+
-            + (k_{end} - k_b)(y - s)^+\\big)(1 + \\beta \\tanh(\\dot y / v_h))
+        F = \\operatorname{sign}(\\delta)\\, \\big(F_{pre}\\,\\mathrm{clip}(y/y_p, 0, 1) + k_a y^+ + (k_b - k_a)(y - y_k)^+
+            + (k_{end} - k_b)(y - s)^+\\big)(1 + \\beta \\sigma(\\dot y / v_h))
 
     :math:`\\beta = (1 - r)/(1 + r)` from the unloading/loading force ratio r of the elastomer.
     The same law acts in tension and compression (symmetric draft gears).
@@ -259,6 +271,7 @@ class DigitalAutomaticCoupler(Component):
     PARAMS = (
         Param("slack", "length", "total free play of the coupler heads"),
         Param("draftgear_preload", "force", "initial preload of the draft gears"),
+        Param("draftgear_preload_onset", "length", "stroke over which the preload builds up"),
         Param("draftgear_stiffness_initial", "stiffness", "k_a: initial stiffness"),
         Param("draftgear_stiffness_final", "stiffness", "k_b: stiffness beyond the knee"),
         Param("draftgear_knee", "length", "y_k: stroke where the stiffness rises"),
@@ -270,12 +283,12 @@ class DigitalAutomaticCoupler(Component):
         Param("breaking_load", "force", "tension strength (flag only)"),
     )
     STATES = ()
-    RUNTIME = ("g", "F_pre", "ka", "kb", "yk", "s", "k_end", "beta", "v_h", "c_v")
+    RUNTIME = ("g", "F_pre", "inv_y_p", "ka", "kb", "yk", "s", "k_end", "beta", "v_h", "c_v")
 
     @classmethod
     def pack(cls, phys: dict) -> np.ndarray:
         r = phys["unloading_ratio"]
-        d = dict(g=phys["slack"], F_pre=phys["draftgear_preload"],
+        d = dict(g=phys["slack"], F_pre=phys["draftgear_preload"], inv_y_p=1.0 / phys["draftgear_preload_onset"],
                  ka=phys["draftgear_stiffness_initial"], kb=phys["draftgear_stiffness_final"],
                  yk=phys["draftgear_knee"], s=phys["draftgear_stroke"],
                  k_end=phys["draftgear_end_stiffness"], beta=(1 - r) / (1 + r),
@@ -296,10 +309,10 @@ class DigitalAutomaticCoupler(Component):
         sgn = ca.tanh(delta / law.eps) if law.smooth else ca.sign(delta)
         y = a - q["g"]
         yd = sgn * ddelta
-        F_mag = (q["F_pre"] * law.step(y) + q["ka"] * law.ramp(y)
+        F_mag = (q["F_pre"] * law.clip01(y * q["inv_y_p"]) + q["ka"] * law.ramp(y)
                  + (q["kb"] - q["ka"]) * law.ramp(y - q["yk"])
                  + (q["k_end"] - q["kb"]) * law.ramp(y - q["s"]))
-        F = sgn * F_mag * (1 + q["beta"] * ca.tanh(yd / q["v_h"])) + q["c_v"] * ddelta * law.step(y)
+        F = sgn * F_mag * (1 + q["beta"] * law.sgn(yd, q["v_h"])) + q["c_v"] * ddelta * law.step(y)
         return ca.Function(cls.KIND, [delta, ddelta, s, p], [F, ca.SX(0, 1)],
                            ["delta", "ddelta", "s", "p"], ["F", "s_dot"])
 

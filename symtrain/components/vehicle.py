@@ -10,13 +10,13 @@ wheel-rail creep force of its wheelsets as the external force ``F_ext``.
 
 with, in SI units:
 
-* running resistance (Davis) :math:`R_{run} = (A + R_{start}(1 - |v|/v_m)^+)\\tanh(v/v_s) + B v + C v|v|` [N];
+* running resistance (Davis) :math:`R_{run} = (A + R_{start}(1 - |v|/v_m)^+)\\sigma(v/v_s) + B v + C v|v|` [N];
 * gradient :math:`i(x)` [-] averaged over the vehicle length (sections of constant
   gradient, so the average is exact: each section step contributes the fraction of the
   vehicle that lies beyond it);
 * curve resistance :math:`w_c(x)` [-] (N/kN / 1000), per section, averaged the same way
   (the law, Röckl or 800/R, is applied when the track table is built);
-* tread brake :math:`F_B = \\mu(K_b, V) K\\tanh(v/v_s)`, block force
+* tread brake :math:`F_B = \\mu(K_b, V) K\\sigma(v/v_s)`, block force
   :math:`K = \\eta i_{rig} (p_{bc} A_{cyl} - F_{ret})^+` [N], K_b = K / n_blocks, and the
   block friction law blended by the runtime weight ``w_ci`` between cast iron
   (Karwatzki, K_b in kN, V in km/h) and composite (K blocks, K_b in tonne-force):
@@ -29,8 +29,8 @@ with, in SI units:
 * brake-cylinder pressure (empirical, :mod:`symtrain.components.brake`): first-order
   filling towards the distributor target with fill/release time constants.
 
-The ``tanh(v/v_s)`` regularisation of Coulomb-type terms (A, brake, curve) stands for
-stiction at standstill; ``v_s`` is chosen so that the fixed step stays stable
+The regularised sign :math:`\\sigma(v/v_s) = v/\\sqrt{v^2 + v_s^2}` of Coulomb-type terms
+(A, brake, curve) stands for stiction at standstill; ``v_s`` is chosen so that the fixed step stays stable
 (``mu K h / (m v_s)`` well below the stability bound of the scheme).
 """
 from __future__ import annotations
@@ -39,88 +39,139 @@ import casadi as ca
 
 from ._law import Law
 from .base import Component
-from .brake import brake_target
+from .brake import commanded_drop, distributor_target
 
 G = 9.80665  # standard gravity [m/s^2]
 
 
 class Vehicle(Component):
     KIND = "vehicle"
-    STATES = ("x", "v", "p_bc")
+    STATES = ("x", "v", "p_bc", "bp_drop")  # p_bc, bp_drop advance once per step
+    # Reciprocals are stored instead of the quantities: divisions are the costliest
+    # operations left in a law that is evaluated for every vehicle at every stage.
     RUNTIME = (
         "m",          # mass [kg] (tare + payload)
-        "m_eq",       # m (1 + lambda) for the body [kg]
-        "L",          # length over buffers [m]
+        "inv_m_eq",   # 1 / (m (1 + lambda)) [1/kg]
+        "inv_L",      # 1 / length over buffers [1/m]
         "A_run",      # Davis A [N]
         "B_run",      # Davis B [N s/m]
         "C_run",      # Davis C [N s^2/m^2]
         "R_start",    # extra starting resistance at v = 0 [N]
-        "v_start",    # speed where starting resistance vanishes [m/s]
+        "inv_v_start",  # 1 / speed where starting resistance vanishes [s/m]
         "A_cyl",      # brake-cylinder area [m^2]
         "F_ret",      # return-spring force [N]
         "rig",        # rigging ratio x efficiency [-]
-        "n_blocks",   # brake blocks [-]
-        "w_ci",       # 1 = cast-iron law, 0 = composite law
+        "kb",         # block force [kN] per N of total block force (1 / (1000 n_blocks))
+        "mu0", "bl_a", "bl_b", "bl_c", "bl_g", "bl_e",  # block friction law (see brake_force)
         "p_max",      # max brake-cylinder pressure (load device) [Pa]
         "K_d",        # distributor gain dp_bc/dp_bp [-]
-        "tau_fill",   # BC filling time constant [s]
-        "tau_rel",    # BC release time constant [s]
+        "inv_tau_fill",  # 1 / BC filling time constant [1/s]
+        "inv_tau_rel",   # 1 / BC release time constant [1/s]
         "t_signal",   # brake signal arrival delay [s]
-        "tau_bp",     # local brake-pipe time constant [s]
+        "inv_tau_bp",    # 1 / local brake-pipe time constant [1/s]
         "has_brake",  # 1 if the vehicle brakes pneumatically
     )
 
     @classmethod
-    def function(cls, law: Law, track_cap: int, brake_cap: int) -> ca.Function:
-        """Per-vehicle Function.
+    def slow(cls, law: Law, track_cap: int, brake_cap: int) -> ca.Function:
+        """Per-vehicle slow quantities, evaluated once per step (zero-order hold).
 
-        Inputs: ``x, v, p_bc`` (states), ``F_front, F_rear, F_ext`` [N], ``p`` (runtime),
-        ``t`` [s], ``v_s`` [m/s], ``track`` (gradient/curve section table, shared),
-        ``brake`` (brake-pipe command table, shared).
+        ``slow(x, v, p_bc, bp_drop, p, t, h, track, brake) ->
+        (F_grade, F_coulomb, F_B, p_bc_next, bp_drop_next)``
 
-        Outputs: ``F_rest`` (net force except F_ext) [N], ``a`` [m/s^2], ``p_bc_dot`` [Pa/s],
-        ``F_B`` [N].
+        * ``F_grade`` [N]: gradient force averaged over the vehicle;
+        * ``F_coulomb`` [N]: magnitude of the Coulomb-type resistances (Davis A, starting
+          resistance, curve resistance, tread brake), applied per stage with the
+          regularised sign of the speed (so stiction at standstill is still resolved at
+          every stage);
+        * ``F_B`` [N]: brake-force magnitude (an output);
+        * brake-pipe reduction and brake-cylinder pressure advanced over the step by the
+          trapezoidal rule of their first-order laws (time constants >= 0.5 s).
+
+        Why: these quantities change over seconds (brake) or metres (track), a step is a
+        few milliseconds and centimetres, while evaluating the tables and the block law
+        at every stage was most of the cost of a step.  The step-convergence test covers
+        the zero-order hold.
         """
-        x, v, pbc = ca.SX.sym("x"), ca.SX.sym("v"), ca.SX.sym("p_bc")
-        Ff, Fr, Fx = ca.SX.sym("F_front"), ca.SX.sym("F_rear"), ca.SX.sym("F_ext")
+        x, v, pbc, drop = ca.SX.sym("x"), ca.SX.sym("v"), ca.SX.sym("p_bc"), ca.SX.sym("bp_drop")
+        t, h = ca.SX.sym("t"), ca.SX.sym("h")
         p = ca.SX.sym("p", len(cls.RUNTIME))
-        t, v_s = ca.SX.sym("t"), ca.SX.sym("v_s")
         track = ca.SX.sym("track", 4 * track_cap)
         brake = ca.SX.sym("brake", 2 * brake_cap)
         q = dict(zip(cls.RUNTIME, ca.vertsplit(p)))
-
-        grade, curve = track_averages(law, x, q["L"], track, track_cap)
-        sv = ca.tanh(v / v_s)
-        start = q["R_start"] * law.ramp(1 - law.absv(v) / q["v_start"])
-        R_run = (q["A_run"] + start) * sv + q["B_run"] * v + q["C_run"] * v * law.absv(v)
-        F_grade = q["m"] * G * grade
-        F_curve = q["m"] * G * curve * sv
-        F_B = brake_force(law, pbc, v, q) * sv
-        F_rest = Ff - Fr - R_run - F_grade - F_curve - F_B
-        a = (F_rest + Fx) / q["m_eq"]
-
-        target = q["has_brake"] * brake_target(law, t, q, brake, brake_cap)
+        grade, curve = track_averages(law, x, q["inv_L"], track, track_cap)
+        start = q["R_start"] * law.ramp(1 - law.absv(v) * q["inv_v_start"])
+        F_B = brake_force(law, pbc, v, q)
+        F_coul = q["A_run"] + start + q["m"] * G * curve + F_B
+        drop_cmd = commanded_drop(law, t, q["t_signal"], brake, brake_cap)
+        drop_next = drop + _trapezoid(drop_cmd - drop, q["inv_tau_bp"], h)
+        target = distributor_target(law, drop, q)
         up = law.step(target - pbc, 1e2)  # 1 mbar switch between filling and release
-        pbc_dot = (target - pbc) * (up / q["tau_fill"] + (1 - up) / q["tau_rel"])
-        return ca.Function("vehicle", [x, v, pbc, Ff, Fr, Fx, p, t, v_s, track, brake],
-                           [F_rest, a, pbc_dot, F_B],
-                           ["x", "v", "p_bc", "F_front", "F_rear", "F_ext", "p", "t", "v_s",
-                            "track", "brake"], ["F_rest", "a", "p_bc_dot", "F_B"])
+        rate = up * q["inv_tau_fill"] + (1 - up) * q["inv_tau_rel"]
+        pbc_next = pbc + _trapezoid(target - pbc, rate, h)
+        return ca.Function("vehicle_slow", [x, v, pbc, drop, p, t, h, track, brake],
+                           [q["m"] * G * grade, F_coul, F_B, pbc_next, drop_next],
+                           ["x", "v", "p_bc", "bp_drop", "p", "t", "h", "track", "brake"],
+                           ["F_grade", "F_coulomb", "F_B", "p_bc_next", "bp_drop_next"])
+
+    @classmethod
+    def function(cls, law: Law) -> ca.Function:
+        """Per-vehicle dynamics, evaluated at every stage.
+
+        ``vehicle(v, F_front, F_rear, F_ext, p, v_s, F_grade, F_coulomb) -> (F_rest, a)``
+
+        .. math:: F_{rest} = F_{front} - F_{rear} - F_{coulomb}\\,\\sigma(v/v_s) - B v - C v|v| - F_{grade}
+
+        ``F_rest`` is the net force except ``F_ext`` (the locomotive's creep force) [N];
+        ``a = (F_rest + F_ext) / m_eq`` [m/s^2].
+        """
+        v = ca.SX.sym("v")
+        Ff, Fr, Fx = ca.SX.sym("F_front"), ca.SX.sym("F_rear"), ca.SX.sym("F_ext")
+        p = ca.SX.sym("p", len(cls.RUNTIME))
+        v_s = ca.SX.sym("v_s")
+        F_grade, F_coul = ca.SX.sym("F_grade"), ca.SX.sym("F_coulomb")
+        q = dict(zip(cls.RUNTIME, ca.vertsplit(p)))
+        F_rest = (Ff - Fr - F_coul * law.sgn(v, v_s) - q["B_run"] * v
+                  - q["C_run"] * v * law.absv(v) - F_grade)
+        a = (F_rest + Fx) * q["inv_m_eq"]
+        return ca.Function("vehicle", [v, Ff, Fr, Fx, p, v_s, F_grade, F_coul], [F_rest, a],
+                           ["v", "F_front", "F_rear", "F_ext", "p", "v_s", "F_grade", "F_coulomb"],
+                           ["F_rest", "a"])
+
+
+def _trapezoid(e, rate, h):
+    """Increment of y over h for y' = rate * e (e = target - y, rate constant): the
+    trapezoidal rule h rate e / (1 + h rate / 2), A-stable and second order."""
+    return h * rate * e / (1 + 0.5 * h * rate)
 
 
 def brake_force(law: Law, pbc, v, q):
-    """Magnitude of the tread-brake retarding force [N] (see module docstring)."""
+    """Magnitude of the tread-brake retarding force [N].
+
+    Both block laws of the module docstring have the form
+
+    .. math:: \\mu = \\mu_0 \\frac{a K_b + b}{c K_b + b} \\frac{V + g}{e V + g}
+
+    with K_b in kN and V in km/h: cast iron (Karwatzki) a = 1.6, b = 100, c = 8,
+    g = 100, e = 5, mu0 = 0.6; composite (K_b' = K_b/9.81 tf) a = 1/9.81, b = 20,
+    c = 4/9.81, g = 150, e = 2, mu0 = 0.44 (:data:`BLOCK_LAWS`), so one expression with
+    runtime coefficients serves every vehicle.
+    """
     K = q["rig"] * law.ramp(pbc * q["A_cyl"] - q["F_ret"])
-    Kb_kN = K / q["n_blocks"] / 1e3
+    Kb = K * q["kb"]
     V = law.absv(v) * 3.6
-    mu_ci = 0.6 * (1.6 * Kb_kN + 100) / (8 * Kb_kN + 100) * (V + 100) / (5 * V + 100)
-    Kb_tf = K / q["n_blocks"] / (G * 1e3)
-    mu_k = 0.44 * (Kb_tf + 20) / (4 * Kb_tf + 20) * (V + 150) / (2 * V + 150)
-    mu = q["w_ci"] * mu_ci + (1 - q["w_ci"]) * mu_k
+    mu = (q["mu0"] * (q["bl_a"] * Kb + q["bl_b"]) * (V + q["bl_g"])
+          / ((q["bl_c"] * Kb + q["bl_b"]) * (q["bl_e"] * V + q["bl_g"])))
     return mu * K
 
 
-def track_averages(law: Law, x, L, track, cap):
+BLOCK_LAWS = {
+    "cast_iron": dict(mu0=0.6, bl_a=1.6, bl_b=100.0, bl_c=8.0, bl_g=100.0, bl_e=5.0),
+    "composite": dict(mu0=0.44, bl_a=1 / 9.81, bl_b=20.0, bl_c=4 / 9.81, bl_g=150.0, bl_e=2.0),
+}
+
+
+def track_averages(law: Law, x, inv_L, track, cap):
     """Gradient and curve resistance averaged over the vehicle [-].
 
     ``track`` holds ``cap`` section starts ``s_k`` [m] with the *change* of gradient
@@ -132,7 +183,7 @@ def track_averages(law: Law, x, L, track, cap):
     """
     s_i, d_i = track[0:cap], track[cap:2 * cap]
     s_c, d_c = track[2 * cap:3 * cap], track[3 * cap:4 * cap]
-    front = x + L / 2
-    grade = ca.dot(d_i, law.clip01((front - s_i) / L))
-    curve = ca.dot(d_c, law.clip01((front - s_c) / L))
+    front = x + 0.5 / inv_L
+    grade = ca.dot(d_i, law.clip01((front - s_i) * inv_L))
+    curve = ca.dot(d_c, law.clip01((front - s_c) * inv_L))
     return grade, curve

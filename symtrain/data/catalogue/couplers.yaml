@@ -4,6 +4,7 @@ uic_screw:
   description: UIC side buffers (Cheli-Melzi structure) + draw gear + screw coupling
   params:
     buffer_preload:        {value: 20 kN,      source: "[D] physics.md 2.1"}
+    buffer_preload_onset:  {value: 0.5 mm,     source: "[D] seat compliance; keeps the force continuous at contact"}
     buffer_stiffness:      {value: 2.3 MN/m,   source: "[D] physics.md 2.1 (262 kN at 105 mm)"}
     buffer_k1:             {value: 5 MN/m,     source: "[D] physics.md 2.1 (tau1 = 0.02 s)"}
     buffer_c1:             {value: 100 kN.s/m, source: "[D] physics.md 2.1"}
@@ -20,7 +21,7 @@ uic_screw:
     drawgear_end_stiffness: {value: 50 MN/m,   source: "[D] physics.md 2.2"}
     screw_stiffness:       {value: 40 MN/m,    source: "[D] physics.md 2.2 (30-60 MN/m)"}
     drawgear_hysteresis:   {value: 0.2,        source: "[D] physics.md 2.2 (0.2-0.3)"}
-    drawgear_hysteresis_speed: {value: 0.01 m/s, source: "[D]"}
+    drawgear_hysteresis_speed: {value: 0.05 m/s, source: "[D] below this relative speed the friction hysteresis acts as a damper; smaller values make it the stiffest mode of the chain"}
     drawgear_damping:      {value: 20 kN.s/m,  source: "[D] small viscous term"}
     pretension:            {value: 0 kN,       source: "[D] loosely coupled freight train"}
     slack:                 {value: 10 mm,      source: "[D] physics.md 2.2 (5-20 mm)"}
@@ -30,6 +31,7 @@ simple:
   description: piecewise-linear coupler, no rate dependence (TSDYN-like)
   params:
     buffer_preload:        {value: 20 kN,      source: "[D] as uic_screw"}
+    buffer_preload_onset:  {value: 0.5 mm,     source: "[D] as uic_screw"}
     buffer_stiffness:      {value: 2.3 MN/m,   source: "[D] as uic_screw"}
     buffer_stroke:         {value: 105 mm,     source: "[V] EN 15551"}
     buffer_end_stiffness:  {value: 100 MN/m,   source: "[D] as uic_screw"}
@@ -50,6 +52,7 @@ dac:
   params:
     slack:                      {value: 2 mm,      source: "[D] physics.md 2.3 (1-3 mm)"}
     draftgear_preload:          {value: 30 kN,     source: "[D] physics.md 2.3 (20-50 kN)"}
+    draftgear_preload_onset:    {value: 0.5 mm,    source: "[D] keeps the force continuous at contact"}
     draftgear_stiffness_initial: {value: 5 MN/m,   source: "[D] physics.md 2.3"}
     draftgear_stiffness_final:  {value: 20 MN/m,   source: "[D] physics.md 2.3"}
     draftgear_knee:             {value: 30 mm,     source: "[D]"}
