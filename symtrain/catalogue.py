@@ -64,6 +64,18 @@ class Entry:
     sources: MappingProxyType = field(default_factory=lambda: MappingProxyType({}))
 
 
+# parameters that must be strictly positive (others must be >= 0, except angles)
+POSITIVE = {"tare", "mass", "length", "axles", "wheel_diameter", "brake_blocks", "start_speed",
+            "buffer_preload_onset", "buffer_stiffness", "buffer_k1", "buffer_c1", "buffer_k2",
+            "buffer_c2", "buffer_friction_speed", "buffer_stroke", "buffer_end_stiffness",
+            "drawgear_preload_onset", "drawgear_stiffness", "drawgear_travel",
+            "drawgear_end_stiffness", "screw_stiffness", "drawgear_hysteresis_speed",
+            "draftgear_preload_onset", "draftgear_stiffness_initial", "draftgear_stiffness_final",
+            "draftgear_stroke", "draftgear_end_stiffness", "hysteresis_speed",
+            "youngs_modulus", "shear_modulus", "rail_crown_radius", "creep_speed_floor",
+            "max_tractive_effort", "traction_power", "wheelset_inertia"}
+
+
 def read_values(raw, spec: dict, file, path: str, *, partial: bool = False) -> tuple[dict, dict]:
     """Parse ``{name: {value, source}}`` or ``{name: value}`` against ``spec``.
 
@@ -94,6 +106,10 @@ def read_values(raw, spec: dict, file, path: str, *, partial: bool = False) -> t
                 values[name] = parse_quantity(item, dim)
             except UnitError as err:
                 raise InputError(file, where, str(err)) from None
+            if name in POSITIVE and values[name] <= 0:
+                raise InputError(file, where, f"must be positive, got {item!r}")
+            if dim != "angle" and values[name] < 0:
+                raise InputError(file, where, f"must not be negative, got {item!r}")
         sources[name] = src
     if not partial:
         missing = sorted(set(spec) - set(values))

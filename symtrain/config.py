@@ -6,6 +6,7 @@ documented in ``docs/input-format.md``.
 """
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -172,7 +173,7 @@ def _consist(tr: _Node, cat, file, brake_mode):
     out, nl, nw = [], 0, 0
     for k, item in enumerate(items):
         node = _Node(file, f"train.consist[{k}]", item,
-                     ("type", "payload", "role", "radio_delay", "count", "brake_mode"))
+                     ("type", "payload", "role", "radio_delay", "count", "brake_mode", "speed"))
         count = node.get("count", 1)
         if not isinstance(count, int) or count < 1:
             raise InputError(file, node.where("count"), f"expected a positive integer, got {count!r}")
@@ -184,9 +185,12 @@ def _consist(tr: _Node, cat, file, brake_mode):
             else:
                 nw += 1
                 name = f"wagon{nw:03d}"
-            out.append(_vehicle(node, cat, file, name, brake_mode))
+            veh = _vehicle(node, cat, file, name, brake_mode)
+            if node.has("speed"):
+                veh = replace(veh, initial_speed=node.qty("speed", "speed"))
+            out.append(veh)
     leads = [v for v in out if v.role == "lead"]
-    if len(leads) != 1:
+    if any(v.is_loco for v in out) and len(leads) != 1:
         raise InputError(file, "train.consist", f"expected exactly one locomotive with role: lead, found {len(leads)}")
     return out
 
@@ -287,7 +291,10 @@ def _manoeuvre(file, raw, cat):
         prof.append((n.qty("t", "time", required=True, minimum=0.0),
                      n.qty("speed", "speed", 0.0) or 0.0,
                      n.qty("command", "ratio", 0.0, minimum=-1.0, maximum=1.0) or 0.0))
-    pid = any(_Node(file, "", it, ("t", "speed", "command")).has("speed") for it in m.listof("profile", []))
+    kinds = {("speed" in it) for it in m.listof("profile", []) if isinstance(it, dict)}
+    if len(kinds) > 1:
+        raise InputError(file, "manoeuvre.profile", "use 'speed' in every point (PID driver) or 'command' in every point, not both")
+    pid = kinds == {True}
     events, emergency = [], False
     for k, item in enumerate(m.listof("brake")):
         n = _Node(file, f"manoeuvre.brake[{k}]", item, ("t", "reduction", "application"))
@@ -305,7 +312,7 @@ def _manoeuvre(file, raw, cat):
 def _simulation(file, raw):
     s = _Node(file, "simulation", raw, ("scheme", "step", "duration", "output_step", "smoothing",
                                          "backend", "stop_when_stopped", "stiction_speed"))
-    step = s.qty("step", "time", "2 ms", minimum=0.0, strict_min=True)
+    step = s.qty("step", "time", "5 ms", minimum=0.0, strict_min=True)
     out = s.qty("output_step", "time", "0.1 s", minimum=step)
     return Simulation(scheme=s.choice("scheme", tuple(SCHEMES), "rk4"), step=step,
                       duration=s.qty("duration", "time", "60 s", minimum=0.0, strict_min=True),

@@ -174,11 +174,13 @@ class Model:
         return F, delta, sdots
 
     def _vehicle(self, S, pb, F_ext, slow):
+        """Body forces; ``S`` needs only the mechanical block (x, v, coupler states)."""
         x, v = self.states.sym(S, "x"), self.states.sym(S, "v")
         if self.nC:
             F, delta, sdots = self._couplers(x, v, S, pb)
             z = ca.MX.zeros(1)
-            Ff, Fr = ca.vertcat(z, F), ca.vertcat(F, z)
+            Fpad = ca.vertcat(z, F, z)      # one copy; front/rear forces are views of it
+            Ff, Fr = Fpad[:self.N], Fpad[1:]
         else:
             F, delta, sdots = ca.MX(0, 1), ca.MX(0, 1), {}
             Ff = Fr = ca.MX.zeros(1)
@@ -186,20 +188,21 @@ class Model:
                                         slow[0], slow[1])
         return dict(x=x, v=v, F=F, delta=delta, sdots=sdots, F_rest=F_rest.T, a=a.T)
 
-    def _creep(self, S, pb, v):
+    def _creep(self, w, pb, v):
+        """Creep force per vehicle (N) and per locomotive, for slips ``w`` (4 x n_locos)."""
         if not self.nL:
             return ca.MX.zeros(self.N), ca.MX(0, 1)
-        Fl = self._fn["creep"](self.states.sym(S, "slip"), ca.mtimes(pb["selT"], v).T, pb["loco"]).T
+        Fl = self._fn["creep"](w, ca.mtimes(pb["selT"], v).T, pb["loco"]).T
         return ca.mtimes(pb["sel"], Fl), Fl
 
     def _derivative(self, r):
         parts = [r["v"], r["a"]] + [ca.vec(r["sdots"][k]) for k in self.kinds if k in r["sdots"]]
         return ca.vertcat(*parts)
 
-    def _mech_rhs(self, S, pb, slow):
-        """Derivative of the mechanical block of S (slips and slow inputs frozen)."""
-        F_ext, _ = self._creep(S, pb, self.states.sym(S, "v"))
-        return self._derivative(self._vehicle(S, pb, F_ext, slow))
+    def _mech_rhs(self, y, w, pb, slow):
+        """Derivative of the mechanical block ``y`` with slips ``w`` and slow inputs frozen."""
+        F_ext, _ = self._creep(w, pb, self.states.sym(y, "v"))
+        return self._derivative(self._vehicle(y, pb, F_ext, slow))
 
     def _inv_m_eq(self, pb):
         return pb["veh"][Vehicle.RUNTIME.index("inv_m_eq"), :].T
@@ -226,7 +229,8 @@ class Model:
         """``rhs(t, S, P) -> dS_mech/dt`` with slips frozen and slow inputs at (t, S)."""
         t, S, P = self._syms()
         pb = self._blocks(P)
-        return ca.Function("rhs", [t, S, P], [self._mech_rhs(S, pb, self._slow(t, 0, S, pb))],
+        return ca.Function("rhs", [t, S, P], [self._mech_rhs(S, self.states.sym(S, "slip"), pb,
+                                                              self._slow(t, 0, S, pb))],
                            ["t", "S", "P"], ["dS"])
 
     @cached_property
@@ -242,20 +246,15 @@ class Model:
         # r0 is the first stage without the creep force: the creep-free forces do not
         # depend on the slips, so r0 serves both the slip update and stage 1.
         r0 = self._vehicle(S, pb, ca.MX.zeros(self.N), slow)
-        S1, u_l = S, None
+        w = st.sym(S, "slip")
         if self.nL:
-            u_l = self._loco_command(pb, u, u_del)
-            w_next, _ = self._slip(S, pb, v, r0["F_rest"], u_l, h)
-            b = st.blocks["slip"]
-            S1 = ca.vertcat(S[:b.offset], ca.vec(w_next), S[b.offset + b.size:])
-        mech = S1[:self.n_mech]
-        F_ext1, _ = self._creep(S1, pb, v)
+            w, _ = self._slip(S, pb, v, r0["F_rest"], self._loco_command(pb, u, u_del), h)
+        mech = S[:self.n_mech]
+        F_ext1, _ = self._creep(w, pb, v)
         k1 = self._derivative({**r0, "a": r0["a"] + F_ext1 * self._inv_m_eq(pb)})
 
         def f(tt, y):
-            if y is mech:
-                return k1
-            return self._mech_rhs(ca.vertcat(y, S1[self.n_mech:]), pb, slow)
+            return k1 if y is mech else self._mech_rhs(y, w, pb, slow)
 
         if isinstance(self.scheme, schemes.ButcherTableau):
             mech_next = schemes.explicit_rk_step(self.scheme, f, t, mech, h)
@@ -263,8 +262,7 @@ class Model:
             N = self.N
             rest = mech[N:] + h * k1[N:]
             mech_next = ca.vertcat(mech[:N] + h * rest[:N], rest)
-        bs = st.blocks["slip"]
-        S_next = ca.vertcat(mech_next, slow[3].T, slow[4].T, S1[bs.offset:bs.offset + bs.size], I_next)
+        S_next = ca.vertcat(mech_next, slow[3].T, slow[4].T, ca.vec(w), I_next)
         return ca.Function("step", [S, P, t, h, u_del], [S_next, u, r0["F"]],
                            ["S", "P", "t", "h", "u_del"], ["S_next", "u", "F"])
 
@@ -277,7 +275,7 @@ class Model:
         st = self.states
         v = st.sym(S, "v")
         slow = self._slow(t, 0, S, pb)
-        F_ext, Fl = self._creep(S, pb, v)
+        F_ext, Fl = self._creep(st.sym(S, "slip"), pb, v)
         r = self._vehicle(S, pb, F_ext, slow)
         u, _, v_ref = self._driver(t, S, pb, 0)
         if self.nL:

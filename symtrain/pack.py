@@ -180,7 +180,8 @@ def pack(model: Model, train: Train, cat: Catalogue) -> tuple[np.ndarray, np.nda
         idx = model.groups[k]
         values[f"cp_{k}"] = np.array([COUPLERS[k].pack(dict(train.couplers[i].params)) for i in idx]).T
     P = model.params.pack(values)
-    S = {"x": initial_positions(train), "v": np.full(N, m.initial_speed), "p_bc": np.zeros(N), "bp_drop": np.zeros(N),
+    v0 = [m.initial_speed if v.initial_speed is None else v.initial_speed for v in train.vehicles]
+    S = {"x": initial_positions(train), "v": np.array(v0), "p_bc": np.zeros(N), "bp_drop": np.zeros(N),
          "slip": np.zeros((N_AXLES, nL)), "I": np.zeros(1)}
     for k in model.kinds:
         b = model.states.blocks.get(f"cs_{k}")

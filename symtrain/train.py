@@ -44,6 +44,7 @@ class VehicleSpec:
     role: str | None = None
     radio_delay: float = 0.0
     brake_mode: str = "G"
+    initial_speed: float | None = None   # [m/s]; None: the manoeuvre's initial speed
 
     @property
     def is_loco(self) -> bool:
@@ -100,7 +101,7 @@ class Simulation:
     """Numerical settings: scheme and step are structure or data as marked."""
 
     scheme: str = "rk4"                 # structure
-    step: float = 2e-3                  # data [s]
+    step: float = 5e-3                  # data [s]
     duration: float = 60.0              # data [s]
     output_step: float = 0.1            # data [s]
     smoothing: Smoothing = field(default_factory=Smoothing)  # structure
@@ -124,8 +125,9 @@ class Train:
     def __post_init__(self):
         if len(self.couplers) != len(self.vehicles) - 1:
             raise ValueError("need one coupler per pair of adjacent vehicles")
-        if not any(v.role == "lead" for v in self.vehicles):
-            raise ValueError("the train needs a lead locomotive")
+        leads = [v for v in self.vehicles if v.role == "lead"]
+        if any(v.is_loco for v in self.vehicles) and len(leads) != 1:
+            raise ValueError("a train with locomotives needs exactly one lead locomotive")
 
     @property
     def locos(self) -> list[int]:
@@ -134,7 +136,8 @@ class Train:
 
     @property
     def lead(self) -> int:
-        return next(i for i, v in enumerate(self.vehicles) if v.role == "lead")
+        """Index of the lead locomotive (the driver reads its speed); 0 without locomotives."""
+        return next((i for i, v in enumerate(self.vehicles) if v.role == "lead"), 0)
 
     @property
     def mass(self) -> float:

@@ -26,6 +26,6 @@ manoeuvre:
   acceleration: 0.1 m/s2
 simulation:
   scheme: rk4
-  step: 2 ms
+  step: 5 ms
   duration: 60 s
   output_step: 0.1 s

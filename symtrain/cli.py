@@ -1,0 +1,91 @@
+"""Command line: ``symtrain run [train.yaml] [--json] [--out DIR]``."""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from .errors import InputError, SimulationError
+
+
+def _print_summary(s: dict, out: Path | None) -> None:
+    t, c = s["max_tension"], s["max_compression"]
+    lines = [
+        f"train {s['train']}: {s['vehicles']} vehicles, {s['simulated_s']:.1f} s simulated "
+        f"in {s['steps']} steps of {s['step_s'] * 1e3:g} ms",
+        f"  max tension     {t['force_kN']:8.1f} kN  at coupler {t['coupler']:3d} ({t['between']}), t = {t['time_s']:.2f} s",
+        f"  max compression {c['force_kN']:8.1f} kN  at coupler {c['coupler']:3d} ({c['between']}), t = {c['time_s']:.2f} s",
+        f"  final speed     {s['final_speed_kmh']:8.2f} km/h (head), distance {s['distance_m']:.1f} m",
+        f"  run time        {s['run_time_s']:8.3f} s, real-time factor {s['real_time_factor']:.0f}x "
+        f"({'compiled C' if s['compiled'] else 'CasADi VM'}; setup {s['setup_s']:.2f} s)",
+    ]
+    if s["over_breaking_load"]:
+        lines.append(f"  WARNING: breaking load exceeded at {', '.join(s['over_breaking_load'])}")
+    if out is not None:
+        lines.append(f"  results in {out}")
+    print("\n".join(lines))
+
+
+def cmd_run(args) -> int:
+    from .config import DEFAULT_TRAIN, load
+    from .options import Backend
+    from .simulator import Simulator
+
+    path = Path(args.train) if args.train else DEFAULT_TRAIN
+    train, cat = load(path)
+    t0 = time.perf_counter()
+    sim = Simulator(train, cat, backend=Backend(args.backend) if args.backend else None)
+    setup = time.perf_counter() - t0
+    res = sim.run()
+    res.meta["setup_s"] = setup
+    out = None
+    if not args.no_save:
+        out = Path(args.out) if args.out else Path("symtrain-out") / train.name
+        res.save(out, plots=not args.no_plots)
+    s = res.summary()
+    if args.json:
+        s["results"] = str(out) if out else None
+        print(json.dumps(s, indent=1))
+    else:
+        _print_summary(s, out)
+    return 0
+
+
+def cmd_check(args) -> int:
+    from .config import load
+    train, _ = load(args.train)
+    st = train.structure()
+    print(f"{args.train}: ok ({len(train.vehicles)} vehicles, {st.n_locos} locomotives, "
+          f"{train.mass / 1e3:.0f} t, {train.length:.0f} m)")
+    return 0
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="symtrain", description="Longitudinal dynamics of freight trains")
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    r = sub.add_parser("run", help="simulate a train file (default: the bundled reference train)")
+    r.add_argument("train", nargs="?", help="YAML train file")
+    r.add_argument("--json", action="store_true", help="print the summary as JSON")
+    r.add_argument("--out", help="result folder (default symtrain-out/<train name>)")
+    r.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
+    r.add_argument("--no-save", action="store_true", help="print the summary only")
+    r.add_argument("--backend", choices=("compiled", "vm"), help="override the file's backend")
+    r.set_defaults(fn=cmd_run)
+    c = sub.add_parser("check", help="validate a train file without simulating")
+    c.add_argument("train")
+    c.set_defaults(fn=cmd_check)
+    args = ap.parse_args(argv)
+    try:
+        return args.fn(args)
+    except InputError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    except SimulationError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 3
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,206 @@
+"""Each component against hand calculations (values worked out in the comments)."""
+import math
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from symtrain.catalogue import Catalogue
+from symtrain.components._law import Law
+from symtrain.components.adhesion import hertz, kalker_c11, polach_force
+from symtrain.components.coupler import (BufferScrewCoupler, DigitalAutomaticCoupler, SimpleCoupler,
+                                         pwl3_inverse, series_drawgear_table)
+from symtrain.components.locomotive import Locomotive
+from symtrain.components.vehicle import BLOCK_LAWS, Vehicle, brake_force
+from symtrain.options import Smoothing
+from symtrain.pack import curve_resistance
+
+EXACT = Law(Smoothing())
+CAT = Catalogue()
+
+
+def phys(name, **over):
+    return {**CAT.couplers[name].params, **over}
+
+
+def coupler_force(cls, ph, delta, ddelta=0.0, s=None, law=EXACT):
+    f = cls.function(law)
+    s = np.zeros(len(cls.STATES)) if s is None else s
+    F, sd = f(delta, ddelta, s, cls.pack(ph))
+    return float(F), np.array(sd).ravel()
+
+
+def test_buffer_compression_static():
+    # 50 mm approach -> 25 mm per buffer (two in series); preload fully built (x > 0.5 mm):
+    # F = -2 (F_p + k_s x) = -2 (20 kN + 2.3 MN/m * 0.025 m) = -155 kN
+    ph = phys("uic_screw")
+    F, _ = coupler_force(BufferScrewCoupler, ph, -0.05)
+    assert F == pytest.approx(-155e3, rel=1e-12)
+    # beyond the stroke the end stop adds k_end (x - s_max): x = 0.11 -> +1e8 * 0.005
+    F, _ = coupler_force(BufferScrewCoupler, ph, -0.22)
+    assert F == pytest.approx(-2 * (20e3 + 2.3e6 * 0.11 + 1e8 * 0.005), rel=1e-12)
+
+
+def test_buffer_preload_builds_up_continuously():
+    ph = phys("uic_screw")
+    # x = 0.25 mm (half the onset): preload half built
+    F, _ = coupler_force(BufferScrewCoupler, ph, -0.0005)
+    assert F == pytest.approx(-2 * (10e3 + 2.3e6 * 0.00025), rel=1e-12)
+    F0, _ = coupler_force(BufferScrewCoupler, ph, 0.0)
+    assert F0 == 0.0
+
+
+def test_maxwell_elements_and_rate_dependence():
+    ph = phys("uic_screw")
+    # closing at 0.2 m/s -> each buffer at 0.1 m/s: dF_mj/dt = k_j * 0.1 - F_mj * k_j / c_j
+    s = np.array([5e3, 2e3])
+    _, sd = coupler_force(BufferScrewCoupler, ph, -0.05, -0.2, s)
+    assert sd[0] == pytest.approx(5e6 * 0.1 - 5e3 * 5e6 / 1e5, rel=1e-12)
+    assert sd[1] == pytest.approx(2e6 * 0.1 - 2e3 * 2e6 / 1e6, rel=1e-12)
+    F, _ = coupler_force(BufferScrewCoupler, ph, -0.05, 0.0, s)
+    assert F == pytest.approx(-2 * (77.5e3 + 7e3), rel=1e-12)   # Maxwell forces add per buffer
+
+
+def test_buffer_friction_with_misalignment():
+    ph = phys("uic_screw", buffer_misalignment=math.radians(3))
+    # fast closing: regularised sign ~ 1 -> F_f = mu tan(phi) (F_p + k_s x) per buffer
+    F, _ = coupler_force(BufferScrewCoupler, ph, -0.05, -10.0)
+    sgn = 5.0 / math.sqrt(5.0 ** 2 + 0.002 ** 2)
+    expect = -2 * 77.5e3 * (1 + 0.2 * math.tan(math.radians(3)) * sgn)
+    assert F == pytest.approx(expect, rel=1e-12)
+
+
+def test_draw_gear_series_law_and_slack():
+    ph = phys("uic_screw", drawgear_hysteresis=0.0, drawgear_damping=0.0)
+    k1, k2, k3, y1, y2 = series_drawgear_table(20e3, 4e6, 0.06, 5e7, 4e7)
+    assert k2 == pytest.approx(1 / (2 / 4e6 + 1 / 4e7))
+    # loose coupling, slack 10 mm: no force inside the gap
+    assert coupler_force(BufferScrewCoupler, ph, 0.005)[0] == 0.0
+    # 10 mm beyond the slack: y = 0.01 > y1 = 0.5 mm -> F = 20 kN + k2 (y - y1)
+    F, _ = coupler_force(BufferScrewCoupler, ph, 0.02)
+    assert F == pytest.approx(20e3 + k2 * (0.01 - 20e3 / 4e7), rel=1e-12)
+    assert pwl3_inverse(F, k1, k2, k3, y1, y2) == pytest.approx(0.01, rel=1e-12)
+
+
+def test_screw_pretension_self_equilibrated():
+    ph = phys("uic_screw", pretension=60e3, drawgear_hysteresis=0.0, drawgear_damping=0.0)
+    d0 = BufferScrewCoupler.rest_deflection(ph)
+    # buffers carry 60 kN (30 kN per side: x0 = (30 - 20) kN / 2.3 MN/m), draw gear pulls 60 kN
+    assert d0 == pytest.approx(-2 * 10e3 / 2.3e6, rel=1e-12)
+    F, _ = coupler_force(BufferScrewCoupler, ph, d0)
+    assert abs(F) < 1e-6
+    # pulled apart beyond the buffer contact, only the draw gear carries force
+    F, _ = coupler_force(BufferScrewCoupler, ph, 0.001)
+    assert F > 60e3
+
+
+def test_simple_coupler_matches_static_uic_law():
+    for d in (-0.08, -0.03, -0.0002, 0.004, 0.03, 0.09):
+        a, _ = coupler_force(BufferScrewCoupler, phys("uic_screw", drawgear_hysteresis=0.0, drawgear_damping=0.0), d)
+        b, _ = coupler_force(SimpleCoupler, phys("simple", drawgear_damping=0.0), d)
+        assert a == pytest.approx(b, rel=1e-12, abs=1e-9)
+
+
+def test_dac_symmetric_with_small_slack():
+    ph = phys("dac", damping=0.0)
+    for d in (0.004, 0.02, 0.04, 0.07):
+        Fp, _ = coupler_force(DigitalAutomaticCoupler, ph, d)
+        Fm, _ = coupler_force(DigitalAutomaticCoupler, ph, -d)
+        assert Fp == pytest.approx(-Fm, rel=1e-12) and Fp > 0
+    assert coupler_force(DigitalAutomaticCoupler, ph, 0.0015)[0] == 0.0   # inside 2 mm play
+    # y = 20 mm: F = 30 kN + 5 MN/m * 0.02 (below the 30 mm knee)
+    assert coupler_force(DigitalAutomaticCoupler, ph, 0.022)[0] == pytest.approx(130e3, rel=1e-12)
+    # unloading is softer than loading (hysteresis ratio 0.6)
+    load, _ = coupler_force(DigitalAutomaticCoupler, ph, 0.022, 1.0)
+    unload, _ = coupler_force(DigitalAutomaticCoupler, ph, 0.022, -1.0)
+    assert unload / load == pytest.approx(0.6, rel=1e-3)
+
+
+@pytest.mark.parametrize("cls,name", [(BufferScrewCoupler, "uic_screw"), (SimpleCoupler, "simple"),
+                                      (DigitalAutomaticCoupler, "dac")])
+def test_smooth_variant_converges_to_exact(cls, name):
+    ph = phys(name)
+    deltas = np.linspace(-0.12, 0.09, 57)
+    errs = []
+    for w in (1e-4, 1e-5, 1e-6):
+        law = Law(Smoothing(enabled=True, width=w))
+        errs.append(max(abs(coupler_force(cls, ph, d, 0.01, law=law)[0] - coupler_force(cls, ph, d, 0.01)[0])
+                        for d in deltas))
+    assert errs[2] < errs[0] and errs[2] < 1e3  # N, at 1 um smoothing
+
+
+def test_hertz_worked_values():
+    # physics.md 3.1 (E = 210 GPa, nu = 0.3, rail crown 0.30 m, conical tread)
+    c = hertz(110.4e3, 0.46, 0.30)
+    assert (c.a * 1e3, c.b * 1e3) == pytest.approx((7.40, 5.57), abs=0.01)
+    c = hertz(109.1e3, 0.625, 0.30)
+    assert (c.a * 1e3, c.b * 1e3) == pytest.approx((8.55, 5.25), abs=0.01)
+    # circular limit: a = (3 N R / (4 E*))^(1/3), R = 0.3 m
+    c = hertz(1e5, 0.3, 0.3)
+    E_star = 210e9 / (2 * (1 - 0.09))
+    assert c.a == pytest.approx((3 * 1e5 * 0.3 / (4 * E_star)) ** (1 / 3), rel=1e-9)
+    assert c.p0 == pytest.approx(3 * 1e5 / (2 * math.pi * c.a * c.b))
+
+
+def test_kalker_table():
+    assert kalker_c11(1.0) == pytest.approx(4.12)
+    assert kalker_c11(2.0) == pytest.approx(5.10)   # b/a = 0.5
+    assert kalker_c11(0.5) == pytest.approx(3.62)
+
+
+def test_polach_dry_peak():
+    # physics.md 3.3: E.402B contact, c11 = 4.5, dry: peak F/Q = 0.464 at w = 0.26 m/s, V = 5 m/s
+    c = hertz(109.1e3, 0.625, 0.30)
+    w = np.linspace(0.01, 1.5, 3000)
+    F = np.array([float(polach_force(EXACT, wi, 5.0, 109.1e3, c.a, c.b, 4.5, 80e9, 0.55, 0.4, 0.6, 1.0, 0.4, 0.0))
+                  for wi in w])
+    k = np.argmax(F)
+    assert F[k] / 109.1e3 == pytest.approx(0.464, abs=0.003)
+    assert w[k] == pytest.approx(0.26, abs=0.02)
+    # odd in the slip
+    assert float(polach_force(EXACT, -0.2, 5.0, 109.1e3, c.a, c.b, 4.5, 80e9, 0.55, 0.4, 0.6, 1.0, 0.4, 0.0)) == \
+        pytest.approx(-float(polach_force(EXACT, 0.2, 5.0, 109.1e3, c.a, c.b, 4.5, 80e9, 0.55, 0.4, 0.6, 1.0, 0.4, 0.0)))
+
+
+def test_traction_and_electric_brake_curves():
+    q = dict(F_max=280e3, P_max=6e6, F_ed=150e3, P_ed=6e6, v_ed1=3 / 3.6, v_ed2=10 / 3.6)
+    u, v = ca.SX.sym("u"), ca.SX.sym("v")
+    f = ca.Function("d", [u, v], [Locomotive.demand(EXACT, u, v, q)])
+    assert float(f(1.0, 100 / 3.6)) == pytest.approx(6e6 / (100 / 3.6))   # 216 kN power limited
+    assert float(f(0.5, 50 / 3.6)) == pytest.approx(140e3)                # half of 280 kN
+    assert float(f(-1.0, 50 / 3.6)) == pytest.approx(-150e3)
+    assert float(f(-1.0, 6.5 / 3.6)) == pytest.approx(-75e3)              # faded half-way
+    assert float(f(-1.0, 2 / 3.6)) == 0.0
+
+
+def test_brake_force_worked_example():
+    # physics.md 5.2: 3.8 bar, 16in cylinder, i = 8, eta = 0.85, 16 cast-iron blocks:
+    # piston 47.7 kN, block force 324 kN, braking force 98 kN at standstill
+    q = dict(rig=8 * 0.85, A_cyl=0.1295, F_ret=1.5e3, kb=1 / (1e3 * 16), **BLOCK_LAWS["cast_iron"])
+    p, v = ca.SX.sym("p"), ca.SX.sym("v")
+    f = ca.Function("b", [p, v], [brake_force(EXACT, p, v, q)])
+    assert float(f(3.8e5, 0.0)) == pytest.approx(98e3, rel=0.01)
+    K = (3.8e5 * 0.1295 - 1.5e3) * 6.8
+    Kb = K / 16e3
+    mu50 = 0.6 * (1.6 * Kb + 100) / (8 * Kb + 100) * (150 / 350)
+    assert float(f(3.8e5, 50 / 3.6)) == pytest.approx(mu50 * K, rel=1e-12)
+    assert float(f(0.1e5, 3.0)) == 0.0   # below the return spring
+
+
+def test_curve_resistance_laws():
+    assert curve_resistance(400.0, "rockl") == pytest.approx(0.650 / 345)
+    assert curve_resistance(250.0, "rockl") == pytest.approx(0.500 / 220)
+    assert curve_resistance(400.0, "fs800") == pytest.approx(2e-3)
+
+
+def test_vehicle_force_balance_by_hand():
+    f = Vehicle.function(EXACT)
+    q = {n: 0.0 for n in Vehicle.RUNTIME}
+    q.update(inv_m_eq=1 / 52e3, B_run=2.0, C_run=0.8)
+    p = [q[n] for n in Vehicle.RUNTIME]
+    # v = 10 m/s, front pulls 30 kN, rear 10 kN, Coulomb 1 kN, grade 2 kN
+    F_rest, a = f(10.0, 30e3, 10e3, 0.0, p, 0.05, 2e3, 1e3)
+    sgn = 10 / math.sqrt(100 + 0.0025)
+    expect = 30e3 - 10e3 - 1e3 * sgn - 20.0 - 80.0 - 2e3
+    assert float(F_rest) == pytest.approx(expect, rel=1e-12)
+    assert float(a) == pytest.approx(expect / 52e3, rel=1e-12)

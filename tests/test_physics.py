@@ -1,0 +1,198 @@
+"""Physics of the whole train model against cases derived by hand."""
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from symtrain.config import DEFAULT_TRAIN, load
+from symtrain.errors import SimulationError
+from symtrain.simulator import Simulator, model_for
+from symtrain.pack import pack
+from symtrain.components.vehicle import Vehicle, G
+
+from factories import build, free_wagons, run, train_dict, NO_RESISTANCE
+
+SIM = {"step": "1 ms", "duration": "2 s", "output_step": "1 ms"}
+
+
+def _meq(train, i, cat):
+    model = model_for(train.structure())
+    _, P = pack(model, train, cat)
+    veh = model.params.unpack(P, "veh").reshape(len(Vehicle.RUNTIME), -1, order="F")
+    return 1.0 / veh[Vehicle.RUNTIME.index("inv_m_eq"), i]
+
+
+def test_two_mass_oscillation_frequency():
+    # pretensioned simple coupler, no damping: linear spring k = k_s (buffers) + k2 (draw path)
+    cp = {"pretension": "100 kN", "drawgear_damping": "0 N.s/m"}
+    d = free_wagons(["50 %", "50 %"], coupler_params=cp, speeds=["0.05 m/s", "0 m/s"], simulation=SIM)
+    train, cat = build(d)
+    res = Simulator(train, cat).run()
+    k2 = 1 / (2 / 4e6 + 1 / 4e7)
+    k = 2.3e6 + k2
+    m1, m2 = _meq(train, 0, cat), _meq(train, 1, cat)
+    omega = math.sqrt(k * (1 / m1 + 1 / m2))
+    F = res["F"][:, 0]
+    s = np.sign(F)
+    idx = np.nonzero(s[1:] != s[:-1])[0]
+    # linear interpolation of the zero crossings, half a period apart
+    tz = res.t[idx] - F[idx] * (res.t[idx + 1] - res.t[idx]) / (F[idx + 1] - F[idx])
+    half = np.diff(tz).mean()
+    assert half == pytest.approx(math.pi / omega, rel=2e-3)
+    # amplitude from energy: F_max = k dv / omega
+    assert np.max(np.abs(F)) == pytest.approx(k * 0.05 / omega, rel=5e-3)
+
+
+def test_buffer_impact_peak_force_and_momentum():
+    # the rear wagon at 1 m/s runs into the standing front one, buffers touching; simple
+    # coupler, no damping.
+    # Energy 1/2 mu dv^2 = 2 [F_p (A - x_p) + k_s A^2 / 4], F_max = 2 (F_p + k_s A / 2)
+    d = free_wagons(["50 %", "50 %"], coupler_params={"drawgear_damping": "0 N.s/m"},
+                    speeds=["0 m/s", "1 m/s"], simulation={"step": "0.5 ms", "duration": "1 s", "output_step": "0.5 ms"})
+    train, cat = build(d)
+    res = Simulator(train, cat).run()
+    m1, m2 = _meq(train, 0, cat), _meq(train, 1, cat)
+    mu = m1 * m2 / (m1 + m2)
+    E = 0.5 * mu * 1.0 ** 2
+    Fp, xp, ks = 20e3, 0.5e-3, 2.3e6
+    A = (-2 * Fp + math.sqrt(4 * Fp ** 2 + 4 * (ks / 2) * (E + 2 * Fp * xp))) / ks
+    Fmax = 2 * (Fp + ks * A / 2)
+    assert -res["F"][res.t < 0.4, 0].min() == pytest.approx(Fmax, rel=2e-3)
+    p = m1 * res["v"][:, 0] + m2 * res["v"][:, 1]
+    assert np.max(np.abs(p - p[0])) < 1e-9 * abs(p[0])       # momentum conserved
+    # elastic buffers: when the heads part the relative speed is reversed (restitution 1)
+    F = res["F"][:, 0]
+    k = np.argmin(F[res.t < 0.4])                 # first impact (the draw gear catches later)
+    k_sep = k + np.nonzero(F[k:] >= 0)[0][0]
+    dv = res["v"][k_sep, 0] - res["v"][k_sep, 1]
+    assert dv == pytest.approx(1.0, rel=2e-3)
+
+
+def test_uniform_grade():
+    d = free_wagons(["60 %"] * 3, track={"gradient": [{"from": "-1 km", "value": "-10 ‰"}]},
+                    speeds=["5 m/s"] * 3, simulation={"step": "5 ms", "duration": "10 s", "output_step": "0.5 s"})
+    train, cat = build(d)
+    res = Simulator(train, cat).run()
+    m, meq = train.vehicles[0].mass, _meq(train, 0, cat)
+    a = G * 0.010 * m / meq                                  # downhill: accelerates
+    assert res["v"][-1] == pytest.approx(5 + a * 10, rel=1e-9)
+    assert np.max(np.abs(res["F"])) < 1e-6                   # identical wagons: no coupler force
+
+
+def test_gradient_averaged_over_vehicle_length():
+    # change from 0 to +20 per mille at s = 100 m; a 13.6 m wagon with its centre at 100 m
+    d = free_wagons(["0 %"], track={"gradient": [{"from": "0 m", "value": "0 ‰"}, {"from": "100 m", "value": "20 ‰"}]})
+    train, cat = build(d)
+    model = model_for(train.structure())
+    S, P = pack(model, train, cat)
+    import casadi as ca
+    slow = model._fn["slow"]
+    veh = model.params.unpack(P, "veh").reshape(len(Vehicle.RUNTIME), -1, order="F")
+    out = slow(ca.DM([[100.0]]), 0, 0, 0, veh, 0.0, 0.0, model.params.unpack(P, "track"), model.params.unpack(P, "brake"))
+    assert float(out[0]) == pytest.approx(train.vehicles[0].mass * G * 0.010, rel=1e-12)
+
+
+def test_momentum_balance_internal_forces_cancel():
+    d = free_wagons(["0 %", "100 %", "30 %", "70 %", "10 %"], coupler="uic_screw")
+    train, cat = build(d)
+    model = model_for(train.structure())
+    S, P = pack(model, train, cat)
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        S2 = S.copy()
+        x = model.states.blocks["x"].slice()
+        v = model.states.blocks["v"].slice()
+        S2[x] += rng.normal(0, 0.03, 5)
+        S2[v] = rng.normal(3, 0.5, 5)
+        dS = np.array(model.rhs(0.0, S2, P)).ravel()
+        acc = dS[model.n_mech and v]
+        masses = np.array([_meq(train, i, cat) for i in range(5)])
+        forces = masses * acc
+        assert abs(forces.sum()) < 1e-9 * np.abs(forces).max()
+
+
+def test_steady_force_distribution_of_accelerating_train():
+    # one locomotive pulls with a constant command; frictionless wagons, damped pretensioned
+    # couplers: after the transient F_i = a * (inertia behind coupler i)
+    vt = {"Free": {"base": "Sgmmns", "params": dict(NO_RESISTANCE)},
+          "FreeLoco": {"base": "E402B", "params": dict(NO_RESISTANCE)}}
+    consist = [{"type": "FreeLoco", "role": "lead"}] + [{"type": "Free", "payload": p} for p in
+                                                        ("100 %", "20 %", "60 %", "0 %", "80 %")]
+    ct = {"damped": {"base": "simple", "params": {"pretension": "150 kN", "drawgear_damping": "2000 kN.s/m"}}}
+    d = train_dict(consist, vehicle_types=vt, coupler="damped", coupler_types=ct,
+                   manoeuvre={"kind": "custom", "initial_speed": "5 m/s", "profile": [{"t": "0 s", "command": 0.5}]},
+                   simulation={"step": "2 ms", "duration": "20 s", "output_step": "0.1 s"})
+    train, cat = build(d)
+    res = Simulator(train, cat).run()
+    t, v = res.t, res["v"][:, 3]
+    late = t > 15
+    a = np.polyfit(t[late], v[late], 1)[0]
+    behind = np.cumsum([_meq(train, i, cat) for i in range(5, 0, -1)])[::-1]
+    F = res["F"][late].mean(axis=0)
+    assert F == pytest.approx(a * behind, rel=5e-3)
+    # the motors deliver 0.5 * 280 kN; the rails get that less what accelerates the axles:
+    # F_creep = F_dem - n_axles J_eq a / r^2
+    p = train.vehicles[0].type.params
+    J = p["wheelset_inertia"] + p["gear_ratio"] ** 2 * p["rotor_inertia"]
+    r = p["wheel_diameter"] / 2
+    assert res["F_dem"][late, 0].mean() == pytest.approx(140e3, rel=1e-9)
+    assert res["F_creep"][late, 0].mean() == pytest.approx(140e3 - 4 * J * a / r ** 2, rel=2e-3)
+
+
+@pytest.mark.parametrize("scheme,order", [("euler", 1), ("heun", 2), ("midpoint", 2), ("rk3", 3), ("rk4", 4),
+                                          ("semi_implicit_euler", 1)])
+def test_scheme_order_on_the_train_model(scheme, order):
+    cp = {"pretension": "100 kN", "drawgear_damping": "20 kN.s/m"}
+    base = free_wagons(["50 %", "10 %", "90 %"], coupler_params=cp, speeds=["0.04 m/s", "0 m/s", "-0.03 m/s"])
+    def final(h, sch):
+        d = dict(base, simulation={"scheme": sch, "step": f"{h} s", "duration": "1 s", "output_step": "1 s"})
+        train, cat = build(d)
+        res = Simulator(train, cat).run()
+        return res["x"][-1] - res["x"][0] + 0 * res["v"][-1], res["v"][-1]
+    ref_x, ref_v = final(1 / 6400, "rk4")
+    hs = (1 / 100, 1 / 200, 1 / 400) if order < 4 else (1 / 50, 1 / 100, 1 / 200)
+    errs = [np.max(np.abs(final(h, scheme)[1] - ref_v)) for h in hs]
+    p = np.log2(errs[1] / errs[2])
+    assert p == pytest.approx(order, abs=0.4), errs
+
+
+def test_reference_train_step_convergence():
+    """Default step vs a 10x smaller one: the train's max tension and compression within 1 %.
+
+    Per coupler the maxima agree within 2 % of the train maximum: the small slack-impact
+    peaks near the head (~50 kN) move by ~1 kN even between 0.25 ms and 0.1 ms steps, so a
+    tighter per-coupler bound would test that sensitivity, not the step.
+    """
+    train, cat = load(DEFAULT_TRAIN)
+    sim = Simulator(train, cat)
+    h = train.simulation.step
+    a, b = sim.run(step=h), sim.run(step=h / 10)
+    for got, ref in ((a.max_tension, b.max_tension), (a.max_compression, b.max_compression)):
+        assert got.max() == pytest.approx(ref.max(), rel=0.01)          # train maximum
+        assert np.max(np.abs(got - ref)) < 0.02 * ref.max()              # every coupler
+
+
+def test_emergency_braking_from_30_kmh():
+    d = train_dict([{"type": "E402B", "role": "lead"}, {"type": "Sgmmns", "payload": "100 %", "count": 20},
+                    {"type": "Sgmmns", "payload": "0 %", "count": 10}],
+                   manoeuvre={"kind": "emergency_brake", "initial_speed": "30 km/h"},
+                   simulation={"step": "5 ms", "duration": "120 s", "output_step": "0.1 s", "stop_when_stopped": True})
+    res = run(d)
+    assert res.stopped_early and res.sim_time < 60
+    dist = res["x"][-1, 0] - res["x"][0, 0]
+    assert 30 < dist < 200
+    # cylinder of the last wagon: signal at ~ (position / 250 m/s), then G filling (t95 = 24 s)
+    # loaded wagons head for 3.8 bar, empty ones for the empty-load setting 1.6 bar
+    pbc = res["p_bc"][-1]
+    assert pbc[1:21].max() <= 3.8e5 and pbc[21:].max() <= 1.6e5 + 1
+    assert res.max_compression.max() > 10e3
+
+
+def test_blow_up_names_time_and_place():
+    d = free_wagons(["50 %", "50 %"], coupler="uic_screw", speeds=["3 m/s", "0 m/s"],
+                    simulation={"step": "0.2 s", "duration": "10 s", "output_step": "0.2 s"})
+    with pytest.raises(SimulationError) as info:
+        run(d)
+    msg = str(info.value)
+    assert "t = " in msg and ("coupler" in msg or "wagon" in msg)
