@@ -65,6 +65,7 @@ class Kernel:
     """
 
     _loaded: dict[str, ctypes.CDLL] = {}
+    builds = 0  # C compilations done by this process (a study checks it equals its structures)
 
     def __init__(self, model: Model, backend: Backend = Backend.COMPILED,
                  options: CompileOptions = CompileOptions()):
@@ -142,6 +143,7 @@ class Kernel:
         finally:
             shutil.rmtree(tmp, ignore_errors=True)
         self.compiled_now = True
+        Kernel.builds += 1
         self.build_seconds = time.perf_counter() - t0
 
     # ----------------------------------------------------------------- run

@@ -1,0 +1,191 @@
+"""Compiled kernel: equals the VM, content-addressed cache, parallel safety, prefixes."""
+import dataclasses
+import json
+import os
+import subprocess
+import sys
+import warnings
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from symtrain.codegen.cache import kernel_key
+from symtrain.codegen.kernel import Kernel
+from symtrain.options import Backend, CompileOptions, Smoothing
+from symtrain.simulator import Simulator, model_for
+from symtrain.pack import pack
+
+from conftest import requires_cc
+from factories import build, train_dict
+
+pytestmark = requires_cc
+
+CONSIST = [{"type": "E402B", "role": "lead"}, {"type": "Sgmmns", "payload": "80 %", "count": 3},
+           {"type": "E402B", "role": "remote", "radio_delay": "20 ms"}, {"type": "Sgmmns", "payload": "10 %"}]
+START = {"kind": "start", "acceleration": "0.1 m/s2"}
+
+
+def small(**kw):
+    sim = kw.pop("simulation", {"step": "5 ms", "duration": "1 s", "output_step": "5 ms"})
+    return train_dict(kw.pop("consist", CONSIST), manoeuvre=kw.pop("manoeuvre", START), simulation=sim, **kw)
+
+
+def test_compiled_equals_vm():
+    d = small(coupler="uic_screw", manoeuvre={"kind": "custom", "profile": [
+        {"t": "0 s", "command": 0}, {"t": "0.1 s", "command": 0.8}]},
+        simulation={"step": "5 ms", "duration": "1 s", "output_step": "5 ms"})
+    d["train"]["couplers"] = {2: "dac", 3: "simple"}
+    train, cat = build(d)
+    a = Simulator(train, cat, backend=Backend.COMPILED).run()
+    b = Simulator(train, cat, backend=Backend.VM).run()
+    assert a.compiled and not b.compiled
+    for name in a.data:
+        scale = max(np.max(np.abs(b[name])), 1e-300)
+        assert np.max(np.abs(a[name] - b[name])) <= 1e-12 * scale, name
+    assert np.allclose(a.ext, b.ext, rtol=1e-12, atol=1e-9)
+
+
+def test_radio_delay_is_exact():
+    # command steps to 0.5 at t = 0.2 s; the remote locomotive follows exactly 20 ms later
+    d = small(manoeuvre={"kind": "custom", "profile": [{"t": "0 s", "command": 0}, {"t": "0.2 s", "command": 0},
+                                                        {"t": "0.201 s", "command": 0.5}]},
+              simulation={"step": "1 ms", "duration": "0.4 s", "output_step": "1 ms"})
+    res = Simulator(*build(d)).run()
+    lead_on = res.t[np.nonzero(res["F_dem"][:, 0] > 0)[0][0]]
+    remote_on = res.t[np.nonzero(res["F_dem"][:, 1] > 0)[0][0]]
+    assert remote_on - lead_on == pytest.approx(0.020, abs=1e-9)
+
+
+def test_cache_miss_then_hit(fresh_cache):
+    train, cat = build(small())
+    k1 = Kernel(model_for(train.structure()))
+    assert k1.compiled_now and (k1.folder / "kernel.so").exists()
+    manifest = json.loads((k1.folder / "manifest.json").read_text())
+    assert manifest["key"] == k1.key and manifest["casadi"] == ca.__version__
+    Kernel._loaded.clear()                          # as a new process would
+    k2 = Kernel(model_for(train.structure()))
+    assert not k2.compiled_now and k2.key == k1.key
+    assert not any(p.name.startswith("tmp-") for p in fresh_cache.iterdir())
+
+
+def test_runtime_data_does_not_change_the_kernel():
+    a, _ = build(small())
+    moved = [dict(CONSIST[0]), {"type": "Sgmmns", "payload": "20 %"},
+             {"type": "E402B", "role": "remote", "radio_delay": "20 ms"},
+             {"type": "Sgmmns", "payload": "95 %", "count": 3}]
+    heavier = dict(small(consist=moved))
+    heavier["coupler_types"] = {"stiff": {"base": "uic_screw", "params": {"buffer_stiffness": "3 MN/m"}}}
+    heavier["train"]["coupler"] = "stiff"
+    b, _ = build(heavier)
+    assert a.structure() == b.structure()
+    assert kernel_key(a.structure(), CompileOptions()) == kernel_key(b.structure(), CompileOptions())
+
+
+def test_structure_changes_the_kernel():
+    a, _ = build(small())
+    base = kernel_key(a.structure(), CompileOptions())
+    for st in (dataclasses.replace(a.structure(), scheme="heun"),
+               dataclasses.replace(a.structure(), smoothing=Smoothing(enabled=True)),
+               dataclasses.replace(a.structure(), couplers=("dac",) + a.structure().couplers[1:])):
+        assert kernel_key(st, CompileOptions()) != base
+    assert kernel_key(a.structure(), CompileOptions(flags=("-O3", "-fPIC", "-shared"))) != base
+
+
+def test_population_reuses_one_compiled_kernel(fresh_cache):
+    before = Kernel.builds
+    results = []
+    for payload in ("10 %", "50 %", "90 %"):
+        consist = [dict(CONSIST[0]), {"type": "Sgmmns", "payload": payload, "count": 3},
+                   dict(CONSIST[2]), {"type": "Sgmmns", "payload": "10 %"}]
+        sim = Simulator(*build(small(consist=consist)))
+        results.append(sim.run().max_tension.max())
+    assert Kernel.builds - before == 1
+    assert len(set(results)) == 3           # the data did reach the kernel
+
+
+def test_exported_symbols_are_prefixed(fresh_cache):
+    train, _ = build(small())
+    k = Kernel(model_for(train.structure()))
+    out = subprocess.run(["nm", "-D", "--defined-only", str(k.folder / "kernel.so")],
+                         capture_output=True, text=True, check=True).stdout
+    names = [line.split()[-1] for line in out.splitlines() if line.strip()]
+    exported = [n for n in names if not n.startswith("_")]
+    assert exported and all(n.startswith(k.prefix) for n in exported), exported
+
+
+_BUILD = """
+import sys
+from symtrain.codegen.kernel import Kernel
+from symtrain.simulator import model_for
+sys.path.insert(0, {tests!r})
+from factories import build, train_dict
+from test_codegen import small
+train, _ = build(small())
+k = Kernel(model_for(train.structure()))
+print(int(k.compiled_now))
+"""
+
+
+def test_parallel_builds_compile_once(fresh_cache):
+    env = dict(os.environ, SYMTRAIN_CACHE=str(fresh_cache))
+    code = _BUILD.format(tests=str(Path(__file__).parent))
+    procs = [subprocess.Popen([sys.executable, "-c", code], env=env, stdout=subprocess.PIPE, text=True)
+             for _ in range(3)]
+    outs = [p.communicate(timeout=300)[0].strip() for p in procs]
+    assert all(p.returncode == 0 for p in procs)
+    assert sorted(outs) == ["0", "0", "1"]           # one built, the others waited and loaded
+    assert [p.name for p in fresh_cache.iterdir() if p.is_dir()] == [next(
+        p.name for p in fresh_cache.iterdir() if p.is_dir())]
+
+
+def test_missing_compiler_falls_back_to_vm_with_warning(fresh_cache):
+    train, cat = build(small(simulation={"step": "5 ms", "duration": "0.05 s", "output_step": "5 ms"}))
+    with pytest.warns(RuntimeWarning, match="falling back to the CasADi VM"):
+        sim = Simulator(train, cat, options=CompileOptions(compiler="no-such-cc"))
+    res = sim.run()
+    assert not res.compiled and res.steps == 10
+
+
+def test_sensitivity_matches_finite_differences():
+    """d S_next / d P by CasADi AD through the step == central differences (smooth model)."""
+    d = small(simulation={"step": "5 ms", "duration": "1 s", "output_step": "5 ms", "smoothing": True})
+    train, cat = build(d)
+    model = model_for(train.structure())
+    S, P = pack(model, train, cat)
+    S = S.copy()
+    S[model.states.blocks["v"].slice()] = np.linspace(2.0, 2.1, model.N)
+    # couplers 30 mm into their buffers, away from the contact point, where the smooth
+    # Heaviside (width 0.1 mm) is too steep for finite differences
+    gap = model.params.unpack(P, "gap0")
+    S[model.states.blocks["x"].slice()] = -np.concatenate([[0.0], np.cumsum(gap - 0.03)])
+    f = model.step
+    Pm = ca.MX.sym("P", P.size)
+    J = ca.Function("J", [Pm], [ca.jacobian(f(S, Pm, 1.0, 0.005, 0.3)[0], Pm)])(P).full()
+    from symtrain.components.coupler import BufferScrewCoupler
+    from symtrain.components.vehicle import Vehicle
+    veh, cp = model.params.blocks["veh"], model.params.blocks["cp_uic_screw"]
+    nv, nc = len(Vehicle.RUNTIME), len(BufferScrewCoupler.RUNTIME)
+    picks = [veh.offset + 2 * nv + Vehicle.RUNTIME.index("inv_m_eq"),
+             veh.offset + 2 * nv + Vehicle.RUNTIME.index("m"),
+             veh.offset + 1 * nv + Vehicle.RUNTIME.index("B_run"),
+             cp.offset + 1 * nc + BufferScrewCoupler.RUNTIME.index("k_s"),
+             cp.offset + 0 * nc + BufferScrewCoupler.RUNTIME.index("dk2"),
+             cp.offset + 2 * nc + BufferScrewCoupler.RUNTIME.index("F_p")]
+    checked = 0
+    for j in picks:
+        eps = 1e-4 * abs(P[j])   # smooth model: truncation ~1e-8, above the roundoff of x ~ 1e3 m
+        Pp, Pn = P.copy(), P.copy()
+        Pp[j] += eps
+        Pn[j] -= eps
+        fd = (np.array(f(S, Pp, 1.0, 0.005, 0.3)[0]).ravel() - np.array(f(S, Pn, 1.0, 0.005, 0.3)[0]).ravel()) / (2 * eps)
+        scale = np.max(np.abs(J[:, j]))
+        if scale == 0:
+            continue
+        bad = np.argmax(np.abs(J[:, j] - fd))
+        # central differences carry ~1e-4 relative error here (roundoff of states ~1e3 m
+        # against tiny parameter effects); a wrong derivative is off by O(1)
+        assert np.max(np.abs(J[:, j] - fd)) < 1e-3 * scale, (j, bad, J[bad, j], fd[bad])
+        checked += 1
+    assert checked >= 4
