@@ -43,7 +43,12 @@ class CompileOptions:
     """
 
     compiler: str = "cc"
-    flags: tuple[str, ...] = ("-O2", "-fPIC", "-shared", "-std=c99", "-ffp-contract=off")
+    # -fvisibility=hidden + -fno-semantic-interposition: CasADi's helpers (fabs, copy, sq)
+    # are global functions; exported from a shared library every call to them would go
+    # through the PLT and never be inlined (a fifth of the step time).  Only the kernel's
+    # entry points are exported.  -ffp-contract=off keeps compiled == VM to the last bit.
+    flags: tuple[str, ...] = ("-O2", "-fPIC", "-shared", "-std=c99", "-ffp-contract=off",
+                              "-fvisibility=hidden", "-fno-semantic-interposition")
 
 
 @dataclass(frozen=True)

@@ -46,6 +46,7 @@ int OUTPUT_WORK(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casad
 
 /* info[0]: steps done, info[1]: records written, info[2]: index of the bad quantity,
    info[3]: step of failure.  ext: per coupler (max, t_max, min, t_min). */
+__attribute__((visibility("default")))
 int RUN(int nS, int nC, int nY, int nv_off, int nv,
         const double* S0, const double* P, double t0, double h, long nsteps, long stride,
         long delay, double F_runaway, double v_stop,
