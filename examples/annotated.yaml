@@ -46,6 +46,9 @@ track:
   curves:
     - {from: 400 m, to: 700 m, radius: 500 m}
   curve_law: rockl                 # rockl (650/(R-55), 500/(R-30) below 300 m) or fs800 (800/R)
+  speed_limits:                    # line speed at the lead locomotive, followed by the PID driver
+    - {from: -2 km, value: 100 km/h}
+    - {from: 1200 m, value: 60 km/h}
 
 adhesion: dry                      # Polach parameter set: dry | wet
 
@@ -74,3 +77,4 @@ simulation:
   backend: compiled                # compiled (generated C) | vm (CasADi VM, slow fallback)
   stop_when_stopped: false         # end early once every vehicle is below 0.01 m/s
   stiction_speed: 0.05 m/s         # regularisation of Coulomb terms (brakes) at standstill
+  outputs: [p_bc, F_B, u]          # recorded quantities to keep besides x, v, F, v_ref (default: all)

@@ -20,6 +20,8 @@ from .train import ROLES, Manoeuvre, Simulation, Track, Train, VehicleSpec
 from .units import UnitError, parse_quantity
 
 DEFAULT_TRAIN = Path(__file__).parent / "data" / "trains" / "reference.yaml"
+# recorded quantities (symtrain.model.Model.outputs); x, v and F are always kept
+OUTPUT_NAMES = ("x", "v", "delta", "F", "p_bc", "bp_drop", "F_B", "F_dem", "F_creep", "slip", "u", "v_ref")
 
 
 class _Node:
@@ -130,7 +132,8 @@ def parse(raw, file="<input>") -> tuple[Train, Catalogue]:
     # table sizes are structure: round up to powers of two so that similar files share a kernel
     tables = TableCapacity(track=_cap(2 * len(track.curves), len(track.gradient) + 1, base=8),
                            profile=_cap(2 * len(man.profile) + 1, base=8),
-                           brake_events=_cap(len(man.brake_events), base=4))
+                           brake_events=_cap(len(man.brake_events), base=4),
+                           limits=_cap(len(track.speed_limits), base=4))
     try:
         train = Train(name=str(top.get("name", Path(str(file)).stem)), vehicles=tuple(vehicles),
                       couplers=tuple(couplers), track=track, manoeuvre=man, simulation=sim,
@@ -246,7 +249,7 @@ def _couplers(tr: _Node, cat, file, n):
 
 
 def _track(file, raw):
-    t = _Node(file, "track", raw, ("head_position", "gradient", "curves", "curve_law"))
+    t = _Node(file, "track", raw, ("head_position", "gradient", "curves", "curve_law", "speed_limits"))
     grad = []
     for k, item in enumerate(t.listof("gradient", [{"from": "0 m", "value": "0 ‰"}])):
         n = _Node(file, f"track.gradient[{k}]", item, ("from", "value"))
@@ -258,7 +261,12 @@ def _track(file, raw):
         if b <= a:
             raise InputError(file, n.where("to"), "must lie beyond 'from'")
         curves.append((a, b, n.qty("radius", "length", required=True, minimum=50.0)))
-    return Track(gradient=tuple(grad), curves=tuple(curves),
+    limits = []
+    for k, item in enumerate(t.listof("speed_limits")):
+        n = _Node(file, f"track.speed_limits[{k}]", item, ("from", "value"))
+        limits.append((n.qty("from", "length", required=True),
+                       n.qty("value", "speed", required=True, minimum=0.0, strict_min=True)))
+    return Track(gradient=tuple(grad), curves=tuple(curves), speed_limits=tuple(limits),
                  curve_law=t.choice("curve_law", ("rockl", "fs800"), "rockl"),
                  head_position=t.qty("head_position", "length", "0 m"))
 
@@ -311,7 +319,11 @@ def _manoeuvre(file, raw, cat):
 
 def _simulation(file, raw):
     s = _Node(file, "simulation", raw, ("scheme", "step", "duration", "output_step", "smoothing",
-                                         "backend", "stop_when_stopped", "stiction_speed"))
+                                         "backend", "stop_when_stopped", "stiction_speed", "outputs"))
+    outputs = tuple(s.listof("outputs"))
+    for k, name in enumerate(outputs):
+        if name not in OUTPUT_NAMES:
+            raise InputError(file, f"simulation.outputs[{k}]", f"unknown output {name!r}; expected one of {', '.join(OUTPUT_NAMES)}")
     step = s.qty("step", "time", "5 ms", minimum=0.0, strict_min=True)
     out = s.qty("output_step", "time", "0.1 s", minimum=step)
     return Simulation(scheme=s.choice("scheme", tuple(SCHEMES), "rk4"), step=step,
@@ -319,4 +331,5 @@ def _simulation(file, raw):
                       output_step=out, smoothing=Smoothing(enabled=s.boolean("smoothing", False)),
                       backend=s.choice("backend", ("compiled", "vm"), "compiled"),
                       stop_when_stopped=s.boolean("stop_when_stopped", False),
-                      stiction_speed=s.qty("stiction_speed", "speed", "0.05 m/s", minimum=0.0, strict_min=True))
+                      stiction_speed=s.qty("stiction_speed", "speed", "0.05 m/s", minimum=0.0, strict_min=True),
+                      outputs=outputs)

@@ -116,6 +116,7 @@ class Model:
         pblocks += [(f"cp_{k}", len(COUPLERS[k].RUNTIME), len(self.groups[k])) for k in self.kinds]
         pblocks += [("track", 4 * tc.track, 1), ("brake", 2 * tc.brake_events, 1),
                     ("driver", len(Driver.RUNTIME), 1), ("profile", 3 * tc.profile, 1),
+                    ("limits", 2 * tc.limits, 1),
                     ("v_s", 1, 1)]
         self.params = Layout(pblocks)
         self.outputs = Layout([("x", N, 1), ("v", N, 1), ("delta", N - 1, 1), ("F", N - 1, 1),
@@ -131,7 +132,7 @@ class Model:
         m = {"vehicle": Vehicle.function(law).map("vehicles", "serial", N, [5], []),
              "slow": Vehicle.slow(law, tc.track, tc.brake_events).map(
                  "vehicles_slow", "serial", N, [5, 6, 7, 8], []),
-             "driver": Driver.function(law, tc.profile)}
+             "driver": Driver.function(law, tc.profile, tc.limits)}
         if nL:
             m["creep"] = Locomotive.creep_function(law).map(nL, "serial")
             m["slip"] = Locomotive.slip_function(law).map("locos_slip", "serial", nL, [4], [])
@@ -208,9 +209,10 @@ class Model:
         return pb["veh"][Vehicle.RUNTIME.index("inv_m_eq"), :].T
 
     def _driver(self, t, S, pb, h):
-        v = self.states.sym(S, "v")
-        return self._fn["driver"](ca.dot(pb["lead"], v), t, self.states.sym(S, "I"), h,
-                                  pb["driver"], pb["profile"])
+        v, x = self.states.sym(S, "v"), self.states.sym(S, "x")
+        return self._fn["driver"](ca.dot(pb["lead"], v), ca.dot(pb["lead"], x), t,
+                                  self.states.sym(S, "I"), h, pb["driver"], pb["profile"],
+                                  pb["limits"])
 
     def _loco_command(self, pb, u, u_del):
         remote = pb["loco"][Locomotive.RUNTIME.index("remote"), :]

@@ -62,6 +62,7 @@ class TableCapacity:
     track: int = 8         # gradient and curve section changes
     profile: int = 8       # speed-target and command breakpoints
     brake_events: int = 4  # brake-pipe command events
+    limits: int = 4        # line speed-limit sections
 
 
 @dataclass(frozen=True)

@@ -104,6 +104,21 @@ def track_table(train: Train, cap: int) -> np.ndarray:
     return np.array(s_i + d_i + s_c + d_c)
 
 
+NO_LIMIT = 1e3  # [m/s]: no speed limit
+
+
+def limit_table(train: Train, cap: int) -> np.ndarray:
+    """Section starts and changes of the line speed limit (first entry from -inf)."""
+    sec = sorted(train.track.speed_limits) or [(0.0, NO_LIMIT)]
+    s, d = [-1e9], [sec[0][1]]
+    for (s0, v0), (s1, v1) in zip(sec, sec[1:]):
+        s.append(s1)
+        d.append(v1 - v0)
+    if len(s) > cap:
+        raise ValueError(f"{len(s)} speed-limit sections, capacity {cap}")
+    return np.array(s + [0.0] * (cap - len(s)) + d + [0.0] * (cap - len(d)))
+
+
 def brake_table(train: Train, cap: int) -> np.ndarray:
     ev = sorted(train.manoeuvre.brake_events)
     t, dp, prev = [], [], 0.0
@@ -175,6 +190,7 @@ def pack(model: Model, train: Train, cat: Catalogue) -> tuple[np.ndarray, np.nda
               "brake": brake_table(train, tc.brake_events),
               "driver": np.array([1.0 if m.pid else 0.0, m.kp, m.ki, scale]),
               "profile": profile_table(train, tc.profile, scale),
+              "limits": limit_table(train, tc.limits),
               "v_s": np.array([train.simulation.stiction_speed])}
     for k in model.kinds:
         idx = model.groups[k]

@@ -45,7 +45,8 @@ class Result:
 
     @classmethod
     def from_run(cls, tr, model, out, h, kernel, P):
-        data = {n: out.Y[:, model.outputs.blocks[n].slice()] for n in model.outputs.blocks}
+        keep = set(tr.simulation.outputs or model.outputs.blocks) | {"x", "v", "F", "v_ref"}
+        data = {n: out.Y[:, model.outputs.blocks[n].slice()] for n in model.outputs.blocks if n in keep}
         names = [v.name for v in tr.vehicles]
         coup = [f"{names[i]}-{names[i + 1]}" for i in range(len(names) - 1)]
         brk = np.array([c.params.get("breaking_load", np.nan) for c in tr.couplers])

@@ -67,12 +67,15 @@ class Track:
     ``gradient``: ((s_from, i), ...) piecewise-constant gradient [-] (+ uphill);
     ``curves``: ((s_from, s_to, radius), ...); ``curve_law``: ``"rockl"`` or ``"fs800"``.
     ``head_position``: where the head of the train stands at t = 0 [m].
+    ``speed_limits``: ((s_from, v_max), ...) line speed, piecewise constant [m], [m/s];
+    followed by the PID driver at the lead locomotive's position.
     """
 
     gradient: tuple = ((0.0, 0.0),)
     curves: tuple = ()
     curve_law: str = "rockl"
     head_position: float = 0.0
+    speed_limits: tuple = ()
 
 
 @dataclass(frozen=True)
@@ -108,6 +111,7 @@ class Simulation:
     backend: str = "compiled"
     stop_when_stopped: bool = False     # end the run once the whole train stands still
     stiction_speed: float = 0.05        # v_s [m/s] regularising Coulomb terms (data)
+    outputs: tuple = ()                 # recorded quantities to keep (empty: all)
 
 
 @dataclass(frozen=True)

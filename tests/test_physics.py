@@ -196,3 +196,16 @@ def test_blow_up_names_time_and_place():
         run(d)
     msg = str(info.value)
     assert "t = " in msg and ("coupler" in msg or "wagon" in msg)
+
+
+def test_speed_limit_caps_the_driver_target():
+    d = train_dict([{"type": "E402B", "role": "lead"}, {"type": "Sgmmns", "payload": "20 %", "count": 5}],
+                   manoeuvre={"kind": "start", "acceleration": "0.3 m/s2"},
+                   track={"speed_limits": [{"from": "-1 km", "value": "100 km/h"}, {"from": "20 m", "value": "15 km/h"}]},
+                   simulation={"step": "5 ms", "duration": "60 s", "output_step": "0.1 s", "outputs": ["u"]})
+    res = run(d)
+    assert "slip" not in res.data and "u" in res.data
+    vmax = res["v"][:, 0].max()
+    assert 15 / 3.6 * 0.97 < vmax < 15 / 3.6 * 1.05        # reaches and holds the limit
+    assert res["v_ref"][-1, 0] == pytest.approx(15 / 3.6)
+    assert res["v"][-1, 0] == pytest.approx(15 / 3.6, rel=0.02)

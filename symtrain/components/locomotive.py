@@ -126,21 +126,35 @@ class Driver:
     RUNTIME = ("w_pid", "Kp", "Ki", "scale")
 
     @staticmethod
-    def function(law: Law, cap: int) -> ca.Function:
-        v_lead, t, I, h = ca.SX.sym("v_lead"), ca.SX.sym("t"), ca.SX.sym("I"), ca.SX.sym("h")
+    def function(law: Law, cap: int, limit_cap: int) -> ca.Function:
+        """``driver(v_lead, x_lead, t, I, h, p, profile, limits) -> (u, I_next, v_target)``.
+
+        ``limits``: line speed limits along the track for the lead vehicle's position,
+        ``limit_cap`` section starts ``s_k`` [m] and the change of the limit ``dv_k`` [m/s]
+        (first entry: the limit from -inf).  The target is ``min(v_ref(t), v_lim(x_lead))``;
+        the feed-forward is dropped where the limit governs.  (No braking curves: a lower
+        limit ahead is not anticipated.)
+        """
+        v_lead, x_lead = ca.SX.sym("v_lead"), ca.SX.sym("x_lead")
+        t, I, h = ca.SX.sym("t"), ca.SX.sym("I"), ca.SX.sym("h")
         p = ca.SX.sym("p", len(Driver.RUNTIME))
         prof = ca.SX.sym("profile", 3 * cap)   # times, v_ref, u_ff
+        lim = ca.SX.sym("limits", 2 * limit_cap)
         q = dict(zip(Driver.RUNTIME, ca.vertsplit(p)))
         tt, vr, uf = prof[0:cap], prof[cap:2 * cap], prof[2 * cap:3 * cap]
         v_ref = pwl_time(law, t, tt, vr, cap)
-        u_ff = pwl_time(law, t, tt, uf, cap)
-        e = v_ref - v_lead
+        v_lim = ca.dot(lim[limit_cap:], law.step(x_lead - lim[:limit_cap], 1e-2))
+        governs = law.step(v_ref - v_lim, 1e-3)
+        v_target = law.fmin(v_ref, v_lim, 1e-3)
+        u_ff = pwl_time(law, t, tt, uf, cap) * (1 - q["w_pid"] * governs)
+        e = v_target - v_lead
         raw = q["w_pid"] * q["scale"] * (q["Kp"] * e + q["Ki"] * I) + u_ff
         u = law.fmin(law.ramp(raw + 1, 1e-3) - 1, 1, 1e-3)
         sat = ca.if_else(ca.logic_or(ca.logic_and(raw > 1, e > 0), ca.logic_and(raw < -1, e < 0)), 1, 0)
         I_next = I + h * e * (1 - sat) * q["w_pid"]
-        return ca.Function("driver", [v_lead, t, I, h, p, prof], [u, I_next, v_ref],
-                           ["v_lead", "t", "I", "h", "p", "profile"], ["u", "I_next", "v_ref"])
+        return ca.Function("driver", [v_lead, x_lead, t, I, h, p, prof, lim], [u, I_next, v_target],
+                           ["v_lead", "x_lead", "t", "I", "h", "p", "profile", "limits"],
+                           ["u", "I_next", "v_target"])
 
 
 def pwl_time(law: Law, t, tt, yy, cap):
