@@ -119,6 +119,18 @@ def _engagement(phys: dict) -> tuple[float, float]:
     return delta_eq - y0, delta_eq
 
 
+def _static_runtime(phys: dict) -> dict:
+    """Runtime entries shared by the UIC and the simple coupler: buffer static law,
+    draw-path table and engagement offset."""
+    k1, k2, k3, y1, y2 = series_drawgear_table(
+        phys["drawgear_preload"], phys["drawgear_stiffness"], phys["drawgear_travel"],
+        phys["drawgear_end_stiffness"], phys["screw_stiffness"])
+    return dict(F_p=phys["buffer_preload"], inv_x_p=1.0 / phys["buffer_preload_onset"],
+                k_s=phys["buffer_stiffness"], s_max=phys["buffer_stroke"],
+                k_end=phys["buffer_end_stiffness"], dk1=k1, dk2=k2, dk3=k3, dy1=y1, dy2=y2,
+                c_v=phys["drawgear_damping"], e=_engagement(phys)[0])
+
+
 class BufferScrewCoupler(Component):
     """UIC coupling: two side buffers (Cheli–Melzi) + draw gear/screw coupling.
 
@@ -162,19 +174,12 @@ class BufferScrewCoupler(Component):
 
     @classmethod
     def pack(cls, phys: dict) -> np.ndarray:
-        k1, k2, k3, y1, y2 = series_drawgear_table(
-            phys["drawgear_preload"], phys["drawgear_stiffness"], phys["drawgear_travel"],
-            phys["drawgear_end_stiffness"], phys["screw_stiffness"])
-        e, _ = _engagement(phys)
-        d = dict(F_p=phys["buffer_preload"], inv_x_p=1.0 / phys["buffer_preload_onset"],
-                 k_s=phys["buffer_stiffness"], k1=phys["buffer_k1"],
+        d = dict(_static_runtime(phys), k1=phys["buffer_k1"],
                  inv_tau1=phys["buffer_k1"] / phys["buffer_c1"],
                  k2=phys["buffer_k2"], inv_tau2=phys["buffer_k2"] / phys["buffer_c2"],
                  mu_tan=phys["buffer_friction"] * math.tan(phys["buffer_misalignment"]),
-                 v_f=phys["buffer_friction_speed"], s_max=phys["buffer_stroke"],
-                 k_end=phys["buffer_end_stiffness"], dk1=k1, dk2=k2, dk3=k3, dy1=y1, dy2=y2,
-                 beta=phys["drawgear_hysteresis"], v_h=phys["drawgear_hysteresis_speed"],
-                 c_v=phys["drawgear_damping"], e=e)
+                 v_f=phys["buffer_friction_speed"], beta=phys["drawgear_hysteresis"],
+                 v_h=phys["drawgear_hysteresis_speed"])
         return vector(cls.RUNTIME, d)
 
     @classmethod
@@ -224,14 +229,7 @@ class SimpleCoupler(Component):
 
     @classmethod
     def pack(cls, phys: dict) -> np.ndarray:
-        k1, k2, k3, y1, y2 = series_drawgear_table(
-            phys["drawgear_preload"], phys["drawgear_stiffness"], phys["drawgear_travel"],
-            phys["drawgear_end_stiffness"], phys["screw_stiffness"])
-        e, _ = _engagement(phys)
-        d = dict(F_p=phys["buffer_preload"], inv_x_p=1.0 / phys["buffer_preload_onset"],
-                 k_s=phys["buffer_stiffness"], s_max=phys["buffer_stroke"], k_end=phys["buffer_end_stiffness"],
-                 dk1=k1, dk2=k2, dk3=k3, dy1=y1, dy2=y2, c_v=phys["drawgear_damping"], e=e)
-        return vector(cls.RUNTIME, d)
+        return vector(cls.RUNTIME, _static_runtime(phys))
 
     rest_deflection = BufferScrewCoupler.rest_deflection
 
