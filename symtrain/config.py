@@ -14,9 +14,9 @@ import yaml
 
 from .catalogue import Catalogue
 from .errors import InputError
-from .options import Smoothing, TableCapacity
+from .options import BrakeModel, PneumaticOptions, Smoothing, TableCapacity
 from .schemes import SCHEMES
-from .train import ROLES, Manoeuvre, Simulation, Track, Train, VehicleSpec
+from .train import ROLES, BrakeSettings, Manoeuvre, Simulation, Track, Train, VehicleSpec
 from .units import UnitError, parse_quantity
 
 DEFAULT_TRAIN = Path(__file__).parent / "data" / "trains" / "reference.yaml"
@@ -107,7 +107,7 @@ def load(path) -> tuple[Train, Catalogue]:
 
 def parse(raw, file="<input>") -> tuple[Train, Catalogue]:
     top = _Node(file, "", raw, ("name", "catalogue", "vehicle_types", "coupler_types", "train",
-                                "track", "adhesion", "manoeuvre", "simulation"))
+                                "track", "adhesion", "manoeuvre", "simulation", "brake"))
     extra = [(Path(file).parent / p) for p in top.listof("catalogue")]
     cat = Catalogue(extra)
     for name, item in (top.get("vehicle_types", {}) or {}).items():
@@ -129,6 +129,9 @@ def parse(raw, file="<input>") -> tuple[Train, Catalogue]:
     adhesion = top.choice("adhesion", ("dry", "wet"), "dry")
     man = _manoeuvre(file, top.get("manoeuvre", required=True), cat)
     sim = _simulation(file, top.get("simulation", {}) or {})
+    brake, ep = _brake(file, top.get("brake", {}) or {}, sim)
+    if ep:
+        man = replace(man, electro_pneumatic=True)
     # table sizes are structure: round up to powers of two so that similar files share a kernel
     tables = TableCapacity(track=_cap(2 * len(track.curves), len(track.gradient) + 1, base=8),
                            profile=_cap(2 * len(man.profile) + 1, base=8),
@@ -137,7 +140,7 @@ def parse(raw, file="<input>") -> tuple[Train, Catalogue]:
     try:
         train = Train(name=str(top.get("name", Path(str(file)).stem)), vehicles=tuple(vehicles),
                       couplers=tuple(couplers), track=track, manoeuvre=man, simulation=sim,
-                      adhesion=adhesion, source=str(file), tables=tables)
+                      adhesion=adhesion, source=str(file), tables=tables, brake=brake)
     except ValueError as err:
         raise InputError(file, "train", str(err)) from None
     return train, cat
@@ -315,6 +318,26 @@ def _manoeuvre(file, raw, cat):
             emergency = emergency or app == "emergency"
         events.append((t, red))
     return Manoeuvre(v0, pid, kp, ki, tuple(prof), tuple(events), emergency, "custom")
+
+
+def _brake(file, raw, sim):
+    b = _Node(file, "brake", raw, ("model", "electro_pneumatic", "cells_per_vehicle", "step"))
+    model = BrakeModel(b.choice("model", tuple(m.value for m in BrakeModel), "empirical"))
+    ep = b.boolean("electro_pneumatic", False)
+    if ep and model is BrakeModel.EMPIRICAL:
+        raise InputError(file, "brake.electro_pneumatic", "needs brake.model: offline or coupled")
+    cells = b.get("cells_per_vehicle", 1)
+    if not isinstance(cells, int) or not 1 <= cells <= 16:
+        raise InputError(file, "brake.cells_per_vehicle", f"expected an integer 1..16, got {cells!r}")
+    if model is BrakeModel.COUPLED:
+        # the pneumatic step must divide the train step
+        h_p = b.qty("step", "time", "2.5 ms", minimum=0.0, strict_min=True)
+        sub = max(1, int(round(sim.step / h_p)))
+        opts = PneumaticOptions(cells_per_vehicle=cells, substeps=sub, step=sim.step / sub)
+    else:
+        h_p = b.qty("step", "time", "2.5 ms", minimum=0.0, strict_min=True)
+        opts = PneumaticOptions(cells_per_vehicle=cells, step=h_p, chunk_steps=max(1, int(round(0.05 / h_p))))
+    return BrakeSettings(model=model, pneumatic=opts), ep
 
 
 def _simulation(file, raw):

@@ -11,8 +11,12 @@ length.  Locomotive positions enter through a runtime 0/1 selection matrix ``sel
 (N x n_locos): creep forces are scattered with ``sel @ F`` and speeds gathered with
 ``sel.T @ v``.
 
-State vector ``S = [x (N), v (N), coupler states, p_bc (N), bp_drop (N), slip (4 n_locos), I]``;
-the first three blocks are the *mechanical* states integrated by the scheme.
+State vector ``S = [x (N), v (N), coupler states, p_bc (N), bp_drop (N), slip (4 n_locos), I
+(, pneumatic states)]``; the first three blocks are the *mechanical* states integrated by the
+scheme.  With ``Structure.pneumatic`` set (coupled brake) the pipe, distributors and
+cylinders of :mod:`symtrain.pneumatic` are advanced inside the step and drive the brake
+force; otherwise the brake force follows the empirical cylinder model or, per vehicle with
+``w_ext = 1``, the offline series the C loop writes into ``p_bc_ext`` at every step.
 
 One step of size ``h`` (operator splitting):
 
@@ -28,7 +32,6 @@ One step of size ``h`` (operator splitting):
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
 from functools import cached_property
 
 import casadi as ca
@@ -38,52 +41,13 @@ from . import schemes
 from .components._law import Law
 from .components.coupler import COUPLERS
 from .components.locomotive import N_AXLES, Driver, Locomotive
+from .components.pneumatic import P_ATM
 from .components.vehicle import Vehicle
+
+BP_NOMINAL = 5e5  # [Pa] gauge: brake-pipe pressure of the empirical model (output only)
+from .layout import Block, Layout  # noqa: F401  (Block re-exported)
 from .options import Structure
-
-
-@dataclass(frozen=True)
-class Block:
-    name: str
-    rows: int
-    cols: int
-    offset: int
-
-    @property
-    def size(self) -> int:
-        return self.rows * self.cols
-
-    def slice(self) -> slice:
-        return slice(self.offset, self.offset + self.size)
-
-
-class Layout:
-    """Named blocks of a flat vector; matrices are stored column-major (CasADi order)."""
-
-    def __init__(self, blocks: list[tuple[str, int, int]]):
-        self.blocks: dict[str, Block] = {}
-        off = 0
-        for name, r, c in blocks:
-            self.blocks[name] = Block(name, r, c, off)
-            off += r * c
-        self.size = off
-
-    def pack(self, values: dict) -> np.ndarray:
-        out = np.zeros(self.size)
-        for name, b in self.blocks.items():
-            a = np.asarray(values[name], dtype=float)
-            if a.size != b.size:
-                raise ValueError(f"block {name}: expected {b.rows}x{b.cols}, got shape {a.shape}")
-            out[b.slice()] = a.reshape(b.rows, b.cols).ravel(order="F")
-        return out
-
-    def unpack(self, vec: np.ndarray, name: str) -> np.ndarray:
-        b = self.blocks[name]
-        return np.asarray(vec)[..., b.slice()]
-
-    def sym(self, P, name: str):
-        b = self.blocks[name]
-        return ca.reshape(P[b.offset:b.offset + b.size], b.rows, b.cols)
+from .pneumatic import PneumaticModel
 
 
 class Model:
@@ -109,6 +73,10 @@ class Model:
                 blocks.append((f"cs_{k}", ns, len(self.groups[k])))
         self.n_mech = sum(r * c for _, r, c in blocks)
         blocks += [("p_bc", N, 1), ("bp_drop", N, 1), ("slip", N_AXLES, nL), ("I", 1, 1)]
+        self.pneu = (PneumaticModel(N, nL, st.pneumatic, st.tables.brake_events, st.smoothing)
+                     if st.pneumatic is not None else None)
+        if self.pneu is not None:
+            blocks.append(("pneu", self.pneu.states.size, 1))
         self.states = Layout(blocks)
         tc = st.tables
         pblocks = [("veh", len(Vehicle.RUNTIME), N), ("loco", len(Locomotive.RUNTIME), nL),
@@ -117,10 +85,12 @@ class Model:
         pblocks += [("track", 4 * tc.track, 1), ("brake", 2 * tc.brake_events, 1),
                     ("driver", len(Driver.RUNTIME), 1), ("profile", 3 * tc.profile, 1),
                     ("limits", 2 * tc.limits, 1),
-                    ("v_s", 1, 1)]
+                    ("v_s", 1, 1), ("p_bc_ext", N, 1), ("p_bp_ext", N, 1)]
+        if self.pneu is not None:
+            pblocks.append(("pneu", self.pneu.params.size, 1))
         self.params = Layout(pblocks)
         self.outputs = Layout([("x", N, 1), ("v", N, 1), ("delta", N - 1, 1), ("F", N - 1, 1),
-                               ("p_bc", N, 1), ("bp_drop", N, 1), ("F_B", N, 1),
+                               ("p_bc", N, 1), ("p_bp", N, 1), ("F_B", N, 1),
                                ("F_dem", nL, 1), ("F_creep", nL, 1), ("slip", N_AXLES, nL),
                                ("u", 1, 1), ("v_ref", 1, 1)])
 
@@ -131,7 +101,7 @@ class Model:
         # shared inputs (listed) are passed once instead of being copied N times
         m = {"vehicle": Vehicle.function(law).map("vehicles", "serial", N, [5], []),
              "slow": Vehicle.slow(law, tc.track, tc.brake_events).map(
-                 "vehicles_slow", "serial", N, [5, 6, 7, 8], []),
+                 "vehicles_slow", "serial", N, [6, 7, 8, 9], []),
              "driver": Driver.function(law, tc.profile, tc.limits)}
         if nL:
             m["creep"] = Locomotive.creep_function(law).map(nL, "serial")
@@ -149,7 +119,23 @@ class Model:
         """Per-step zero-order-hold inputs and the brake update (each 1 x N)."""
         st = self.states
         return self._fn["slow"](st.sym(S, "x").T, st.sym(S, "v").T, st.sym(S, "p_bc").T,
-                                st.sym(S, "bp_drop").T, pb["veh"], t, h, pb["track"], pb["brake"])
+                                st.sym(S, "bp_drop").T, self._p_bc_ext(S, pb).T, pb["veh"], t, h,
+                                pb["track"], pb["brake"])
+
+    def _p_bc_ext(self, S, pb):
+        """Cylinder pressure of the pneumatic model: coupled states, else the offline series
+        that the C loop writes into the parameter vector at every step."""
+        if self.pneu is not None:
+            return self.pneu.bc_gauge(self.states.sym(S, "pneu"))
+        return pb["p_bc_ext"]
+
+    def _p_bp(self, S, pb):
+        """Brake-pipe gauge pressure at each vehicle (output)."""
+        if self.pneu is not None:
+            p = self.pneu.states.sym(self.states.sym(S, "pneu"), "p")
+            return p[::self.pneu.nc] - P_ATM
+        w = pb["veh"][Vehicle.RUNTIME.index("w_ext"), :].T
+        return w * pb["p_bp_ext"] + (1 - w) * (BP_NOMINAL - self.states.sym(S, "bp_drop"))
 
     def _couplers(self, x, v, S, pb):
         """Coupler forces F (N-1), deflections and the coupler-state derivatives."""
@@ -264,7 +250,11 @@ class Model:
             N = self.N
             rest = mech[N:] + h * k1[N:]
             mech_next = ca.vertcat(mech[:N] + h * rest[:N], rest)
-        S_next = ca.vertcat(mech_next, slow[3].T, slow[4].T, ca.vec(w), I_next)
+        parts = [mech_next, slow[3].T, slow[4].T, ca.vec(w), I_next]
+        if self.pneu is not None:
+            Sp = st.sym(S, "pneu")
+            parts.append(self.pneu.step(Sp, self.pneu.blocks(pb["pneu"]), t, h))
+        S_next = ca.vertcat(*parts)
         return ca.Function("step", [S, P, t, h, u_del], [S_next, u, r0["F"]],
                            ["S", "P", "t", "h", "u_del"], ["S_next", "u", "F"])
 
@@ -285,6 +275,6 @@ class Model:
             F_dem, slip = F_dem.T, ca.vec(st.sym(S, "slip"))
         else:
             F_dem, slip = ca.MX(0, 1), ca.MX(0, 1)
-        y = ca.vertcat(r["x"], v, r["delta"], r["F"], st.sym(S, "p_bc"), st.sym(S, "bp_drop"),
+        y = ca.vertcat(r["x"], v, r["delta"], r["F"], slow[5].T, self._p_bp(S, pb),
                        slow[2].T, F_dem, Fl, slip, u, v_ref)
         return ca.Function("output", [S, P, t, u_del], [y], ["S", "P", "t", "u_del"], ["y"])

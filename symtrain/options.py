@@ -66,6 +66,29 @@ class TableCapacity:
 
 
 @dataclass(frozen=True)
+class PneumaticOptions:
+    """Grid and time step of the pneumatic brake (structure of its generated code).
+
+    ``step`` is the pneumatic step [s] of the offline solver; inside the coupled train kernel
+    the train step is divided into ``substeps``.  ``chunk_steps`` steps make one call of
+    the offline kernel (its output sampling).
+    """
+
+    cells_per_vehicle: int = 1
+    substeps: int = 2
+    step: float = 2.5e-3
+    chunk_steps: int = 20
+
+
+class BrakeModel(enum.Enum):
+    """How brake-cylinder pressures are obtained (the YAML ``brake.model``)."""
+
+    EMPIRICAL = "empirical"   # signal propagation + first-order cylinders, in the kernel
+    OFFLINE = "offline"       # pneumatic solver first, series fed to the kernel
+    COUPLED = "coupled"       # pneumatic states inside the same kernel
+
+
+@dataclass(frozen=True)
 class Structure:
     """Everything that shapes the generated C for one train.
 
@@ -89,6 +112,7 @@ class Structure:
     scheme: str = "rk4"
     smoothing: Smoothing = field(default_factory=Smoothing)
     tables: TableCapacity = field(default_factory=TableCapacity)
+    pneumatic: PneumaticOptions | None = None   # set: pneumatic brake coupled in the kernel
 
     def __post_init__(self):
         if self.n_vehicles < 1:

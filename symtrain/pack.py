@@ -16,6 +16,7 @@ from .components.coupler import COUPLERS
 from .components.locomotive import N_AXLES, Driver, Locomotive
 from .components.vehicle import BLOCK_LAWS, G, Vehicle
 from .model import Model
+from .options import BrakeModel
 from .train import Train
 
 RHO_AIR = 1.225  # [kg/m^3]
@@ -58,7 +59,8 @@ def vehicle_vector(train: Train, cat: Catalogue, delays: np.ndarray, dist: np.nd
             inv_tau_rel=math.log(3.8 / 0.4) / br[f"release_time_{veh.brake_mode}"],
             t_signal=delays[k],
             inv_tau_bp=1.0 / (br[f"bp_tau0_{mode}"] + br[f"bp_tau_per_m_{mode}"] * dist[k]),
-            has_brake=1.0)
+            has_brake=1.0,
+            w_ext=0.0 if train.brake.model is BrakeModel.EMPIRICAL else 1.0)
         cols.append([d[n] for n in Vehicle.RUNTIME])
     return np.array(cols).T
 
@@ -191,7 +193,12 @@ def pack(model: Model, train: Train, cat: Catalogue) -> tuple[np.ndarray, np.nda
               "driver": np.array([1.0 if m.pid else 0.0, m.kp, m.ki, scale]),
               "profile": profile_table(train, tc.profile, scale),
               "limits": limit_table(train, tc.limits),
-              "v_s": np.array([train.simulation.stiction_speed])}
+              "v_s": np.array([train.simulation.stiction_speed]),
+              "p_bc_ext": np.zeros(N), "p_bp_ext": np.zeros(N)}
+    S_pneu = None
+    if model.pneu is not None:
+        from .pneumatic import pack_pneumatics
+        S_pneu, values["pneu"] = pack_pneumatics(model.pneu, train, cat)
     for k in model.kinds:
         idx = model.groups[k]
         values[f"cp_{k}"] = np.array([COUPLERS[k].pack(dict(train.couplers[i].params)) for i in idx]).T
@@ -203,6 +210,8 @@ def pack(model: Model, train: Train, cat: Catalogue) -> tuple[np.ndarray, np.nda
         b = model.states.blocks.get(f"cs_{k}")
         if b is not None:
             S[f"cs_{k}"] = np.zeros((b.rows, b.cols))
+    if S_pneu is not None:
+        S["pneu"] = S_pneu
     return model.states.pack(S), P
 
 

@@ -5,13 +5,15 @@ import time
 from functools import lru_cache
 
 import numpy as np
+import numpy as np
 
 from .catalogue import Catalogue
 from .codegen.kernel import ST_NONFINITE, ST_OK, ST_RUNAWAY, ST_STOPPED, Kernel
 from .components.locomotive import N_AXLES
 from .errors import SimulationError
 from .model import Model
-from .options import Backend, CompileOptions, Structure
+from .options import Backend, BrakeModel, CompileOptions, Structure
+from .pneumatic import solve_offline
 from .pack import pack
 from .results import Result
 from .train import Train
@@ -70,10 +72,22 @@ class Simulator:
         delay = int(round(delays.pop() / h)) if delays else 0
         S0, P = pack(self.model, tr, self.catalogue)
         v_stop = 0.01 if sim.stop_when_stopped else 0.0
-        out = self.kernel.run(S0, P, 0.0, h, nsteps, stride, delay, v_stop=v_stop)
+        series, pneu_wall = None, 0.0
+        if tr.brake.model is BrakeModel.OFFLINE:
+            # the paper's route: solve the brake pipe first, feed the cylinder pressures in
+            bs = solve_offline(tr, self.catalogue, tr.brake.pneumatic, duration=T + 1.0,
+                               compiled=self.kernel.backend is Backend.COMPILED)
+            dts = bs.t[1] - bs.t[0]
+            series = (0.0, dts, np.hstack([bs.p_bc, bs.p_bp]))
+            pneu_wall = bs.wall
+        out = self.kernel.run(S0, P, 0.0, h, nsteps, stride, delay, v_stop=v_stop, series=series)
         if out.status not in (ST_OK, ST_STOPPED):
             raise SimulationError(self._describe_failure(out, h))
-        return Result.from_run(tr, self.model, out, h, self.kernel, P)
+        res = Result.from_run(tr, self.model, out, h, self.kernel, P)
+        res.meta["brake_model"] = tr.brake.model.value
+        if series is not None:
+            res.meta["pneumatic_solve_s"] = pneu_wall
+        return res
 
     def _describe_failure(self, out, h) -> str:
         t = out.bad_step * h

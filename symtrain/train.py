@@ -12,7 +12,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from .catalogue import Entry
-from .options import Smoothing, Structure, TableCapacity
+from .options import BrakeModel, PneumaticOptions, Smoothing, Structure, TableCapacity
 
 ROLES = ("lead", "multiple", "remote")
 
@@ -97,6 +97,16 @@ class Manoeuvre:
     brake_events: tuple = ()
     emergency: bool = False
     name: str = "custom"
+    electro_pneumatic: bool = False   # EP braking (DAC data line): distributors follow the command
+
+
+@dataclass(frozen=True)
+class BrakeSettings:
+    """Which brake model gives the cylinder pressures (``model``), the pneumatic grid, and
+    electro-pneumatic control of the distributors (DAC trains)."""
+
+    model: BrakeModel = BrakeModel.EMPIRICAL
+    pneumatic: PneumaticOptions = field(default_factory=PneumaticOptions)
 
 
 @dataclass(frozen=True)
@@ -125,6 +135,7 @@ class Train:
     adhesion: str = "dry"
     source: str = "<python>"
     tables: TableCapacity = field(default_factory=TableCapacity)
+    brake: BrakeSettings = field(default_factory=BrakeSettings)
 
     def __post_init__(self):
         if len(self.couplers) != len(self.vehicles) - 1:
@@ -160,7 +171,8 @@ class Train:
         return Structure(n_vehicles=len(self.vehicles), n_locos=len(self.locos),
                          couplers=tuple(c.kind for c in self.couplers),
                          scheme=self.simulation.scheme, smoothing=self.simulation.smoothing,
-                         tables=self.tables)
+                         tables=self.tables,
+                         pneumatic=self.brake.pneumatic if self.brake.model is BrakeModel.COUPLED else None)
 
     def with_(self, **changes) -> "Train":
         """A copy with some fields replaced (trains are immutable)."""

@@ -49,6 +49,11 @@ _UNITS: dict[str, tuple[float, str]] = {
     # inertia
     "kg.m2": (1.0, "inertia"), "kg.m^2": (1.0, "inertia"), "kg·m²": (1.0, "inertia"),
     "t.m2": (1e3, "inertia"),
+    # volume, temperature
+    "l": (1e-3, "volume"), "L": (1e-3, "volume"), "m3": (1.0, "volume"), "m^3": (1.0, "volume"),
+    "K": (1.0, "temperature"),
+    "bar/s": (1e5, "pressure_rate"), "Pa/s": (1.0, "pressure_rate"),
+    "mm2": (1e-6, "area"), "mm^2": (1e-6, "area"), "mm²": (1e-6, "area"), "cm²": (1e-4, "area"),
     # ratios
     "‰": (1e-3, "ratio"), "permille": (1e-3, "ratio"), "%": (1e-2, "ratio"), "-": (1.0, "ratio"),
     # angle

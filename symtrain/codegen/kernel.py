@@ -107,7 +107,8 @@ class Kernel:
         D, I, L = ctypes.c_double, ctypes.c_int, ctypes.c_long
         pd = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")
         pl = np.ctypeslib.ndpointer(dtype=np.int64, flags="C_CONTIGUOUS")
-        fn.argtypes = [I, I, I, I, I, pd, pd, D, D, L, L, L, D, D, pd, pd, pd, pd, pl]
+        fn.argtypes = [I, I, I, I, I, I, pd, pd, D, D, L, L, L, D, D, pd, I, L, D, D, I,
+                       pd, pd, pd, pd, pl]
         self._loaded[self.key] = lib
         return lib
 
@@ -148,13 +149,21 @@ class Kernel:
 
     # ----------------------------------------------------------------- run
     def run(self, S0, P, t0: float, h: float, nsteps: int, stride: int, delay: int,
-            F_runaway: float = 2e7, v_stop: float = 0.0) -> RunOutput:
+            F_runaway: float = 2e7, v_stop: float = 0.0, series=None) -> RunOutput:
+        """Run ``nsteps`` steps.  ``series``: optional (t0, dt, array (K, 2N)) of cylinder
+        and pipe gauge pressures written into ``p_bc_ext``/``p_bp_ext`` at every step."""
         m = self.model
         nS, nC, nY = m.states.size, m.nC, m.outputs.size
         nrec_max = nsteps // stride + 2
         S0 = np.ascontiguousarray(S0, dtype=float)
         P = np.ascontiguousarray(P, dtype=float)
         voff = m.states.blocks["v"].offset
+        p_off = m.params.blocks["p_bc_ext"].offset
+        if series is None:
+            ts0, dts, arr = 0.0, 1.0, np.zeros((1, 0))
+        else:
+            ts0, dts, arr = series
+        arr = np.ascontiguousarray(arr, dtype=float)
         if self.backend is Backend.COMPILED:
             Y = np.zeros((nrec_max, nY))
             T = np.zeros(nrec_max)
@@ -163,13 +172,15 @@ class Kernel:
             info = np.zeros(4, dtype=np.int64)
             w0 = time.perf_counter()
             st = getattr(self._lib, self.prefix + "run")(
-                nS, nC, nY, voff, m.N, S0, P, t0, h, nsteps, stride, delay, F_runaway, v_stop,
+                nS, nC, nY, voff, m.N, P.size, S0, P, t0, h, nsteps, stride, delay, F_runaway, v_stop,
+                arr.reshape(-1) if arr.size else np.zeros(1), arr.shape[1], arr.shape[0], ts0, dts, p_off,
                 S_out, Y, T, ext, info)
             wall = time.perf_counter() - w0
             n = int(info[1])
             return RunOutput(st, T[:n].copy(), Y[:n].copy(), S_out, ext[:nC], int(info[0]),
                              int(info[2]), int(info[3]), wall)
-        return _run_vm(m, S0, P, t0, h, nsteps, stride, delay, F_runaway, v_stop)
+        return _run_vm(m, S0, P.copy(), t0, h, nsteps, stride, delay, F_runaway, v_stop,
+                       (ts0, dts, arr, p_off))
 
 
 def _renamed(f: ca.Function, name: str) -> ca.Function:
@@ -177,8 +188,20 @@ def _renamed(f: ca.Function, name: str) -> ca.Function:
     return ca.Function(name, ins, f.call(ins), f.name_in(), f.name_out())
 
 
-def _run_vm(m: Model, S0, P, t0, h, nsteps, stride, delay, F_runaway, v_stop) -> RunOutput:
+def _series_at(t, ts0, dts, arr):
+    s = (t - ts0) / dts
+    i = int(np.floor(s))
+    if i < 0:
+        i, s = 0, 0.0
+    if i >= arr.shape[0] - 1:
+        return arr[-1]
+    f = s - i
+    return arr[i] + f * (arr[i + 1] - arr[i])
+
+
+def _run_vm(m: Model, S0, P, t0, h, nsteps, stride, delay, F_runaway, v_stop, series) -> RunOutput:
     """The loop of ``runner.c``, line for line, over the CasADi VM."""
+    ts0, dts, arr, p_off = series
     step, out = m.step, m.output
     nS, nC = m.states.size, m.nC
     voff = m.states.blocks["v"].offset
@@ -191,6 +214,8 @@ def _run_vm(m: Model, S0, P, t0, h, nsteps, stride, delay, F_runaway, v_stop) ->
     for k in range(nsteps + 1):
         t = t0 + k * h
         udel = ring[k % delay] if delay > 0 else 0.0
+        if arr.shape[1]:
+            P[p_off:p_off + arr.shape[1]] = _series_at(t, ts0, dts, arr)
         if k % stride == 0 or k == nsteps:
             Ys.append(np.array(out(S, P, t, udel)).ravel())
             Ts.append(t)

@@ -7,7 +7,9 @@
  *   - keeps the radio-delay ring buffer of the driver command (exact fixed-step delay),
  *   - keeps running extremes of every coupler force with their times,
  *   - stops on a non-finite state or a runaway coupler force and reports where,
- *   - records OUTPUT(S, P, t, u_del) every `stride` steps.
+ *   - records OUTPUT(S, P, t, u_del) every `stride` steps,
+ *   - writes time-series inputs (the offline brake solution) into the parameter vector:
+ *     n_series columns sampled every dts from t0s, linearly interpolated, at P[p_off..].
  */
 #include <math.h>
 #include <stdlib.h>
@@ -46,10 +48,24 @@ int OUTPUT_WORK(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casad
 
 /* info[0]: steps done, info[1]: records written, info[2]: index of the bad quantity,
    info[3]: step of failure.  ext: per coupler (max, t_max, min, t_min). */
+static void series_at(double t, const double* series, int n_series, long n_samp, double t0s,
+                      double dts, double* dst)
+{
+  double s = (t - t0s) / dts;
+  long i = (long)floor(s);
+  if (i < 0) { i = 0; s = 0.0; }
+  if (i >= n_samp - 1) { memcpy(dst, series + (n_samp - 1) * n_series, sizeof(double) * n_series); return; }
+  double f = s - (double)i;
+  const double* a = series + i * n_series;
+  const double* b = a + n_series;
+  for (int j = 0; j < n_series; ++j) dst[j] = a[j] + f * (b[j] - a[j]);
+}
+
 __attribute__((visibility("default")))
-int RUN(int nS, int nC, int nY, int nv_off, int nv,
-        const double* S0, const double* P, double t0, double h, long nsteps, long stride,
+int RUN(int nS, int nC, int nY, int nv_off, int nv, int nP,
+        const double* S0, const double* P0, double t0, double h, long nsteps, long stride,
         long delay, double F_runaway, double v_stop,
+        const double* series, int n_series, long n_samp, double t0s, double dts, int p_off,
         double* S_out, double* Y, double* T, double* ext, long* info)
 {
   casadi_int a1, r1, i1, w1, a2, r2, i2, w2;
@@ -66,10 +82,12 @@ int RUN(int nS, int nC, int nY, int nv_off, int nv,
   double* F = malloc(sizeof(double) * (nC + 1));
   long nbuf = delay > 0 ? delay : 1;  /* ring[k % delay] holds u of step k - delay */
   double* ring = malloc(sizeof(double) * nbuf);
+  double* P = malloc(sizeof(double) * (nP + 1));
   int status = ST_OK;
   FTZ_ON
-  if (!arg || !res || !iw || !w || !S || !Sn || !F || !ring) { status = ST_NOMEM; goto done; }
+  if (!arg || !res || !iw || !w || !S || !Sn || !F || !ring || !P) { status = ST_NOMEM; goto done; }
   memcpy(S, S0, sizeof(double) * nS);
+  memcpy(P, P0, sizeof(double) * nP);
   for (long k = 0; k < nbuf; ++k) ring[k] = 0.0;   /* remotes see no command before t0 */
   for (int c = 0; c < nC; ++c) { ext[4*c] = -INFINITY; ext[4*c+1] = t0; ext[4*c+2] = INFINITY; ext[4*c+3] = t0; }
   long nrec = 0;
@@ -78,6 +96,7 @@ int RUN(int nS, int nC, int nY, int nv_off, int nv,
   for (long k = 0; k <= nsteps; ++k) {
     t = t0 + (double)k * h;
     udel = delay > 0 ? ring[k % nbuf] : 0.0;
+    if (n_series > 0) series_at(t, series, n_series, n_samp, t0s, dts, P + p_off);
     if (k % stride == 0 || k == nsteps) {
       double tt = t, ud = udel;
       arg[0] = S; arg[1] = P; arg[2] = &tt; arg[3] = &ud;
@@ -115,6 +134,6 @@ int RUN(int nS, int nC, int nY, int nv_off, int nv,
   memcpy(S_out, S, sizeof(double) * nS);
 done:
   FTZ_OFF
-  free(arg); free(res); free(iw); free(w); free(S); free(Sn); free(F); free(ring);
+  free(arg); free(res); free(iw); free(w); free(S); free(Sn); free(F); free(ring); free(P);
   return status;
 }

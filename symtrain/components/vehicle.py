@@ -70,21 +70,23 @@ class Vehicle(Component):
         "t_signal",   # brake signal arrival delay [s]
         "inv_tau_bp",    # 1 / local brake-pipe time constant [1/s]
         "has_brake",  # 1 if the vehicle brakes pneumatically
+        "w_ext",      # 1: cylinder pressure from the pneumatic model (offline series or coupled)
     )
 
     @classmethod
     def slow(cls, law: Law, track_cap: int, brake_cap: int) -> ca.Function:
         """Per-vehicle slow quantities, evaluated once per step (zero-order hold).
 
-        ``slow(x, v, p_bc, bp_drop, p, t, h, track, brake) ->
-        (F_grade, F_coulomb, F_B, p_bc_next, bp_drop_next)``
+        ``slow(x, v, p_bc, bp_drop, p_bc_ext, p, t, h, track, brake) ->
+        (F_grade, F_coulomb, F_B, p_bc_next, bp_drop_next, p_bc_used)``
 
         * ``F_grade`` [N]: gradient force averaged over the vehicle;
         * ``F_coulomb`` [N]: magnitude of the Coulomb-type resistances (Davis A, starting
           resistance, curve resistance, tread brake), applied per stage with the
           regularised sign of the speed (so stiction at standstill is still resolved at
           every stage);
-        * ``F_B`` [N]: brake-force magnitude (an output);
+        * ``F_B`` [N]: brake-force magnitude (an output), from the empirical cylinder
+          pressure ``p_bc`` or, with ``w_ext = 1``, from ``p_bc_ext`` (pneumatic model);
         * brake-pipe reduction and brake-cylinder pressure advanced over the step by the
           trapezoidal rule of their first-order laws (time constants >= 0.5 s).
 
@@ -94,6 +96,7 @@ class Vehicle(Component):
         the zero-order hold.
         """
         x, v, pbc, drop = ca.SX.sym("x"), ca.SX.sym("v"), ca.SX.sym("p_bc"), ca.SX.sym("bp_drop")
+        pbc_ext = ca.SX.sym("p_bc_ext")
         t, h = ca.SX.sym("t"), ca.SX.sym("h")
         p = ca.SX.sym("p", len(cls.RUNTIME))
         track = ca.SX.sym("track", 4 * track_cap)
@@ -101,7 +104,8 @@ class Vehicle(Component):
         q = dict(zip(cls.RUNTIME, ca.vertsplit(p)))
         grade, curve = track_averages(law, x, q["inv_L"], track, track_cap)
         start = q["R_start"] * law.ramp(1 - law.absv(v) * q["inv_v_start"])
-        F_B = brake_force(law, pbc, v, q)
+        pbc_used = q["w_ext"] * pbc_ext + (1 - q["w_ext"]) * pbc
+        F_B = brake_force(law, pbc_used, v, q)
         F_coul = q["A_run"] + start + q["m"] * G * curve + F_B
         drop_cmd = commanded_drop(law, t, q["t_signal"], brake, brake_cap)
         drop_next = drop + _trapezoid(drop_cmd - drop, q["inv_tau_bp"], h)
@@ -109,10 +113,10 @@ class Vehicle(Component):
         up = law.step(target - pbc, 1e2)  # 1 mbar switch between filling and release
         rate = up * q["inv_tau_fill"] + (1 - up) * q["inv_tau_rel"]
         pbc_next = pbc + _trapezoid(target - pbc, rate, h)
-        return ca.Function("vehicle_slow", [x, v, pbc, drop, p, t, h, track, brake],
-                           [q["m"] * G * grade, F_coul, F_B, pbc_next, drop_next],
-                           ["x", "v", "p_bc", "bp_drop", "p", "t", "h", "track", "brake"],
-                           ["F_grade", "F_coulomb", "F_B", "p_bc_next", "bp_drop_next"])
+        return ca.Function("vehicle_slow", [x, v, pbc, drop, pbc_ext, p, t, h, track, brake],
+                           [q["m"] * G * grade, F_coul, F_B, pbc_next, drop_next, pbc_used],
+                           ["x", "v", "p_bc", "bp_drop", "p_bc_ext", "p", "t", "h", "track", "brake"],
+                           ["F_grade", "F_coulomb", "F_B", "p_bc_next", "bp_drop_next", "p_bc_used"])
 
     @classmethod
     def function(cls, law: Law) -> ca.Function:

@@ -1,0 +1,171 @@
+"""UIC pneumatic brake: brake pipe, driver's brake valve, distributors, cylinders.
+
+All pressures are **absolute** [Pa] inside this module (gauge = absolute - p_atm).
+
+Brake pipe (1D isothermal compressible flow on a staggered grid: pressures in cells of
+length dx, mass flows q at the faces between cells):
+
+.. math::
+
+    \\frac{V_j}{RT}\\dot p_j = q_{j-1/2} - q_{j+1/2} + \\dot m_{src,j}, \\qquad
+    \\dot q = \\frac{A}{dx}(p_j - p_{j+1}) - \\Big(\\frac{f}{2D} + \\frac{K}{2 dx}\\Big)\\frac{q|q|}{\\rho A}
+
+with the hose-coupling loss K at vehicle boundaries, :math:`\\rho = \\bar p / RT`.  The
+convective term is neglected (low Mach number except next to an open valve).  One step:
+faces first (friction implicit), then cells with the new face flows (symplectic Euler,
+stable for c h / dx < 1; mass is conserved to round-off).
+
+Orifices (valves, chokes) follow the ISO 6358 form with critical ratio b = 0.528:
+
+.. math:: \\dot m = A\\, \\frac{p_{up}}{\\sqrt{RT}}\\, \\psi(r),\\quad
+          \\psi = 1 \\;(r \\le b),\\quad \\psi = \\sqrt{1 - ((r - b)/(1 - b))^2}\\;(r > b)
+
+regularised near r = 1 (linear laminar end) so the flow has a finite slope at zero
+pressure difference.
+
+Driver's brake valve (at the lead locomotive, and at remote locomotives after their radio
+delay): the equalising reservoir ER follows ``p_nom - reduction(t)`` at limited rates; a
+relay valve charges the pipe from the main reservoir or exhausts it in proportion to
+``ER - p_pipe``; an emergency command vents the pipe through a large orifice.
+
+UIC distributor per vehicle, with control reservoir CR, auxiliary reservoir AR and brake
+cylinder BC:
+
+* ``d = CR - BP``; an application starts when d exceeds the sensitivity threshold
+  (smooth switch ``a``); while released (a = 0) the CR equalises with the pipe through a
+  choke (time constant tau_CR), so slow pipe drops (leakage) do not apply the brake;
+* BC target (graduable application and release):
+  ``p* = a * min(p_max, max(p_fs, K_d d))`` (gauge), p_fs the quick first stage;
+* BC fills from the AR through the G or P choke (plus the first-stage area below p_fs)
+  and exhausts through the G or P release choke, each gated by ``(p* - BC)``;
+* the AR recharges from the pipe through a check valve; during the first stage the
+  quick-service chamber vents the pipe locally (faster propagation);
+* electro-pneumatic mode (runtime weight ``w_ep``): the distributor acts on the command
+  ``reduction(t - t_ep)`` sent over the data line instead of its local pipe pressure.
+"""
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+
+from ._law import Law
+
+P_ATM = 101325.0    # [Pa]
+R_AIR = 287.05      # [J/(kg K)]
+B_CRIT = 0.528      # critical pressure ratio of an orifice
+ORIFICE_LINEAR = 0.02  # below this fraction of (1 - b) from r = 1 the flow is laminar (linear)
+
+
+def orifice(law: Law, A, p_up, p_down, sqrt_RT):
+    """Mass flow [kg/s] from ``p_up`` to ``p_down`` through effective area ``A`` (>= 0 only;
+    zero when p_down >= p_up)."""
+    r = p_down / p_up
+    x = law.clip01((1 - r) / (1 - B_CRIT))          # 0 at equal pressures, 1 when choked
+    e = ORIFICE_LINEAR
+    # sqrt(1 - (1 - x)^2) = sqrt(x (2 - x)), with a linear start below x = e
+    psi = ca.if_else(x < e, x * math.sqrt(e * (2 - e)) / e, ca.sqrt(x * (2 - x)))
+    return A * p_up / sqrt_RT * psi
+
+
+def flow(law: Law, A, p1, p2, sqrt_RT):
+    """Signed mass flow from 1 to 2 [kg/s] through an orifice of area A."""
+    return orifice(law, A, p1, p2, sqrt_RT) - orifice(law, A, p2, p1, sqrt_RT)
+
+
+def table_step(law: Law, t, times, values, cap):
+    """Sum of steps ``values_k H(t - times_k)`` (a piecewise-constant command)."""
+    return ca.dot(values, law.step(t - times, 1e-3))
+
+
+class Pipe:
+    """Brake-pipe face and cell updates."""
+
+    FACE = ("inv_dx", "loss")   # 1/dx [1/m]; f dx/D + K (hose at vehicle boundaries) [-]
+    CELL = ("RT_over_V",)       # RT / V_cell [J/(kg m^3)]
+
+    @staticmethod
+    def face_function(law: Law) -> ca.Function:
+        """``face(q, p_left, p_right, p, g, h) -> q_next``; g = (A, RT)."""
+        q, pl, pr, h = ca.SX.sym("q"), ca.SX.sym("p_left"), ca.SX.sym("p_right"), ca.SX.sym("h")
+        p = ca.SX.sym("p", len(Pipe.FACE))
+        g = ca.SX.sym("g", 2)
+        inv_dx, loss = p[0], p[1]
+        A, RT = g[0], g[1]
+        rho = 0.5 * (pl + pr) / RT
+        drive = A * inv_dx * (pl - pr)
+        # friction implicit: q+ = (q + h drive) / (1 + h loss |q| inv_dx / (2 rho A))
+        damp = h * loss * inv_dx * law.absv(q, 1e-9) / (2 * rho * A)
+        return ca.Function("bp_face", [q, pl, pr, p, g, h], [(q + h * drive) / (1 + damp)],
+                           ["q", "p_left", "p_right", "p", "g", "h"], ["q_next"])
+
+
+class Distributor:
+    RUNTIME = ("V_AR", "V_BC", "A_fill", "A_rel", "A_fs", "p_fs", "A_qs", "A_ar", "th",
+               "inv_tau_CR", "K_d", "p_max", "w_ep", "t_ep", "has_brake")
+
+    @staticmethod
+    def function(law: Law, cap: int) -> ca.Function:
+        """``dist(p_bp, CR, AR, BC, p, t, h, g, cmd) -> (CR+, AR+, BC+, m_out)``.
+
+        ``m_out`` [kg/s] is the air taken from the pipe (AR charging + quick service);
+        ``g = (sqrt(RT), RT)``; ``cmd`` the command table (times, reductions) for EP mode.
+        """
+        pbp, CR, AR, BC = (ca.SX.sym(n) for n in ("p_bp", "CR", "AR", "BC"))
+        t, h = ca.SX.sym("t"), ca.SX.sym("h")
+        p = ca.SX.sym("p", len(Distributor.RUNTIME))
+        g = ca.SX.sym("g", 2)
+        cmd = ca.SX.sym("cmd", 3 * cap)
+        q = dict(zip(Distributor.RUNTIME, ca.vertsplit(p)))
+        sRT, RT = g[0], g[1]
+        d_pipe = CR - pbp
+        d_ep = table_step(law, t - q["t_ep"], cmd[:cap], cmd[cap:2 * cap], cap)
+        d = q["w_ep"] * d_ep + (1 - q["w_ep"]) * d_pipe
+        a = q["has_brake"] * law.step(d - q["th"], 2e3)          # 0.02 bar switching band
+        bc_g = BC - P_ATM
+        target = a * law.fmin(q["p_max"], law.ramp(q["K_d"] * d - q["p_fs"]) + q["p_fs"], 1e2)
+        band = 5e3                                              # 0.05 bar gate
+        g_in = law.clip01((target - bc_g) / band)
+        g_out = law.clip01((bc_g - target) / band)
+        first = law.clip01((q["p_fs"] - bc_g) / band) * a
+        m_in = (q["A_fill"] * g_in + q["A_fs"] * first) * orifice(law, 1.0, AR, BC, sRT)
+        m_out = q["A_rel"] * g_out * orifice(law, 1.0, BC, P_ATM, sRT)
+        m_ar = q["A_ar"] * orifice(law, 1.0, pbp, AR, sRT)       # check valve: pipe -> AR only
+        m_qs = q["A_qs"] * first * orifice(law, 1.0, pbp, P_ATM, sRT)
+        CR_next = CR + h * (1 - a) * (pbp - CR) * q["inv_tau_CR"]
+        AR_next = AR + h * RT / q["V_AR"] * (m_ar - m_in)
+        BC_next = BC + h * RT / q["V_BC"] * (m_in - m_out)
+        return ca.Function("distributor", [pbp, CR, AR, BC, p, t, h, g, cmd],
+                           [CR_next, AR_next, BC_next, m_ar + m_qs],
+                           ["p_bp", "CR", "AR", "BC", "p", "t", "h", "g", "cmd"],
+                           ["CR_next", "AR_next", "BC_next", "m_out"])
+
+
+class BrakeValve:
+    RUNTIME = ("active", "delay", "A_relay", "band", "A_em", "p_MR", "p_nom", "r_app", "r_rel")
+
+    @staticmethod
+    def function(law: Law, cap: int) -> ca.Function:
+        """``valve(p_bp, ER, p, t, h, g, cmd) -> (ER+, m_in)``: air fed into the pipe [kg/s].
+
+        ``cmd``: times, reductions [Pa] and emergency flags of the command events.
+        """
+        pbp, ER, t, h = ca.SX.sym("p_bp"), ca.SX.sym("ER"), ca.SX.sym("t"), ca.SX.sym("h")
+        p = ca.SX.sym("p", len(BrakeValve.RUNTIME))
+        g = ca.SX.sym("g", 2)
+        cmd = ca.SX.sym("cmd", 3 * cap)
+        q = dict(zip(BrakeValve.RUNTIME, ca.vertsplit(p)))
+        sRT = g[0]
+        tl = t - q["delay"]
+        red = table_step(law, tl, cmd[:cap], cmd[cap:2 * cap], cap)
+        em = law.clip01(table_step(law, tl, cmd[:cap], cmd[2 * cap:], cap))
+        target = P_ATM + q["p_nom"] - red
+        rate = law.fmin(law.ramp((target - ER) * 2.0 + q["r_app"]) - q["r_app"], q["r_rel"])
+        ER_next = ER + h * rate * q["active"]
+        up = law.clip01((ER - pbp) / q["band"])
+        down = law.clip01((pbp - ER) / q["band"])
+        m = (q["A_relay"] * (up * orifice(law, 1.0, P_ATM + q["p_MR"], pbp, sRT)
+                             - down * orifice(law, 1.0, pbp, P_ATM, sRT))
+             - q["A_em"] * em * orifice(law, 1.0, pbp, P_ATM, sRT))
+        return ca.Function("brake_valve", [pbp, ER, p, t, h, g, cmd], [ER_next, m * q["active"]],
+                           ["p_bp", "ER", "p", "t", "h", "g", "cmd"], ["ER_next", "m_in"])

@@ -1,0 +1,294 @@
+"""The UIC pneumatic brake of a whole train: layout, runtime data, offline solver.
+
+Built from the components of :mod:`symtrain.components.pneumatic`, mapped over cells,
+faces, vehicles and brake valves, like the train model.  Two uses:
+
+* **offline** (as the paper): :func:`solve_offline` integrates the pneumatics alone, in a
+  compiled, cached kernel, and returns the brake-cylinder pressure series that the train
+  kernel then reads as a runtime input (:class:`BrakeSeries`);
+* **coupled**: :class:`PneumaticModel` ``substep`` is called inside the train kernel's step
+  (``Structure.pneumatic``), so pipe, distributors and cylinders are states of the same
+  generated C.
+
+The pneumatics do not depend on the train's motion (no speed-dependent terms), so both
+give the same cylinder pressures up to the sampling of the offline series; the test suite
+compares them on a braking manoeuvre.
+"""
+from __future__ import annotations
+
+import math
+import os
+import time
+from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import yaml
+
+from .catalogue import BUNDLED, read_values
+from .components._law import Law
+from .components.pneumatic import P_ATM, R_AIR, BrakeValve, Distributor, Pipe
+from .layout import Layout
+from .options import PneumaticOptions, Smoothing
+
+PNEUMATIC_PARAMS = {
+    "pipe_diameter": "length", "pipe_friction": "ratio", "hose_loss": "ratio",
+    "temperature": "temperature", "bp_nominal": "pressure", "main_reservoir": "pressure",
+    "relay_valve_area": "area", "relay_band": "pressure", "emergency_valve_area": "area",
+    "er_rate_application": "pressure_rate", "er_rate_release": "pressure_rate",
+    "aux_reservoir_volume": "volume", "cylinder_volume": "volume",
+    "fill_area_G": "area", "fill_area_P": "area", "release_area_G": "area",
+    "release_area_P": "area", "first_stage_area": "area", "first_stage_pressure": "pressure",
+    "quick_service_area": "area", "aux_charge_area": "area", "sensitivity_threshold": "pressure",
+    "control_reservoir_tau": "time", "distributor_gain": "ratio", "ep_delay": "time",
+}
+
+
+def pneumatic_data(file: Path = BUNDLED / "pneumatic.yaml") -> dict:
+    return read_values(yaml.safe_load(file.read_text()), PNEUMATIC_PARAMS, file, "")[0]
+
+
+class PneumaticModel:
+    """Symbolic pneumatics of a train with ``n_vehicles`` and ``n_locos``.
+
+    Parameters
+    ----------
+    n_vehicles, n_locos : int
+    options : PneumaticOptions
+        ``cells_per_vehicle`` (grid) and ``substeps`` per train step (structure).
+    events : int
+        Capacity of the command table.
+    smoothing : Smoothing
+    """
+
+    def __init__(self, n_vehicles: int, n_locos: int, options: PneumaticOptions, events: int,
+                 smoothing: Smoothing = Smoothing()):
+        self.N, self.nL, self.opts, self.cap = n_vehicles, n_locos, options, events
+        self.law = Law(smoothing)
+        self.nc = options.cells_per_vehicle
+        self.M = self.N * self.nc
+        N, M, nL = self.N, self.M, n_locos
+        self.states = Layout([("p", M, 1), ("q", M - 1, 1), ("CR", N, 1), ("AR", N, 1),
+                              ("BC", N, 1), ("ER", nL, 1)])
+        self.params = Layout([("face", len(Pipe.FACE), M - 1), ("cell", M, 1),
+                              ("dist", len(Distributor.RUNTIME), N),
+                              ("valve", len(BrakeValve.RUNTIME), nL),
+                              ("sel", N, nL), ("selT", nL, N), ("g", 4, 1), ("cmd", 3 * events, 1)])
+
+    @cached_property
+    def _fn(self):
+        law, N, M, nL, cap = self.law, self.N, self.M, self.nL, self.cap
+        fns = {"face": Pipe.face_function(law).map("bp_faces", "serial", M - 1, [4, 5], []),
+               "dist": Distributor.function(law, cap).map("distributors", "serial", N, [5, 6, 7, 8], [])}
+        if nL:
+            fns["valve"] = BrakeValve.function(law, cap).map("valves", "serial", nL, [3, 4, 5, 6], [])
+        return fns
+
+    def substep(self, Sp, pb, t, h):
+        """One explicit pneumatic step of size h (MX): faces, cells, distributors, valves."""
+        st = self.states
+        p, q = st.sym(Sp, "p"), st.sym(Sp, "q")
+        g = pb["g"]
+        A, RT, sRT = g[0], g[1], g[2]
+        first = p[::self.nc] if self.nc > 1 else p          # distributor and valve cells
+        CR_n, AR_n, BC_n, m_out = self._fn["dist"](first.T, st.sym(Sp, "CR").T, st.sym(Sp, "AR").T,
+                                                   st.sym(Sp, "BC").T, pb["dist"], t, h,
+                                                   ca.vertcat(sRT, RT), pb["cmd"])
+        src = -m_out.T
+        ER_n = st.sym(Sp, "ER")
+        if self.nL:
+            ER_n, m_v = self._fn["valve"](ca.mtimes(pb["selT"], first).T, st.sym(Sp, "ER").T,
+                                          pb["valve"], t, h, ca.vertcat(sRT, RT), pb["cmd"])
+            src = src + ca.mtimes(pb["sel"], m_v.T)
+            ER_n = ER_n.T
+        if self.M > 1:
+            q_n = self._fn["face"](q.T, p[:-1].T, p[1:].T, pb["face"], ca.vertcat(A, RT), h).T
+            z = ca.MX.zeros(1)
+            net = ca.vertcat(z, q_n) - ca.vertcat(q_n, z)
+        else:
+            q_n, net = q, ca.MX.zeros(1)
+        if self.nc > 1:
+            srcM = ca.vec(ca.vertcat(src.T, ca.MX.zeros(self.nc - 1, self.N)))
+        else:
+            srcM = src
+        p_n = p + h * pb["cell"] * (net + srcM)
+        return ca.vertcat(p_n, q_n, CR_n.T, AR_n.T, BC_n.T, ER_n)
+
+    def step(self, Sp, pb, t, h):
+        """``substeps`` substeps of h / substeps (a short loop of calls, not an unrolled train)."""
+        n = self.opts.substeps
+        for k in range(n):
+            Sp = self.substep(Sp, pb, t + k * h / n, h / n)
+        return Sp
+
+    def blocks(self, Pp) -> dict:
+        return {n: self.params.sym(Pp, n) for n in self.params.blocks}
+
+    def bc_gauge(self, Sp):
+        return self.states.sym(Sp, "BC") - P_ATM
+
+    @cached_property
+    def chunk(self) -> ca.Function:
+        """``chunk(X, Pp, h) -> X_end`` for X = [Sp; t]: ``chunk_steps`` steps (mapaccum)."""
+        X = ca.MX.sym("X", self.states.size + 1)
+        Pp, h = ca.MX.sym("Pp", self.params.size), ca.MX.sym("h")
+        Sp, t = X[:-1], X[-1]
+        f = ca.Function("pneu_step", [X, Pp, h], [ca.vertcat(self.step(Sp, self.blocks(Pp), t, h), t + h)])
+        acc = f.mapaccum("pneu_acc", self.opts.chunk_steps)
+        out = acc(X, Pp, h)
+        return ca.Function("pneu_chunk", [X, Pp, h], [out[:, -1]], ["X", "Pp", "h"], ["X_end"])
+
+
+def pack_pneumatics(pm: PneumaticModel, train, cat, data: dict | None = None):
+    """(S0, Pp) of the pneumatics of ``train``: pipe charged to nominal pressure, brakes released."""
+    d = data or pneumatic_data()
+    N, nL = pm.N, pm.nL
+    T = d["temperature"]
+    RT = R_AIR * T
+    D = d["pipe_diameter"]
+    A = math.pi * D * D / 4
+    L = np.array([v.length for v in train.vehicles])
+    dx = np.repeat(L / pm.nc, pm.nc)
+    faces = []
+    for j in range(pm.M - 1):
+        boundary = (j + 1) % pm.nc == 0
+        dxf = 0.5 * (dx[j] + dx[j + 1])
+        faces.append([1.0 / dxf, d["pipe_friction"] * dxf / D + (d["hose_loss"] if boundary else 0.0)])
+    dist = []
+    for veh in train.vehicles:
+        p = veh.type.params
+        mode = veh.brake_mode
+        loaded = veh.mass >= p["empty_loaded_threshold"]
+        q = dict(V_AR=d["aux_reservoir_volume"], V_BC=d["cylinder_volume"],
+                 A_fill=d[f"fill_area_{mode}"], A_rel=d[f"release_area_{mode}"],
+                 A_fs=d["first_stage_area"], p_fs=d["first_stage_pressure"],
+                 A_qs=d["quick_service_area"], A_ar=d["aux_charge_area"],
+                 th=d["sensitivity_threshold"], inv_tau_CR=1.0 / d["control_reservoir_tau"],
+                 K_d=d["distributor_gain"], p_max=p["bc_max_loaded"] if loaded else p["bc_max_empty"],
+                 w_ep=1.0 if train.manoeuvre.electro_pneumatic else 0.0, t_ep=d["ep_delay"], has_brake=1.0)
+        dist.append([q[n] for n in Distributor.RUNTIME])
+    valves = []
+    for i in train.locos:
+        veh = train.vehicles[i]
+        q = dict(active=1.0 if veh.role in ("lead", "remote") else 0.0,
+                 delay=veh.radio_delay if veh.role == "remote" else 0.0,
+                 A_relay=d["relay_valve_area"], band=d["relay_band"], A_em=d["emergency_valve_area"],
+                 p_MR=d["main_reservoir"], p_nom=d["bp_nominal"], r_app=d["er_rate_application"],
+                 r_rel=d["er_rate_release"])
+        valves.append([q[n] for n in BrakeValve.RUNTIME])
+    sel = np.zeros((N, nL))
+    for j, i in enumerate(train.locos):
+        sel[i, j] = 1.0
+    ev = sorted(train.manoeuvre.brake_events)
+    cap = pm.cap
+    if len(ev) > cap:
+        raise ValueError(f"{len(ev)} brake events, capacity {cap}")
+    times, dred, dem, prev, prev_em = [], [], [], 0.0, 0.0
+    for t, red in ev:
+        em = 1.0 if red >= cat.brake["emergency_reduction"] - 1.0 else 0.0
+        times.append(t)
+        dred.append(red - prev)
+        dem.append(em - prev_em)
+        prev, prev_em = red, em
+    pad = cap - len(times)
+    cmd = times + [0.0] * pad + dred + [0.0] * pad + dem + [0.0] * pad
+    Pp = pm.params.pack({"face": np.array(faces).T.reshape(2, pm.M - 1), "cell": RT / (A * dx),
+                         "dist": np.array(dist).T, "valve": np.array(valves).T.reshape(len(BrakeValve.RUNTIME), nL),
+                         "sel": sel, "selT": sel.T, "g": [A, RT, math.sqrt(RT), 0.0], "cmd": cmd})
+    p0 = P_ATM + d["bp_nominal"]
+    S0 = pm.states.pack({"p": np.full(pm.M, p0), "q": np.zeros(pm.M - 1), "CR": np.full(N, p0),
+                         "AR": np.full(N, p0), "BC": np.full(N, P_ATM), "ER": np.full(nL, p0)})
+    return S0, Pp
+
+
+@dataclass
+class BrakeSeries:
+    """Pneumatic solution on a uniform time grid: gauge pressures [Pa]."""
+
+    t: np.ndarray        # (K,)
+    p_bc: np.ndarray     # (K, N) brake-cylinder gauge pressure
+    p_bp: np.ndarray     # (K, N) brake-pipe gauge pressure at each distributor
+    wall: float          # seconds spent solving
+
+    def arrival_times(self, drop: float = 0.3e5) -> np.ndarray:
+        """First time the pipe pressure at each vehicle is ``drop`` below its start [s]."""
+        below = self.p_bp <= self.p_bp[0] - drop
+        idx = np.argmax(below, axis=0).astype(float)
+        t = self.t[idx.astype(int)]
+        t[~below.any(axis=0)] = np.nan
+        return t
+
+
+_CHUNKS: dict = {}
+
+
+def _chunk_function(pm: PneumaticModel, compiled: bool):
+    """The chunk Function, compiled to C and cached by content when a compiler exists."""
+    if not compiled:
+        return pm.chunk
+    from .codegen.cache import cache_dir, compiler_identity, locked
+    import hashlib
+    import shutil
+    import subprocess
+    import tempfile
+    f = pm.chunk
+    key = hashlib.sha256((f.serialize() + ca.__version__ + compiler_identity("cc")).encode()).hexdigest()[:16]
+    if key in _CHUNKS:
+        return _CHUNKS[key]
+    if not compiler_identity("cc"):
+        return f
+    root = cache_dir()
+    folder = root / f"pneu-{key}"
+    so = folder / "pneu.so"
+    name = f"symtrain_pneu_{key[:12]}"
+    if not so.exists():
+        with locked(root / f"pneu-{key}.lock"):
+            if not so.exists():
+                root.mkdir(parents=True, exist_ok=True)
+                tmp = Path(tempfile.mkdtemp(prefix=f"tmp-{os.getpid()}-", dir=root))
+                try:
+                    ins = [ca.MX.sym(n, f.sparsity_in(i)) for i, n in enumerate(f.name_in())]
+                    g = ca.Function(name, ins, f.call(ins))
+                    g.generate(f"{name}.c", {"with_header": False})
+                    shutil.move(f"{name}.c", tmp / f"{name}.c")
+                    subprocess.run(["cc", "-O2", "-fPIC", "-shared", "-fvisibility=default",
+                                    "-fno-semantic-interposition", "-o", str(tmp / "pneu.so"),
+                                    str(tmp / f"{name}.c"), "-lm"], check=True, capture_output=True)
+                    if folder.exists():
+                        shutil.rmtree(folder, ignore_errors=True)
+                    os.replace(tmp, folder)
+                finally:
+                    shutil.rmtree(tmp, ignore_errors=True)
+    ext = ca.external(name, str(so))
+    _CHUNKS[key] = ext
+    return ext
+
+
+def solve_offline(train, cat, options: PneumaticOptions | None = None, duration: float | None = None,
+                  compiled: bool = True, data: dict | None = None) -> BrakeSeries:
+    """Integrate the pneumatics of ``train`` alone and return the pressure series.
+
+    The series is sampled every ``chunk_steps * step`` (default 10 x 5 ms = 50 ms).
+    """
+    opts = options or PneumaticOptions()
+    pm = PneumaticModel(len(train.vehicles), len(train.locos), opts, train.tables.brake_events)
+    S0, Pp = pack_pneumatics(pm, train, cat, data)
+    f = _chunk_function(pm, compiled)
+    h = opts.step
+    T = duration or train.simulation.duration
+    n = int(math.ceil(T / (h * opts.chunk_steps)))
+    X = np.concatenate([S0, [0.0]])
+    b_bc, b_p = pm.states.blocks["BC"], pm.states.blocks["p"]
+    ts, bc, bp = [0.0], [X[b_bc.slice()] - P_ATM], [X[b_p.slice()][::pm.nc] - P_ATM]
+    w0 = time.perf_counter()
+    for _ in range(n):
+        X = np.asarray(f(X, Pp, h)).ravel()
+        ts.append(X[-1])
+        bc.append(X[b_bc.slice()] - P_ATM)
+        bp.append(X[b_p.slice()][::pm.nc] - P_ATM)
+    wall = time.perf_counter() - w0
+    if not np.all(np.isfinite(X)):
+        raise FloatingPointError("pneumatic solution diverged (non-finite pressure)")
+    return BrakeSeries(np.array(ts), np.array(bc), np.array(bp), wall)
