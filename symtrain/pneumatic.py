@@ -43,6 +43,7 @@ PNEUMATIC_PARAMS = {
     "release_area_P": "area", "first_stage_area": "area", "first_stage_pressure": "pressure",
     "quick_service_area": "area", "aux_charge_area": "area", "sensitivity_threshold": "pressure",
     "control_reservoir_tau": "time", "distributor_gain": "ratio", "ep_delay": "time",
+    "accelerator_area": "area", "accelerator_threshold": "pressure", "accelerator_tau": "time",
 }
 
 
@@ -71,7 +72,7 @@ class PneumaticModel:
         self.M = self.N * self.nc
         N, M, nL = self.N, self.M, n_locos
         self.states = Layout([("p", M, 1), ("q", M - 1, 1), ("CR", N, 1), ("AR", N, 1),
-                              ("BC", N, 1), ("ER", nL, 1)])
+                              ("BC", N, 1), ("ACC", N, 1), ("ER", nL, 1)])
         self.params = Layout([("face", len(Pipe.FACE), M - 1), ("cell", M, 1),
                               ("dist", len(Distributor.RUNTIME), N),
                               ("valve", len(BrakeValve.RUNTIME), nL),
@@ -81,7 +82,7 @@ class PneumaticModel:
     def _fn(self):
         law, N, M, nL, cap = self.law, self.N, self.M, self.nL, self.cap
         fns = {"face": Pipe.face_function(law).map("bp_faces", "serial", M - 1, [4, 5], []),
-               "dist": Distributor.function(law, cap).map("distributors", "serial", N, [5, 6, 7, 8], [])}
+               "dist": Distributor.function(law, cap).map("distributors", "serial", N, [6, 7, 8, 9], [])}
         if nL:
             fns["valve"] = BrakeValve.function(law, cap).map("valves", "serial", nL, [3, 4, 5, 6], [])
         return fns
@@ -93,9 +94,9 @@ class PneumaticModel:
         g = pb["g"]
         A, RT, sRT = g[0], g[1], g[2]
         first = p[::self.nc] if self.nc > 1 else p          # distributor and valve cells
-        CR_n, AR_n, BC_n, m_out = self._fn["dist"](first.T, st.sym(Sp, "CR").T, st.sym(Sp, "AR").T,
-                                                   st.sym(Sp, "BC").T, pb["dist"], t, h,
-                                                   ca.vertcat(sRT, RT), pb["cmd"])
+        CR_n, AR_n, BC_n, ACC_n, m_out = self._fn["dist"](
+            first.T, st.sym(Sp, "CR").T, st.sym(Sp, "AR").T, st.sym(Sp, "BC").T, st.sym(Sp, "ACC").T,
+            pb["dist"], t, h, ca.vertcat(sRT, RT), pb["cmd"])
         src = -m_out.T
         ER_n = st.sym(Sp, "ER")
         if self.nL:
@@ -114,7 +115,7 @@ class PneumaticModel:
         else:
             srcM = src
         p_n = p + h * pb["cell"] * (net + srcM)
-        return ca.vertcat(p_n, q_n, CR_n.T, AR_n.T, BC_n.T, ER_n)
+        return ca.vertcat(p_n, q_n, CR_n.T, AR_n.T, BC_n.T, ACC_n.T, ER_n)
 
     def step(self, Sp, pb, t, h):
         """``substeps`` substeps of h / substeps (a short loop of calls, not an unrolled train)."""
@@ -167,7 +168,9 @@ def pack_pneumatics(pm: PneumaticModel, train, cat, data: dict | None = None):
                  A_qs=d["quick_service_area"], A_ar=d["aux_charge_area"],
                  th=d["sensitivity_threshold"], inv_tau_CR=1.0 / d["control_reservoir_tau"],
                  K_d=d["distributor_gain"], p_max=p["bc_max_loaded"] if loaded else p["bc_max_empty"],
-                 w_ep=1.0 if train.manoeuvre.electro_pneumatic else 0.0, t_ep=d["ep_delay"], has_brake=1.0)
+                 w_ep=1.0 if train.manoeuvre.electro_pneumatic else 0.0, t_ep=d["ep_delay"], has_brake=1.0,
+                 A_acc=d["accelerator_area"], th_acc=d["accelerator_threshold"],
+                 inv_tau_acc=1.0 / d["accelerator_tau"])
         dist.append([q[n] for n in Distributor.RUNTIME])
     valves = []
     for i in train.locos:
@@ -199,7 +202,8 @@ def pack_pneumatics(pm: PneumaticModel, train, cat, data: dict | None = None):
                          "sel": sel, "selT": sel.T, "g": [A, RT, math.sqrt(RT), 0.0], "cmd": cmd})
     p0 = P_ATM + d["bp_nominal"]
     S0 = pm.states.pack({"p": np.full(pm.M, p0), "q": np.zeros(pm.M - 1), "CR": np.full(N, p0),
-                         "AR": np.full(N, p0), "BC": np.full(N, P_ATM), "ER": np.full(nL, p0)})
+                         "AR": np.full(N, p0), "BC": np.full(N, P_ATM), "ACC": np.full(N, p0),
+                         "ER": np.full(nL, p0)})
     return S0, Pp
 
 

@@ -40,6 +40,9 @@ cylinder BC:
   and exhausts through the G or P release choke, each gated by ``(p* - BC)``;
 * the AR recharges from the pipe through a check valve; during the first stage the
   quick-service chamber vents the pipe locally (faster propagation);
+* an emergency accelerator vents the pipe locally when it drops faster than a service
+  application can (rate sensed by a choked chamber), so the emergency front is relayed
+  from wagon to wagon at 250-300 m/s as UIC 540 requires;
 * electro-pneumatic mode (runtime weight ``w_ep``): the distributor acts on the command
   ``reduction(t - t_ep)`` sent over the data line instead of its local pipe pressure.
 """
@@ -102,16 +105,17 @@ class Pipe:
 
 class Distributor:
     RUNTIME = ("V_AR", "V_BC", "A_fill", "A_rel", "A_fs", "p_fs", "A_qs", "A_ar", "th",
-               "inv_tau_CR", "K_d", "p_max", "w_ep", "t_ep", "has_brake")
+               "inv_tau_CR", "K_d", "p_max", "w_ep", "t_ep", "has_brake",
+               "A_acc", "th_acc", "inv_tau_acc")
 
     @staticmethod
     def function(law: Law, cap: int) -> ca.Function:
-        """``dist(p_bp, CR, AR, BC, p, t, h, g, cmd) -> (CR+, AR+, BC+, m_out)``.
+        """``dist(p_bp, CR, AR, BC, ACC, p, t, h, g, cmd) -> (CR+, AR+, BC+, ACC+, m_out)``.
 
         ``m_out`` [kg/s] is the air taken from the pipe (AR charging + quick service);
         ``g = (sqrt(RT), RT)``; ``cmd`` the command table (times, reductions) for EP mode.
         """
-        pbp, CR, AR, BC = (ca.SX.sym(n) for n in ("p_bp", "CR", "AR", "BC"))
+        pbp, CR, AR, BC, ACC = (ca.SX.sym(n) for n in ("p_bp", "CR", "AR", "BC", "ACC"))
         t, h = ca.SX.sym("t"), ca.SX.sym("h")
         p = ca.SX.sym("p", len(Distributor.RUNTIME))
         g = ca.SX.sym("g", 2)
@@ -132,13 +136,19 @@ class Distributor:
         m_out = q["A_rel"] * g_out * orifice(law, 1.0, BC, P_ATM, sRT)
         m_ar = q["A_ar"] * orifice(law, 1.0, pbp, AR, sRT)       # check valve: pipe -> AR only
         m_qs = q["A_qs"] * first * orifice(law, 1.0, pbp, P_ATM, sRT)
+        # emergency accelerator: a chamber following the pipe through a choke measures the
+        # rate of the pipe drop (ACC - p_bp ~ tau_acc * (-dp/dt)); a fast drop opens a local
+        # vent, which relays the emergency front along the train
+        acc = law.clip01((ACC - pbp - q["th_acc"]) / 2e4)
+        m_acc = q["A_acc"] * acc * orifice(law, 1.0, pbp, P_ATM, sRT)
+        ACC_next = ACC + h * (pbp - ACC) * q["inv_tau_acc"]
         CR_next = CR + h * (1 - a) * (pbp - CR) * q["inv_tau_CR"]
         AR_next = AR + h * RT / q["V_AR"] * (m_ar - m_in)
         BC_next = BC + h * RT / q["V_BC"] * (m_in - m_out)
-        return ca.Function("distributor", [pbp, CR, AR, BC, p, t, h, g, cmd],
-                           [CR_next, AR_next, BC_next, m_ar + m_qs],
-                           ["p_bp", "CR", "AR", "BC", "p", "t", "h", "g", "cmd"],
-                           ["CR_next", "AR_next", "BC_next", "m_out"])
+        return ca.Function("distributor", [pbp, CR, AR, BC, ACC, p, t, h, g, cmd],
+                           [CR_next, AR_next, BC_next, ACC_next, m_ar + m_qs + m_acc],
+                           ["p_bp", "CR", "AR", "BC", "ACC", "p", "t", "h", "g", "cmd"],
+                           ["CR_next", "AR_next", "BC_next", "ACC_next", "m_out"])
 
 
 class BrakeValve:
@@ -164,7 +174,9 @@ class BrakeValve:
         ER_next = ER + h * rate * q["active"]
         up = law.clip01((ER - pbp) / q["band"])
         down = law.clip01((pbp - ER) / q["band"])
-        m = (q["A_relay"] * (up * orifice(law, 1.0, P_ATM + q["p_MR"], pbp, sRT)
+        # in emergency the feed from the main reservoir is cut off (the valve's emergency
+        # position), otherwise the relay valve would refill the pipe it is venting
+        m = (q["A_relay"] * (up * (1 - em) * orifice(law, 1.0, P_ATM + q["p_MR"], pbp, sRT)
                              - down * orifice(law, 1.0, pbp, P_ATM, sRT))
              - q["A_em"] * em * orifice(law, 1.0, pbp, P_ATM, sRT))
         return ca.Function("brake_valve", [pbp, ER, p, t, h, g, cmd], [ER_next, m * q["active"]],

@@ -25,3 +25,6 @@ sensitivity_threshold:  {value: 0.1 bar,   source: "[D] control-reservoir minus 
 control_reservoir_tau:  {value: 10 s,      source: "[D] CR equalising choke: 0.3 bar/60 s absorbed, 0.6 bar/6 s applies (tested)"}
 distributor_gain:       {value: 2.533,     source: "[D] 3.8 bar / 1.5 bar"}
 ep_delay:               {value: 0.1 s,     source: "[D] electro-pneumatic command delay over the DAC data line"}
+accelerator_area:       {value: 1 cm2,     source: "[D] emergency accelerator vent per distributor; calibrated: 250-300 m/s propagation (tested)"}
+accelerator_threshold:  {value: 0.3 bar,   source: "[D] trips at about 1.5 bar/s of pipe drop (tau 0.2 s); full service drops at 0.35 bar/s; above ~0.4 bar the relay fails and the front slows to ~150 m/s"}
+accelerator_tau:        {value: 0.2 s,     source: "[D] accelerator chamber choke"}
