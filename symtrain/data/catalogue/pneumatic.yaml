@@ -13,9 +13,9 @@ er_rate_application:    {value: 0.35 bar/s, source: "[D] service reduction of th
 er_rate_release:        {value: 1 bar/s,   source: "[D] equalising reservoir recharge"}
 aux_reservoir_volume:   {value: 150 l,     source: "[D] UIC freight auxiliary reservoir for a 16in cylinder"}
 cylinder_volume:        {value: 15 l,      source: "[D] 16in cylinder at working stroke incl. dead volume"}
-fill_area_G:            {value: 1.6 mm2,   source: "[D] calibrated: G application t95 inside 18-30 s (tested)"}
-fill_area_P:            {value: 9 mm2,     source: "[D] calibrated: P application inside 3-5 s (tested)"}
-release_area_G:         {value: 1.5 mm2,   source: "[D] calibrated: G release to 0.4 bar inside 45-60 s (tested)"}
+fill_area_G:            {value: 1.22 mm2,   source: "[D] calibrated: G application t95 inside 18-30 s (tested)"}
+fill_area_P:            {value: 7.5 mm2,     source: "[D] calibrated: P application inside 3-5 s (tested)"}
+release_area_G:         {value: 1.33 mm2,   source: "[D] calibrated: G release to 0.4 bar inside 45-60 s (tested)"}
 release_area_P:         {value: 4.5 mm2,   source: "[D] calibrated: P release inside 15-20 s (tested)"}
 first_stage_area:       {value: 12 mm2,    source: "[D] quick first stage of the cylinder"}
 first_stage_pressure:   {value: 0.5 bar,   source: "[D] physics.md 6.2 (0.4-0.7 bar)"}

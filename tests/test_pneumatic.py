@@ -1,0 +1,185 @@
+"""UIC pneumatic brake: the figures UIC requires, conservation, grid convergence, and the
+offline and coupled routes on a braking manoeuvre."""
+import casadi as ca
+import numpy as np
+import pytest
+
+from symtrain.components._law import Law
+from symtrain.components.pneumatic import P_ATM, R_AIR, Distributor
+from symtrain.config import DEFAULT_TRAIN
+from symtrain.options import PneumaticOptions, Smoothing
+from symtrain.pneumatic import PneumaticModel, pack_pneumatics, pneumatic_data, solve_offline
+
+from conftest import requires_cc
+from factories import build, train_dict
+
+LEAD = {"type": "E402B", "role": "lead"}
+
+
+def pipe_train(n_wagons, manoeuvre, payload="100 %", mode="G", duration="60 s", **kw):
+    d = train_dict([LEAD, {"type": "Sgmmns", "payload": payload, "count": n_wagons, "brake_mode": mode}],
+                   manoeuvre=manoeuvre, simulation={"duration": duration}, **kw)
+    return build(d)
+
+
+def test_emergency_propagation_speed_on_1500_m():
+    train, cat = pipe_train(108, {"kind": "emergency_brake"})
+    assert 1450 < train.length < 1510
+    s = solve_offline(train, cat, duration=15.0)
+    pos = train.centre_offsets()
+    for drop in (0.3e5, 0.6e5):
+        arr = s.arrival_times(drop)
+        far = pos > 200
+        speed = 1 / np.polyfit(pos[far], arr[far], 1)[0]
+        assert 250 <= speed <= 300, speed
+
+
+def test_full_service_gives_3_8_bar_and_3_5_bar_pipe():
+    train, cat = pipe_train(20, {"kind": "service_brake"})
+    s = solve_offline(train, cat, duration=60.0)
+    assert s.p_bc[-1, 1:] == pytest.approx(3.8e5, abs=0.1e5)
+    assert s.p_bp[-1] == pytest.approx(3.5e5, abs=0.05e5)
+
+
+def test_empty_wagon_load_device():
+    train, cat = pipe_train(3, {"kind": "emergency_brake"}, payload="0 %")
+    s = solve_offline(train, cat, duration=60.0)
+    assert s.p_bc[-1, 1:] == pytest.approx(1.6e5, abs=0.05e5)
+
+
+def _fill_release(mode, release_at):
+    man = {"kind": "custom", "profile": [{"t": "0 s", "command": 0}],
+           "brake": [{"t": "1 s", "application": "emergency"}, {"t": f"{release_at} s", "application": "release"}]}
+    train, cat = pipe_train(1, man, mode=mode, duration=f"{release_at + 70} s")
+    s = solve_offline(train, cat, duration=release_at + 70.0)
+    bc, t = s.p_bc[:, 1], s.t
+    start = t[np.argmax(bc > 0.05e5)]
+    t95 = t[np.argmax(bc >= 0.95 * 3.8e5)] - start
+    after = t >= release_at
+    t_rel = t[after][np.argmax(bc[after] <= 0.4e5)] - release_at
+    return t95, t_rel
+
+
+def test_G_mode_times_inside_UIC_bands():
+    fill, release = _fill_release("G", 40)
+    assert 18 <= fill <= 30 and 45 <= release <= 60, (fill, release)
+
+
+def test_P_mode_times_inside_UIC_bands():
+    fill, release = _fill_release("P", 15)
+    assert 3 <= fill <= 5 and 15 <= release <= 20, (fill, release)
+
+
+def _distributor_response(rate_bar_s, duration):
+    """BC gauge pressure [bar] when the pipe at a distributor falls at a constant rate."""
+    d = pneumatic_data()
+    law = Law(Smoothing())
+    f = Distributor.function(law, 4)
+    q = dict(V_AR=d["aux_reservoir_volume"], V_BC=d["cylinder_volume"], A_fill=d["fill_area_G"],
+             A_rel=d["release_area_G"], A_fs=d["first_stage_area"], p_fs=d["first_stage_pressure"],
+             A_qs=d["quick_service_area"], A_ar=d["aux_charge_area"], th=d["sensitivity_threshold"],
+             inv_tau_CR=1 / d["control_reservoir_tau"], K_d=d["distributor_gain"], p_max=3.8e5,
+             w_ep=0.0, t_ep=0.0, has_brake=1.0, A_acc=d["accelerator_area"],
+             th_acc=d["accelerator_threshold"], inv_tau_acc=1 / d["accelerator_tau"])
+    p = [q[n] for n in Distributor.RUNTIME]
+    RT = R_AIR * 293.0
+    p0 = P_ATM + 5e5
+    CR, AR, BC, ACC = p0, p0, P_ATM, p0
+    h = 2.5e-3
+    peak = 0.0
+    for k in range(int(duration / h)):
+        pbp = p0 - rate_bar_s * 1e5 * k * h
+        CR, AR, BC, ACC, _ = (float(v) for v in f(pbp, CR, AR, BC, ACC, p, k * h, h, [np.sqrt(RT), RT], np.zeros(12)))
+        peak = max(peak, BC - P_ATM)
+    return peak / 1e5
+
+
+def test_insensitive_to_slow_drop():
+    # 0.3 bar in 60 s (leakage): the brake must not apply
+    assert _distributor_response(0.3 / 60, 60.0) < 0.05
+
+
+def test_sensitive_to_0_6_bar_in_6_s():
+    assert _distributor_response(0.6 / 6, 6.0) > 0.4
+
+
+def test_air_mass_conserved_in_closed_pipe():
+    # wagons only (no brake valve), pipe pressures perturbed upwards (no application):
+    # air moves between cells and into the auxiliary reservoirs, none leaves
+    d = train_dict([{"type": "Sgmmns", "payload": "50 %", "count": 12}])
+    train, cat = build(d)
+    pm = PneumaticModel(12, 0, PneumaticOptions(cells_per_vehicle=2), 4)
+    S0, Pp = pack_pneumatics(pm, train, cat)
+    st = pm.states
+    S0 = S0.copy()
+    j = np.arange(pm.M)
+    S0[st.blocks["p"].slice()] += 0.2e5 * (1 + np.sin(j / 3.0)) / 2
+    data = pneumatic_data()
+    RT = R_AIR * data["temperature"]
+    V = RT / pm.params.unpack(Pp, "cell")
+
+    def mass(S):
+        return (np.sum(st.unpack(S, "p") * V) + np.sum(st.unpack(S, "AR")) * data["aux_reservoir_volume"]
+                + np.sum(st.unpack(S, "BC")) * data["cylinder_volume"]) / RT
+
+    X = np.concatenate([S0, [0.0]])
+    m0 = mass(S0)
+    f = pm.chunk
+    for _ in range(5):
+        X = np.asarray(f(X, Pp, 1e-3)).ravel()
+    S = X[:-1]
+    assert np.ptp(st.unpack(S, "p")) < np.ptp(st.unpack(S0, "p"))     # the pipe equalises
+    assert abs(mass(S) - m0) < 1e-12 * m0
+
+
+def test_grid_convergence_of_the_pipe():
+    """Refining the pipe grid (same time step) shrinks the change of the solution."""
+    train, cat = pipe_train(30, {"kind": "service_brake"})
+    res = {}
+    for nc in (1, 2, 4):
+        s = solve_offline(train, cat, PneumaticOptions(cells_per_vehicle=nc, step=2.5e-3 / 4, chunk_steps=80),
+                          duration=6.0)
+        res[nc] = (s.p_bp[np.searchsorted(s.t, 3.0)], s.p_bc[np.searchsorted(s.t, 5.0)])
+    for q in (0, 1):
+        e12 = np.max(np.abs(res[1][q] - res[2][q]))
+        e24 = np.max(np.abs(res[2][q] - res[4][q]))
+        assert e24 < e12, (q, e12, e24)
+    assert np.max(np.abs(res[2][1] - res[4][1])) < 0.01e5        # cylinders within 10 mbar
+
+
+@requires_cc
+def test_braking_offline_and_coupled_agree():
+    """Reference train, emergency from 30 km/h: max compressive force within 2 %."""
+    import yaml
+    d = yaml.safe_load(DEFAULT_TRAIN.read_text())
+    d["manoeuvre"] = {"kind": "emergency_brake", "initial_speed": "30 km/h"}
+    d["simulation"].update(duration="40 s", stop_when_stopped=True)
+    from symtrain.simulator import Simulator
+    out = {}
+    for model in ("offline", "coupled"):
+        d["brake"] = {"model": model}
+        train, cat = build(d)
+        out[model] = Simulator(train, cat).run()
+    a, b = out["offline"], out["coupled"]
+    assert a.max_compression.max() == pytest.approx(b.max_compression.max(), rel=0.02)
+    assert a.stopped_early and b.stopped_early
+    # both read the same pneumatics: cylinder pressures agree to the series sampling
+    k = min(len(a.t), len(b.t))
+    assert np.max(np.abs(a["p_bc"][:k] - b["p_bc"][:k])) < 0.05e5
+
+
+@requires_cc
+def test_electro_pneumatic_applies_all_at_once():
+    man = {"kind": "emergency_brake", "initial_speed": "30 km/h"}
+    d = train_dict([LEAD, {"type": "Sgmmns", "payload": "100 %", "count": 60}], manoeuvre=man,
+                   simulation={"duration": "30 s", "stop_when_stopped": True})
+    d["brake"] = {"model": "offline", "electro_pneumatic": True}
+    train, cat = build(d)
+    s = solve_offline(train, cat, duration=10.0)
+    start = np.array([s.t[np.argmax(s.p_bc[:, k] > 0.05e5)] for k in range(1, len(train.vehicles))])
+    assert np.ptp(start) < 0.1                      # every distributor at once (0.1 s EP delay)
+    from symtrain.simulator import Simulator
+    ep = Simulator(train, cat).run()
+    d["brake"] = {"model": "offline"}
+    conv = Simulator(*build(d)).run()
+    assert ep.max_compression.max() < conv.max_compression.max()
