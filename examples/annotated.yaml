@@ -68,6 +68,11 @@ manoeuvre:
     - {t: 70 s, application: release}
   driver: {kp: 0.9 1/s, ki: 0.25 1/s2}       # PID gains (per acceleration, scaled by the train)
 
+brake:
+  model: coupled                   # empirical (fast) | offline (pipe solved first) | coupled (in the kernel)
+  electro_pneumatic: false         # true: distributors follow the DAC data-line command
+  cells_per_vehicle: 1             # pipe grid
+
 simulation:
   scheme: rk4                      # euler | heun | midpoint | rk3 | rk4 | semi_implicit_euler
   step: 5 ms                       # fixed step (runtime data: changing it does not recompile)

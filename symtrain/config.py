@@ -21,7 +21,7 @@ from .units import UnitError, parse_quantity
 
 DEFAULT_TRAIN = Path(__file__).parent / "data" / "trains" / "reference.yaml"
 # recorded quantities (symtrain.model.Model.outputs); x, v and F are always kept
-OUTPUT_NAMES = ("x", "v", "delta", "F", "p_bc", "bp_drop", "F_B", "F_dem", "F_creep", "slip", "u", "v_ref")
+OUTPUT_NAMES = ("x", "v", "delta", "F", "p_bc", "p_bp", "F_B", "F_dem", "F_creep", "slip", "u", "v_ref")
 
 
 class _Node:

@@ -49,9 +49,42 @@ def plot_speed(res, ax=None):
     return ax
 
 
+def plot_pressure_along(res, ax=None, times=(1.0, 2.0, 5.0, 10.0, 20.0)):
+    """Brake-pipe (dashed) and cylinder (solid) pressure along the train at chosen times."""
+    ax = ax or plt.figure(figsize=(9, 4.5)).gca()
+    idx = np.arange(len(res.vehicles))
+    for t in times:
+        if t > res.t[-1]:
+            continue
+        k = int(np.searchsorted(res.t, t))
+        line, = ax.plot(idx, res["p_bc"][k] / 1e5, "-", label=f"BC, t = {t:g} s")
+        ax.plot(idx, res["p_bp"][k] / 1e5, "--", color=line.get_color(), lw=1)
+    ax.set_xlabel("vehicle (from the head)")
+    ax.set_ylabel("pressure [bar] (solid: cylinder, dashed: pipe)")
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3)
+    return ax
+
+
+def plot_pressure_time(res, ax=None):
+    """Pipe and cylinder pressure of the head, middle and tail vehicles over time."""
+    ax = ax or plt.figure(figsize=(9, 4.5)).gca()
+    n = len(res.vehicles)
+    for k in sorted({1 if n > 1 else 0, n // 2, n - 1}):
+        line, = ax.plot(res.t, res["p_bc"][:, k] / 1e5, "-", label=f"BC {res.vehicles[k]}")
+        ax.plot(res.t, res["p_bp"][:, k] / 1e5, "--", color=line.get_color(), lw=1)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("pressure [bar] (solid: cylinder, dashed: pipe)")
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3)
+    return ax
+
+
 def plot_all(res, folder: Path):
-    for name, fn in (("coupler_forces", plot_coupler_forces), ("extremes", plot_extremes),
-                     ("speed", plot_speed)):
+    figs = [("coupler_forces", plot_coupler_forces), ("extremes", plot_extremes), ("speed", plot_speed)]
+    if res.meta.get("braking"):
+        figs += [("pressure_along_train", plot_pressure_along), ("pressure_time", plot_pressure_time)]
+    for name, fn in figs:
         ax = fn(res)
         ax.set_title(f"{res.train_name}: {name.replace('_', ' ')}")
         ax.figure.tight_layout()

@@ -45,7 +45,7 @@ class Result:
 
     @classmethod
     def from_run(cls, tr, model, out, h, kernel, P):
-        keep = set(tr.simulation.outputs or model.outputs.blocks) | {"x", "v", "F", "v_ref"}
+        keep = set(tr.simulation.outputs or model.outputs.blocks) | {"x", "v", "F", "v_ref", "p_bc", "p_bp"}
         data = {n: out.Y[:, model.outputs.blocks[n].slice()] for n in model.outputs.blocks if n in keep}
         names = [v.name for v in tr.vehicles]
         coup = [f"{names[i]}-{names[i + 1]}" for i in range(len(names) - 1)]
@@ -54,7 +54,8 @@ class Result:
                    out.steps * h, out.steps, h, out.status == 3,
                    kernel.backend.value == "compiled",
                    {"kernel": kernel.key[:16], "compiled_now": kernel.compiled_now,
-                    "source": tr.source, "scheme": tr.simulation.scheme})
+                    "source": tr.source, "scheme": tr.simulation.scheme,
+                    "braking": bool(tr.manoeuvre.brake_events)})
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.data[name]
@@ -100,7 +101,18 @@ class Result:
                          for i in range(len(self.couplers))],
             **self.meta,
         }
+        if self.meta.get("braking"):
+            s["brake_application_s"] = [None if np.isnan(a) else float(a) for a in self.application_times()]
+            s["stopping_distance_m"] = s["distance_m"] if self.stopped_early else None
         return s
+
+    def application_times(self, threshold: float = 0.1e5) -> np.ndarray:
+        """First recorded time each brake cylinder exceeds ``threshold`` [Pa] (nan: never)."""
+        pbc = self.data["p_bc"]
+        above = pbc > threshold
+        t = self.t[np.argmax(above, axis=0)].astype(float)
+        t[~above.any(axis=0)] = np.nan
+        return t
 
     def save(self, folder, plots: bool = True) -> Path:
         folder = Path(folder)
