@@ -20,6 +20,7 @@ from .units import UnitError, parse_quantity
 BUNDLED = Path(__file__).parent / "data" / "catalogue"
 
 BLOCK_TYPES = ("cast_iron", "composite")
+LOAD_DEVICES = ("changeover", "proportional", "none")
 
 _COMMON = {
     "length": "length", "axles": "ratio", "wheel_diameter": "length",
@@ -29,7 +30,7 @@ _COMMON = {
     "brake_cylinder_area": "area", "brake_return_spring": "force",
     "brake_rigging_ratio": "ratio", "brake_rigging_efficiency": "ratio",
     "brake_blocks": "ratio", "brake_block_type": "block", "bc_max_loaded": "pressure",
-    "bc_max_empty": "pressure", "empty_loaded_threshold": "mass",
+    "bc_max_empty": "pressure", "empty_loaded_threshold": "mass", "load_device": "device",
 }
 VEHICLE_PARAMS = {
     "wagon": {**_COMMON, "tare": "mass", "rotating_mass_factor_loaded": "ratio",
@@ -97,9 +98,10 @@ def read_values(raw, spec: dict, file, path: str, *, partial: bool = False) -> t
             src = str(item.get("source", ""))
             item = item["value"]
         dim = spec[name]
-        if dim == "block":
-            if item not in BLOCK_TYPES:
-                raise InputError(file, where, f"expected one of {', '.join(BLOCK_TYPES)}, got {item!r}")
+        if dim in ("block", "device"):
+            options = BLOCK_TYPES if dim == "block" else LOAD_DEVICES
+            if item not in options:
+                raise InputError(file, where, f"expected one of {', '.join(options)}, got {item!r}")
             values[name] = item
         else:
             try:
@@ -126,6 +128,23 @@ def _load_yaml(file: Path):
         raise InputError(file, "", f"not valid YAML: {err}") from None
 
 
+def max_cylinder_pressure(veh) -> float:
+    """Load device: maximum brake-cylinder pressure [Pa gauge] of a vehicle.
+
+    ``changeover``: empty setting below the threshold gross mass, loaded above;
+    ``proportional``: linear in the payload between the empty and loaded settings
+    (automatic load-proportional braking); ``none``: always the loaded setting.
+    """
+    p = veh.type.params
+    dev = p["load_device"]
+    if dev == "none":
+        return p["bc_max_loaded"]
+    if dev == "proportional" and p["capacity"] > 0:
+        f = min(1.0, max(0.0, veh.payload / p["capacity"]))
+        return p["bc_max_empty"] + f * (p["bc_max_loaded"] - p["bc_max_empty"])
+    return p["bc_max_loaded"] if veh.mass >= p["empty_loaded_threshold"] else p["bc_max_empty"]
+
+
 class Catalogue:
     """Vehicle types, coupler sets, adhesion sets and brake data, in SI.
 
@@ -134,6 +153,19 @@ class Catalogue:
     extra : sequence of path
         User catalogue folders, searched before the bundled one.
     """
+
+    _bundled_cache = None
+
+    @classmethod
+    def bundled(cls) -> "Catalogue":
+        """A fresh copy of the bundled catalogue (read from disk once per process)."""
+        if cls._bundled_cache is None:
+            cls._bundled_cache = cls()
+        base = cls._bundled_cache
+        new = cls.__new__(cls)
+        new.vehicles, new.couplers = dict(base.vehicles), dict(base.couplers)
+        new.contact, new.adhesion, new.brake = base.contact, base.adhesion, base.brake
+        return new
 
     def __init__(self, extra=()):
         self.vehicles: dict[str, Entry] = {}

@@ -53,6 +53,16 @@ def cmd_run(args) -> int:
     return 0
 
 
+def cmd_study(args) -> int:
+    from .study import load_spec, run_study
+    spec = load_spec(args.study)
+    out = Path(args.out) if args.out else Path("symtrain-studies") / spec.name
+    rep = run_study(spec, out, scheduler=args.scheduler, workers=args.workers, progress=not args.no_progress)
+    print(f"study {spec.name}: {rep.runs} runs ({rep.ran_now} now, {rep.runs - rep.ran_now} already done), "
+          f"{rep.failed} failed, {rep.compilations} kernel compilations, {rep.wall:.1f} s; results in {out}")
+    return 0
+
+
 def cmd_check(args) -> int:
     from .config import load
     train, _ = load(args.train)
@@ -73,6 +83,13 @@ def main(argv=None) -> int:
     r.add_argument("--no-save", action="store_true", help="print the summary only")
     r.add_argument("--backend", choices=("compiled", "vm"), help="override the file's backend")
     r.set_defaults(fn=cmd_run)
+    st = sub.add_parser("study", help="run (or resume) a population study")
+    st.add_argument("study", help="YAML study file")
+    st.add_argument("--out", help="study folder (default symtrain-studies/<name>)")
+    st.add_argument("--scheduler", help="Dask scheduler address; default: a local process pool")
+    st.add_argument("--workers", type=int, help="local pool size (default: all cores)")
+    st.add_argument("--no-progress", action="store_true")
+    st.set_defaults(fn=cmd_study)
     c = sub.add_parser("check", help="validate a train file without simulating")
     c.add_argument("train")
     c.set_defaults(fn=cmd_check)

@@ -109,7 +109,7 @@ def parse(raw, file="<input>") -> tuple[Train, Catalogue]:
     top = _Node(file, "", raw, ("name", "catalogue", "vehicle_types", "coupler_types", "train",
                                 "track", "adhesion", "manoeuvre", "simulation", "brake"))
     extra = [(Path(file).parent / p) for p in top.listof("catalogue")]
-    cat = Catalogue(extra)
+    cat = Catalogue(extra) if extra else Catalogue.bundled()
     for name, item in (top.get("vehicle_types", {}) or {}).items():
         n = _Node(file, f"vehicle_types.{name}", item, ("base", "params"))
         cat.vehicles[name] = cat.derive_vehicle(n.get("base", required=True), name,
@@ -321,7 +321,7 @@ def _manoeuvre(file, raw, cat):
 
 
 def _brake(file, raw, sim):
-    b = _Node(file, "brake", raw, ("model", "electro_pneumatic", "cells_per_vehicle", "step"))
+    b = _Node(file, "brake", raw, ("model", "electro_pneumatic", "cells_per_vehicle", "step", "ep_delay"))
     model = BrakeModel(b.choice("model", tuple(m.value for m in BrakeModel), "empirical"))
     ep = b.boolean("electro_pneumatic", False)
     if ep and model is BrakeModel.EMPIRICAL:
@@ -337,7 +337,8 @@ def _brake(file, raw, sim):
     else:
         h_p = b.qty("step", "time", "2.5 ms", minimum=0.0, strict_min=True)
         opts = PneumaticOptions(cells_per_vehicle=cells, step=h_p, chunk_steps=max(1, int(round(0.05 / h_p))))
-    return BrakeSettings(model=model, pneumatic=opts), ep
+    return BrakeSettings(model=model, pneumatic=opts,
+                         ep_delay=b.qty("ep_delay", "time", None, minimum=0.0)), ep
 
 
 def _simulation(file, raw):

@@ -9,7 +9,7 @@ import math
 
 import numpy as np
 
-from .catalogue import Catalogue
+from .catalogue import Catalogue, max_cylinder_pressure
 from .components.adhesion import hertz, kalker_c11
 from .components.brake import signal_delays
 from .components.coupler import COUPLERS
@@ -44,7 +44,6 @@ def vehicle_vector(train: Train, cat: Catalogue, delays: np.ndarray, dist: np.nd
             phi = veh.payload / p["capacity"] if p["capacity"] > 0 else 0.0
             lam = p["rotating_mass_factor_empty"] + phi * (p["rotating_mass_factor_loaded"] - p["rotating_mass_factor_empty"])
             cda = p["drag_area_empty"] + phi * (p["drag_area_loaded"] - p["drag_area_empty"])
-        loaded = m >= p["empty_loaded_threshold"]
         d = dict(
             m=m, inv_m_eq=1.0 / (m * (1 + lam)), inv_L=1.0 / p["length"],
             A_run=p["davis_a"] * m * G + p["davis_a_axle"] * p["axles"],
@@ -53,7 +52,7 @@ def vehicle_vector(train: Train, cat: Catalogue, delays: np.ndarray, dist: np.nd
             A_cyl=p["brake_cylinder_area"], F_ret=p["brake_return_spring"],
             rig=p["brake_rigging_ratio"] * p["brake_rigging_efficiency"],
             kb=1.0 / (1e3 * p["brake_blocks"]), **BLOCK_LAWS[p["brake_block_type"]],
-            p_max=p["bc_max_loaded"] if loaded else p["bc_max_empty"],
+            p_max=max_cylinder_pressure(veh),
             K_d=br["distributor_gain"],
             inv_tau_fill=3.0 / br[f"fill_time_{veh.brake_mode}"],         # 95 % in t95
             inv_tau_rel=math.log(3.8 / 0.4) / br[f"release_time_{veh.brake_mode}"],

@@ -27,7 +27,7 @@ import casadi as ca
 import numpy as np
 import yaml
 
-from .catalogue import BUNDLED, read_values
+from .catalogue import BUNDLED, max_cylinder_pressure, read_values
 from .components._law import Law
 from .components.pneumatic import P_ATM, R_AIR, BrakeValve, Distributor, Pipe
 from .layout import Layout
@@ -161,14 +161,14 @@ def pack_pneumatics(pm: PneumaticModel, train, cat, data: dict | None = None):
     for veh in train.vehicles:
         p = veh.type.params
         mode = veh.brake_mode
-        loaded = veh.mass >= p["empty_loaded_threshold"]
         q = dict(V_AR=d["aux_reservoir_volume"], V_BC=d["cylinder_volume"],
                  A_fill=d[f"fill_area_{mode}"], A_rel=d[f"release_area_{mode}"],
                  A_fs=d["first_stage_area"], p_fs=d["first_stage_pressure"],
                  A_qs=d["quick_service_area"], A_ar=d["aux_charge_area"],
                  th=d["sensitivity_threshold"], inv_tau_CR=1.0 / d["control_reservoir_tau"],
-                 K_d=d["distributor_gain"], p_max=p["bc_max_loaded"] if loaded else p["bc_max_empty"],
-                 w_ep=1.0 if train.manoeuvre.electro_pneumatic else 0.0, t_ep=d["ep_delay"], has_brake=1.0,
+                 K_d=d["distributor_gain"], p_max=max_cylinder_pressure(veh),
+                 w_ep=1.0 if train.manoeuvre.electro_pneumatic else 0.0,
+                 t_ep=train.brake.ep_delay if train.brake.ep_delay is not None else d["ep_delay"], has_brake=1.0,
                  A_acc=d["accelerator_area"], th_acc=d["accelerator_threshold"],
                  inv_tau_acc=1.0 / d["accelerator_tau"])
         dist.append([q[n] for n in Distributor.RUNTIME])

@@ -107,6 +107,7 @@ class BrakeSettings:
 
     model: BrakeModel = BrakeModel.EMPIRICAL
     pneumatic: PneumaticOptions = field(default_factory=PneumaticOptions)
+    ep_delay: float | None = None   # [s] electro-pneumatic command delay (None: catalogue)
 
 
 @dataclass(frozen=True)

@@ -183,3 +183,23 @@ def test_electro_pneumatic_applies_all_at_once():
     d["brake"] = {"model": "offline"}
     conv = Simulator(*build(d)).run()
     assert ep.max_compression.max() < conv.max_compression.max()
+
+
+def test_load_proportional_device():
+    man = {"kind": "emergency_brake"}
+    d = train_dict([LEAD, {"type": "Prop", "payload": "50 %", "count": 2}], manoeuvre=man,
+                   simulation={"duration": "60 s"},
+                   vehicle_types={"Prop": {"base": "Sgmmns", "params": {"load_device": "proportional"}}})
+    train, cat = build(d)
+    s = solve_offline(train, cat, duration=60.0)
+    assert s.p_bc[-1, 1:] == pytest.approx(1.6e5 + 0.5 * (3.8e5 - 1.6e5), abs=0.05e5)
+
+
+def test_configurable_ep_delay():
+    d = train_dict([LEAD, {"type": "Sgmmns", "payload": "100 %", "count": 10}],
+                   manoeuvre={"kind": "emergency_brake"}, simulation={"duration": "5 s"})
+    d["brake"] = {"model": "offline", "electro_pneumatic": True, "ep_delay": "0.6 s"}
+    train, cat = build(d)
+    s = solve_offline(train, cat, duration=5.0)
+    start = np.array([s.t[np.argmax(s.p_bc[:, k] > 0.05e5)] for k in range(1, 11)])
+    assert np.all(start >= 0.6) and np.ptp(start) < 0.1

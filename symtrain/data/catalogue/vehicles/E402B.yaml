@@ -36,3 +36,4 @@ params:
   bc_max_loaded:        {value: 3.8 bar,   source: "[L] UIC 540 / EN 15355"}
   bc_max_empty:         {value: 3.8 bar,   source: "[D] no load device on the loco"}
   empty_loaded_threshold: {value: 0 t,     source: "no load device"}
+  load_device:          {value: none, source: "no load device on the locomotive"}

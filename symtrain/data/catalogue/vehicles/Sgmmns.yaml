@@ -25,3 +25,4 @@ params:
   bc_max_loaded:        {value: 3.8 bar,   source: "[L] UIC 540 / EN 15355"}
   bc_max_empty:         {value: 1.6 bar,   source: "[D] physics.md 6.2 step 3 (1.5-1.8 bar empty)"}
   empty_loaded_threshold: {value: 35 t,    source: "[D] physics.md 5.2 (changeover at 30-40 t gross)"}
+  load_device:          {value: changeover, source: "[D] physics.md 5.2 (empty/loaded changeover; proportional also offered)"}

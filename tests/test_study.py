@@ -1,0 +1,107 @@
+"""Population generator and study runner: limits, reproducibility, Dask == local pool,
+killed workers and interruptions lose no finished run, failures are recorded."""
+import csv
+import os
+import signal
+
+import pytest
+
+from symtrain.catalogue import Catalogue
+from symtrain.population import Rule, generate_population, load_population, save_population
+from symtrain.study import parse_spec, read_rows, run_study
+
+from conftest import requires_cc
+
+pytestmark = requires_cc
+
+SPEC = {"name": "t", "population": {"size": 3, "seed": 5, "max_mass": "900 t", "max_length": "400 m"},
+        "manoeuvres": ["start", "emergency_brake"],
+        "variants": {"detailed": {"coupler": "uic_screw"}, "simple": {"coupler": "simple"}},
+        "compare": ["detailed", "simple"], "simulation": {"duration": "8 s"}}
+
+
+def test_generator_limits_and_seed():
+    cat = Catalogue()
+    rule = Rule(wagons=(("Sgmmns", 1.0),), max_mass=3200e3, max_length=1500.0)
+    pop = generate_population(rule, 40, 11, cat)
+    sg = cat.vehicles["Sgmmns"].params
+    for r in pop:
+        assert r.mass_t * 1e3 <= 3200e3 and r.length_m <= 1500.0
+        assert all(0.0 <= f <= 1.0 for _, f in r.wagons)
+        # the next wagon would break a limit: the train is as long or as heavy as allowed
+        assert r.mass_t * 1e3 + sg["tare"] + sg["capacity"] > 3200e3 or r.length_m + sg["length"] > 1500.0 \
+            or r.mass_t * 1e3 + sg["tare"] > 3200e3 - sg["capacity"]
+        roles = [v.get("role") for v in r.consist() if "role" in v]
+        assert roles == ["lead", "multiple", "remote"]
+    again = generate_population(rule, 40, 11, cat)
+    assert [r.wagons for r in again] == [r.wagons for r in pop]
+    assert generate_population(rule, 40, 12, cat)[0].wagons != pop[0].wagons
+
+
+def test_population_round_trip(tmp_path):
+    pop = generate_population(Rule(middle=(0.5,)), 5, 3, Catalogue())
+    save_population(pop, tmp_path / "p.csv")
+    back = load_population(tmp_path / "p.csv")
+    assert [r.consist() for r in back] == [r.consist() for r in pop]
+    assert any(v.get("role") == "remote" for v in back[0].consist()[3:-1])   # the middle locomotive
+
+
+def _table(folder):
+    with open(folder / "results.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    return {r["run_id"]: (r["status"], r["max_tension_kN"], r["max_compression_kN"]) for r in rows}
+
+
+def test_local_study_with_comparison(tmp_path):
+    rep = run_study(parse_spec(SPEC), tmp_path / "s", workers=2, progress=False)
+    assert rep.runs == 12 and rep.failed == 0
+    assert (tmp_path / "s" / "fig7_scatter.png").exists() and (tmp_path / "s" / "fig8_box.png").exists()
+    import json
+    comp = json.loads((tmp_path / "s" / "comparison.json").read_text())
+    assert set(comp["manoeuvres"]) == {"start", "emergency_brake"}
+    assert comp["manoeuvres"]["start"]["LTF"]["n"] == 3
+    # resuming a finished study runs nothing
+    again = run_study(parse_spec(SPEC), tmp_path / "s", workers=2, progress=False)
+    assert again.ran_now == 0
+
+
+def test_interrupted_study_resumes_to_the_same_table(tmp_path):
+    spec = parse_spec(SPEC)
+    run_study(spec, tmp_path / "full", workers=2, progress=False)
+    part = run_study(spec, tmp_path / "part", workers=2, progress=False, max_runs=5)
+    assert part.ran_now == 5 and not (tmp_path / "part" / "results.csv").exists()
+    rest = run_study(spec, tmp_path / "part", workers=2, progress=False)
+    assert rest.ran_now == 7
+    assert _table(tmp_path / "part") == _table(tmp_path / "full")
+
+
+def test_failed_run_is_recorded_and_the_study_goes_on(tmp_path):
+    spec = dict(SPEC, variants={"ok": {"coupler": "uic_screw"}}, compare=[], manoeuvres=["start"])
+    spec["simulation"] = {"duration": "8 s", "step": "0.3 s", "output_step": "0.3 s"}   # blows up
+    rep = run_study(parse_spec(spec), tmp_path / "f", workers=1, progress=False)
+    rows = read_rows(tmp_path / "f")
+    assert rep.failed == len(rows) == 3
+    assert all(r["status"] == "error" and "SimulationError" in r["error"] for r in rows)
+
+
+def test_dask_cluster_matches_local_pool_and_survives_a_killed_worker(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    spec = parse_spec(SPEC)
+    run_study(spec, tmp_path / "local", workers=2, progress=False)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster, distributed.Client(cluster) as client:
+        seen = []
+        pids = sorted(client.run(os.getpid).values())
+
+        def kill_one(row):
+            seen.append(row["run_id"])
+            if len(seen) == 3:   # a worker process is killed mid-study (its nanny restarts it)
+                os.kill(pids[0], signal.SIGKILL)
+
+        rep = run_study(spec, tmp_path / "dask", client=client, progress=False, on_row=kill_one)
+        assert pids[0] not in client.run(os.getpid).values()     # the kill did happen
+    assert set(seen) <= {p.stem for p in (tmp_path / "dask" / "rows").glob("*.json")}   # nothing lost
+    assert rep.runs == 12
+    if not (tmp_path / "dask" / "results.csv").exists():      # the study completes on resume
+        run_study(spec, tmp_path / "dask", workers=2, progress=False)
+    assert _table(tmp_path / "dask") == _table(tmp_path / "local")
