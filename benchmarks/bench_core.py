@@ -30,7 +30,6 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from symtrain.config import DEFAULT_TRAIN, parse  # noqa: E402
-from symtrain.options import Backend  # noqa: E402
 from symtrain.pack import pack  # noqa: E402
 from symtrain.simulator import Simulator  # noqa: E402
 

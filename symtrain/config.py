@@ -54,8 +54,8 @@ class _Node:
         raw = self.get(key, default, required=required)
         if raw is None:
             return None
-        if isinstance(raw, float) and raw is default:
-            val = raw
+        if key not in self.raw and isinstance(default, (int, float)):
+            val = float(default)            # a default given in SI by the code
         else:
             try:
                 val = parse_quantity(raw, dim, where="")

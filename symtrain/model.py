@@ -35,7 +35,6 @@ from __future__ import annotations
 from functools import cached_property
 
 import casadi as ca
-import numpy as np
 
 from . import schemes
 from .components._law import Law
@@ -45,7 +44,7 @@ from .components.pneumatic import P_ATM
 from .components.vehicle import Vehicle
 
 BP_NOMINAL = 5e5  # [Pa] gauge: brake-pipe pressure of the empirical model (output only)
-from .layout import Block, Layout  # noqa: F401  (Block re-exported)
+from .layout import Layout
 from .options import Structure
 from .pneumatic import PneumaticModel
 

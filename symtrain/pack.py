@@ -13,7 +13,7 @@ from .catalogue import Catalogue, max_cylinder_pressure
 from .components.adhesion import hertz, kalker_c11
 from .components.brake import signal_delays
 from .components.coupler import COUPLERS
-from .components.locomotive import N_AXLES, Driver, Locomotive
+from .components.locomotive import N_AXLES, Locomotive
 from .components.vehicle import BLOCK_LAWS, G, Vehicle
 from .model import Model
 from .options import BrakeModel
@@ -214,4 +214,4 @@ def pack(model: Model, train: Train, cat: Catalogue) -> tuple[np.ndarray, np.nda
     return model.states.pack(S), P
 
 
-__all__ = ["pack", "curve_resistance", "Driver"]
+__all__ = ["pack", "curve_resistance", "initial_positions"]

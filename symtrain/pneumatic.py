@@ -16,8 +16,8 @@ compares them on a braking manoeuvre.
 """
 from __future__ import annotations
 
+import hashlib
 import math
-import os
 import time
 from dataclasses import dataclass
 from functools import cached_property
@@ -159,7 +159,6 @@ def pack_pneumatics(pm: PneumaticModel, train, cat, data: dict | None = None):
         faces.append([1.0 / dxf, d["pipe_friction"] * dxf / D + (d["hose_loss"] if boundary else 0.0)])
     dist = []
     for veh in train.vehicles:
-        p = veh.type.params
         mode = veh.brake_mode
         q = dict(V_AR=d["aux_reservoir_volume"], V_BC=d["cylinder_volume"],
                  A_fill=d[f"fill_area_{mode}"], A_rel=d[f"release_area_{mode}"],
@@ -229,45 +228,25 @@ _CHUNKS: dict = {}
 
 
 def _chunk_function(pm: PneumaticModel, compiled: bool):
-    """The chunk Function, compiled to C and cached by content when a compiler exists."""
-    if not compiled:
-        return pm.chunk
-    from .codegen.cache import cache_dir, compiler_identity, locked
-    import hashlib
-    import shutil
-    import subprocess
-    import tempfile
+    """The chunk Function, compiled to C and cached by content when a compiler exists
+    (else the CasADi VM evaluates it: correct, slower)."""
     f = pm.chunk
-    key = hashlib.sha256((f.serialize() + ca.__version__ + compiler_identity("cc")).encode()).hexdigest()[:16]
+    if not compiled:
+        return f
+    from .codegen.cache import build_library, compiler_identity
+    from .options import CompileOptions
+    opts = CompileOptions()
+    if not compiler_identity(opts.compiler):
+        return f
+    key = "pneu" + hashlib.sha256((f.serialize() + ca.__version__ + compiler_identity(opts.compiler)
+                                   + " ".join(opts.flags)).encode()).hexdigest()
     if key in _CHUNKS:
         return _CHUNKS[key]
-    if not compiler_identity("cc"):
-        return f
-    root = cache_dir()
-    folder = root / f"pneu-{key}"
-    so = folder / "pneu.so"
-    name = f"symtrain_pneu_{key[:12]}"
-    if not so.exists():
-        with locked(root / f"pneu-{key}.lock"):
-            if not so.exists():
-                root.mkdir(parents=True, exist_ok=True)
-                tmp = Path(tempfile.mkdtemp(prefix=f"tmp-{os.getpid()}-", dir=root))
-                try:
-                    ins = [ca.MX.sym(n, f.sparsity_in(i)) for i, n in enumerate(f.name_in())]
-                    g = ca.Function(name, ins, f.call(ins))
-                    g.generate(f"{name}.c", {"with_header": False})
-                    shutil.move(f"{name}.c", tmp / f"{name}.c")
-                    subprocess.run(["cc", "-O2", "-fPIC", "-shared", "-fvisibility=default",
-                                    "-fno-semantic-interposition", "-o", str(tmp / "pneu.so"),
-                                    str(tmp / f"{name}.c"), "-lm"], check=True, capture_output=True)
-                    if folder.exists():
-                        shutil.rmtree(folder, ignore_errors=True)
-                    os.replace(tmp, folder)
-                finally:
-                    shutil.rmtree(tmp, ignore_errors=True)
-    ext = ca.external(name, str(so))
-    _CHUNKS[key] = ext
-    return ext
+    name = f"symtrain_{key[:16]}_chunk"
+    ins = [ca.MX.sym(n, f.sparsity_in(i)) for i, n in enumerate(f.name_in())]
+    so, _ = build_library(key, [ca.Function(name, ins, f.call(ins))], opts)
+    _CHUNKS[key] = ca.external(name, str(so))
+    return _CHUNKS[key]
 
 
 def solve_offline(train, cat, options: PneumaticOptions | None = None, duration: float | None = None,

@@ -23,7 +23,6 @@ from pathlib import Path
 
 import numpy as np
 
-from .components.coupler import COUPLERS
 
 
 @dataclass

@@ -5,7 +5,6 @@ import time
 from functools import lru_cache
 
 import numpy as np
-import numpy as np
 
 from .catalogue import Catalogue
 from .codegen.kernel import ST_NONFINITE, ST_OK, ST_RUNAWAY, ST_STOPPED, Kernel

@@ -4,7 +4,6 @@ import json
 import os
 import subprocess
 import sys
-import warnings
 from pathlib import Path
 
 import casadi as ca
@@ -61,7 +60,7 @@ def test_radio_delay_is_exact():
 def test_cache_miss_then_hit(fresh_cache):
     train, cat = build(small())
     k1 = Kernel(model_for(train.structure()))
-    assert k1.compiled_now and (k1.folder / "kernel.so").exists()
+    assert k1.compiled_now and (k1.folder / "lib.so").exists()
     manifest = json.loads((k1.folder / "manifest.json").read_text())
     assert manifest["key"] == k1.key and manifest["casadi"] == ca.__version__
     Kernel._loaded.clear()                          # as a new process would
@@ -108,11 +107,12 @@ def test_population_reuses_one_compiled_kernel(fresh_cache):
 def test_exported_symbols_are_prefixed(fresh_cache):
     train, _ = build(small())
     k = Kernel(model_for(train.structure()))
-    out = subprocess.run(["nm", "-D", "--defined-only", str(k.folder / "kernel.so")],
+    out = subprocess.run(["nm", "-D", "--defined-only", str(k.folder / "lib.so")],
                          capture_output=True, text=True, check=True).stdout
     names = [line.split()[-1] for line in out.splitlines() if line.strip()]
     exported = [n for n in names if not n.startswith("_")]
-    assert exported and all(n.startswith(k.prefix) for n in exported), exported
+    assert k.prefix + "run" in exported
+    assert all(n.startswith(k.prefix) for n in exported), exported
 
 
 _BUILD = """

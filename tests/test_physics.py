@@ -1,5 +1,4 @@
 """Physics of the whole train model against cases derived by hand."""
-import dataclasses
 import math
 
 import numpy as np

@@ -1,6 +1,5 @@
 """UIC pneumatic brake: the figures UIC requires, conservation, grid convergence, and the
 offline and coupled routes on a braking manoeuvre."""
-import casadi as ca
 import numpy as np
 import pytest
 

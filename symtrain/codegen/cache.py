@@ -19,7 +19,9 @@ import json
 import os
 import shutil
 import subprocess
+import tempfile
 import time
+import uuid
 from contextlib import contextmanager
 from functools import lru_cache
 from pathlib import Path
@@ -101,3 +103,47 @@ def sweep_stale(root: Path) -> None:
                 shutil.rmtree(p, ignore_errors=True)
         except FileNotFoundError:
             pass
+
+
+def build_library(key: str, functions, options: CompileOptions, *, extra_sources=(), defines=(),
+                  manifest: dict | None = None) -> tuple[Path, bool]:
+    """Generate C for ``functions`` (CasADi Functions, named uniquely by the caller), compile
+    it with ``extra_sources`` into ``<cache>/<key[:16]>/lib.so`` and return (path, built_now).
+
+    Safe under parallel processes: a per-key lock, a private temporary folder, one atomic
+    ``os.replace`` of the finished folder.  CasADi's entry points stay exported
+    (``GCC_HASCLASSVISIBILITY``) while its helpers are hidden by ``-fvisibility=hidden``.
+    """
+    root = cache_dir()
+    folder = root / key[:16]
+    so = folder / "lib.so"
+    if so.exists():
+        return so, False
+    root.mkdir(parents=True, exist_ok=True)
+    with locked(root / f"{key[:16]}.lock"):
+        if so.exists():                      # another process built it while we waited
+            return so, False
+        t0 = time.time()
+        sweep_stale(root)
+        tmp = Path(tempfile.mkdtemp(prefix=f"tmp-{os.getpid()}-{uuid.uuid4().hex[:8]}-", dir=root))
+        try:
+            gen = f"symtrain_{key[:12]}_gen"   # CasADi names its exported helpers after the file
+            cg = ca.CodeGenerator(f"{gen}.c", {"with_header": False})
+            for f in functions:
+                cg.add(f)
+            cg.generate(str(tmp) + os.sep)
+            cmd = [options.compiler, *options.flags, "-DGCC_HASCLASSVISIBILITY", *defines,
+                   "-o", str(tmp / "lib.so"), str(tmp / f"{gen}.c"), *map(str, extra_sources), "-lm"]
+            proc = subprocess.run(cmd, capture_output=True, text=True)
+            if proc.returncode != 0:
+                raise RuntimeError(f"C compilation failed ({' '.join(cmd)}):\n{proc.stderr[-4000:]}")
+            info = {"key": key, "casadi": ca.__version__, "compiler": compiler_identity(options.compiler),
+                    "flags": list(options.flags), "command": cmd, "build_seconds": time.time() - t0,
+                    **(manifest or {})}
+            (tmp / "manifest.json").write_text(json.dumps(info, indent=1, default=str))
+            if folder.exists():              # a half-finished folder from a crash: no lib.so
+                shutil.rmtree(folder, ignore_errors=True)
+            os.replace(tmp, folder)
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+    return so, True

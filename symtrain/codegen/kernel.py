@@ -12,13 +12,7 @@ compiled == VM test.  It is slow by design.
 from __future__ import annotations
 
 import ctypes
-import json
-import os
-import shutil
-import subprocess
-import tempfile
 import time
-import uuid
 import warnings
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -28,7 +22,7 @@ import numpy as np
 
 from ..model import Model
 from ..options import Backend, CompileOptions
-from .cache import cache_dir, compiler_identity, kernel_key, locked, sweep_stale
+from .cache import build_library, cache_dir, compiler_identity, kernel_key
 
 RUNNER = Path(__file__).with_name("runner.c")
 
@@ -87,6 +81,7 @@ class Kernel:
     # ----------------------------------------------------------------- build
     @property
     def folder(self) -> Path:
+        """Where the compiled kernel (``lib.so``, C source, ``manifest.json``) lives."""
         return cache_dir() / self.key[:16]
 
     def _load_or_build(self):
@@ -95,14 +90,20 @@ class Kernel:
             return lib
         if not compiler_identity(self.options.compiler):
             raise CompilerMissing(f"C compiler {self.options.compiler!r} not found")
-        root = cache_dir()
-        so = self.folder / "kernel.so"
-        if not so.exists():
-            with locked(root / f"{self.key[:16]}.lock"):
-                if not so.exists():           # another process may have built it meanwhile
-                    self._build(root)
+        t0 = time.perf_counter()
+        m, pre = self.model, self.prefix
+        so, built = build_library(
+            self.key, [_renamed(m.step, pre + "step"), _renamed(m.output, pre + "output")], self.options,
+            extra_sources=[RUNNER],
+            defines=[f"-DSTEP={pre}step", f"-DSTEP_WORK={pre}step_work", f"-DOUTPUT={pre}output",
+                     f"-DOUTPUT_WORK={pre}output_work", f"-DRUN={pre}run"],
+            manifest={"prefix": pre, "structure": asdict(m.structure)})
+        if built:
+            self.compiled_now = True
+            Kernel.builds += 1
+            self.build_seconds = time.perf_counter() - t0
         lib = ctypes.CDLL(str(so))
-        fn = getattr(lib, self.prefix + "run")
+        fn = getattr(lib, pre + "run")
         fn.restype = ctypes.c_int
         D, I, L = ctypes.c_double, ctypes.c_int, ctypes.c_long
         pd = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")
@@ -111,41 +112,6 @@ class Kernel:
                        pd, pd, pd, pd, pl]
         self._loaded[self.key] = lib
         return lib
-
-    def _build(self, root: Path):
-        t0 = time.perf_counter()
-        sweep_stale(root)
-        root.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f"tmp-{os.getpid()}-{uuid.uuid4().hex[:8]}-", dir=root))
-        try:
-            m = self.model
-            fs = [_renamed(m.step, self.prefix + "step"), _renamed(m.output, self.prefix + "output")]
-            cg = ca.CodeGenerator(f"{self.prefix}model.c", {"with_header": False})
-            for f in fs:
-                cg.add(f)
-            cg.generate(str(tmp) + os.sep)
-            defs = [f"-DSTEP={self.prefix}step", f"-DSTEP_WORK={self.prefix}step_work",
-                    f"-DOUTPUT={self.prefix}output", f"-DOUTPUT_WORK={self.prefix}output_work",
-                    f"-DRUN={self.prefix}run"]
-            cmd = [self.options.compiler, *self.options.flags, *defs, "-o", str(tmp / "kernel.so"),
-                   str(tmp / f"{self.prefix}model.c"), str(RUNNER), "-lm"]
-            proc = subprocess.run(cmd, capture_output=True, text=True)
-            if proc.returncode != 0:
-                raise RuntimeError(f"C compilation failed ({' '.join(cmd)}):\n{proc.stderr[-4000:]}")
-            manifest = {"key": self.key, "prefix": self.prefix, "structure": asdict(m.structure),
-                        "casadi": ca.__version__, "compiler": compiler_identity(self.options.compiler),
-                        "flags": list(self.options.flags), "command": cmd,
-                        "build_seconds": time.perf_counter() - t0}
-            (tmp / "manifest.json").write_text(json.dumps(manifest, indent=1))
-            final = self.folder
-            if final.exists():  # a half-finished folder from a crash: no kernel.so in it
-                shutil.rmtree(final, ignore_errors=True)
-            os.replace(tmp, final)
-        finally:
-            shutil.rmtree(tmp, ignore_errors=True)
-        self.compiled_now = True
-        Kernel.builds += 1
-        self.build_seconds = time.perf_counter() - t0
 
     # ----------------------------------------------------------------- run
     def run(self, S0, P, t0: float, h: float, nsteps: int, stride: int, delay: int,
