@@ -49,9 +49,11 @@ def plot_speed(res, ax=None):
     return ax
 
 
-def plot_pressure_along(res, ax=None, times=(1.0, 2.0, 5.0, 10.0, 20.0)):
-    """Brake-pipe (dashed) and cylinder (solid) pressure along the train at chosen times."""
+def plot_pressure_along(res, ax=None, times=None):
+    """Brake-pipe (dashed) and cylinder (solid) pressure along the train at chosen times
+    (default: the file's ``simulation.pressure_plot_times``)."""
     ax = ax or plt.figure(figsize=(9, 4.5)).gca()
+    times = times or res.meta.get("pressure_plot_times") or (1.0, 2.0, 5.0, 10.0, 20.0)
     idx = np.arange(len(res.vehicles))
     for t in times:
         if t > res.t[-1]:

@@ -54,7 +54,8 @@ class Result:
                    kernel.backend.value == "compiled",
                    {"kernel": kernel.key[:16], "compiled_now": kernel.compiled_now,
                     "source": tr.source, "scheme": tr.simulation.scheme,
-                    "braking": bool(tr.manoeuvre.brake_events)})
+                    "braking": bool(tr.manoeuvre.brake_events),
+                    "pressure_plot_times": list(tr.simulation.pressure_plot_times)})
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.data[name]
