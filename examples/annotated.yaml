@@ -81,6 +81,5 @@ simulation:
   smoothing: false                 # smooth variants of max/min/steps (for gradients)
   backend: compiled                # compiled (generated C) | vm (CasADi VM, slow fallback)
   stop_when_stopped: false         # end early once every vehicle is below 0.01 m/s
-  stiction_speed: 0.05 m/s         # regularisation of Coulomb terms (brakes) at standstill
   outputs: [p_bc, F_B, u]          # recorded quantities to keep besides x, v, F, v_ref (default: all)
   pressure_plot_times: [2 s, 10 s, 40 s, 75 s]   # times of the pressure-along-the-train plot

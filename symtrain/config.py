@@ -343,7 +343,7 @@ def _brake(file, raw, sim):
 
 def _simulation(file, raw):
     s = _Node(file, "simulation", raw, ("scheme", "step", "duration", "output_step", "smoothing",
-                                         "backend", "stop_when_stopped", "stiction_speed", "outputs",
+                                         "backend", "stop_when_stopped", "outputs",
                                          "pressure_plot_times"))
     outputs = tuple(s.listof("outputs"))
     for k, name in enumerate(outputs):
@@ -356,7 +356,6 @@ def _simulation(file, raw):
                       output_step=out, smoothing=Smoothing(enabled=s.boolean("smoothing", False)),
                       backend=s.choice("backend", ("compiled", "vm"), "compiled"),
                       stop_when_stopped=s.boolean("stop_when_stopped", False),
-                      stiction_speed=s.qty("stiction_speed", "speed", "0.05 m/s", minimum=0.0, strict_min=True),
                       outputs=outputs,
                       pressure_plot_times=tuple(_Node(file, "simulation", {"t": t}, ("t",)).qty("t", "time", minimum=0.0)
                                                 for t in s.listof("pressure_plot_times", ["1 s", "2 s", "5 s", "10 s", "20 s"])))

@@ -84,7 +84,7 @@ class Model:
         pblocks += [("track", 4 * tc.track, 1), ("brake", 2 * tc.brake_events, 1),
                     ("driver", len(Driver.RUNTIME), 1), ("profile", 3 * tc.profile, 1),
                     ("limits", 2 * tc.limits, 1),
-                    ("v_s", 1, 1), ("p_bc_ext", N, 1), ("p_bp_ext", N, 1)]
+                    ("p_bc_ext", N, 1), ("p_bp_ext", N, 1)]
         if self.pneu is not None:
             pblocks.append(("pneu", self.pneu.params.size, 1))
         self.params = Layout(pblocks)
@@ -98,7 +98,7 @@ class Model:
     def _fn(self):
         tc, law, N, nL = self.structure.tables, self.law, self.N, self.nL
         # shared inputs (listed) are passed once instead of being copied N times
-        m = {"vehicle": Vehicle.function(law).map("vehicles", "serial", N, [5], []),
+        m = {"vehicle": Vehicle.function(law).map("vehicles", "serial", N, [5], []),  # h shared
              "slow": Vehicle.slow(law, tc.track, tc.brake_events).map(
                  "vehicles_slow", "serial", N, [6, 7, 8, 9], []),
              "driver": Driver.function(law, tc.profile, tc.limits)}
@@ -159,8 +159,8 @@ class Model:
         F = parts[0] if len(parts) == 1 else ca.vertcat(*parts)
         return F, delta, sdots
 
-    def _vehicle(self, S, pb, F_ext, slow):
-        """Body forces; ``S`` needs only the mechanical block (x, v, coupler states)."""
+    def _vehicle(self, S, pb, F_ext, slow, h):
+        """Coupler and body forces; ``S`` needs only the mechanical block (x, v, coupler states)."""
         x, v = self.states.sym(S, "x"), self.states.sym(S, "v")
         if self.nC:
             F, delta, sdots = self._couplers(x, v, S, pb)
@@ -170,9 +170,14 @@ class Model:
         else:
             F, delta, sdots = ca.MX(0, 1), ca.MX(0, 1), {}
             Ff = Fr = ca.MX.zeros(1)
-        F_rest, a = self._fn["vehicle"](v.T, Ff.T, Fr.T, F_ext.T, pb["veh"], pb["v_s"],
+        r = dict(x=x, v=v, F=F, delta=delta, sdots=sdots, Ff=Ff, Fr=Fr)
+        return self._body(r, pb, F_ext, slow, h)
+
+    def _body(self, r, pb, F_ext, slow, h):
+        """Body forces for given coupler forces ``r`` (so a new F_ext needs no coupler call)."""
+        F_rest, a = self._fn["vehicle"](r["v"].T, r["Ff"].T, r["Fr"].T, F_ext.T, pb["veh"], h,
                                         slow[0], slow[1])
-        return dict(x=x, v=v, F=F, delta=delta, sdots=sdots, F_rest=F_rest.T, a=a.T)
+        return {**r, "F_rest": F_rest.T, "a": a.T}
 
     def _creep(self, w, pb, v):
         """Creep force per vehicle (N) and per locomotive, for slips ``w`` (4 x n_locos)."""
@@ -185,13 +190,10 @@ class Model:
         parts = [r["v"], r["a"]] + [ca.vec(r["sdots"][k]) for k in self.kinds if k in r["sdots"]]
         return ca.vertcat(*parts)
 
-    def _mech_rhs(self, y, w, pb, slow):
+    def _mech_rhs(self, y, w, pb, slow, h):
         """Derivative of the mechanical block ``y`` with slips ``w`` and slow inputs frozen."""
         F_ext, _ = self._creep(w, pb, self.states.sym(y, "v"))
-        return self._derivative(self._vehicle(y, pb, F_ext, slow))
-
-    def _inv_m_eq(self, pb):
-        return pb["veh"][Vehicle.RUNTIME.index("inv_m_eq"), :].T
+        return self._derivative(self._vehicle(y, pb, F_ext, slow, h))
 
     def _driver(self, t, S, pb, h):
         v, x = self.states.sym(S, "v"), self.states.sym(S, "x")
@@ -213,12 +215,14 @@ class Model:
 
     @cached_property
     def rhs(self) -> ca.Function:
-        """``rhs(t, S, P) -> dS_mech/dt`` with slips frozen and slow inputs at (t, S)."""
+        """``rhs(t, S, P, h) -> dS_mech/dt`` with slips frozen and slow inputs at (t, S);
+        ``h`` is the step the implicit friction refers to."""
         t, S, P = self._syms()
+        h = ca.MX.sym("h")
         pb = self._blocks(P)
-        return ca.Function("rhs", [t, S, P], [self._mech_rhs(S, self.states.sym(S, "slip"), pb,
-                                                              self._slow(t, 0, S, pb))],
-                           ["t", "S", "P"], ["dS"])
+        return ca.Function("rhs", [t, S, P, h], [self._mech_rhs(S, self.states.sym(S, "slip"), pb,
+                                                                 self._slow(t, 0, S, pb), h)],
+                           ["t", "S", "P", "h"], ["dS"])
 
     @cached_property
     def step(self) -> ca.Function:
@@ -230,18 +234,18 @@ class Model:
         v = st.sym(S, "v")
         u, I_next, _ = self._driver(t, S, pb, h)
         slow = self._slow(t, h, S, pb)
-        # r0 is the first stage without the creep force: the creep-free forces do not
-        # depend on the slips, so r0 serves both the slip update and stage 1.
-        r0 = self._vehicle(S, pb, ca.MX.zeros(self.N), slow)
+        # r0: coupler forces and the body forces without creep at the step start; its
+        # coupler forces serve stage 1 too (they do not depend on the slips)
+        r0 = self._vehicle(S, pb, ca.MX.zeros(self.N), slow, h)
         w = st.sym(S, "slip")
         if self.nL:
             w, _ = self._slip(S, pb, v, r0["F_rest"], self._loco_command(pb, u, u_del), h)
         mech = S[:self.n_mech]
         F_ext1, _ = self._creep(w, pb, v)
-        k1 = self._derivative({**r0, "a": r0["a"] + F_ext1 * self._inv_m_eq(pb)})
+        k1 = self._derivative(self._body(r0, pb, F_ext1, slow, h))
 
         def f(tt, y):
-            return k1 if y is mech else self._mech_rhs(y, w, pb, slow)
+            return k1 if y is mech else self._mech_rhs(y, w, pb, slow, h)
 
         if isinstance(self.scheme, schemes.ButcherTableau):
             mech_next = schemes.explicit_rk_step(self.scheme, f, t, mech, h)
@@ -267,10 +271,10 @@ class Model:
         v = st.sym(S, "v")
         slow = self._slow(t, 0, S, pb)
         F_ext, Fl = self._creep(st.sym(S, "slip"), pb, v)
-        r = self._vehicle(S, pb, F_ext, slow)
+        r = self._vehicle(S, pb, F_ext, slow, 1.0)   # (h only scales the stick force: unused here)
         u, _, v_ref = self._driver(t, S, pb, 0)
         if self.nL:
-            _, F_dem = self._slip(S, pb, v, r["F_rest"] - F_ext, self._loco_command(pb, u, u_del), 0)
+            _, F_dem = self._slip(S, pb, v, r["F_rest"], self._loco_command(pb, u, u_del), 0)
             F_dem, slip = F_dem.T, ca.vec(st.sym(S, "slip"))
         else:
             F_dem, slip = ca.MX(0, 1), ca.MX(0, 1)

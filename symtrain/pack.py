@@ -192,7 +192,6 @@ def pack(model: Model, train: Train, cat: Catalogue) -> tuple[np.ndarray, np.nda
               "driver": np.array([1.0 if m.pid else 0.0, m.kp, m.ki, scale]),
               "profile": profile_table(train, tc.profile, scale),
               "limits": limit_table(train, tc.limits),
-              "v_s": np.array([train.simulation.stiction_speed]),
               "p_bc_ext": np.zeros(N), "p_bp_ext": np.zeros(N)}
     S_pneu = None
     if model.pneu is not None:

@@ -121,7 +121,6 @@ class Simulation:
     smoothing: Smoothing = field(default_factory=Smoothing)  # structure
     backend: str = "compiled"
     stop_when_stopped: bool = False     # end the run once the whole train stands still
-    stiction_speed: float = 0.05        # v_s [m/s] regularising Coulomb terms (data)
     outputs: tuple = ()                 # recorded quantities to keep (empty: all)
     pressure_plot_times: tuple = (1.0, 2.0, 5.0, 10.0, 20.0)   # [s] pressure-along-train plot
 

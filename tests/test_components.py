@@ -198,9 +198,22 @@ def test_vehicle_force_balance_by_hand():
     q = {n: 0.0 for n in Vehicle.RUNTIME}
     q.update(inv_m_eq=1 / 52e3, B_run=2.0, C_run=0.8)
     p = [q[n] for n in Vehicle.RUNTIME]
-    # v = 10 m/s, front pulls 30 kN, rear 10 kN, Coulomb 1 kN, grade 2 kN
-    F_rest, a = f(10.0, 30e3, 10e3, 0.0, p, 0.05, 2e3, 1e3)
-    sgn = 10 / math.sqrt(100 + 0.0025)
-    expect = 30e3 - 10e3 - 1e3 * sgn - 20.0 - 80.0 - 2e3
+    h = 5e-3
+    # sliding at 10 m/s: front pulls 30 kN, rear 10 kN, Coulomb 1 kN, grade 2 kN
+    F_rest, a = f(10.0, 30e3, 10e3, 0.0, p, h, 2e3, 1e3)
+    expect = 30e3 - 10e3 - 1e3 - 20.0 - 80.0 - 2e3
     assert float(F_rest) == pytest.approx(expect, rel=1e-12)
     assert float(a) == pytest.approx(expect / 52e3, rel=1e-12)
+    # standing, pushed by 3 kN net, braked with up to 5 kN: friction holds it exactly
+    F_rest, a = f(0.0, 3e3, 0.0, 0.0, p, h, 0.0, 5e3)
+    assert float(a) == 0.0 and float(F_rest) == 0.0
+    # standing, pushed by 8 kN against 5 kN of friction: breaks away with 3 kN
+    F_rest, a = f(0.0, 8e3, 0.0, 0.0, p, h, 0.0, 5e3)
+    assert float(a) == pytest.approx(3e3 / 52e3, rel=1e-12)
+    # creeping at 0.1 mm/s: enough friction to stop it within the step, not to reverse it
+    v = 1e-4
+    _, a = f(v, 0.0, 0.0, 0.0, p, h, 0.0, 5e3)
+    assert v + h * float(a) == pytest.approx(0.0, abs=1e-15)
+    # at 1 mm/s the 5 kN are not enough to stop 52 t in 5 ms: plain sliding friction
+    _, a = f(1e-3, 0.0, 0.0, 0.0, p, h, 0.0, 5e3)
+    assert float(a) == pytest.approx(-(5e3 + 2.0 * 1e-3 + 0.8 * 1e-6) / 52e3, rel=1e-12)

@@ -104,7 +104,7 @@ def test_momentum_balance_internal_forces_cancel():
         v = model.states.blocks["v"].slice()
         S2[x] += rng.normal(0, 0.03, 5)
         S2[v] = rng.normal(3, 0.5, 5)
-        dS = np.array(model.rhs(0.0, S2, P)).ravel()
+        dS = np.array(model.rhs(0.0, S2, P, 1e-3)).ravel()
         acc = dS[model.n_mech and v]
         masses = np.array([_meq(train, i, cat) for i in range(5)])
         forces = masses * acc
@@ -159,9 +159,10 @@ def test_scheme_order_on_the_train_model(scheme, order):
 def test_reference_train_step_convergence():
     """Default step vs a 10x smaller one: the train's max tension and compression within 1 %.
 
-    Per coupler the maxima agree within 2 % of the train maximum: the small slack-impact
-    peaks near the head (~50 kN) move by ~1 kN even between 0.25 ms and 0.1 ms steps, so a
-    tighter per-coupler bound would test that sensitivity, not the step.
+    Per coupler the maxima agree within 3 % of the train maximum (measured 1.2 % tension,
+    1.9 % compression): the small slack-impact and breakaway peaks near the head (~50 kN)
+    are sensitive at the kN level whatever the step (they move by ~1 kN even between 0.25
+    and 0.1 ms), so a tighter per-coupler bound would test that sensitivity, not the step.
     """
     train, cat = load(DEFAULT_TRAIN)
     sim = Simulator(train, cat)
@@ -169,7 +170,7 @@ def test_reference_train_step_convergence():
     a, b = sim.run(step=h), sim.run(step=h / 10)
     for got, ref in ((a.max_tension, b.max_tension), (a.max_compression, b.max_compression)):
         assert got.max() == pytest.approx(ref.max(), rel=0.01)          # train maximum
-        assert np.max(np.abs(got - ref)) < 0.02 * ref.max()              # every coupler
+        assert np.max(np.abs(got - ref)) < 0.03 * ref.max()              # every coupler
 
 
 def test_emergency_braking_from_30_kmh():

@@ -10,13 +10,13 @@ wheel-rail creep force of its wheelsets as the external force ``F_ext``.
 
 with, in SI units:
 
-* running resistance (Davis) :math:`R_{run} = (A + R_{start}(1 - |v|/v_m)^+)\\sigma(v/v_s) + B v + C v|v|` [N];
+* running resistance (Davis) :math:`R_{run} = (A + R_{start}(1 - |v|/v_m)^+)\\,\\mathrm{sgn}(v) + B v + C v|v|` [N];
 * gradient :math:`i(x)` [-] averaged over the vehicle length (sections of constant
   gradient, so the average is exact: each section step contributes the fraction of the
   vehicle that lies beyond it);
 * curve resistance :math:`w_c(x)` [-] (N/kN / 1000), per section, averaged the same way
   (the law, Röckl or 800/R, is applied when the track table is built);
-* tread brake :math:`F_B = \\mu(K_b, V) K\\sigma(v/v_s)`, block force
+* tread brake :math:`F_B = \\mu(K_b, V) K\\,\\mathrm{sgn}(v)`, block force
   :math:`K = \\eta i_{rig} (p_{bc} A_{cyl} - F_{ret})^+` [N], K_b = K / n_blocks, and the
   block friction law blended by the runtime weight ``w_ci`` between cast iron
   (Karwatzki, K_b in kN, V in km/h) and composite (K blocks, K_b in tonne-force):
@@ -29,9 +29,8 @@ with, in SI units:
 * brake-cylinder pressure (empirical, :mod:`symtrain.components.brake`): first-order
   filling towards the distributor target with fill/release time constants.
 
-The regularised sign :math:`\\sigma(v/v_s) = v/\\sqrt{v^2 + v_s^2}` of Coulomb-type terms
-(A, brake, curve) stands for stiction at standstill; ``v_s`` is chosen so that the fixed step stays stable
-(``mu K h / (m v_s)`` well below the stability bound of the scheme).
+The Coulomb-type terms (A, starting resistance, curve, brake) are set-valued at v = 0
+(stiction); :meth:`Vehicle.function` resolves them implicitly over the step.
 """
 from __future__ import annotations
 
@@ -82,9 +81,8 @@ class Vehicle(Component):
 
         * ``F_grade`` [N]: gradient force averaged over the vehicle;
         * ``F_coulomb`` [N]: magnitude of the Coulomb-type resistances (Davis A, starting
-          resistance, curve resistance, tread brake), applied per stage with the
-          regularised sign of the speed (so stiction at standstill is still resolved at
-          every stage);
+          resistance, curve resistance, tread brake), applied per stage as an implicit
+          friction force (:meth:`function`), so stiction is resolved at every stage;
         * ``F_B`` [N]: brake-force magnitude (an output), from the empirical cylinder
           pressure ``p_bc`` or, with ``w_ext = 1``, from ``p_bc_ext`` (pneumatic model);
         * brake-pipe reduction and brake-cylinder pressure advanced over the step by the
@@ -122,24 +120,37 @@ class Vehicle(Component):
     def function(cls, law: Law) -> ca.Function:
         """Per-vehicle dynamics, evaluated at every stage.
 
-        ``vehicle(v, F_front, F_rear, F_ext, p, v_s, F_grade, F_coulomb) -> (F_rest, a)``
+        ``vehicle(v, F_front, F_rear, F_ext, p, h, F_grade, F_coulomb) -> (F_rest, a)``
 
-        .. math:: F_{rest} = F_{front} - F_{rear} - F_{coulomb}\\,\\sigma(v/v_s) - B v - C v|v| - F_{grade}
+        Coulomb-type resistances (Davis A, starting resistance, curve, tread brake; their
+        magnitude ``F_coulomb`` from :meth:`slow`) are treated **implicitly**, as in
+        backward Euler for set-valued friction: the friction force is the one that would
+        stop the vehicle within the step, saturated at its magnitude,
 
-        ``F_rest`` is the net force except ``F_ext`` (the locomotive's creep force) [N];
-        ``a = (F_rest + F_ext) / m_eq`` [m/s^2].
+        .. math::
+
+            F_o = F_{front} - F_{rear} + F_{ext} - B v - C v|v| - F_{grade}, \\qquad
+            F_c = \\mathrm{clip}\\big(m_{eq} v / h + F_o,\\; -F_{coulomb},\\; F_{coulomb}\\big)
+
+            a = (F_o - F_c) / m_{eq}
+
+        Sliding (``|m v/h + F_o| > F_coulomb``) gives the Coulomb law ``F_c = F_coulomb
+        sign``; sticking holds a braked or resting vehicle exactly still against the
+        coupler and gradient forces instead of letting it creep, and the stuck speed decays
+        by a factor 3/8 per RK4 step (stable for any step).  ``F_rest = F_o - F_ext - F_c``.
         """
         v = ca.SX.sym("v")
         Ff, Fr, Fx = ca.SX.sym("F_front"), ca.SX.sym("F_rear"), ca.SX.sym("F_ext")
         p = ca.SX.sym("p", len(cls.RUNTIME))
-        v_s = ca.SX.sym("v_s")
+        h = ca.SX.sym("h")
         F_grade, F_coul = ca.SX.sym("F_grade"), ca.SX.sym("F_coulomb")
         q = dict(zip(cls.RUNTIME, ca.vertsplit(p)))
-        F_rest = (Ff - Fr - F_coul * law.sgn(v, v_s) - q["B_run"] * v
-                  - q["C_run"] * v * law.absv(v) - F_grade)
-        a = (F_rest + Fx) * q["inv_m_eq"]
-        return ca.Function("vehicle", [v, Ff, Fr, Fx, p, v_s, F_grade, F_coul], [F_rest, a],
-                           ["v", "F_front", "F_rear", "F_ext", "p", "v_s", "F_grade", "F_coulomb"],
+        F_o = Ff - Fr + Fx - q["B_run"] * v - q["C_run"] * v * law.absv(v) - F_grade
+        z = v / (q["inv_m_eq"] * h) + F_o
+        F_c = z - law.ramp(z - F_coul) + law.ramp(-F_coul - z)
+        a = (F_o - F_c) * q["inv_m_eq"]
+        return ca.Function("vehicle", [v, Ff, Fr, Fx, p, h, F_grade, F_coul], [F_o - Fx - F_c, a],
+                           ["v", "F_front", "F_rear", "F_ext", "p", "h", "F_grade", "F_coulomb"],
                            ["F_rest", "a"])
 
 
