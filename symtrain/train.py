@@ -173,7 +173,15 @@ class Train:
                          couplers=tuple(c.kind for c in self.couplers),
                          scheme=self.simulation.scheme, smoothing=self.simulation.smoothing,
                          tables=self.tables,
-                         pneumatic=self.brake.pneumatic if self.brake.model is BrakeModel.COUPLED else None)
+                         pneumatic=self._coupled_pneumatics())
+
+    def _coupled_pneumatics(self):
+        """Only the grid and the substep count shape the coupled kernel's code; the step
+        itself is the train step divided at run time, so it is left out of the structure."""
+        if self.brake.model is not BrakeModel.COUPLED:
+            return None
+        o = self.brake.pneumatic
+        return PneumaticOptions(cells_per_vehicle=o.cells_per_vehicle, substeps=o.substeps)
 
     def with_(self, **changes) -> "Train":
         """A copy with some fields replaced (trains are immutable)."""

@@ -189,3 +189,15 @@ def test_sensitivity_matches_finite_differences():
         assert np.max(np.abs(J[:, j] - fd)) < 1e-3 * scale, (j, bad, J[bad, j], fd[bad])
         checked += 1
     assert checked >= 4
+
+
+def test_coupled_brake_kernel_does_not_depend_on_the_step():
+    """The train step is data even with the pneumatics in the kernel (same substep count)."""
+    trains = []
+    for step in ("5 ms", "4 ms"):
+        d = small(simulation={"step": step, "duration": "1 s"})
+        d["brake"] = {"model": "coupled"}
+        trains.append(build(d)[0])
+    a, b = trains
+    assert a.structure().pneumatic is not None
+    assert a.structure() == b.structure()
