@@ -58,7 +58,7 @@ def cmd_study(args) -> int:
     spec = load_spec(args.study)
     out = Path(args.out) if args.out else Path("symtrain-studies") / spec.name
     rep = run_study(spec, out, scheduler=args.scheduler, workers=args.workers, progress=not args.no_progress)
-    print(f"study {spec.name}: {rep.runs} runs ({rep.ran_now} now, {rep.runs - rep.ran_now} already done), "
+    print(f"study {spec.name}: {rep.runs} runs ({rep.ran_now} now, {rep.skipped} already done), "
           f"{rep.failed} failed, {rep.compilations} kernel compilations, {rep.wall:.1f} s; results in {out}")
     return 0
 

@@ -187,6 +187,10 @@ def _done(folder: Path) -> set:
 
 @dataclass
 class StudyReport:
+    """What one call of :func:`run_study` did: ``runs`` in the study, ``ran_now`` in this
+    call, ``skipped`` found finished, ``failed`` rows with an error, ``compilations`` of
+    kernels by the workers, ``wall`` seconds."""
+
     folder: Path
     runs: int
     ran_now: int
@@ -223,6 +227,7 @@ def run_study(spec: StudySpec, out, *, scheduler: str | None = None, workers: in
              for r in population for m in spec.manoeuvres for v in spec.variants]
     done = _done(rows_dir)
     todo = [t for t in tasks if t[0] not in done]
+    already = len(tasks) - len(todo)
     # similar structures next to each other: a worker then reuses its in-memory kernel
     todo.sort(key=lambda t: (t[1].n_vehicles, t[4].get("coupler", ""), t[2], t[0]))
     if max_runs is not None:
@@ -231,8 +236,7 @@ def run_study(spec: StudySpec, out, *, scheduler: str | None = None, workers: in
     bar = None
     if progress:
         from tqdm import tqdm
-        bar = tqdm(total=len(tasks), initial=len(tasks) - len([t for t in tasks if t[0] not in done]),
-                   desc=spec.name, unit="run")
+        bar = tqdm(total=len(tasks), initial=already, desc=spec.name, unit="run")
     failed = compilations = 0
 
     def take(row):
@@ -272,8 +276,7 @@ def run_study(spec: StudySpec, out, *, scheduler: str | None = None, workers: in
             comparison = compare(out, *spec.compare)
             (out / "comparison.json").write_text(json.dumps(comparison, indent=1))
             plot_comparison(out, *spec.compare)
-    return StudyReport(out, len(tasks), len(todo), len(tasks) - len(todo) if max_runs is None else len(done),
-                       failed, compilations, wall)
+    return StudyReport(out, len(tasks), len(todo), already, failed, compilations, wall)
 
 
 def read_rows(out) -> list[dict]:
