@@ -234,10 +234,12 @@ class Model:
         v = st.sym(S, "v")
         u, I_next, _ = self._driver(t, S, pb, h)
         slow = self._slow(t, h, S, pb)
-        # r0: coupler forces and the body forces without creep at the step start; its
-        # coupler forces serve stage 1 too (they do not depend on the slips)
-        r0 = self._vehicle(S, pb, ca.MX.zeros(self.N), slow, h)
+        # r0: coupler and body forces at the step start with the current slips; F_rest (all
+        # but creep, friction resolved with the creep acting) drives the slip update, and
+        # the coupler forces serve stage 1 too (they do not depend on the slips)
         w = st.sym(S, "slip")
+        F_ext0, _ = self._creep(w, pb, v)
+        r0 = self._vehicle(S, pb, F_ext0, slow, h)
         if self.nL:
             w, _ = self._slip(S, pb, v, r0["F_rest"], self._loco_command(pb, u, u_del), h)
         mech = S[:self.n_mech]
