@@ -105,3 +105,21 @@ def test_dask_cluster_matches_local_pool_and_survives_a_killed_worker(tmp_path):
     if not (tmp_path / "dask" / "results.csv").exists():      # the study completes on resume
         run_study(spec, tmp_path / "dask", workers=2, progress=False)
     assert _table(tmp_path / "dask") == _table(tmp_path / "local")
+
+
+def test_cli_study_on_a_scheduler_address(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    import subprocess
+    import sys
+    import yaml
+    spec = dict(SPEC, manoeuvres=["emergency_brake"], variants={"detailed": {"coupler": "uic_screw"}}, compare=[])
+    f = tmp_path / "study.yaml"
+    f.write_text(yaml.safe_dump(spec))
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        p = subprocess.run([sys.executable, "-m", "symtrain.cli", "study", str(f), "--out", str(tmp_path / "o"),
+                            "--scheduler", cluster.scheduler_address, "--no-progress"],
+                           capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert "3 runs (3 now, 0 already done), 0 failed" in p.stdout
+    assert len(_table(tmp_path / "o")) == 3
