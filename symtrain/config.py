@@ -14,7 +14,7 @@ import yaml
 
 from .catalogue import Catalogue
 from .errors import InputError
-from .options import BrakeModel, PneumaticOptions, Smoothing, TableCapacity
+from .options import COMPONENT_KINDS, BrakeModel, PneumaticOptions, Smoothing, TableCapacity
 from .schemes import SCHEMES
 from .train import ROLES, BrakeSettings, Manoeuvre, Simulation, Track, Train, VehicleSpec
 from .units import UnitError, parse_quantity
@@ -341,6 +341,17 @@ def _brake(file, raw, sim):
                          ep_delay=b.qty("ep_delay", "time", None, minimum=0.0)), ep
 
 
+def _smoothing(s: _Node) -> Smoothing:
+    """``smoothing: true | false | [coupler, locomotive, ...]`` (the smooth laws, per kind)."""
+    val = s.get("smoothing", False)
+    if isinstance(val, bool):
+        return Smoothing(enabled=val)
+    if isinstance(val, list) and all(v in COMPONENT_KINDS for v in val):
+        return Smoothing(enabled=bool(val), components=tuple(val))
+    raise InputError(s.file, s.where("smoothing"),
+                     f"expected true, false or a list of {', '.join(COMPONENT_KINDS)}; got {val!r}")
+
+
 def _simulation(file, raw):
     s = _Node(file, "simulation", raw, ("scheme", "step", "duration", "output_step", "smoothing",
                                          "backend", "stop_when_stopped", "outputs",
@@ -353,7 +364,7 @@ def _simulation(file, raw):
     out = s.qty("output_step", "time", "0.1 s", minimum=step)
     return Simulation(scheme=s.choice("scheme", tuple(SCHEMES), "rk4"), step=step,
                       duration=s.qty("duration", "time", "60 s", minimum=0.0, strict_min=True),
-                      output_step=out, smoothing=Smoothing(enabled=s.boolean("smoothing", False)),
+                      output_step=out, smoothing=_smoothing(s),
                       backend=s.choice("backend", ("compiled", "vm"), "compiled"),
                       stop_when_stopped=s.boolean("stop_when_stopped", False),
                       outputs=outputs,

@@ -45,7 +45,7 @@ from .components.vehicle import Vehicle
 
 BP_NOMINAL = 5e5  # [Pa] gauge: brake-pipe pressure of the empirical model (output only)
 from .layout import Layout
-from .options import Structure
+from .options import COMPONENT_KINDS, Structure
 from .pneumatic import PneumaticModel
 
 
@@ -59,7 +59,7 @@ class Model:
 
     def __init__(self, structure: Structure):
         self.structure = st = structure
-        self.law = Law(st.smoothing)
+        self.laws = {k: Law(st.smoothing.law_for(k)) for k in COMPONENT_KINDS}
         self.scheme = schemes.get(st.scheme)
         N, nL = st.n_vehicles, st.n_locos
         self.N, self.nL, self.nC = N, nL, N - 1
@@ -96,17 +96,18 @@ class Model:
     # ---------------------------------------------------------------- components
     @cached_property
     def _fn(self):
-        tc, law, N, nL = self.structure.tables, self.law, self.N, self.nL
+        tc, laws, N, nL = self.structure.tables, self.laws, self.N, self.nL
+        veh, loco = laws["vehicle"], laws["locomotive"]
         # shared inputs (listed) are passed once instead of being copied N times
-        m = {"vehicle": Vehicle.function(law).map("vehicles", "serial", N, [5], []),  # h shared
-             "slow": Vehicle.slow(law, tc.track, tc.brake_events).map(
+        m = {"vehicle": Vehicle.function(veh).map("vehicles", "serial", N, [5], []),  # h shared
+             "slow": Vehicle.slow(veh, tc.track, tc.brake_events).map(
                  "vehicles_slow", "serial", N, [6, 7, 8, 9], []),
-             "driver": Driver.function(law, tc.profile, tc.limits)}
+             "driver": Driver.function(laws["driver"], tc.profile, tc.limits)}
         if nL:
-            m["creep"] = Locomotive.creep_function(law).map(nL, "serial")
-            m["slip"] = Locomotive.slip_function(law).map("locos_slip", "serial", nL, [4], [])
+            m["creep"] = Locomotive.creep_function(loco).map(nL, "serial")
+            m["slip"] = Locomotive.slip_function(loco).map("locos_slip", "serial", nL, [4], [])
         for k in self.kinds:
-            m[k] = COUPLERS[k].function(law).map(len(self.groups[k]), "serial")
+            m[k] = COUPLERS[k].function(laws["coupler"]).map(len(self.groups[k]), "serial")
         return m
 
     def _blocks(self, P) -> dict:

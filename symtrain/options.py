@@ -18,6 +18,9 @@ class Smoothing:
     ----------
     enabled : bool
         Replace max/min/Heaviside/abs by smooth approximations (for gradients).
+    components : tuple of str
+        Restrict the smooth variant to these component kinds (``coupler``, ``vehicle``,
+        ``locomotive``, ``driver``, ``pneumatic``); empty means every component.
     width : float
         Transition width used by the smooth variants, in the unit of each argument
         (metres for gaps, m/s for slip, N for forces are scaled by the caller).
@@ -25,6 +28,15 @@ class Smoothing:
 
     enabled: bool = False
     width: float = 1e-4
+    components: tuple[str, ...] = ()   # with enabled: only these kinds (empty: all)
+
+    def law_for(self, kind: str) -> "Smoothing":
+        """The smoothing that applies to component ``kind`` (one of :data:`COMPONENT_KINDS`)."""
+        on = self.enabled and (not self.components or kind in self.components)
+        return Smoothing(enabled=on, width=self.width)
+
+
+COMPONENT_KINDS = ("coupler", "vehicle", "locomotive", "driver", "pneumatic")
 
 
 class Backend(enum.Enum):

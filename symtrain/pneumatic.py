@@ -67,7 +67,7 @@ class PneumaticModel:
     def __init__(self, n_vehicles: int, n_locos: int, options: PneumaticOptions, events: int,
                  smoothing: Smoothing = Smoothing()):
         self.N, self.nL, self.opts, self.cap = n_vehicles, n_locos, options, events
-        self.law = Law(smoothing)
+        self.law = Law(smoothing.law_for("pneumatic"))
         self.nc = options.cells_per_vehicle
         self.M = self.N * self.nc
         N, M, nL = self.N, self.M, n_locos

@@ -201,3 +201,16 @@ def test_coupled_brake_kernel_does_not_depend_on_the_step():
     a, b = trains
     assert a.structure().pneumatic is not None
     assert a.structure() == b.structure()
+
+
+def test_smoothing_selectable_per_component():
+    d = small()
+    d["simulation"]["smoothing"] = ["coupler"]
+    train, _ = build(d)
+    m = model_for(train.structure())
+    assert m.laws["coupler"].smooth and not m.laws["vehicle"].smooth and not m.laws["locomotive"].smooth
+    assert kernel_key(train.structure(), CompileOptions()) != kernel_key(build(small())[0].structure(), CompileOptions())
+    d["simulation"]["smoothing"] = ["wheels"]
+    from symtrain.errors import InputError
+    with pytest.raises(InputError, match="simulation.smoothing"):
+        build(d)
