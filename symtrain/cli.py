@@ -63,6 +63,15 @@ def cmd_study(args) -> int:
     return 0
 
 
+def cmd_export(args) -> int:
+    from .codegen.export import export
+    from .config import DEFAULT_TRAIN, load
+    train, cat = load(Path(args.train) if args.train else DEFAULT_TRAIN)
+    folder = export(train, cat, args.out)
+    print(f"standalone kernel of {train.name} in {folder} (make && ./run {train.simulation.duration:g})")
+    return 0
+
+
 def cmd_check(args) -> int:
     from .config import load
     train, _ = load(args.train)
@@ -90,6 +99,10 @@ def main(argv=None) -> int:
     st.add_argument("--workers", type=int, help="local pool size (default: all cores)")
     st.add_argument("--no-progress", action="store_true")
     st.set_defaults(fn=cmd_study)
+    ex = sub.add_parser("export", help="write a standalone C bundle of a train (real-time targets)")
+    ex.add_argument("train", nargs="?", help="YAML train file (default: the reference train)")
+    ex.add_argument("--out", default="generated", help="parent folder (default: generated/)")
+    ex.set_defaults(fn=cmd_export)
     c = sub.add_parser("check", help="validate a train file without simulating")
     c.add_argument("train")
     c.set_defaults(fn=cmd_check)

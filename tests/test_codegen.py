@@ -214,3 +214,19 @@ def test_smoothing_selectable_per_component():
     from symtrain.errors import InputError
     with pytest.raises(InputError, match="simulation.smoothing"):
         build(d)
+
+
+@pytest.mark.skipif(__import__("shutil").which("make") is None, reason="no make")
+def test_standalone_export_builds_and_matches(tmp_path):
+    from symtrain.codegen.export import export
+    d = small(simulation={"step": "5 ms", "duration": "2 s", "output_step": "0.1 s"})
+    train, cat = build(d)
+    folder = export(train, cat, tmp_path)
+    assert {"symtrain_kernel.h", "runner.c", "main.c", "Makefile", "S0.bin", "P.bin", "layout.json"} <= \
+        {p.name for p in folder.iterdir()}
+    subprocess.run(["make", "-s"], cwd=folder, check=True, capture_output=True)
+    out = subprocess.run(["./run", "2"], cwd=folder, check=True, capture_output=True, text=True).stdout
+    got = dict(line.split()[:2] for line in out.splitlines())
+    res = Simulator(train, cat).run()
+    assert float(got["max_tension_N"]) == pytest.approx(res.max_tension.max(), rel=1e-9)
+    assert float(got["max_compression_N"]) == pytest.approx(res.max_compression.max(), rel=1e-9)
