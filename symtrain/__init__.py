@@ -1,0 +1,18 @@
+"""symtrain: longitudinal dynamics of freight trains with CasADi components and generated C.
+
+Public entry points::
+
+    from symtrain import load, Simulator
+    train, catalogue = load("my_train.yaml")
+    result = Simulator(train, catalogue).run()
+    result["F"], result.max_tension, result.summary()
+
+Stages: :mod:`symtrain.config` (describe) -> :mod:`symtrain.model` (build) ->
+:mod:`symtrain.codegen` (compile) -> :mod:`symtrain.simulator` / :mod:`symtrain.study` (run).
+"""
+from .config import DEFAULT_TRAIN, load, parse
+from .results import Result, load_result
+from .simulator import Simulator
+
+__version__ = "0.1.0"
+__all__ = ["DEFAULT_TRAIN", "load", "parse", "Result", "load_result", "Simulator", "__version__"]
