@@ -209,3 +209,20 @@ def test_speed_limit_caps_the_driver_target():
     assert 15 / 3.6 * 0.97 < vmax < 15 / 3.6 * 1.05        # reaches and holds the limit
     assert res["v_ref"][-1, 0] == pytest.approx(15 / 3.6)
     assert res["v"][-1, 0] == pytest.approx(15 / 3.6, rel=0.02)
+
+
+@pytest.mark.parametrize("brake", ["empirical", "coupled"])
+def test_emergency_braking_step_convergence(brake):
+    """Reference train, emergency from 30 km/h: default step vs 10x smaller, max forces within 1 %."""
+    import yaml
+    d = yaml.safe_load(DEFAULT_TRAIN.read_text())
+    d["manoeuvre"] = {"kind": "emergency_brake", "initial_speed": "30 km/h"}
+    d["simulation"].update(duration="40 s", stop_when_stopped=True)
+    d["brake"] = {"model": brake}
+    train, cat = build(d)
+    sim = Simulator(train, cat)
+    h = train.simulation.step
+    a, b = sim.run(step=h), sim.run(step=h / 10)
+    assert a.max_compression.max() == pytest.approx(b.max_compression.max(), rel=0.01)
+    assert a.max_tension.max() == pytest.approx(b.max_tension.max(), rel=0.01)
+    assert a.sim_time == pytest.approx(b.sim_time, abs=0.2)            # stopping time
