@@ -63,6 +63,32 @@ def cmd_study(args) -> int:
     return 0
 
 
+def cmd_optimise(args) -> int:
+    import yaml
+    from .config import DEFAULT_TRAIN, load
+    from .optimise import Composition, consist_of
+    path = Path(args.train) if args.train else DEFAULT_TRAIN
+    train, _ = load(path)
+    if len({c.name for c in train.couplers}) != 1:
+        raise SystemExit("error: optimise needs one coupler type for the whole train")
+    prob = Composition(consist_of(train), objective=args.objective, coupler=train.couplers[0].name,
+                       fix_rear=args.fix_rear, manoeuvres=tuple(args.manoeuvres))
+    res = prob.run(size=args.population, iterations=args.iterations, seed=args.seed, workers=args.workers)
+    best = prob.arrange(res.best)
+    print(f"{args.objective}: baseline {res.baseline_fitness:.6g}, best {res.best_fitness:.6g} "
+          f"({100 * (res.best_fitness / res.baseline_fitness - 1):+.1f} %) after {res.iterations} iterations, "
+          f"{res.evaluations} evaluations")
+    locos = [k for k, v in enumerate(best) if "role" in v]
+    print("locomotives at " + ", ".join(f"{100 * k / (len(best) - 1):.0f} %" for k in locos) + " of the train")
+    if args.out:
+        raw = yaml.safe_load(path.read_text())
+        raw["train"].pop("generate", None)
+        raw["train"]["consist"] = best
+        Path(args.out).write_text(yaml.safe_dump(raw, sort_keys=False, allow_unicode=True))
+        print(f"optimised train written to {args.out}")
+    return 0
+
+
 def cmd_export(args) -> int:
     from .codegen.export import export
     from .config import DEFAULT_TRAIN, load
@@ -99,6 +125,18 @@ def main(argv=None) -> int:
     st.add_argument("--workers", type=int, help="local pool size (default: all cores)")
     st.add_argument("--no-progress", action="store_true")
     st.set_defaults(fn=cmd_study)
+    op = sub.add_parser("optimise", help="reorder wagons and place locomotives to reduce in-train forces (GNA)")
+    op.add_argument("train", nargs="?", help="YAML train file (default: the reference train)")
+    op.add_argument("--objective", choices=("J1", "J2"), default="J2",
+                    help="J1: max tension; J2: tension and compression vs the baseline")
+    op.add_argument("--manoeuvres", nargs="+", default=["start", "emergency_brake"])
+    op.add_argument("--population", type=int, default=20, help="GNA population size Z")
+    op.add_argument("--iterations", type=int, default=100)
+    op.add_argument("--fix-rear", action="store_true", help="keep the last locomotive at the tail")
+    op.add_argument("--seed", type=int, default=0)
+    op.add_argument("--workers", type=int)
+    op.add_argument("--out", help="write the optimised train as a YAML file")
+    op.set_defaults(fn=cmd_optimise)
     ex = sub.add_parser("export", help="write a standalone C bundle of a train (real-time targets)")
     ex.add_argument("train", nargs="?", help="YAML train file (default: the reference train)")
     ex.add_argument("--out", default="generated", help="parent folder (default: generated/)")
