@@ -7,7 +7,7 @@ A :class:`Train` is what the YAML file says, resolved against the catalogue and 
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -182,7 +182,3 @@ class Train:
             return None
         o = self.brake.pneumatic
         return PneumaticOptions(cells_per_vehicle=o.cells_per_vehicle, substeps=o.substeps)
-
-    def with_(self, **changes) -> "Train":
-        """A copy with some fields replaced (trains are immutable)."""
-        return replace(self, **changes)

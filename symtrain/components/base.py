@@ -41,9 +41,6 @@ class Component:
     def pack(cls, phys: dict) -> np.ndarray:  # pragma: no cover - interface
         raise NotImplementedError
 
-    @classmethod
-    def required(cls) -> tuple[str, ...]:
-        return tuple(p.name for p in cls.PARAMS)
 
 
 def vector(names: tuple[str, ...], values: dict) -> np.ndarray:
