@@ -227,13 +227,34 @@ class Model:
 
     @cached_property
     def step(self) -> ca.Function:
-        """``step(S, P, t, h, u_del) -> (S_next, u, F)``; F: coupler forces at the step start."""
+        """``step(S, P, t, h, u_del) -> (S_next, u, F)``; F: coupler forces at the step start.
+
+        ``u`` is the driver's command (PID or schedule); remote locomotives take ``u_del``.
+        """
         t, S, P = self._syms()
         h, u_del = ca.MX.sym("h"), ca.MX.sym("u_del")
         pb = self._blocks(P)
+        u, I_next, _ = self._driver(t, S, pb, h)
+        S_next, F = self._advance(t, S, pb, h, self._loco_command(pb, u, u_del) if self.nL else None, I_next)
+        return ca.Function("step", [S, P, t, h, u_del], [S_next, u, F],
+                           ["S", "P", "t", "h", "u_del"], ["S_next", "u", "F"])
+
+    @cached_property
+    def step_commanded(self) -> ca.Function:
+        """``step_commanded(S, P, t, h, u) -> (S_next, F)``: every locomotive takes the command
+        ``u`` in [-1, 1] directly (no driver, no radio delay): the step of optimal control."""
+        t, S, P = self._syms()
+        h, u = ca.MX.sym("h"), ca.MX.sym("u")
+        pb = self._blocks(P)
+        ul = ca.MX.ones(1, self.nL) * u if self.nL else None
+        S_next, F = self._advance(t, S, pb, h, ul, self.states.sym(S, "I"))
+        return ca.Function("step_commanded", [S, P, t, h, u], [S_next, F],
+                           ["S", "P", "t", "h", "u"], ["S_next", "F"])
+
+    def _advance(self, t, S, pb, h, u_locos, I_next):
+        """One step of the splitting (see the module docstring) for given loco commands."""
         st = self.states
         v = st.sym(S, "v")
-        u, I_next, _ = self._driver(t, S, pb, h)
         slow = self._slow(t, h, S, pb)
         # r0: coupler and body forces at the step start with the current slips; F_rest (all
         # but creep, friction resolved with the creep acting) drives the slip update, and
@@ -242,7 +263,7 @@ class Model:
         F_ext0, _ = self._creep(w, pb, v)
         r0 = self._vehicle(S, pb, F_ext0, slow, h)
         if self.nL:
-            w, _ = self._slip(S, pb, v, r0["F_rest"], self._loco_command(pb, u, u_del), h)
+            w, _ = self._slip(S, pb, v, r0["F_rest"], u_locos, h)
         mech = S[:self.n_mech]
         F_ext1, _ = self._creep(w, pb, v)
         k1 = self._derivative(self._body(r0, pb, F_ext1, slow, h))
@@ -260,9 +281,7 @@ class Model:
         if self.pneu is not None:
             Sp = st.sym(S, "pneu")
             parts.append(self.pneu.step(Sp, self.pneu.blocks(pb["pneu"]), t, h))
-        S_next = ca.vertcat(*parts)
-        return ca.Function("step", [S, P, t, h, u_del], [S_next, u, r0["F"]],
-                           ["S", "P", "t", "h", "u_del"], ["S_next", "u", "F"])
+        return ca.vertcat(*parts), r0["F"]
 
     @cached_property
     def output(self) -> ca.Function:
