@@ -6,6 +6,7 @@ documented in ``docs/input-format.md``.
 """
 from __future__ import annotations
 
+import warnings
 from dataclasses import replace
 from pathlib import Path
 
@@ -20,6 +21,7 @@ from .train import ROLES, BrakeSettings, Manoeuvre, Simulation, Track, Train, Ve
 from .units import UnitError, parse_quantity
 
 DEFAULT_TRAIN = Path(__file__).parent / "data" / "trains" / "reference.yaml"
+MAX_LOCO_STEP = 15e-3  # [s] measured stability limit of the creep/body splitting
 # recorded quantities (symtrain.model.Model.outputs); x, v and F are always kept
 OUTPUT_NAMES = ("x", "v", "delta", "F", "p_bc", "p_bp", "F_B", "F_dem", "F_creep", "slip", "u", "v_ref")
 
@@ -132,6 +134,10 @@ def parse(raw, file="<input>") -> tuple[Train, Catalogue]:
     brake, ep = _brake(file, top.get("brake", {}) or {}, sim)
     if ep:
         man = replace(man, electro_pneumatic=True)
+    if any(v.is_loco for v in vehicles) and sim.step > MAX_LOCO_STEP:
+        warnings.warn(f"{file}: simulation.step = {sim.step * 1e3:g} ms: with locomotives the "
+                      f"wheel-rail creep splitting is unstable above about {MAX_LOCO_STEP * 1e3:g} ms",
+                      RuntimeWarning, stacklevel=2)
     # table sizes are structure: round up to powers of two so that similar files share a kernel
     tables = TableCapacity(track=_cap(2 * len(track.curves), len(track.gradient) + 1, base=8),
                            profile=_cap(2 * len(man.profile) + 1, base=8),

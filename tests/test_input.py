@@ -129,3 +129,10 @@ def test_parse_is_pure_data():
     assert len(train.vehicles) == 4
     assert train.vehicles[2].payload == pytest.approx(0.4 * 74.5e3)
     assert train.structure().couplers == ("uic_screw",) * 3
+
+
+def test_large_step_with_locomotives_warns():
+    d = train_dict([LEAD, {"type": "Sgmmns"}])
+    d["simulation"]["step"] = "20 ms"
+    with pytest.warns(RuntimeWarning, match="creep splitting is unstable"):
+        build(d)
