@@ -17,14 +17,13 @@ of a given train so that the in-train forces of its manoeuvres are smallest.
 """
 from __future__ import annotations
 
-import copy
 import os
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from .study import MANOEUVRES, DURATIONS
+from .study import run_dict
 
 
 @dataclass
@@ -88,12 +87,7 @@ def _forces(args):
     consist, coupler, manoeuvres, simulation = args
     ltf = lcf = 0.0
     for m in manoeuvres:
-        sim = {"step": "5 ms", "duration": DURATIONS[m], "output_step": "1 s"}
-        sim.update(simulation)
-        if m != "start":
-            sim["stop_when_stopped"] = True
-        d = {"train": {"consist": consist, "coupler": coupler}, "manoeuvre": copy.deepcopy(MANOEUVRES[m]),
-             "simulation": sim}
+        d = run_dict(consist, m, {"coupler": coupler}, simulation, name="candidate", output_step="1 s")
         train, cat = parse(d, "<optimise>")
         r = Simulator(train, cat).run()
         ltf, lcf = max(ltf, float(r.max_tension.max())), max(lcf, float(r.max_compression.max()))

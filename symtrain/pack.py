@@ -120,18 +120,33 @@ def limit_table(train: Train, cap: int) -> np.ndarray:
     return np.array(s + [0.0] * (cap - len(s)) + d + [0.0] * (cap - len(d)))
 
 
+def step_table(times, columns, cap: int, what: str) -> np.ndarray:
+    """Times and per-column *changes* of piecewise-constant commands, padded to ``cap``.
+
+    The kernels evaluate ``sum_j change_j H(t - t_j)``, so each column holds the jump at
+    each event; padding entries have zero change.
+    """
+    if len(times) > cap:
+        raise ValueError(f"{len(times)} {what}, capacity {cap}")
+    pad = [0.0] * (cap - len(times))
+    out = list(times) + pad
+    for col in columns:
+        col = list(col)
+        out += [b - a for a, b in zip([0.0] + col[:-1], col)] + pad
+    return np.array(out)
+
+
 def brake_table(train: Train, cap: int) -> np.ndarray:
     ev = sorted(train.manoeuvre.brake_events)
-    t, dp, prev = [], [], 0.0
-    for tk, red in ev:
-        t.append(tk)
-        dp.append(red - prev)
-        prev = red
-    if len(t) > cap:
-        raise ValueError(f"{len(t)} brake events, capacity {cap}")
-    t += [0.0] * (cap - len(t))
-    dp += [0.0] * (cap - len(dp))
-    return np.array(t + dp)
+    return step_table([t for t, _ in ev], [[r for _, r in ev]], cap, "brake events")
+
+
+def loco_selection(train: Train) -> np.ndarray:
+    """0/1 matrix (vehicles x locomotives) placing the locomotives: runtime data."""
+    sel = np.zeros((len(train.vehicles), len(train.locos)))
+    for j, i in enumerate(train.locos):
+        sel[i, j] = 1.0
+    return sel
 
 
 def profile_table(train: Train, cap: int, scale: float) -> np.ndarray:
@@ -175,9 +190,7 @@ def pack(model: Model, train: Train, cat: Catalogue) -> tuple[np.ndarray, np.nda
                                           for i in train.locos if train.vehicles[i].role == "remote"]
     delays = signal_delays(off, sources, cat.brake[f"signal_speed_{speed}"])
     dist = signal_delays(off, [(s, 0.0) for s, _ in sources], 1.0)
-    sel = np.zeros((N, nL))
-    for j, i in enumerate(train.locos):
-        sel[i, j] = 1.0
+    sel = loco_selection(train)
     lead = np.zeros(N)
     lead[train.lead] = 1.0
     tc = train.tables
@@ -213,4 +226,4 @@ def pack(model: Model, train: Train, cat: Catalogue) -> tuple[np.ndarray, np.nda
     return model.states.pack(S), P
 
 
-__all__ = ["pack", "curve_resistance", "initial_positions"]
+__all__ = ["pack", "curve_resistance", "initial_positions", "loco_selection", "step_table"]

@@ -10,6 +10,14 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 
+def _finish(ax, xlabel, ylabel, fontsize=None, ncol=1):
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.legend(fontsize=fontsize, ncol=ncol)
+    ax.grid(alpha=0.3)
+    return ax
+
+
 def plot_coupler_forces(res, ax=None, n=6):
     """Time histories of the couplers with the largest tension and compression."""
     ax = ax or plt.figure(figsize=(9, 4.5)).gca()
@@ -17,11 +25,7 @@ def plot_coupler_forces(res, ax=None, n=6):
                                list(np.argsort(res.max_compression)[-n // 2:][::-1])))
     for i in picks:
         ax.plot(res.t, res["F"][:, i] / 1e3, label=res.couplers[i], lw=1)
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("coupler force [kN] (+ tension)")
-    ax.legend(fontsize=7, ncol=2)
-    ax.grid(alpha=0.3)
-    return ax
+    return _finish(ax, "time [s]", "coupler force [kN] (+ tension)", 7, ncol=2)
 
 
 def plot_extremes(res, ax=None):
@@ -30,11 +34,7 @@ def plot_extremes(res, ax=None):
     idx = np.arange(len(res.couplers))
     ax.plot(idx, res.max_tension / 1e3, "o-", ms=3, label="max tension")
     ax.plot(idx, -res.max_compression / 1e3, "s-", ms=3, label="max compression")
-    ax.set_xlabel("coupler (from the head)")
-    ax.set_ylabel("force [kN]")
-    ax.legend()
-    ax.grid(alpha=0.3)
-    return ax
+    return _finish(ax, "coupler (from the head)", "force [kN]")
 
 
 def plot_speed(res, ax=None):
@@ -42,11 +42,7 @@ def plot_speed(res, ax=None):
     ax.plot(res.t, res["v"][:, 0] * 3.6, label="head")
     ax.plot(res.t, res["v"][:, -1] * 3.6, label="tail")
     ax.plot(res.t, res["v_ref"][:, 0] * 3.6, "k--", lw=1, label="target")
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("speed [km/h]")
-    ax.legend()
-    ax.grid(alpha=0.3)
-    return ax
+    return _finish(ax, "time [s]", "speed [km/h]")
 
 
 def plot_pressure_along(res, ax=None, times=None):
@@ -61,11 +57,7 @@ def plot_pressure_along(res, ax=None, times=None):
         k = int(np.searchsorted(res.t, t))
         line, = ax.plot(idx, res["p_bc"][k] / 1e5, "-", label=f"BC, t = {t:g} s")
         ax.plot(idx, res["p_bp"][k] / 1e5, "--", color=line.get_color(), lw=1)
-    ax.set_xlabel("vehicle (from the head)")
-    ax.set_ylabel("pressure [bar] (solid: cylinder, dashed: pipe)")
-    ax.legend(fontsize=7)
-    ax.grid(alpha=0.3)
-    return ax
+    return _finish(ax, "vehicle (from the head)", "pressure [bar] (solid: cylinder, dashed: pipe)", 7)
 
 
 def plot_pressure_time(res, ax=None):
@@ -75,11 +67,7 @@ def plot_pressure_time(res, ax=None):
     for k in sorted({1 if n > 1 else 0, n // 2, n - 1}):
         line, = ax.plot(res.t, res["p_bc"][:, k] / 1e5, "-", label=f"BC {res.vehicles[k]}")
         ax.plot(res.t, res["p_bp"][:, k] / 1e5, "--", color=line.get_color(), lw=1)
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("pressure [bar] (solid: cylinder, dashed: pipe)")
-    ax.legend(fontsize=7)
-    ax.grid(alpha=0.3)
-    return ax
+    return _finish(ax, "time [s]", "pressure [bar] (solid: cylinder, dashed: pipe)", 7)
 
 
 def plot_all(res, folder: Path):

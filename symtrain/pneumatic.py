@@ -144,6 +144,7 @@ class PneumaticModel:
 
 def pack_pneumatics(pm: PneumaticModel, train, cat, data: dict | None = None):
     """(S0, Pp) of the pneumatics of ``train``: pipe charged to nominal pressure, brakes released."""
+    from .pack import loco_selection, step_table   # (pack imports the model, which imports us)
     d = data or pneumatic_data()
     N, nL = pm.N, pm.nL
     T = d["temperature"]
@@ -180,22 +181,11 @@ def pack_pneumatics(pm: PneumaticModel, train, cat, data: dict | None = None):
                  p_MR=d["main_reservoir"], p_nom=d["bp_nominal"], r_app=d["er_rate_application"],
                  r_rel=d["er_rate_release"])
         valves.append([q[n] for n in BrakeValve.RUNTIME])
-    sel = np.zeros((N, nL))
-    for j, i in enumerate(train.locos):
-        sel[i, j] = 1.0
+    sel = loco_selection(train)
     ev = sorted(train.manoeuvre.brake_events)
-    cap = pm.cap
-    if len(ev) > cap:
-        raise ValueError(f"{len(ev)} brake events, capacity {cap}")
-    times, dred, dem, prev, prev_em = [], [], [], 0.0, 0.0
-    for t, red in ev:
-        em = 1.0 if red >= cat.brake["emergency_reduction"] - 1.0 else 0.0
-        times.append(t)
-        dred.append(red - prev)
-        dem.append(em - prev_em)
-        prev, prev_em = red, em
-    pad = cap - len(times)
-    cmd = times + [0.0] * pad + dred + [0.0] * pad + dem + [0.0] * pad
+    em_level = cat.brake["emergency_reduction"] - 1.0
+    cmd = step_table([t for t, _ in ev], [[r for _, r in ev], [1.0 if r >= em_level else 0.0 for _, r in ev]],
+                     pm.cap, "brake events")
     Pp = pm.params.pack({"face": np.array(faces).T.reshape(2, pm.M - 1), "cell": RT / (A * dx),
                          "dist": np.array(dist).T, "valve": np.array(valves).T.reshape(len(BrakeValve.RUNTIME), nL),
                          "sel": sel, "selT": sel.T, "g": [A, RT, math.sqrt(RT), 0.0], "cmd": cmd})

@@ -130,18 +130,23 @@ def run_id(train_id: int, manoeuvre: str, variant: str) -> str:
     return f"{train_id:05d}-{manoeuvre}-{variant}"
 
 
-def train_dict(row, manoeuvre: str, variant: dict, simulation: dict) -> dict:
-    """The YAML input of one run (what a user could write to repeat it alone)."""
-    sim = {"step": "5 ms", "duration": DURATIONS[manoeuvre], "output_step": "0.5 s"}
+def run_dict(consist: list, manoeuvre: str, variant: dict, simulation: dict, name: str = "run",
+             output_step: str = "0.5 s") -> dict:
+    """The YAML input of one standard run (what a user could write to repeat it alone)."""
+    sim = {"step": "5 ms", "duration": DURATIONS[manoeuvre], "output_step": output_step}
     sim.update(simulation)
     if manoeuvre != "start":
         sim["stop_when_stopped"] = True
-    d = {"name": f"train{row.train_id:05d}",
-         "train": {"consist": row.consist(), "coupler": variant.get("coupler", "uic_screw")},
+    d = {"name": name, "train": {"consist": consist, "coupler": variant.get("coupler", "uic_screw")},
          "manoeuvre": copy.deepcopy(MANOEUVRES[manoeuvre]), "simulation": sim}
     if "brake" in variant:
         d["brake"] = copy.deepcopy(variant["brake"])
     return d
+
+
+def train_dict(row, manoeuvre: str, variant: dict, simulation: dict) -> dict:
+    """The YAML input of one study run."""
+    return run_dict(row.consist(), manoeuvre, variant, simulation, name=f"train{row.train_id:05d}")
 
 
 def run_one(task) -> dict:
@@ -297,6 +302,13 @@ def write_table(out) -> Path:
     return out / "results.csv"
 
 
+def _paired(rows, manoeuvre: str, a: str, b: str, key: str):
+    """Arrays of ``key`` for variant ``a`` and reference ``b`` over the trains run by both."""
+    by = {(r["train_id"], r["variant"]): r for r in rows if r["manoeuvre"] == manoeuvre}
+    ids = sorted({t for t, v in by if v == a} & {t for t, v in by if v == b})
+    return np.array([by[(t, a)][key] for t in ids]), np.array([by[(t, b)][key] for t in ids])
+
+
 def compare(out, a: str, b: str) -> dict:
     """Paper's statistics of variant ``a`` against reference ``b``, per manoeuvre.
 
@@ -307,12 +319,9 @@ def compare(out, a: str, b: str) -> dict:
     rows = [r for r in read_rows(out) if r["status"] == "ok"]
     res = {}
     for m in sorted({r["manoeuvre"] for r in rows}):
-        by = {(r["train_id"], r["variant"]): r for r in rows if r["manoeuvre"] == m}
-        ids = sorted({t for t, v in by if v == a} & {t for t, v in by if v == b})
         stats = {}
         for key, label in (("max_tension_kN", "LTF"), ("max_compression_kN", "LCF")):
-            fa = np.array([by[(t, a)][key] for t in ids])
-            fb = np.array([by[(t, b)][key] for t in ids])
+            fa, fb = _paired(rows, m, a, b, key)
             ok = fb > 5.0
             d = (fa[ok] - fb[ok]) / fb[ok]
             stats[label] = {"n": int(ok.sum()), "mean": float(d.mean()) if d.size else None,
@@ -333,11 +342,8 @@ def plot_comparison(out, a: str, b: str) -> None:
     fig, axes = plt.subplots(1, len(mans), figsize=(5 * len(mans), 4.5), squeeze=False)
     diffs, labels = [], []
     for ax, m in zip(axes[0], mans):
-        by = {(r["train_id"], r["variant"]): r for r in rows if r["manoeuvre"] == m}
-        ids = sorted({t for t, v in by if v == a} & {t for t, v in by if v == b})
         for key, lab, mk in (("max_tension_kN", "LTF", "o"), ("max_compression_kN", "LCF", "s")):
-            fa = np.array([by[(t, a)][key] for t in ids])
-            fb = np.array([by[(t, b)][key] for t in ids])
+            fa, fb = _paired(rows, m, a, b, key)
             ax.scatter(fb, fa, s=12, marker=mk, facecolors="none", edgecolors="C0" if lab == "LTF" else "C3", label=lab)
             ok = fb > 5.0
             diffs.append(100 * (fa[ok] - fb[ok]) / fb[ok])
