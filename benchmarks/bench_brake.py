@@ -21,10 +21,10 @@ import yaml
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from symtrain.config import DEFAULT_TRAIN, parse  # noqa: E402
-from symtrain.options import PneumaticOptions  # noqa: E402
-from symtrain.pneumatic import solve_offline  # noqa: E402
-from symtrain.simulator import Simulator  # noqa: E402
+from symtrain.input.config import DEFAULT_TRAIN, parse  # noqa: E402
+from symtrain.core.options import PneumaticOptions  # noqa: E402
+from symtrain.simulation.brake import solve_offline  # noqa: E402
+from symtrain.simulation.simulator import Simulator  # noqa: E402
 
 
 def main():

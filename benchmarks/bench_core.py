@@ -29,9 +29,9 @@ import yaml
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from symtrain.config import DEFAULT_TRAIN, parse  # noqa: E402
-from symtrain.pack import pack  # noqa: E402
-from symtrain.simulator import Simulator  # noqa: E402
+from symtrain.input.config import DEFAULT_TRAIN, parse  # noqa: E402
+from symtrain.model.pack import pack  # noqa: E402
+from symtrain.simulation.simulator import Simulator  # noqa: E402
 
 REF = yaml.safe_load(DEFAULT_TRAIN.read_text())
 
@@ -65,8 +65,8 @@ def best_run(sim, reps=3, **kw):
 _SETUP = """
 import sys, time, yaml
 sys.path.insert(0, {root!r})
-from symtrain.config import parse
-from symtrain.simulator import Simulator
+from symtrain.input.config import parse
+from symtrain.simulation.simulator import Simulator
 d = yaml.safe_load(open({file!r}))
 t0 = time.perf_counter()
 train, cat = parse(d)

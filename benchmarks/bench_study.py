@@ -28,7 +28,7 @@ def main():
     ap.add_argument("--scheduler")
     args = ap.parse_args()
     os.environ["SYMTRAIN_CACHE"] = tempfile.mkdtemp(prefix="symtrain-study-cache-")
-    from symtrain.study import parse_spec, read_rows, run_study
+    from symtrain.studies.study import parse_spec, read_rows, run_study
     spec = parse_spec({"name": "paper-validation", "population": {"size": args.size, "seed": 2025},
                        "manoeuvres": ["start", "emergency_brake"],
                        "variants": {"detailed": {"coupler": "uic_screw"}}})

@@ -10,9 +10,9 @@ Public entry points::
 Stages: :mod:`symtrain.config` (describe) -> :mod:`symtrain.model` (build) ->
 :mod:`symtrain.codegen` (compile) -> :mod:`symtrain.simulator` / :mod:`symtrain.study` (run).
 """
-from .config import DEFAULT_TRAIN, load, parse
-from .results import Result, load_result
-from .simulator import Simulator
+from symtrain.input.config import DEFAULT_TRAIN, load, parse
+from symtrain.simulation.results import Result, load_result
+from symtrain.simulation.simulator import Simulator
 
 __version__ = "0.1.0"
 __all__ = ["DEFAULT_TRAIN", "load", "parse", "Result", "load_result", "Simulator", "__version__"]

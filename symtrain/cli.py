@@ -7,7 +7,7 @@ import sys
 import time
 from pathlib import Path
 
-from .errors import InputError, SimulationError
+from symtrain.core.errors import InputError, SimulationError
 
 
 def _print_summary(s: dict, out: Path | None) -> None:
@@ -29,9 +29,9 @@ def _print_summary(s: dict, out: Path | None) -> None:
 
 
 def cmd_run(args) -> int:
-    from .config import DEFAULT_TRAIN, load
-    from .options import Backend
-    from .simulator import Simulator
+    from symtrain.input.config import DEFAULT_TRAIN, load
+    from symtrain.core.options import Backend
+    from symtrain.simulation.simulator import Simulator
 
     path = Path(args.train) if args.train else DEFAULT_TRAIN
     train, cat = load(path)
@@ -54,7 +54,7 @@ def cmd_run(args) -> int:
 
 
 def cmd_study(args) -> int:
-    from .study import load_spec, run_study
+    from symtrain.studies.study import load_spec, run_study
     spec = load_spec(args.study)
     out = Path(args.out) if args.out else Path("symtrain-studies") / spec.name
     rep = run_study(spec, out, scheduler=args.scheduler, workers=args.workers, progress=not args.no_progress)
@@ -65,8 +65,8 @@ def cmd_study(args) -> int:
 
 def cmd_optimise(args) -> int:
     import yaml
-    from .config import DEFAULT_TRAIN, load
-    from .optimise import Composition, consist_of
+    from symtrain.input.config import DEFAULT_TRAIN, load
+    from symtrain.studies.optimise import Composition, consist_of
     path = Path(args.train) if args.train else DEFAULT_TRAIN
     train, _ = load(path)
     if len({c.name for c in train.couplers}) != 1:
@@ -90,8 +90,8 @@ def cmd_optimise(args) -> int:
 
 
 def cmd_export(args) -> int:
-    from .codegen.export import export
-    from .config import DEFAULT_TRAIN, load
+    from symtrain.simulation.export import export
+    from symtrain.input.config import DEFAULT_TRAIN, load
     train, cat = load(Path(args.train) if args.train else DEFAULT_TRAIN)
     folder = export(train, cat, args.out)
     print(f"standalone kernel of {train.name} in {folder} (make && ./run {train.simulation.duration:g})")
@@ -99,7 +99,7 @@ def cmd_export(args) -> int:
 
 
 def cmd_check(args) -> int:
-    from .config import load
+    from symtrain.input.config import load
     train, _ = load(args.train)
     st = train.structure()
     print(f"{args.train}: ok ({len(train.vehicles)} vehicles, {st.n_locos} locomotives, "

@@ -20,17 +20,13 @@ def _session_cache(tmp_path_factory):
 @pytest.fixture
 def fresh_cache(tmp_path, monkeypatch):
     """An empty cache directory and no in-process kernels, for cache hit/miss tests."""
-    from symtrain import simulator
-    from symtrain.codegen.kernel import Kernel
+    from symtrain.codegen import cache
     monkeypatch.setenv("SYMTRAIN_CACHE", str(tmp_path / "cache"))
-    saved_lib, saved_k = dict(Kernel._loaded), dict(simulator._KERNELS)
-    Kernel._loaded.clear()
-    simulator._KERNELS.clear()
+    saved = dict(cache._LOADED)
+    cache._LOADED.clear()
     yield tmp_path / "cache"
-    Kernel._loaded.clear()
-    Kernel._loaded.update(saved_lib)
-    simulator._KERNELS.clear()
-    simulator._KERNELS.update(saved_k)
+    cache._LOADED.clear()
+    cache._LOADED.update(saved)
 
 
 requires_cc = pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler")

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import copy
 
-from symtrain.config import parse
+from symtrain.input.config import parse
 
 NO_RESISTANCE = {"davis_a": 0, "davis_a_axle": "0 N", "davis_b": "0 s/m",
                  "drag_area_loaded": "0 m2", "drag_area_empty": "0 m2", "start_resistance": 0}
@@ -54,7 +54,7 @@ def free_wagons(payloads, coupler="simple", coupler_params=None, speeds=None, **
 
 
 def run(d, **kw):
-    from symtrain.simulator import Simulator
+    from symtrain.simulation.simulator import Simulator
     train, cat = build(d)
     return Simulator(train, cat, **{k: v for k, v in kw.items() if k in ("backend", "options")}).run(
         **{k: v for k, v in kw.items() if k in ("duration", "step", "output_step")})

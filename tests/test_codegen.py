@@ -10,11 +10,11 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from symtrain.codegen.cache import kernel_key
+from symtrain.codegen import cache
 from symtrain.codegen.kernel import Kernel
-from symtrain.options import Backend, CompileOptions, Smoothing
-from symtrain.simulator import Simulator, model_for
-from symtrain.pack import pack
+from symtrain.core.options import Backend, CompileOptions, Smoothing
+from symtrain.model import model_for, pack
+from symtrain.simulation.simulator import Simulator, loop_of
 
 from conftest import requires_cc
 from factories import build, train_dict
@@ -24,6 +24,15 @@ pytestmark = requires_cc
 CONSIST = [{"type": "E402B", "role": "lead"}, {"type": "Sgmmns", "payload": "80 %", "count": 3},
            {"type": "E402B", "role": "remote", "radio_delay": "20 ms"}, {"type": "Sgmmns", "payload": "10 %"}]
 START = {"kind": "start", "acceleration": "0.1 m/s2"}
+
+
+def kernel_key(structure, options):
+    """The cache key of a structure's train kernel (a hash of its generated code)."""
+    return loop_of(model_for(structure)).bundle.key(options)
+
+
+def kernel(train):
+    return Kernel(loop_of(model_for(train.structure())))
 
 
 def small(**kw):
@@ -59,12 +68,12 @@ def test_radio_delay_is_exact():
 
 def test_cache_miss_then_hit(fresh_cache):
     train, cat = build(small())
-    k1 = Kernel(model_for(train.structure()))
+    k1 = kernel(train)
     assert k1.compiled_now and (k1.folder / "lib.so").exists()
     manifest = json.loads((k1.folder / "manifest.json").read_text())
     assert manifest["key"] == k1.key and manifest["casadi"] == ca.__version__
-    Kernel._loaded.clear()                          # as a new process would
-    k2 = Kernel(model_for(train.structure()))
+    cache._LOADED.clear()                          # as a new process would
+    k2 = kernel(train)
     assert not k2.compiled_now and k2.key == k1.key
     assert not any(p.name.startswith("tmp-") for p in fresh_cache.iterdir())
 
@@ -93,37 +102,35 @@ def test_structure_changes_the_kernel():
 
 
 def test_population_reuses_one_compiled_kernel(fresh_cache):
-    before = Kernel.builds
+    before = cache.builds()
     results = []
     for payload in ("10 %", "50 %", "90 %"):
         consist = [dict(CONSIST[0]), {"type": "Sgmmns", "payload": payload, "count": 3},
                    dict(CONSIST[2]), {"type": "Sgmmns", "payload": "10 %"}]
         sim = Simulator(*build(small(consist=consist)))
         results.append(sim.run().max_tension.max())
-    assert Kernel.builds - before == 1
+    assert cache.builds() - before == 1
     assert len(set(results)) == 3           # the data did reach the kernel
 
 
 def test_exported_symbols_are_prefixed(fresh_cache):
     train, _ = build(small())
-    k = Kernel(model_for(train.structure()))
+    k = kernel(train)
     out = subprocess.run(["nm", "-D", "--defined-only", str(k.folder / "lib.so")],
                          capture_output=True, text=True, check=True).stdout
     names = [line.split()[-1] for line in out.splitlines() if line.strip()]
     exported = [n for n in names if not n.startswith("_")]
-    assert k.prefix + "run" in exported
-    assert all(n.startswith(k.prefix) for n in exported), exported
+    assert k.library.prefix + "run" in exported
+    assert all(n.startswith(k.library.prefix) for n in exported), exported
 
 
 _BUILD = """
 import sys
-from symtrain.codegen.kernel import Kernel
-from symtrain.simulator import model_for
 sys.path.insert(0, {tests!r})
 from factories import build, train_dict
-from test_codegen import small
+from test_codegen import kernel, small
 train, _ = build(small())
-k = Kernel(model_for(train.structure()))
+k = kernel(train)
 print(int(k.compiled_now))
 """
 
@@ -162,7 +169,7 @@ def test_sensitivity_matches_finite_differences():
     S[model.states.blocks["x"].slice()] = -np.concatenate([[0.0], np.cumsum(gap - 0.03)])
     f = model.step
     Pm = ca.MX.sym("P", P.size)
-    J = ca.Function("J", [Pm], [ca.jacobian(f(S, Pm, 1.0, 0.005, 0.3)[0], Pm)])(P).full()
+    J = ca.Function("J", [Pm], [ca.jacobian(f(S=S, P=Pm, t=1.0, h=0.005, u_del=0.3)["S_next"], Pm)])(P).full()
     from symtrain.components.coupler import BufferScrewCoupler
     from symtrain.components.vehicle import Vehicle
     veh, cp = model.params.blocks["veh"], model.params.blocks["cp_uic_screw"]
@@ -179,7 +186,8 @@ def test_sensitivity_matches_finite_differences():
         Pp, Pn = P.copy(), P.copy()
         Pp[j] += eps
         Pn[j] -= eps
-        fd = (np.array(f(S, Pp, 1.0, 0.005, 0.3)[0]).ravel() - np.array(f(S, Pn, 1.0, 0.005, 0.3)[0]).ravel()) / (2 * eps)
+        fd = (np.array(f(S=S, P=Pp, t=1.0, h=0.005, u_del=0.3)["S_next"]).ravel()
+              - np.array(f(S=S, P=Pn, t=1.0, h=0.005, u_del=0.3)["S_next"]).ravel()) / (2 * eps)
         scale = np.max(np.abs(J[:, j]))
         if scale == 0:
             continue
@@ -211,18 +219,18 @@ def test_smoothing_selectable_per_component():
     assert m.laws["coupler"].smooth and not m.laws["vehicle"].smooth and not m.laws["locomotive"].smooth
     assert kernel_key(train.structure(), CompileOptions()) != kernel_key(build(small())[0].structure(), CompileOptions())
     d["simulation"]["smoothing"] = ["wheels"]
-    from symtrain.errors import InputError
+    from symtrain.core.errors import InputError
     with pytest.raises(InputError, match="simulation.smoothing"):
         build(d)
 
 
 @pytest.mark.skipif(__import__("shutil").which("make") is None, reason="no make")
 def test_standalone_export_builds_and_matches(tmp_path):
-    from symtrain.codegen.export import export
+    from symtrain.simulation.export import export
     d = small(simulation={"step": "5 ms", "duration": "2 s", "output_step": "0.1 s"})
     train, cat = build(d)
     folder = export(train, cat, tmp_path)
-    assert {"symtrain_kernel.h", "runner.c", "main.c", "Makefile", "S0.bin", "P.bin", "layout.json"} <= \
+    assert {"symtrain_kernel.h", "symtrain_loop.h", "runner.c", "main.c", "Makefile", "S0.bin", "P.bin", "layout.json"} <= \
         {p.name for p in folder.iterdir()}
     subprocess.run(["make", "-s"], cwd=folder, check=True, capture_output=True)
     out = subprocess.run(["./run", "2"], cwd=folder, check=True, capture_output=True, text=True).stdout

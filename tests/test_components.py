@@ -5,15 +5,15 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from symtrain.catalogue import Catalogue
+from symtrain.input.catalogue import Catalogue
 from symtrain.components._law import Law
 from symtrain.components.adhesion import hertz, kalker_c11, polach_force
 from symtrain.components.coupler import (BufferScrewCoupler, DigitalAutomaticCoupler, SimpleCoupler,
                                          pwl3_inverse, series_drawgear_table)
 from symtrain.components.locomotive import Locomotive
 from symtrain.components.vehicle import BLOCK_LAWS, Vehicle, brake_force
-from symtrain.options import Smoothing
-from symtrain.pack import curve_resistance
+from symtrain.core.options import Smoothing
+from symtrain.model.pack import curve_resistance
 
 EXACT = Law(Smoothing())
 CAT = Catalogue()

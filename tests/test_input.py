@@ -4,10 +4,10 @@ import sys
 
 import pytest
 
-from symtrain.catalogue import Catalogue
-from symtrain.config import DEFAULT_TRAIN, load, parse
-from symtrain.errors import InputError
-from symtrain.units import UnitError, parse_quantity
+from symtrain.input.catalogue import Catalogue
+from symtrain.input.config import DEFAULT_TRAIN, load, parse
+from symtrain.core.errors import InputError
+from symtrain.input.units import UnitError, parse_quantity
 
 from factories import build, train_dict
 

@@ -3,7 +3,7 @@ train composition (one kernel, never worse than the baseline)."""
 import numpy as np
 import pytest
 
-from symtrain.optimise import Composition, gna
+from symtrain.studies.optimise import Composition, gna
 
 from conftest import requires_cc
 

@@ -4,10 +4,11 @@ import math
 import numpy as np
 import pytest
 
-from symtrain.config import DEFAULT_TRAIN, load
-from symtrain.errors import SimulationError
-from symtrain.simulator import Simulator, model_for
-from symtrain.pack import pack
+from symtrain.input.config import DEFAULT_TRAIN, load
+from symtrain.core.errors import SimulationError
+from symtrain.model import model_for
+from symtrain.simulation.simulator import Simulator
+from symtrain.model.pack import pack
 from symtrain.components.vehicle import Vehicle, G
 
 from factories import build, free_wagons, run, train_dict, NO_RESISTANCE

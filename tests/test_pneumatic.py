@@ -5,9 +5,10 @@ import pytest
 
 from symtrain.components._law import Law
 from symtrain.components.pneumatic import P_ATM, R_AIR, Distributor
-from symtrain.config import DEFAULT_TRAIN
-from symtrain.options import PneumaticOptions, Smoothing
-from symtrain.pneumatic import PneumaticModel, pack_pneumatics, pneumatic_data, solve_offline
+from symtrain.input.config import DEFAULT_TRAIN
+from symtrain.core.options import PneumaticOptions, Smoothing
+from symtrain.model.pneumatic import PneumaticModel, pack_pneumatics, pneumatic_data
+from symtrain.simulation.brake import solve_offline
 
 from conftest import requires_cc
 from factories import build, train_dict
@@ -153,7 +154,7 @@ def test_braking_offline_and_coupled_agree():
     d = yaml.safe_load(DEFAULT_TRAIN.read_text())
     d["manoeuvre"] = {"kind": "emergency_brake", "initial_speed": "30 km/h"}
     d["simulation"].update(duration="40 s", stop_when_stopped=True)
-    from symtrain.simulator import Simulator
+    from symtrain.simulation.simulator import Simulator
     out = {}
     for model in ("offline", "coupled"):
         d["brake"] = {"model": model}
@@ -177,7 +178,7 @@ def test_electro_pneumatic_applies_all_at_once():
     s = solve_offline(train, cat, duration=10.0)
     start = np.array([s.t[np.argmax(s.p_bc[:, k] > 0.05e5)] for k in range(1, len(train.vehicles))])
     assert np.ptp(start) < 0.1                      # every distributor at once (0.1 s EP delay)
-    from symtrain.simulator import Simulator
+    from symtrain.simulation.simulator import Simulator
     ep = Simulator(train, cat).run()
     d["brake"] = {"model": "offline"}
     conv = Simulator(*build(d)).run()

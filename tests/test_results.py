@@ -6,7 +6,7 @@ import sys
 import numpy as np
 import pytest
 
-from symtrain.results import load_result
+from symtrain.simulation.results import load_result
 
 from factories import run, train_dict
 
@@ -45,8 +45,8 @@ def test_save_is_atomic_and_loads_back(tmp_path):
 def test_failed_save_leaves_previous_results(tmp_path, monkeypatch):
     res = run(D)
     res.save(tmp_path / "r", plots=False)
-    import symtrain.plots
-    monkeypatch.setattr(symtrain.plots, "plot_all", lambda *a: (_ for _ in ()).throw(RuntimeError("disk full")))
+    import symtrain.simulation.plots
+    monkeypatch.setattr(symtrain.simulation.plots, "plot_all", lambda *a: (_ for _ in ()).throw(RuntimeError("disk full")))
     with pytest.raises(RuntimeError):
         res.save(tmp_path / "r", plots=True)
     assert (tmp_path / "r" / "results.npz").exists()

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from symtrain import schemes
+from symtrain.core import schemes
 
 RK = [s for s in schemes.SCHEMES.values() if isinstance(s, schemes.ButcherTableau)]
 

@@ -6,9 +6,9 @@ import signal
 
 import pytest
 
-from symtrain.catalogue import Catalogue
-from symtrain.population import Rule, generate_population, load_population, save_population
-from symtrain.study import parse_spec, read_rows, run_study
+from symtrain.input.catalogue import Catalogue
+from symtrain.studies.population import Rule, generate_population, load_population, save_population
+from symtrain.studies.study import parse_spec, read_rows, run_study
 
 from conftest import requires_cc
 

@@ -1,40 +1,59 @@
-"""Content-addressed kernel cache, outside the repository.
+"""The one compile cache: CasADi Functions (+ hand-written C) -> a verified shared library.
 
-Key = SHA-256 over what shapes the generated binary: the :class:`Structure` (topology,
-coupler classes, scheme, smoothing, table sizes), the source of the modules that write
-the symbolic model and the C loop, the CasADi version, the compiler's identity and the
-flags.  Masses, stiffnesses, locomotive positions and tables are *not* in the key.
+Identity is what is compiled.  The key of a :class:`Bundle` is the SHA-256 of
 
-Writes are atomic: a kernel is built in a private temporary folder and moved into place
-with one ``os.replace``; a per-key file lock makes parallel workers wait for the first
-build instead of repeating it.  Location: ``$SYMTRAIN_CACHE`` or
-``$XDG_CACHE_HOME/symtrain`` (default ``~/.cache/symtrain``).
+* the C that CasADi generates for its Functions (under a placeholder prefix),
+* the generated header and the hand-written loop sources compiled with them,
+* the CasADi version, the compiler's identity (resolved path + ``--version``) and flags.
+
+So a change to any law, to the assembly of the model or to the loop changes the key, and
+runtime data (masses, stiffnesses, tables) never does — nothing here keeps a list of
+source files.  Exported symbols carry the prefix ``symtrain_<key16>_``, so several
+libraries live in one process.
+
+Entries live in ``$SYMTRAIN_CACHE`` (default ``$XDG_CACHE_HOME/symtrain`` or
+``~/.cache/symtrain``), one folder per key.  A build happens in a private temporary
+folder under a per-key file lock and is moved into place with one ``os.replace``.  Each
+entry's ``manifest.json`` records its key and the SHA-256 of ``lib.so``; an entry whose
+manifest, checksum, loading or symbols disagree (truncated, garbage, another key's
+library) is reported in one line, removed and rebuilt.  :data:`_LOADED` is the only
+in-process memo of compiled artefacts.
 """
 from __future__ import annotations
 
-import dataclasses
+import ctypes
 import fcntl
 import hashlib
 import json
 import os
 import shutil
 import subprocess
+import sys
 import tempfile
 import time
 import uuid
 from contextlib import contextmanager
-from functools import lru_cache
+from dataclasses import dataclass, field
+from functools import cached_property, lru_cache
 from pathlib import Path
+from typing import Callable
 
 import casadi as ca
 
-from ..options import CompileOptions, Structure
+from symtrain.core.options import CompileOptions
 
-_PKG = Path(__file__).resolve().parent.parent
-# modules whose text changes the generated code or the C loop
-_SOURCES = ("components", "model.py", "schemes.py", "options.py", "codegen/runner.c",
-            "codegen/kernel.py")
-STALE_SECONDS = 3600  # leftover temp folders older than this belong to dead processes
+STALE_SECONDS = 3600  # leftover temp folders older than this belong to dead builds
+PLACEHOLDER = "symtrain_0000000000000000_"
+LIBRARY = "lib.so"
+MANIFEST = "manifest.json"
+
+
+class CompilerMissing(RuntimeError):
+    """No C compiler: callers fall back to CasADi's virtual machine."""
+
+
+class BuildError(RuntimeError):
+    """The C compiler rejected the generated code."""
 
 
 def cache_dir() -> Path:
@@ -43,18 +62,6 @@ def cache_dir() -> Path:
         return Path(env)
     base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
     return Path(base) / "symtrain"
-
-
-@lru_cache(maxsize=None)
-def source_digest() -> str:
-    h = hashlib.sha256()
-    for rel in _SOURCES:
-        p = _PKG / rel
-        files = sorted(p.rglob("*.py")) if p.is_dir() else [p]
-        for f in files:
-            h.update(str(f.relative_to(_PKG)).encode())
-            h.update(f.read_bytes())
-    return h.hexdigest()
 
 
 @lru_cache(maxsize=None)
@@ -70,15 +77,181 @@ def compiler_identity(compiler: str) -> str:
     return f"{os.path.realpath(path)} | {out.splitlines()[0] if out else ''}"
 
 
-def kernel_key(structure: Structure, opts: CompileOptions) -> str:
-    ident = {
-        "structure": dataclasses.asdict(structure),
-        "casadi": ca.__version__,
-        "compiler": compiler_identity(opts.compiler),
-        "flags": list(opts.flags),
-        "source": source_digest(),
-    }
+@dataclass(frozen=True, eq=False)
+class Bundle:
+    """What is compiled into one library.
+
+    Parameters
+    ----------
+    label : str
+        What it is, for messages (``"train kernel"``).
+    functions : tuple of (role, Function)
+        CasADi Functions; each is exported as ``<prefix><role>``.
+    sources : tuple of Path
+        Hand-written C compiled with them (e.g. the time loop).
+    header : callable, optional
+        ``header(prefix, functions) -> str``: a generated header the sources include
+        (written as ``header_name``).
+    exports : tuple of str
+        Further roles the sources define (``"run"``): checked when the library is loaded.
+    """
+
+    label: str
+    functions: tuple[tuple[str, ca.Function], ...]
+    sources: tuple[Path, ...] = ()
+    header: Callable[[str, dict], str] | None = None
+    header_name: str = "symtrain_loop.h"
+    exports: tuple[str, ...] = ()
+
+    def files(self, prefix: str) -> dict[str, str]:
+        """Every file of the translation units for ``prefix``: generated C, header, sources."""
+        gen = f"{prefix}gen"
+        cg = ca.CodeGenerator(f"{gen}.c", {"with_header": False})
+        named = {}
+        for role, f in self.functions:
+            named[role] = _renamed(f, prefix + role)
+            cg.add(named[role])
+        out = {f"{gen}.c": cg.dump()}
+        if self.header is not None:
+            out[self.header_name] = self.header(prefix, dict(self.functions))
+        for src in self.sources:
+            out[Path(src).name] = Path(src).read_text()
+        return out
+
+    def key(self, options: CompileOptions) -> str:
+        return _key(self, options)
+
+    @cached_property
+    def _placeholder_digest(self) -> str:
+        h = hashlib.sha256()
+        for name, text in sorted(self.files(PLACEHOLDER).items()):
+            h.update(name.encode() + b"\0" + text.encode() + b"\0")
+        return h.hexdigest()
+
+
+def _key(bundle: Bundle, options: CompileOptions) -> str:
+    ident = {"code": bundle._placeholder_digest, "casadi": ca.__version__,
+             "compiler": compiler_identity(options.compiler), "flags": list(options.flags)}
     return hashlib.sha256(json.dumps(ident, sort_keys=True).encode()).hexdigest()
+
+
+def prefix_of(key: str) -> str:
+    return f"symtrain_{key[:16]}_"
+
+
+def _renamed(f: ca.Function, name: str) -> ca.Function:
+    ins = [ca.MX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(f.n_in())]
+    return ca.Function(name, ins, f.call(ins), f.name_in(), f.name_out())
+
+
+@dataclass
+class Library:
+    """A loaded, verified library of one bundle."""
+
+    key: str
+    path: Path
+    built_now: bool
+    build_seconds: float
+    cdll: ctypes.CDLL = field(repr=False)
+
+    @property
+    def prefix(self) -> str:
+        return prefix_of(self.key)
+
+    @property
+    def folder(self) -> Path:
+        return self.path.parent
+
+    def symbol(self, role: str):
+        return getattr(self.cdll, self.prefix + role)
+
+    def external(self, role: str) -> ca.Function:
+        """The CasADi Function ``role`` evaluated from this library."""
+        return ca.external(self.prefix + role, str(self.path))
+
+
+_LOADED: dict[str, Library] = {}
+_STATS = {"builds": 0}
+
+
+def builds() -> int:
+    """C compilations done by this process (a study checks it equals its structures)."""
+    return _STATS["builds"]
+
+
+def compile_bundle(bundle: Bundle, options: CompileOptions = CompileOptions()) -> Library:
+    """The library of ``bundle``: from memory, from a verified cache entry, or built now.
+
+    Raises :class:`CompilerMissing` without a compiler and :class:`BuildError` if the
+    compiler fails.
+    """
+    if not compiler_identity(options.compiler):
+        raise CompilerMissing(f"C compiler {options.compiler!r} not found")
+    key = bundle.key(options)
+    lib = _LOADED.get(key)
+    if lib is not None:
+        return lib
+    root = cache_dir()
+    folder = root / key[:24]
+    lib = _open_entry(bundle, key, folder, report=True)
+    if lib is None:
+        root.mkdir(parents=True, exist_ok=True)
+        with locked(root / f"{key[:24]}.lock"):
+            lib = _open_entry(bundle, key, folder, report=False)   # built while we waited?
+            if lib is None:
+                t0 = time.perf_counter()
+                _build(bundle, key, folder, options)
+                lib = _open_entry(bundle, key, folder, report=True)
+                if lib is None:
+                    raise BuildError(f"{bundle.label}: the library just built in {folder} does not load")
+                lib.built_now, lib.build_seconds = True, time.perf_counter() - t0
+                _STATS["builds"] += 1
+    _LOADED[key] = lib
+    return lib
+
+
+def _open_entry(bundle: Bundle, key: str, folder: Path, report: bool) -> Library | None:
+    """The entry's library if it is complete and verified; a bad entry is reported in one
+    line and removed (it is rebuilt by the caller)."""
+    so, man = folder / LIBRARY, folder / MANIFEST
+    if not so.exists():
+        return None
+    problem = _verify(key, so, man)
+    lib = None
+    if problem is None:
+        try:
+            cdll = ctypes.CDLL(str(so))
+        except OSError as err:
+            problem = f"does not load ({str(err).splitlines()[0][:200]})"
+        else:
+            pre = prefix_of(key)
+            roles = [r for r, _ in bundle.functions] + list(bundle.exports)
+            missing = [r for r in roles if not hasattr(cdll, pre + r)]
+            if missing:
+                problem = f"lacks the symbols {', '.join(pre + r for r in missing)}"
+            else:
+                lib = Library(key, so, False, 0.0, cdll)
+    if problem is not None:
+        print(f"symtrain: cache entry {folder} {problem}; removing and rebuilding it", file=sys.stderr)
+        shutil.rmtree(folder, ignore_errors=True)
+        return None
+    return lib
+
+
+def _verify(key: str, so: Path, man: Path) -> str | None:
+    try:
+        info = json.loads(man.read_text())
+    except (OSError, ValueError) as err:
+        return f"has no readable manifest ({type(err).__name__})"
+    if not isinstance(info, dict) or info.get("key") != key:
+        return "belongs to another key (foreign manifest)"
+    try:
+        data = so.read_bytes()
+    except OSError as err:
+        return f"cannot be read ({err.strerror})"
+    if len(data) != info.get("size") or hashlib.sha256(data).hexdigest() != info.get("sha256"):
+        return "is corrupt (size or checksum differ from its manifest)"
+    return None
 
 
 @contextmanager
@@ -105,45 +278,36 @@ def sweep_stale(root: Path) -> None:
             pass
 
 
-def build_library(key: str, functions, options: CompileOptions, *, extra_sources=(), defines=(),
-                  manifest: dict | None = None) -> tuple[Path, bool]:
-    """Generate C for ``functions`` (CasADi Functions, named uniquely by the caller), compile
-    it with ``extra_sources`` into ``<cache>/<key[:16]>/lib.so`` and return (path, built_now).
+def _build(bundle: Bundle, key: str, folder: Path, options: CompileOptions) -> None:
+    root = folder.parent
+    sweep_stale(root)
+    tmp = Path(tempfile.mkdtemp(prefix=f"tmp-{os.getpid()}-{uuid.uuid4().hex[:8]}-", dir=root))
+    try:
+        prefix = prefix_of(key)
+        files = bundle.files(prefix)
+        for name, text in files.items():
+            (tmp / name).write_text(text)
+        units = [str(tmp / n) for n in files if n.endswith(".c")]
+        # CasADi's entry points stay exported (GCC_HASCLASSVISIBILITY) while its helpers are
+        # hidden by -fvisibility=hidden
+        cmd = [options.compiler, *options.flags, "-DGCC_HASCLASSVISIBILITY", f"-I{tmp}",
+               "-o", str(tmp / LIBRARY), *units, "-lm"]
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise BuildError(f"{bundle.label}: C compilation failed ({' '.join(cmd)}):\n{proc.stderr[-4000:]}")
+        data = (tmp / LIBRARY).read_bytes()
+        info = {"key": key, "label": bundle.label, "prefix": prefix,
+                "sha256": hashlib.sha256(data).hexdigest(), "size": len(data),
+                "casadi": ca.__version__, "compiler": compiler_identity(options.compiler),
+                "flags": list(options.flags), "command": cmd,
+                "roles": [r for r, _ in bundle.functions] + list(bundle.exports)}
+        (tmp / MANIFEST).write_text(json.dumps(info, indent=1))
+        if folder.exists():              # a bad entry left by a crash or a corruption
+            shutil.rmtree(folder, ignore_errors=True)
+        os.replace(tmp, folder)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
 
-    Safe under parallel processes: a per-key lock, a private temporary folder, one atomic
-    ``os.replace`` of the finished folder.  CasADi's entry points stay exported
-    (``GCC_HASCLASSVISIBILITY``) while its helpers are hidden by ``-fvisibility=hidden``.
-    """
-    root = cache_dir()
-    folder = root / key[:16]
-    so = folder / "lib.so"
-    if so.exists():
-        return so, False
-    root.mkdir(parents=True, exist_ok=True)
-    with locked(root / f"{key[:16]}.lock"):
-        if so.exists():                      # another process built it while we waited
-            return so, False
-        t0 = time.time()
-        sweep_stale(root)
-        tmp = Path(tempfile.mkdtemp(prefix=f"tmp-{os.getpid()}-{uuid.uuid4().hex[:8]}-", dir=root))
-        try:
-            gen = f"symtrain_{key[:12]}_gen"   # CasADi names its exported helpers after the file
-            cg = ca.CodeGenerator(f"{gen}.c", {"with_header": False})
-            for f in functions:
-                cg.add(f)
-            cg.generate(str(tmp) + os.sep)
-            cmd = [options.compiler, *options.flags, "-DGCC_HASCLASSVISIBILITY", *defines,
-                   "-o", str(tmp / "lib.so"), str(tmp / f"{gen}.c"), *map(str, extra_sources), "-lm"]
-            proc = subprocess.run(cmd, capture_output=True, text=True)
-            if proc.returncode != 0:
-                raise RuntimeError(f"C compilation failed ({' '.join(cmd)}):\n{proc.stderr[-4000:]}")
-            info = {"key": key, "casadi": ca.__version__, "compiler": compiler_identity(options.compiler),
-                    "flags": list(options.flags), "command": cmd, "build_seconds": time.time() - t0,
-                    **(manifest or {})}
-            (tmp / "manifest.json").write_text(json.dumps(info, indent=1, default=str))
-            if folder.exists():              # a half-finished folder from a crash: no lib.so
-                shutil.rmtree(folder, ignore_errors=True)
-            os.replace(tmp, folder)
-        finally:
-            shutil.rmtree(tmp, ignore_errors=True)
-    return so, True
+
+__all__ = ["Bundle", "Library", "compile_bundle", "builds", "cache_dir", "compiler_identity",
+           "prefix_of", "CompilerMissing", "BuildError"]

@@ -1,6 +1,9 @@
 /* symtrain fixed-step runner.  Compiled together with the CasADi-generated code of one
- * train structure; STEP, OUTPUT and RUN are defined on the command line with the kernel's
- * unique prefix, so several kernels can live in one process.
+ * train structure and the generated header symtrain_loop.h, which defines (each from one
+ * description, see symtrain/codegen/entry.py and kernel.py):
+ *   - the argument struct symtrain_run_args and the status codes ST_*,
+ *   - STEP / OUTPUT / RUN as the kernel's prefixed symbols, and the position of every
+ *     named input and output of the two functions (STEP_IN_S, OUTPUT_OUT_y, ...).
  *
  * The whole time loop runs here: no Python per step.  Per step it
  *   - calls STEP(S, P, t, h, u_del) -> (S_next, u, F),
@@ -8,10 +11,13 @@
  *   - keeps running extremes of every coupler force with their times,
  *   - stops on a non-finite state or a runaway coupler force and reports where,
  *   - records OUTPUT(S, P, t, u_del) every `stride` steps,
- *   - writes time-series inputs (the offline brake solution) into the parameter vector:
+ *   - writes time-series inputs (the offline brake solution) into the parameter copy:
  *     n_series columns sampled every dts from t0s, linearly interpolated, at P[p_off..].
+ * Every size and offset of the arguments is checked against the generated functions' own
+ * sparsity before anything is touched (ST_BADARG otherwise).
  */
 #include <math.h>
+#include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
 #if defined(__SSE2__)
@@ -32,42 +38,68 @@
 #ifndef casadi_int
 #define casadi_int long long int
 #endif
+#include "symtrain_loop.h"
 
 int STEP(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int STEP_WORK(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+const casadi_int* STEP_SPARSITY_IN(casadi_int i);
+const casadi_int* STEP_SPARSITY_OUT(casadi_int i);
 int OUTPUT(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int OUTPUT_WORK(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+const casadi_int* OUTPUT_SPARSITY_IN(casadi_int i);
+const casadi_int* OUTPUT_SPARSITY_OUT(casadi_int i);
 
-/* status codes */
-#define ST_OK 0
-#define ST_NONFINITE 1
-#define ST_RUNAWAY 2
-#define ST_STOPPED 3
-#define ST_NOMEM 4
-#define ST_EVAL 5
+/* a dense column of n entries.  CasADi sparsity: {nrow, ncol, colind[ncol + 1], rows},
+ * or {nrow, ncol, 1} for a dense matrix (colind[0] is 0 in the long form) */
+static int dense_column(const casadi_int* sp, int64_t n)
+{
+  return sp != 0 && sp[0] == n && sp[1] == 1 && (sp[2] == 1 || sp[3] == n);
+}
 
-/* info[0]: steps done, info[1]: records written, info[2]: index of the bad quantity,
-   info[3]: step of failure.  ext: per coupler (max, t_max, min, t_min). */
-static void series_at(double t, const double* series, int n_series, long n_samp, double t0s,
+static int args_ok(const symtrain_run_args* a)
+{
+  if (!a || !a->S0 || !a->P0 || !a->S_out || !a->Y || !a->T || !a->ext || !a->info) return 0;
+  if (!dense_column(STEP_SPARSITY_IN(STEP_IN_S), a->nS) || !dense_column(STEP_SPARSITY_OUT(STEP_OUT_S_next), a->nS)
+      || !dense_column(STEP_SPARSITY_IN(STEP_IN_P), a->nP) || !dense_column(OUTPUT_SPARSITY_IN(OUTPUT_IN_S), a->nS)
+      || !dense_column(OUTPUT_SPARSITY_IN(OUTPUT_IN_P), a->nP)
+      || !dense_column(OUTPUT_SPARSITY_OUT(OUTPUT_OUT_y), a->nY))
+    return 0;
+  const casadi_int* spF = STEP_SPARSITY_OUT(STEP_OUT_F);
+  if (!spF || spF[0] != a->nC || spF[1] != 1) return 0;
+  if (a->v_off < 0 || a->nv < 0 || a->v_off > a->nS - a->nv) return 0;
+  if (a->nsteps < 0 || a->stride < 1 || a->delay < 0 || !(a->h > 0)) return 0;
+  if (a->n_rec < a->nsteps / a->stride + 2) return 0;
+  if (a->n_series < 0) return 0;
+  if (a->n_series > 0 && (!a->series || a->p_off < 0 || a->p_off > a->nP - a->n_series
+                          || a->n_samp < 1 || !(a->dts > 0)))
+    return 0;
+  return 1;
+}
+
+static void series_at(double t, const double* series, int64_t n_series, int64_t n_samp, double t0s,
                       double dts, double* dst)
 {
   double s = (t - t0s) / dts;
-  long i = (long)floor(s);
+  int64_t i = (int64_t)floor(s);
   if (i < 0) { i = 0; s = 0.0; }
   if (i >= n_samp - 1) { memcpy(dst, series + (n_samp - 1) * n_series, sizeof(double) * n_series); return; }
   double f = s - (double)i;
   const double* a = series + i * n_series;
   const double* b = a + n_series;
-  for (int j = 0; j < n_series; ++j) dst[j] = a[j] + f * (b[j] - a[j]);
+  for (int64_t j = 0; j < n_series; ++j) dst[j] = a[j] + f * (b[j] - a[j]);
 }
 
+/* info[0]: steps done, info[1]: records written, info[2]: index of the bad quantity
+   (state index, or nS + coupler), info[3]: step of failure.  ext: per coupler
+   (max, t_max, min, t_min). */
 __attribute__((visibility("default")))
-int RUN(int nS, int nC, int nY, int nv_off, int nv, int nP,
-        const double* S0, const double* P0, double t0, double h, long nsteps, long stride,
-        long delay, double F_runaway, double v_stop,
-        const double* series, int n_series, long n_samp, double t0s, double dts, int p_off,
-        double* S_out, double* Y, double* T, double* ext, long* info)
+int RUN(const symtrain_run_args* a)
 {
+  if (!args_ok(a)) return ST_BADARG;
+  const int64_t nS = a->nS, nC = a->nC, nY = a->nY, nP = a->nP, stride = a->stride, delay = a->delay;
+  const double h = a->h;
+  int64_t* info = a->info;
+  double* ext = a->ext;
   casadi_int a1, r1, i1, w1, a2, r2, i2, w2;
   STEP_WORK(&a1, &r1, &i1, &w1);
   OUTPUT_WORK(&a2, &r2, &i2, &w2);
@@ -80,50 +112,50 @@ int RUN(int nS, int nC, int nY, int nv_off, int nv, int nP,
   double* S = malloc(sizeof(double) * nS);
   double* Sn = malloc(sizeof(double) * nS);
   double* F = malloc(sizeof(double) * (nC + 1));
-  long nbuf = delay > 0 ? delay : 1;  /* ring[k % delay] holds u of step k - delay */
+  int64_t nbuf = delay > 0 ? delay : 1;  /* ring[k % delay] holds u of step k - delay */
   double* ring = malloc(sizeof(double) * nbuf);
   double* P = malloc(sizeof(double) * (nP + 1));
   int status = ST_OK;
   FTZ_ON
   if (!arg || !res || !iw || !w || !S || !Sn || !F || !ring || !P) { status = ST_NOMEM; goto done; }
-  memcpy(S, S0, sizeof(double) * nS);
-  memcpy(P, P0, sizeof(double) * nP);
-  for (long k = 0; k < nbuf; ++k) ring[k] = 0.0;   /* remotes see no command before t0 */
-  for (int c = 0; c < nC; ++c) { ext[4*c] = -INFINITY; ext[4*c+1] = t0; ext[4*c+2] = INFINITY; ext[4*c+3] = t0; }
-  long nrec = 0;
-  info[2] = -1; info[3] = -1;
-  double t = t0, u = 0.0, udel = 0.0;
-  for (long k = 0; k <= nsteps; ++k) {
-    t = t0 + (double)k * h;
+  memcpy(S, a->S0, sizeof(double) * nS);
+  memcpy(P, a->P0, sizeof(double) * nP);
+  for (int64_t k = 0; k < nbuf; ++k) ring[k] = 0.0;   /* remotes see no command before t0 */
+  for (int64_t c = 0; c < nC; ++c) { ext[4*c] = -INFINITY; ext[4*c+1] = a->t0; ext[4*c+2] = INFINITY; ext[4*c+3] = a->t0; }
+  int64_t nrec = 0;
+  info[0] = 0; info[2] = -1; info[3] = -1;
+  double t = a->t0, u = 0.0, udel = 0.0;
+  for (int64_t k = 0; k <= a->nsteps; ++k) {
+    t = a->t0 + (double)k * h;
     udel = delay > 0 ? ring[k % nbuf] : 0.0;
-    if (n_series > 0) series_at(t, series, n_series, n_samp, t0s, dts, P + p_off);
-    if (k % stride == 0 || k == nsteps) {
+    if (a->n_series > 0) series_at(t, a->series, a->n_series, a->n_samp, a->t0s, a->dts, P + a->p_off);
+    if (k % stride == 0 || k == a->nsteps) {
       double tt = t, ud = udel;
-      arg[0] = S; arg[1] = P; arg[2] = &tt; arg[3] = &ud;
-      res[0] = Y + nrec * nY;
+      arg[OUTPUT_IN_S] = S; arg[OUTPUT_IN_P] = P; arg[OUTPUT_IN_t] = &tt; arg[OUTPUT_IN_u_del] = &ud;
+      res[OUTPUT_OUT_y] = a->Y + nrec * nY;
       if (OUTPUT(arg, res, iw, w, 0)) { status = ST_EVAL; break; }
-      T[nrec] = t;
+      a->T[nrec] = t;
       nrec++;
-      if (v_stop > 0 && k > 0) {
+      if (a->v_stop > 0 && k > 0) {
         double vmax = 0.0;
-        for (int i = 0; i < nv; ++i) { double a = fabs(S[nv_off + i]); if (a > vmax) vmax = a; }
-        if (vmax < v_stop) { status = ST_STOPPED; break; }
+        for (int64_t i = 0; i < a->nv; ++i) { double s = fabs(S[a->v_off + i]); if (s > vmax) vmax = s; }
+        if (vmax < a->v_stop) { status = ST_STOPPED; break; }
       }
     }
-    if (k == nsteps) break;
+    if (k == a->nsteps) break;
     double tt = t, hh = h, ud = udel;
-    arg[0] = S; arg[1] = P; arg[2] = &tt; arg[3] = &hh; arg[4] = &ud;
-    res[0] = Sn; res[1] = &u; res[2] = F;
+    arg[STEP_IN_S] = S; arg[STEP_IN_P] = P; arg[STEP_IN_t] = &tt; arg[STEP_IN_h] = &hh; arg[STEP_IN_u_del] = &ud;
+    res[STEP_OUT_S_next] = Sn; res[STEP_OUT_u] = &u; res[STEP_OUT_F] = F;
     if (STEP(arg, res, iw, w, 0)) { status = ST_EVAL; break; }
     if (delay > 0) ring[k % nbuf] = u;  /* read back `delay` steps later */
-    for (int c = 0; c < nC; ++c) {
+    for (int64_t c = 0; c < nC; ++c) {
       double f = F[c];
-      if (!(fabs(f) <= F_runaway)) { status = isfinite(f) ? ST_RUNAWAY : ST_NONFINITE; info[2] = nS + c; break; }
+      if (!(fabs(f) <= a->F_runaway)) { status = isfinite(f) ? ST_RUNAWAY : ST_NONFINITE; info[2] = nS + c; break; }
       if (f > ext[4*c]) { ext[4*c] = f; ext[4*c+1] = t; }
       if (f < ext[4*c+2]) { ext[4*c+2] = f; ext[4*c+3] = t; }
     }
     if (status) { info[3] = k; break; }
-    for (int i = 0; i < nS; ++i) {
+    for (int64_t i = 0; i < nS; ++i) {
       if (!isfinite(Sn[i])) { status = ST_NONFINITE; info[2] = i; info[3] = k; break; }
     }
     if (status) break;
@@ -131,7 +163,7 @@ int RUN(int nS, int nC, int nY, int nv_off, int nv, int nP,
     info[0] = k + 1;
   }
   info[1] = nrec;
-  memcpy(S_out, S, sizeof(double) * nS);
+  memcpy(a->S_out, S, sizeof(double) * nS);
 done:
   FTZ_OFF
   free(arg); free(res); free(iw); free(w); free(S); free(Sn); free(F); free(ring); free(P);

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import casadi as ca
 
-from ..options import Smoothing
+from symtrain.core.options import Smoothing
 
 
 class Law:

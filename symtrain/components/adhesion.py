@@ -36,6 +36,24 @@ import casadi as ca
 from scipy.optimize import brentq
 from scipy.special import ellipe, ellipk
 
+from symtrain.components.base import Param, positive
+
+# catalogue data (data/catalogue/adhesion.yaml): one Polach set per condition, and the contact
+ADHESION_PARAMS = (
+    Param("kA", "ratio", "Polach k_A: reduction of the initial creep slope"),
+    Param("kS", "ratio", "Polach k_S: reduction beyond the adhesion limit"),
+    Param("mu0", "ratio", "maximum friction coefficient mu_0"),
+    Param("A", "ratio", "Polach A: ratio of the friction at infinite slip to mu_0"),
+    Param("B", "slowness", "Polach B: exponential decrease of friction with slip velocity"),
+)
+CONTACT_PARAMS = (
+    positive("youngs_modulus", "pressure", "E of wheel and rail"),
+    Param("poisson_ratio", "ratio", "nu of wheel and rail", maximum=0.5),
+    positive("shear_modulus", "pressure", "G of wheel and rail"),
+    positive("rail_crown_radius", "length", "lateral radius of the rail head"),
+    positive("creep_speed_floor", "speed", "smooth floor of the speed in the creepage"),
+)
+
 
 @dataclass(frozen=True)
 class Contact:

@@ -1,17 +1,25 @@
-"""What a component is: declared parameters, states and one symbolic law.
+"""What a component is: declared parameters, states, packing and one symbolic law.
 
-A component class declares
+Every component class (couplers, vehicle body, locomotive, driver, brakes, pneumatics)
+declares, in the same style:
 
-* ``PARAMS``  - the physical parameters it reads from the catalogue (name, dimension,
-  meaning), used to validate data files and to document the component;
-* ``RUNTIME`` - the names of the entries of its runtime parameter vector (derived from
-  ``PARAMS`` by :meth:`pack`; this is what the compiled kernel receives);
-* ``STATES``  - names of its own continuous states;
-* :meth:`function` - a CasADi ``Function`` for *one* instance.  The train model maps
-  it over all instances, so the generated C holds one copy whatever the train length.
+* ``PARAMS``  - :class:`Param` s: the physical parameters it reads from the catalogue
+  (name, dimension, bounds, meaning); the catalogue validates data files against them and
+  the documentation lists them;
+* ``RUNTIME`` - names of the entries of its runtime parameter vector, what the compiled
+  kernel receives; ``pack`` derives them from the physical parameters (SI);
+* ``STATES``  - :class:`State` s: its own continuous states (name, unit, typical size);
+* ``function(law)`` (or several, e.g. ``slow``) - CasADi ``Function`` s for *one*
+  instance, built from the operations of :class:`~symtrain.components._law.Law` so the
+  exact/smooth switch reaches them.  The model maps them over all instances, so the
+  generated C holds one copy whatever the train length.
+
+Couplers are looked up by kind in :data:`COUPLERS`; :func:`register_coupler` adds one
+(also from outside the package, see ``docs/developing.md``).
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -21,26 +29,97 @@ import numpy as np
 class Param:
     """A physical parameter read from the catalogue.
 
-    ``dimension`` is a :mod:`symtrain.units` dimension; values are SI once loaded.
+    ``dimension`` is a :mod:`symtrain.input.units` dimension (values are SI once loaded)
+    or ``"choice"`` with the allowed strings in ``choices``.  Values must be
+    ``>= minimum`` (``> minimum`` with ``strict``) and ``<= maximum``.
     """
 
     name: str
     dimension: str
     doc: str
+    minimum: float = 0.0
+    strict: bool = False
+    choices: tuple = ()
+    maximum: float = math.inf
+
+    def check(self, value) -> str | None:
+        """What is wrong with ``value`` (SI), or None."""
+        if self.dimension == "choice":
+            return None if value in self.choices else f"expected one of {', '.join(self.choices)}"
+        if not math.isfinite(value):
+            return "must be finite"
+        if value < self.minimum or (self.strict and value == self.minimum):
+            if self.minimum == 0:
+                return "must be positive" if self.strict else "must not be negative"
+            return f"must be {'>' if self.strict else '>='} {self.minimum:g} (SI)"
+        if value > self.maximum:
+            return f"must be <= {self.maximum:g} (SI)"
+        return None
+
+
+def positive(name, dimension, doc) -> Param:
+    return Param(name, dimension, doc, 0.0, True)
+
+
+@dataclass(frozen=True)
+class State:
+    """A continuous state of one component instance: name, SI unit, typical magnitude."""
+
+    name: str
+    unit: str
+    scale: float = 1.0
+    doc: str = ""
 
 
 class Component:
-    """Base protocol; subclasses fill the class attributes and the two methods."""
+    """Base protocol; subclasses fill the class attributes and the methods."""
 
     KIND: str = ""
     PARAMS: tuple[Param, ...] = ()
     RUNTIME: tuple[str, ...] = ()
-    STATES: tuple[str, ...] = ()
+    STATES: tuple[State, ...] = ()
 
     @classmethod
     def pack(cls, phys: dict) -> np.ndarray:  # pragma: no cover - interface
         raise NotImplementedError
 
+
+class Coupler(Component):
+    """A coupling between two vehicles (see :mod:`symtrain.components.coupler`).
+
+    ``function(law)`` must be ``f(delta [m], ddelta [m/s], s [len(STATES)], p [len(RUNTIME)])
+    -> (F [N], s_dot)``, F positive in tension; ``pack(phys)`` the runtime vector;
+    ``rest_deflection(phys)`` the deflection at rest [m] (0: buffers just touching).
+    """
+
+    @classmethod
+    def rest_deflection(cls, phys: dict) -> float:
+        return 0.0
+
+    @classmethod
+    def function(cls, law):  # pragma: no cover - interface
+        raise NotImplementedError
+
+
+COUPLERS: dict[str, type[Coupler]] = {}
+
+
+def register_coupler(cls: type[Coupler]) -> type[Coupler]:
+    """Make coupler class ``cls`` known under ``cls.KIND`` (usable as a decorator)."""
+    if not (isinstance(cls, type) and issubclass(cls, Coupler)):
+        raise TypeError(f"{cls!r} is not a Coupler subclass")
+    if not cls.KIND or not cls.KIND.isidentifier():
+        raise ValueError(f"{cls.__name__}.KIND must be an identifier, got {cls.KIND!r}")
+    names = [p.name for p in cls.PARAMS]
+    if len(set(names)) != len(names) or len(set(cls.RUNTIME)) != len(cls.RUNTIME):
+        raise ValueError(f"{cls.__name__}: parameter or runtime names repeat")
+    if not all(isinstance(s, State) for s in cls.STATES):
+        raise TypeError(f"{cls.__name__}.STATES must be State entries")
+    other = COUPLERS.get(cls.KIND)
+    if other is not None and other is not cls:
+        raise ValueError(f"coupler kind {cls.KIND!r} is already {other.__module__}.{other.__name__}")
+    COUPLERS[cls.KIND] = cls
+    return cls
 
 
 def vector(names: tuple[str, ...], values: dict) -> np.ndarray:

@@ -22,7 +22,44 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from ._law import Law
+from symtrain.components._law import Law
+from symtrain.components.base import Param, positive
+
+LOAD_DEVICES = ("changeover", "proportional", "none")
+
+# the empirical brake's catalogue data (data/catalogue/brake.yaml)
+PARAMS = (
+    positive("signal_speed_emergency", "speed", "propagation speed of an emergency application"),
+    positive("signal_speed_service", "speed", "propagation speed of a service application"),
+    Param("bp_tau0_emergency", "time", "local brake-pipe time constant at the source, emergency"),
+    Param("bp_tau0_service", "time", "local brake-pipe time constant at the source, service"),
+    Param("bp_tau_per_m_emergency", "slowness", "growth of that time constant per metre from the source"),
+    Param("bp_tau_per_m_service", "slowness", "the same, service"),
+    Param("distributor_gain", "ratio", "K_d: cylinder pressure per pipe reduction"),
+    positive("fill_time_G", "time", "cylinder filling time to 95 %, G"),
+    positive("fill_time_P", "time", "cylinder filling time to 95 %, P"),
+    positive("release_time_G", "time", "cylinder release time to 0.4 bar, G"),
+    positive("release_time_P", "time", "cylinder release time to 0.4 bar, P"),
+    Param("emergency_reduction", "pressure", "pipe reduction of an emergency application"),
+    Param("full_service_reduction", "pressure", "pipe reduction of a full-service application"),
+)
+
+
+def load_device_pressure(params, payload: float, mass: float) -> float:
+    """Maximum brake-cylinder pressure [Pa gauge] set by the load device.
+
+    ``changeover``: empty setting below the threshold gross mass, loaded above;
+    ``proportional``: linear in the payload between the empty and loaded settings
+    (automatic load-proportional braking); ``none``: always the loaded setting.
+    """
+    p = params
+    dev = p["load_device"]
+    if dev == "none":
+        return p["bc_max_loaded"]
+    if dev == "proportional" and p["capacity"] > 0:
+        f = min(1.0, max(0.0, payload / p["capacity"]))
+        return p["bc_max_empty"] + f * (p["bc_max_loaded"] - p["bc_max_empty"])
+    return p["bc_max_loaded"] if mass >= p["empty_loaded_threshold"] else p["bc_max_empty"]
 
 
 def commanded_drop(law: Law, t, t_signal, brake, cap):

@@ -21,8 +21,8 @@ import math
 import casadi as ca
 import numpy as np
 
-from ._law import Law
-from .base import Component, Param, vector
+from symtrain.components._law import Law
+from symtrain.components.base import COUPLERS, Coupler, Param, State, positive, register_coupler, vector
 
 
 def series_drawgear_table(F_dg0, k_dg, s_dg, k_dg_end, k_sc):
@@ -69,26 +69,27 @@ def pwl3_inverse(F, k1, k2, k3, y1, y2):
 
 _BUFFER = (
     Param("buffer_preload", "force", "F_p: buffer preload, per buffer"),
-    Param("buffer_preload_onset", "length", "x_p: stroke over which the preload builds up"),
-    Param("buffer_stiffness", "stiffness", "k_s: linear spring, per buffer"),
-    Param("buffer_k1", "stiffness", "k_1: spring of the fast Maxwell element"),
-    Param("buffer_c1", "damping", "c_1: damper of the fast Maxwell element"),
-    Param("buffer_k2", "stiffness", "k_2: spring of the slow Maxwell element"),
-    Param("buffer_c2", "damping", "c_2: damper of the slow Maxwell element"),
+    positive("buffer_preload_onset", "length", "x_p: stroke over which the preload builds up"),
+    positive("buffer_stiffness", "stiffness", "k_s: linear spring, per buffer"),
+    positive("buffer_k1", "stiffness", "k_1: spring of the fast Maxwell element"),
+    positive("buffer_c1", "damping", "c_1: damper of the fast Maxwell element"),
+    positive("buffer_k2", "stiffness", "k_2: spring of the slow Maxwell element"),
+    positive("buffer_c2", "damping", "c_2: damper of the slow Maxwell element"),
     Param("buffer_friction", "ratio", "mu_f: plunger friction coefficient"),
-    Param("buffer_misalignment", "angle", "phi: load misalignment angle (0 on straight track)"),
-    Param("buffer_friction_speed", "speed", "v_f: friction regularisation speed"),
-    Param("buffer_stroke", "length", "s_max: buffer stroke before the end stop"),
-    Param("buffer_end_stiffness", "stiffness", "k_end: end-stop (solid) stiffness"),
+    Param("buffer_misalignment", "angle", "phi: load misalignment angle (0 on straight track)",
+          minimum=-math.pi / 2, strict=True, maximum=math.pi / 2),
+    positive("buffer_friction_speed", "speed", "v_f: friction regularisation speed"),
+    positive("buffer_stroke", "length", "s_max: buffer stroke before the end stop"),
+    positive("buffer_end_stiffness", "stiffness", "k_end: end-stop (solid) stiffness"),
 )
 _DRAW = (
     Param("drawgear_preload", "force", "F_dg0: draw-gear preload"),
-    Param("drawgear_stiffness", "stiffness", "k_dg: draw-gear spring"),
-    Param("drawgear_travel", "length", "s_dg: draw-gear travel before going solid"),
-    Param("drawgear_end_stiffness", "stiffness", "k_dg,end: draw gear solid"),
-    Param("screw_stiffness", "stiffness", "k_sc: screw coupling and links"),
+    positive("drawgear_stiffness", "stiffness", "k_dg: draw-gear spring"),
+    positive("drawgear_travel", "length", "s_dg: draw-gear travel before going solid"),
+    positive("drawgear_end_stiffness", "stiffness", "k_dg,end: draw gear solid"),
+    positive("screw_stiffness", "stiffness", "k_sc: screw coupling and links"),
     Param("drawgear_hysteresis", "ratio", "beta: F = F_el (1 + beta sigma(y'/v_h)), sigma = regularised sign"),
-    Param("drawgear_hysteresis_speed", "speed", "v_h: hysteresis switching speed"),
+    positive("drawgear_hysteresis_speed", "speed", "v_h: hysteresis switching speed"),
     Param("drawgear_damping", "damping", "c_v: small viscous damping of the draw path"),
     Param("pretension", "force", "F_0: screw pre-tension (0 for a loose coupling)"),
     Param("slack", "length", "g: free gap of a loose coupling (used when F_0 = 0)"),
@@ -131,7 +132,8 @@ def _static_runtime(phys: dict) -> dict:
                 c_v=phys["drawgear_damping"], e=_engagement(phys)[0])
 
 
-class BufferScrewCoupler(Component):
+@register_coupler
+class BufferScrewCoupler(Coupler):
     """UIC coupling: two side buffers (Cheli–Melzi) + draw gear/screw coupling.
 
     Per buffer, with compression stroke :math:`x = \\max(0, -\\delta)/2` (two buffers in
@@ -168,7 +170,8 @@ class BufferScrewCoupler(Component):
 
     KIND = "uic_screw"
     PARAMS = _BUFFER + _DRAW
-    STATES = ("buffer_maxwell1", "buffer_maxwell2")
+    STATES = (State("buffer_maxwell1", "N", 1e4, "force of the fast Maxwell element, per buffer"),
+              State("buffer_maxwell2", "N", 1e4, "force of the slow Maxwell element, per buffer"))
     RUNTIME = ("F_p", "inv_x_p", "k_s", "k1", "inv_tau1", "k2", "inv_tau2", "mu_tan", "v_f", "s_max", "k_end",
                "dk1", "dk2", "dk3", "dy1", "dy2", "beta", "v_h", "c_v", "e")
 
@@ -190,7 +193,7 @@ class BufferScrewCoupler(Component):
     @classmethod
     def function(cls, law: Law) -> ca.Function:
         delta, ddelta = ca.SX.sym("delta"), ca.SX.sym("ddelta")
-        s = ca.SX.sym("s", 2)
+        s = ca.SX.sym("s", len(cls.STATES))
         p = ca.SX.sym("p", len(cls.RUNTIME))
         q = dict(zip(cls.RUNTIME, ca.vertsplit(p)))
         x = law.ramp(-delta) / 2           # per-buffer stroke, two buffers in series
@@ -211,7 +214,8 @@ class BufferScrewCoupler(Component):
                            ["delta", "ddelta", "s", "p"], ["F", "s_dot"])
 
 
-class SimpleCoupler(Component):
+@register_coupler
+class SimpleCoupler(Coupler):
     """Piecewise-linear coupler without rate dependence (TSDYN-like, for comparison).
 
     Same static characteristic as :class:`BufferScrewCoupler` (buffer preload, linear
@@ -251,7 +255,8 @@ class SimpleCoupler(Component):
                            ["delta", "ddelta", "s", "p"], ["F", "s_dot"])
 
 
-class DigitalAutomaticCoupler(Component):
+@register_coupler
+class DigitalAutomaticCoupler(Coupler):
     """Digital Automatic Coupler: central coupler, elastomer draft gear both ways, no buffers.
 
     With free play :math:`g` (total, both heads) and :math:`y = |\\delta| - g`:
@@ -269,14 +274,14 @@ class DigitalAutomaticCoupler(Component):
     PARAMS = (
         Param("slack", "length", "total free play of the coupler heads"),
         Param("draftgear_preload", "force", "initial preload of the draft gears"),
-        Param("draftgear_preload_onset", "length", "stroke over which the preload builds up"),
-        Param("draftgear_stiffness_initial", "stiffness", "k_a: initial stiffness"),
-        Param("draftgear_stiffness_final", "stiffness", "k_b: stiffness beyond the knee"),
+        positive("draftgear_preload_onset", "length", "stroke over which the preload builds up"),
+        positive("draftgear_stiffness_initial", "stiffness", "k_a: initial stiffness"),
+        positive("draftgear_stiffness_final", "stiffness", "k_b: stiffness beyond the knee"),
         Param("draftgear_knee", "length", "y_k: stroke where the stiffness rises"),
-        Param("draftgear_stroke", "length", "s: stroke before the end stop"),
-        Param("draftgear_end_stiffness", "stiffness", "k_end: end stop"),
-        Param("unloading_ratio", "ratio", "r: unloading/loading force ratio"),
-        Param("hysteresis_speed", "speed", "v_h"),
+        positive("draftgear_stroke", "length", "s: stroke before the end stop"),
+        positive("draftgear_end_stiffness", "stiffness", "k_end: end stop"),
+        Param("unloading_ratio", "ratio", "r: unloading/loading force ratio", maximum=1.0),
+        positive("hysteresis_speed", "speed", "v_h"),
         Param("damping", "damping", "c_v: small viscous term"),
         Param("breaking_load", "force", "tension strength (flag only)"),
     )
@@ -292,10 +297,6 @@ class DigitalAutomaticCoupler(Component):
                  k_end=phys["draftgear_end_stiffness"], beta=(1 - r) / (1 + r),
                  v_h=phys["hysteresis_speed"], c_v=phys["damping"])
         return vector(cls.RUNTIME, d)
-
-    @classmethod
-    def rest_deflection(cls, phys: dict) -> float:
-        return 0.0
 
     @classmethod
     def function(cls, law: Law) -> ca.Function:
@@ -315,5 +316,4 @@ class DigitalAutomaticCoupler(Component):
                            ["delta", "ddelta", "s", "p"], ["F", "s_dot"])
 
 
-COUPLERS: dict[str, type[Component]] = {
-    c.KIND: c for c in (BufferScrewCoupler, SimpleCoupler, DigitalAutomaticCoupler)}
+__all__ = ["COUPLERS", "BufferScrewCoupler", "SimpleCoupler", "DigitalAutomaticCoupler"]

@@ -32,16 +32,37 @@ from __future__ import annotations
 
 import casadi as ca
 
-from ._law import Law
-from .adhesion import polach_force
-from .base import Component
+from symtrain.components._law import Law
+from symtrain.components.adhesion import hertz, kalker_c11, polach_force
+from symtrain.components.base import Component, Param, State, positive, vector
+from symtrain.components.vehicle import COMMON_PARAMS, G
 
 N_AXLES = 4
+# Largest step [s] at which the creep/body splitting is stable: a locomotive + 2 wagons
+# case blows up at 20 ms and runs at 15 ms (measured).  The input check warns above it;
+# the optimal-control transcription refuses steps above it.
+MAX_STABLE_STEP = 15e-3
+
+LOCOMOTIVE_PARAMS = COMMON_PARAMS + (
+    positive("mass", "mass", "service mass"),
+    Param("gear_ratio", "ratio", "motor-to-axle gear ratio i_g"),
+    positive("wheelset_inertia", "inertia", "J_ws of one wheelset"),
+    Param("rotor_inertia", "inertia", "J_rotor of one traction motor"),
+    Param("rotating_mass_factor", "ratio", "lambda of the body (m_eq = m (1 + lambda))"),
+    positive("max_tractive_effort", "force", "F_max: starting tractive effort at the rims"),
+    positive("traction_power", "power", "P: traction power at the rims"),
+    Param("ed_brake_effort", "force", "F_ED: max electric brake effort"),
+    Param("ed_brake_power", "power", "P_ED: electric brake power"),
+    Param("ed_fade_low", "speed", "v_1: electric brake zero below"),
+    Param("ed_fade_high", "speed", "v_2: electric brake full above"),
+)
 
 
 class Locomotive(Component):
     KIND = "locomotive"
-    STATES = tuple(f"slip{j + 1}" for j in range(N_AXLES))
+    PARAMS = LOCOMOTIVE_PARAMS
+    STATES = tuple(State(f"slip{j + 1}", "m/s", 0.1, f"slip velocity of wheelset {j + 1}")
+                   for j in range(N_AXLES))
     RUNTIME = (
         "r",        # wheel radius [m]
         "J_eq",     # wheelset + reflected motor inertia per axle [kg m^2]
@@ -60,6 +81,24 @@ class Locomotive(Component):
         "V_min",    # creepage speed floor [m/s]
         "remote",   # 1 = takes the radio-delayed command, 0 = the lead's current one
     )
+
+    @classmethod
+    def pack(cls, params, adhesion: dict, contact: dict, remote: bool):
+        """Runtime vector of one locomotive: type ``params``, the adhesion set (Polach) and
+        the contact data; the Hertz patch is solved here from the static wheel load."""
+        p, con = params, contact
+        r = p["wheel_diameter"] / 2
+        Q = p["mass"] * G / (2 * p["axles"])
+        c = hertz(Q, r, con["rail_crown_radius"], con["youngs_modulus"], con["poisson_ratio"])
+        d = dict(r=r, J_eq=p["wheelset_inertia"] + p["gear_ratio"] ** 2 * p["rotor_inertia"],
+                 m_eq=p["mass"] * (1 + p["rotating_mass_factor"]), Q=Q,
+                 F_max=p["max_tractive_effort"], P_max=p["traction_power"],
+                 F_ed=p["ed_brake_effort"], P_ed=p["ed_brake_power"],
+                 v_ed1=p["ed_fade_low"], v_ed2=p["ed_fade_high"], a=c.a, b=c.b,
+                 c11=kalker_c11(c.a / c.b), G=con["shear_modulus"], mu0=adhesion["mu0"],
+                 A_p=adhesion["A"], B_p=adhesion["B"], kA=adhesion["kA"], kS=adhesion["kS"],
+                 V_min=con["creep_speed_floor"], remote=1.0 if remote else 0.0)
+        return vector(cls.RUNTIME, d)
 
     @classmethod
     def _syms(cls):
@@ -124,6 +163,12 @@ class Driver:
     """
 
     RUNTIME = ("w_pid", "Kp", "Ki", "scale")
+    STATES = (State("I", "m", 1.0, "integral of the speed error"),)
+
+    @classmethod
+    def pack(cls, pid: bool, kp: float, ki: float, scale: float):
+        """``scale`` [s^2/m]: sum of equivalent masses over sum of max tractive efforts."""
+        return vector(cls.RUNTIME, dict(w_pid=1.0 if pid else 0.0, Kp=kp, Ki=ki, scale=scale))
 
     @staticmethod
     def function(law: Law, cap: int, limit_cap: int) -> ca.Function:

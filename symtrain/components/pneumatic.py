@@ -52,7 +52,40 @@ import math
 
 import casadi as ca
 
-from ._law import Law
+from symtrain.components._law import Law
+from symtrain.components.base import Param
+
+# catalogue data (data/catalogue/pneumatic.yaml); see the classes for the meaning
+PARAMS = (
+    Param("pipe_diameter", "length", "pipe diameter"),
+    Param("pipe_friction", "ratio", "pipe friction"),
+    Param("hose_loss", "ratio", "hose loss"),
+    Param("temperature", "temperature", "temperature"),
+    Param("bp_nominal", "pressure", "bp nominal"),
+    Param("main_reservoir", "pressure", "main reservoir"),
+    Param("relay_valve_area", "area", "relay valve area"),
+    Param("relay_band", "pressure", "relay band"),
+    Param("emergency_valve_area", "area", "emergency valve area"),
+    Param("er_rate_application", "pressure_rate", "er rate application"),
+    Param("er_rate_release", "pressure_rate", "er rate release"),
+    Param("aux_reservoir_volume", "volume", "aux reservoir volume"),
+    Param("cylinder_volume", "volume", "cylinder volume"),
+    Param("fill_area_G", "area", "fill area G"),
+    Param("fill_area_P", "area", "fill area P"),
+    Param("release_area_G", "area", "release area G"),
+    Param("release_area_P", "area", "release area P"),
+    Param("first_stage_area", "area", "first stage area"),
+    Param("first_stage_pressure", "pressure", "first stage pressure"),
+    Param("quick_service_area", "area", "quick service area"),
+    Param("aux_charge_area", "area", "aux charge area"),
+    Param("sensitivity_threshold", "pressure", "sensitivity threshold"),
+    Param("control_reservoir_tau", "time", "control reservoir tau"),
+    Param("distributor_gain", "ratio", "distributor gain"),
+    Param("ep_delay", "time", "ep delay"),
+    Param("accelerator_area", "area", "accelerator area"),
+    Param("accelerator_threshold", "pressure", "accelerator threshold"),
+    Param("accelerator_tau", "time", "accelerator tau"),
+)
 
 P_ATM = 101325.0    # [Pa]
 R_AIR = 287.05      # [J/(kg K)]

@@ -36,16 +36,58 @@ from __future__ import annotations
 
 import casadi as ca
 
-from ._law import Law
-from .base import Component
-from .brake import commanded_drop, distributor_target
+import math
+
+from symtrain.components._law import Law
+from symtrain.components.base import Component, Param, State, positive, vector
+from symtrain.components.brake import LOAD_DEVICES, commanded_drop, distributor_target, load_device_pressure
 
 G = 9.80665  # standard gravity [m/s^2]
+RHO_AIR = 1.225  # [kg/m^3] air density for the Davis C term
+BLOCK_TYPES = ("cast_iron", "composite")
+
+# parameters of every vehicle type (wagons and locomotives), catalogue names and meaning
+COMMON_PARAMS = (
+    positive("length", "length", "length over buffers"),
+    positive("axles", "ratio", "number of axles"),
+    positive("wheel_diameter", "length", "wheel diameter"),
+    Param("davis_a", "ratio", "Davis A: rolling resistance per unit weight"),
+    Param("davis_a_axle", "force", "Davis A: resistance per axle"),
+    Param("davis_b", "slowness", "Davis B per unit weight (B_run = davis_b m g)"),
+    Param("drag_area_loaded", "area", "C_d A of the loaded vehicle (Davis C = rho C_d A / 2)"),
+    Param("drag_area_empty", "area", "C_d A of the empty vehicle"),
+    Param("start_resistance", "ratio", "extra starting resistance per unit weight at v = 0"),
+    positive("start_speed", "speed", "speed where the starting resistance has vanished"),
+    Param("capacity", "mass", "payload capacity (0: none)"),
+    Param("brake_cylinder_area", "area", "brake-cylinder piston area"),
+    Param("brake_return_spring", "force", "brake-cylinder return-spring force"),
+    Param("brake_rigging_ratio", "ratio", "brake rigging ratio i_rig"),
+    Param("brake_rigging_efficiency", "ratio", "brake rigging efficiency eta", maximum=1.0),
+    positive("brake_blocks", "ratio", "number of brake blocks"),
+    Param("brake_block_type", "choice", "block friction law", choices=BLOCK_TYPES),
+    Param("bc_max_loaded", "pressure", "max cylinder pressure, loaded setting (gauge)"),
+    Param("bc_max_empty", "pressure", "max cylinder pressure, empty setting (gauge)"),
+    Param("empty_loaded_threshold", "mass", "gross mass above which the changeover is 'loaded'"),
+    Param("load_device", "choice", "empty/loaded device (see brake.load_device_pressure)", choices=LOAD_DEVICES),
+)
+WAGON_PARAMS = COMMON_PARAMS + (
+    positive("tare", "mass", "empty mass"),
+    Param("rotating_mass_factor_loaded", "ratio", "lambda of the loaded wagon (m_eq = m (1 + lambda))"),
+    Param("rotating_mass_factor_empty", "ratio", "lambda of the empty wagon"),
+)
 
 
 class Vehicle(Component):
+    """The body of every vehicle: see the module docstring.  ``PARAMS`` are a wagon's;
+    a locomotive type has :data:`symtrain.components.locomotive.LOCOMOTIVE_PARAMS`."""
+
     KIND = "vehicle"
-    STATES = ("x", "v", "p_bc", "bp_drop")  # p_bc, bp_drop advance once per step
+    PARAMS = WAGON_PARAMS
+    # integrated by the scheme at every stage
+    STATES = (State("x", "m", 100.0, "centre position"), State("v", "m/s", 10.0, "speed"))
+    # advanced once per step (zero-order hold of the slow inputs)
+    SLOW_STATES = (State("p_bc", "Pa", 1e5, "empirical brake-cylinder gauge pressure"),
+                   State("bp_drop", "Pa", 1e5, "brake-pipe reduction seen by the distributor"))
     # Reciprocals are stored instead of the quantities: divisions are the costliest
     # operations left in a law that is evaluated for every vehicle at every stage.
     RUNTIME = (
@@ -71,6 +113,38 @@ class Vehicle(Component):
         "has_brake",  # 1 if the vehicle brakes pneumatically
         "w_ext",      # 1: cylinder pressure from the pneumatic model (offline series or coupled)
     )
+
+    @classmethod
+    def pack(cls, params, payload: float, is_loco: bool, brake: dict, brake_mode: str,
+             emergency: bool, t_signal: float, source_distance: float, external_brake: bool):
+        """Runtime vector of one vehicle from its type ``params`` (SI), its payload [kg],
+        the catalogue brake data, its brake mode (G/P), the signal arrival delay [s] and
+        the pipe distance to the nearest brake source [m]."""
+        p = params
+        m = p["mass"] if is_loco else p["tare"] + payload
+        if is_loco:
+            lam, cda = p["rotating_mass_factor"], p["drag_area_loaded"]
+        else:
+            phi = payload / p["capacity"] if p["capacity"] > 0 else 0.0
+            lam = p["rotating_mass_factor_empty"] + phi * (p["rotating_mass_factor_loaded"] - p["rotating_mass_factor_empty"])
+            cda = p["drag_area_empty"] + phi * (p["drag_area_loaded"] - p["drag_area_empty"])
+        mode = "emergency" if emergency else "service"
+        d = dict(
+            m=m, inv_m_eq=1.0 / (m * (1 + lam)), inv_L=1.0 / p["length"],
+            A_run=p["davis_a"] * m * G + p["davis_a_axle"] * p["axles"],
+            B_run=p["davis_b"] * m * G, C_run=0.5 * RHO_AIR * cda,
+            R_start=p["start_resistance"] * m * G, inv_v_start=1.0 / p["start_speed"],
+            A_cyl=p["brake_cylinder_area"], F_ret=p["brake_return_spring"],
+            rig=p["brake_rigging_ratio"] * p["brake_rigging_efficiency"],
+            kb=1.0 / (1e3 * p["brake_blocks"]), **BLOCK_LAWS[p["brake_block_type"]],
+            p_max=load_device_pressure(p, payload, m),
+            K_d=brake["distributor_gain"],
+            inv_tau_fill=3.0 / brake[f"fill_time_{brake_mode}"],         # 95 % in t95
+            inv_tau_rel=math.log(3.8 / 0.4) / brake[f"release_time_{brake_mode}"],
+            t_signal=t_signal,
+            inv_tau_bp=1.0 / (brake[f"bp_tau0_{mode}"] + brake[f"bp_tau_per_m_{mode}"] * source_distance),
+            has_brake=1.0, w_ext=1.0 if external_brake else 0.0)
+        return vector(cls.RUNTIME, d)
 
     @classmethod
     def slow(cls, law: Law, track_cap: int, brake_cap: int) -> ca.Function:

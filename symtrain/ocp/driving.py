@@ -23,13 +23,9 @@ from dataclasses import dataclass, replace
 import casadi as ca
 import numpy as np
 
-from ..options import Smoothing
-from ..pack import pack
-from ..simulator import model_for
-
-
-# the creep/body splitting of the locomotive model was measured stable up to ~15 ms
-MAX_STEP = 10e-3
+from symtrain.components.locomotive import MAX_STABLE_STEP
+from symtrain.core.options import Smoothing
+from symtrain.model import model_for, pack
 
 
 @dataclass
@@ -86,25 +82,28 @@ class DrivingProblem:
         S0, P0 = pack(model, tr, self.catalogue)
         N, M = self.intervals, self.steps
         h = self.horizon / (N * M)
-        if tr.locos and h > MAX_STEP:
+        if tr.locos and h > MAX_STABLE_STEP:
             raise ValueError(f"step {h * 1e3:.1f} ms: with locomotives the slip splitting needs "
-                             f"<= {MAX_STEP * 1e3:.0f} ms; raise `steps` or lower `intervals`")
-        X = ca.MX.sym("X", model.states.size)
+                             f"<= {MAX_STABLE_STEP * 1e3:.0f} ms; raise `steps` or lower `intervals`")
+        nS = model.states.size
+        Xa = ca.MX.sym("Xa", nS + 1)            # state and time: time-dependent inputs fire
         Pm = ca.MX.sym("P", model.params.size)
         u = ca.MX.sym("u")
-        g = ca.Function("g", [X, Pm, u], [model.step_commanded(X, Pm, 0.0, h, u)[0]])
+        step = model.step_commanded(S=Xa[:nS], P=Pm, t=Xa[nS], h=h, u=u)
+        g = ca.Function("g", [Xa, Pm, u], [ca.vertcat(step["S_next"], Xa[nS] + h)])
         Phi = g.mapaccum("Phi", M)
-        forces = ca.Function("forces", [X, Pm], [model.step_commanded(X, Pm, 0.0, h, 0.0)[1]])
+        X, tt = ca.MX.sym("X", nS), ca.MX.sym("t")
+        forces = ca.Function("forces", [X, Pm, tt],
+                             [model.step_commanded(S=X, P=Pm, t=tt, h=h, u=0.0)["F"]])
         lead = int(tr.lead)
         v_off = model.states.blocks["v"].offset + lead
+        t_node = [k * M * h for k in range(N + 1)]
 
-        # states are scaled to O(1) (metres, m/s, kN, bar, ...): IPOPT fails on the raw mix
-        D = np.ones(model.states.size)
-        for name, sc in (("x", 100.0), ("v", 10.0), ("p_bc", 1e5), ("bp_drop", 1e5), ("slip", 0.1)):
-            D[model.states.blocks[name].slice()] = sc
-        for name, b in model.states.blocks.items():
-            if name.startswith("cs_"):
-                D[b.slice()] = 1e4
+        # states are scaled to O(1) by the typical magnitudes the components declare
+        # (metres, m/s, kN, bar, ...): IPOPT fails on the raw mix
+        D = np.ones(nS)
+        for b in model.states.blocks.values():
+            D[b.slice()] = b.scale
         opti = ca.Opti()
         Z = opti.variable(model.states.size, N + 1)
         Xs = ca.diag(D) @ Z
@@ -115,9 +114,9 @@ class DrivingProblem:
         J = -self.w_speed * Xs[v_off, N]
         F_scale = max(self.tension_max, self.compression_max)
         for k in range(N):
-            nxt = Phi(Xs[:, k], P, U[k])
-            opti.subject_to(Z[:, k + 1] == nxt[:, -1] / D)
-            F = forces(Xs[:, k + 1], P) / F_scale
+            nxt = Phi(ca.vertcat(Xs[:, k], t_node[k]), P, U[k])
+            opti.subject_to(Z[:, k + 1] == nxt[:nS, -1] / D)
+            F = forces(Xs[:, k + 1], P, t_node[k + 1]) / F_scale
             opti.subject_to(opti.bounded(-self.compression_max / F_scale, F, self.tension_max / F_scale))
             J = J + self.w_u * U[k] ** 2
             if k:
@@ -127,7 +126,7 @@ class DrivingProblem:
         # initial guess: a coasting simulation
         guess = [S0]
         for k in range(N):
-            guess.append(np.array(Phi(guess[-1], P0, 0.0))[:, -1])
+            guess.append(np.array(Phi(np.append(guess[-1], t_node[k]), P0, 0.0))[:nS, -1])
         opti.set_initial(Z, np.array(guess).T / D[:, None])
         opti.set_initial(U, 0.0)
         opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
@@ -143,7 +142,7 @@ class DrivingProblem:
             ok, stats = False, opti.stats()
             val = opti.debug.value
         Xv, Uv = np.array(val(Xs)), np.array(val(U)).ravel()
-        Fs = np.array([np.array(forces(Xv[:, k], P0)).ravel() for k in range(N + 1)])
+        Fs = np.array([np.array(forces(Xv[:, k], P0, t_node[k])).ravel() for k in range(N + 1)])
         return DrivingSolution(np.linspace(0, self.horizon, N + 1), Uv, Xv[v_off, :],
                                Fs.max(axis=1), Fs.min(axis=1), ok and stats.get("success", False),
                                str(stats.get("return_status")), float(val(J)))

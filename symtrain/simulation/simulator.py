@@ -6,34 +6,22 @@ from functools import lru_cache
 
 import numpy as np
 
-from .catalogue import Catalogue
-from .codegen.kernel import ST_NONFINITE, ST_OK, ST_RUNAWAY, ST_STOPPED, Kernel
-from .components.locomotive import N_AXLES
-from .errors import SimulationError
-from .model import Model
-from .options import Backend, BrakeModel, CompileOptions, Structure
-from .pneumatic import solve_offline
-from .pack import pack
-from .results import Result
-from .train import Train
+from symtrain.codegen.kernel import Kernel, LoopSpec, Status
+from symtrain.core.errors import SimulationError
+from symtrain.core.options import Backend, BrakeModel, CompileOptions
+from symtrain.input.catalogue import Catalogue
+from symtrain.input.train import Train
+from symtrain.model import Model, model_for, pack
+from symtrain.simulation.brake import solve_offline
+from symtrain.simulation.results import Result
 
 
-@lru_cache(maxsize=32)
-def model_for(structure: Structure) -> Model:
-    """One Model per structure per process (Models are immutable)."""
-    return Model(structure)
-
-
-_KERNELS: dict = {}
-
-
-def kernel_for(structure: Structure, backend: Backend = Backend.COMPILED,
-               options: CompileOptions = CompileOptions()) -> Kernel:
-    key = (structure, backend, options)
-    k = _KERNELS.get(key)
-    if k is None:
-        k = _KERNELS[key] = Kernel(model_for(structure), backend, options)
-    return k
+def loop_of(model: Model) -> LoopSpec:
+    """What the compiled time loop needs of a model: its step and output Functions, where
+    the speeds are in the state and where the time-series inputs go in the parameters."""
+    s, p = model.states.blocks, model.params.blocks
+    return LoopSpec(model.step, model.output, v_offset=s["v"].offset, n_vehicles=model.N,
+                    series_offset=p["series"].offset, series_size=p["series"].size)
 
 
 class Simulator:
@@ -54,9 +42,9 @@ class Simulator:
         self.train, self.catalogue = train, catalogue
         backend = backend or Backend(train.simulation.backend)
         t0 = time.perf_counter()
-        self.kernel = kernel_for(train.structure(), backend, options)
+        self.model = model_for(train.structure())
+        self.kernel = Kernel(loop_of(self.model), backend, options)
         self.setup_seconds = time.perf_counter() - t0
-        self.model = self.kernel.model
 
     def run(self, duration: float | None = None, step: float | None = None,
             output_step: float | None = None) -> Result:
@@ -80,7 +68,7 @@ class Simulator:
             series = (0.0, dts, np.hstack([bs.p_bc, bs.p_bp]))
             pneu_wall = bs.wall
         out = self.kernel.run(S0, P, 0.0, h, nsteps, stride, delay, v_stop=v_stop, series=series)
-        if out.status not in (ST_OK, ST_STOPPED):
+        if out.status not in (Status.OK, Status.STOPPED):
             raise SimulationError(self._describe_failure(out, h))
         res = Result.from_run(tr, self.model, out, h, self.kernel, P)
         res.meta["brake_model"] = tr.brake.model.value
@@ -92,7 +80,8 @@ class Simulator:
         t = out.bad_step * h
         m, tr = self.model, self.train
         nS = m.states.size
-        kind = {ST_NONFINITE: "non-finite value", ST_RUNAWAY: "runaway coupler force"}.get(out.status, f"status {out.status}")
+        kind = {Status.NONFINITE: "non-finite value", Status.RUNAWAY: "runaway coupler force"}.get(
+            out.status, out.status.name.lower())
         if out.bad_index >= nS:
             c = out.bad_index - nS
             what = f"coupler {c} ({tr.vehicles[c].name}-{tr.vehicles[c + 1].name}), force"
@@ -102,17 +91,13 @@ class Simulator:
 
 
 def state_name(m: Model, tr: Train, i: int) -> str:
-    for b in m.states.blocks.values():
-        if b.offset <= i < b.offset + b.size:
-            j = i - b.offset
-            if b.name in ("x", "v", "p_bc"):
-                return f"{tr.vehicles[j].name}, {b.name}"
-            if b.name == "slip":
-                loco = tr.vehicles[tr.locos[j // N_AXLES]].name
-                return f"{loco}, wheelset {j % N_AXLES + 1} slip"
-            if b.name.startswith("cs_"):
-                kind = b.name[3:]
-                c = m.groups[kind][j // b.rows]
-                return f"coupler {c} ({tr.vehicles[c].name}-{tr.vehicles[c + 1].name}), state {j % b.rows}"
-            return b.name
-    return f"state {i}"
+    """What state ``i`` is, in the train's words (vehicle, coupler or locomotive)."""
+    b, row, col = m.states.owner(i)
+    if b.per == "vehicle":
+        return f"{tr.vehicles[row].name}, {b.name}"
+    if b.per == "locomotive":
+        return f"{tr.vehicles[tr.locos[col]].name}, wheelset {row + 1} {b.name}"
+    if b.per.startswith("coupler:"):
+        c = m.groups[b.per.split(":", 1)[1]][col]
+        return f"coupler {c} ({tr.vehicles[c].name}-{tr.vehicles[c + 1].name}), {b.doc.split(', ')[row]}"
+    return b.name

@@ -13,17 +13,17 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from .catalogue import Catalogue
-from .errors import InputError
-from .options import COMPONENT_KINDS, BrakeModel, PneumaticOptions, Smoothing, TableCapacity
-from .schemes import SCHEMES
-from .train import ROLES, BrakeSettings, Manoeuvre, Simulation, Track, Train, VehicleSpec
-from .units import UnitError, parse_quantity
+from symtrain.components.locomotive import MAX_STABLE_STEP as MAX_LOCO_STEP
+from symtrain.core.outputs import NAMES as OUTPUT_NAMES
+from symtrain.input.catalogue import Catalogue
+from symtrain.core.errors import InputError
+from symtrain.core.options import COMPONENT_KINDS, BrakeModel, PneumaticOptions, Smoothing, TableCapacity
+from symtrain.core.schemes import SCHEMES
+from symtrain.input.train import ROLES, BrakeSettings, Manoeuvre, Simulation, Track, Train, VehicleSpec
+from symtrain.input.generate import generate_consist
+from symtrain.input.units import UnitError, parse_quantity
 
-DEFAULT_TRAIN = Path(__file__).parent / "data" / "trains" / "reference.yaml"
-MAX_LOCO_STEP = 15e-3  # [s] measured stability limit of the creep/body splitting
-# recorded quantities (symtrain.model.Model.outputs); x, v and F are always kept
-OUTPUT_NAMES = ("x", "v", "delta", "F", "p_bc", "p_bp", "F_B", "F_dem", "F_creep", "slip", "u", "v_ref")
+DEFAULT_TRAIN = Path(__file__).resolve().parent.parent / "data" / "trains" / "reference.yaml"
 
 
 class _Node:
@@ -226,7 +226,6 @@ def _generate(tr: _Node, cat, file, brake_mode):
     pmax = g.qty("payload_max", "ratio", 1.0, minimum=pmin, maximum=1.0)
     n_head, n_rear = g.get("head_locomotives", 2), g.get("rear_locomotives", 1)
     delay = g.qty("radio_delay", "time", "1 s", minimum=0.0)
-    from .population import generate_consist
     fr = generate_consist(np.random.default_rng(seed), cat.vehicles[loco_t], cat.vehicles[wagon_t],
                           max_mass, max_len, pmin, pmax, n_head, n_rear)
     out = []

@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .study import run_dict
+from symtrain.studies.study import run_dict
 
 
 @dataclass
@@ -82,8 +82,8 @@ def gna(fitness, n: int, rng: np.random.Generator, *, size: int = 20, iterations
 
 def _forces(args):
     """Max tension and compression [N] of one consist over the manoeuvres (worker)."""
-    from .config import parse
-    from .simulator import Simulator
+    from symtrain.input.config import parse
+    from symtrain.simulation.simulator import Simulator
     consist, coupler, manoeuvres, simulation = args
     ltf = lcf = 0.0
     for m in manoeuvres:

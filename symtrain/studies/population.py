@@ -14,40 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-
-def generate_consist(rng: np.random.Generator, loco, wagon, max_mass: float, max_length: float,
-                     payload_min: float, payload_max: float, n_head: int, n_rear: int) -> list[float]:
-    """Payload fractions of the wagons of one train (single wagon type).
-
-    Wagons with payload fraction ~ U(payload_min, payload_max) are appended while the
-    train (``n_head + n_rear`` locomotives included) stays within ``max_mass`` [kg] and
-    ``max_length`` [m]; the first wagon that would break either limit is not added.
-    """
-    rows = _draw(rng, loco, {wagon.name: (1.0, wagon)}, max_mass, max_length,
-                 ("uniform", payload_min, payload_max), n_head + n_rear)
-    return [f for _, f in rows]
-
-
-def _draw(rng, loco, wagons: dict, max_mass, max_length, payload, n_loco):
-    names = list(wagons)
-    probs = np.array([wagons[n][0] for n in names], dtype=float)
-    probs /= probs.sum()
-    mass = n_loco * loco.params["mass"]
-    length = n_loco * loco.params["length"]
-    out = []
-    while True:
-        name = names[int(rng.choice(len(names), p=probs))] if len(names) > 1 else names[0]
-        w = wagons[name][1].params
-        if payload[0] == "uniform":
-            f = float(rng.uniform(payload[1], payload[2]))
-        else:
-            f = float(rng.choice(payload[1]))
-        m = w["tare"] + f * w["capacity"]
-        if mass + m > max_mass or length + w["length"] > max_length:
-            return out
-        out.append((name, f))
-        mass += m
-        length += w["length"]
+from symtrain.input.generate import draw_wagons
 
 
 @dataclass(frozen=True)
@@ -105,7 +72,7 @@ def generate_population(rule: Rule, size: int, seed: int, catalogue) -> list[Pop
     for i, ss in enumerate(np.random.SeedSequence(seed).spawn(size)):
         child = int(ss.generate_state(1)[0])
         rng = np.random.default_rng(child)
-        drawn = _draw(rng, loco, wagons, rule.max_mass, rule.max_length, rule.payload, n_loco)
+        drawn = draw_wagons(rng, loco, wagons, rule.max_mass, rule.max_length, rule.payload, n_loco)
         n = len(drawn)
         middle = sorted({int(round(fr * n)) for fr in rule.middle})
         mass = n_loco * loco.params["mass"] + sum(wagons[w][1].params["tare"] + f * wagons[w][1].params["capacity"]

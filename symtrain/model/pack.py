@@ -5,21 +5,18 @@ kernel receives.  Nothing here changes the generated C.
 """
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
-from .catalogue import Catalogue, max_cylinder_pressure
-from .components.adhesion import hertz, kalker_c11
-from .components.brake import signal_delays
-from .components.coupler import COUPLERS
-from .components.locomotive import N_AXLES, Locomotive
-from .components.vehicle import BLOCK_LAWS, G, Vehicle
-from .model import Model
-from .options import BrakeModel
-from .train import Train
-
-RHO_AIR = 1.225  # [kg/m^3]
+from symtrain.components import COUPLERS
+from symtrain.components.brake import signal_delays
+from symtrain.components.locomotive import Driver, Locomotive
+from symtrain.components.vehicle import Vehicle
+from symtrain.input.catalogue import Catalogue
+from symtrain.model.assembly import Model
+from symtrain.model.pneumatic import pack_pneumatics
+from symtrain.model.tables import loco_selection, step_table
+from symtrain.core.options import BrakeModel
+from symtrain.input.train import Train
 
 
 def curve_resistance(radius: float, law: str) -> float:
@@ -32,56 +29,16 @@ def curve_resistance(radius: float, law: str) -> float:
 
 
 def vehicle_vector(train: Train, cat: Catalogue, delays: np.ndarray, dist: np.ndarray) -> np.ndarray:
-    br = cat.brake
-    mode = "emergency" if train.manoeuvre.emergency else "service"
-    cols = []
-    for k, veh in enumerate(train.vehicles):
-        p = veh.type.params
-        m = veh.mass
-        if veh.is_loco:
-            lam, cda = p["rotating_mass_factor"], p["drag_area_loaded"]
-        else:
-            phi = veh.payload / p["capacity"] if p["capacity"] > 0 else 0.0
-            lam = p["rotating_mass_factor_empty"] + phi * (p["rotating_mass_factor_loaded"] - p["rotating_mass_factor_empty"])
-            cda = p["drag_area_empty"] + phi * (p["drag_area_loaded"] - p["drag_area_empty"])
-        d = dict(
-            m=m, inv_m_eq=1.0 / (m * (1 + lam)), inv_L=1.0 / p["length"],
-            A_run=p["davis_a"] * m * G + p["davis_a_axle"] * p["axles"],
-            B_run=p["davis_b"] * m * G, C_run=0.5 * RHO_AIR * cda,
-            R_start=p["start_resistance"] * m * G, inv_v_start=1.0 / p["start_speed"],
-            A_cyl=p["brake_cylinder_area"], F_ret=p["brake_return_spring"],
-            rig=p["brake_rigging_ratio"] * p["brake_rigging_efficiency"],
-            kb=1.0 / (1e3 * p["brake_blocks"]), **BLOCK_LAWS[p["brake_block_type"]],
-            p_max=max_cylinder_pressure(veh),
-            K_d=br["distributor_gain"],
-            inv_tau_fill=3.0 / br[f"fill_time_{veh.brake_mode}"],         # 95 % in t95
-            inv_tau_rel=math.log(3.8 / 0.4) / br[f"release_time_{veh.brake_mode}"],
-            t_signal=delays[k],
-            inv_tau_bp=1.0 / (br[f"bp_tau0_{mode}"] + br[f"bp_tau_per_m_{mode}"] * dist[k]),
-            has_brake=1.0,
-            w_ext=0.0 if train.brake.model is BrakeModel.EMPIRICAL else 1.0)
-        cols.append([d[n] for n in Vehicle.RUNTIME])
+    external = train.brake.model is not BrakeModel.EMPIRICAL
+    cols = [Vehicle.pack(v.type.params, v.payload, v.is_loco, cat.brake, v.brake_mode,
+                         train.manoeuvre.emergency, delays[k], dist[k], external)
+            for k, v in enumerate(train.vehicles)]
     return np.array(cols).T
 
 
 def loco_vector(train: Train, cat: Catalogue) -> np.ndarray:
-    adh, con = cat.adhesion[train.adhesion], cat.contact
-    cols = []
-    for i in train.locos:
-        veh = train.vehicles[i]
-        p = veh.type.params
-        r = p["wheel_diameter"] / 2
-        Q = p["mass"] * G / (2 * p["axles"])
-        c = hertz(Q, r, con["rail_crown_radius"], con["youngs_modulus"], con["poisson_ratio"])
-        d = dict(r=r, J_eq=p["wheelset_inertia"] + p["gear_ratio"] ** 2 * p["rotor_inertia"],
-                 m_eq=p["mass"] * (1 + p["rotating_mass_factor"]), Q=Q,
-                 F_max=p["max_tractive_effort"], P_max=p["traction_power"],
-                 F_ed=p["ed_brake_effort"], P_ed=p["ed_brake_power"],
-                 v_ed1=p["ed_fade_low"], v_ed2=p["ed_fade_high"], a=c.a, b=c.b,
-                 c11=kalker_c11(c.a / c.b), G=con["shear_modulus"], mu0=adh["mu0"],
-                 A_p=adh["A"], B_p=adh["B"], kA=adh["kA"], kS=adh["kS"],
-                 V_min=con["creep_speed_floor"], remote=1.0 if veh.role == "remote" else 0.0)
-        cols.append([d[n] for n in Locomotive.RUNTIME])
+    cols = [Locomotive.pack(train.vehicles[i].type.params, cat.adhesion[train.adhesion], cat.contact,
+                            train.vehicles[i].role == "remote") for i in train.locos]
     return np.array(cols).T.reshape(len(Locomotive.RUNTIME), len(train.locos))
 
 
@@ -120,33 +77,9 @@ def limit_table(train: Train, cap: int) -> np.ndarray:
     return np.array(s + [0.0] * (cap - len(s)) + d + [0.0] * (cap - len(d)))
 
 
-def step_table(times, columns, cap: int, what: str) -> np.ndarray:
-    """Times and per-column *changes* of piecewise-constant commands, padded to ``cap``.
-
-    The kernels evaluate ``sum_j change_j H(t - t_j)``, so each column holds the jump at
-    each event; padding entries have zero change.
-    """
-    if len(times) > cap:
-        raise ValueError(f"{len(times)} {what}, capacity {cap}")
-    pad = [0.0] * (cap - len(times))
-    out = list(times) + pad
-    for col in columns:
-        col = list(col)
-        out += [b - a for a, b in zip([0.0] + col[:-1], col)] + pad
-    return np.array(out)
-
-
 def brake_table(train: Train, cap: int) -> np.ndarray:
     ev = sorted(train.manoeuvre.brake_events)
     return step_table([t for t, _ in ev], [[r for _, r in ev]], cap, "brake events")
-
-
-def loco_selection(train: Train) -> np.ndarray:
-    """0/1 matrix (vehicles x locomotives) placing the locomotives: runtime data."""
-    sel = np.zeros((len(train.vehicles), len(train.locos)))
-    for j, i in enumerate(train.locos):
-        sel[i, j] = 1.0
-    return sel
 
 
 def profile_table(train: Train, cap: int, scale: float) -> np.ndarray:
@@ -202,25 +135,22 @@ def pack(model: Model, train: Train, cat: Catalogue) -> tuple[np.ndarray, np.nda
     values = {"veh": veh, "loco": locos,
               "sel": sel, "selT": sel.T, "lead": lead, "gap0": 0.5 * (L[:-1] + L[1:]), "track": track_table(train, tc.track),
               "brake": brake_table(train, tc.brake_events),
-              "driver": np.array([1.0 if m.pid else 0.0, m.kp, m.ki, scale]),
+              "driver": Driver.pack(m.pid, m.kp, m.ki, scale),
               "profile": profile_table(train, tc.profile, scale),
               "limits": limit_table(train, tc.limits),
-              "p_bc_ext": np.zeros(N), "p_bp_ext": np.zeros(N)}
+              "series": np.zeros((N, 2))}
     S_pneu = None
     if model.pneu is not None:
-        from .pneumatic import pack_pneumatics
         S_pneu, values["pneu"] = pack_pneumatics(model.pneu, train, cat)
     for k in model.kinds:
         idx = model.groups[k]
         values[f"cp_{k}"] = np.array([COUPLERS[k].pack(dict(train.couplers[i].params)) for i in idx]).T
     P = model.params.pack(values)
     v0 = [m.initial_speed if v.initial_speed is None else v.initial_speed for v in train.vehicles]
-    S = {"x": initial_positions(train), "v": np.array(v0), "p_bc": np.zeros(N), "bp_drop": np.zeros(N),
-         "slip": np.zeros((N_AXLES, nL)), "I": np.zeros(1)}
-    for k in model.kinds:
-        b = model.states.blocks.get(f"cs_{k}")
-        if b is not None:
-            S[f"cs_{k}"] = np.zeros((b.rows, b.cols))
+    # every state starts at zero (brakes released, no slip, relaxed Maxwell elements, empty
+    # PID integral) except positions, speeds and the pneumatics
+    S = {n: np.zeros((b.rows, b.cols)) for n, b in model.states.blocks.items()}
+    S.update(x=initial_positions(train), v=np.array(v0, dtype=float))
     if S_pneu is not None:
         S["pneu"] = S_pneu
     return model.states.pack(S), P

@@ -30,10 +30,10 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from .catalogue import Catalogue
-from .errors import InputError
-from .population import Rule, generate_population, load_population, save_population
-from .units import UnitError, parse_quantity
+from symtrain.input.catalogue import Catalogue
+from symtrain.core.errors import InputError
+from symtrain.studies.population import Rule, generate_population, load_population, save_population
+from symtrain.input.units import UnitError, parse_quantity
 
 MANOEUVRES = {
     "start": {"kind": "start", "acceleration": "0.1 m/s2"},
@@ -151,14 +151,14 @@ def train_dict(row, manoeuvre: str, variant: dict, simulation: dict) -> dict:
 
 def run_one(task) -> dict:
     """Simulate one run; never raises (a failure is a row with its error)."""
-    from .codegen.kernel import Kernel
-    from .config import parse
-    from .simulator import Simulator
+    from symtrain.codegen.cache import builds
+    from symtrain.input.config import parse
+    from symtrain.simulation.simulator import Simulator
     rid, row, manoeuvre, vname, variant, simulation = task
     out = {"run_id": rid, "train_id": row.train_id, "manoeuvre": manoeuvre, "variant": vname,
            "n_vehicles": row.n_vehicles}
     t0 = time.perf_counter()
-    builds = Kernel.builds
+    builds_before = builds()
     try:
         train, cat = parse(train_dict(row, manoeuvre, variant, simulation), f"<{rid}>")
         res = Simulator(train, cat).run()
@@ -174,7 +174,7 @@ def run_one(task) -> dict:
         out.update(status="error", error=f"{type(err).__name__}: {err}"[:2000],
                    traceback=traceback.format_exc()[-4000:])
     out["run_time_s"] = time.perf_counter() - t0
-    out["compiled"] = Kernel.builds - builds
+    out["compiled"] = builds() - builds_before
     out["worker_pid"] = os.getpid()
     return out
 

@@ -1,7 +1,7 @@
 """Build stage: one train ODE from the structure, as CasADi Functions.
 
 :class:`Model` depends on a :class:`~symtrain.options.Structure` only.  Every number of
-a particular train is a runtime input packed by :func:`symtrain.pack.pack`, so a
+a particular train is a runtime input packed by :func:`symtrain.model.pack.pack`, so a
 population of trains with the same structure shares one model and one compiled kernel.
 
 Composition.  Per-component SX Functions (vehicle body, coupler classes, locomotive creep
@@ -12,9 +12,11 @@ length.  Locomotive positions enter through a runtime 0/1 selection matrix ``sel
 ``sel.T @ v``.
 
 State vector ``S = [x (N), v (N), coupler states, p_bc (N), bp_drop (N), slip (4 n_locos), I
-(, pneumatic states)]``; the first three blocks are the *mechanical* states integrated by the
-scheme.  With ``Structure.pneumatic`` set (coupled brake) the pipe, distributors and
-cylinders of :mod:`symtrain.pneumatic` are advanced inside the step and drive the brake
+(, pneumatic states)]``, built from the states each component declares; the first blocks
+(vehicle ``STATES`` and coupler states) are the *mechanical* states integrated by the
+scheme.  Every vector (states, parameters, outputs) is a :class:`~symtrain.core.layout.Layout`
+and is assembled from it; every Function is called with named arguments.  With ``Structure.pneumatic`` set (coupled brake) the pipe, distributors and
+cylinders of :mod:`symtrain.model.pneumatic` are advanced inside the step and drive the brake
 force; otherwise the brake force follows the empirical cylinder model or, per vehicle with
 ``w_ext = 1``, the offline series the C loop writes into ``p_bc_ext`` at every step.
 
@@ -36,17 +38,29 @@ from functools import cached_property
 
 import casadi as ca
 
-from . import schemes
-from .components._law import Law
-from .components.coupler import COUPLERS
-from .components.locomotive import N_AXLES, Driver, Locomotive
-from .components.pneumatic import P_ATM
-from .components.vehicle import Vehicle
+from symtrain.components import COUPLERS
+from symtrain.components._law import Law
+from symtrain.components.locomotive import Driver, Locomotive
+from symtrain.components.pneumatic import P_ATM
+from symtrain.components.vehicle import Vehicle
+from symtrain.core import schemes
+from symtrain.core.layout import Layout
+from symtrain.core.options import COMPONENT_KINDS, Structure
+from symtrain.core.outputs import OUTPUTS
+from symtrain.model.pneumatic import PneumaticModel
 
 BP_NOMINAL = 5e5  # [Pa] gauge: brake-pipe pressure of the empirical model (output only)
-from .layout import Layout
-from .options import COMPONENT_KINDS, Structure
-from .pneumatic import PneumaticModel
+N_AXLES = len(Locomotive.STATES)
+
+
+def _state_blocks(states, cols, per):
+    return [(s.name, 1, cols, {"per": per, "unit": s.unit, "scale": s.scale, "doc": s.doc}) for s in states]
+
+
+def _mapped(f: ca.Function, name: str, n: int, shared: tuple[str, ...]) -> ca.Function:
+    """``f`` mapped over ``n`` instances; the ``shared`` inputs (by name) are passed once
+    instead of being copied n times."""
+    return f.map(name, "serial", n, [f.index_in(s) for s in shared], [])
 
 
 class Model:
@@ -64,18 +78,31 @@ class Model:
         N, nL = st.n_vehicles, st.n_locos
         self.N, self.nL, self.nC = N, nL, N - 1
         self.kinds = tuple(sorted(set(st.couplers)))
+        missing = [k for k in self.kinds if k not in COUPLERS]
+        if missing:
+            raise ValueError(f"unknown coupler kinds {missing}; known: {', '.join(sorted(COUPLERS))}")
         self.groups = {k: [i for i, c in enumerate(st.couplers) if c == k] for k in self.kinds}
-        blocks = [("x", N, 1), ("v", N, 1)]
+        # mechanical states (vehicle STATES as (N, 1) columns, coupler states per group)
+        blocks = [(s.name, N, 1, {"per": "vehicle", "unit": s.unit, "scale": s.scale, "doc": s.doc})
+                  for s in Vehicle.STATES]
         for k in self.kinds:
-            ns = len(COUPLERS[k].STATES)
-            if ns:
-                blocks.append((f"cs_{k}", ns, len(self.groups[k])))
-        self.n_mech = sum(r * c for _, r, c in blocks)
-        blocks += [("p_bc", N, 1), ("bp_drop", N, 1), ("slip", N_AXLES, nL), ("I", 1, 1)]
+            cs = COUPLERS[k].STATES
+            if cs:
+                blocks.append((f"cs_{k}", len(cs), len(self.groups[k]),
+                               {"per": f"coupler:{k}", "unit": cs[0].unit, "scale": max(s.scale for s in cs),
+                                "doc": ", ".join(s.name for s in cs)}))
+        self.n_mech = sum(r * c for _, r, c, _ in blocks)
+        blocks += [(s.name, N, 1, {"per": "vehicle", "unit": s.unit, "scale": s.scale, "doc": s.doc})
+                   for s in Vehicle.SLOW_STATES]
+        blocks.append(("slip", N_AXLES, nL, {"per": "locomotive", "unit": "m/s",
+                                             "scale": Locomotive.STATES[0].scale, "doc": "wheelset slips"}))
+        blocks += [(s.name, 1, 1, {"per": "", "unit": s.unit, "scale": s.scale, "doc": s.doc})
+                   for s in Driver.STATES]
         self.pneu = (PneumaticModel(N, nL, st.pneumatic, st.tables.brake_events, st.smoothing)
                      if st.pneumatic is not None else None)
         if self.pneu is not None:
-            blocks.append(("pneu", self.pneu.states.size, 1))
+            blocks.append(("pneu", self.pneu.states.size, 1, {"unit": "Pa", "scale": 1e5,
+                                                              "doc": "pneumatic brake states"}))
         self.states = Layout(blocks)
         tc = st.tables
         pblocks = [("veh", len(Vehicle.RUNTIME), N), ("loco", len(Locomotive.RUNTIME), nL),
@@ -84,28 +111,29 @@ class Model:
         pblocks += [("track", 4 * tc.track, 1), ("brake", 2 * tc.brake_events, 1),
                     ("driver", len(Driver.RUNTIME), 1), ("profile", 3 * tc.profile, 1),
                     ("limits", 2 * tc.limits, 1),
-                    ("p_bc_ext", N, 1), ("p_bp_ext", N, 1)]
+                    # time-series inputs the C loop writes at every step: the cylinder and
+                    # pipe gauge pressures of the offline pneumatic solution, per vehicle
+                    ("series", N, 2, {"per": "vehicle", "unit": "Pa", "doc": "p_bc, p_bp (offline brake)"})]
         if self.pneu is not None:
             pblocks.append(("pneu", self.pneu.params.size, 1))
         self.params = Layout(pblocks)
-        self.outputs = Layout([("x", N, 1), ("v", N, 1), ("delta", N - 1, 1), ("F", N - 1, 1),
-                               ("p_bc", N, 1), ("p_bp", N, 1), ("F_B", N, 1),
-                               ("F_dem", nL, 1), ("F_creep", nL, 1), ("slip", N_AXLES, nL),
-                               ("u", 1, 1), ("v_ref", 1, 1)])
+        size = {"vehicle": (N, 1), "coupler": (N - 1, 1), "locomotive": (nL, 1),
+                "wheelset": (N_AXLES, nL), "train": (1, 1)}
+        self.outputs = Layout([(o.name, *size[o.per], {"per": o.per, "unit": o.unit, "doc": o.doc})
+                               for o in OUTPUTS])
 
     # ---------------------------------------------------------------- components
     @cached_property
     def _fn(self):
         tc, laws, N, nL = self.structure.tables, self.laws, self.N, self.nL
         veh, loco = laws["vehicle"], laws["locomotive"]
-        # shared inputs (listed) are passed once instead of being copied N times
-        m = {"vehicle": Vehicle.function(veh).map("vehicles", "serial", N, [5], []),  # h shared
-             "slow": Vehicle.slow(veh, tc.track, tc.brake_events).map(
-                 "vehicles_slow", "serial", N, [6, 7, 8, 9], []),
+        m = {"vehicle": _mapped(Vehicle.function(veh), "vehicles", N, ("h",)),
+             "slow": _mapped(Vehicle.slow(veh, tc.track, tc.brake_events), "vehicles_slow", N,
+                             ("t", "h", "track", "brake")),
              "driver": Driver.function(laws["driver"], tc.profile, tc.limits)}
         if nL:
             m["creep"] = Locomotive.creep_function(loco).map(nL, "serial")
-            m["slip"] = Locomotive.slip_function(loco).map("locos_slip", "serial", nL, [4], [])
+            m["slip"] = _mapped(Locomotive.slip_function(loco), "locos_slip", nL, ("h",))
         for k in self.kinds:
             m[k] = COUPLERS[k].function(laws["coupler"]).map(len(self.groups[k]), "serial")
         return m
@@ -115,19 +143,19 @@ class Model:
         (slicing anew per stage would copy the parameter vector at every stage)."""
         return {n: self.params.sym(P, n) for n in self.params.blocks}
 
-    def _slow(self, t, h, S, pb):
-        """Per-step zero-order-hold inputs and the brake update (each 1 x N)."""
+    def _slow(self, t, h, S, pb) -> dict:
+        """Per-step zero-order-hold inputs and the brake update (each 1 x N), by name."""
         st = self.states
-        return self._fn["slow"](st.sym(S, "x").T, st.sym(S, "v").T, st.sym(S, "p_bc").T,
-                                st.sym(S, "bp_drop").T, self._p_bc_ext(S, pb).T, pb["veh"], t, h,
-                                pb["track"], pb["brake"])
+        return self._fn["slow"](x=st.sym(S, "x").T, v=st.sym(S, "v").T, p_bc=st.sym(S, "p_bc").T,
+                                bp_drop=st.sym(S, "bp_drop").T, p_bc_ext=self._p_bc_ext(S, pb).T,
+                                p=pb["veh"], t=t, h=h, track=pb["track"], brake=pb["brake"])
 
     def _p_bc_ext(self, S, pb):
         """Cylinder pressure of the pneumatic model: coupled states, else the offline series
         that the C loop writes into the parameter vector at every step."""
         if self.pneu is not None:
             return self.pneu.bc_gauge(self.states.sym(S, "pneu"))
-        return pb["p_bc_ext"]
+        return pb["series"][:, 0]
 
     def _p_bp(self, S, pb):
         """Brake-pipe gauge pressure at each vehicle (output)."""
@@ -135,7 +163,7 @@ class Model:
             p = self.pneu.states.sym(self.states.sym(S, "pneu"), "p")
             return p[::self.pneu.nc] - P_ATM
         w = pb["veh"][Vehicle.RUNTIME.index("w_ext"), :].T
-        return w * pb["p_bp_ext"] + (1 - w) * (BP_NOMINAL - self.states.sym(S, "bp_drop"))
+        return w * pb["series"][:, 1] + (1 - w) * (BP_NOMINAL - self.states.sym(S, "bp_drop"))
 
     def _couplers(self, x, v, S, pb):
         """Coupler forces F (N-1), deflections and the coupler-state derivatives."""
@@ -149,14 +177,15 @@ class Model:
             dd = ddelta.T if whole else ca.horzcat(*[ddelta[i] for i in idx])
             ns = len(COUPLERS[k].STATES)
             s = self.states.sym(S, f"cs_{k}") if ns else ca.MX(0, len(idx))
-            F, sd = self._fn[k](d, dd, s, pb[f"cp_{k}"])
+            r = self._fn[k](delta=d, ddelta=dd, s=s, p=pb[f"cp_{k}"])
+            F = r["F"]
             if whole:
                 parts = [F.T]
             else:
                 for j, i in enumerate(idx):
                     parts[i] = F[j]
             if ns:
-                sdots[k] = sd
+                sdots[k] = r["s_dot"]
         F = parts[0] if len(parts) == 1 else ca.vertcat(*parts)
         return F, delta, sdots
 
@@ -176,18 +205,19 @@ class Model:
 
     def _body(self, r, pb, F_ext, slow, h):
         """Body forces for given coupler forces ``r`` (so a new F_ext needs no coupler call)."""
-        F_rest, a = self._fn["vehicle"](r["v"].T, r["Ff"].T, r["Fr"].T, F_ext.T, pb["veh"], h,
-                                        slow[0], slow[1])
-        return {**r, "F_rest": F_rest.T, "a": a.T}
+        b = self._fn["vehicle"](v=r["v"].T, F_front=r["Ff"].T, F_rear=r["Fr"].T, F_ext=F_ext.T,
+                                p=pb["veh"], h=h, F_grade=slow["F_grade"], F_coulomb=slow["F_coulomb"])
+        return {**r, "F_rest": b["F_rest"].T, "a": b["a"].T}
 
     def _creep(self, w, pb, v):
         """Creep force per vehicle (N) and per locomotive, for slips ``w`` (4 x n_locos)."""
         if not self.nL:
             return ca.MX.zeros(self.N), ca.MX(0, 1)
-        Fl = self._fn["creep"](w, ca.mtimes(pb["selT"], v).T, pb["loco"]).T
+        Fl = self._fn["creep"](w=w, v=ca.mtimes(pb["selT"], v).T, p=pb["loco"])["F"].T
         return ca.mtimes(pb["sel"], Fl), Fl
 
     def _derivative(self, r):
+        """d/dt of the mechanical block, assembled in its layout order."""
         parts = [r["v"], r["a"]] + [ca.vec(r["sdots"][k]) for k in self.kinds if k in r["sdots"]]
         return ca.vertcat(*parts)
 
@@ -196,19 +226,19 @@ class Model:
         F_ext, _ = self._creep(w, pb, self.states.sym(y, "v"))
         return self._derivative(self._vehicle(y, pb, F_ext, slow, h))
 
-    def _driver(self, t, S, pb, h):
+    def _driver(self, t, S, pb, h) -> dict:
         v, x = self.states.sym(S, "v"), self.states.sym(S, "x")
-        return self._fn["driver"](ca.dot(pb["lead"], v), ca.dot(pb["lead"], x), t,
-                                  self.states.sym(S, "I"), h, pb["driver"], pb["profile"],
-                                  pb["limits"])
+        return self._fn["driver"](v_lead=ca.dot(pb["lead"], v), x_lead=ca.dot(pb["lead"], x), t=t,
+                                  I=self.states.sym(S, "I"), h=h, p=pb["driver"], profile=pb["profile"],
+                                  limits=pb["limits"])
 
     def _loco_command(self, pb, u, u_del):
         remote = pb["loco"][Locomotive.RUNTIME.index("remote"), :]
         return (1 - remote) * u + remote * u_del
 
-    def _slip(self, S, pb, v, F_rest, u_l, h):
-        return self._fn["slip"](self.states.sym(S, "slip"), ca.mtimes(pb["selT"], v).T,
-                                ca.mtimes(pb["selT"], F_rest).T, u_l, h, pb["loco"])
+    def _slip(self, S, pb, v, F_rest, u_l, h) -> dict:
+        return self._fn["slip"](w=self.states.sym(S, "slip"), v=ca.mtimes(pb["selT"], v).T,
+                                F_rest=ca.mtimes(pb["selT"], F_rest).T, u=u_l, h=h, p=pb["loco"])
 
     # ---------------------------------------------------------------- Functions
     def _syms(self):
@@ -234,9 +264,10 @@ class Model:
         t, S, P = self._syms()
         h, u_del = ca.MX.sym("h"), ca.MX.sym("u_del")
         pb = self._blocks(P)
-        u, I_next, _ = self._driver(t, S, pb, h)
-        S_next, F = self._advance(t, S, pb, h, self._loco_command(pb, u, u_del) if self.nL else None, I_next)
-        return ca.Function("step", [S, P, t, h, u_del], [S_next, u, F],
+        d = self._driver(t, S, pb, h)
+        ul = self._loco_command(pb, d["u"], u_del) if self.nL else None
+        S_next, F = self._advance(t, S, pb, h, ul, d["I_next"])
+        return ca.Function("step", [S, P, t, h, u_del], [S_next, d["u"], F],
                            ["S", "P", "t", "h", "u_del"], ["S_next", "u", "F"])
 
     @cached_property
@@ -263,7 +294,7 @@ class Model:
         F_ext0, _ = self._creep(w, pb, v)
         r0 = self._vehicle(S, pb, F_ext0, slow, h)
         if self.nL:
-            w, _ = self._slip(S, pb, v, r0["F_rest"], u_locos, h)
+            w = self._slip(S, pb, v, r0["F_rest"], u_locos, h)["w_next"]
         mech = S[:self.n_mech]
         F_ext1, _ = self._creep(w, pb, v)
         k1 = self._derivative(self._body(r0, pb, F_ext1, slow, h))
@@ -277,15 +308,26 @@ class Model:
             N = self.N
             rest = mech[N:] + h * k1[N:]
             mech_next = ca.vertcat(mech[:N] + h * rest[:N], rest)
-        parts = [mech_next, slow[3].T, slow[4].T, ca.vec(w), I_next]
+        parts = {n: st.sym(mech_next, n) for n in list(st.blocks)[:self._n_mech_blocks]}
+        parts.update(p_bc=slow["p_bc_next"].T, bp_drop=slow["bp_drop_next"].T, slip=w, I=I_next)
         if self.pneu is not None:
             Sp = st.sym(S, "pneu")
-            parts.append(self.pneu.step(Sp, self.pneu.blocks(pb["pneu"]), t, h))
-        return ca.vertcat(*parts), r0["F"]
+            parts["pneu"] = self.pneu.step(Sp, self.pneu.blocks(pb["pneu"]), t, h)
+        return st.stack(parts), r0["F"]
+
+    @cached_property
+    def _n_mech_blocks(self) -> int:
+        n, k = 0, 0
+        for b in self.states.blocks.values():
+            if n >= self.n_mech:
+                break
+            n, k = n + b.size, k + 1
+        return k
 
     @cached_property
     def output(self) -> ca.Function:
-        """``output(S, P, t, u_del) -> y`` (recorded every output stride)."""
+        """``output(S, P, t, u_del) -> y`` (recorded every output stride), assembled from
+        :attr:`outputs`."""
         t, S, P = self._syms()
         u_del = ca.MX.sym("u_del")
         pb = self._blocks(P)
@@ -294,12 +336,12 @@ class Model:
         slow = self._slow(t, 0, S, pb)
         F_ext, Fl = self._creep(st.sym(S, "slip"), pb, v)
         r = self._vehicle(S, pb, F_ext, slow, 1.0)   # (h only scales the stick force: unused here)
-        u, _, v_ref = self._driver(t, S, pb, 0)
+        d = self._driver(t, S, pb, 0)
         if self.nL:
-            _, F_dem = self._slip(S, pb, v, r["F_rest"], self._loco_command(pb, u, u_del), 0)
-            F_dem, slip = F_dem.T, ca.vec(st.sym(S, "slip"))
+            F_dem = self._slip(S, pb, v, r["F_rest"], self._loco_command(pb, d["u"], u_del), 0)["F_dem"].T
         else:
-            F_dem, slip = ca.MX(0, 1), ca.MX(0, 1)
-        y = ca.vertcat(r["x"], v, r["delta"], r["F"], slow[5].T, self._p_bp(S, pb),
-                       slow[2].T, F_dem, Fl, slip, u, v_ref)
+            F_dem = ca.MX(0, 1)
+        y = self.outputs.stack(dict(x=r["x"], v=v, delta=r["delta"], F=r["F"], p_bc=slow["p_bc_used"].T,
+                                    p_bp=self._p_bp(S, pb), F_B=slow["F_B"].T, F_dem=F_dem, F_creep=Fl,
+                                    slip=st.sym(S, "slip"), u=d["u"], v_ref=d["v_target"]))
         return ca.Function("output", [S, P, t, u_del], [y], ["S", "P", "t", "u_del"], ["y"])

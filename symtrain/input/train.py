@@ -11,8 +11,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .catalogue import Entry
-from .options import BrakeModel, PneumaticOptions, Smoothing, Structure, TableCapacity
+from symtrain.input.catalogue import Entry
+from symtrain.core.options import BrakeModel, PneumaticOptions, Smoothing, Structure, TableCapacity
 
 ROLES = ("lead", "multiple", "remote")
 

@@ -27,28 +27,18 @@ import casadi as ca
 import numpy as np
 import yaml
 
-from .catalogue import BUNDLED, max_cylinder_pressure, read_values
-from .components._law import Law
-from .components.pneumatic import P_ATM, R_AIR, BrakeValve, Distributor, Pipe
-from .layout import Layout
-from .options import PneumaticOptions, Smoothing
+from symtrain.components.brake import load_device_pressure
+from symtrain.input.catalogue import BUNDLED, read_values
+from symtrain.components._law import Law
+from symtrain.components.pneumatic import P_ATM, PARAMS, R_AIR, BrakeValve, Distributor, Pipe
+from symtrain.core.layout import Layout
+from symtrain.core.options import PneumaticOptions, Smoothing
+from symtrain.model.tables import loco_selection, step_table
 
-PNEUMATIC_PARAMS = {
-    "pipe_diameter": "length", "pipe_friction": "ratio", "hose_loss": "ratio",
-    "temperature": "temperature", "bp_nominal": "pressure", "main_reservoir": "pressure",
-    "relay_valve_area": "area", "relay_band": "pressure", "emergency_valve_area": "area",
-    "er_rate_application": "pressure_rate", "er_rate_release": "pressure_rate",
-    "aux_reservoir_volume": "volume", "cylinder_volume": "volume",
-    "fill_area_G": "area", "fill_area_P": "area", "release_area_G": "area",
-    "release_area_P": "area", "first_stage_area": "area", "first_stage_pressure": "pressure",
-    "quick_service_area": "area", "aux_charge_area": "area", "sensitivity_threshold": "pressure",
-    "control_reservoir_tau": "time", "distributor_gain": "ratio", "ep_delay": "time",
-    "accelerator_area": "area", "accelerator_threshold": "pressure", "accelerator_tau": "time",
-}
 
 
 def pneumatic_data(file: Path = BUNDLED / "pneumatic.yaml") -> dict:
-    return read_values(yaml.safe_load(file.read_text()), PNEUMATIC_PARAMS, file, "")[0]
+    return read_values(yaml.safe_load(file.read_text()), PARAMS, file, "")[0]
 
 
 class PneumaticModel:
@@ -144,7 +134,6 @@ class PneumaticModel:
 
 def pack_pneumatics(pm: PneumaticModel, train, cat, data: dict | None = None):
     """(S0, Pp) of the pneumatics of ``train``: pipe charged to nominal pressure, brakes released."""
-    from .pack import loco_selection, step_table   # (pack imports the model, which imports us)
     d = data or pneumatic_data()
     N, nL = pm.N, pm.nL
     T = d["temperature"]
@@ -166,7 +155,7 @@ def pack_pneumatics(pm: PneumaticModel, train, cat, data: dict | None = None):
                  A_fs=d["first_stage_area"], p_fs=d["first_stage_pressure"],
                  A_qs=d["quick_service_area"], A_ar=d["aux_charge_area"],
                  th=d["sensitivity_threshold"], inv_tau_CR=1.0 / d["control_reservoir_tau"],
-                 K_d=d["distributor_gain"], p_max=max_cylinder_pressure(veh),
+                 K_d=d["distributor_gain"], p_max=load_device_pressure(veh.type.params, veh.payload, veh.mass),
                  w_ep=1.0 if train.manoeuvre.electro_pneumatic else 0.0,
                  t_ep=train.brake.ep_delay if train.brake.ep_delay is not None else d["ep_delay"], has_brake=1.0,
                  A_acc=d["accelerator_area"], th_acc=d["accelerator_threshold"],
@@ -194,74 +183,3 @@ def pack_pneumatics(pm: PneumaticModel, train, cat, data: dict | None = None):
                          "AR": np.full(N, p0), "BC": np.full(N, P_ATM), "ACC": np.full(N, p0),
                          "ER": np.full(nL, p0)})
     return S0, Pp
-
-
-@dataclass
-class BrakeSeries:
-    """Pneumatic solution on a uniform time grid: gauge pressures [Pa]."""
-
-    t: np.ndarray        # (K,)
-    p_bc: np.ndarray     # (K, N) brake-cylinder gauge pressure
-    p_bp: np.ndarray     # (K, N) brake-pipe gauge pressure at each distributor
-    wall: float          # seconds spent solving
-
-    def arrival_times(self, drop: float = 0.3e5) -> np.ndarray:
-        """First time the pipe pressure at each vehicle is ``drop`` below its start [s]."""
-        below = self.p_bp <= self.p_bp[0] - drop
-        idx = np.argmax(below, axis=0).astype(float)
-        t = self.t[idx.astype(int)]
-        t[~below.any(axis=0)] = np.nan
-        return t
-
-
-_CHUNKS: dict = {}
-
-
-def _chunk_function(pm: PneumaticModel, compiled: bool):
-    """The chunk Function, compiled to C and cached by content when a compiler exists
-    (else the CasADi VM evaluates it: correct, slower)."""
-    f = pm.chunk
-    if not compiled:
-        return f
-    from .codegen.cache import build_library, compiler_identity
-    from .options import CompileOptions
-    opts = CompileOptions()
-    if not compiler_identity(opts.compiler):
-        return f
-    key = "pneu" + hashlib.sha256((f.serialize() + ca.__version__ + compiler_identity(opts.compiler)
-                                   + " ".join(opts.flags)).encode()).hexdigest()
-    if key in _CHUNKS:
-        return _CHUNKS[key]
-    name = f"symtrain_{key[:16]}_chunk"
-    ins = [ca.MX.sym(n, f.sparsity_in(i)) for i, n in enumerate(f.name_in())]
-    so, _ = build_library(key, [ca.Function(name, ins, f.call(ins))], opts)
-    _CHUNKS[key] = ca.external(name, str(so))
-    return _CHUNKS[key]
-
-
-def solve_offline(train, cat, options: PneumaticOptions | None = None, duration: float | None = None,
-                  compiled: bool = True, data: dict | None = None) -> BrakeSeries:
-    """Integrate the pneumatics of ``train`` alone and return the pressure series.
-
-    The series is sampled every ``chunk_steps * step`` (default 10 x 5 ms = 50 ms).
-    """
-    opts = options or PneumaticOptions()
-    pm = PneumaticModel(len(train.vehicles), len(train.locos), opts, train.tables.brake_events)
-    S0, Pp = pack_pneumatics(pm, train, cat, data)
-    f = _chunk_function(pm, compiled)
-    h = opts.step
-    T = duration or train.simulation.duration
-    n = int(math.ceil(T / (h * opts.chunk_steps)))
-    X = np.concatenate([S0, [0.0]])
-    b_bc, b_p = pm.states.blocks["BC"], pm.states.blocks["p"]
-    ts, bc, bp = [0.0], [X[b_bc.slice()] - P_ATM], [X[b_p.slice()][::pm.nc] - P_ATM]
-    w0 = time.perf_counter()
-    for _ in range(n):
-        X = np.asarray(f(X, Pp, h)).ravel()
-        ts.append(X[-1])
-        bc.append(X[b_bc.slice()] - P_ATM)
-        bp.append(X[b_p.slice()][::pm.nc] - P_ATM)
-    wall = time.perf_counter() - w0
-    if not np.all(np.isfinite(X)):
-        raise FloatingPointError("pneumatic solution diverged (non-finite pressure)")
-    return BrakeSeries(np.array(ts), np.array(bc), np.array(bp), wall)

@@ -23,6 +23,9 @@ from pathlib import Path
 
 import numpy as np
 
+from symtrain.codegen.entry import Status
+from symtrain.core.outputs import ALWAYS_KEPT, UNITS
+
 
 
 @dataclass
@@ -44,13 +47,13 @@ class Result:
 
     @classmethod
     def from_run(cls, tr, model, out, h, kernel, P):
-        keep = set(tr.simulation.outputs or model.outputs.blocks) | {"x", "v", "F", "v_ref", "p_bc", "p_bp"}
+        keep = set(tr.simulation.outputs or model.outputs.blocks) | set(ALWAYS_KEPT)
         data = {n: out.Y[:, model.outputs.blocks[n].slice()] for n in model.outputs.blocks if n in keep}
         names = [v.name for v in tr.vehicles]
         coup = [f"{names[i]}-{names[i + 1]}" for i in range(len(names) - 1)]
         brk = np.array([c.params.get("breaking_load", np.nan) for c in tr.couplers])
         return cls(tr.name, names, coup, out.T, data, out.ext, brk, out.wall,
-                   out.steps * h, out.steps, h, out.status == 3,
+                   out.steps * h, out.steps, h, out.status is Status.STOPPED,
                    kernel.backend.value == "compiled",
                    {"kernel": kernel.key[:16], "compiled_now": kernel.compiled_now,
                     "source": tr.source, "scheme": tr.simulation.scheme,
@@ -59,6 +62,11 @@ class Result:
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.data[name]
+
+    @staticmethod
+    def unit(name: str) -> str:
+        """SI unit of a recorded quantity (see :data:`symtrain.core.outputs.OUTPUTS`)."""
+        return UNITS[name]
 
     @property
     def max_tension(self) -> np.ndarray:
@@ -125,7 +133,7 @@ class Result:
                                 couplers=np.array(self.couplers), **self.data)
             (tmp / "summary.json").write_text(json.dumps(self.summary(), indent=1))
             if plots:
-                from .plots import plot_all
+                from symtrain.simulation.plots import plot_all
                 plot_all(self, tmp)
             if folder.exists():
                 old = folder.with_name(f".{folder.name}.old-{os.getpid()}")

@@ -1,0 +1,126 @@
+"""The C entry point of the time loop, described once.
+
+:data:`RUN_ARGS` lists the fields of the one struct that the loop ``RUN(const
+symtrain_run_args*)`` takes.  From it are generated
+
+* the C ``typedef`` (:func:`c_struct`), written into the kernel's generated header that
+  ``runner.c`` includes (and into an exported bundle's header);
+* the ctypes mirror (:class:`RunArgs`), used by :mod:`symtrain.codegen.kernel`.
+
+:class:`Status` is the one list of the loop's status codes; its C ``#define`` s are
+generated from it too (:func:`c_status`).  Nothing here is written twice by hand.
+"""
+from __future__ import annotations
+
+import ctypes
+import enum
+from dataclasses import dataclass
+
+
+class Status(enum.IntEnum):
+    """What a run of the loop ended with (returned by ``RUN``)."""
+
+    OK = 0          # all steps done
+    NONFINITE = 1   # a state or coupler force became NaN/inf
+    RUNAWAY = 2     # a coupler force exceeded the runaway limit
+    STOPPED = 3     # the whole train stands still (v_stop reached)
+    NOMEM = 4       # (kept for the stepping library: caller memory too small)
+    EVAL = 5        # a generated function reported an evaluation error
+    BADARG = 6      # sizes or offsets in the argument struct disagree with the kernel
+
+
+@dataclass(frozen=True)
+class Field:
+    name: str
+    kind: str     # "int", "real", "in" (const real*), "out" (real*), "out_int" (int64*)
+    doc: str
+
+
+RUN_ARGS: tuple[Field, ...] = (
+    Field("nS", "int", "state size (checked against the step function)"),
+    Field("nP", "int", "parameter size (checked against the step function)"),
+    Field("nC", "int", "couplers: size of the step's coupler-force output (checked)"),
+    Field("nY", "int", "output size (checked against the output function)"),
+    Field("v_off", "int", "offset of the vehicle speeds in the state"),
+    Field("nv", "int", "vehicles (speeds from v_off)"),
+    Field("S0", "in", "initial state [nS]"),
+    Field("P0", "in", "parameters [nP] (copied; series columns are written into the copy)"),
+    Field("t0", "real", "start time [s]"),
+    Field("h", "real", "step [s]"),
+    Field("nsteps", "int", "steps to take"),
+    Field("stride", "int", "record every stride steps (>= 1)"),
+    Field("delay", "int", "radio delay of the remote command [steps] (>= 0)"),
+    Field("F_runaway", "real", "|coupler force| limit of a run [N]"),
+    Field("v_stop", "real", "stop when every |v| < v_stop, checked at records (0: never)"),
+    Field("series", "in", "time series [n_samp x n_series], row-major"),
+    Field("n_series", "int", "columns of the series (0: none)"),
+    Field("n_samp", "int", "samples of the series"),
+    Field("t0s", "real", "time of the first sample [s]"),
+    Field("dts", "real", "sample spacing [s] (> 0)"),
+    Field("p_off", "int", "where the series columns go in the parameter copy"),
+    Field("n_rec", "int", "capacity of Y and T in records (>= nsteps / stride + 2)"),
+    Field("S_out", "out", "final state [nS]"),
+    Field("Y", "out", "records [n_rec x nY]"),
+    Field("T", "out", "record times [n_rec]"),
+    Field("ext", "out", "per coupler (max, t_max, min, t_min) [nC x 4]"),
+    Field("info", "out_int", "steps done, records written, bad index, bad step [4]"),
+)
+
+INFO_SIZE = 4
+EXT_COLUMNS = 4
+
+_C = {"int": "int64_t", "real": "double", "in": "const double*", "out": "double*",
+      "out_int": "int64_t*"}
+_CTYPES = {"int": ctypes.c_int64, "real": ctypes.c_double, "in": ctypes.POINTER(ctypes.c_double),
+           "out": ctypes.POINTER(ctypes.c_double), "out_int": ctypes.POINTER(ctypes.c_int64)}
+STRUCT = "symtrain_run_args"
+
+
+def c_struct() -> str:
+    lines = [f"typedef struct {STRUCT} {{"]
+    lines += [f"  {_C[f.kind]} {f.name};  /* {f.doc} */" for f in RUN_ARGS]
+    lines.append(f"}} {STRUCT};")
+    return "\n".join(lines)
+
+
+def c_status() -> str:
+    return "\n".join(f"#define ST_{s.name} {int(s)}" for s in Status)
+
+
+class RunArgs(ctypes.Structure):
+    _fields_ = [(f.name, _CTYPES[f.kind]) for f in RUN_ARGS]
+
+
+INT64_MAX = 2 ** 63 - 1
+
+
+def fill(values: dict) -> RunArgs:
+    """A :class:`RunArgs` from ``values`` (numpy arrays for the pointer fields, which the
+    caller keeps alive).  Every field must be given; integers must fit int64."""
+    import numpy as np
+
+    missing = [f.name for f in RUN_ARGS if f.name not in values]
+    if missing:
+        raise KeyError(f"run arguments missing: {', '.join(missing)}")
+    a = RunArgs()
+    for f in RUN_ARGS:
+        v = values[f.name]
+        if f.kind == "int":
+            v = int(v)
+            if not -INT64_MAX <= v <= INT64_MAX:
+                raise OverflowError(f"run argument {f.name} = {v} does not fit a 64-bit integer")
+        elif f.kind == "real":
+            v = float(v)
+        else:
+            want = np.int64 if f.kind == "out_int" else np.float64
+            if not (isinstance(v, np.ndarray) and v.dtype == want and v.flags.c_contiguous):
+                raise TypeError(f"run argument {f.name}: expected a C-contiguous {want.__name__} array")
+            if f.kind != "in" and not v.flags.writeable:
+                raise TypeError(f"run argument {f.name}: output array is read-only")
+            v = v.ctypes.data_as(_CTYPES[f.kind])
+        setattr(a, f.name, v)
+    return a
+
+
+__all__ = ["Status", "RUN_ARGS", "RunArgs", "fill", "c_struct", "c_status", "STRUCT",
+           "INFO_SIZE", "EXT_COLUMNS"]

@@ -1,0 +1,28 @@
+"""Runtime tables shared by the train and the pneumatic packing (plain numpy)."""
+from __future__ import annotations
+
+import numpy as np
+
+
+def step_table(times, columns, cap: int, what: str) -> np.ndarray:
+    """Times and per-column *changes* of piecewise-constant commands, padded to ``cap``.
+
+    The kernels evaluate ``sum_j change_j H(t - t_j)``, so each column holds the jump at
+    each event; padding entries have zero change.
+    """
+    if len(times) > cap:
+        raise ValueError(f"{len(times)} {what}, capacity {cap}")
+    pad = [0.0] * (cap - len(times))
+    out = list(times) + pad
+    for col in columns:
+        col = list(col)
+        out += [b - a for a, b in zip([0.0] + col[:-1], col)] + pad
+    return np.array(out)
+
+
+def loco_selection(train: Train) -> np.ndarray:
+    """0/1 matrix (vehicles x locomotives) placing the locomotives: runtime data."""
+    sel = np.zeros((len(train.vehicles), len(train.locos)))
+    for j, i in enumerate(train.locos):
+        sel[i, j] = 1.0
+    return sel
