@@ -69,7 +69,7 @@ def test_radio_delay_is_exact():
 def test_cache_miss_then_hit(fresh_cache):
     train, cat = build(small())
     k1 = kernel(train)
-    assert k1.compiled_now and (k1.folder / "lib.so").exists()
+    assert k1.compiled_now and k1.library.path.exists()
     manifest = json.loads((k1.folder / "manifest.json").read_text())
     assert manifest["key"] == k1.key and manifest["casadi"] == ca.__version__
     cache._LOADED.clear()                          # as a new process would
@@ -116,7 +116,7 @@ def test_population_reuses_one_compiled_kernel(fresh_cache):
 def test_exported_symbols_are_prefixed(fresh_cache):
     train, _ = build(small())
     k = kernel(train)
-    out = subprocess.run(["nm", "-D", "--defined-only", str(k.folder / "lib.so")],
+    out = subprocess.run(["nm", "-D", "--defined-only", str(k.library.path)],
                          capture_output=True, text=True, check=True).stdout
     names = [line.split()[-1] for line in out.splitlines() if line.strip()]
     exported = [n for n in names if not n.startswith("_")]

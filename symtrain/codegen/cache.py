@@ -14,7 +14,7 @@ libraries live in one process.
 Entries live in ``$SYMTRAIN_CACHE`` (default ``$XDG_CACHE_HOME/symtrain`` or
 ``~/.cache/symtrain``), one folder per key.  A build happens in a private temporary
 folder under a per-key file lock and is moved into place with one ``os.replace``.  Each
-entry's ``manifest.json`` records its key and the SHA-256 of ``lib.so``; an entry whose
+entry's ``manifest.json`` records its key, its library's file name and SHA-256; an entry whose
 manifest, checksum, loading or symbols disagree (truncated, garbage, another key's
 library) is reported in one line, removed and rebuilt.  :data:`_LOADED` is the only
 in-process memo of compiled artefacts.
@@ -44,7 +44,6 @@ from symtrain.core.options import CompileOptions
 
 STALE_SECONDS = 3600  # leftover temp folders older than this belong to dead builds
 PLACEHOLDER = "symtrain_0000000000000000_"
-LIBRARY = "lib.so"
 MANIFEST = "manifest.json"
 
 
@@ -213,10 +212,10 @@ def compile_bundle(bundle: Bundle, options: CompileOptions = CompileOptions()) -
 def _open_entry(bundle: Bundle, key: str, folder: Path, report: bool) -> Library | None:
     """The entry's library if it is complete and verified; a bad entry is reported in one
     line and removed (it is rebuilt by the caller)."""
-    so, man = folder / LIBRARY, folder / MANIFEST
-    if not so.exists():
+    man = folder / MANIFEST
+    if not folder.exists():
         return None
-    problem = _verify(key, so, man)
+    problem, so = _verify(key, folder, man)
     lib = None
     if problem is None:
         try:
@@ -238,20 +237,26 @@ def _open_entry(bundle: Bundle, key: str, folder: Path, report: bool) -> Library
     return lib
 
 
-def _verify(key: str, so: Path, man: Path) -> str | None:
+def _verify(key: str, folder: Path, man: Path) -> tuple[str | None, Path | None]:
+    """(problem or None, library path).  The whole file is hashed before it is loaded: a
+    truncated library mapped by dlopen would fault (SIGBUS) instead of failing."""
     try:
         info = json.loads(man.read_text())
     except (OSError, ValueError) as err:
-        return f"has no readable manifest ({type(err).__name__})"
+        return f"has no readable manifest ({type(err).__name__})", None
     if not isinstance(info, dict) or info.get("key") != key:
-        return "belongs to another key (foreign manifest)"
+        return "belongs to another key (foreign manifest)", None
+    name = info.get("library")
+    if not isinstance(name, str) or Path(name).name != name or not name.endswith(".so"):
+        return "has a manifest without a library name", None
+    so = folder / name
     try:
         data = so.read_bytes()
     except OSError as err:
-        return f"cannot be read ({err.strerror})"
+        return f"cannot be read ({err.strerror})", None
     if len(data) != info.get("size") or hashlib.sha256(data).hexdigest() != info.get("sha256"):
-        return "is corrupt (size or checksum differ from its manifest)"
-    return None
+        return "is corrupt (size or checksum differ from its manifest)", None
+    return None, so
 
 
 @contextmanager
@@ -288,15 +293,18 @@ def _build(bundle: Bundle, key: str, folder: Path, options: CompileOptions) -> N
         for name, text in files.items():
             (tmp / name).write_text(text)
         units = [str(tmp / n) for n in files if n.endswith(".c")]
+        # a fresh file name per build: the dynamic loader matches loaded libraries by path,
+        # so a rebuilt entry must not reuse the name of one this process may have mapped
+        lib_name = f"lib-{uuid.uuid4().hex[:12]}.so"
         # CasADi's entry points stay exported (GCC_HASCLASSVISIBILITY) while its helpers are
         # hidden by -fvisibility=hidden
         cmd = [options.compiler, *options.flags, "-DGCC_HASCLASSVISIBILITY", f"-I{tmp}",
-               "-o", str(tmp / LIBRARY), *units, "-lm"]
+               "-o", str(tmp / lib_name), *units, "-lm"]
         proc = subprocess.run(cmd, capture_output=True, text=True)
         if proc.returncode != 0:
             raise BuildError(f"{bundle.label}: C compilation failed ({' '.join(cmd)}):\n{proc.stderr[-4000:]}")
-        data = (tmp / LIBRARY).read_bytes()
-        info = {"key": key, "label": bundle.label, "prefix": prefix,
+        data = (tmp / lib_name).read_bytes()
+        info = {"key": key, "label": bundle.label, "prefix": prefix, "library": lib_name,
                 "sha256": hashlib.sha256(data).hexdigest(), "size": len(data),
                 "casadi": ca.__version__, "compiler": compiler_identity(options.compiler),
                 "flags": list(options.flags), "command": cmd,

@@ -3,11 +3,16 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+
+def _pyplot():
+    """matplotlib with the Agg backend, imported on first use (``import symtrain`` and
+    study workers that never plot do not pay for it)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
 
 
 def _finish(ax, xlabel, ylabel, fontsize=None, ncol=1):
@@ -20,6 +25,7 @@ def _finish(ax, xlabel, ylabel, fontsize=None, ncol=1):
 
 def plot_coupler_forces(res, ax=None, n=6):
     """Time histories of the couplers with the largest tension and compression."""
+    plt = _pyplot()
     ax = ax or plt.figure(figsize=(9, 4.5)).gca()
     picks = list(dict.fromkeys(list(np.argsort(res.max_tension)[-n // 2:][::-1]) +
                                list(np.argsort(res.max_compression)[-n // 2:][::-1])))
@@ -30,6 +36,7 @@ def plot_coupler_forces(res, ax=None, n=6):
 
 def plot_extremes(res, ax=None):
     """Max tension and max compression along the train."""
+    plt = _pyplot()
     ax = ax or plt.figure(figsize=(9, 4.5)).gca()
     idx = np.arange(len(res.couplers))
     ax.plot(idx, res.max_tension / 1e3, "o-", ms=3, label="max tension")
@@ -38,6 +45,7 @@ def plot_extremes(res, ax=None):
 
 
 def plot_speed(res, ax=None):
+    plt = _pyplot()
     ax = ax or plt.figure(figsize=(9, 4.5)).gca()
     ax.plot(res.t, res["v"][:, 0] * 3.6, label="head")
     ax.plot(res.t, res["v"][:, -1] * 3.6, label="tail")
@@ -48,6 +56,7 @@ def plot_speed(res, ax=None):
 def plot_pressure_along(res, ax=None, times=None):
     """Brake-pipe (dashed) and cylinder (solid) pressure along the train at chosen times
     (default: the file's ``simulation.pressure_plot_times``)."""
+    plt = _pyplot()
     ax = ax or plt.figure(figsize=(9, 4.5)).gca()
     times = times or res.meta.get("pressure_plot_times") or (1.0, 2.0, 5.0, 10.0, 20.0)
     idx = np.arange(len(res.vehicles))
@@ -62,6 +71,7 @@ def plot_pressure_along(res, ax=None, times=None):
 
 def plot_pressure_time(res, ax=None):
     """Pipe and cylinder pressure of the head, middle and tail vehicles over time."""
+    plt = _pyplot()
     ax = ax or plt.figure(figsize=(9, 4.5)).gca()
     n = len(res.vehicles)
     for k in sorted({1 if n > 1 else 0, n // 2, n - 1}):
@@ -71,6 +81,7 @@ def plot_pressure_time(res, ax=None):
 
 
 def plot_all(res, folder: Path):
+    plt = _pyplot()
     figs = [("coupler_forces", plot_coupler_forces), ("extremes", plot_extremes), ("speed", plot_speed)]
     if res.meta.get("braking"):
         figs += [("pressure_along_train", plot_pressure_along), ("pressure_time", plot_pressure_time)]

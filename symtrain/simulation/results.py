@@ -25,6 +25,7 @@ import numpy as np
 
 from symtrain.codegen.entry import Status
 from symtrain.core.outputs import ALWAYS_KEPT, UNITS
+from symtrain.simulation import plots as _plots
 
 
 
@@ -133,8 +134,7 @@ class Result:
                                 couplers=np.array(self.couplers), **self.data)
             (tmp / "summary.json").write_text(json.dumps(self.summary(), indent=1))
             if plots:
-                from symtrain.simulation.plots import plot_all
-                plot_all(self, tmp)
+                _plots.plot_all(self, tmp)
             if folder.exists():
                 old = folder.with_name(f".{folder.name}.old-{os.getpid()}")
                 os.replace(folder, old)
