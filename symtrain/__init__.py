@@ -7,8 +7,8 @@ Public entry points::
     result = Simulator(train, catalogue).run()
     result["F"], result.max_tension, result.summary()
 
-Stages: :mod:`symtrain.config` (describe) -> :mod:`symtrain.model` (build) ->
-:mod:`symtrain.codegen` (compile) -> :mod:`symtrain.simulator` / :mod:`symtrain.study` (run).
+Stages: :mod:`symtrain.input.config` (describe) -> :mod:`symtrain.model` (build) ->
+:mod:`symtrain.codegen` (compile) -> :mod:`symtrain.simulation.simulator` / :mod:`symtrain.studies.study` (run).
 """
 from symtrain.input.config import DEFAULT_TRAIN, load, parse
 from symtrain.simulation.results import Result, load_result

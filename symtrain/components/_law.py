@@ -1,7 +1,7 @@
 """Elementary non-smooth operations with an exact and a smooth variant.
 
 Every component builds its force laws from these few operations, so that one switch
-(:class:`symtrain.options.Smoothing`) turns the whole train model into a smooth one for
+(:class:`symtrain.core.options.Smoothing`) turns the whole train model into a smooth one for
 optimal control and sensitivities.  The switch changes the generated C, so it is part of
 the kernel identity (see :mod:`symtrain.codegen.cache`).
 """

@@ -53,7 +53,7 @@ import math
 import casadi as ca
 
 from symtrain.components._law import Law
-from symtrain.components.base import Param
+from symtrain.components.base import Param, State, vector
 
 # catalogue data (data/catalogue/pneumatic.yaml); see the classes for the meaning
 PARAMS = (
@@ -140,6 +140,22 @@ class Distributor:
     RUNTIME = ("V_AR", "V_BC", "A_fill", "A_rel", "A_fs", "p_fs", "A_qs", "A_ar", "th",
                "inv_tau_CR", "K_d", "p_max", "w_ep", "t_ep", "has_brake",
                "A_acc", "th_acc", "inv_tau_acc")
+    STATES = (State("CR", "Pa", 1e5, "control reservoir (absolute)"), State("AR", "Pa", 1e5, "auxiliary reservoir"),
+              State("BC", "Pa", 1e5, "brake cylinder"), State("ACC", "Pa", 1e5, "accelerator chamber"))
+
+    @classmethod
+    def pack(cls, d: dict, brake_mode: str, p_max: float, electro_pneumatic: bool, t_ep: float):
+        """Runtime vector of one distributor from the pneumatic data ``d`` (:data:`PARAMS`),
+        the vehicle's brake mode (G/P), its load-device pressure [Pa] and the EP setting."""
+        q = dict(V_AR=d["aux_reservoir_volume"], V_BC=d["cylinder_volume"],
+                 A_fill=d[f"fill_area_{brake_mode}"], A_rel=d[f"release_area_{brake_mode}"],
+                 A_fs=d["first_stage_area"], p_fs=d["first_stage_pressure"],
+                 A_qs=d["quick_service_area"], A_ar=d["aux_charge_area"],
+                 th=d["sensitivity_threshold"], inv_tau_CR=1.0 / d["control_reservoir_tau"],
+                 K_d=d["distributor_gain"], p_max=p_max, w_ep=1.0 if electro_pneumatic else 0.0,
+                 t_ep=t_ep, has_brake=1.0, A_acc=d["accelerator_area"], th_acc=d["accelerator_threshold"],
+                 inv_tau_acc=1.0 / d["accelerator_tau"])
+        return vector(cls.RUNTIME, q)
 
     @staticmethod
     def function(law: Law, cap: int) -> ca.Function:
@@ -186,6 +202,18 @@ class Distributor:
 
 class BrakeValve:
     RUNTIME = ("active", "delay", "A_relay", "band", "A_em", "p_MR", "p_nom", "r_app", "r_rel")
+    STATES = (State("ER", "Pa", 1e5, "equalising reservoir (absolute)"),)
+
+    @classmethod
+    def pack(cls, d: dict, role: str, radio_delay: float):
+        """Runtime vector of the brake valve of one locomotive (active at the lead and at
+        radio-remote locomotives, which act after their delay)."""
+        q = dict(active=1.0 if role in ("lead", "remote") else 0.0,
+                 delay=radio_delay if role == "remote" else 0.0,
+                 A_relay=d["relay_valve_area"], band=d["relay_band"], A_em=d["emergency_valve_area"],
+                 p_MR=d["main_reservoir"], p_nom=d["bp_nominal"], r_app=d["er_rate_application"],
+                 r_rel=d["er_rate_release"])
+        return vector(cls.RUNTIME, q)
 
     @staticmethod
     def function(law: Law, cap: int) -> ca.Function:

@@ -2,7 +2,7 @@
 
 Anything here is *structure*: it enters the kernel cache key.  Numbers that do not
 change the generated C (masses, stiffnesses, gains, tables) are runtime data and live in
-:class:`symtrain.train.Train`, never here.
+:class:`symtrain.input.train.Train`, never here.
 """
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Read the single YAML input file into a :class:`~symtrain.train.Train`.
+"""Read the single YAML input file into a :class:`~symtrain.input.train.Train`.
 
 Every check happens here, before anything is built or compiled; each error names the
 file, the field path (``train.consist[3].payload``) and what was expected.  The format is

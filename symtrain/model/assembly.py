@@ -1,6 +1,6 @@
 """Build stage: one train ODE from the structure, as CasADi Functions.
 
-:class:`Model` depends on a :class:`~symtrain.options.Structure` only.  Every number of
+:class:`Model` depends on a :class:`~symtrain.core.options.Structure` only.  Every number of
 a particular train is a runtime input packed by :func:`symtrain.model.pack.pack`, so a
 population of trains with the same structure shares one model and one compiled kernel.
 
@@ -48,19 +48,10 @@ from symtrain.core.layout import Layout
 from symtrain.core.options import COMPONENT_KINDS, Structure
 from symtrain.core.outputs import OUTPUTS
 from symtrain.model.pneumatic import PneumaticModel
+from symtrain.model.tables import mapped
 
 BP_NOMINAL = 5e5  # [Pa] gauge: brake-pipe pressure of the empirical model (output only)
 N_AXLES = len(Locomotive.STATES)
-
-
-def _state_blocks(states, cols, per):
-    return [(s.name, 1, cols, {"per": per, "unit": s.unit, "scale": s.scale, "doc": s.doc}) for s in states]
-
-
-def _mapped(f: ca.Function, name: str, n: int, shared: tuple[str, ...]) -> ca.Function:
-    """``f`` mapped over ``n`` instances; the ``shared`` inputs (by name) are passed once
-    instead of being copied n times."""
-    return f.map(name, "serial", n, [f.index_in(s) for s in shared], [])
 
 
 class Model:
@@ -91,7 +82,8 @@ class Model:
                 blocks.append((f"cs_{k}", len(cs), len(self.groups[k]),
                                {"per": f"coupler:{k}", "unit": cs[0].unit, "scale": max(s.scale for s in cs),
                                 "doc": ", ".join(s.name for s in cs)}))
-        self.n_mech = sum(r * c for _, r, c, _ in blocks)
+        self.mech = Layout(blocks)          # the head of the state vector, same order
+        self.n_mech = self.mech.size
         blocks += [(s.name, N, 1, {"per": "vehicle", "unit": s.unit, "scale": s.scale, "doc": s.doc})
                    for s in Vehicle.SLOW_STATES]
         blocks.append(("slip", N_AXLES, nL, {"per": "locomotive", "unit": "m/s",
@@ -127,13 +119,13 @@ class Model:
     def _fn(self):
         tc, laws, N, nL = self.structure.tables, self.laws, self.N, self.nL
         veh, loco = laws["vehicle"], laws["locomotive"]
-        m = {"vehicle": _mapped(Vehicle.function(veh), "vehicles", N, ("h",)),
-             "slow": _mapped(Vehicle.slow(veh, tc.track, tc.brake_events), "vehicles_slow", N,
+        m = {"vehicle": mapped(Vehicle.function(veh), "vehicles", N, ("h",)),
+             "slow": mapped(Vehicle.slow(veh, tc.track, tc.brake_events), "vehicles_slow", N,
                              ("t", "h", "track", "brake")),
              "driver": Driver.function(laws["driver"], tc.profile, tc.limits)}
         if nL:
             m["creep"] = Locomotive.creep_function(loco).map(nL, "serial")
-            m["slip"] = _mapped(Locomotive.slip_function(loco), "locos_slip", nL, ("h",))
+            m["slip"] = mapped(Locomotive.slip_function(loco), "locos_slip", nL, ("h",))
         for k in self.kinds:
             m[k] = COUPLERS[k].function(laws["coupler"]).map(len(self.groups[k]), "serial")
         return m
@@ -217,9 +209,8 @@ class Model:
         return ca.mtimes(pb["sel"], Fl), Fl
 
     def _derivative(self, r):
-        """d/dt of the mechanical block, assembled in its layout order."""
-        parts = [r["v"], r["a"]] + [ca.vec(r["sdots"][k]) for k in self.kinds if k in r["sdots"]]
-        return ca.vertcat(*parts)
+        """d/dt of the mechanical block, assembled from its layout."""
+        return self.mech.stack({"x": r["v"], "v": r["a"], **{f"cs_{k}": sd for k, sd in r["sdots"].items()}})
 
     def _mech_rhs(self, y, w, pb, slow, h):
         """Derivative of the mechanical block ``y`` with slips ``w`` and slow inputs frozen."""
@@ -308,21 +299,12 @@ class Model:
             N = self.N
             rest = mech[N:] + h * k1[N:]
             mech_next = ca.vertcat(mech[:N] + h * rest[:N], rest)
-        parts = {n: st.sym(mech_next, n) for n in list(st.blocks)[:self._n_mech_blocks]}
+        parts = {n: self.mech.sym(mech_next, n) for n in self.mech.blocks}
         parts.update(p_bc=slow["p_bc_next"].T, bp_drop=slow["bp_drop_next"].T, slip=w, I=I_next)
         if self.pneu is not None:
             Sp = st.sym(S, "pneu")
             parts["pneu"] = self.pneu.step(Sp, self.pneu.blocks(pb["pneu"]), t, h)
         return st.stack(parts), r0["F"]
-
-    @cached_property
-    def _n_mech_blocks(self) -> int:
-        n, k = 0, 0
-        for b in self.states.blocks.values():
-            if n >= self.n_mech:
-                break
-            n, k = n + b.size, k + 1
-        return k
 
     @cached_property
     def output(self) -> ca.Function:

@@ -16,10 +16,7 @@ compares them on a braking manoeuvre.
 """
 from __future__ import annotations
 
-import hashlib
 import math
-import time
-from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
 
@@ -27,13 +24,13 @@ import casadi as ca
 import numpy as np
 import yaml
 
-from symtrain.components.brake import load_device_pressure
-from symtrain.input.catalogue import BUNDLED, read_values
 from symtrain.components._law import Law
+from symtrain.components.brake import load_device_pressure
 from symtrain.components.pneumatic import P_ATM, PARAMS, R_AIR, BrakeValve, Distributor, Pipe
 from symtrain.core.layout import Layout
 from symtrain.core.options import PneumaticOptions, Smoothing
-from symtrain.model.tables import loco_selection, step_table
+from symtrain.input.catalogue import BUNDLED, read_values
+from symtrain.model.tables import loco_selection, mapped, step_table
 
 
 
@@ -61,8 +58,12 @@ class PneumaticModel:
         self.nc = options.cells_per_vehicle
         self.M = self.N * self.nc
         N, M, nL = self.N, self.M, n_locos
-        self.states = Layout([("p", M, 1), ("q", M - 1, 1), ("CR", N, 1), ("AR", N, 1),
-                              ("BC", N, 1), ("ACC", N, 1), ("ER", nL, 1)])
+        self.states = Layout([("p", M, 1, {"unit": "Pa", "scale": 1e5, "doc": "pipe cell pressure (absolute)"}),
+                              ("q", M - 1, 1, {"unit": "kg/s", "scale": 1e-2, "doc": "mass flow between cells"})]
+                             + [(x.name, N, 1, {"per": "vehicle", "unit": x.unit, "scale": x.scale, "doc": x.doc})
+                                for x in Distributor.STATES]
+                             + [(x.name, nL, 1, {"per": "locomotive", "unit": x.unit, "scale": x.scale, "doc": x.doc})
+                                for x in BrakeValve.STATES])
         self.params = Layout([("face", len(Pipe.FACE), M - 1), ("cell", M, 1),
                               ("dist", len(Distributor.RUNTIME), N),
                               ("valve", len(BrakeValve.RUNTIME), nL),
@@ -71,10 +72,10 @@ class PneumaticModel:
     @cached_property
     def _fn(self):
         law, N, M, nL, cap = self.law, self.N, self.M, self.nL, self.cap
-        fns = {"face": Pipe.face_function(law).map("bp_faces", "serial", M - 1, [4, 5], []),
-               "dist": Distributor.function(law, cap).map("distributors", "serial", N, [6, 7, 8, 9], [])}
+        fns = {"face": mapped(Pipe.face_function(law), "bp_faces", M - 1, ("g", "h")),
+               "dist": mapped(Distributor.function(law, cap), "distributors", N, ("t", "h", "g", "cmd"))}
         if nL:
-            fns["valve"] = BrakeValve.function(law, cap).map("valves", "serial", nL, [3, 4, 5, 6], [])
+            fns["valve"] = mapped(BrakeValve.function(law, cap), "valves", nL, ("t", "h", "g", "cmd"))
         return fns
 
     def substep(self, Sp, pb, t, h):
@@ -84,18 +85,19 @@ class PneumaticModel:
         g = pb["g"]
         A, RT, sRT = g[0], g[1], g[2]
         first = p[::self.nc] if self.nc > 1 else p          # distributor and valve cells
-        CR_n, AR_n, BC_n, ACC_n, m_out = self._fn["dist"](
-            first.T, st.sym(Sp, "CR").T, st.sym(Sp, "AR").T, st.sym(Sp, "BC").T, st.sym(Sp, "ACC").T,
-            pb["dist"], t, h, ca.vertcat(sRT, RT), pb["cmd"])
-        src = -m_out.T
+        dist = self._fn["dist"](
+            p_bp=first.T, CR=st.sym(Sp, "CR").T, AR=st.sym(Sp, "AR").T, BC=st.sym(Sp, "BC").T,
+            ACC=st.sym(Sp, "ACC").T, p=pb["dist"], t=t, h=h, g=ca.vertcat(sRT, RT), cmd=pb["cmd"])
+        src = -dist["m_out"].T
         ER_n = st.sym(Sp, "ER")
         if self.nL:
-            ER_n, m_v = self._fn["valve"](ca.mtimes(pb["selT"], first).T, st.sym(Sp, "ER").T,
-                                          pb["valve"], t, h, ca.vertcat(sRT, RT), pb["cmd"])
-            src = src + ca.mtimes(pb["sel"], m_v.T)
-            ER_n = ER_n.T
+            valve = self._fn["valve"](p_bp=ca.mtimes(pb["selT"], first).T, ER=st.sym(Sp, "ER").T,
+                                      p=pb["valve"], t=t, h=h, g=ca.vertcat(sRT, RT), cmd=pb["cmd"])
+            src = src + ca.mtimes(pb["sel"], valve["m_in"].T)
+            ER_n = valve["ER_next"].T
         if self.M > 1:
-            q_n = self._fn["face"](q.T, p[:-1].T, p[1:].T, pb["face"], ca.vertcat(A, RT), h).T
+            q_n = self._fn["face"](q=q.T, p_left=p[:-1].T, p_right=p[1:].T, p=pb["face"], g=ca.vertcat(A, RT),
+                                   h=h)["q_next"].T
             z = ca.MX.zeros(1)
             net = ca.vertcat(z, q_n) - ca.vertcat(q_n, z)
         else:
@@ -105,7 +107,8 @@ class PneumaticModel:
         else:
             srcM = src
         p_n = p + h * pb["cell"] * (net + srcM)
-        return ca.vertcat(p_n, q_n, CR_n.T, AR_n.T, BC_n.T, ACC_n.T, ER_n)
+        return st.stack(dict(p=p_n, q=q_n, CR=dist["CR_next"].T, AR=dist["AR_next"].T,
+                             BC=dist["BC_next"].T, ACC=dist["ACC_next"].T, ER=ER_n))
 
     def step(self, Sp, pb, t, h):
         """``substeps`` substeps of h / substeps (a short loop of calls, not an unrolled train)."""
@@ -147,29 +150,10 @@ def pack_pneumatics(pm: PneumaticModel, train, cat, data: dict | None = None):
         boundary = (j + 1) % pm.nc == 0
         dxf = 0.5 * (dx[j] + dx[j + 1])
         faces.append([1.0 / dxf, d["pipe_friction"] * dxf / D + (d["hose_loss"] if boundary else 0.0)])
-    dist = []
-    for veh in train.vehicles:
-        mode = veh.brake_mode
-        q = dict(V_AR=d["aux_reservoir_volume"], V_BC=d["cylinder_volume"],
-                 A_fill=d[f"fill_area_{mode}"], A_rel=d[f"release_area_{mode}"],
-                 A_fs=d["first_stage_area"], p_fs=d["first_stage_pressure"],
-                 A_qs=d["quick_service_area"], A_ar=d["aux_charge_area"],
-                 th=d["sensitivity_threshold"], inv_tau_CR=1.0 / d["control_reservoir_tau"],
-                 K_d=d["distributor_gain"], p_max=load_device_pressure(veh.type.params, veh.payload, veh.mass),
-                 w_ep=1.0 if train.manoeuvre.electro_pneumatic else 0.0,
-                 t_ep=train.brake.ep_delay if train.brake.ep_delay is not None else d["ep_delay"], has_brake=1.0,
-                 A_acc=d["accelerator_area"], th_acc=d["accelerator_threshold"],
-                 inv_tau_acc=1.0 / d["accelerator_tau"])
-        dist.append([q[n] for n in Distributor.RUNTIME])
-    valves = []
-    for i in train.locos:
-        veh = train.vehicles[i]
-        q = dict(active=1.0 if veh.role in ("lead", "remote") else 0.0,
-                 delay=veh.radio_delay if veh.role == "remote" else 0.0,
-                 A_relay=d["relay_valve_area"], band=d["relay_band"], A_em=d["emergency_valve_area"],
-                 p_MR=d["main_reservoir"], p_nom=d["bp_nominal"], r_app=d["er_rate_application"],
-                 r_rel=d["er_rate_release"])
-        valves.append([q[n] for n in BrakeValve.RUNTIME])
+    t_ep = train.brake.ep_delay if train.brake.ep_delay is not None else d["ep_delay"]
+    dist = [Distributor.pack(d, veh.brake_mode, load_device_pressure(veh.type.params, veh.payload, veh.mass),
+                             train.manoeuvre.electro_pneumatic, t_ep) for veh in train.vehicles]
+    valves = [BrakeValve.pack(d, train.vehicles[i].role, train.vehicles[i].radio_delay) for i in train.locos]
     sel = loco_selection(train)
     ev = sorted(train.manoeuvre.brake_events)
     em_level = cat.brake["emergency_reduction"] - 1.0

@@ -1,7 +1,15 @@
-"""Runtime tables shared by the train and the pneumatic packing (plain numpy)."""
+"""Helpers shared by the train and the pneumatic model: runtime tables (numpy) and the
+mapping of a per-instance Function with shared inputs."""
 from __future__ import annotations
 
+import casadi as ca
 import numpy as np
+
+
+def mapped(f: ca.Function, name: str, n: int, shared: tuple[str, ...]) -> ca.Function:
+    """``f`` mapped over ``n`` instances; the ``shared`` inputs (by name) are passed once
+    instead of being copied n times."""
+    return f.map(name, "serial", n, [f.index_in(s) for s in shared], [])
 
 
 def step_table(times, columns, cap: int, what: str) -> np.ndarray:

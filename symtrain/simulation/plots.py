@@ -1,4 +1,4 @@
-"""Matplotlib figures of a :class:`~symtrain.results.Result` (Agg backend, files only)."""
+"""Matplotlib figures of a :class:`~symtrain.simulation.results.Result` (Agg backend, files only)."""
 from __future__ import annotations
 
 from pathlib import Path

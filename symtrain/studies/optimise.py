@@ -156,7 +156,7 @@ class Composition:
 
 
 def consist_of(train) -> list:
-    """YAML consist entries of a :class:`~symtrain.train.Train` (payloads as % of capacity)."""
+    """YAML consist entries of a :class:`~symtrain.input.train.Train` (payloads as % of capacity)."""
     out = []
     for v in train.vehicles:
         if v.is_loco:

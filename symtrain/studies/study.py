@@ -2,7 +2,7 @@
 
 ``symtrain study study.yaml [--scheduler ADDRESS] [--workers N]``
 
-* The population is drawn once (:mod:`symtrain.population`) and saved as
+* The population is drawn once (:mod:`symtrain.studies.population`) and saved as
   ``population.csv``; each run rebuilds its train from its row.
 * Runs go to a local process pool, or to a Dask distributed cluster when a scheduler
   address is given.  A worker keeps its kernels in memory and all workers share the
