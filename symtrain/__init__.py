@@ -7,8 +7,10 @@ Public entry points::
     result = Simulator(train, catalogue).run()
     result["F"], result.max_tension, result.summary()
 
-Stages: :mod:`symtrain.input.config` (describe) -> :mod:`symtrain.model` (build) ->
-:mod:`symtrain.codegen` (compile) -> :mod:`symtrain.simulation.simulator` / :mod:`symtrain.studies.study` (run).
+Stages, each its own package, imports flowing one way: :mod:`symtrain.input` (describe)
+-> :mod:`symtrain.model` (build) -> :mod:`symtrain.codegen` (compile) ->
+:mod:`symtrain.simulation` (run); :mod:`symtrain.ocp` and :mod:`symtrain.studies` build on
+them, :mod:`symtrain.core` and :mod:`symtrain.components` are shared by all.
 """
 from symtrain.input.config import DEFAULT_TRAIN, load, parse
 from symtrain.simulation.results import Result, load_result

@@ -15,15 +15,13 @@ only replaced by a complete one.
 from __future__ import annotations
 
 import json
-import os
-import shutil
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from symtrain.codegen.entry import Status
+from symtrain.core.files import replaced_folder
 from symtrain.core.outputs import ALWAYS_KEPT, UNITS
 from symtrain.simulation import plots as _plots
 
@@ -125,9 +123,7 @@ class Result:
 
     def save(self, folder, plots: bool = True) -> Path:
         folder = Path(folder)
-        folder.parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.tmp-", dir=folder.parent))
-        try:
+        with replaced_folder(folder) as tmp:
             np.savez_compressed(tmp / "results.npz", t=self.t, ext_max=self.ext[:, 0],
                                 ext_t_max=self.ext[:, 1], ext_min=self.ext[:, 2],
                                 ext_t_min=self.ext[:, 3], vehicles=np.array(self.vehicles),
@@ -135,15 +131,6 @@ class Result:
             (tmp / "summary.json").write_text(json.dumps(self.summary(), indent=1))
             if plots:
                 _plots.plot_all(self, tmp)
-            if folder.exists():
-                old = folder.with_name(f".{folder.name}.old-{os.getpid()}")
-                os.replace(folder, old)
-                os.replace(tmp, folder)
-                shutil.rmtree(old, ignore_errors=True)
-            else:
-                os.replace(tmp, folder)
-        finally:
-            shutil.rmtree(tmp, ignore_errors=True)
         return folder
 
 
