@@ -12,6 +12,7 @@ compiled == VM test.  It is slow by design.
 """
 from __future__ import annotations
 
+import ctypes
 import re
 import time
 import warnings
@@ -147,8 +148,8 @@ class Kernel:
             else:
                 self.compiled_now, self.build_seconds = self.library.built_now, self.library.build_seconds
                 self._run = self.library.symbol("run")
-                self._run.restype = ca_int()
-                self._run.argtypes = [entry.ctypes.POINTER(entry.RunArgs)]
+                self._run.restype = ctypes.c_int
+                self._run.argtypes = [ctypes.POINTER(entry.RunArgs)]
 
     @property
     def folder(self) -> Path | None:
@@ -188,7 +189,7 @@ class Kernel:
             v_stop=v_stop, series=series, n_series=arr.shape[1], n_samp=arr.shape[0], t0s=ts0, dts=dts,
             p_off=sp.series_offset, n_rec=n_rec, **buf))
         w0 = time.perf_counter()
-        st = Status(self._run(entry.ctypes.byref(args)))
+        st = Status(self._run(ctypes.byref(args)))
         wall = time.perf_counter() - w0
         if st is Status.BADARG:
             raise ValueError("the compiled loop refused its arguments (sizes or offsets disagree)")
@@ -196,10 +197,6 @@ class Kernel:
         n = int(info[1])
         return RunOutput(st, buf["T"][:n].copy(), buf["Y"][:n].copy(), buf["S_out"], buf["ext"][:sp.nC],
                          int(info[0]), int(info[2]), int(info[3]), wall)
-
-
-def ca_int():
-    return entry.ctypes.c_int
 
 
 def _series_at(t, ts0, dts, arr):
