@@ -111,8 +111,8 @@ class Bundle:
             named[role] = _renamed(f, prefix + role)
             cg.add(named[role])
         out = {f"{gen}.c": cg.dump()}
-        if self.header is not None:
-            out[self.header_name] = self.header(prefix, dict(self.functions))
+        if self.header is not None:     # from the Functions as generated (work sizes, names)
+            out[self.header_name] = self.header(prefix, named)
         for src in self.sources:
             out[Path(src).name] = Path(src).read_text()
         return out

@@ -27,6 +27,7 @@ class Status(enum.IntEnum):
     NOMEM = 4       # (kept for the stepping library: caller memory too small)
     EVAL = 5        # a generated function reported an evaluation error
     BADARG = 6      # sizes or offsets in the argument struct disagree with the kernel
+    TABLE_FULL = 7  # a brake command found no free slot in the runtime event table
 
 
 @dataclass(frozen=True)

@@ -212,9 +212,12 @@ class Model:
         """d/dt of the mechanical block, assembled from its layout."""
         return self.mech.stack({"x": r["v"], "v": r["a"], **{f"cs_{k}": sd for k, sd in r["sdots"].items()}})
 
-    def _mech_rhs(self, y, w, pb, slow, h):
-        """Derivative of the mechanical block ``y`` with slips ``w`` and slow inputs frozen."""
+    def _mech_rhs(self, y, w, pb, slow, h, F_add=None):
+        """Derivative of the mechanical block ``y`` with slips ``w`` and slow inputs frozen;
+        ``F_add``: external forces per vehicle (N) added to the creep forces."""
         F_ext, _ = self._creep(w, pb, self.states.sym(y, "v"))
+        if F_add is not None:
+            F_ext = F_ext + F_add
         return self._derivative(self._vehicle(y, pb, F_ext, slow, h))
 
     def _driver(self, t, S, pb, h) -> dict:
@@ -273,8 +276,38 @@ class Model:
         return ca.Function("step_commanded", [S, P, t, h, u], [S_next, F],
                            ["S", "P", "t", "h", "u"], ["S_next", "F"])
 
-    def _advance(self, t, S, pb, h, u_locos, I_next):
-        """One step of the splitting (see the module docstring) for given loco commands."""
+    @cached_property
+    def step_io(self) -> ca.Function:
+        """``step_io(S, P, t, h, u, u_del, F_ext) -> (S_next, F)``: the step of a real-time
+        or HiL target.  ``u`` (n_locos) is the command of each locomotive now, ``u_del`` the
+        same delayed by the radio (remote locomotives take it, the others ``u``); ``F_ext``
+        (n_vehicles) [N] are external forces on the bodies (a HiL coupling).  No driver:
+        the PID integral is held."""
+        t, S, P = self._syms()
+        h = ca.MX.sym("h")
+        u, u_del, F_x = ca.MX.sym("u", self.nL), ca.MX.sym("u_del", self.nL), ca.MX.sym("F_ext", self.N)
+        pb = self._blocks(P)
+        ul = self._loco_command(pb, u.T, u_del.T) if self.nL else None
+        S_next, F = self._advance(t, S, pb, h, ul, self.states.sym(S, "I"), F_add=F_x)
+        return ca.Function("step_io", [S, P, t, h, u, u_del, F_x], [S_next, F],
+                           ["S", "P", "t", "h", "u", "u_del", "F_ext"], ["S_next", "F"])
+
+    @cached_property
+    def output_io(self) -> ca.Function:
+        """``output_io(S, P, t, u, u_del, F_ext) -> y``: the outputs for commanded
+        locomotives (as :attr:`step_io`); ``u`` in ``y`` is the lead locomotive's command."""
+        t, S, P = self._syms()
+        u, u_del, F_x = ca.MX.sym("u", self.nL), ca.MX.sym("u_del", self.nL), ca.MX.sym("F_ext", self.N)
+        pb = self._blocks(P)
+        ul = self._loco_command(pb, u.T, u_del.T) if self.nL else None
+        u_lead = ca.dot(ca.mtimes(pb["selT"], pb["lead"]), u) if self.nL else ca.MX(0)
+        y = self._output_vector(t, S, pb, ul, u_lead, F_x)
+        return ca.Function("output_io", [S, P, t, u, u_del, F_x], [y],
+                           ["S", "P", "t", "u", "u_del", "F_ext"], ["y"])
+
+    def _advance(self, t, S, pb, h, u_locos, I_next, F_add=None):
+        """One step of the splitting (see the module docstring) for given loco commands;
+        ``F_add``: external forces per vehicle (N), None for none."""
         st = self.states
         v = st.sym(S, "v")
         slow = self._slow(t, h, S, pb)
@@ -283,15 +316,19 @@ class Model:
         # the coupler forces serve stage 1 too (they do not depend on the slips)
         w = st.sym(S, "slip")
         F_ext0, _ = self._creep(w, pb, v)
+        if F_add is not None:
+            F_ext0 = F_ext0 + F_add
         r0 = self._vehicle(S, pb, F_ext0, slow, h)
         if self.nL:
             w = self._slip(S, pb, v, r0["F_rest"], u_locos, h)["w_next"]
         mech = S[:self.n_mech]
         F_ext1, _ = self._creep(w, pb, v)
+        if F_add is not None:
+            F_ext1 = F_ext1 + F_add
         k1 = self._derivative(self._body(r0, pb, F_ext1, slow, h))
 
         def f(tt, y):
-            return k1 if y is mech else self._mech_rhs(y, w, pb, slow, h)
+            return k1 if y is mech else self._mech_rhs(y, w, pb, slow, h, F_add)
 
         if isinstance(self.scheme, schemes.ButcherTableau):
             mech_next = schemes.explicit_rk_step(self.scheme, f, t, mech, h)
@@ -313,17 +350,25 @@ class Model:
         t, S, P = self._syms()
         u_del = ca.MX.sym("u_del")
         pb = self._blocks(P)
+        d = self._driver(t, S, pb, 0)
+        ul = self._loco_command(pb, d["u"], u_del) if self.nL else None
+        y = self._output_vector(t, S, pb, ul, d["u"])
+        return ca.Function("output", [S, P, t, u_del], [y], ["S", "P", "t", "u_del"], ["y"])
+
+    def _output_vector(self, t, S, pb, u_locos, u_out, F_add=None):
+        """The recorded outputs at (t, S) for locomotive commands ``u_locos``."""
         st = self.states
         v = st.sym(S, "v")
         slow = self._slow(t, 0, S, pb)
         F_ext, Fl = self._creep(st.sym(S, "slip"), pb, v)
+        if F_add is not None:
+            F_ext = F_ext + F_add
         r = self._vehicle(S, pb, F_ext, slow, 1.0)   # (h only scales the stick force: unused here)
         d = self._driver(t, S, pb, 0)
         if self.nL:
-            F_dem = self._slip(S, pb, v, r["F_rest"], self._loco_command(pb, d["u"], u_del), 0)["F_dem"].T
+            F_dem = self._slip(S, pb, v, r["F_rest"], u_locos, 0)["F_dem"].T
         else:
             F_dem = ca.MX(0, 1)
-        y = self.outputs.stack(dict(x=r["x"], v=v, delta=r["delta"], F=r["F"], p_bc=slow["p_bc_used"].T,
-                                    p_bp=self._p_bp(S, pb), F_B=slow["F_B"].T, F_dem=F_dem, F_creep=Fl,
-                                    slip=st.sym(S, "slip"), u=d["u"], v_ref=d["v_target"]))
-        return ca.Function("output", [S, P, t, u_del], [y], ["S", "P", "t", "u_del"], ["y"])
+        return self.outputs.stack(dict(x=r["x"], v=v, delta=r["delta"], F=r["F"], p_bc=slow["p_bc_used"].T,
+                                       p_bp=self._p_bp(S, pb), F_B=slow["F_B"].T, F_dem=F_dem, F_creep=Fl,
+                                       slip=st.sym(S, "slip"), u=u_out, v_ref=d["v_target"]))

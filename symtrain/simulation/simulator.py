@@ -7,6 +7,7 @@ from functools import lru_cache
 import numpy as np
 
 from symtrain.codegen.kernel import Kernel, LoopSpec, Status
+from symtrain.codegen.stepper import StepperSpec
 from symtrain.core.errors import SimulationError
 from symtrain.core.options import Backend, BrakeModel, CompileOptions
 from symtrain.input.catalogue import Catalogue
@@ -14,6 +15,17 @@ from symtrain.input.train import Train
 from symtrain.model import Model, model_for, pack
 from symtrain.simulation.brake import solve_offline
 from symtrain.simulation.results import Result
+
+
+def stepper_of(model: Model) -> StepperSpec:
+    """What the stepping library needs of a model: its step_io and output_io Functions and
+    where the brake command tables are in the parameters."""
+    p = model.params.blocks
+    cmd = None
+    if model.pneu is not None:
+        cmd = (p["pneu"].offset + model.pneu.params.blocks["cmd"].offset, model.pneu.cap)
+    return StepperSpec(model.step_io, model.output_io, brake=(p["brake"].offset, model.structure.tables.brake_events),
+                       pneumatic_cmd=cmd)
 
 
 def loop_of(model: Model) -> LoopSpec:
