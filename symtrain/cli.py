@@ -90,11 +90,23 @@ def cmd_optimise(args) -> int:
 
 
 def cmd_export(args) -> int:
-    from symtrain.simulation.export import export
     from symtrain.input.config import DEFAULT_TRAIN, load
+    from symtrain.simulation import export as ex
     train, cat = load(Path(args.train) if args.train else DEFAULT_TRAIN)
-    folder = export(train, cat, args.out)
-    print(f"standalone kernel of {train.name} in {folder} (make && ./run {train.simulation.duration:g})")
+    if args.target == "run":
+        folder = ex.export(train, cat, args.out)
+        print(f"standalone kernel of {train.name} in {folder} (make && ./run {train.simulation.duration:g})")
+    elif args.target == "lib":
+        folder = ex.export_library(train, cat, args.out)
+        print(f"stepping library of {train.name} in {folder} (make && ./replay; make check: sanitizers)")
+    else:
+        from symtrain.codegen.fmu import FmuError
+        try:
+            path = ex.export_fmu(train, cat, args.out)
+        except FmuError as err:
+            print(f"error: {err}", file=sys.stderr)
+            return 2
+        print(f"FMI 2.0 co-simulation FMU of {train.name}: {path}")
     return 0
 
 
@@ -140,6 +152,9 @@ def main(argv=None) -> int:
     ex = sub.add_parser("export", help="write a standalone C bundle of a train (real-time targets)")
     ex.add_argument("train", nargs="?", help="YAML train file (default: the reference train)")
     ex.add_argument("--out", default="generated", help="parent folder (default: generated/)")
+    ex.add_argument("--target", choices=("run", "lib", "fmu"), default="run",
+                    help="run: whole-manoeuvre C bundle; lib: stepping library (real-time/HiL) with an "
+                         "example host; fmu: FMI 2.0 co-simulation FMU")
     ex.set_defaults(fn=cmd_export)
     c = sub.add_parser("check", help="validate a train file without simulating")
     c.add_argument("train")

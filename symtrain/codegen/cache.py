@@ -108,7 +108,7 @@ class Bundle:
         cg = ca.CodeGenerator(f"{gen}.c", {"with_header": False})
         named = {}
         for role, f in self.functions:
-            named[role] = _renamed(f, prefix + role)
+            named[role] = renamed(f, prefix + role)
             cg.add(named[role])
         out = {f"{gen}.c": cg.dump()}
         if self.header is not None:     # from the Functions as generated (work sizes, names)
@@ -138,7 +138,7 @@ def prefix_of(key: str) -> str:
     return f"symtrain_{key[:16]}_"
 
 
-def _renamed(f: ca.Function, name: str) -> ca.Function:
+def renamed(f: ca.Function, name: str) -> ca.Function:
     ins = [ca.MX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(f.n_in())]
     return ca.Function(name, ins, f.call(ins), f.name_in(), f.name_out())
 

@@ -22,6 +22,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import casadi as ca
 import numpy as np
 
 
@@ -122,6 +123,29 @@ def register_coupler(cls: type[Coupler]) -> type[Coupler]:
     return cls
 
 
-def vector(names: tuple[str, ...], values: dict) -> np.ndarray:
-    """Stack ``values`` in the order of ``names`` (KeyError names the missing entry)."""
-    return np.array([float(values[n]) for n in names], dtype=float)
+def vector(names: tuple[str, ...], values: dict):
+    """Stack ``values`` in the order of ``names`` (KeyError names the missing entry).
+
+    Numbers give a numpy vector; if any value is a CasADi expression (a ``pack`` traced
+    with a symbolic input, e.g. the payload an FMU takes as a parameter) an SX column.
+    """
+    vals = [values[n] for n in names]
+    if any(isinstance(v, (ca.SX, ca.MX)) for v in vals):
+        return ca.vertcat(*vals)
+    return np.array([float(v) for v in vals], dtype=float)
+
+
+def symbolic(x) -> bool:
+    return isinstance(x, (ca.SX, ca.MX))
+
+
+def clip(x, lo, hi):
+    """min(max(x, lo), hi) for numbers and CasADi expressions alike."""
+    return ca.fmin(ca.fmax(x, lo), hi) if symbolic(x) else min(hi, max(lo, x))
+
+
+def select(_, a, b, c, d):
+    """``c if a >= b else d`` for numbers and CasADi expressions alike."""
+    if symbolic(a) or symbolic(b):
+        return ca.if_else(a >= b, c, d)
+    return c if a >= b else d

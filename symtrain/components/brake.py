@@ -23,7 +23,7 @@ import casadi as ca
 import numpy as np
 
 from symtrain.components._law import Law
-from symtrain.components.base import Param, positive
+from symtrain.components.base import Param, clip, positive, select
 
 LOAD_DEVICES = ("changeover", "proportional", "none")
 
@@ -51,15 +51,16 @@ def load_device_pressure(params, payload: float, mass: float) -> float:
     ``changeover``: empty setting below the threshold gross mass, loaded above;
     ``proportional``: linear in the payload between the empty and loaded settings
     (automatic load-proportional braking); ``none``: always the loaded setting.
+    Numbers or CasADi expressions (see :func:`~symtrain.components.base.vector`).
     """
     p = params
     dev = p["load_device"]
     if dev == "none":
         return p["bc_max_loaded"]
     if dev == "proportional" and p["capacity"] > 0:
-        f = min(1.0, max(0.0, payload / p["capacity"]))
+        f = clip(payload / p["capacity"], 0.0, 1.0)
         return p["bc_max_empty"] + f * (p["bc_max_loaded"] - p["bc_max_empty"])
-    return p["bc_max_loaded"] if mass >= p["empty_loaded_threshold"] else p["bc_max_empty"]
+    return select(None, mass, p["empty_loaded_threshold"], p["bc_max_loaded"], p["bc_max_empty"])
 
 
 def commanded_drop(law: Law, t, t_signal, brake, cap):

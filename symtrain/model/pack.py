@@ -111,18 +111,25 @@ def initial_positions(train: Train) -> np.ndarray:
     return x
 
 
+def brake_signals(train: Train, cat: Catalogue) -> tuple[np.ndarray, np.ndarray]:
+    """Per vehicle: the arrival delay of the brake command [s] and the pipe distance to the
+    nearest brake source [m] (lead locomotive; radio-remote ones after their delay)."""
+    off = train.centre_offsets()
+    speed = "emergency" if train.manoeuvre.emergency else "service"
+    sources = [(off[train.lead], 0.0)] + [(off[i], train.vehicles[i].radio_delay)
+                                          for i in train.locos if train.vehicles[i].role == "remote"]
+    delays = signal_delays(off, sources, cat.brake[f"signal_speed_{speed}"])
+    dist = signal_delays(off, [(s, 0.0) for s, _ in sources], 1.0)
+    return delays, dist
+
+
 def pack(model: Model, train: Train, cat: Catalogue) -> tuple[np.ndarray, np.ndarray]:
     """(S0, P) for ``train`` on ``model`` (whose structure must match)."""
     if train.structure() != model.structure:
         raise ValueError("train structure does not match the model")
     N, nL = len(train.vehicles), len(train.locos)
-    off = train.centre_offsets()
     m = train.manoeuvre
-    speed = "emergency" if m.emergency else "service"
-    sources = [(off[train.lead], 0.0)] + [(off[i], train.vehicles[i].radio_delay)
-                                          for i in train.locos if train.vehicles[i].role == "remote"]
-    delays = signal_delays(off, sources, cat.brake[f"signal_speed_{speed}"])
-    dist = signal_delays(off, [(s, 0.0) for s, _ in sources], 1.0)
+    delays, dist = brake_signals(train, cat)
     sel = loco_selection(train)
     lead = np.zeros(N)
     lead[train.lead] = 1.0
@@ -156,4 +163,4 @@ def pack(model: Model, train: Train, cat: Catalogue) -> tuple[np.ndarray, np.nda
     return model.states.pack(S), P
 
 
-__all__ = ["pack", "curve_resistance", "initial_positions", "loco_selection", "step_table"]
+__all__ = ["pack", "brake_signals", "curve_resistance", "initial_positions", "loco_selection", "step_table"]
