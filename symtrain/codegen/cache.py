@@ -93,6 +93,10 @@ class Bundle:
         (written as ``header_name``).
     exports : tuple of str
         Further roles the sources define (``"run"``): checked when the library is loaded.
+    link : tuple of Path
+        Compiled libraries the generated code calls (black-box components: CasADi's
+        external-function interface); linked, with their directory as run path, and their
+        bytes are part of the key.
     """
 
     label: str
@@ -101,6 +105,14 @@ class Bundle:
     header: Callable[[str, dict], str] | None = None
     header_name: str = "symtrain_loop.h"
     exports: tuple[str, ...] = ()
+    link: tuple[Path, ...] = ()
+
+    def link_flags(self) -> list[str]:
+        out = []
+        for lib in self.link:
+            lib = Path(lib).resolve()      # by name, so the dependency is not a path
+            out += [f"-L{lib.parent}", f"-l:{lib.name}", f"-Wl,-rpath,{lib.parent}"]
+        return out
 
     def files(self, prefix: str) -> dict[str, str]:
         """Every file of the translation units for ``prefix``: generated C, header, sources."""
@@ -125,6 +137,8 @@ class Bundle:
         h = hashlib.sha256()
         for name, text in sorted(self.files(PLACEHOLDER).items()):
             h.update(name.encode() + b"\0" + text.encode() + b"\0")
+        for lib in self.link:
+            h.update(b"link\0" + Path(lib).read_bytes() + b"\0")
         return h.hexdigest()
 
 
@@ -299,7 +313,7 @@ def _build(bundle: Bundle, key: str, folder: Path, options: CompileOptions) -> N
         # CasADi's entry points stay exported (GCC_HASCLASSVISIBILITY) while its helpers are
         # hidden by -fvisibility=hidden
         cmd = [options.compiler, *options.flags, "-DGCC_HASCLASSVISIBILITY", f"-I{tmp}",
-               "-o", str(tmp / lib_name), *units, "-lm"]
+               "-o", str(tmp / lib_name), *units, *bundle.link_flags(), "-lm"]
         proc = subprocess.run(cmd, capture_output=True, text=True)
         if proc.returncode != 0:
             raise BuildError(f"{bundle.label}: C compilation failed ({' '.join(cmd)}):\n{proc.stderr[-4000:]}")

@@ -115,7 +115,13 @@ def build_fmu(bundle: Bundle, path: Path, identifier: str, description_xml: str,
         for h in ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"):
             (src / h).write_bytes((headers / h).read_bytes())
         units = [str(src / n) for n in files if n.endswith(".c")]
-        cmd = [options.compiler, *options.flags, f"-I{src}", "-o", str(bindir / f"{identifier}.so"), *units, "-lm"]
+        links = []
+        for lib in bundle.link:           # black-box libraries travel inside the FMU
+            (bindir / Path(lib).name).write_bytes(Path(lib).read_bytes())
+            links += [f"-L{bindir}", f"-l:{Path(lib).name}"]
+        rpath = ["-Wl,-rpath,$ORIGIN"] if links else []
+        cmd = [options.compiler, *options.flags, f"-I{src}", "-o", str(bindir / f"{identifier}.so"), *units,
+               *links, *rpath, "-lm"]
         proc = subprocess.run(cmd, capture_output=True, text=True)
         if proc.returncode != 0:
             raise FmuError(f"FMU compilation failed ({' '.join(cmd)}):\n{proc.stderr[-4000:]}")

@@ -51,6 +51,7 @@ class LoopSpec:
     n_vehicles: int
     series_offset: int
     series_size: int
+    link: tuple = ()          # black-box libraries the Functions call
 
     def __post_init__(self):
         for f, (ins, outs) in ((self.step, STEP_IO), (self.output, OUTPUT_IO)):
@@ -81,7 +82,7 @@ class LoopSpec:
     @cached_property
     def bundle(self) -> Bundle:
         return Bundle("train kernel", (("step", self.step), ("output", self.output)),
-                      sources=(RUNNER,), header=loop_header, exports=("run",))
+                      sources=(RUNNER,), header=loop_header, exports=("run",), link=tuple(self.link))
 
 
 _IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")

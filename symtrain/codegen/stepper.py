@@ -47,6 +47,7 @@ class StepperSpec:
     brake: tuple[int, int]
     pneumatic_cmd: tuple[int, int] | None = None
     max_delay: int = MAX_DELAY
+    link: tuple = ()          # black-box libraries the Functions call
 
     def __post_init__(self):
         for f, (ins, outs) in ((self.step_io, STEP_IO), (self.output_io, OUTPUT_IO)):
@@ -63,7 +64,7 @@ class StepperSpec:
     def bundle(self) -> Bundle:
         return Bundle("stepping library", (("step_io", self.step_io), ("output_io", self.output_io)),
                       sources=(STEPPER,), header=self.header, header_name="symtrain_stepper.h",
-                      exports=API)
+                      exports=API, link=tuple(self.link))
 
     def header(self, prefix: str, functions: dict) -> str:
         z = self.sizes

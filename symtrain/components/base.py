@@ -93,6 +93,8 @@ class Coupler(Component):
     ``rest_deflection(phys)`` the deflection at rest [m] (0: buffers just touching).
     """
 
+    LINK: tuple = ()   # compiled libraries the law calls (black boxes, see components.blackbox)
+
     @classmethod
     def rest_deflection(cls, phys: dict) -> float:
         return 0.0

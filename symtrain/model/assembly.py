@@ -73,6 +73,8 @@ class Model:
         if missing:
             raise ValueError(f"unknown coupler kinds {missing}; known: {', '.join(sorted(COUPLERS))}")
         self.groups = {k: [i for i, c in enumerate(st.couplers) if c == k] for k in self.kinds}
+        # compiled libraries that black-box components call (linked into every kernel)
+        self.links = tuple(sorted({lib for k in self.kinds for lib in COUPLERS[k].LINK}))
         # mechanical states (vehicle STATES as (N, 1) columns, coupler states per group)
         blocks = [(s.name, N, 1, {"per": "vehicle", "unit": s.unit, "scale": s.scale, "doc": s.doc})
                   for s in Vehicle.STATES]

@@ -96,8 +96,9 @@ int main(int argc, char** argv) {
 
 MAKEFILE = """CC ?= cc
 CFLAGS ?= {flags}
+LDLIBS = {ldlibs}-lm
 run: main.c {gen} runner.c symtrain_loop.h symtrain_kernel.h
-\t$(CC) $(CFLAGS) -I. -o run main.c {gen} runner.c -lm
+\t$(CC) $(CFLAGS) -I. -o run main.c {gen} runner.c $(LDLIBS)
 clean:
 \trm -f run
 """
@@ -128,7 +129,8 @@ def export(train, catalogue, out_dir) -> Path:
         "symtrain_kernel.h": KERNEL_H.format(nS=spec.nS, nP=spec.nP, nC=spec.nC, nY=spec.nY,
                                              voff=spec.v_offset, nv=spec.n_vehicles, h=float(h), delay=delay),
         "main.c": MAIN,
-        "Makefile": MAKEFILE.format(flags=flags, gen=f"{prefix_of(key)}gen.c"),
+        "Makefile": MAKEFILE.format(flags=flags, gen=f"{prefix_of(key)}gen.c", ldlibs=_ldlibs(model)),
+        **_blackboxes(model),
         "S0.bin": S0.astype("<f8").tobytes(), "P.bin": P.astype("<f8").tobytes(),
         "layout.json": _layout_json(train, model, key),
     }
@@ -156,6 +158,7 @@ GEN_CFLAGS = $(CFLAGS) -Wno-unused-parameter
 SAN = -O1 -g -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer
 WRAP = -DSYMTRAIN_COUNT_ALLOC -Wl,--wrap=malloc,--wrap=calloc,--wrap=realloc
 GEN = {gen}
+LDLIBS = {ldlibs}-lm
 
 all: libsymtrain.a replay
 gen.o: $(GEN) symtrain_stepper.h
@@ -165,15 +168,15 @@ stepper.o: stepper.c symtrain_stepper.h
 libsymtrain.a: gen.o stepper.o
 \tar rcs $@ gen.o stepper.o
 replay: replay.c libsymtrain.a symtrain_train.h
-\t$(CC) $(CFLAGS) -o $@ replay.c libsymtrain.a -lm
+\t$(CC) $(CFLAGS) -o $@ replay.c libsymtrain.a $(LDLIBS)
 # AddressSanitizer + UndefinedBehaviorSanitizer build with an allocation counter
 replay-check: replay.c $(GEN) stepper.c symtrain_stepper.h symtrain_train.h
-\t$(CC) -std=c99 -Wall -Wextra -Wno-unused-parameter -Werror -ffp-contract=off $(SAN) $(WRAP) -o $@ replay.c $(GEN) stepper.c -lm
+\t$(CC) -std=c99 -Wall -Wextra -Wno-unused-parameter -Werror -ffp-contract=off $(SAN) $(WRAP) -o $@ replay.c $(GEN) stepper.c $(LDLIBS)
 check: replay-check
 \t./replay-check
 # single precision inside (the API stays double)
 replay-float: replay.c $(GEN) stepper.c symtrain_stepper.h symtrain_train.h
-\t$(CC) $(GEN_CFLAGS) -Dcasadi_real=float -o $@ replay.c $(GEN) stepper.c -lm
+\t$(CC) $(GEN_CFLAGS) -Dcasadi_real=float -o $@ replay.c $(GEN) stepper.c $(LDLIBS)
 clean:
 \trm -f gen.o stepper.o libsymtrain.a replay replay-check replay-float
 .PHONY: all check clean
@@ -228,7 +231,8 @@ def export_library(train, catalogue, out_dir) -> Path:
         "replay.c": (TEMPLATES / "replay.c").read_text(),
         "symtrain_train.h": TRAIN_H.format(steps=len(res.t), h=float(h), delay=delay, hold=hold,
                                            y_F=model.outputs.blocks["F"].offset),
-        "Makefile": LIB_MAKEFILE.format(gen=f"{prefix_of(key)}gen.c"),
+        "Makefile": LIB_MAKEFILE.format(gen=f"{prefix_of(key)}gen.c", ldlibs=_ldlibs(model)),
+        **_blackboxes(model),
         "CMakeLists.txt": CMAKE.format(gen=f"{prefix_of(key)}gen.c"),
         "S0.bin": S0.astype("<f8").tobytes(), "P.bin": P.astype("<f8").tobytes(),
         "commands.bin": np.ascontiguousarray(U, dtype="<f8").tobytes(),
@@ -237,6 +241,16 @@ def export_library(train, catalogue, out_dir) -> Path:
     folder = Path(out_dir) / f"{slug(train.name)}_lib_{key[:8]}"
     write_sources(spec.bundle, folder, extra, opts)
     return folder
+
+
+def _blackboxes(model) -> dict:
+    """Black-box libraries travel with the bundle (linked from its own folder)."""
+    return {Path(lib).name: Path(lib).read_bytes() for lib in model.links}
+
+
+def _ldlibs(model) -> str:
+    libs = "".join(f"-l:{Path(lib).name} " for lib in model.links)
+    return f"-L. {libs}-Wl,-rpath,'$$ORIGIN' " if libs else ""
 
 
 def _delay_steps(train, h) -> int:
@@ -362,7 +376,7 @@ def export_fmu(train, catalogue, out_dir) -> Path:
     params = payload_function(train, catalogue, model, P)
     base = spec.bundle
     bundle = Bundle("FMU", base.functions + (("params", params),), sources=(STEPPER,), header=base.header,
-                    header_name=base.header_name, exports=API)
+                    header_name=base.header_name, exports=API, link=base.link)
     opts = CompileOptions()
     key = bundle.key(opts)
     N, nL, nY = model.N, model.nL, model.outputs.size

@@ -25,7 +25,7 @@ def stepper_of(model: Model) -> StepperSpec:
     if model.pneu is not None:
         cmd = (p["pneu"].offset + model.pneu.params.blocks["cmd"].offset, model.pneu.cap)
     return StepperSpec(model.step_io, model.output_io, brake=(p["brake"].offset, model.structure.tables.brake_events),
-                       pneumatic_cmd=cmd)
+                       pneumatic_cmd=cmd, link=model.links)
 
 
 def loop_of(model: Model) -> LoopSpec:
@@ -33,7 +33,7 @@ def loop_of(model: Model) -> LoopSpec:
     the speeds are in the state and where the time-series inputs go in the parameters."""
     s, p = model.states.blocks, model.params.blocks
     return LoopSpec(model.step, model.output, v_offset=s["v"].offset, n_vehicles=model.N,
-                    series_offset=p["series"].offset, series_size=p["series"].size)
+                    series_offset=p["series"].offset, series_size=p["series"].size, link=model.links)
 
 
 class Simulator:
