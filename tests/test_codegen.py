@@ -238,3 +238,21 @@ def test_standalone_export_builds_and_matches(tmp_path):
     res = Simulator(train, cat).run()
     assert float(got["max_tension_N"]) == pytest.approx(res.max_tension.max(), rel=1e-9)
     assert float(got["max_compression_N"]) == pytest.approx(res.max_compression.max(), rel=1e-9)
+
+
+@pytest.mark.skipif(__import__("shutil").which("make") is None, reason="no make")
+def test_standalone_export_carries_the_offline_brake_series(tmp_path):
+    from symtrain.simulation.export import export
+    d = small(manoeuvre={"kind": "emergency_brake", "initial_speed": "30 km/h"},
+              simulation={"step": "5 ms", "duration": "6 s", "output_step": "0.1 s"})
+    d["brake"] = {"model": "offline"}
+    train, cat = build(d)
+    folder = export(train, cat, tmp_path)
+    assert (folder / "series.bin").exists()
+    subprocess.run(["make", "-s"], cwd=folder, check=True, capture_output=True)
+    out = subprocess.run(["./run", "6"], cwd=folder, check=True, capture_output=True, text=True).stdout
+    got = dict(line.split()[:2] for line in out.splitlines())
+    res = Simulator(train, cat).run()
+    assert res.max_compression.max() > 2e3          # the brakes did apply (3.6 kN; 0 without them)
+    assert float(got["max_compression_N"]) == pytest.approx(res.max_compression.max(), rel=1e-9)
+    assert float(got["max_tension_N"]) == pytest.approx(res.max_tension.max(), rel=1e-9, abs=1e-6)

@@ -36,6 +36,16 @@ def loop_of(model: Model) -> LoopSpec:
                     series_offset=p["series"].offset, series_size=p["series"].size, link=model.links)
 
 
+def offline_series(train: Train, catalogue: Catalogue, duration: float, compiled: bool = True):
+    """The paper's route for ``brake.model: offline``: the brake pipe solved first, alone;
+    returns ((t0, dt, array (K, 2N) of cylinder and pipe gauge pressures), solve seconds),
+    or (None, 0) for the other brake models."""
+    if train.brake.model is not BrakeModel.OFFLINE:
+        return None, 0.0
+    bs = solve_offline(train, catalogue, train.brake.pneumatic, duration=duration + 1.0, compiled=compiled)
+    return (0.0, bs.t[1] - bs.t[0], np.hstack([bs.p_bc, bs.p_bp])), bs.wall
+
+
 class Simulator:
     """Simulate a :class:`Train`.
 
@@ -71,14 +81,7 @@ class Simulator:
         delay = int(round(delays.pop() / h)) if delays else 0
         S0, P = pack(self.model, tr, self.catalogue)
         v_stop = 0.01 if sim.stop_when_stopped else 0.0
-        series, pneu_wall = None, 0.0
-        if tr.brake.model is BrakeModel.OFFLINE:
-            # the paper's route: solve the brake pipe first, feed the cylinder pressures in
-            bs = solve_offline(tr, self.catalogue, tr.brake.pneumatic, duration=T + 1.0,
-                               compiled=self.kernel.backend is Backend.COMPILED)
-            dts = bs.t[1] - bs.t[0]
-            series = (0.0, dts, np.hstack([bs.p_bc, bs.p_bp]))
-            pneu_wall = bs.wall
+        series, pneu_wall = offline_series(tr, self.catalogue, T, self.kernel.backend is Backend.COMPILED)
         out = self.kernel.run(S0, P, 0.0, h, nsteps, stride, delay, v_stop=v_stop, series=series)
         if out.status not in (Status.OK, Status.STOPPED):
             raise SimulationError(self._describe_failure(out, h))
