@@ -67,6 +67,29 @@ RUN_ARGS: tuple[Field, ...] = (
     Field("info", "out_int", "steps done, records written, bad index, bad step [4]"),
 )
 
+# the adjoint (reverse) sweep of a smooth max of the coupler forces: codegen/adjoint.c
+ADJ_ARGS: tuple[Field, ...] = (
+    Field("nS", "int", "state size (checked against the step function)"),
+    Field("nP", "int", "parameter size (checked)"),
+    Field("nC", "int", "couplers (checked)"),
+    Field("S0", "in", "initial state [nS]"),
+    Field("P0", "in", "parameters [nP]"),
+    Field("t0", "real", "start time [s]"),
+    Field("h", "real", "step [s]"),
+    Field("nsteps", "int", "steps"),
+    Field("delay", "int", "radio delay [steps]"),
+    Field("sign", "real", "+1: smooth max of the tension, -1: of the compression"),
+    Field("rho", "real", "sharpness of the log-sum-exp (dimensionless, on F / F_ref)"),
+    Field("F_ref", "real", "force scale of the log-sum-exp [N]"),
+    Field("backward", "int", "1: the reverse sweep too, 0: only J (the forward run)"),
+    Field("tape", "out", "states of every step [(nsteps + 1) x nS] (workspace)"),
+    Field("u_tape", "out", "driver command of every step [nsteps + 1] (workspace)"),
+    Field("F_tape", "out", "coupler forces of every step [nsteps x nC] (workspace)"),
+    Field("J", "out", "smooth max, exact max [2]"),
+    Field("dJ_dP", "out", "gradient with respect to P [nP]"),
+    Field("dJ_dS0", "out", "gradient with respect to S0 [nS]"),
+)
+
 INFO_SIZE = 4
 EXT_COLUMNS = 4
 
@@ -77,10 +100,13 @@ _CTYPES = {"int": ctypes.c_int64, "real": ctypes.c_double, "in": ctypes.POINTER(
 STRUCT = "symtrain_run_args"
 
 
-def c_struct() -> str:
-    lines = [f"typedef struct {STRUCT} {{"]
-    lines += [f"  {_C[f.kind]} {f.name};  /* {f.doc} */" for f in RUN_ARGS]
-    lines.append(f"}} {STRUCT};")
+ADJ_STRUCT = "symtrain_adj_args"
+
+
+def c_struct(name: str = STRUCT, fields: tuple[Field, ...] = RUN_ARGS) -> str:
+    lines = [f"typedef struct {name} {{"]
+    lines += [f"  {_C[f.kind]} {f.name};  /* {f.doc} */" for f in fields]
+    lines.append(f"}} {name};")
     return "\n".join(lines)
 
 
@@ -92,19 +118,24 @@ class RunArgs(ctypes.Structure):
     _fields_ = [(f.name, _CTYPES[f.kind]) for f in RUN_ARGS]
 
 
+class AdjArgs(ctypes.Structure):
+    _fields_ = [(f.name, _CTYPES[f.kind]) for f in ADJ_ARGS]
+
+
 INT64_MAX = 2 ** 63 - 1
 
 
-def fill(values: dict) -> RunArgs:
-    """A :class:`RunArgs` from ``values`` (numpy arrays for the pointer fields, which the
-    caller keeps alive).  Every field must be given; integers must fit int64."""
+def fill(values: dict, cls=RunArgs, fields: tuple[Field, ...] = RUN_ARGS):
+    """A ``cls`` struct (:class:`RunArgs` by default) from ``values`` (numpy arrays for the
+    pointer fields, which the caller keeps alive).  Every field must be given; integers
+    must fit int64."""
     import numpy as np
 
-    missing = [f.name for f in RUN_ARGS if f.name not in values]
+    missing = [f.name for f in fields if f.name not in values]
     if missing:
         raise KeyError(f"run arguments missing: {', '.join(missing)}")
-    a = RunArgs()
-    for f in RUN_ARGS:
+    a = cls()
+    for f in fields:
         v = values[f.name]
         if f.kind == "int":
             v = int(v)
@@ -123,5 +154,5 @@ def fill(values: dict) -> RunArgs:
     return a
 
 
-__all__ = ["Status", "RUN_ARGS", "RunArgs", "fill", "c_struct", "c_status", "STRUCT",
-           "INFO_SIZE", "EXT_COLUMNS"]
+__all__ = ["Status", "RUN_ARGS", "RunArgs", "ADJ_ARGS", "AdjArgs", "fill", "c_struct", "c_status", "STRUCT",
+           "ADJ_STRUCT", "INFO_SIZE", "EXT_COLUMNS"]

@@ -195,7 +195,11 @@ class Driver:
         e = v_target - v_lead
         raw = q["w_pid"] * q["scale"] * (q["Kp"] * e + q["Ki"] * I) + u_ff
         u = law.fmin(law.ramp(raw + 1, 1e-3) - 1, 1, 1e-3)
-        sat = ca.if_else(ca.logic_or(ca.logic_and(raw > 1, e > 0), ca.logic_and(raw < -1, e < 0)), 1, 0)
+        if law.smooth:      # the same switch, differentiable (gradients through the driver)
+            sat = (law.step(raw - 1, 1e-3) * law.step(e, 1e-3)
+                   + law.step(-raw - 1, 1e-3) * law.step(-e, 1e-3))
+        else:
+            sat = ca.if_else(ca.logic_or(ca.logic_and(raw > 1, e > 0), ca.logic_and(raw < -1, e < 0)), 1, 0)
         I_next = I + h * e * (1 - sat) * q["w_pid"]
         return ca.Function("driver", [v_lead, x_lead, t, I, h, p, prof, lim], [u, I_next, v_target],
                            ["v_lead", "x_lead", "t", "I", "h", "p", "profile", "limits"],

@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from symtrain.components import COUPLERS
-from symtrain.components.brake import signal_delays
+from symtrain.components.brake import load_device_pressure, signal_delays
 from symtrain.components.locomotive import Driver, Locomotive
 from symtrain.components.vehicle import Vehicle
 from symtrain.input.catalogue import Catalogue
@@ -163,4 +163,59 @@ def pack(model: Model, train: Train, cat: Catalogue) -> tuple[np.ndarray, np.nda
     return model.states.pack(S), P
 
 
-__all__ = ["pack", "brake_signals", "curve_resistance", "initial_positions", "loco_selection", "step_table"]
+def payload_map(train: Train, cat: Catalogue, model: Model):
+    """``params(payload[N], P_base) -> P``: the runtime vector as a function of every
+    vehicle's payload [kg], all else as in ``P_base``.
+
+    The payload-dependent entries are recomputed by the same packing code as :func:`pack`
+    (:meth:`Vehicle.pack` and, with the coupled brake, :meth:`Distributor.pack`, traced
+    with a symbolic payload), plus the driver's mass scaling (its gain ``scale`` and the
+    feed-forward column of the profile, both proportional to the train's equivalent mass).
+    Used for FMU parameters and for gradients with respect to the payloads.  Locomotive
+    entries do not depend on the payload.
+    """
+    import casadi as ca
+
+    from symtrain.components.pneumatic import Distributor
+    from symtrain.model.pneumatic import pneumatic_data
+
+    N, nR = model.N, len(Vehicle.RUNTIME)
+    pay, Pb = ca.SX.sym("payload", N), ca.SX.sym("P_base", model.params.size)
+    entries = [Pb[i] for i in range(model.params.size)]
+    delays, dist = brake_signals(train, cat)
+    blk = model.params.blocks
+    external = train.brake.model is not BrakeModel.EMPIRICAL
+    d = pneumatic_data() if model.pneu is not None else None
+    i_inv = Vehicle.RUNTIME.index("inv_m_eq")
+    m_eq = []
+    for k, v in enumerate(train.vehicles):
+        if v.is_loco:
+            m_eq.append(1.0 / Pb[blk["veh"].offset + k * nR + i_inv])
+            continue
+        col = Vehicle.pack(v.type.params, pay[k], False, cat.brake, v.brake_mode, train.manoeuvre.emergency,
+                           delays[k], dist[k], external)
+        for j in range(nR):
+            entries[blk["veh"].offset + k * nR + j] = col[j]
+        m_eq.append(1.0 / col[i_inv])
+        if model.pneu is not None:
+            b = model.pneu.params.blocks["dist"]
+            o = blk["pneu"].offset + b.offset
+            t_ep = train.brake.ep_delay if train.brake.ep_delay is not None else d["ep_delay"]
+            p_max = load_device_pressure(v.type.params, pay[k], v.type.params["tare"] + pay[k])
+            dcol = Distributor.pack(d, v.brake_mode, p_max, train.manoeuvre.electro_pneumatic, t_ep)
+            for j in range(b.rows):
+                entries[o + k * b.rows + j] = dcol[j]
+    # the driver's mass scaling: scale = sum(m_eq) / sum(F_max), and u_ff = scale * dv_ref/dt
+    i_sc = blk["driver"].offset + Driver.RUNTIME.index("scale")
+    scale_base = Pb[i_sc]
+    F_max = sum(train.vehicles[i].type.params["max_tractive_effort"] for i in train.locos) if train.locos else 1.0
+    scale = ca.sum1(ca.vertcat(*m_eq)) / F_max
+    entries[i_sc] = scale
+    cap = model.structure.tables.profile
+    for j in range(cap):
+        i = blk["profile"].offset + 2 * cap + j
+        entries[i] = ca.if_else(scale_base != 0, Pb[i] * scale / scale_base, Pb[i])
+    return ca.Function("params", [pay, Pb], [ca.vertcat(*entries)], ["payload", "P_base"], ["P"])
+
+
+__all__ = ["pack", "payload_map", "brake_signals", "curve_resistance", "initial_positions", "loco_selection", "step_table"]

@@ -30,6 +30,7 @@ from symtrain.components.vehicle import Vehicle
 from symtrain.core.errors import InputError
 from symtrain.core.options import BrakeModel, CompileOptions
 from symtrain.model import model_for, pack
+from symtrain.model.pack import payload_map
 from symtrain.simulation.simulator import Simulator, loop_of, offline_series, stepper_of
 
 TEMPLATES = Path(__file__).resolve().parent.parent / "codegen" / "templates"
@@ -331,41 +332,6 @@ def output_names(train, model) -> list[tuple[str, str, str]]:
     return out
 
 
-def payload_function(train, catalogue, model, P):
-    """``params(payload[N], P_base) -> P``: the runtime vector with the payload-dependent
-    entries recomputed by the same packing code (:meth:`Vehicle.pack`, traced symbolically)."""
-    import casadi as ca
-
-    from symtrain.components.brake import load_device_pressure
-    from symtrain.components.pneumatic import Distributor
-    from symtrain.model.pack import brake_signals
-    from symtrain.model.pneumatic import pneumatic_data
-
-    N, nR = model.N, len(Vehicle.RUNTIME)
-    pay, Pb = ca.SX.sym("payload", N), ca.SX.sym("P_base", model.params.size)
-    entries = [Pb[i] for i in range(model.params.size)]
-    delays, dist = brake_signals(train, catalogue)
-    off = model.params.blocks["veh"].offset
-    external = train.brake.model is not BrakeModel.EMPIRICAL
-    d = pneumatic_data() if model.pneu is not None else None
-    for k, v in enumerate(train.vehicles):
-        if v.is_loco:
-            continue
-        col = Vehicle.pack(v.type.params, pay[k], False, catalogue.brake, v.brake_mode, train.manoeuvre.emergency,
-                           delays[k], dist[k], external)
-        for j in range(nR):
-            entries[off + k * nR + j] = col[j]
-        if model.pneu is not None:
-            b = model.pneu.params.blocks["dist"]
-            o = model.params.blocks["pneu"].offset + b.offset
-            t_ep = train.brake.ep_delay if train.brake.ep_delay is not None else d["ep_delay"]
-            dcol = Distributor.pack(d, v.brake_mode, load_device_pressure(v.type.params, pay[k], v.type.params["tare"] + pay[k]),
-                                    train.manoeuvre.electro_pneumatic, t_ep)
-            for j in range(b.rows):
-                entries[o + k * b.rows + j] = dcol[j]
-    return ca.Function("params", [pay, Pb], [ca.vertcat(*entries)], ["payload", "P_base"], ["P"])
-
-
 def export_fmu(train, catalogue, out_dir) -> Path:
     """An FMI 2.0 Co-Simulation FMU of ``train``: ``out_dir/<slug>_<key8>.fmu`` (atomic).
 
@@ -386,7 +352,7 @@ def export_fmu(train, catalogue, out_dir) -> Path:
     model = model_for(train.structure())
     spec = stepper_of(model)
     S0, P = pack(model, train, catalogue)
-    params = payload_function(train, catalogue, model, P)
+    params = payload_map(train, catalogue, model)
     base = spec.bundle
     bundle = Bundle("FMU", base.functions + (("params", params),), sources=(STEPPER,), header=base.header,
                     header_name=base.header_name, exports=API, link=base.link)

@@ -1,0 +1,112 @@
+/* symtrain adjoint sweep: the gradient of a smooth maximum of the coupler forces over a
+ * whole run, with respect to every runtime parameter and the initial state.
+ *
+ * Compiled with the CasADi-generated `step` and its vector-Jacobian product `step_vjp`
+ * and the generated header symtrain_adjoint.h (argument struct, names, input/output
+ * positions).  Forward: the same fixed-step loop as runner.c (radio-delayed command of the
+ * remote locomotives included), every state kept on the tape.  The objective is
+ *
+ *     J = Fmax + F_ref / rho * log( sum_k sum_c exp(rho (s F_kc - Fmax) / F_ref) )
+ *
+ * (log-sum-exp over the couplers c and the steps k, s = +1 tension, -1 compression), which
+ * exceeds the exact maximum Fmax by at most F_ref log(n) / rho.  Backward: the adjoint
+ * lam_k = dJ/dS_k runs from the last step to the first through step_vjp, and the adjoint of
+ * the driver's command flows back through the radio delay line.  Cost: one forward run and
+ * one reverse sweep, whatever the number of parameters.
+ */
+#include <math.h>
+#include <stdint.h>
+#include <stdlib.h>
+#include <string.h>
+
+#ifndef casadi_real
+#define casadi_real double
+#endif
+#ifndef casadi_int
+#define casadi_int long long int
+#endif
+#include "symtrain_adjoint.h"
+
+int STEP(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int STEP_WORK(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+int STEP_VJP(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int STEP_VJP_WORK(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+const casadi_int* STEP_SPARSITY_IN(casadi_int i);
+const casadi_int* STEP_SPARSITY_OUT(casadi_int i);
+
+static int column(const casadi_int* sp, int64_t n)
+{
+  return sp != 0 && sp[0] == n && sp[1] == 1 && (sp[2] == 1 || sp[3] == n);
+}
+
+__attribute__((visibility("default")))
+int ADJOINT(const symtrain_adj_args* a)
+{
+  if (!a || !a->S0 || !a->P0 || !a->tape || !a->u_tape || !a->F_tape || !a->J || !a->dJ_dP || !a->dJ_dS0)
+    return ST_BADARG;
+  const int64_t nS = a->nS, nP = a->nP, nC = a->nC, n = a->nsteps, d = a->delay;
+  if (!column(STEP_SPARSITY_IN(STEP_IN_S), nS) || !column(STEP_SPARSITY_IN(STEP_IN_P), nP)) return ST_BADARG;
+  const casadi_int* spF = STEP_SPARSITY_OUT(STEP_OUT_F);
+  if (!spF || spF[0] != nC || spF[1] != 1 || nC < 1) return ST_BADARG;
+  if (n < 1 || d < 0 || !(a->h > 0) || !(a->rho > 0) || !(a->F_ref > 0) || fabs(a->sign) != 1.0) return ST_BADARG;
+  casadi_int a1, r1, i1, w1, a2, r2, i2, w2;
+  STEP_WORK(&a1, &r1, &i1, &w1);
+  STEP_VJP_WORK(&a2, &r2, &i2, &w2);
+  casadi_int na = a1 > a2 ? a1 : a2, nr = r1 > r2 ? r1 : r2, ni = i1 > i2 ? i1 : i2, nw = w1 > w2 ? w1 : w2;
+  const casadi_real** arg = malloc(sizeof(casadi_real*) * na);
+  casadi_real** res = malloc(sizeof(casadi_real*) * nr);
+  casadi_int* iw = malloc(sizeof(casadi_int) * (ni + 1));
+  casadi_real* w = malloc(sizeof(casadi_real) * (nw + 1));
+  double* lam = malloc(sizeof(double) * nS);
+  double* adj_S = malloc(sizeof(double) * nS);
+  double* adj_P = malloc(sizeof(double) * nP);
+  double* lamF = malloc(sizeof(double) * nC);
+  double* ring = malloc(sizeof(double) * (d > 0 ? d : 1));
+  int status = ST_OK;
+  if (!arg || !res || !iw || !w || !lam || !adj_S || !adj_P || !lamF || !ring) { status = ST_NOMEM; goto done; }
+  /* forward */
+  memcpy(a->tape, a->S0, sizeof(double) * nS);
+  double Fmax = -INFINITY;
+  for (int64_t k = 0; k < n; ++k) {
+    double t = a->t0 + (double)k * a->h, h = a->h;
+    double ud = (d > 0 && k >= d) ? a->u_tape[k - d] : 0.0;
+    arg[STEP_IN_S] = a->tape + k * nS; arg[STEP_IN_P] = a->P0; arg[STEP_IN_t] = &t; arg[STEP_IN_h] = &h;
+    arg[STEP_IN_u_del] = &ud;
+    res[STEP_OUT_S_next] = a->tape + (k + 1) * nS; res[STEP_OUT_u] = a->u_tape + k; res[STEP_OUT_F] = a->F_tape + k * nC;
+    if (STEP(arg, res, iw, w, 0)) { status = ST_EVAL; goto done; }
+    for (int64_t c = 0; c < nC; ++c) {
+      double f = a->sign * a->F_tape[k * nC + c];
+      if (!isfinite(f)) { status = ST_NONFINITE; goto done; }
+      if (f > Fmax) Fmax = f;
+    }
+    for (int64_t i = 0; i < nS; ++i) if (!isfinite(a->tape[(k + 1) * nS + i])) { status = ST_NONFINITE; goto done; }
+  }
+  double Z = 0.0, s = a->rho / a->F_ref;
+  for (int64_t k = 0; k < n * nC; ++k) Z += exp(s * (a->sign * a->F_tape[k] - Fmax));
+  a->J[0] = Fmax + log(Z) / s;
+  a->J[1] = Fmax;
+  if (!a->backward) goto done;
+  /* backward */
+  for (int64_t i = 0; i < nS; ++i) lam[i] = 0.0;
+  for (int64_t i = 0; i < nP; ++i) a->dJ_dP[i] = 0.0;
+  for (int64_t i = 0; i < (d > 0 ? d : 1); ++i) ring[i] = 0.0;
+  for (int64_t k = n - 1; k >= 0; --k) {
+    double t = a->t0 + (double)k * a->h, h = a->h;
+    double ud = (d > 0 && k >= d) ? a->u_tape[k - d] : 0.0;
+    double lam_u = d > 0 ? ring[k % d] : 0.0;      /* dJ/du_k through step k + d's delayed command */
+    double adj_ud = 0.0;
+    for (int64_t c = 0; c < nC; ++c) lamF[c] = a->sign * exp(s * (a->sign * a->F_tape[k * nC + c] - Fmax)) / Z;
+    arg[STEP_VJP_IN_S] = a->tape + k * nS; arg[STEP_VJP_IN_P] = a->P0; arg[STEP_VJP_IN_t] = &t;
+    arg[STEP_VJP_IN_h] = &h; arg[STEP_VJP_IN_u_del] = &ud; arg[STEP_VJP_IN_lam_S] = lam;
+    arg[STEP_VJP_IN_lam_u] = &lam_u; arg[STEP_VJP_IN_lam_F] = lamF;
+    res[STEP_VJP_OUT_adj_S] = adj_S; res[STEP_VJP_OUT_adj_P] = adj_P; res[STEP_VJP_OUT_adj_u_del] = &adj_ud;
+    if (STEP_VJP(arg, res, iw, w, 0)) { status = ST_EVAL; goto done; }
+    for (int64_t i = 0; i < nP; ++i) a->dJ_dP[i] += adj_P[i];
+    memcpy(lam, adj_S, sizeof(double) * nS);
+    if (d > 0) ring[k % d] = adj_ud;                 /* read by step k - d */
+  }
+  memcpy(a->dJ_dS0, lam, sizeof(double) * nS);
+done:
+  free(arg); free(res); free(iw); free(w); free(lam); free(adj_S); free(adj_P); free(lamF); free(ring);
+  return status;
+}

@@ -1,0 +1,133 @@
+"""Sensitivities of a run's in-train force peaks, by the adjoint of the compiled step.
+
+The quantity is a smooth maximum (log-sum-exp) of the coupler forces over all couplers
+and all steps of the train file's manoeuvre,
+
+.. math:: J = F_{max} + \\frac{F_{ref}}{\\rho} \\log \\sum_k \\sum_c e^{\\rho (s F_{kc} - F_{max}) / F_{ref}}
+
+(s = +1 for tension, -1 for compression), which lies between the exact maximum and the
+exact maximum plus :math:`F_{ref} \\log(n) / \\rho`; both are reported.  Its gradient with
+respect to **every** runtime parameter (masses, resistances, brake data, coupler
+stiffnesses and damping, tables, ...) and to the initial state comes from one forward run
+and one reverse sweep in C (:mod:`symtrain.codegen.adjoint`), whatever their number; the
+gradient with respect to each vehicle's payload follows by the chain rule through the
+packing code (:func:`symtrain.model.pack.payload_map`).
+
+Gradients need the smooth model: the train is rebuilt with every law smooth
+(``simulation.smoothing``), as in optimal control.  The radio delay (a whole number of
+steps) and the locomotive positions (a 0/1 selection) are not differentiable here.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from symtrain.codegen.adjoint import Adjoint, AdjointSpec
+from symtrain.core.options import BrakeModel, Smoothing
+from symtrain.model import model_for, pack
+from symtrain.model.pack import payload_map
+
+QUANTITIES = {"max_tension": 1.0, "max_compression": -1.0}
+
+
+@dataclass
+class Sensitivity:
+    """A smooth force peak and its gradients (SI: N, and N per unit of each parameter)."""
+
+    quantity: str
+    value: float                 # the smooth maximum J [N]
+    exact: float                 # the exact maximum over the same steps [N]
+    gap_bound: float             # J - exact <= gap_bound [N]
+    dJ_dpayload: np.ndarray      # [N/kg] per vehicle (0 for locomotives)
+    dJ_dP: np.ndarray            # [N per unit] per runtime parameter
+    names: list                  # (block, entry, instance) per runtime parameter
+    vehicles: list
+    wall: float                  # seconds: forward run + reverse sweep + chain rule
+
+    def largest(self, n: int = 10) -> list[tuple[str, float]]:
+        """The ``n`` runtime parameters with the largest |dJ/dP * P| (relative effect)."""
+        rows = [(f"{b}.{e}[{i}]", g) for (b, e, i), g in zip(self.names, self.dJ_dP) if g != 0.0]
+        return sorted(rows, key=lambda r: -abs(r[1]))[:n]
+
+
+def smooth_train(train):
+    sim = dataclasses.replace(train.simulation, smoothing=Smoothing(enabled=True, width=1e-4))
+    return dataclasses.replace(train, simulation=sim)
+
+
+def parameter_names(model, train) -> list:
+    """(block, entry, instance) of every entry of the runtime vector, from the layouts and
+    the components' RUNTIME names."""
+    from symtrain.components import COUPLERS
+    from symtrain.components.locomotive import Driver, Locomotive
+    from symtrain.components.vehicle import Vehicle
+    veh = [v.name for v in train.vehicles]
+    locos = [veh[i] for i in train.locos]
+    rows = {"veh": (Vehicle.RUNTIME, veh), "loco": (Locomotive.RUNTIME, locos), "driver": (Driver.RUNTIME, [""])}
+    for k, idx in model.groups.items():
+        rows[f"cp_{k}"] = (COUPLERS[k].RUNTIME, [f"{veh[i]}-{veh[i + 1]}" for i in idx])
+    out = []
+    for name, b in model.params.blocks.items():
+        for j in range(b.size):
+            if name in rows:
+                entries, inst = rows[name]
+                out.append((name, entries[j % b.rows], inst[j // b.rows]))
+            else:
+                out.append((name, str(j % b.rows), str(j // b.rows)))
+    return out
+
+
+def sensitivity(train, catalogue, quantity: str = "max_tension", rho: float = 200.0, F_ref: float = 1e5,
+                duration: float | None = None) -> Sensitivity:
+    """Gradient of the smooth max tension (or compression) of ``train``'s manoeuvre."""
+    import time
+    if quantity not in QUANTITIES:
+        raise ValueError(f"quantity must be one of {', '.join(QUANTITIES)}")
+    if train.brake.model is BrakeModel.OFFLINE:
+        raise ValueError("sensitivities need the brake inside the step: use brake.model empirical or coupled")
+    delays = {v.radio_delay for v in train.vehicles if v.role == "remote"}
+    if len(delays) > 1:
+        raise ValueError("all remote locomotives must share one radio delay")
+    tr = smooth_train(train)
+    model = model_for(tr.structure())
+    S0, P = pack(model, tr, catalogue)
+    h = tr.simulation.step
+    n = int(round((duration or tr.simulation.duration) / h))
+    delay = int(round(delays.pop() / h)) if delays else 0
+    w0 = time.perf_counter()
+    g = Adjoint(AdjointSpec(model.step, link=model.links)).gradient(
+        S0, P, 0.0, h, n, delay, QUANTITIES[quantity], rho, F_ref)
+    dP = g.dJ_dP.copy()
+    dP[model.params.blocks["series"].slice()] = 0.0     # written by the loop, not parameters
+    # chain rule through the packing code: dJ/dpayload = (dP/dpayload)^T dJ/dP
+    pmap = payload_map(tr, catalogue, model)
+    pay, Pb, v = ca.SX.sym("pay", model.N), ca.SX.sym("Pb", model.params.size), ca.SX.sym("v", model.params.size)
+    vjp = ca.Function("vjp", [pay, Pb, v], [ca.jtimes(pmap(pay, Pb), pay, v, True)])
+    payload = np.array([veh.payload for veh in tr.vehicles])
+    dpay = np.array(vjp(payload, P, dP)).ravel()
+    wall = time.perf_counter() - w0
+    return Sensitivity(quantity, g.J, g.max, F_ref * np.log(n * model.nC) / rho, dpay, dP,
+                       parameter_names(model, tr), [veh.name for veh in tr.vehicles], wall)
+
+
+def smooth_peak(train, catalogue, quantity: str = "max_tension", rho: float = 200.0, F_ref: float = 1e5,
+                payload=None, duration: float | None = None) -> float:
+    """The same smooth maximum J for given payloads (for finite-difference checks)."""
+    tr = smooth_train(train)
+    model = model_for(tr.structure())
+    S0, P = pack(model, tr, catalogue)
+    if payload is not None:
+        P = np.array(payload_map(tr, catalogue, model)(payload, P)).ravel()
+    delays = {v.radio_delay for v in tr.vehicles if v.role == "remote"}
+    h = tr.simulation.step
+    n = int(round((duration or tr.simulation.duration) / h))
+    g = Adjoint(AdjointSpec(model.step, link=model.links)).gradient(
+        S0, P, 0.0, h, n, int(round(delays.pop() / h)) if delays else 0, QUANTITIES[quantity], rho, F_ref,
+        backward=False)
+    return g.J
+
+
+__all__ = ["Sensitivity", "sensitivity", "smooth_peak", "QUANTITIES"]

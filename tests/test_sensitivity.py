@@ -1,0 +1,83 @@
+"""Sensitivities by the compiled adjoint: against central differences on the smooth model,
+for payloads (through the packing code) and raw runtime parameters."""
+import numpy as np
+import pytest
+
+from symtrain import Simulator
+from symtrain.codegen.adjoint import Adjoint, AdjointSpec
+from symtrain.model import model_for, pack
+from symtrain.ocp.sensitivity import sensitivity, smooth_peak, smooth_train
+
+from conftest import requires_cc
+from factories import build, train_dict
+
+pytestmark = requires_cc
+
+CONSIST = [{"type": "E402B", "role": "lead"}, {"type": "Sgmmns", "payload": "70 %", "count": 4},
+           {"type": "Sgmmns", "payload": "20 %", "count": 4}, {"type": "E402B", "role": "remote", "radio_delay": "0.5 s"}]
+
+
+def train(manoeuvre=None, duration="8 s"):
+    d = train_dict(CONSIST, manoeuvre=manoeuvre or {"kind": "custom", "profile": [
+        {"t": "0 s", "command": 0}, {"t": "1 s", "command": 0.7}, {"t": "6 s", "command": 0.7},
+        {"t": "7 s", "command": -0.4}]}, simulation={"step": "5 ms", "duration": duration, "output_step": "5 ms"})
+    return build(d)
+
+
+@pytest.mark.parametrize("quantity", ["max_tension", "max_compression"])
+def test_payload_gradient_matches_central_differences(quantity):
+    tr, cat = train()
+    s = sensitivity(tr, cat, quantity)
+    # the smooth max sits between the exact max and its bound, and the exact max is the
+    # simulator's (smooth model, every step)
+    res = Simulator(smooth_train(tr), cat).run()
+    exact = res.max_tension.max() if quantity == "max_tension" else res.max_compression.max()
+    assert s.exact == pytest.approx(exact, rel=1e-12)
+    assert s.exact <= s.value <= s.exact + s.gap_bound
+    pay = np.array([v.payload for v in tr.vehicles])
+    scale = np.max(np.abs(s.dJ_dpayload))
+    assert scale > 0 and np.all(s.dJ_dpayload[list(tr.locos)] == 0)
+    for k in (1, 4, 8):
+        dp = 1.0     # [kg]: the smooth contact laws are sharp (0.1 mm), larger steps truncate
+        pp, pm = pay.copy(), pay.copy()
+        pp[k] += dp
+        pm[k] -= dp
+        fd = (smooth_peak(tr, cat, quantity, payload=pp) - smooth_peak(tr, cat, quantity, payload=pm)) / (2 * dp)
+        assert abs(s.dJ_dpayload[k] - fd) <= 1e-4 * max(abs(fd), 1e-2 * scale), (k, s.dJ_dpayload[k], fd)
+
+
+def test_raw_parameter_gradient_matches_central_differences():
+    """A wagon's inertia, a draw-gear slope and a buffer spring, straight in the runtime
+    vector (steps chosen where the differences are neither truncation- nor
+    round-off-dominated)."""
+    tr, cat = train()
+    s = sensitivity(tr, cat)
+    st = smooth_train(tr)
+    model = model_for(st.structure())
+    S0, P = pack(model, st, cat)
+    adj = Adjoint(AdjointSpec(model.step))
+    h, n, delay = st.simulation.step, int(round(st.simulation.duration / st.simulation.step)), 100
+    names = s.names
+    for want, rel in ((("veh", "inv_m_eq", "wagon006"), 1e-4), (("cp_uic_screw", "dk2", "wagon004-wagon005"), 1e-3),
+                      (("cp_uic_screw", "k_s", "wagon002-wagon003"), 1e-2)):
+        j = names.index(want)
+        eps = rel * abs(P[j])
+        Pp, Pm = P.copy(), P.copy()
+        Pp[j] += eps
+        Pm[j] -= eps
+        fd = (adj.gradient(S0, Pp, 0.0, h, n, delay, backward=False).J
+              - adj.gradient(S0, Pm, 0.0, h, n, delay, backward=False).J) / (2 * eps)
+        assert s.dJ_dP[j] == pytest.approx(fd, rel=1e-4), want
+
+
+def test_gradient_through_the_pid_driver():
+    """With the PID start manoeuvre the driver's saturation switch is smooth too."""
+    tr, cat = train({"kind": "start", "acceleration": "0.1 m/s2"}, duration="6 s")
+    s = sensitivity(tr, cat)
+    pay = np.array([v.payload for v in tr.vehicles])
+    k = 3
+    pp, pm = pay.copy(), pay.copy()
+    pp[k] += 1.0
+    pm[k] -= 1.0
+    fd = (smooth_peak(tr, cat, payload=pp) - smooth_peak(tr, cat, payload=pm)) / 2.0
+    assert s.dJ_dpayload[k] == pytest.approx(fd, rel=1e-4, abs=1e-4 * np.max(np.abs(s.dJ_dpayload)))
