@@ -110,6 +110,58 @@ def cmd_export(args) -> int:
     return 0
 
 
+def cmd_sensitivity(args) -> int:
+    import numpy as np
+
+    from symtrain.input.config import DEFAULT_TRAIN, load
+    from symtrain.ocp.sensitivity import sensitivity
+    train, cat = load(Path(args.train) if args.train else DEFAULT_TRAIN)
+    try:
+        s = sensitivity(train, cat, args.quantity, rho=args.rho)
+    except ValueError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    q = args.quantity.replace("_", " ")
+    print(f"{train.name}: smooth {q} {s.value / 1e3:.2f} kN (exact {s.exact / 1e3:.2f} kN, smooth - exact "
+          f"<= {s.gap_bound / 1e3:.2f} kN), smooth model; adjoint {s.wall:.2f} s (+ {s.setup:.2f} s set-up)")
+    wag = [i for i, v in enumerate(train.vehicles) if not v.is_loco]
+    order = sorted(wag, key=lambda i: -abs(s.dJ_dpayload[i]))[:args.top]
+    print(f"  largest d({q})/d(payload), kN per tonne:")
+    for i in order:
+        print(f"    {s.vehicles[i]:<12} {s.dJ_dpayload[i]:+10.4f}")   # N/kg == kN/t
+    print("  largest runtime parameters by relative effect d J / d ln(p) [kN]:")
+    from symtrain.model import model_for, pack
+    from symtrain.ocp.sensitivity import smooth_train
+    st = smooth_train(train)
+    P = pack(model_for(st.structure()), st, cat)[1]
+    # component parameters only (geometry, placement and tables are not physical knobs here)
+    comp = np.array([b in ("veh", "loco", "driver") or b.startswith("cp_") for b, _, _ in s.names])
+    rel = np.where(comp, s.dJ_dP * P, 0.0)
+    for j in np.argsort(-np.abs(rel))[:args.top]:
+        b, e, inst = s.names[j]
+        print(f"    {b}.{e} [{inst}]".ljust(44) + f"{rel[j] / 1e3:+10.3f}")
+    if args.out:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        import json
+
+        from symtrain.simulation.plots import _pyplot
+        plt = _pyplot()
+        fig, ax = plt.subplots(figsize=(9, 3.5))
+        ax.bar(range(len(s.vehicles)), s.dJ_dpayload, color=["0.6" if v.is_loco else "C0" for v in train.vehicles])
+        ax.set_xlabel("vehicle (head = 0)")
+        ax.set_ylabel(f"d {q} / d payload [N/kg]")
+        ax.grid(alpha=0.3)
+        fig.tight_layout()
+        fig.savefig(out / f"sensitivity_{args.quantity}.png", dpi=120)
+        plt.close(fig)
+        (out / f"sensitivity_{args.quantity}.json").write_text(json.dumps({
+            "quantity": args.quantity, "smooth_N": s.value, "exact_N": s.exact, "gap_bound_N": s.gap_bound,
+            "vehicles": s.vehicles, "dJ_dpayload_N_per_kg": s.dJ_dpayload.tolist()}, indent=1))
+        print(f"  plot and values in {out}")
+    return 0
+
+
 def cmd_check(args) -> int:
     from symtrain.input.config import load
     train, _ = load(args.train)
@@ -156,6 +208,13 @@ def main(argv=None) -> int:
                     help="run: whole-manoeuvre C bundle; lib: stepping library (real-time/HiL) with an "
                          "example host; fmu: FMI 2.0 co-simulation FMU")
     ex.set_defaults(fn=cmd_export)
+    se = sub.add_parser("sensitivity", help="gradients of the peak coupler force (adjoint, smooth model)")
+    se.add_argument("train", nargs="?", help="YAML train file (default: the reference train)")
+    se.add_argument("--quantity", choices=("max_tension", "max_compression"), default="max_tension")
+    se.add_argument("--rho", type=float, default=200.0, help="log-sum-exp sharpness (on F / 100 kN)")
+    se.add_argument("--top", type=int, default=8)
+    se.add_argument("--out", help="folder for the plot and the values (JSON)")
+    se.set_defaults(fn=cmd_sensitivity)
     c = sub.add_parser("check", help="validate a train file without simulating")
     c.add_argument("train")
     c.set_defaults(fn=cmd_check)

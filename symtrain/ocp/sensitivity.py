@@ -46,6 +46,7 @@ class Sensitivity:
     names: list                  # (block, entry, instance) per runtime parameter
     vehicles: list
     wall: float                  # seconds: forward run + reverse sweep + chain rule
+    setup: float = 0.0           # seconds: building (or loading) the compiled sweep, the maps
 
     def largest(self, n: int = 10) -> list[tuple[str, float]]:
         """The ``n`` runtime parameters with the largest |dJ/dP * P| (relative effect)."""
@@ -97,20 +98,22 @@ def sensitivity(train, catalogue, quantity: str = "max_tension", rho: float = 20
     h = tr.simulation.step
     n = int(round((duration or tr.simulation.duration) / h))
     delay = int(round(delays.pop() / h)) if delays else 0
-    w0 = time.perf_counter()
-    g = Adjoint(AdjointSpec(model.step, link=model.links)).gradient(
-        S0, P, 0.0, h, n, delay, QUANTITIES[quantity], rho, F_ref)
-    dP = g.dJ_dP.copy()
-    dP[model.params.blocks["series"].slice()] = 0.0     # written by the loop, not parameters
-    # chain rule through the packing code: dJ/dpayload = (dP/dpayload)^T dJ/dP
+    t_setup = time.perf_counter()
+    adj = Adjoint(AdjointSpec(model.step, link=model.links))
     pmap = payload_map(tr, catalogue, model)
     pay, Pb, v = ca.SX.sym("pay", model.N), ca.SX.sym("Pb", model.params.size), ca.SX.sym("v", model.params.size)
     vjp = ca.Function("vjp", [pay, Pb, v], [ca.jtimes(pmap(pay, Pb), pay, v, True)])
+    setup = time.perf_counter() - t_setup
+    w0 = time.perf_counter()
+    g = adj.gradient(S0, P, 0.0, h, n, delay, QUANTITIES[quantity], rho, F_ref)
+    dP = g.dJ_dP.copy()
+    dP[model.params.blocks["series"].slice()] = 0.0     # written by the loop, not parameters
+    # chain rule through the packing code: dJ/dpayload = (dP/dpayload)^T dJ/dP
     payload = np.array([veh.payload for veh in tr.vehicles])
     dpay = np.array(vjp(payload, P, dP)).ravel()
     wall = time.perf_counter() - w0
     return Sensitivity(quantity, g.J, g.max, F_ref * np.log(n * model.nC) / rho, dpay, dP,
-                       parameter_names(model, tr), [veh.name for veh in tr.vehicles], wall)
+                       parameter_names(model, tr), [veh.name for veh in tr.vehicles], wall, setup)
 
 
 def smooth_peak(train, catalogue, quantity: str = "max_tension", rho: float = 200.0, F_ref: float = 1e5,
