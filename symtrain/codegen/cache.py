@@ -120,7 +120,7 @@ class Bundle:
         cg = ca.CodeGenerator(f"{gen}.c", {"with_header": False})
         named = {}
         for role, f in self.functions:
-            named[role] = renamed(f, prefix + role)
+            named[role] = renamed(f, symbol_name(prefix, role))
             cg.add(named[role])
         out = {f"{gen}.c": cg.dump()}
         if self.header is not None:     # from the Functions as generated (work sizes, names)
@@ -152,6 +152,13 @@ def prefix_of(key: str) -> str:
     return f"symtrain_{key[:16]}_"
 
 
+def symbol_name(prefix: str, role: str) -> str:
+    """The exported name of ``role``: ``<prefix><role>``, except that a role ``jac_<r>``
+    is exported as ``jac_<prefix><r>``, the name under which CasADi's external-function
+    loader finds the Jacobian of ``<prefix><r>`` (so compiled derivatives are used)."""
+    return f"jac_{prefix}{role[4:]}" if role.startswith("jac_") else prefix + role
+
+
 def renamed(f: ca.Function, name: str) -> ca.Function:
     ins = [ca.MX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(f.n_in())]
     return ca.Function(name, ins, f.call(ins), f.name_in(), f.name_out())
@@ -176,11 +183,11 @@ class Library:
         return self.path.parent
 
     def symbol(self, role: str):
-        return getattr(self.cdll, self.prefix + role)
+        return getattr(self.cdll, symbol_name(self.prefix, role))
 
     def external(self, role: str) -> ca.Function:
         """The CasADi Function ``role`` evaluated from this library."""
-        return ca.external(self.prefix + role, str(self.path))
+        return ca.external(symbol_name(self.prefix, role), str(self.path))
 
 
 _LOADED: dict[str, Library] = {}
@@ -239,9 +246,9 @@ def _open_entry(bundle: Bundle, key: str, folder: Path, report: bool) -> Library
         else:
             pre = prefix_of(key)
             roles = [r for r, _ in bundle.functions] + list(bundle.exports)
-            missing = [r for r in roles if not hasattr(cdll, pre + r)]
+            missing = [symbol_name(pre, r) for r in roles if not hasattr(cdll, symbol_name(pre, r))]
             if missing:
-                problem = f"lacks the symbols {', '.join(pre + r for r in missing)}"
+                problem = f"lacks the symbols {', '.join(missing)}"
             else:
                 lib = Library(key, so, False, 0.0, cdll)
     if problem is not None:
