@@ -44,6 +44,7 @@ from symtrain.components.brake import LOAD_DEVICES, commanded_drop, distributor_
 
 G = 9.80665  # standard gravity [m/s^2]
 RHO_AIR = 1.225  # [kg/m^3] air density for the Davis C term
+STICTION_SMOOTHING = 100.0  # [N] width of the smooth Coulomb clip (smooth variant only)
 BLOCK_TYPES = ("cast_iron", "composite")
 
 # parameters of every vehicle type (wagons and locomotives), catalogue names and meaning
@@ -221,7 +222,9 @@ class Vehicle(Component):
         q = dict(zip(cls.RUNTIME, ca.vertsplit(p)))
         F_o = Ff - Fr + Fx - q["B_run"] * v - q["C_run"] * v * law.absv(v) - F_grade
         z = v / (q["inv_m_eq"] * h) + F_o
-        F_c = z - law.ramp(z - F_coul) + law.ramp(-F_coul - z)
+        # smooth variant: a 100 N transition, so a stuck vehicle's breakaway has a gradient
+        # (an optimiser starting from standstill sees that more effort moves the train)
+        F_c = z - law.ramp(z - F_coul, STICTION_SMOOTHING) + law.ramp(-F_coul - z, STICTION_SMOOTHING)
         a = (F_o - F_c) * q["inv_m_eq"]
         return ca.Function("vehicle", [v, Ff, Fr, Fx, p, h, F_grade, F_coul], [F_o - Fx - F_c, a],
                            ["v", "F_front", "F_rear", "F_ext", "p", "h", "F_grade", "F_coulomb"],

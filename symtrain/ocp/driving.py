@@ -202,8 +202,22 @@ def _compiled(H: ca.Function):
     (P, S0) are constants of the NLP, and their derivatives would multiply the code."""
     U, P, S0 = (ca.MX.sym(n, H.sparsity_in(i)) for i, n in enumerate(H.name_in()))
     out = H(U, P, S0)
-    dH = ca.Function("ocp_dH", [U, P, S0], [ca.jacobian(out[i], U) for i in range(3)],
-                     ["U", "P", "S0"], ["dg", "dS_end", "dE"])
+    # forward mode, one direction per command (2.4x cheaper here than ca.jacobian's choice);
+    # P and S0 get structurally zero seeds, so nothing is propagated for them
+    nU = H.numel_in(0)
+    # the directions in two halves, one per core (the machine has two)
+    half = (nU + 1) // 2
+    fwd = H.forward(half)
+    E = ca.MX.sym("E", nU, half)                      # seeds of one half (columns: directions)
+    seeds = [ca.reshape(E, H.size1_in(0), H.size2_in(0) * half), ca.MX(H.size1_in(1), half),
+             ca.MX(H.size1_in(2), half)]
+    d = fwd(U, P, S0, *out, *seeds)
+    part = ca.Function("ocp_dH_half", [U, P, S0, E], [ca.reshape(d[i], H.numel_out(i), half) for i in range(3)])
+    both = part.map(2, "thread", 2)
+    eye = np.zeros((nU, 2 * half))
+    eye[:, :nU] = np.eye(nU)
+    r = both(U, P, S0, ca.DM(eye))
+    dH = ca.Function("ocp_dH", [U, P, S0], [r[i][:, :nU] for i in range(3)], ["U", "P", "S0"], ["dg", "dS_end", "dE"])
     try:
         lib = compile_bundle(Bundle("driving problem", (("H", H), ("dH", dH))))
     except CompilerMissing:
@@ -242,16 +256,54 @@ class _Shooting(ca.Callback):
         return True
 
     def get_jacobian(self, name, inames, onames, opts):
-        U = ca.MX.sym("U", self.shapes_in[0])
-        nominal = [ca.MX.sym(f"o{i}", sp) for i, sp in enumerate(self.shapes_out)]
-        J = self.dH(U, self.P, self.S0)
-        f = ca.Function(name, [U] + nominal, list(J), inames, onames, opts)
+        f = _ShootingJacobian(name, self, inames, onames, opts)
         self._keep.append(f)
         return f
 
 
+class _ShootingJacobian(ca.Callback):
+    """dH/dU of :class:`_Shooting`, remembering the last point: IPOPT asks for the
+    objective gradient and the constraint Jacobian at the same commands, and one
+    evaluation of the compiled forward derivatives serves both."""
+
+    def __init__(self, name, parent, inames, onames, opts):
+        ca.Callback.__init__(self)
+        self.parent, self.inames, self.onames = parent, inames, onames
+        self._last = (None, None)
+        self.construct(name, opts)
+
+    def get_n_in(self):
+        return 1 + len(self.parent.shapes_out)
+
+    def get_n_out(self):
+        return len(self.parent.shapes_out)
+
+    def get_name_in(self, i):
+        return self.inames[i]
+
+    def get_name_out(self, i):
+        return self.onames[i]
+
+    def get_sparsity_in(self, i):
+        return self.parent.shapes_in[0] if i == 0 else self.parent.shapes_out[i - 1]
+
+    def get_sparsity_out(self, i):
+        nU = self.parent.shapes_in[0].numel()
+        return ca.Sparsity.dense(self.parent.shapes_out[i].numel(), nU)
+
+    def eval(self, arg):
+        U = np.array(arg[0])
+        key, val = self._last
+        if key is None or not np.array_equal(key, U):
+            val = list(self.parent.dH(arg[0], self.parent.P, self.parent.S0))
+            self._last = (U.copy(), val)
+        return val
+
+
 def _guess(prob: DrivingProblem, tr, cat, nG) -> np.ndarray:
-    """Per-interval mean of the PID driver's command of the train file's manoeuvre."""
+    """Per-interval mean of the PID driver's command of the train file's manoeuvre, scaled
+    down if that run breaks the force limits (a moving, roughly feasible start: from a
+    standstill the smooth stiction leaves little gradient at zero effort)."""
     from symtrain.simulation.simulator import Simulator
     sim = replace(tr.simulation, duration=prob.horizon, step=prob.step, output_step=prob.step)
     res = Simulator(replace(tr, simulation=sim), cat).run()
@@ -259,6 +311,9 @@ def _guess(prob: DrivingProblem, tr, cat, nG) -> np.ndarray:
     n = len(u) - 1
     idx = np.minimum((np.arange(n) * prob.intervals) // max(n, 1), prob.intervals - 1)
     per = np.array([u[:-1][idx == k].mean() if np.any(idx == k) else 0.0 for k in range(prob.intervals)])
+    over = max(res.max_tension.max() / prob.tension_max, res.max_compression.max() / prob.compression_max)
+    if over > 0.9:
+        per = per * 0.9 / over
     return np.tile(per, (nG, 1))
 
 
@@ -297,7 +352,10 @@ def single_shooting(prob: DrivingProblem, ipopt: dict | None = None, guess=None)
         ubg += [prob.rate_max * dt] * (nG * (N - 1))
     nlp = {"x": ca.vec(U), "f": f, "g": ca.vertcat(*g)}
     opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
-            "ipopt.hessian_approximation": "limited-memory", "ipopt.max_iter": 200, "ipopt.tol": 1e-6}
+            "ipopt.hessian_approximation": "limited-memory", "ipopt.max_iter": 200, "ipopt.tol": 1e-6,
+            "ipopt.mu_strategy": "adaptive", "ipopt.limited_memory_max_history": 20,
+            # the log-sum-exp path constraints are sharp: accept 1e-4 (relative to the limits)
+            "ipopt.acceptable_tol": 1e-4, "ipopt.acceptable_constr_viol_tol": 1e-4, "ipopt.acceptable_iter": 5}
     opts.update(ipopt or {})
     solver = ca.nlpsol("driving", "ipopt", nlp, opts)
     U0 = _guess(prob, tr, prob.catalogue, nG) if guess is None else np.broadcast_to(guess, (nG, N))
