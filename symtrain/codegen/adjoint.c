@@ -19,20 +19,8 @@
 #include <stdlib.h>
 #include <string.h>
 
-#ifndef casadi_real
-#define casadi_real double
-#endif
-#ifndef casadi_int
-#define casadi_int long long int
-#endif
 #include "symtrain_adjoint.h"
 
-int STEP(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int STEP_WORK(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-int STEP_VJP(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int STEP_VJP_WORK(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-const casadi_int* STEP_SPARSITY_IN(casadi_int i);
-const casadi_int* STEP_SPARSITY_OUT(casadi_int i);
 
 static int column(const casadi_int* sp, int64_t n)
 {

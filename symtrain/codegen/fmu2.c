@@ -22,9 +22,6 @@
 #include "symtrain_stepper.h"
 #include "symtrain_fmu.h"
 
-int FMU_PARAMS(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int FMU_PARAMS_WORK(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-
 typedef enum { PH_INSTANTIATED, PH_INIT, PH_STEP, PH_TERMINATED, PH_ERROR } phase_t;
 
 typedef struct {

@@ -90,13 +90,18 @@ _IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
 def function_macros(prefix: str, functions: dict, roles) -> list[str]:
     """C macros naming each generated Function ``<ROLE>`` (and its ``_WORK``, ``_SPARSITY_IN``,
-    ``_SPARSITY_OUT``) and the position of every named input and output
+    ``_SPARSITY_OUT``), their prototypes, and the position of every named input and output
     (``<ROLE>_IN_<name>``, ``<ROLE>_OUT_<name>``), from the Functions themselves."""
-    lines = []
+    lines = ["#ifndef casadi_real", "#define casadi_real double", "#endif",
+             "#ifndef casadi_int", "#define casadi_int long long int", "#endif"]
     for role in roles:
         f, up = functions[role], role.upper()
         for what in ("", "_work", "_sparsity_in", "_sparsity_out"):
             lines.append(f"#define {up}{what.upper()} {prefix}{role}{what}")
+        lines += [f"int {up}(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);",
+                  f"int {up}_WORK(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);",
+                  f"const casadi_int* {up}_SPARSITY_IN(casadi_int i);",
+                  f"const casadi_int* {up}_SPARSITY_OUT(casadi_int i);"]
         for kind, names in (("IN", f.name_in()), ("OUT", f.name_out())):
             for i, n in enumerate(names):
                 if not _IDENT.match(n):

@@ -32,22 +32,8 @@
 #define FTZ_OFF
 #endif
 
-#ifndef casadi_real
-#define casadi_real double
-#endif
-#ifndef casadi_int
-#define casadi_int long long int
-#endif
 #include "symtrain_loop.h"
 
-int STEP(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int STEP_WORK(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-const casadi_int* STEP_SPARSITY_IN(casadi_int i);
-const casadi_int* STEP_SPARSITY_OUT(casadi_int i);
-int OUTPUT(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int OUTPUT_WORK(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-const casadi_int* OUTPUT_SPARSITY_IN(casadi_int i);
-const casadi_int* OUTPUT_SPARSITY_OUT(casadi_int i);
 
 /* a dense column of n entries.  CasADi sparsity: {nrow, ncol, colind[ncol + 1], rows},
  * or {nrow, ncol, 1} for a dense matrix (colind[0] is 0 in the long form) */

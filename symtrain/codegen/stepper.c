@@ -26,18 +26,8 @@
 #include <stdint.h>
 #include <string.h>
 
-#ifndef casadi_real
-#define casadi_real double
-#endif
-#ifndef casadi_int
-#define casadi_int long long int
-#endif
 #include "symtrain_stepper.h"
 
-int STEP_IO(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int STEP_IO_WORK(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-int OUTPUT_IO(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int OUTPUT_IO_WORK(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 
 #define LIVE 0x53594d54  /* "SYMT": set by init, cleared by terminate */
 

@@ -5,15 +5,17 @@ kernel receives.  Nothing here changes the generated C.
 """
 from __future__ import annotations
 
+import casadi as ca
 import numpy as np
 
 from symtrain.components import COUPLERS
 from symtrain.components.brake import load_device_pressure, signal_delays
 from symtrain.components.locomotive import Driver, Locomotive
+from symtrain.components.pneumatic import Distributor
 from symtrain.components.vehicle import Vehicle
 from symtrain.input.catalogue import Catalogue
 from symtrain.model.assembly import Model
-from symtrain.model.pneumatic import pack_pneumatics
+from symtrain.model.pneumatic import pack_pneumatics, pneumatic_data
 from symtrain.model.tables import loco_selection, step_table
 from symtrain.core.options import BrakeModel
 from symtrain.input.train import Train
@@ -174,11 +176,6 @@ def payload_map(train: Train, cat: Catalogue, model: Model):
     Used for FMU parameters and for gradients with respect to the payloads.  Locomotive
     entries do not depend on the payload.
     """
-    import casadi as ca
-
-    from symtrain.components.pneumatic import Distributor
-    from symtrain.model.pneumatic import pneumatic_data
-
     N, nR = model.N, len(Vehicle.RUNTIME)
     pay, Pb = ca.SX.sym("payload", N), ca.SX.sym("P_base", model.params.size)
     entries = [Pb[i] for i in range(model.params.size)]

@@ -384,7 +384,7 @@ def export_fmu(train, catalogue, out_dir) -> Path:
     generated = renamed(params, prefix + "params")   # the work sizes of the Function as generated
     pz = {f"FMU_PARAMS_{k}_SZ": getattr(generated, f"sz_{k.lower()}")() for k in ("ARG", "RES", "IW", "W")}
     macros = function_macros(prefix, {"params": params}, ("params",))
-    macros = [m.replace("#define PARAMS", "#define FMU_PARAMS") for m in macros]
+    macros = [re.sub(r"\bPARAMS", "FMU_PARAMS", m) for m in macros]
     macros += [f"#define {k} {v}" for k, v in pz.items()]
 
     def arr(a):
