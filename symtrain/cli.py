@@ -162,6 +162,72 @@ def cmd_sensitivity(args) -> int:
     return 0
 
 
+def cmd_drive(args) -> int:
+    import csv
+
+    import numpy as np
+
+    from symtrain.input.config import DEFAULT_TRAIN, load
+    from symtrain.input.units import UnitError, parse_quantity
+    from symtrain.ocp import DrivingProblem
+    from symtrain.ocp.driving import playback
+    train, cat = load(Path(args.train) if args.train else DEFAULT_TRAIN)
+    try:
+        T = parse_quantity(args.horizon, "time")
+        lim_t = parse_quantity(args.tension_max, "force")
+        lim_c = parse_quantity(args.compression_max, "force")
+        dist = parse_quantity(args.distance, "length") if args.distance else None
+    except UnitError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    steps = max(1, int(np.ceil(T / (args.intervals * 0.015))))
+    prob = DrivingProblem(train, cat, horizon=T, intervals=args.intervals, steps=steps, tension_max=lim_t,
+                          compression_max=lim_c, distance=dist, stop=args.stop, groups=args.groups,
+                          w_energy=1.0 if args.objective == "energy" else 0.0,
+                          w_speed=1.0 if args.objective == "speed" else 0.0)
+    try:
+        sol = prob.solve()
+    except ValueError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    ex = playback(prob, sol.u.T)
+    print(f"{train.name}: {sol.status} after {sol.iterations} iterations ({sol.solve_seconds:.1f} s solve, "
+          f"{sol.setup_seconds:.1f} s set-up)")
+    print(f"  plan:  max tension {sol.F_max.max() / 1e3:.1f} kN, max compression {-sol.F_min.min() / 1e3:.1f} kN, "
+          f"energy {sol.energy / 1e6:.2f} MJ")
+    print(f"  exact: max tension {ex['F'].max() / 1e3:.1f} kN, max compression {-ex['F'].min() / 1e3:.1f} kN, "
+          f"energy {ex['energy'] / 1e6:.2f} MJ, distance {ex['x_lead'][-1] - ex['x_lead'][0]:.1f} m, "
+          f"final speed {ex['v_lead'][-1] * 3.6:.1f} km/h")
+    out = Path(args.out) if args.out else Path("symtrain-out") / f"{train.name}-drive"
+    from symtrain.core.files import replaced_folder
+    with replaced_folder(out) as tmp:
+        with open(tmp / "commands.csv", "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(["t_from_s", "t_to_s"] + ["+".join(g) for g in sol.groups])
+            for k in range(prob.intervals):
+                w.writerow([f"{sol.t[k]:.6g}", f"{sol.t[k + 1]:.6g}"] + [f"{u:.6f}" for u in sol.u[k]])
+        t = np.arange(len(ex["x_lead"])) * prob.step
+        np.savez_compressed(tmp / "trajectory.npz", t=t, F=ex["F"], x_lead=ex["x_lead"], v_lead=ex["v_lead"])
+        from symtrain.simulation.plots import _pyplot
+        plt = _pyplot()
+        fig, ax = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+        ax[0].fill_between(t, ex["F"].min(axis=1) / 1e3, ex["F"].max(axis=1) / 1e3, alpha=0.4, label="envelope (exact)")
+        ax[0].axhline(lim_t / 1e3, color="r", lw=0.8, label="limits")
+        ax[0].axhline(-lim_c / 1e3, color="r", lw=0.8)
+        ax[0].set_ylabel("coupler force [kN]")
+        ax[0].legend()
+        for g, name in enumerate(sol.groups):
+            ax[1].step(sol.t, np.append(sol.u[:, g], sol.u[-1, g]), where="post", label="+".join(name))
+        ax[1].set_ylabel("command")
+        ax[1].set_xlabel("time [s]")
+        ax[1].legend()
+        fig.tight_layout()
+        fig.savefig(tmp / "drive.png", dpi=110)
+        plt.close(fig)
+    print(f"  commands, trajectory and plot in {out}")
+    return 0 if sol.success else 3
+
+
 def cmd_check(args) -> int:
     from symtrain.input.config import load
     train, _ = load(args.train)
@@ -215,6 +281,18 @@ def main(argv=None) -> int:
     se.add_argument("--top", type=int, default=8)
     se.add_argument("--out", help="folder for the plot and the values (JSON)")
     se.set_defaults(fn=cmd_sensitivity)
+    dr = sub.add_parser("drive", help="optimal commands under in-train force limits (smooth model, IPOPT)")
+    dr.add_argument("train", nargs="?", help="YAML train file (default: the reference train)")
+    dr.add_argument("--horizon", default="20 s")
+    dr.add_argument("--intervals", type=int, default=5)
+    dr.add_argument("--tension-max", default="150 kN")
+    dr.add_argument("--compression-max", default="300 kN")
+    dr.add_argument("--distance", help="the head must be this far on at the horizon (e.g. '500 m')")
+    dr.add_argument("--stop", action="store_true", help="at rest at the horizon")
+    dr.add_argument("--groups", choices=("single", "distributed"), default="single")
+    dr.add_argument("--objective", choices=("speed", "energy"), default="speed")
+    dr.add_argument("--out", help="result folder (default symtrain-out/<name>-drive)")
+    dr.set_defaults(fn=cmd_drive)
     c = sub.add_parser("check", help="validate a train file without simulating")
     c.add_argument("train")
     c.set_defaults(fn=cmd_check)
