@@ -8,8 +8,8 @@ starting from standstill over 20 s:
 
 1. the PID driver of the train file's start manoeuvre (0.1 m/s^2): its peak tension,
    distance and traction energy;
-2. the fastest start under a 150 kN tension limit at every step (maximise the final
-   speed): IPOPT status, iterations, set-up and solve times, the plan's peak force and the
+2. the fastest start under a tension limit at every step set to about 70 % of the PID
+   run's peak (60 / 150 / 400 kN: it binds), maximising the final speed: IPOPT status, iterations, set-up and solve times, the plan's peak force and the
    peak force, speed and distance of the commands played back with the exact laws;
 3. the least energy to cover the same distance as (2) in the same time under the limit.
 
@@ -60,8 +60,8 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="10 and 20 vehicles only")
     args = ap.parse_args()
-    F_lim = 150e3
-    print("optimal start from standstill, 20 s, tension <= 150 kN at every step (15 ms steps, 5 intervals)\n")
+    limits = {10: 60e3, 20: 150e3, 54: 400e3}
+    print("optimal start from standstill, 20 s, tension limit at every step (15 ms steps, 5 intervals)\n")
     hdr = (f"{'vehicles':>8} {'case':<22}{'status':<26}{'iter':>5}{'setup s':>9}{'solve s':>9}"
            f"{'plan Fmax':>11}{'exact Fmax':>12}{'v_end':>7}{'dist m':>8}{'energy MJ':>10}")
     print(hdr)
@@ -71,7 +71,9 @@ def main():
         print(f"{n:>8} {'PID driver':<22}{'-':<26}{'':>5}{'':>9}{'':>9}{'':>11}{F_pid / 1e3:>10.1f}k"
               f"{v_pid:>7.2f}{d_pid:>8.1f}{E_pid / 1e6:>10.2f}")
         groups = "distributed" if len(train.locos) > 1 else "single"
-        base = dict(horizon=20.0, intervals=5, steps=267, tension_max=F_lim, compression_max=300e3, groups=groups)
+        F_lim = limits[n]
+        print(f"{n:>8} {'tension limit':<22}{F_lim / 1e3:.0f} kN")
+        base = dict(horizon=20.0, intervals=5, steps=267, tension_max=F_lim, compression_max=600e3, groups=groups)
         fast = DrivingProblem(train, cat, **base)
         sol = fast.solve()
         ex = playback(fast, sol.u.T)
