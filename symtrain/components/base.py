@@ -146,7 +146,7 @@ def clip(x, lo, hi):
     return ca.fmin(ca.fmax(x, lo), hi) if symbolic(x) else min(hi, max(lo, x))
 
 
-def select(_, a, b, c, d):
+def if_ge(a, b, c, d):
     """``c if a >= b else d`` for numbers and CasADi expressions alike."""
     if symbolic(a) or symbolic(b):
         return ca.if_else(a >= b, c, d)

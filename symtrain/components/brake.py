@@ -23,7 +23,7 @@ import casadi as ca
 import numpy as np
 
 from symtrain.components._law import Law
-from symtrain.components.base import Param, clip, positive, select
+from symtrain.components.base import Param, clip, if_ge, positive
 
 LOAD_DEVICES = ("changeover", "proportional", "none")
 
@@ -60,7 +60,7 @@ def load_device_pressure(params, payload: float, mass: float) -> float:
     if dev == "proportional" and p["capacity"] > 0:
         f = clip(payload / p["capacity"], 0.0, 1.0)
         return p["bc_max_empty"] + f * (p["bc_max_loaded"] - p["bc_max_empty"])
-    return select(None, mass, p["empty_loaded_threshold"], p["bc_max_loaded"], p["bc_max_empty"])
+    return if_ge(mass, p["empty_loaded_threshold"], p["bc_max_loaded"], p["bc_max_empty"])
 
 
 def commanded_drop(law: Law, t, t_signal, brake, cap):
