@@ -256,3 +256,16 @@ def test_standalone_export_carries_the_offline_brake_series(tmp_path):
     assert res.max_compression.max() > 2e3          # the brakes did apply (3.6 kN; 0 without them)
     assert float(got["max_compression_N"]) == pytest.approx(res.max_compression.max(), rel=1e-9)
     assert float(got["max_tension_N"]) == pytest.approx(res.max_tension.max(), rel=1e-9, abs=1e-6)
+
+
+def test_remote_with_zero_radio_delay_follows_the_lead_at_once():
+    """A radio-remote locomotive with a 0 s delay takes the lead's command in the same step
+    (it used to get no command at all: the delay line has no zero-length form)."""
+    consist = [{"type": "E402B", "role": "lead"}, {"type": "Sgmmns", "payload": "50 %", "count": 3},
+               {"type": "E402B", "role": "remote", "radio_delay": "0 s"}]
+    d = small(consist=consist, manoeuvre={"kind": "custom", "profile": [{"t": "0 s", "command": 0},
+                                                                        {"t": "0.1 s", "command": 0.5}]},
+              simulation={"step": "5 ms", "duration": "0.5 s", "output_step": "5 ms"})
+    res = Simulator(*build(d)).run()
+    assert res["F_dem"][-1, 1] > 0
+    assert np.allclose(res["F_dem"][:, 1], res["F_dem"][:, 0], rtol=1e-9, atol=1e-6)

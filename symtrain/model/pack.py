@@ -38,9 +38,15 @@ def vehicle_vector(train: Train, cat: Catalogue, delays: np.ndarray, dist: np.nd
     return np.array(cols).T
 
 
+def delayed(veh, step: float) -> bool:
+    """Does this locomotive take the radio-delayed command?  A remote whose delay rounds to
+    zero steps takes the current one (the loop's delay line has no zero-length form)."""
+    return veh.role == "remote" and round(veh.radio_delay / step) > 0
+
+
 def loco_vector(train: Train, cat: Catalogue) -> np.ndarray:
     cols = [Locomotive.pack(train.vehicles[i].type.params, cat.adhesion[train.adhesion], cat.contact,
-                            train.vehicles[i].role == "remote") for i in train.locos]
+                            delayed(train.vehicles[i], train.simulation.step)) for i in train.locos]
     return np.array(cols).T.reshape(len(Locomotive.RUNTIME), len(train.locos))
 
 
