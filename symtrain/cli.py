@@ -8,6 +8,7 @@ import time
 from pathlib import Path
 
 from symtrain.core.errors import InputError, SimulationError
+from symtrain.core.files import NotOurs
 
 
 def _print_summary(s: dict, out: Path | None) -> None:
@@ -42,7 +43,9 @@ def cmd_run(args) -> int:
     res.meta["setup_s"] = setup
     out = None
     if not args.no_save:
-        out = Path(args.out) if args.out else Path("symtrain-out") / train.name
+        # the train's name is a label, never a path: reduced to a safe folder name
+        from symtrain.simulation.export import slug
+        out = Path(args.out) if args.out else Path("symtrain-out") / slug(train.name)
         res.save(out, plots=not args.no_plots)
     s = res.summary()
     if args.json:
@@ -198,7 +201,8 @@ def cmd_drive(args) -> int:
     print(f"  exact: max tension {ex['F'].max() / 1e3:.1f} kN, max compression {-ex['F'].min() / 1e3:.1f} kN, "
           f"energy {ex['energy'] / 1e6:.2f} MJ, distance {ex['x_lead'][-1] - ex['x_lead'][0]:.1f} m, "
           f"final speed {ex['v_lead'][-1] * 3.6:.1f} km/h")
-    out = Path(args.out) if args.out else Path("symtrain-out") / f"{train.name}-drive"
+    from symtrain.simulation.export import slug
+    out = Path(args.out) if args.out else Path("symtrain-out") / f"{slug(train.name)}-drive"
     from symtrain.core.files import replaced_folder
     with replaced_folder(out) as tmp:
         with open(tmp / "commands.csv", "w", newline="") as fh:
@@ -305,6 +309,9 @@ def main(argv=None) -> int:
     except SimulationError as err:
         print(f"error: {err}", file=sys.stderr)
         return 3
+    except NotOurs as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -64,3 +64,28 @@ def test_cli_json(tmp_path):
     assert s["vehicles"] == 5 and len(s["couplers"]) == 4
     assert {"max_tension_kN", "t_max_tension_s", "max_compression_kN", "t_max_compression_s"} <= set(s["couplers"][0])
     assert (tmp_path / "o" / "summary.json").exists()
+
+
+def test_names_are_labels_and_foreign_folders_are_never_replaced(tmp_path):
+    """A train name that looks like a path stays inside symtrain-out/, and an output folder
+    symtrain did not write is refused (exit 2) with its files untouched."""
+    import yaml
+    victim = tmp_path / "victim"
+    victim.mkdir()
+    (victim / "thesis.tex").write_text("precious")
+    work = tmp_path / "work"
+    work.mkdir()
+    d = dict(D, name="../victim")
+    (work / "t.yaml").write_text(yaml.safe_dump(d))
+    p = subprocess.run([sys.executable, "-m", "symtrain.cli", "run", "t.yaml", "--no-plots"], cwd=work,
+                       capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    assert (work / "symtrain-out" / "victim" / "summary.json").exists()
+    p = subprocess.run([sys.executable, "-m", "symtrain.cli", "run", "t.yaml", "--no-plots", "--out", str(victim)],
+                       cwd=work, capture_output=True, text=True)
+    assert p.returncode == 2 and "not written by symtrain" in p.stderr and "Traceback" not in p.stderr
+    assert (victim / "thesis.tex").read_text() == "precious" and len(list(victim.iterdir())) == 1
+    # its own folder is replaced as before
+    p = subprocess.run([sys.executable, "-m", "symtrain.cli", "run", "t.yaml", "--no-plots"], cwd=work,
+                       capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr

@@ -13,19 +13,14 @@ from symtrain.codegen.cache import Bundle, prefix_of
 from symtrain.core.files import replaced_folder
 from symtrain.core.options import CompileOptions
 
-MARKER = ".symtrain-export"   # a folder with this file was written by symtrain
-
-
 def write_sources(bundle: Bundle, folder: Path, extra: dict, options: CompileOptions = CompileOptions()) -> str:
     """Write ``bundle``'s C and ``extra`` ({name: str | bytes}) into ``folder``; return the key.
 
-    An existing ``folder`` is replaced only if symtrain wrote it (it holds :data:`MARKER`).
+    An existing ``folder`` is replaced only if symtrain wrote it (see :mod:`symtrain.core.files`).
     """
     folder = Path(folder)
-    if folder.exists() and not (folder / MARKER).exists():
-        raise FileExistsError(f"{folder} exists and was not written by symtrain; not replacing it")
     key = bundle.key(options)
-    files = {**bundle.files(prefix_of(key)), **extra, MARKER: key + "\n"}
+    files = {**bundle.files(prefix_of(key)), **extra}
     with replaced_folder(folder) as tmp:
         for name, data in files.items():
             if Path(name).name != name or name in ("", ".", ".."):
@@ -34,4 +29,4 @@ def write_sources(bundle: Bundle, folder: Path, extra: dict, options: CompileOpt
     return key
 
 
-__all__ = ["write_sources", "MARKER"]
+__all__ = ["write_sources"]

@@ -1,4 +1,6 @@
-"""Writing a folder as a whole: nothing half-written is ever seen under its name."""
+"""Writing a folder as a whole: nothing half-written is ever seen under its name, and a
+folder symtrain did not write is never replaced (every folder it writes carries
+:data:`MARKER`)."""
 from __future__ import annotations
 
 import os
@@ -8,16 +10,28 @@ from contextlib import contextmanager
 from pathlib import Path
 
 
+MARKER = ".symtrain"
+
+
+class NotOurs(FileExistsError):
+    """The target exists and was not written by symtrain: it is left alone."""
+
+
 @contextmanager
 def replaced_folder(folder):
     """Yield a private temporary folder beside ``folder``; when the block succeeds it
     replaces ``folder`` in one rename (an old ``folder`` is moved aside first and then
-    removed).  On failure the temporary folder is removed and ``folder`` is untouched."""
+    removed).  On failure the temporary folder is removed and ``folder`` is untouched.
+    An existing ``folder`` without symtrain's marker (or a file) raises :class:`NotOurs`."""
     folder = Path(folder)
+    if folder.exists() and not (folder.is_dir() and (folder / MARKER).is_file()):
+        raise NotOurs(f"{folder} exists and was not written by symtrain; not replacing it "
+                      "(choose another output folder or remove it yourself)")
     folder.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.tmp-", dir=folder.parent))
     try:
         yield tmp
+        (tmp / MARKER).write_text("written by symtrain; replaced by its next run\n")
         if folder.exists():
             old = Path(tempfile.mkdtemp(prefix=f".{folder.name}.old-", dir=folder.parent))
             os.replace(folder, old / "previous")
