@@ -30,6 +30,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from symtrain import DEFAULT_TRAIN, Simulator, parse  # noqa: E402
+from symtrain.model.tables import loco_selection  # noqa: E402
 from symtrain.ocp import DrivingProblem  # noqa: E402
 from symtrain.ocp.driving import playback  # noqa: E402
 
@@ -48,10 +49,7 @@ def train_of(n: int):
 
 def pid_baseline(train, cat):
     res = Simulator(train, cat).run()
-    sel = np.zeros((len(train.vehicles), len(train.locos)))
-    for j, i in enumerate(train.locos):
-        sel[i, j] = 1.0
-    v_l = res["v"] @ sel
+    v_l = res["v"] @ loco_selection(train)
     E = float(np.sum((res["F_dem"][:-1] * v_l[:-1]).sum(axis=1)) * train.simulation.step)
     return res.max_tension.max(), res["x"][-1, 0] - res["x"][0, 0], res["v"][-1, 0], E
 

@@ -10,7 +10,7 @@ import yaml
 
 from symtrain import DEFAULT_TRAIN, Simulator, parse
 from symtrain.codegen.stepper import Stepper
-from symtrain.model import model_for, pack
+from symtrain.model import delay_steps, model_for, pack
 from symtrain.simulation.export import export_library
 from symtrain.simulation.simulator import stepper_of
 
@@ -43,8 +43,7 @@ def replay(train, cat, brake_from_outside=False):
         for name in ("brake",):
             P[model.params.blocks[name].slice()] = 0.0
     h = train.simulation.step
-    delays = {v.radio_delay for v in train.vehicles if v.role == "remote"}
-    st.init(S0, P, 0.0, h, int(round(delays.pop() / h)) if delays else 0)
+    st.init(S0, P, 0.0, h, delay_steps(train, h))
     if brake_from_outside:
         st.set_brake(sum(r for _, r in train.manoeuvre.brake_events), emergency=True)
     Fb = model.outputs.blocks["F"]

@@ -8,7 +8,7 @@ from functools import lru_cache
 
 from symtrain.core.options import Structure
 from symtrain.model.assembly import Model
-from symtrain.model.pack import pack
+from symtrain.model.pack import delay_steps, pack
 
 
 @lru_cache(maxsize=32)
@@ -18,4 +18,4 @@ def model_for(structure: Structure) -> Model:
     return Model(structure)
 
 
-__all__ = ["Model", "model_for", "pack"]
+__all__ = ["Model", "model_for", "pack", "delay_steps"]

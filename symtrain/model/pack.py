@@ -38,6 +38,15 @@ def vehicle_vector(train: Train, cat: Catalogue, delays: np.ndarray, dist: np.nd
     return np.array(cols).T
 
 
+def delay_steps(train: Train, step: float) -> int:
+    """The remote locomotives' radio delay in whole steps of ``step`` (0 without remotes).
+    The loop has one delay line, so all remotes must share one delay."""
+    delays = {v.radio_delay for v in train.vehicles if v.role == "remote"}
+    if len(delays) > 1:
+        raise ValueError("all remote locomotives must share one radio delay (one delay line)")
+    return int(round(delays.pop() / step)) if delays else 0
+
+
 def delayed(veh, step: float) -> bool:
     """Does this locomotive take the radio-delayed command?  A remote whose delay rounds to
     zero steps takes the current one (the loop's delay line has no zero-length form)."""
@@ -221,4 +230,4 @@ def payload_map(train: Train, cat: Catalogue, model: Model):
     return ca.Function("params", [pay, Pb], [ca.vertcat(*entries)], ["payload", "P_base"], ["P"])
 
 
-__all__ = ["pack", "payload_map", "brake_signals", "curve_resistance", "initial_positions", "loco_selection", "step_table"]
+__all__ = ["pack", "payload_map", "delay_steps", "brake_signals", "curve_resistance", "initial_positions", "loco_selection", "step_table"]

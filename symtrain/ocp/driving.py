@@ -41,7 +41,6 @@ sent its radio delay earlier.
 """
 from __future__ import annotations
 
-import dataclasses
 import time
 from dataclasses import dataclass, replace
 
@@ -50,8 +49,9 @@ import numpy as np
 
 from symtrain.codegen.cache import Bundle, CompilerMissing, compile_bundle
 from symtrain.components.locomotive import MAX_STABLE_STEP
-from symtrain.core.options import Smoothing
 from symtrain.model import model_for, pack
+from symtrain.model.tables import loco_selection
+from symtrain.ocp.sensitivity import smooth_train
 
 E_REF = 1e8     # [J] energy scale of the objective (~28 kWh)
 V_REF = 10.0    # [m/s]
@@ -125,8 +125,7 @@ class DrivingProblem:
         return self.horizon / (self.intervals * self.steps)
 
     def smooth_train(self):
-        sim = replace(self.train.simulation, smoothing=Smoothing(enabled=True, width=1e-4))
-        return replace(self.train, simulation=sim)
+        return smooth_train(self.train)
 
     def group_matrix(self) -> tuple[np.ndarray, list]:
         """(n_locos x n_groups) 0/1 matrix and the locomotive names of each group."""
@@ -397,9 +396,7 @@ def playback(prob: DrivingProblem, U, G=None, exact: bool = True) -> dict:
     st.init(S0, P, 0.0, prob.step, 0)
     ob = model.outputs.blocks
     lead = int(tr.lead)
-    sel = np.zeros((len(tr.vehicles), len(tr.locos)))
-    for j, i in enumerate(tr.locos):
-        sel[i, j] = 1.0
+    sel = loco_selection(tr)
     Fs, xs, vs, E = [], [], [], 0.0
     U = np.asarray(U, dtype=float).reshape(G.shape[1], prob.intervals)
     for k in range(prob.intervals):

@@ -27,7 +27,7 @@ import numpy as np
 
 from symtrain.codegen.adjoint import Adjoint, AdjointSpec
 from symtrain.core.options import BrakeModel, Smoothing
-from symtrain.model import model_for, pack
+from symtrain.model import delay_steps, model_for, pack
 from symtrain.model.pack import payload_map
 
 QUANTITIES = {"max_tension": 1.0, "max_compression": -1.0}
@@ -55,6 +55,7 @@ class Sensitivity:
 
 
 def smooth_train(train):
+    """``train`` with every law in its smooth variant (gradients: sensitivities and OCP)."""
     sim = dataclasses.replace(train.simulation, smoothing=Smoothing(enabled=True, width=1e-4))
     return dataclasses.replace(train, simulation=sim)
 
@@ -81,23 +82,28 @@ def parameter_names(model, train) -> list:
     return out
 
 
+def _setup(train, catalogue, duration, payload=None):
+    """The smooth train, its model, (S0, P) (with ``payload`` if given), step, steps and the
+    radio delay in steps — shared by the gradient and the plain peak."""
+    if train.brake.model is BrakeModel.OFFLINE:
+        raise ValueError("sensitivities need the brake inside the step: use brake.model empirical or coupled")
+    tr = smooth_train(train)
+    model = model_for(tr.structure())
+    S0, P = pack(model, tr, catalogue)
+    if payload is not None:
+        P = np.array(payload_map(tr, catalogue, model)(payload, P)).ravel()
+    h = tr.simulation.step
+    n = int(round((duration or tr.simulation.duration) / h))
+    return tr, model, S0, P, h, n, delay_steps(tr, h)
+
+
 def sensitivity(train, catalogue, quantity: str = "max_tension", rho: float = 200.0, F_ref: float = 1e5,
                 duration: float | None = None) -> Sensitivity:
     """Gradient of the smooth max tension (or compression) of ``train``'s manoeuvre."""
     import time
     if quantity not in QUANTITIES:
         raise ValueError(f"quantity must be one of {', '.join(QUANTITIES)}")
-    if train.brake.model is BrakeModel.OFFLINE:
-        raise ValueError("sensitivities need the brake inside the step: use brake.model empirical or coupled")
-    delays = {v.radio_delay for v in train.vehicles if v.role == "remote"}
-    if len(delays) > 1:
-        raise ValueError("all remote locomotives must share one radio delay")
-    tr = smooth_train(train)
-    model = model_for(tr.structure())
-    S0, P = pack(model, tr, catalogue)
-    h = tr.simulation.step
-    n = int(round((duration or tr.simulation.duration) / h))
-    delay = int(round(delays.pop() / h)) if delays else 0
+    tr, model, S0, P, h, n, delay = _setup(train, catalogue, duration)
     t_setup = time.perf_counter()
     adj = Adjoint(AdjointSpec(model.step, link=model.links))
     pmap = payload_map(tr, catalogue, model)
@@ -119,18 +125,9 @@ def sensitivity(train, catalogue, quantity: str = "max_tension", rho: float = 20
 def smooth_peak(train, catalogue, quantity: str = "max_tension", rho: float = 200.0, F_ref: float = 1e5,
                 payload=None, duration: float | None = None) -> float:
     """The same smooth maximum J for given payloads (for finite-difference checks)."""
-    tr = smooth_train(train)
-    model = model_for(tr.structure())
-    S0, P = pack(model, tr, catalogue)
-    if payload is not None:
-        P = np.array(payload_map(tr, catalogue, model)(payload, P)).ravel()
-    delays = {v.radio_delay for v in tr.vehicles if v.role == "remote"}
-    h = tr.simulation.step
-    n = int(round((duration or tr.simulation.duration) / h))
-    g = Adjoint(AdjointSpec(model.step, link=model.links)).gradient(
-        S0, P, 0.0, h, n, int(round(delays.pop() / h)) if delays else 0, QUANTITIES[quantity], rho, F_ref,
-        backward=False)
-    return g.J
+    tr, model, S0, P, h, n, delay = _setup(train, catalogue, duration, payload)
+    return Adjoint(AdjointSpec(model.step, link=model.links)).gradient(
+        S0, P, 0.0, h, n, delay, QUANTITIES[quantity], rho, F_ref, backward=False).J
 
 
 __all__ = ["Sensitivity", "sensitivity", "smooth_peak", "QUANTITIES"]

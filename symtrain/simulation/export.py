@@ -29,7 +29,7 @@ from symtrain.codegen.export import write_sources
 from symtrain.components.vehicle import Vehicle
 from symtrain.core.errors import InputError
 from symtrain.core.options import BrakeModel, CompileOptions
-from symtrain.model import model_for, pack
+from symtrain.model import delay_steps, model_for, pack
 from symtrain.model.pack import payload_map
 from symtrain.simulation.simulator import Simulator, loop_of, offline_series, stepper_of
 
@@ -130,7 +130,7 @@ def export(train, catalogue, out_dir) -> Path:
     if sys.byteorder != "little":
         S0, P = S0.byteswap(), P.byteswap()
     h = train.simulation.step
-    delay = _delay_steps(train, h)
+    delay = delay_steps(train, h)
     flags = " ".join(f for f in opts.flags if f not in ("-shared", "-fPIC"))
     # the offline brake's pressure series travels with the bundle (the run's duration + 1 s)
     series, _ = offline_series(train, catalogue, train.simulation.duration)
@@ -239,7 +239,7 @@ def export_library(train, catalogue, out_dir) -> Path:
     nL = max(model.nL, 1)
     U = np.repeat(res["u"][:, :1], nL, axis=1)
     h = train.simulation.step
-    delay = _delay_steps(train, h)
+    delay = delay_steps(train, h)
     hold = _hold(model, P, train)
     extra = {
         "replay.c": (TEMPLATES / "replay.c").read_text(),
@@ -265,11 +265,6 @@ def _blackboxes(model) -> dict:
 def _ldlibs(model) -> str:
     libs = "".join(f"-l:{Path(lib).name} " for lib in model.links)
     return f"-L. {libs}-Wl,-rpath,'$$ORIGIN' " if libs else ""
-
-
-def _delay_steps(train, h) -> int:
-    delays = {v.radio_delay for v in train.vehicles if v.role == "remote"}
-    return int(round(delays.pop() / h)) if delays else 0
 
 
 def _hold(model, P, train) -> float:

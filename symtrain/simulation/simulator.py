@@ -12,7 +12,7 @@ from symtrain.core.errors import SimulationError
 from symtrain.core.options import Backend, BrakeModel, CompileOptions
 from symtrain.input.catalogue import Catalogue
 from symtrain.input.train import Train
-from symtrain.model import Model, model_for, pack
+from symtrain.model import Model, delay_steps, model_for, pack
 from symtrain.simulation.brake import solve_offline
 from symtrain.simulation.results import Result
 
@@ -75,10 +75,7 @@ class Simulator:
         T = duration or sim.duration
         stride = max(1, int(round((output_step or sim.output_step) / h)))
         nsteps = int(round(T / h))
-        delays = {v.radio_delay for v in tr.vehicles if v.role == "remote"}
-        if len(delays) > 1:
-            raise ValueError("all remote locomotives must share one radio delay (one delay line)")
-        delay = int(round(delays.pop() / h)) if delays else 0
+        delay = delay_steps(tr, h)
         S0, P = pack(self.model, tr, self.catalogue)
         v_stop = 0.01 if sim.stop_when_stopped else 0.0
         series, pneu_wall = offline_series(tr, self.catalogue, T, self.kernel.backend is Backend.COMPILED)
