@@ -3,8 +3,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
+import warnings
 from pathlib import Path
 
 from symtrain.core.errors import InputError, SimulationError
@@ -12,12 +14,15 @@ from symtrain.core.files import NotOurs
 
 
 def _print_summary(s: dict, out: Path | None) -> None:
-    t, c = s["max_tension"], s["max_compression"]
+    def peak(p):
+        if p["coupler"] is None:
+            return "   (no coupler: a single vehicle)"
+        return f"{p['force_kN']:8.1f} kN  at coupler {p['coupler']:3d} ({p['between']}), t = {p['time_s']:.2f} s"
     lines = [
         f"train {s['train']}: {s['vehicles']} vehicles, {s['simulated_s']:.1f} s simulated "
         f"in {s['steps']} steps of {s['step_s'] * 1e3:g} ms",
-        f"  max tension     {t['force_kN']:8.1f} kN  at coupler {t['coupler']:3d} ({t['between']}), t = {t['time_s']:.2f} s",
-        f"  max compression {c['force_kN']:8.1f} kN  at coupler {c['coupler']:3d} ({c['between']}), t = {c['time_s']:.2f} s",
+        f"  max tension     {peak(s['max_tension'])}",
+        f"  max compression {peak(s['max_compression'])}",
         f"  final speed     {s['final_speed_kmh']:8.2f} km/h (head), distance {s['distance_m']:.1f} m",
         f"  run time        {s['run_time_s']:8.3f} s, real-time factor {s['real_time_factor']:.0f}x "
         f"({'compiled C' if s['compiled'] else 'CasADi VM'}; setup {s['setup_s']:.2f} s)",
@@ -57,12 +62,21 @@ def cmd_run(args) -> int:
 
 
 def cmd_study(args) -> int:
-    from symtrain.studies.study import load_spec, run_study
+    from symtrain.simulation.export import slug
+    from symtrain.studies.study import StudyInterrupted, load_spec, run_study
     spec = load_spec(args.study)
-    out = Path(args.out) if args.out else Path("symtrain-studies") / spec.name
-    rep = run_study(spec, out, scheduler=args.scheduler, workers=args.workers, progress=not args.no_progress)
-    print(f"study {spec.name}: {rep.runs} runs ({rep.ran_now} now, {rep.skipped} already done), "
-          f"{rep.failed} failed, {rep.compilations} kernel compilations, {rep.wall:.1f} s; results in {out}")
+    out = Path(args.out) if args.out else Path("symtrain-studies") / slug(spec.name)
+    try:
+        rep = run_study(spec, out, scheduler=args.scheduler, workers=args.workers,
+                        progress=not args.no_progress, retry_failed=args.retry_failed)
+    except StudyInterrupted as err:
+        print(str(err), file=sys.stderr)
+        return 130
+    extra = "".join([f", {rep.stale} re-run (input or code changed)" if rep.stale else "",
+                     f", {rep.retried} retried after a worker died" if rep.retried else ""])
+    print(f"study {spec.name}: {rep.runs} runs ({rep.ran_now} now, {rep.skipped} already done{extra}), "
+          f"{rep.failed} failed{' (--retry-failed runs them again)' if rep.failed else ''}, "
+          f"{rep.compilations} kernel compilations, {rep.wall:.1f} s; results in {out}")
     return 0
 
 
@@ -241,6 +255,10 @@ def cmd_check(args) -> int:
     return 0
 
 
+def _one_line_warning(message, category, filename, lineno, file=None, line=None):
+    print(f"warning: {message}", file=sys.stderr if file is None else file)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="symtrain", description="Longitudinal dynamics of freight trains")
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -258,6 +276,7 @@ def main(argv=None) -> int:
     st.add_argument("--scheduler", help="Dask scheduler address; default: a local process pool")
     st.add_argument("--workers", type=int, help="local pool size (default: all cores)")
     st.add_argument("--no-progress", action="store_true")
+    st.add_argument("--retry-failed", action="store_true", help="run the failed rows again")
     st.set_defaults(fn=cmd_study)
     op = sub.add_parser("optimise", help="reorder wagons and place locomotives to reduce in-train forces (GNA)")
     op.add_argument("train", nargs="?", help="YAML train file (default: the reference train)")
@@ -301,8 +320,17 @@ def main(argv=None) -> int:
     c.add_argument("train")
     c.set_defaults(fn=cmd_check)
     args = ap.parse_args(argv)
+    warnings.showwarning = _one_line_warning
     try:
         return args.fn(args)
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        # the reader went away (``symtrain run | head -1``): nothing more to say to it
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 0
     except InputError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

@@ -84,20 +84,20 @@ def test_negative_mass():
 
 
 def test_missing_field():
-    d = train_dict([LEAD])
+    d = train_dict([LEAD, {"type": "Sgmmns"}])
     del d["manoeuvre"]
     assert "manoeuvre: missing required field" in _err(d)
 
 
 def test_unknown_key():
-    d = train_dict([LEAD])
+    d = train_dict([LEAD, {"type": "Sgmmns"}])
     d["simulation"]["stepsize"] = "1 ms"
     msg = _err(d)
     assert "simulation.stepsize: unknown key" in msg and "step" in msg
 
 
 def test_wrong_unit_names_the_field():
-    d = train_dict([LEAD])
+    d = train_dict([LEAD, {"type": "Sgmmns"}])
     d["simulation"]["step"] = "5 kN"
     msg = _err(d)
     assert "simulation.step" in msg and "time" in msg

@@ -22,10 +22,12 @@ in-process memo of compiled artefacts.
 from __future__ import annotations
 
 import ctypes
+import errno
 import fcntl
 import hashlib
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -41,8 +43,11 @@ from typing import Callable
 import casadi as ca
 
 from symtrain.core.options import CompileOptions
+from symtrain.core.process import die_with_parent
 
 STALE_SECONDS = 3600  # leftover temp folders older than this belong to dead builds
+LOCK_TIMEOUT = 900    # [s] waiting for another process's build of the same key
+_TMP = re.compile(r"^tmp-\d+-[0-9a-f]{8}-[A-Za-z0-9_]{8}$")   # the build folders _build names
 PLACEHOLDER = "symtrain_0000000000000000_"
 MANIFEST = "manifest.json"
 
@@ -215,19 +220,47 @@ def compile_bundle(bundle: Bundle, options: CompileOptions = CompileOptions()) -
     folder = root / key[:24]
     lib = _open_entry(bundle, key, folder, report=True)
     if lib is None:
-        root.mkdir(parents=True, exist_ok=True)
-        with locked(root / f"{key[:24]}.lock"):
-            lib = _open_entry(bundle, key, folder, report=False)   # built while we waited?
-            if lib is None:
-                t0 = time.perf_counter()
-                _build(bundle, key, folder, options)
-                lib = _open_entry(bundle, key, folder, report=True)
-                if lib is None:
-                    raise BuildError(f"{bundle.label}: the library just built in {folder} does not load")
-                lib.built_now, lib.build_seconds = True, time.perf_counter() - t0
-                _STATS["builds"] += 1
+        try:
+            lib = _build_locked(bundle, key, root, options)
+        except OSError as err:
+            if err.errno not in (errno.EACCES, errno.EPERM, errno.EROFS):
+                raise
+            # a shared read-only cache without this kernel: build it privately, not kept
+            private = _private_root()
+            print(f"symtrain: kernel cache {root} is not writable ({err.strerror}); building in "
+                  f"{private} for this process only (set SYMTRAIN_CACHE to a writable folder)",
+                  file=sys.stderr)
+            lib = _build_locked(bundle, key, private, options)
     _LOADED[key] = lib
     return lib
+
+
+def _build_locked(bundle: Bundle, key: str, root: Path, options: CompileOptions) -> Library:
+    folder = root / key[:24]
+    root.mkdir(parents=True, exist_ok=True)
+    with locked(root / f"{key[:24]}.lock"):
+        lib = _open_entry(bundle, key, folder, report=False)   # built while we waited?
+        if lib is None:
+            t0 = time.perf_counter()
+            _build(bundle, key, folder, options)
+            lib = _open_entry(bundle, key, folder, report=True)
+            if lib is None:
+                raise BuildError(f"{bundle.label}: the library just built in {folder} does not load")
+            lib.built_now, lib.build_seconds = True, time.perf_counter() - t0
+            _STATS["builds"] += 1
+    return lib
+
+
+_PRIVATE: list[Path] = []
+
+
+def _private_root() -> Path:
+    """A per-process build folder, removed at exit (used when the cache is read-only)."""
+    if not _PRIVATE:
+        import atexit
+        _PRIVATE.append(Path(tempfile.mkdtemp(prefix="symtrain-kernels-")))
+        atexit.register(shutil.rmtree, _PRIVATE[0], True)
+    return _PRIVATE[0]
 
 
 def _open_entry(bundle: Bundle, key: str, folder: Path, report: bool) -> Library | None:
@@ -281,11 +314,21 @@ def _verify(key: str, folder: Path, man: Path) -> tuple[str | None, Path | None]
 
 
 @contextmanager
-def locked(path: Path):
-    """Exclusive advisory lock on ``path`` (created if needed)."""
+def locked(path: Path, timeout: float = LOCK_TIMEOUT):
+    """Exclusive advisory lock on ``path`` (created if needed); :class:`BuildError` if
+    another process holds it for longer than ``timeout`` seconds."""
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path, "a+") as fh:
-        fcntl.flock(fh, fcntl.LOCK_EX)
+        t0 = time.monotonic()
+        while True:
+            try:
+                fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                break
+            except BlockingIOError:
+                if time.monotonic() - t0 > timeout:
+                    raise BuildError(f"waited {timeout:g} s for {path}: another process is still "
+                                     "building this kernel (or hangs); try again later") from None
+                time.sleep(0.05)
         try:
             yield
         finally:
@@ -293,10 +336,12 @@ def locked(path: Path):
 
 
 def sweep_stale(root: Path) -> None:
-    """Remove temp build folders of dead builds (only old ones: another process may be
-    building right now)."""
+    """Remove temp build folders of dead builds: only folders named as :func:`_build` names
+    them, and only old ones (another process may be building right now)."""
     now = time.time()
     for p in root.glob("tmp-*"):
+        if not (_TMP.match(p.name) and p.is_dir() and not p.is_symlink()):
+            continue
         try:
             if now - p.stat().st_mtime > STALE_SECONDS:
                 shutil.rmtree(p, ignore_errors=True)
@@ -321,7 +366,7 @@ def _build(bundle: Bundle, key: str, folder: Path, options: CompileOptions) -> N
         # hidden by -fvisibility=hidden
         cmd = [options.compiler, *options.flags, "-DGCC_HASCLASSVISIBILITY", f"-I{tmp}",
                "-o", str(tmp / lib_name), *units, *bundle.link_flags(), "-lm"]
-        proc = subprocess.run(cmd, capture_output=True, text=True)
+        proc = subprocess.run(cmd, capture_output=True, text=True, preexec_fn=die_with_parent)
         if proc.returncode != 0:
             raise BuildError(f"{bundle.label}: C compilation failed ({' '.join(cmd)}):\n{proc.stderr[-4000:]}")
         data = (tmp / lib_name).read_bytes()
@@ -331,6 +376,9 @@ def _build(bundle: Bundle, key: str, folder: Path, options: CompileOptions) -> N
                 "flags": list(options.flags), "command": cmd,
                 "roles": [r for r, _ in bundle.functions] + list(bundle.exports)}
         (tmp / MANIFEST).write_text(json.dumps(info, indent=1))
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o777 & ~umask)     # mkdtemp makes 0700: a shared cache must be readable
         if folder.exists():              # a bad entry left by a crash or a corruption
             shutil.rmtree(folder, ignore_errors=True)
         os.replace(tmp, folder)

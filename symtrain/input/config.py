@@ -6,22 +6,24 @@ documented in ``docs/input-format.md``.
 """
 from __future__ import annotations
 
+import math
 import warnings
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
-import yaml
 
-from symtrain.components.locomotive import MAX_STABLE_STEP as MAX_LOCO_STEP
-from symtrain.core.outputs import NAMES as OUTPUT_NAMES
+from symtrain.components.locomotive import MAX_STABLE_STEP as MAX_LOCO_STEP, Locomotive
+from symtrain.core import limits
+from symtrain.core.outputs import NAMES as OUTPUT_NAMES, OUTPUTS
 from symtrain.input.catalogue import Catalogue
 from symtrain.core.errors import InputError
 from symtrain.core.options import COMPONENT_KINDS, BrakeModel, PneumaticOptions, Smoothing, TableCapacity
 from symtrain.core.schemes import SCHEMES
 from symtrain.input.train import ROLES, BrakeSettings, Manoeuvre, Simulation, Track, Train, VehicleSpec
 from symtrain.input.generate import generate_consist
-from symtrain.input.units import UnitError, parse_quantity
+from symtrain.input.reader import read_yaml
+from symtrain.input.units import UnitError, parse_quantity, to_unit, unit_of
 
 DEFAULT_TRAIN = Path(__file__).resolve().parent.parent / "data" / "trains" / "reference.yaml"
 
@@ -32,6 +34,9 @@ class _Node:
     def __init__(self, file, path, raw, allowed):
         if not isinstance(raw, dict):
             raise InputError(file, path or "<top>", f"expected a mapping, got {type(raw).__name__}")
+        bad = [k for k in raw if not isinstance(k, str)]
+        if bad:
+            raise InputError(file, path or "<top>", f"expected names as keys, got {bad[0]!r}")
         unknown = set(raw) - set(allowed)
         if unknown:
             raise InputError(file, _join(path, sorted(map(str, unknown))[0]),
@@ -52,7 +57,7 @@ class _Node:
         return self.raw[key]
 
     def qty(self, key, dim, default=None, *, required=False, minimum=None, maximum=None,
-            strict_min=False):
+            strict_min=False, what=None):
         raw = self.get(key, default, required=required)
         if raw is None:
             return None
@@ -64,15 +69,43 @@ class _Node:
             except UnitError as err:
                 raise InputError(self.file, self.where(key), str(err).lstrip(": ")) from None
         if minimum is not None and (val < minimum or (strict_min and val == minimum)):
-            raise InputError(self.file, self.where(key),
-                             f"must be {'>' if strict_min else '>='} {minimum:g} (SI), got {raw!r}")
+            raise InputError(self.file, self.where(key), f"must be {'>' if strict_min else '>='} "
+                             f"{_in_unit(minimum, raw, dim)}{what or ''}, got {raw!r}")
         if maximum is not None and val > maximum:
-            raise InputError(self.file, self.where(key), f"must be <= {maximum:g} (SI), got {raw!r}")
+            raise InputError(self.file, self.where(key),
+                             f"must be <= {_in_unit(maximum, raw, dim)}{what or ''}, got {raw!r}")
+        return val
+
+    def string(self, key, default=None, *, required=False):
+        """A name (a label: it never becomes a path)."""
+        val = self.get(key, default, required=required)
+        if not isinstance(val, str) or not val.strip():
+            raise InputError(self.file, self.where(key), f"expected a name (text), got {val!r}")
+        return val
+
+    def integer(self, key, default, *, minimum=None, maximum=None):
+        """An integer: booleans and floats are refused, not rounded."""
+        val = self.get(key, default)
+        if isinstance(val, bool) or not isinstance(val, int):
+            raise InputError(self.file, self.where(key), f"expected an integer, got {val!r}")
+        if minimum is not None and val < minimum:
+            raise InputError(self.file, self.where(key), f"must be >= {minimum}, got {val}")
+        if maximum is not None and val > maximum:
+            raise InputError(self.file, self.where(key), f"must be <= {maximum}, got {val}")
+        return val
+
+    def mapping(self, key):
+        """An optional mapping of user-chosen names (``vehicle_types``, ...)."""
+        val = self.get(key, None)
+        if val is None:
+            return {}
+        if not isinstance(val, dict):
+            raise InputError(self.file, self.where(key), f"expected a mapping, got {type(val).__name__}")
         return val
 
     def choice(self, key, options, default):
         val = self.get(key, default)
-        if val not in options:
+        if not (val is None or isinstance(val, str)) or val not in options:
             raise InputError(self.file, self.where(key), f"expected one of {', '.join(map(str, options))}, got {val!r}")
         return val
 
@@ -89,6 +122,15 @@ class _Node:
         return val
 
 
+def _in_unit(limit_si: float, raw, dim: str) -> str:
+    """A limit in the unit the user wrote the value in (SI unit otherwise)."""
+    unit = unit_of(raw, dim)
+    return f"{to_unit(limit_si, unit):g}" + ("" if unit == "-" else f" {unit}")
+
+
+Node = _Node   # the strict mapping reader, shared with the study file
+
+
 def _join(path, key):
     if isinstance(key, int):
         return f"{path}[{key}]"
@@ -98,39 +140,45 @@ def _join(path, key):
 def load(path) -> tuple[Train, Catalogue]:
     """Read and validate a YAML train file.  Returns the train and its catalogue."""
     file = Path(path)
-    if not file.exists():
-        raise InputError(file, "", "file not found")
-    try:
-        raw = yaml.safe_load(file.read_text(encoding="utf-8"))
-    except yaml.YAMLError as err:
-        raise InputError(file, "", f"not valid YAML: {err}") from None
-    return parse(raw, file)
+    return parse(read_yaml(file, "input file"), file)
 
 
 def parse(raw, file="<input>") -> tuple[Train, Catalogue]:
     top = _Node(file, "", raw, ("name", "catalogue", "vehicle_types", "coupler_types", "train",
                                 "track", "adhesion", "manoeuvre", "simulation", "brake"))
-    extra = [(Path(file).parent / p) for p in top.listof("catalogue")]
+    catalogues = top.listof("catalogue")
+    for k, p in enumerate(catalogues):
+        if not isinstance(p, str) or not p.strip():
+            raise InputError(file, f"catalogue[{k}]", f"expected a folder (text), got {p!r}")
+    extra = [(Path(file).parent / p) for p in catalogues]
     cat = Catalogue(extra) if extra else Catalogue.bundled()
-    for name, item in (top.get("vehicle_types", {}) or {}).items():
-        n = _Node(file, f"vehicle_types.{name}", item, ("base", "params"))
-        cat.vehicles[name] = cat.derive_vehicle(n.get("base", required=True), name,
-                                                n.get("params", {}), file, n.path)
-    for name, item in (top.get("coupler_types", {}) or {}).items():
-        n = _Node(file, f"coupler_types.{name}", item, ("base", "params"))
-        cat.couplers[name] = cat.derive_coupler(n.get("base", required=True), name,
-                                                n.get("params", {}), file, n.path)
+    for field_, table, derive in (("vehicle_types", cat.vehicles, cat.derive_vehicle),
+                                  ("coupler_types", cat.couplers, cat.derive_coupler)):
+        for name, item in top.mapping(field_).items():
+            n = _Node(file, f"{field_}.{name}", item, ("base", "params"))
+            table[name] = derive(n.string("base", required=True), name, n.get("params", {}) or {},
+                                 file, n.path)
     tr = _Node(file, "train", top.get("train", required=True),
                ("consist", "generate", "coupler", "couplers", "brake_mode"))
+    name = top.string("name", Path(str(file)).stem) if top.has("name") else Path(str(file)).stem
     brake_mode = tr.choice("brake_mode", ("G", "P"), "G")
     if tr.has("consist") == tr.has("generate"):
         raise InputError(file, "train", "give exactly one of 'consist' (a list) or 'generate' (rules)")
     vehicles = _consist(tr, cat, file, brake_mode) if tr.has("consist") else _generate(tr, cat, file, brake_mode)
+    if len(vehicles) > limits.MAX_VEHICLES:
+        raise InputError(file, "train", f"{len(vehicles)} vehicles; at most {limits.MAX_VEHICLES}")
+    remotes = {v.radio_delay for v in vehicles if v.role == "remote"}
+    if len(remotes) > 1:
+        raise InputError(file, "train", "all remote locomotives must share one radio delay (one radio "
+                                        f"channel); found {', '.join(f'{d:g} s' for d in sorted(remotes))}")
     couplers = _couplers(tr, cat, file, len(vehicles))
     track = _track(file, top.get("track", {}) or {})
     adhesion = top.choice("adhesion", ("dry", "wet"), "dry")
     man = _manoeuvre(file, top.get("manoeuvre", required=True), cat)
-    sim = _simulation(file, top.get("simulation", {}) or {})
+    if (man.pid or any(c for _, _, c in man.profile)) and not any(v.is_loco for v in vehicles):
+        raise InputError(file, "manoeuvre", "a traction manoeuvre (start, a speed or command profile) "
+                                            "needs a locomotive in the train")
+    sim = _simulation(file, top.get("simulation", {}) or {}, vehicles, remotes)
     brake, ep = _brake(file, top.get("brake", {}) or {}, sim)
     if ep:
         man = replace(man, electro_pneumatic=True)
@@ -144,7 +192,7 @@ def parse(raw, file="<input>") -> tuple[Train, Catalogue]:
                            brake_events=_cap(len(man.brake_events), base=4),
                            limits=_cap(len(track.speed_limits), base=4))
     try:
-        train = Train(name=str(top.get("name", Path(str(file)).stem)), vehicles=tuple(vehicles),
+        train = Train(name=name, vehicles=tuple(vehicles),
                       couplers=tuple(couplers), track=track, manoeuvre=man, simulation=sim,
                       adhesion=adhesion, source=str(file), tables=tables, brake=brake)
     except ValueError as err:
@@ -161,13 +209,14 @@ def _cap(*n, base=16):
 
 
 def _vehicle(node: _Node, cat, file, name, brake_mode):
-    tname = node.get("type", required=True)
+    tname = node.string("type", required=True)
     if tname not in cat.vehicles:
         raise InputError(file, node.where("type"), f"unknown vehicle type {tname!r}; known: {', '.join(sorted(cat.vehicles))}")
     entry = cat.vehicles[tname]
     if entry.kind == "locomotive":
         role = node.choice("role", ROLES, "multiple")
-        delay = node.qty("radio_delay", "time", 1.0 if role == "remote" else 0.0, minimum=0.0)
+        delay = node.qty("radio_delay", "time", 1.0 if role == "remote" else 0.0, minimum=0.0,
+                         maximum=limits.MAX_COMMAND_DELAY)
         if node.has("payload"):
             raise InputError(file, node.where("payload"), "a locomotive carries no payload")
         return VehicleSpec(name, entry, 0.0, role, delay, node.choice("brake_mode", ("G", "P"), brake_mode))
@@ -186,11 +235,12 @@ def _consist(tr: _Node, cat, file, brake_mode):
     for k, item in enumerate(items):
         node = _Node(file, f"train.consist[{k}]", item,
                      ("type", "payload", "role", "radio_delay", "count", "brake_mode", "speed"))
-        count = node.get("count", 1)
-        if not isinstance(count, int) or count < 1:
-            raise InputError(file, node.where("count"), f"expected a positive integer, got {count!r}")
+        count = node.integer("count", 1, minimum=1, maximum=limits.MAX_VEHICLES)
+        if len(out) + count > limits.MAX_VEHICLES:
+            raise InputError(file, node.where("count"), f"the train would have {len(out) + count} vehicles; "
+                                                        f"at most {limits.MAX_VEHICLES}")
         for _ in range(count):
-            kind = cat.vehicles.get(node.get("type"), None)
+            kind = cat.vehicles.get(node.string("type", required=True), None)
             if kind is not None and kind.kind == "locomotive":
                 nl += 1
                 name = f"loco{nl}"
@@ -213,19 +263,22 @@ def _generate(tr: _Node, cat, file, brake_mode):
     g = _Node(file, "train.generate", tr.get("generate"),
               ("seed", "locomotive", "wagon", "max_mass", "max_length", "payload_min",
                "payload_max", "head_locomotives", "rear_locomotives", "radio_delay"))
-    seed = g.get("seed", 0)
-    if not isinstance(seed, int):
-        raise InputError(file, g.where("seed"), f"expected an integer seed, got {seed!r}")
-    loco_t, wagon_t = g.get("locomotive", "E402B"), g.get("wagon", "Sgmmns")
+    seed = g.integer("seed", 0, minimum=0, maximum=2 ** 63 - 1)
+    loco_t, wagon_t = g.string("locomotive", "E402B"), g.string("wagon", "Sgmmns")
     for key, t, kind in (("locomotive", loco_t, "locomotive"), ("wagon", wagon_t, "wagon")):
         if t not in cat.vehicles or cat.vehicles[t].kind != kind:
             raise InputError(file, g.where(key), f"expected a {kind} type from the catalogue, got {t!r}")
     max_mass = g.qty("max_mass", "mass", "3200 t", minimum=0.0, strict_min=True)
     max_len = g.qty("max_length", "length", "1500 m", minimum=0.0, strict_min=True)
     pmin = g.qty("payload_min", "ratio", 0.0, minimum=0.0, maximum=1.0)
-    pmax = g.qty("payload_max", "ratio", 1.0, minimum=pmin, maximum=1.0)
-    n_head, n_rear = g.get("head_locomotives", 2), g.get("rear_locomotives", 1)
-    delay = g.qty("radio_delay", "time", "1 s", minimum=0.0)
+    pmax = g.qty("payload_max", "ratio", 1.0, minimum=pmin, maximum=1.0, what=" (payload_min)")
+    n_head = g.integer("head_locomotives", 2, minimum=1, maximum=limits.MAX_VEHICLES)
+    n_rear = g.integer("rear_locomotives", 1, minimum=0, maximum=limits.MAX_VEHICLES)
+    delay = g.qty("radio_delay", "time", "1 s", minimum=0.0, maximum=limits.MAX_COMMAND_DELAY)
+    wagon_len = cat.vehicles[wagon_t].params["length"]
+    if max_len / wagon_len > limits.MAX_VEHICLES:
+        raise InputError(file, g.where("max_length"), f"room for about {max_len / wagon_len:.0f} wagons; "
+                                                      f"a train has at most {limits.MAX_VEHICLES} vehicles")
     fr = generate_consist(np.random.default_rng(seed), cat.vehicles[loco_t], cat.vehicles[wagon_t],
                           max_mass, max_len, pmin, pmax, n_head, n_rear)
     out = []
@@ -240,7 +293,7 @@ def _generate(tr: _Node, cat, file, brake_mode):
 
 
 def _couplers(tr: _Node, cat, file, n):
-    default = tr.get("coupler", "uic_screw")
+    default = tr.string("coupler", "uic_screw")
     if default not in cat.couplers:
         raise InputError(file, "train.coupler", f"unknown coupler {default!r}; known: {', '.join(sorted(cat.couplers))}")
     out = [cat.couplers[default]] * (n - 1)
@@ -248,9 +301,9 @@ def _couplers(tr: _Node, cat, file, n):
     if not isinstance(over, dict):
         raise InputError(file, "train.couplers", "expected a mapping {interface index: coupler type}")
     for k, name in over.items():
-        if not isinstance(k, int) or not 0 <= k < n - 1:
+        if isinstance(k, bool) or not isinstance(k, int) or not 0 <= k < n - 1:
             raise InputError(file, f"train.couplers.{k}", f"expected an interface index 0..{n - 2}")
-        if name not in cat.couplers:
+        if not isinstance(name, str) or name not in cat.couplers:
             raise InputError(file, f"train.couplers.{k}", f"unknown coupler {name!r}")
         out[k] = cat.couplers[name]
     return out
@@ -258,6 +311,8 @@ def _couplers(tr: _Node, cat, file, n):
 
 def _track(file, raw):
     t = _Node(file, "track", raw, ("head_position", "gradient", "curves", "curve_law", "speed_limits"))
+    for key in ("gradient", "curves", "speed_limits"):
+        _table_size(t, key)
     grad = []
     for k, item in enumerate(t.listof("gradient", [{"from": "0 m", "value": "0 ‰"}])):
         n = _Node(file, f"track.gradient[{k}]", item, ("from", "value"))
@@ -274,14 +329,35 @@ def _track(file, raw):
         n = _Node(file, f"track.speed_limits[{k}]", item, ("from", "value"))
         limits.append((n.qty("from", "length", required=True),
                        n.qty("value", "speed", required=True, minimum=0.0, strict_min=True)))
+    _increasing(t, "gradient", [g[0] for g in grad], "from")
+    _increasing(t, "curves", [c[0] for c in curves], "from", strict=True)
+    for k in range(1, len(curves)):
+        if curves[k][0] < curves[k - 1][1]:
+            raise InputError(file, f"track.curves[{k}].from", "overlaps the curve before it")
+    _increasing(t, "speed_limits", [v[0] for v in limits], "from")
     return Track(gradient=tuple(grad), curves=tuple(curves), speed_limits=tuple(limits),
                  curve_law=t.choice("curve_law", ("rockl", "fs800"), "rockl"),
                  head_position=t.qty("head_position", "length", "0 m"))
 
 
+def _table_size(node: _Node, key):
+    """A table is compiled into the kernel: its size is bounded (code size, compile memory)."""
+    n = len(node.listof(key))
+    if n > limits.MAX_TABLE_POINTS:
+        raise InputError(node.file, node.where(key), f"{n} entries; at most {limits.MAX_TABLE_POINTS} "
+                                                     "(tables are compiled into the kernel)")
+
+
+def _increasing(node: _Node, key, values, field_, strict=False):
+    for k in range(1, len(values)):
+        if values[k] < values[k - 1] or (strict and values[k] == values[k - 1]):
+            raise InputError(node.file, f"{node.where(key)}[{k}].{field_}",
+                             f"must {'increase' if strict else 'not decrease'} along the list")
+
+
 def _manoeuvre(file, raw, cat):
     m = _Node(file, "manoeuvre", raw, ("kind", "acceleration", "initial_speed", "max_speed",
-                                        "duration", "driver", "profile", "brake"))
+                                        "driver", "profile", "brake"))
     kind = m.choice("kind", ("start", "emergency_brake", "service_brake", "custom"), "custom")
     drv = _Node(file, "manoeuvre.driver", m.get("driver", {}) or {}, ("kp", "ki"))
     kp = drv.qty("kp", "rate", "0.9 1/s", minimum=0.0)
@@ -291,14 +367,21 @@ def _manoeuvre(file, raw, cat):
     if kind == "start":
         acc = m.qty("acceleration", "acceleration", "0.1 m/s2", minimum=0.0, strict_min=True)
         vmax = m.qty("max_speed", "speed", "100 km/h", minimum=0.0, strict_min=True)
+        if vmax <= v0:
+            raise InputError(file, m.where("max_speed"), f"must exceed the initial speed "
+                             f"({m.get('initial_speed')}) for a start")
         t_end = (vmax - v0) / acc
         prof = ((0.0, v0, 0.0), (t_end, vmax, 0.0))
         return Manoeuvre(v0, True, kp, ki, prof, (), False, "start")
     if kind in ("emergency_brake", "service_brake"):
-        if v0 <= 0:
-            v0 = 30 / 3.6
+        v0 = m.qty("initial_speed", "speed", "30 km/h", minimum=0.0, strict_min=True,
+                   what=" (a brake manoeuvre starts from a running speed)")
         red = br["emergency_reduction"] if kind == "emergency_brake" else br["full_service_reduction"]
         return Manoeuvre(v0, False, kp, ki, ((0.0, v0, 0.0),), ((0.0, red),), kind == "emergency_brake", kind)
+    for key in ("profile", "brake"):
+        _table_size(m, key)
+    if m.has("profile") and not m.listof("profile"):
+        raise InputError(file, m.where("profile"), "expected at least one point")
     prof = []
     for k, item in enumerate(m.listof("profile", [{"t": "0 s", "command": 0}])):
         n = _Node(file, f"manoeuvre.profile[{k}]", item, ("t", "speed", "command"))
@@ -311,6 +394,7 @@ def _manoeuvre(file, raw, cat):
     if len(kinds) > 1:
         raise InputError(file, "manoeuvre.profile", "use 'speed' in every point (PID driver) or 'command' in every point, not both")
     pid = kinds == {True}
+    _increasing(m, "profile", [p[0] for p in prof], "t")
     events, emergency = [], False
     for k, item in enumerate(m.listof("brake")):
         n = _Node(file, f"manoeuvre.brake[{k}]", item, ("t", "reduction", "application"))
@@ -322,6 +406,7 @@ def _manoeuvre(file, raw, cat):
             red = {"emergency": br["emergency_reduction"], "full_service": br["full_service_reduction"], "release": 0.0}[app]
             emergency = emergency or app == "emergency"
         events.append((t, red))
+    _increasing(m, "brake", [e[0] for e in events], "t")
     return Manoeuvre(v0, pid, kp, ki, tuple(prof), tuple(events), emergency, "custom")
 
 
@@ -331,19 +416,17 @@ def _brake(file, raw, sim):
     ep = b.boolean("electro_pneumatic", False)
     if ep and model is BrakeModel.EMPIRICAL:
         raise InputError(file, "brake.electro_pneumatic", "needs brake.model: offline or coupled")
-    cells = b.get("cells_per_vehicle", 1)
-    if not isinstance(cells, int) or not 1 <= cells <= 16:
-        raise InputError(file, "brake.cells_per_vehicle", f"expected an integer 1..16, got {cells!r}")
+    cells = b.integer("cells_per_vehicle", 1, minimum=1, maximum=16)
+    h_p = b.qty("step", "time", "2.5 ms", minimum=limits.MIN_STEP, maximum=limits.MAX_STEP)
     if model is BrakeModel.COUPLED:
         # the pneumatic step must divide the train step
-        h_p = b.qty("step", "time", "2.5 ms", minimum=0.0, strict_min=True)
         sub = max(1, int(round(sim.step / h_p)))
         opts = PneumaticOptions(cells_per_vehicle=cells, substeps=sub, step=sim.step / sub)
     else:
-        h_p = b.qty("step", "time", "2.5 ms", minimum=0.0, strict_min=True)
         opts = PneumaticOptions(cells_per_vehicle=cells, step=h_p, chunk_steps=max(1, int(round(0.05 / h_p))))
     return BrakeSettings(model=model, pneumatic=opts,
-                         ep_delay=b.qty("ep_delay", "time", None, minimum=0.0)), ep
+                         ep_delay=b.qty("ep_delay", "time", None, minimum=0.0,
+                                        maximum=limits.MAX_COMMAND_DELAY)), ep
 
 
 def _smoothing(s: _Node) -> Smoothing:
@@ -357,21 +440,46 @@ def _smoothing(s: _Node) -> Smoothing:
                      f"expected true, false or a list of {', '.join(COMPONENT_KINDS)}; got {val!r}")
 
 
-def _simulation(file, raw):
+def _simulation(file, raw, vehicles, remote_delays):
     s = _Node(file, "simulation", raw, ("scheme", "step", "duration", "output_step", "smoothing",
                                          "backend", "stop_when_stopped", "outputs",
                                          "pressure_plot_times"))
     outputs = tuple(s.listof("outputs"))
     for k, name in enumerate(outputs):
-        if name not in OUTPUT_NAMES:
+        if not isinstance(name, str) or name not in OUTPUT_NAMES:
             raise InputError(file, f"simulation.outputs[{k}]", f"unknown output {name!r}; expected one of {', '.join(OUTPUT_NAMES)}")
-    step = s.qty("step", "time", "5 ms", minimum=0.0, strict_min=True)
-    out = s.qty("output_step", "time", "0.1 s", minimum=step)
+    step = s.qty("step", "time", "5 ms", minimum=limits.MIN_STEP, maximum=limits.MAX_STEP)
+    out = s.qty("output_step", "time", max(0.1, step), minimum=step,
+                what=f" (simulation.step = {s.get('step', '5 ms')})")
+    duration = s.qty("duration", "time", "60 s", minimum=0.0, strict_min=True)
+    if duration / step > limits.MAX_STEPS:
+        raise InputError(file, s.where("duration"), f"{duration / step:.3g} steps of {step * 1e3:g} ms; "
+                         f"a run has at most {limits.MAX_STEPS} steps "
+                         f"({_in_unit(limits.MAX_STEPS * step, s.get('duration'), 'time')} at this step)")
+    for d in remote_delays:
+        if d / step > limits.MAX_DELAY_STEPS:
+            raise InputError(file, s.where("step"), f"the radio delay of {d:g} s is {d / step:.3g} steps; "
+                             f"the delay line holds at most {limits.MAX_DELAY_STEPS}")
+    record = 8 * _record_width(vehicles)
+    records = duration / out + 2
+    if records * record > limits.MAX_RECORD_BYTES:
+        raise InputError(file, s.where("output_step"),
+                         f"{records:.3g} records of {record} bytes = {records * record / 2 ** 30:.3g} GiB; "
+                         f"the recorded outputs may take at most {limits.MAX_RECORD_BYTES / 2 ** 30:g} GiB "
+                         "(a longer output_step or a shorter duration)")
+    times = []
+    for k, t in enumerate(s.listof("pressure_plot_times", ["1 s", "2 s", "5 s", "10 s", "20 s"])):
+        times.append(_Node(file, "simulation", {f"pressure_plot_times[{k}]": t}, (f"pressure_plot_times[{k}]",))
+                     .qty(f"pressure_plot_times[{k}]", "time", minimum=0.0))
     return Simulation(scheme=s.choice("scheme", tuple(SCHEMES), "rk4"), step=step,
-                      duration=s.qty("duration", "time", "60 s", minimum=0.0, strict_min=True),
-                      output_step=out, smoothing=_smoothing(s),
+                      duration=duration, output_step=out, smoothing=_smoothing(s),
                       backend=s.choice("backend", ("compiled", "vm"), "compiled"),
                       stop_when_stopped=s.boolean("stop_when_stopped", False),
-                      outputs=outputs,
-                      pressure_plot_times=tuple(_Node(file, "simulation", {"t": t}, ("t",)).qty("t", "time", minimum=0.0)
-                                                for t in s.listof("pressure_plot_times", ["1 s", "2 s", "5 s", "10 s", "20 s"])))
+                      outputs=outputs, pressure_plot_times=tuple(times))
+
+
+def _record_width(vehicles) -> int:
+    """Values in one output record (the kernel records every output of :data:`OUTPUTS`)."""
+    n, nl = len(vehicles), sum(v.is_loco for v in vehicles)
+    per = {"vehicle": n, "coupler": n - 1, "locomotive": nl, "wheelset": len(Locomotive.STATES) * nl, "train": 1}
+    return sum(per[o.per] for o in OUTPUTS)

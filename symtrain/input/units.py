@@ -10,9 +10,10 @@ dimensionless.
 """
 from __future__ import annotations
 
+import math
 import re
 
-__all__ = ["UnitError", "DIMENSIONS", "parse_quantity", "to_unit"]
+__all__ = ["UnitError", "DIMENSIONS", "parse_quantity", "to_unit", "unit_of"]
 
 
 class UnitError(ValueError):
@@ -97,7 +98,7 @@ def parse_quantity(value, dimension: str, *, where: str = "") -> float:
         raise UnitError(f"{prefix}expected a {dimension} with a unit, got {value!r}")
     if isinstance(value, (int, float)):
         if dimension == "ratio":
-            return float(value)
+            return _finite(float(value), value, prefix)
         raise UnitError(f"{prefix}expected a {dimension} with a unit (e.g. {_example(dimension)!r}), "
                         f"got the bare number {value!r}")
     if not isinstance(value, str):
@@ -107,7 +108,7 @@ def parse_quantity(value, dimension: str, *, where: str = "") -> float:
         raise UnitError(f"{prefix}cannot read {value!r} as a {dimension} (e.g. {_example(dimension)!r})")
     number, unit = float(m.group(1)), m.group(2)
     if unit == "" and dimension == "ratio":
-        return number
+        return _finite(number, value, prefix)
     if unit not in _UNITS:
         raise UnitError(f"{prefix}unknown unit {unit!r} in {value!r}; a {dimension} takes one of "
                         f"{', '.join(_units_of(dimension))}")
@@ -115,7 +116,22 @@ def parse_quantity(value, dimension: str, *, where: str = "") -> float:
     if dim != dimension:
         raise UnitError(f"{prefix}{value!r} is a {dim}, expected a {dimension} "
                         f"({', '.join(_units_of(dimension))})")
-    return number * factor
+    return _finite(number * factor, value, prefix)
+
+
+def _finite(x: float, value, prefix: str) -> float:
+    if not math.isfinite(x):
+        raise UnitError(f"{prefix}expected a finite number, got {value!r}")
+    return x
+
+
+def unit_of(value, dimension: str) -> str:
+    """The unit ``value`` was written in, if it is one of ``dimension`` (else the SI one)."""
+    if isinstance(value, str):
+        m = _NUM.match(value)
+        if m and _UNITS.get(m.group(2), (0, ""))[1] == dimension:
+            return m.group(2)
+    return next((u for u, (f, d) in _UNITS.items() if d == dimension and f == 1.0), "")
 
 
 def to_unit(value_si: float, unit: str) -> float:

@@ -18,7 +18,8 @@ def _pyplot():
 def _finish(ax, xlabel, ylabel, fontsize=None, ncol=1):
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
-    ax.legend(fontsize=fontsize, ncol=ncol)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=fontsize, ncol=ncol)
     ax.grid(alpha=0.3)
     return ax
 

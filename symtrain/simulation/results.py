@@ -80,18 +80,23 @@ class Result:
     def real_time_factor(self) -> float:
         return self.sim_time / self.wall if self.wall > 0 else float("inf")
 
+    def _peak(self, forces, time_column) -> dict:
+        """The largest of ``forces`` over the couplers (a train of one vehicle has none)."""
+        if not self.couplers:
+            return {"force_kN": 0.0, "coupler": None, "between": None, "time_s": None}
+        i = int(np.argmax(forces))
+        return {"force_kN": float(forces[i] / 1e3), "coupler": i, "between": self.couplers[i],
+                "time_s": float(self.ext[i, time_column])}
+
     def summary(self) -> dict:
-        it, ic = int(np.argmax(self.max_tension)), int(np.argmax(self.max_compression))
         v = self.data["v"]
         x = self.data["x"]
         lead_v = v[:, 0]
         s = {
             "train": self.train_name,
             "vehicles": len(self.vehicles),
-            "max_tension": {"force_kN": self.max_tension[it] / 1e3, "coupler": it,
-                            "between": self.couplers[it], "time_s": float(self.ext[it, 1])},
-            "max_compression": {"force_kN": self.max_compression[ic] / 1e3, "coupler": ic,
-                                "between": self.couplers[ic], "time_s": float(self.ext[ic, 3])},
+            "max_tension": self._peak(self.max_tension, 1),
+            "max_compression": self._peak(self.max_compression, 3),
             "final_speed_kmh": float(lead_v[-1] * 3.6),
             "max_speed_kmh": float(np.max(v) * 3.6),
             "distance_m": float(x[-1, 0] - x[0, 0]),

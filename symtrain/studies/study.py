@@ -8,9 +8,13 @@
   address is given.  A worker keeps its kernels in memory and all workers share the
   on-disk kernel cache, so each structure is compiled once.
 * The client writes each finished run as its own file ``rows/<run id>.json`` the moment it
-  arrives (atomic rename), so a killed worker or an interrupted study loses no finished
-  run; re-running the study skips the runs that have a row.  A run that fails is recorded
-  with its error (``status: error``) and the study goes on.
+  arrives (atomic rename), so an interrupted study loses no finished run.  A row carries
+  the key of its run (:func:`run_key`: the run's complete input and the code identity);
+  re-running the study skips exactly the rows with the current key and re-runs the others,
+  so a changed ``simulation`` or variant is never mixed with old rows.  A run that fails is
+  recorded with its error (``status: error``) and the study goes on; ``--retry-failed``
+  runs those again.  A run whose worker process dies is run again on a new pool (up to
+  ``MAX_ATTEMPTS``); workers die with the client; Ctrl-C stops them at once.
 * ``results.csv`` (one row per run) is rebuilt from the row files at the end, then the
   model comparison (:func:`compare`) and its figures.
 """
@@ -18,22 +22,30 @@ from __future__ import annotations
 
 import copy
 import csv
+import hashlib
 import json
 import os
+import signal
+import sys
 import tempfile
 import time
 import traceback
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass, field
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import asdict, dataclass, field
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
-import yaml
 
-from symtrain.input.catalogue import Catalogue
 from symtrain.core.errors import InputError
+from symtrain.core.files import MARKER, NotOurs
+from symtrain.core.process import die_with_parent
+from symtrain.core.limits import MAX_COMMAND_DELAY, MAX_STUDY_RUNS, MAX_VEHICLES
+from symtrain.input.catalogue import Catalogue
+from symtrain.input.config import Node, parse
+from symtrain.input.reader import read_yaml
 from symtrain.studies.population import Rule, generate_population, load_population, save_population
-from symtrain.input.units import UnitError, parse_quantity
 
 MANOEUVRES = {
     "start": {"kind": "start", "acceleration": "0.1 m/s2"},
@@ -62,68 +74,100 @@ class StudySpec:
 
 def load_spec(path) -> StudySpec:
     file = Path(path)
-    try:
-        raw = yaml.safe_load(file.read_text(encoding="utf-8"))
-    except (OSError, yaml.YAMLError) as err:
-        raise InputError(file, "", f"cannot read the study file: {err}") from None
-    return parse_spec(raw, file)
+    return parse_spec(read_yaml(file, "study file"), file)
+
+
+POPULATION_KEYS = ("size", "seed", "locomotive", "wagons", "max_mass", "max_length", "payload_min",
+                   "payload_max", "payload_choice", "head_locomotives", "rear_locomotives", "middle",
+                   "radio_delay")
 
 
 def parse_spec(raw, file="<study>") -> StudySpec:
-    if not isinstance(raw, dict):
-        raise InputError(file, "", "expected a mapping")
-    allowed = {"name", "population", "manoeuvres", "variants", "simulation", "compare"}
-    for k in raw:
-        if k not in allowed:
-            raise InputError(file, k, f"unknown key; expected one of {', '.join(sorted(allowed))}")
-    pop = raw.get("population") or {}
-    pallowed = {"size", "seed", "locomotive", "wagons", "max_mass", "max_length", "payload_min",
-                "payload_max", "payload_choice", "head_locomotives", "rear_locomotives", "middle", "radio_delay"}
-    for k in pop:
-        if k not in pallowed:
-            raise InputError(file, f"population.{k}", f"unknown key; expected one of {', '.join(sorted(pallowed))}")
-
-    def q(key, dim, default):
-        try:
-            return parse_quantity(pop.get(key, default), dim)
-        except UnitError as err:
-            raise InputError(file, f"population.{key}", str(err)) from None
-    size, seed = pop.get("size", 50), pop.get("seed", 0)
-    for key, val in (("size", size), ("seed", seed)):
-        if not isinstance(val, int) or val < (1 if key == "size" else 0):
-            raise InputError(file, f"population.{key}", f"expected a {'positive' if key == 'size' else 'non-negative'} integer, got {val!r}")
+    """Validate a study file completely, before any run: the population rule, and every
+    variant and the simulation settings by reading the input of a probe run with them."""
+    top = Node(file, "", raw, ("name", "population", "manoeuvres", "variants", "simulation", "compare"))
+    name = top.string("name") if top.has("name") else Path(str(file)).stem
+    pop = Node(file, "population", top.get("population") or {}, POPULATION_KEYS)
+    size = pop.integer("size", 50, minimum=1, maximum=MAX_STUDY_RUNS)
+    seed = pop.integer("seed", 0, minimum=0, maximum=2 ** 63 - 1)
+    cat = Catalogue()
     wagons = pop.get("wagons", {"Sgmmns": 1.0})
     if isinstance(wagons, str):
         wagons = {wagons: 1.0}
-    payload = ("uniform", q("payload_min", "ratio", 0.0), q("payload_max", "ratio", 1.0))
-    if "payload_choice" in pop:
-        payload = ("choice", tuple(parse_quantity(v, "ratio") for v in pop["payload_choice"]))
-    rule = Rule(locomotive=pop.get("locomotive", "E402B"), wagons=tuple(wagons.items()),
-                max_mass=q("max_mass", "mass", "3200 t"), max_length=q("max_length", "length", "1500 m"),
-                payload=payload, head_locomotives=int(pop.get("head_locomotives", 2)),
-                rear_locomotives=int(pop.get("rear_locomotives", 1)),
-                middle=tuple(float(x) for x in pop.get("middle", ())),
-                radio_delay=q("radio_delay", "time", "1 s"))
-    cat = Catalogue()
-    for key, name in [("locomotive", rule.locomotive)] + [("wagons", n) for n, _ in rule.wagons]:
-        if name not in cat.vehicles:
-            raise InputError(file, f"population.{key}", f"unknown vehicle type {name!r}")
-    mans = tuple(raw.get("manoeuvres", ["start", "emergency_brake"]))
-    for k, m in enumerate(mans):
-        if m not in MANOEUVRES:
-            raise InputError(file, f"manoeuvres[{k}]", f"expected one of {', '.join(MANOEUVRES)}, got {m!r}")
-    variants = raw.get("variants") or {"detailed": {"coupler": "uic_screw"}}
-    for name, v in variants.items():
-        for k in v:
-            if k not in ("coupler", "brake"):
-                raise InputError(file, f"variants.{name}.{k}", "expected coupler or brake")
-        if v.get("coupler", "uic_screw") not in cat.couplers:
-            raise InputError(file, f"variants.{name}.coupler", f"unknown coupler {v.get('coupler')!r}")
-    compare = tuple(raw.get("compare", ()))
-    if compare and (len(compare) != 2 or any(c not in variants for c in compare)):
-        raise InputError(file, "compare", "expected two variant names")
-    return StudySpec(str(raw.get("name", Path(str(file)).stem)), rule, size, seed, mans, dict(variants),
-                     dict(raw.get("simulation") or {}), compare, str(file))
+    w = Node(file, "population.wagons", wagons, tuple(k for k, v in cat.vehicles.items() if v.kind == "wagon"))
+    shares = tuple((k, w.qty(k, "ratio", minimum=0.0, strict_min=True)) for k in wagons)
+    if not shares:
+        raise InputError(file, "population.wagons", "expected at least one wagon type")
+    loco = pop.string("locomotive", "E402B")
+    if loco not in cat.vehicles or cat.vehicles[loco].kind != "locomotive":
+        known = ", ".join(k for k, v in cat.vehicles.items() if v.kind == "locomotive")
+        raise InputError(file, "population.locomotive", f"expected a locomotive type ({known}), got {loco!r}")
+    pmin = pop.qty("payload_min", "ratio", 0.0, minimum=0.0, maximum=1.0)
+    pmax = pop.qty("payload_max", "ratio", 1.0, minimum=pmin, maximum=1.0, what=" (payload_min)")
+    payload = ("uniform", pmin, pmax)
+    if pop.has("payload_choice"):
+        choices = pop.listof("payload_choice")
+        if not choices:
+            raise InputError(file, "population.payload_choice", "expected at least one payload")
+        c = Node(file, "population", {f"payload_choice[{k}]": v for k, v in enumerate(choices)},
+                 tuple(f"payload_choice[{k}]" for k in range(len(choices))))
+        payload = ("choice", tuple(c.qty(f"payload_choice[{k}]", "ratio", minimum=0.0, maximum=1.0)
+                                   for k in range(len(choices))))
+    middle = pop.listof("middle")
+    m = Node(file, "population", {f"middle[{k}]": v for k, v in enumerate(middle)},
+             tuple(f"middle[{k}]" for k in range(len(middle))))
+    rule = Rule(locomotive=loco, wagons=shares,
+                max_mass=pop.qty("max_mass", "mass", "3200 t", minimum=0.0, strict_min=True),
+                max_length=pop.qty("max_length", "length", "1500 m", minimum=0.0, strict_min=True),
+                payload=payload,
+                head_locomotives=pop.integer("head_locomotives", 2, minimum=1, maximum=MAX_VEHICLES),
+                rear_locomotives=pop.integer("rear_locomotives", 1, minimum=0, maximum=MAX_VEHICLES),
+                middle=tuple(m.qty(f"middle[{k}]", "ratio", minimum=0.0, maximum=1.0) for k in range(len(middle))),
+                radio_delay=pop.qty("radio_delay", "time", "1 s", minimum=0.0, maximum=MAX_COMMAND_DELAY))
+    shortest = min(cat.vehicles[k].params["length"] for k, _ in shares)
+    if rule.max_length / shortest > MAX_VEHICLES:
+        raise InputError(file, "population.max_length", f"room for about {rule.max_length / shortest:.0f} "
+                                                        f"wagons; a train has at most {MAX_VEHICLES} vehicles")
+    mans = top.listof("manoeuvres", ["start", "emergency_brake"])
+    for k, man in enumerate(mans):
+        if not isinstance(man, str) or man not in MANOEUVRES:
+            raise InputError(file, f"manoeuvres[{k}]", f"expected one of {', '.join(MANOEUVRES)}, got {man!r}")
+    if not mans or len(set(mans)) != len(mans):
+        raise InputError(file, "manoeuvres", "expected one or more different manoeuvres")
+    variants = top.mapping("variants") or {"detailed": {"coupler": "uic_screw"}}
+    for vname, v in variants.items():
+        Node(file, f"variants.{vname}", v, ("coupler", "brake"))
+    simulation = top.mapping("simulation")
+    compare = tuple(top.listof("compare"))
+    if compare and (len(compare) != 2 or len(set(map(str, compare))) != 2
+                    or any(not isinstance(c, str) or c not in variants for c in compare)):
+        raise InputError(file, "compare", f"expected two different variant names of {', '.join(variants)}")
+    runs = size * len(mans) * len(variants)
+    if runs > MAX_STUDY_RUNS:
+        raise InputError(file, "population.size", f"{runs} runs; a study has at most {MAX_STUDY_RUNS}")
+    spec = StudySpec(name, rule, size, seed, tuple(mans), dict(variants), dict(simulation), compare, str(file))
+    _probe(spec, cat, file)
+    return spec
+
+
+def _probe(spec: StudySpec, cat, file) -> None:
+    """Read the input of one run per variant and manoeuvre with a two-vehicle train: every
+    setting the runs will use is checked now, with the study file's field names."""
+    wagon = spec.rule.wagons[0][0]
+    consist = [{"type": spec.rule.locomotive, "role": "lead"}, {"type": wagon}]
+    where = {"train.coupler": "coupler", "brake": "brake"}
+    for vname, variant in spec.variants.items():
+        for man in spec.manoeuvres:
+            try:
+                parse(run_dict(consist, man, variant, spec.simulation), file)
+            except InputError as err:
+                path = err.path
+                if path.startswith("simulation"):
+                    mapped = path
+                else:
+                    head = next((k for k in where if path == k or path.startswith(k + ".")), None)
+                    mapped = f"variants.{vname}.{where[head]}{path[len(head):]}" if head else f"variants.{vname}"
+                raise InputError(file, mapped, err.message) from None
 
 
 def run_id(train_id: int, manoeuvre: str, variant: str) -> str:
@@ -152,10 +196,9 @@ def train_dict(row, manoeuvre: str, variant: dict, simulation: dict) -> dict:
 def run_one(task) -> dict:
     """Simulate one run; never raises (a failure is a row with its error)."""
     from symtrain.codegen.cache import builds
-    from symtrain.input.config import parse
     from symtrain.simulation.simulator import Simulator
-    rid, row, manoeuvre, vname, variant, simulation = task
-    out = {"run_id": rid, "train_id": row.train_id, "manoeuvre": manoeuvre, "variant": vname,
+    rid, row, manoeuvre, vname, variant, simulation, key = task
+    out = {"run_id": rid, "key": key, "train_id": row.train_id, "manoeuvre": manoeuvre, "variant": vname,
            "n_vehicles": row.n_vehicles}
     t0 = time.perf_counter()
     builds_before = builds()
@@ -186,15 +229,51 @@ def _write_row(folder: Path, row: dict) -> None:
     os.replace(tmp, folder / f"{row['run_id']}.json")
 
 
-def _done(folder: Path) -> set:
-    return {p.stem for p in folder.glob("*.json")}
+@lru_cache(maxsize=1)
+def code_identity() -> str:
+    """Digest of the code that computes a row: symtrain's sources and data, and CasADi."""
+    import casadi
+    root = Path(__file__).resolve().parent.parent
+    h = hashlib.sha256(casadi.__version__.encode())
+    for f in sorted(root.rglob("*")):
+        if f.suffix in (".py", ".c", ".h", ".yaml") and "__pycache__" not in f.parts:
+            h.update(str(f.relative_to(root)).encode())
+            h.update(f.read_bytes())
+    return h.hexdigest()
+
+
+def run_key(run_input: dict) -> str:
+    """What determines a row: the complete input of its run and the code identity."""
+    text = json.dumps(run_input, sort_keys=True, default=str)
+    return hashlib.sha256((text + code_identity()).encode()).hexdigest()[:32]
+
+
+def population_digest(spec: StudySpec) -> str:
+    return hashlib.sha256(json.dumps({"rule": asdict(spec.rule), "size": spec.size, "seed": spec.seed},
+                                     sort_keys=True, default=str).encode()).hexdigest()[:32]
+
+
+def _current(folder: Path, keys: dict, retry_failed: bool = False) -> set:
+    """Run ids whose row was computed from exactly the current input and code."""
+    done = set()
+    for rid, key in keys.items():
+        p = folder / f"{rid}.json"
+        try:
+            row = json.loads(p.read_text())
+        except (OSError, ValueError):
+            continue
+        if row.get("key") == key and not (retry_failed and row.get("status") != "ok"):
+            done.add(rid)
+    return done
 
 
 @dataclass
 class StudyReport:
     """What one call of :func:`run_study` did: ``runs`` in the study, ``ran_now`` in this
-    call, ``skipped`` found finished, ``failed`` rows with an error, ``compilations`` of
-    kernels by the workers, ``wall`` seconds."""
+    call, ``skipped`` found finished (same input, same code), ``stale`` rows found from an
+    older input or code (re-run), ``failed`` rows of the study with an error (all of them,
+    not only this call's), ``retried`` runs whose worker died and that ran again,
+    ``compilations`` of kernels by the workers, ``wall`` seconds."""
 
     folder: Path
     runs: int
@@ -203,51 +282,142 @@ class StudyReport:
     failed: int
     compilations: int
     wall: float
+    stale: int = 0
+    retried: int = 0
+
+
+class StudyInterrupted(KeyboardInterrupt):
+    """Ctrl-C: the workers are stopped; every finished row is on disk."""
+
+    def __init__(self, finished: int, total: int, folder: Path):
+        self.finished, self.total, self.folder = finished, total, folder
+        super().__init__(f"interrupted: {finished} of {total} runs are finished and kept in {folder}; "
+                         "run the same command again to resume")
+
+
+MAX_ATTEMPTS = 3    # a run whose worker process dies this often is recorded as failed
+
+
+def _claim(out: Path) -> None:
+    """The study folder is symtrain's: new, or written by symtrain before (its marker)."""
+    if out.exists() and (not out.is_dir() or (any(out.iterdir()) and not (out / MARKER).is_file())):
+        raise NotOurs(f"{out} exists and was not written by symtrain; not writing into it "
+                      "(choose another --out folder)")
+    (out / "rows").mkdir(parents=True, exist_ok=True)
+    (out / MARKER).write_text("a symtrain study folder\n")
+
+
+def _worker_init() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)    # the parent stops the study, not a worker
+    die_with_parent()
+
+
+def _died(task, attempts: int) -> dict:
+    rid, row, manoeuvre, vname, _, _, key = task
+    return {"run_id": rid, "key": key, "train_id": row.train_id, "manoeuvre": manoeuvre, "variant": vname,
+            "n_vehicles": row.n_vehicles, "status": "error", "run_time_s": 0.0,
+            "error": f"the worker process died while running it ({attempts} attempts)"}
+
+
+def _run_local(todo, workers, take) -> int:
+    """Run ``todo`` on a process pool; a run whose worker died is run again (up to
+    ``MAX_ATTEMPTS``), on a new pool.  Returns how many runs were retried."""
+    attempts: dict = {}
+    retried = 0
+    pending = list(todo)
+    while pending:
+        pool = ProcessPoolExecutor(max_workers=min(workers, len(pending)), initializer=_worker_init)
+        try:
+            futures = {pool.submit(run_one, t): t for t in pending}
+            pending = []
+            for fut in as_completed(futures):
+                task = futures[fut]
+                if isinstance(fut.exception(), BrokenProcessPool):
+                    attempts[task[0]] = attempts.get(task[0], 0) + 1
+                    if attempts[task[0]] >= MAX_ATTEMPTS:
+                        take(_died(task, attempts[task[0]]))
+                    else:
+                        pending.append(task)
+                        retried += 1
+                    continue
+                take(fut.result())
+        except BaseException:
+            for proc in list(getattr(pool, "_processes", {}).values()):
+                proc.kill()
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
+        pool.shutdown(wait=True)
+    return retried
 
 
 def run_study(spec: StudySpec, out, *, scheduler: str | None = None, workers: int | None = None,
               progress: bool = True, max_runs: int | None = None, client=None,
-              on_row=None) -> StudyReport:
+              on_row=None, retry_failed: bool = False) -> StudyReport:
     """Run (or resume) a study into folder ``out``.
 
     ``scheduler``: a Dask scheduler address (``tcp://host:8786``); ``client``: an existing
     ``distributed.Client``; neither: a local process pool of ``workers`` processes.
-    ``max_runs`` stops after that many new runs (used to test interruption); ``on_row`` is
-    called with each finished row after it is on disk.
+    A row is reused only if it was computed from the same run input and the same code
+    (:func:`run_key`); rows of a changed simulation or variant are re-run; a changed
+    population is refused (its trains are drawn once, into ``population.csv``).
+    ``retry_failed`` runs the failed rows again.  ``max_runs`` stops after that many new
+    runs (used to test interruption); ``on_row`` is called with each finished row after it
+    is on disk.  Ctrl-C stops the workers at once and raises :class:`StudyInterrupted`.
     """
     out = Path(out)
+    _claim(out)
     rows_dir = out / "rows"
-    rows_dir.mkdir(parents=True, exist_ok=True)
     pop_file = out / "population.csv"
+    digest = population_digest(spec)
+    meta_file = out / "study.json"
     if pop_file.exists():
+        try:
+            old = json.loads(meta_file.read_text()).get("population")
+        except (OSError, ValueError):
+            old = None
+        if old != digest:
+            raise InputError(spec.source, "population",
+                             f"differs from the population already drawn in {pop_file} (size, seed or rule "
+                             "changed); its trains cannot be mixed with new ones: choose another --out folder")
         population = load_population(pop_file)
     else:
         population = generate_population(spec.rule, spec.size, spec.seed, Catalogue())
         save_population(population, pop_file)
-    (out / "study.json").write_text(json.dumps({"name": spec.name, "source": spec.source,
-                                                "size": spec.size, "seed": spec.seed,
-                                                "manoeuvres": spec.manoeuvres,
-                                                "variants": spec.variants}, indent=1))
-    tasks = [(run_id(r.train_id, m, v), r, m, v, spec.variants[v], spec.simulation)
-             for r in population for m in spec.manoeuvres for v in spec.variants]
-    done = _done(rows_dir)
+    tasks = []
+    for r in population:
+        for m in spec.manoeuvres:
+            for v in spec.variants:
+                tasks.append((run_id(r.train_id, m, v), r, m, v, spec.variants[v], spec.simulation,
+                              run_key(train_dict(r, m, spec.variants[v], spec.simulation))))
+    keys = {t[0]: t[6] for t in tasks}
+    fd, tmp = tempfile.mkstemp(prefix=".study-", dir=out)
+    with os.fdopen(fd, "w") as fh:
+        json.dump({"name": spec.name, "source": spec.source, "size": spec.size, "seed": spec.seed,
+                   "population": digest, "manoeuvres": spec.manoeuvres, "variants": spec.variants,
+                   "simulation": spec.simulation, "code": code_identity(), "runs": keys}, fh, indent=1)
+    os.replace(tmp, meta_file)
+    done = _current(rows_dir, keys, retry_failed)
+    present = {p.stem for p in rows_dir.glob("*.json")}
     todo = [t for t in tasks if t[0] not in done]
     already = len(tasks) - len(todo)
+    stale = sum(t[0] in present for t in todo)
     # similar structures next to each other: a worker then reuses its in-memory kernel
     todo.sort(key=lambda t: (t[1].n_vehicles, t[4].get("coupler", ""), t[2], t[0]))
     if max_runs is not None:
         todo = todo[:max_runs]
     t0 = time.perf_counter()
     bar = None
-    if progress:
+    if progress and sys.stderr.isatty():
         from tqdm import tqdm
         bar = tqdm(total=len(tasks), initial=already, desc=spec.name, unit="run")
-    failed = compilations = 0
+    compilations = 0
+    finished = [already]
+    retried = 0
 
     def take(row):
-        nonlocal failed, compilations
+        nonlocal compilations
         _write_row(rows_dir, row)
-        failed += row["status"] != "ok"
+        finished[0] += 1
         compilations += row.get("compiled", 0)
         if bar is not None:
             bar.update(1)
@@ -257,35 +427,63 @@ def run_study(spec: StudySpec, out, *, scheduler: str | None = None, workers: in
     own_client = None
     try:
         if client is not None or scheduler is not None:
-            from distributed import Client, as_completed as d_completed
+            try:
+                from distributed import Client, as_completed as d_completed
+            except ImportError:
+                raise InputError(spec.source, "--scheduler", "needs the Dask extra: "
+                                                             "pip install 'symtrain[dask]'") from None
             if client is None:
-                client = own_client = Client(scheduler)
-            futures = client.map(run_one, todo, pure=False)
-            for fut in d_completed(futures):
-                take(fut.result())
-        else:
-            n = workers or os.cpu_count() or 1
-            with ProcessPoolExecutor(max_workers=n) as pool:
-                for fut in as_completed([pool.submit(run_one, t) for t in todo]):
+                try:
+                    client = own_client = Client(scheduler, timeout="10s")
+                except (OSError, TimeoutError, ValueError) as err:
+                    raise InputError(spec.source, "--scheduler", f"cannot reach the Dask scheduler at "
+                                                                 f"{scheduler!r}: {err}") from None
+            futures = client.map(run_one, todo, pure=False, retries=MAX_ATTEMPTS - 1)
+            try:
+                for fut in d_completed(futures):
                     take(fut.result())
+            except BaseException:
+                client.cancel(futures)
+                raise
+        elif todo:
+            retried = _run_local(todo, workers or os.cpu_count() or 1, take)
+    except KeyboardInterrupt:
+        raise StudyInterrupted(finished[0], len(tasks), out) from None
     finally:
         if bar is not None:
             bar.close()
         if own_client is not None:
             own_client.close()
     wall = time.perf_counter() - t0
-    complete = len(_done(rows_dir)) == len(tasks)
-    if complete:
+    current = _current(rows_dir, keys)
+    rows = read_rows(out)
+    failed = sum(r["status"] != "ok" for r in rows)
+    if len(current) == len(tasks):
         write_table(out)
-        if spec.compare:
+        if spec.compare and any(r["status"] == "ok" for r in rows):
             comparison = compare(out, *spec.compare)
             (out / "comparison.json").write_text(json.dumps(comparison, indent=1))
             plot_comparison(out, *spec.compare)
-    return StudyReport(out, len(tasks), len(todo), already, failed, compilations, wall)
+    return StudyReport(out, len(tasks), len(todo), already, failed, compilations, wall, stale, retried)
 
 
 def read_rows(out) -> list[dict]:
-    return [json.loads(p.read_text()) for p in sorted((Path(out) / "rows").glob("*.json"))]
+    """The study's current rows: those of its runs computed from the current input and
+    code (rows of an older study file or code are left out, never mixed in)."""
+    out = Path(out)
+    try:
+        keys = json.loads((out / "study.json").read_text()).get("runs")
+    except (OSError, ValueError):
+        keys = None
+    rows = []
+    for p in sorted((out / "rows").glob("*.json")):
+        try:
+            row = json.loads(p.read_text())
+        except ValueError:
+            continue
+        if keys is None or keys.get(row.get("run_id")) == row.get("key"):
+            rows.append(row)
+    return rows
 
 
 def write_table(out) -> Path:

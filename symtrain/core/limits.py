@@ -1,0 +1,29 @@
+"""Every size limit symtrain enforces, defined once.
+
+The input check (:mod:`symtrain.input.config`, the study reader) refuses a file beyond one
+of these before anything is built, with the limit in the user's unit; the run stages rely
+on them (step counts fit the C ``long`` of the entry point, recorded outputs fit memory,
+tables keep the generated code small).
+"""
+from __future__ import annotations
+
+# the input file
+MAX_FILE_BYTES = 4 * 2 ** 20        # a train or study file (YAML text)
+MAX_YAML_DEPTH = 32                 # nesting of mappings and lists
+MAX_YAML_NODES = 200_000            # scalars + collections after expanding aliases
+
+# the train
+MAX_VEHICLES = 1000                 # 1000 x ~20 m: a 20 km train, far beyond any operated one
+MAX_TABLE_POINTS = 512              # profile points, gradient changes, curves, speed limits:
+                                    # tables are compiled into the kernel, so they set code size
+
+# time
+MIN_STEP = 1e-6                     # [s] integration step
+MAX_STEP = 1.0                      # [s] (a catalogue coupler is unstable far below it: a clean stop)
+MAX_STEPS = 2 ** 31 - 1             # steps of one run (fits every C integer type we use)
+MAX_COMMAND_DELAY = 60.0            # [s] radio (remote locomotives) and EP command delays
+MAX_DELAY_STEPS = 2 ** 20           # entries of that delay line
+MAX_RECORD_BYTES = 2 * 2 ** 30      # recorded outputs of one run, in memory and on disk
+
+# studies
+MAX_STUDY_RUNS = 1_000_000          # trains x manoeuvres x variants
