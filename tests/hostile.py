@@ -31,16 +31,22 @@ CLEAN = ("error", "stop", "ok")
 
 BASE = {
     "name": "hostile",
+    "vehicle_types": {"heavy": {"base": "Sgmmns", "params": {"tare": {"value": "25 t", "source": "test"}}}},
+    "coupler_types": {"stiff": {"base": "uic_screw", "params": {"buffer_stiffness": "2 MN/m"}}},
     "train": {"consist": [{"type": "E402B", "role": "lead"},
                           {"type": "Sgmmns", "payload": "50 %", "count": 2},
+                          {"type": "heavy", "payload": "10 %", "brake_mode": "P"},
                           {"type": "E402B", "role": "remote", "radio_delay": "0.5 s"}],
-              "coupler": "uic_screw", "brake_mode": "G"},
+              "coupler": "uic_screw", "couplers": {0: "stiff"}, "brake_mode": "G"},
     "track": {"gradient": [{"from": "0 m", "value": "2 ‰"}],
               "curves": [{"from": "100 m", "to": "300 m", "radius": "600 m"}],
               "speed_limits": [{"from": "0 m", "value": "80 km/h"}]},
     "adhesion": "dry",
-    "manoeuvre": {"kind": "start", "acceleration": "0.1 m/s2", "max_speed": "60 km/h"},
-    "simulation": {"scheme": "rk4", "step": "5 ms", "duration": "1 s", "output_step": "0.1 s"},
+    "manoeuvre": {"kind": "start", "acceleration": "0.1 m/s2", "max_speed": "60 km/h",
+                  "driver": {"kp": "0.9 1/s", "ki": "0.25 1/s2"}},
+    "simulation": {"scheme": "rk4", "step": "5 ms", "duration": "1 s", "output_step": "0.1 s",
+                   "outputs": ["F", "v"], "smoothing": False, "stop_when_stopped": False},
+    "brake": {"model": "empirical"},
 }
 
 STUDY = {
@@ -141,7 +147,7 @@ def reproductions():
         Case("duration inf", dump(_set(b, ("simulation", "duration"), "1e999 s")), expect="error"),
         Case("step inf", dump(_set(b, ("simulation", "step"), "1e999 s")), expect="error"),
         Case("output_step inf", dump(_set(b, ("simulation", "output_step"), "1e999 s")), expect="error"),
-        Case("radio delay inf", dump(_set(b, ("train", "consist", 2, "radio_delay"), "1e999 s")), expect="error"),
+        Case("radio delay inf", dump(_set(b, ("train", "consist", 3, "radio_delay"), "1e999 s")), expect="error"),
         Case("ep_delay inf", dump(_set(_set(b, ("brake",), {"model": "offline", "electro_pneumatic": True,
                                                              "ep_delay": "1e999 s"}),
                                        ("simulation", "duration"), "0.5 s")), expect="error"),

@@ -58,7 +58,9 @@ def read_values(raw, spec: tuple[Param, ...], file, path: str, *, partial: bool 
             extra = set(item) - {"value", "source"}
             if "value" not in item or extra:
                 raise InputError(file, where, "expected {value: ..., source: ...}")
-            src = str(item.get("source", ""))
+            src = item.get("source", "")
+            if not isinstance(src, str):
+                raise InputError(file, f"{where}.source", f"expected text (where the value comes from), got {src!r}")
             item = item["value"]
         p = params[name]
         if p.dimension == "choice":

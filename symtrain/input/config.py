@@ -23,7 +23,7 @@ from symtrain.core.schemes import SCHEMES
 from symtrain.input.train import ROLES, BrakeSettings, Manoeuvre, Simulation, Track, Train, VehicleSpec
 from symtrain.input.generate import generate_consist
 from symtrain.input.reader import read_yaml
-from symtrain.input.units import UnitError, parse_quantity, to_unit, unit_of
+from symtrain.input.units import UnitError, example as parse_example, parse_quantity, to_unit, unit_of
 
 DEFAULT_TRAIN = Path(__file__).resolve().parent.parent / "data" / "trains" / "reference.yaml"
 
@@ -60,6 +60,9 @@ class _Node:
             strict_min=False, what=None):
         raw = self.get(key, default, required=required)
         if raw is None:
+            if key in self.raw:
+                raise InputError(self.file, self.where(key), f"expected a {dim} (e.g. "
+                                 f"{parse_example(dim)!r}), got null")
             return None
         if key not in self.raw and isinstance(default, (int, float)):
             val = float(default)            # a default given in SI by the code
@@ -93,6 +96,12 @@ class _Node:
         if maximum is not None and val > maximum:
             raise InputError(self.file, self.where(key), f"must be <= {maximum}, got {val}")
         return val
+
+    def section(self, key):
+        """An optional sub-mapping: absent or null is empty; anything else must be a mapping
+        (``track: 0`` or ``track: []`` is refused, not read as empty)."""
+        val = self.get(key, None)
+        return {} if val is None else val
 
     def mapping(self, key):
         """An optional mapping of user-chosen names (``vehicle_types``, ...)."""
@@ -128,6 +137,8 @@ def _in_unit(limit_si: float, raw, dim: str) -> str:
     return f"{to_unit(limit_si, unit):g}" + ("" if unit == "-" else f" {unit}")
 
 
+MAX_GRADIENT = 0.15   # 150 per mille, beyond the steepest adhesion railways (~ 90-135 per mille)
+
 Node = _Node   # the strict mapping reader, shared with the study file
 
 
@@ -156,7 +167,7 @@ def parse(raw, file="<input>") -> tuple[Train, Catalogue]:
                                   ("coupler_types", cat.couplers, cat.derive_coupler)):
         for name, item in top.mapping(field_).items():
             n = _Node(file, f"{field_}.{name}", item, ("base", "params"))
-            table[name] = derive(n.string("base", required=True), name, n.get("params", {}) or {},
+            table[name] = derive(n.string("base", required=True), name, n.mapping("params"),
                                  file, n.path)
     tr = _Node(file, "train", top.get("train", required=True),
                ("consist", "generate", "coupler", "couplers", "brake_mode"))
@@ -172,14 +183,14 @@ def parse(raw, file="<input>") -> tuple[Train, Catalogue]:
         raise InputError(file, "train", "all remote locomotives must share one radio delay (one radio "
                                         f"channel); found {', '.join(f'{d:g} s' for d in sorted(remotes))}")
     couplers = _couplers(tr, cat, file, len(vehicles))
-    track = _track(file, top.get("track", {}) or {})
+    track = _track(file, top.section("track"))
     adhesion = top.choice("adhesion", ("dry", "wet"), "dry")
     man = _manoeuvre(file, top.get("manoeuvre", required=True), cat)
     if (man.pid or any(c for _, _, c in man.profile)) and not any(v.is_loco for v in vehicles):
         raise InputError(file, "manoeuvre", "a traction manoeuvre (start, a speed or command profile) "
                                             "needs a locomotive in the train")
-    sim = _simulation(file, top.get("simulation", {}) or {}, vehicles, remotes)
-    brake, ep = _brake(file, top.get("brake", {}) or {}, sim)
+    sim = _simulation(file, top.section("simulation"), vehicles, remotes)
+    brake, ep = _brake(file, top.section("brake"), sim)
     if ep:
         man = replace(man, electro_pneumatic=True)
     if any(v.is_loco for v in vehicles) and sim.step > MAX_LOCO_STEP:
@@ -297,7 +308,7 @@ def _couplers(tr: _Node, cat, file, n):
     if default not in cat.couplers:
         raise InputError(file, "train.coupler", f"unknown coupler {default!r}; known: {', '.join(sorted(cat.couplers))}")
     out = [cat.couplers[default]] * (n - 1)
-    over = tr.get("couplers", {}) or {}
+    over = tr.section("couplers")
     if not isinstance(over, dict):
         raise InputError(file, "train.couplers", "expected a mapping {interface index: coupler type}")
     for k, name in over.items():
@@ -313,10 +324,14 @@ def _track(file, raw):
     t = _Node(file, "track", raw, ("head_position", "gradient", "curves", "curve_law", "speed_limits"))
     for key in ("gradient", "curves", "speed_limits"):
         _table_size(t, key)
+    if t.has("gradient") and not t.listof("gradient"):
+        raise InputError(file, t.where("gradient"), "expected at least one {from, value} (omit it for level track)")
     grad = []
     for k, item in enumerate(t.listof("gradient", [{"from": "0 m", "value": "0 ‰"}])):
         n = _Node(file, f"track.gradient[{k}]", item, ("from", "value"))
-        grad.append((n.qty("from", "length", required=True), n.qty("value", "ratio", required=True)))
+        grad.append((n.qty("from", "length", required=True),
+                     n.qty("value", "ratio", required=True, minimum=-MAX_GRADIENT, maximum=MAX_GRADIENT,
+                           what=" (steeper than any adhesion railway)")))
     curves = []
     for k, item in enumerate(t.listof("curves")):
         n = _Node(file, f"track.curves[{k}]", item, ("from", "to", "radius"))
@@ -355,11 +370,22 @@ def _increasing(node: _Node, key, values, field_, strict=False):
                              f"must {'increase' if strict else 'not decrease'} along the list")
 
 
+# the fields each kind of manoeuvre reads (a field it would ignore is refused)
+MANOEUVRE_KEYS = {"start": ("kind", "acceleration", "initial_speed", "max_speed", "driver"),
+                  "emergency_brake": ("kind", "initial_speed"),
+                  "service_brake": ("kind", "initial_speed"),
+                  "custom": ("kind", "initial_speed", "driver", "profile", "brake")}
+
+
 def _manoeuvre(file, raw, cat):
     m = _Node(file, "manoeuvre", raw, ("kind", "acceleration", "initial_speed", "max_speed",
                                         "driver", "profile", "brake"))
-    kind = m.choice("kind", ("start", "emergency_brake", "service_brake", "custom"), "custom")
-    drv = _Node(file, "manoeuvre.driver", m.get("driver", {}) or {}, ("kp", "ki"))
+    kind = m.choice("kind", tuple(MANOEUVRE_KEYS), "custom")
+    unused = sorted(set(m.raw) - set(MANOEUVRE_KEYS[kind]))
+    if unused:
+        raise InputError(file, m.where(unused[0]), f"not used by a {kind} manoeuvre (it takes "
+                                                   f"{', '.join(MANOEUVRE_KEYS[kind])})")
+    drv = _Node(file, "manoeuvre.driver", m.section("driver"), ("kp", "ki"))
     kp = drv.qty("kp", "rate", "0.9 1/s", minimum=0.0)
     ki = drv.qty("ki", "rate2", "0.25 1/s2", minimum=0.0)
     v0 = m.qty("initial_speed", "speed", "0 km/h", minimum=0.0)
@@ -369,7 +395,7 @@ def _manoeuvre(file, raw, cat):
         vmax = m.qty("max_speed", "speed", "100 km/h", minimum=0.0, strict_min=True)
         if vmax <= v0:
             raise InputError(file, m.where("max_speed"), f"must exceed the initial speed "
-                             f"({m.get('initial_speed')}) for a start")
+                             f"({v0 * 3.6:g} km/h) for a start")
         t_end = (vmax - v0) / acc
         prof = ((0.0, v0, 0.0), (t_end, vmax, 0.0))
         return Manoeuvre(v0, True, kp, ki, prof, (), False, "start")

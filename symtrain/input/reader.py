@@ -48,9 +48,10 @@ class _StrictLoader(yaml.SafeLoader):
     def construct_mapping(self, node, deep=False):
         if not isinstance(node, yaml.MappingNode):
             return super().construct_mapping(node, deep)
-        self.flatten_mapping(node)       # merge keys (<<) first
         seen = {}
-        for key_node, _ in node.value:
+        for key_node, _ in node.value:      # the keys as written (a merge ``<<`` may be overridden)
+            if key_node.tag == "tag:yaml.org,2002:merge":
+                continue
             key = self.construct_object(key_node, deep=True)
             if isinstance(key, bool) or not isinstance(key, (str, int)):
                 raise _Refused(key_node.start_mark,
@@ -59,6 +60,7 @@ class _StrictLoader(yaml.SafeLoader):
                 raise _Refused(key_node.start_mark,
                                f"duplicate key {key!r} (first given at line {seen[key]})")
             seen[key] = key_node.start_mark.line + 1
+        self.flatten_mapping(node)
         return super().construct_mapping(node, deep)
 
 
@@ -110,8 +112,9 @@ def read_yaml(path, what: str = "input file"):
                                    "save the file as UTF-8") from None
     if "\x00" in text:
         raise InputError(file, "", "not a text file (it contains NUL bytes)")
-    loader = _StrictLoader(text)
+    loader = None
     try:
+        loader = _StrictLoader(text)
         node = loader.get_single_node()
         if node is None:
             return None
@@ -125,4 +128,5 @@ def read_yaml(path, what: str = "input file"):
     except RecursionError:
         raise InputError(file, "", f"nested deeper than {MAX_YAML_DEPTH} levels") from None
     finally:
-        loader.dispose()
+        if loader is not None:
+            loader.dispose()

@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 import re
 
-__all__ = ["UnitError", "DIMENSIONS", "parse_quantity", "to_unit", "unit_of"]
+__all__ = ["UnitError", "DIMENSIONS", "parse_quantity", "to_unit", "unit_of", "example"]
 
 
 class UnitError(ValueError):
@@ -99,13 +99,13 @@ def parse_quantity(value, dimension: str, *, where: str = "") -> float:
     if isinstance(value, (int, float)):
         if dimension == "ratio":
             return _finite(float(value), value, prefix)
-        raise UnitError(f"{prefix}expected a {dimension} with a unit (e.g. {_example(dimension)!r}), "
+        raise UnitError(f"{prefix}expected a {dimension} with a unit (e.g. {example(dimension)!r}), "
                         f"got the bare number {value!r}")
     if not isinstance(value, str):
-        raise UnitError(f"{prefix}expected a {dimension} such as {_example(dimension)!r}, got {value!r}")
+        raise UnitError(f"{prefix}expected a {dimension} such as {example(dimension)!r}, got {value!r}")
     m = _NUM.match(value)
     if not m:
-        raise UnitError(f"{prefix}cannot read {value!r} as a {dimension} (e.g. {_example(dimension)!r})")
+        raise UnitError(f"{prefix}cannot read {value!r} as a {dimension} (e.g. {example(dimension)!r})")
     number, unit = float(m.group(1)), m.group(2)
     if unit == "" and dimension == "ratio":
         return _finite(number, value, prefix)
@@ -143,5 +143,6 @@ def _units_of(dimension: str) -> list[str]:
     return [u for u, (_, d) in _UNITS.items() if d == dimension]
 
 
-def _example(dimension: str) -> str:
+def example(dimension: str) -> str:
+    """A quantity of ``dimension`` as a person writes it (for messages)."""
     return f"1 {_units_of(dimension)[0]}"

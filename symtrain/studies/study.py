@@ -87,7 +87,7 @@ def parse_spec(raw, file="<study>") -> StudySpec:
     variant and the simulation settings by reading the input of a probe run with them."""
     top = Node(file, "", raw, ("name", "population", "manoeuvres", "variants", "simulation", "compare"))
     name = top.string("name") if top.has("name") else Path(str(file)).stem
-    pop = Node(file, "population", top.get("population") or {}, POPULATION_KEYS)
+    pop = Node(file, "population", top.section("population"), POPULATION_KEYS)
     size = pop.integer("size", 50, minimum=1, maximum=MAX_STUDY_RUNS)
     seed = pop.integer("seed", 0, minimum=0, maximum=2 ** 63 - 1)
     cat = Catalogue()

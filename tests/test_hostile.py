@@ -1,0 +1,298 @@
+"""Hostile input and faults (issue 8): every case ends in a clean error (exit 2, naming the
+file), a clean simulation stop (exit 3) or a correct run; never a traceback, a signal, a
+hang or a write outside the output folder.  The whole corpus runs in
+``benchmarks/hostile_corpus.py``; here: every reproduction, a fixed sample of the mutation
+corpus, and generated input (hypothesis)."""
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+from hypothesis import HealthCheck, given, settings, strategies as st
+
+import hostile
+from symtrain.core.errors import InputError
+from symtrain.input.config import parse
+from symtrain.input.reader import read_yaml
+
+from conftest import requires_cc
+
+REPRO = hostile.reproductions()
+SAMPLE = hostile.corpus(full=True)[len(REPRO)::23]
+
+
+def _judge(case, tmp_path):
+    kind, o = hostile.judge(case, tmp_path, timeout=120)
+    assert kind in hostile.CLEAN, f"{case.label}: {kind}: {o.detail}\n{o.stderr[-2000:]}"
+    if kind == "error":
+        assert case.kind + ".yaml" in o.stderr, o.stderr        # names the file
+    if kind == "ok" and case.kind == "train":
+        out = [p for p in (tmp_path / "work" / "symtrain-out").iterdir() if p.name != "precious"]
+        s = json.loads((out[0] / "summary.json").read_text())
+        assert math.isfinite(s["distance_m"]) and math.isfinite(s["max_tension"]["force_kN"])
+    return kind, o
+
+
+@requires_cc
+@pytest.mark.parametrize("case", REPRO, ids=[c.label for c in REPRO])
+def test_reproductions_are_clean(case, tmp_path):
+    _judge(case, tmp_path)
+
+
+@requires_cc
+@pytest.mark.parametrize("case", SAMPLE, ids=[c.label for c in SAMPLE])
+def test_mutation_sample_is_clean(case, tmp_path):
+    _judge(case, tmp_path)
+
+
+def test_messages_name_the_field_and_the_unit(tmp_path):
+    def err(tree):
+        with pytest.raises(InputError) as e:
+            parse(tree, "t.yaml")
+        return str(e.value)
+    b = hostile.BASE
+    assert "simulation.pressure_plot_times[0]" in err(hostile._set(b, ("simulation", "pressure_plot_times"), ["-1 s"]))
+    msg = err(hostile._set(b, ("simulation", "output_step"), "1 ms"))
+    assert "simulation.output_step" in msg and ">= 5 ms" in msg and "simulation.step" in msg
+    assert "<= 1 min" in err(hostile._set(b, ("train", "consist", 3, "radio_delay"), "2 min"))
+    assert "train.consist[1].count" in err(hostile._set(b, ("train", "consist", 1, "count"), True))
+    assert "expected an integer" in err(hostile._set(b, ("train", "consist", 1, "count"), 2.0))
+    assert "finite" in err(hostile._set(b, ("simulation", "duration"), "1e999 s"))
+    assert "unknown key" in err(hostile._set(b, ("manoeuvre", "duration"), "30 s"))
+    # a step beyond the output memory: refused before anything runs, with the limit
+    assert "GiB" in err(hostile._set(hostile._set(b, ("simulation", "duration"), "1e7 s"),
+                                     ("simulation", "output_step"), "5 ms"))
+
+
+def test_strict_yaml(tmp_path):
+    f = tmp_path / "t.yaml"
+    f.write_text("name: a\ntrain: {}\nname: b\n")
+    with pytest.raises(InputError, match="line 3: duplicate key 'name' .first given at line 1"):
+        read_yaml(f)
+    f.write_text("a: &a [1, *a]\n")
+    with pytest.raises(InputError, match="recursive alias"):
+        read_yaml(f)
+    f.write_text("{true: 1}\n")
+    with pytest.raises(InputError, match="a key must be a name"):
+        read_yaml(f)
+    f.write_bytes("name: caf\u00e9\n".encode("latin-1"))
+    with pytest.raises(InputError, match="not UTF-8 text .byte 0xe9 at offset 9"):
+        read_yaml(f)
+    f.write_bytes("\ufeffname: ok\n".encode("utf-8"))
+    assert read_yaml(f) == {"name": "ok"}            # a UTF-8 BOM is fine
+    f.write_text("a: &a {x: 1, y: 1}\nb: {<<: *a, y: 2}\n")      # merge keys still work
+    assert read_yaml(f) == {"a": {"x": 1, "y": 1}, "b": {"x": 1, "y": 2}}
+
+
+# ---- generated input: every document either parses to a train or gives an InputError ----
+
+_leaf = st.one_of(st.none(), st.booleans(), st.integers(min_value=-2 ** 70, max_value=2 ** 70),
+                  st.floats(allow_nan=True, allow_infinity=True), st.text(max_size=12),
+                  st.sampled_from(["5 ms", "1e999 s", "-3 km/h", "100 %", "E402B", "Sgmmns", "uic_screw",
+                                   "lead", "remote", "0 s", "1e-300 s", "60 s", "dac", "simple", "offline"]))
+_value = st.recursive(_leaf, lambda c: st.one_of(st.lists(c, max_size=3),
+                                                 st.dictionaries(st.text(max_size=8), c, max_size=3)),
+                      max_leaves=6)
+_PATHS = [p for p in hostile._paths(hostile.BASE) if p]
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(edits=st.lists(st.tuples(st.sampled_from(_PATHS), _value), min_size=1, max_size=3))
+def test_generated_trains_parse_or_say_why(edits):
+    tree = hostile.BASE
+    for path, value in edits:
+        try:
+            tree = hostile._set(tree, path, value)
+        except (KeyError, IndexError, TypeError):
+            continue        # an earlier edit removed the path
+    try:
+        train, _ = parse(tree, "gen.yaml")
+    except InputError as err:
+        assert str(err).startswith("gen.yaml")
+        return
+    sim = train.simulation
+    assert math.isfinite(sim.duration) and sim.step > 0 and sim.duration / sim.step < 2 ** 31
+    assert 1 <= len(train.vehicles) <= 1000
+
+
+@settings(max_examples=300, deadline=None)
+@given(text=st.text(max_size=300))
+def test_generated_text_reads_or_says_why(text, tmp_path_factory):
+    f = tmp_path_factory.mktemp("gen") / "g.yaml"
+    f.write_bytes(text.encode("utf-8", errors="replace"))
+    try:
+        read_yaml(f)
+    except InputError as err:
+        assert "g.yaml" in str(err)
+
+
+# ---- studies: stale rows, failed rows, lost workers, Ctrl-C ----
+
+def _spec(**over):
+    from symtrain.studies.study import parse_spec
+    d = yaml.safe_load(yaml.safe_dump(hostile.STUDY))
+    d["variants"] = {"detailed": {"coupler": "uic_screw"}}
+    d["compare"] = []
+    d["population"]["size"] = 2
+    for k, v in over.items():
+        d[k] = v
+    return parse_spec(d)
+
+
+@requires_cc
+def test_study_never_mixes_stale_rows(tmp_path):
+    from symtrain.studies.study import read_rows, run_study
+    out = tmp_path / "s"
+    first = run_study(_spec(), out, workers=1, progress=False)
+    assert first.ran_now == 2 and first.failed == 0
+    same = run_study(_spec(), out, workers=1, progress=False)
+    assert same.ran_now == 0 and same.skipped == 2
+    changed = run_study(_spec(simulation={"duration": "0.3 s", "output_step": "0.1 s"}), out, workers=1,
+                        progress=False)
+    assert changed.ran_now == 2 and changed.stale == 2          # re-run, not reused
+    rows = read_rows(out)
+    assert len(rows) == 2 and all(r["status"] == "ok" for r in rows)
+    with pytest.raises(InputError, match="population"):         # a changed population is refused
+        s = _spec()
+        run_study(type(s)(**{**s.__dict__, "size": 3}), out, workers=1, progress=False)
+
+
+@requires_cc
+def test_failed_rows_are_counted_and_retried_on_request(tmp_path):
+    from symtrain.studies import study
+    out = tmp_path / "s"
+    spec = _spec()
+    real = study.run_one
+    try:
+        study.run_one = _failing          # the cause: a broken run (fork: workers see it)
+        rep = study.run_study(spec, out, workers=1, progress=False)
+    finally:
+        study.run_one = real
+    assert rep.failed == 2 and not (out / "comparison.json").exists()
+    again = study.run_study(spec, out, workers=1, progress=False)
+    assert again.ran_now == 0 and again.failed == 2             # counted truthfully
+    fixed = study.run_study(spec, out, workers=1, progress=False, retry_failed=True)
+    assert fixed.ran_now == 2 and fixed.failed == 0
+
+
+def _failing(task):
+    from symtrain.studies.study import _died
+    row = _died(task, 0)
+    row["error"] = "RuntimeError: broken for the test"
+    return row
+
+
+@requires_cc
+def test_a_killed_worker_is_replaced_and_its_run_retried(tmp_path):
+    import multiprocessing
+    from symtrain.studies.study import read_rows, run_study
+    killed = []
+
+    def kill_one(row):
+        if not killed:
+            kids = multiprocessing.active_children()
+            if kids:
+                os.kill(kids[0].pid, signal.SIGKILL)
+                killed.append(kids[0].pid)
+    spec = _spec(population={**hostile.STUDY["population"], "size": 4})
+    rep = run_study(spec, tmp_path / "k", workers=2, progress=False, on_row=kill_one)
+    rows = read_rows(tmp_path / "k")
+    assert killed and len(rows) == 4 and all(r["status"] == "ok" for r in rows)
+    assert rep.failed == 0
+
+
+@requires_cc
+def test_ctrl_c_stops_a_study_and_keeps_its_rows(tmp_path):
+    spec = yaml.safe_load(yaml.safe_dump(hostile.STUDY))
+    spec["population"]["size"] = 12
+    spec["simulation"] = {"duration": "6 s", "output_step": "0.5 s"}
+    (tmp_path / "study.yaml").write_text(yaml.safe_dump(spec))
+    proc = subprocess.Popen([sys.executable, "-m", "symtrain.cli", "study", "study.yaml", "--workers", "2",
+                             "--no-progress"], cwd=tmp_path, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    rows = tmp_path / "symtrain-studies" / "hostile-study" / "rows"
+    t0 = time.monotonic()
+    while not (rows.exists() and any(rows.glob("*.json"))) and time.monotonic() - t0 < 120:
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGINT)          # what a terminal's Ctrl-C does
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and "Traceback" not in err and "kept in" in err, err
+    kept = len(list(rows.glob("*.json")))
+    assert 1 <= kept < 24
+    time.sleep(0.5)
+    left = subprocess.run(["pgrep", "-g", str(proc.pid)], capture_output=True, text=True).stdout.split()
+    assert not left, f"processes left behind: {left}"
+    for p in rows.glob("*.json"):                # every kept row is complete
+        assert json.loads(p.read_text())["status"] == "ok"
+
+
+def test_unreachable_scheduler_is_an_input_error(tmp_path):
+    from symtrain.studies.study import run_study
+    with pytest.raises(InputError, match="cannot reach the Dask scheduler"):
+        run_study(_spec(), tmp_path / "d", scheduler="tcp://127.0.0.1:9", progress=False)
+
+
+def test_study_folder_not_ours_is_refused(tmp_path):
+    from symtrain.core.files import NotOurs
+    from symtrain.studies.study import run_study
+    (tmp_path / "mine").mkdir()
+    (tmp_path / "mine" / "thesis.tex").write_text("x")
+    with pytest.raises(NotOurs):
+        run_study(_spec(), tmp_path / "mine", workers=1, progress=False)
+    assert os.listdir(tmp_path / "mine") == ["thesis.tex"]
+
+
+# ---- the kernel cache ----
+
+def test_sweep_removes_only_its_own_old_build_folders(tmp_path):
+    from symtrain.codegen import cache
+    old = time.time() - 2 * cache.STALE_SECONDS
+    ours = tmp_path / "tmp-123-0123abcd-a1b2c3d4"
+    foreign = [tmp_path / "tmp-mine", tmp_path / "tmp-data"]
+    for d in [ours] + foreign:
+        d.mkdir()
+        os.utime(d, (old, old))
+    cache.sweep_stale(tmp_path)
+    assert not ours.exists() and all(d.exists() for d in foreign)
+
+
+def test_lock_wait_is_bounded(tmp_path):
+    import fcntl
+    from symtrain.codegen import cache
+    with open(tmp_path / "k.lock", "a+") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        pid = os.fork()
+        if pid == 0:    # another process: must give up, not hang
+            try:
+                with cache.locked(tmp_path / "k.lock", timeout=0.3):
+                    os._exit(1)
+            except cache.BuildError:
+                os._exit(0)
+            os._exit(2)
+        _, status = os.waitpid(pid, 0)
+    assert os.WEXITSTATUS(status) == 0
+
+
+@requires_cc
+def test_read_only_cache_builds_privately(fresh_cache, monkeypatch, capsys):
+    from symtrain.codegen import cache
+    from symtrain.simulation.simulator import Simulator
+    real = cache._build_locked
+
+    def refuse(bundle, key, root, options):
+        if root == fresh_cache:
+            raise PermissionError(13, "Permission denied")
+        return real(bundle, key, root, options)
+    monkeypatch.setattr(cache, "_build_locked", refuse)
+    train, cat = parse(hostile._set(hostile.BASE, ("simulation", "duration"), "0.2 s"), "t.yaml")
+    res = Simulator(train, cat).run()
+    assert res.compiled and "not writable" in capsys.readouterr().err
+    assert not fresh_cache.exists() or not any(fresh_cache.iterdir())
