@@ -70,8 +70,9 @@ HOSTILE = [None, True, False, -1, 0, 1.7, 10 ** 20, float("inf"), float("nan"), 
 class Case:
     label: str
     data: bytes
-    kind: str = "train"          # train | study
+    kind: str = "train"          # train | study | export (a train file exported as C)
     expect: str | None = None    # "error": nonsense that must be refused
+    args: tuple = ()             # extra arguments of the last command
 
 
 def dump(tree) -> bytes:
@@ -203,6 +204,18 @@ def reproductions():
         Case("gradient from negative", dump(_set(b, ("track", "gradient"), [{"from": "-5 m", "value": "1 ‰"}]))),
         Case("offline brake export", dump(_set(b, ("brake",), {"model": "offline"}))),
     ]
+    # exports: the name never forms a path or reaches C unescaped; --out never replaces a
+    # folder symtrain did not write
+    cases += [
+        Case("export name traversal", dump(_set(b, ("name",), "../../victim")), "export"),
+        Case("export name absolute", dump(_set(b, ("name",), "@SANDBOX@/abs")), "export"),
+        Case("export name C injection",
+             dump(_set(b, ("name",), "x */ __attribute__((constructor)) void f(void){} /*")), "export"),
+        Case("export offline brake", dump(_set(b, ("brake",), {"model": "offline"})), "export"),
+        Case("run --out a folder not ours", dump(b), "train", "error", ("--out", "symtrain-out/precious")),
+        Case("run --out the output root", dump(b), "train", "error", ("--out", "symtrain-out")),
+        Case("run --out a file", dump(b), "train", "error", ("--out", "train.yaml")),
+    ]
     # study reproductions
     s = STUDY
     cases += [
@@ -263,7 +276,7 @@ def prepare(case: Case, sandbox: Path) -> Path:
     (sandbox / "work" / "symtrain-studies").mkdir()
     (sandbox / "victim").mkdir()
     (sandbox / "victim" / "thesis.tex").write_text("mine\n")
-    f = sandbox / "work" / ("train.yaml" if case.kind == "train" else "study.yaml")
+    f = sandbox / "work" / ("study.yaml" if case.kind == "study" else "train.yaml")
     f.write_bytes(case.data.replace(b"@SANDBOX@", str(sandbox).encode()))
     return f
 
@@ -353,10 +366,19 @@ def attempt(argv: list[str], sandbox: Path, timeout: float = 120.0) -> Outcome:
     return Outcome(kind, code, out, err, detail)
 
 
+def alive(pgid: int) -> list[str]:
+    """Processes of group ``pgid`` still running (zombies are dead: only not yet reaped)."""
+    import subprocess
+    out = subprocess.run(["ps", "-o", "pid=,stat=", "-g", str(pgid)], capture_output=True, text=True).stdout
+    return [line.split()[0] for line in out.splitlines() if line.split() and "Z" not in line.split()[1]]
+
+
 def commands(case: Case, file: Path) -> list[list[str]]:
     if case.kind == "study":
-        return [["study", str(file.name), "--no-progress", "--workers", "1"]]
-    return [["check", file.name], ["run", file.name, "--no-plots"]]
+        return [["study", str(file.name), "--no-progress", "--workers", "1", *case.args]]
+    if case.kind == "export":
+        return [["check", file.name], ["export", file.name, "--out", "generated", *case.args]]
+    return [["check", file.name], ["run", file.name, "--no-plots", *case.args]]
 
 
 def judge(case: Case, sandbox: Path, timeout: float = 120.0) -> tuple[str, Outcome]:

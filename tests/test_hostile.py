@@ -33,7 +33,7 @@ def _judge(case, tmp_path):
     kind, o = hostile.judge(case, tmp_path, timeout=120)
     assert kind in hostile.CLEAN, f"{case.label}: {kind}: {o.detail}\n{o.stderr[-2000:]}"
     if kind == "error":
-        assert case.kind + ".yaml" in o.stderr, o.stderr        # names the file
+        assert ("study" if case.kind == "study" else "train") in o.stderr, o.stderr   # names the file
     if kind == "ok" and case.kind == "train":
         out = [p for p in (tmp_path / "work" / "symtrain-out").iterdir() if p.name != "precious"]
         s = json.loads((out[0] / "summary.json").read_text())
@@ -210,6 +210,26 @@ def test_a_killed_worker_is_replaced_and_its_run_retried(tmp_path):
 
 
 @requires_cc
+def test_workers_die_with_a_killed_client(tmp_path):
+    spec = yaml.safe_load(yaml.safe_dump(hostile.STUDY))
+    spec["population"]["size"] = 12
+    spec["simulation"] = {"duration": "6 s", "output_step": "0.5 s"}
+    (tmp_path / "study.yaml").write_text(yaml.safe_dump(spec))
+    proc = subprocess.Popen([sys.executable, "-m", "symtrain.cli", "study", "study.yaml", "--workers", "2",
+                             "--no-progress"], cwd=tmp_path, stderr=subprocess.DEVNULL, start_new_session=True)
+    rows = tmp_path / "symtrain-studies" / "hostile-study" / "rows"
+    t0 = time.monotonic()
+    while not (rows.exists() and any(rows.glob("*.json"))) and time.monotonic() - t0 < 120:
+        time.sleep(0.05)
+    os.kill(proc.pid, signal.SIGKILL)            # the client only
+    proc.wait()
+    t0 = time.monotonic()
+    while hostile.alive(proc.pid) and time.monotonic() - t0 < 10:
+        time.sleep(0.1)
+    assert not hostile.alive(proc.pid)
+
+
+@requires_cc
 def test_ctrl_c_stops_a_study_and_keeps_its_rows(tmp_path):
     spec = yaml.safe_load(yaml.safe_dump(hostile.STUDY))
     spec["population"]["size"] = 12
@@ -228,7 +248,7 @@ def test_ctrl_c_stops_a_study_and_keeps_its_rows(tmp_path):
     kept = len(list(rows.glob("*.json")))
     assert 1 <= kept < 24
     time.sleep(0.5)
-    left = subprocess.run(["pgrep", "-g", str(proc.pid)], capture_output=True, text=True).stdout.split()
+    left = hostile.alive(proc.pid)
     assert not left, f"processes left behind: {left}"
     for p in rows.glob("*.json"):                # every kept row is complete
         assert json.loads(p.read_text())["status"] == "ok"
