@@ -14,8 +14,12 @@ MAX_YAML_NODES = 200_000            # scalars + collections after expanding alia
 
 # the train
 MAX_VEHICLES = 1000                 # 1000 x ~20 m: a 20 km train, far beyond any operated one
-MAX_TABLE_POINTS = 512              # profile points, gradient changes, curves, speed limits:
-                                    # tables are compiled into the kernel, so they set code size
+# tables are compiled into the kernel, so their size sets its code size and compile cost
+# (measured on a 5-vehicle train: 512 gradient changes + 512 curves + 512 speed limits
+# compile in 7 s / 0.27 GB; the driver's profile is interpolated inside every step: 64
+# points 6 s / 0.27 GB, 128 points 21 s / 0.8 GB, 512 points 8 min / 12 GB)
+MAX_TRACK_POINTS = 512              # gradient changes, curves, speed limits (each)
+MAX_PROFILE_POINTS = 64             # manoeuvre profile points and brake events (each)
 
 # time
 MIN_STEP = 1e-6                     # [s] integration step

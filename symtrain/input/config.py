@@ -323,7 +323,7 @@ def _couplers(tr: _Node, cat, file, n):
 def _track(file, raw):
     t = _Node(file, "track", raw, ("head_position", "gradient", "curves", "curve_law", "speed_limits"))
     for key in ("gradient", "curves", "speed_limits"):
-        _table_size(t, key)
+        _table_size(t, key, limits.MAX_TRACK_POINTS)
     if t.has("gradient") and not t.listof("gradient"):
         raise InputError(file, t.where("gradient"), "expected at least one {from, value} (omit it for level track)")
     grad = []
@@ -355,11 +355,11 @@ def _track(file, raw):
                  head_position=t.qty("head_position", "length", "0 m"))
 
 
-def _table_size(node: _Node, key):
+def _table_size(node: _Node, key, most):
     """A table is compiled into the kernel: its size is bounded (code size, compile memory)."""
     n = len(node.listof(key))
-    if n > limits.MAX_TABLE_POINTS:
-        raise InputError(node.file, node.where(key), f"{n} entries; at most {limits.MAX_TABLE_POINTS} "
+    if n > most:
+        raise InputError(node.file, node.where(key), f"{n} entries; at most {most} "
                                                      "(tables are compiled into the kernel)")
 
 
@@ -405,7 +405,7 @@ def _manoeuvre(file, raw, cat):
         red = br["emergency_reduction"] if kind == "emergency_brake" else br["full_service_reduction"]
         return Manoeuvre(v0, False, kp, ki, ((0.0, v0, 0.0),), ((0.0, red),), kind == "emergency_brake", kind)
     for key in ("profile", "brake"):
-        _table_size(m, key)
+        _table_size(m, key, limits.MAX_PROFILE_POINTS)
     if m.has("profile") and not m.listof("profile"):
         raise InputError(file, m.where("profile"), "expected at least one point")
     prof = []
