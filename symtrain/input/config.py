@@ -339,18 +339,18 @@ def _track(file, raw):
         if b <= a:
             raise InputError(file, n.where("to"), "must lie beyond 'from'")
         curves.append((a, b, n.qty("radius", "length", required=True, minimum=50.0)))
-    limits = []
+    speed = []
     for k, item in enumerate(t.listof("speed_limits")):
         n = _Node(file, f"track.speed_limits[{k}]", item, ("from", "value"))
-        limits.append((n.qty("from", "length", required=True),
+        speed.append((n.qty("from", "length", required=True),
                        n.qty("value", "speed", required=True, minimum=0.0, strict_min=True)))
     _increasing(t, "gradient", [g[0] for g in grad], "from")
     _increasing(t, "curves", [c[0] for c in curves], "from", strict=True)
     for k in range(1, len(curves)):
         if curves[k][0] < curves[k - 1][1]:
             raise InputError(file, f"track.curves[{k}].from", "overlaps the curve before it")
-    _increasing(t, "speed_limits", [v[0] for v in limits], "from")
-    return Track(gradient=tuple(grad), curves=tuple(curves), speed_limits=tuple(limits),
+    _increasing(t, "speed_limits", [v[0] for v in speed], "from")
+    return Track(gradient=tuple(grad), curves=tuple(curves), speed_limits=tuple(speed),
                  curve_law=t.choice("curve_law", ("rockl", "fs800"), "rockl"),
                  head_position=t.qty("head_position", "length", "0 m"))
 
