@@ -19,7 +19,7 @@ def _print_summary(s: dict, out: Path | None) -> None:
             return "   (no coupler: a single vehicle)"
         return f"{p['force_kN']:8.1f} kN  at coupler {p['coupler']:3d} ({p['between']}), t = {p['time_s']:.2f} s"
     lines = [
-        f"train {s['train']}: {s['vehicles']} vehicles, {s['simulated_s']:.1f} s simulated "
+        f"train {s['train']}: {s['vehicles']} vehicle{'s' if s['vehicles'] != 1 else ''}, {s['simulated_s']:.1f} s simulated "
         f"in {s['steps']} steps of {s['step_s'] * 1e3:g} ms",
         f"  max tension     {peak(s['max_tension'])}",
         f"  max compression {peak(s['max_compression'])}",

@@ -156,8 +156,9 @@ def reproductions():
         Case("count 1e6", dump(_set(b, ("train", "consist", 1, "count"), 10 ** 6)), expect="error"),
         Case("count true", dump(_set(b, ("train", "consist", 1, "count"), True)), expect="error"),
         Case("count 2.0", dump(_set(b, ("train", "consist", 1, "count"), 2.0)), expect="error"),
-        Case("one locomotive", dump(_set(b, ("train", "consist"), [{"type": "E402B", "role": "lead"}]))),
-        Case("one wagon", dump(_set(_set(b, ("train", "consist"), [{"type": "Sgmmns"}]),
+        Case("one locomotive", dump(_set(_drop(b, ("train", "couplers")), ("train", "consist"),
+                                         [{"type": "E402B", "role": "lead"}]))),
+        Case("one wagon", dump(_set(_set(_drop(b, ("train", "couplers")), ("train", "consist"), [{"type": "Sgmmns"}]),
                                     ("manoeuvre",), {"kind": "emergency_brake", "initial_speed": "30 km/h"}))),
         Case("two remotes, two delays",
              dump(_set(b, ("train", "consist"), b["train"]["consist"] + [
@@ -178,7 +179,9 @@ def reproductions():
              dump(_set(b, ("vehicle_types",), {"heavy": {"base": [1]}})), expect="error"),
         Case("couplers bool key", b"name: x\n" + dump({k: v for k, v in b.items() if k != "name"}).replace(
             b"coupler: uic_screw", b"coupler: uic_screw\n  couplers: {true: dac}"), expect="error"),
-        Case("step 500 ms", dump(_set(b, ("simulation", "step"), "500 ms")), expect="error"),
+        Case("step 500 ms, output_step 0.1 s", dump(_set(b, ("simulation", "step"), "500 ms")), expect="error"),
+        Case("step 500 ms, default output_step",
+             dump(_drop(_set(b, ("simulation", "step"), "500 ms"), ("simulation", "output_step")))),
         Case("pressure_plot_times bad", dump(_set(b, ("simulation", "pressure_plot_times"), ["-1 s"])),
              expect="error"),
         _text("name: a\nname: b\n" + dump({k: v for k, v in b.items() if k != "name"}).decode(),
