@@ -91,6 +91,13 @@ class Simulator:
     def _describe_failure(self, out, h) -> str:
         t = out.bad_step * h
         m, tr = self.model, self.train
+        if out.status not in (Status.NONFINITE, Status.RUNAWAY):
+            # not a physical blow-up: no state to name
+            what = {Status.NOMEM: "the kernel's work memory is too small",
+                    Status.EVAL: "a generated function reported an evaluation error",
+                    Status.BADARG: "the run arguments disagree with the compiled kernel (sizes or offsets)",
+                    Status.TABLE_FULL: "the runtime brake-event table is full"}.get(out.status, out.status.name)
+            return f"{tr.source}: simulation stopped at t = {t:.4f} s: {what} (status {int(out.status)})"
         nS = m.states.size
         kind = {Status.NONFINITE: "non-finite value", Status.RUNAWAY: "runaway coupler force"}.get(
             out.status, out.status.name.lower())
