@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from symtrain.input.config import DEFAULT_TRAIN, load
+from symtrain.input.config import DEFAULT_TRAIN, load, parse
 from symtrain.core.errors import SimulationError
 from symtrain.model import model_for
 from symtrain.simulation.simulator import Simulator
@@ -227,3 +227,38 @@ def test_emergency_braking_step_convergence(brake):
     assert a.max_compression.max() == pytest.approx(b.max_compression.max(), rel=0.01)
     assert a.max_tension.max() == pytest.approx(b.max_tension.max(), rel=0.01)
     assert a.sim_time == pytest.approx(b.sim_time, abs=0.2)            # stopping time
+
+
+def _start_of_reference(driver=None):
+    import copy
+    from symtrain.input.config import DEFAULT_TRAIN
+    from symtrain.input.reader import read_yaml
+    d = copy.deepcopy(read_yaml(DEFAULT_TRAIN))
+    d["simulation"]["duration"] = "120 s"
+    d["manoeuvre"]["max_speed"] = "60 km/h"          # the ramp goes on for 167 s
+    if driver:
+        d["manoeuvre"]["driver"] = driver
+    tr, cat = parse(d, "reference.yaml")
+    r = Simulator(tr, cat).run()
+    t, u = r.t, r["u"][:, 0]
+    e_kmh = 3.6 * (r["v_ref"][:, 0] - r["v"][:, 0])
+
+    def swing(a, b):     # peak-to-peak of the command about its linear trend in [a, b]
+        m = (t >= a) & (t <= b)
+        res = u[m] - np.polyval(np.polyfit(t[m], u[m], 1), t[m])
+        return res.max() - res.min()
+    return t, e_kmh, swing
+
+
+def test_pid_driver_tracks_the_start_ramp_without_a_limit_cycle():
+    """Reference train (54 vehicles, 3 locomotives, one radio-remote), 0.1 m/s^2 ramp: the
+    default PID settles: its command's swing about the trend decays (a limit cycle would
+    keep it), and the tracking error settles below 0.1 km/h."""
+    t, e, swing = _start_of_reference()
+    late = t >= 80
+    assert np.abs(e[late]).max() < 0.1
+    assert swing(80, 120) < 0.03
+    assert swing(20, 50) > 3 * swing(80, 120)       # it decays
+    # the former PI gains keep swinging: the test can tell a limit cycle
+    _, _, old = _start_of_reference({"kp": "0.9 1/s", "ki": "0.25 1/s2", "kd": 0.0})
+    assert old(80, 120) > 0.3

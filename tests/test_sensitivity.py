@@ -76,8 +76,9 @@ def test_gradient_through_the_pid_driver():
     s = sensitivity(tr, cat)
     pay = np.array([v.payload for v in tr.vehicles])
     k = 3
+    d = 0.1      # kg: the smooth switches are narrow, so the difference step is small
     pp, pm = pay.copy(), pay.copy()
-    pp[k] += 1.0
-    pm[k] -= 1.0
-    fd = (smooth_peak(tr, cat, payload=pp) - smooth_peak(tr, cat, payload=pm)) / 2.0
+    pp[k] += d
+    pm[k] -= d
+    fd = (smooth_peak(tr, cat, payload=pp) - smooth_peak(tr, cat, payload=pm)) / (2 * d)
     assert s.dJ_dpayload[k] == pytest.approx(fd, rel=1e-4, abs=1e-4 * np.max(np.abs(s.dJ_dpayload)))

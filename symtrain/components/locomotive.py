@@ -149,30 +149,45 @@ class Driver:
 
     .. math::
 
-        e = v_{ref}(t) - v_{lead}, \\quad u = \\mathrm{clip}\\big(\\sigma (K_p e + K_i I) + u_{ff}(t), -1, 1\\big)
+        e = v_{ref}(t) - v_{lead}, \\quad
+        u = \\mathrm{clip}\\big(\\sigma (K_p e + K_i I - K_d \\hat a) + u_{ff}(t), -1, 1\\big)
+
+        \\hat a = (v_{lead} - v_m) / T_f, \\quad \\dot v_m = (v_{lead} - v_m) / T_f
 
     :math:`\\sigma = \\sum m_{eq} / \\sum F_{max}` [s^2/m] turns an acceleration demand into a
-    command, so the gains ``K_p`` [1/s] and ``K_i`` [1/s^2] set the closed-loop dynamics
-    (:math:`s^2 + K_p s + K_i`) whatever the train mass; in speed-tracking mode ``u_ff``
-    is the feed-forward :math:`\\sigma \\dot v_{ref}`.
-    ``I`` integrates ``e`` once per step (a digital controller at the step rate, as on a
-    real-time target) and is frozen while ``u`` is saturated in the direction of ``e``
-    (anti-windup).  With weight ``w_pid = 0`` the command is the schedule ``u_ff(t)``
-    alone (traction/brake command given directly).  Both ``v_ref`` and ``u_ff`` are
+    command, so the gains ``K_p`` [1/s], ``K_i`` [1/s^2] and ``K_d`` [-] set the closed-loop
+    dynamics (:math:`(1 + K_d) s^2 + K_p s + K_i` for a rigid train) whatever its mass; in
+    speed-tracking mode ``u_ff`` is the feed-forward :math:`\\sigma \\dot v_{ref}`.
+    The derivative acts on the *measured* speed, not on the error (no kick when the
+    reference changes), through a first-order filter of time constant ``T_f`` [s]:
+    :math:`\\hat a` is the filtered acceleration of the lead locomotive, so the coupler
+    oscillations the lead feels are not fed back at full gain.  ``v_m`` (the filtered speed)
+    and ``I`` (the integral of ``e``) are advanced once per step, ``v_m`` exactly
+    (:math:`1 - e^{-h/T_f}`): a digital controller at the step rate, as on a real-time
+    target.  ``I`` is frozen while ``u`` is saturated in the direction of ``e``
+    (anti-windup).  With weight ``w_pid = 0`` the command is the schedule ``u_ff(t)`` alone
+    (traction/brake command given directly).  Both ``v_ref`` and ``u_ff`` are
     piecewise-linear tables of time (runtime data).
+
+    Default gains (``K_p = 0.3 /s``, ``K_i = 0.02 /s^2``, ``K_d = 0.5``, ``T_f = 2 s``; the
+    Kp/Ki pair of the physics notes, section 7) track the start manoeuvre's 0.1 m/s^2 ramp
+    on the reference train without a limit cycle (see ``tests/test_physics.py``); the
+    earlier PI gains 0.9 /s, 0.25 /s^2 excited the train's elastic modes (command swinging
+    0.04 - 0.96 with a 27 s period).
     """
 
-    RUNTIME = ("w_pid", "Kp", "Ki", "scale")
-    STATES = (State("I", "m", 1.0, "integral of the speed error"),)
+    RUNTIME = ("w_pid", "Kp", "Ki", "Kd", "Tf", "scale")
+    STATES = (State("I", "m", 1.0, "integral of the speed error"),
+              State("v_m", "m/s", 10.0, "the driver's filtered measurement of the lead speed"))
 
     @classmethod
-    def pack(cls, pid: bool, kp: float, ki: float, scale: float):
+    def pack(cls, pid: bool, kp: float, ki: float, kd: float, tf: float, scale: float):
         """``scale`` [s^2/m]: sum of equivalent masses over sum of max tractive efforts."""
-        return vector(cls.RUNTIME, dict(w_pid=1.0 if pid else 0.0, Kp=kp, Ki=ki, scale=scale))
+        return vector(cls.RUNTIME, dict(w_pid=1.0 if pid else 0.0, Kp=kp, Ki=ki, Kd=kd, Tf=tf, scale=scale))
 
     @staticmethod
     def function(law: Law, cap: int, limit_cap: int) -> ca.Function:
-        """``driver(v_lead, x_lead, t, I, h, p, profile, limits) -> (u, I_next, v_target)``.
+        """``driver(v_lead, x_lead, t, I, v_m, h, p, profile, limits) -> (u, I_next, v_m_next, v_target)``.
 
         ``limits``: line speed limits along the track for the lead vehicle's position,
         ``limit_cap`` section starts ``s_k`` [m] and the change of the limit ``dv_k`` [m/s]
@@ -181,7 +196,7 @@ class Driver:
         limit ahead is not anticipated.)
         """
         v_lead, x_lead = ca.SX.sym("v_lead"), ca.SX.sym("x_lead")
-        t, I, h = ca.SX.sym("t"), ca.SX.sym("I"), ca.SX.sym("h")
+        t, I, v_m, h = ca.SX.sym("t"), ca.SX.sym("I"), ca.SX.sym("v_m"), ca.SX.sym("h")
         p = ca.SX.sym("p", len(Driver.RUNTIME))
         prof = ca.SX.sym("profile", 3 * cap)   # times, v_ref, u_ff
         lim = ca.SX.sym("limits", 2 * limit_cap)
@@ -193,7 +208,8 @@ class Driver:
         v_target = law.fmin(v_ref, v_lim, 1e-3)
         u_ff = pwl_time(law, t, tt, uf, cap) * (1 - q["w_pid"] * governs)
         e = v_target - v_lead
-        raw = q["w_pid"] * q["scale"] * (q["Kp"] * e + q["Ki"] * I) + u_ff
+        a_meas = (v_lead - v_m) / q["Tf"]
+        raw = q["w_pid"] * q["scale"] * (q["Kp"] * e + q["Ki"] * I - q["Kd"] * a_meas) + u_ff
         u = law.fmin(law.ramp(raw + 1, 1e-3) - 1, 1, 1e-3)
         if law.smooth:      # the same switch, differentiable (gradients through the driver)
             sat = (law.step(raw - 1, 1e-3) * law.step(e, 1e-3)
@@ -201,9 +217,11 @@ class Driver:
         else:
             sat = ca.if_else(ca.logic_or(ca.logic_and(raw > 1, e > 0), ca.logic_and(raw < -1, e < 0)), 1, 0)
         I_next = I + h * e * (1 - sat) * q["w_pid"]
-        return ca.Function("driver", [v_lead, x_lead, t, I, h, p, prof, lim], [u, I_next, v_target],
-                           ["v_lead", "x_lead", "t", "I", "h", "p", "profile", "limits"],
-                           ["u", "I_next", "v_target"])
+        v_m_next = v_m + (1 - ca.exp(-h / q["Tf"])) * (v_lead - v_m)
+        return ca.Function("driver", [v_lead, x_lead, t, I, v_m, h, p, prof, lim],
+                           [u, I_next, v_m_next, v_target],
+                           ["v_lead", "x_lead", "t", "I", "v_m", "h", "p", "profile", "limits"],
+                           ["u", "I_next", "v_m_next", "v_target"])
 
 
 def pwl_time(law: Law, t, tt, yy, cap):

@@ -385,9 +385,12 @@ def _manoeuvre(file, raw, cat):
     if unused:
         raise InputError(file, m.where(unused[0]), f"not used by a {kind} manoeuvre (it takes "
                                                    f"{', '.join(MANOEUVRE_KEYS[kind])})")
-    drv = _Node(file, "manoeuvre.driver", m.section("driver"), ("kp", "ki"))
-    kp = drv.qty("kp", "rate", "0.9 1/s", minimum=0.0)
-    ki = drv.qty("ki", "rate2", "0.25 1/s2", minimum=0.0)
+    drv = _Node(file, "manoeuvre.driver", m.section("driver"), ("kp", "ki", "kd", "tf"))
+    kp = drv.qty("kp", "rate", "0.3 1/s", minimum=0.0)
+    ki = drv.qty("ki", "rate2", "0.02 1/s2", minimum=0.0)
+    kd = drv.qty("kd", "ratio", 0.5, minimum=0.0, maximum=100.0)
+    tf = drv.qty("tf", "time", "2 s", minimum=limits.MIN_STEP, maximum=limits.MAX_COMMAND_DELAY)
+    gains = dict(kd=kd, tf=tf)
     v0 = m.qty("initial_speed", "speed", "0 km/h", minimum=0.0)
     br = cat.brake
     if kind == "start":
@@ -398,12 +401,13 @@ def _manoeuvre(file, raw, cat):
                              f"({v0 * 3.6:g} km/h) for a start")
         t_end = (vmax - v0) / acc
         prof = ((0.0, v0, 0.0), (t_end, vmax, 0.0))
-        return Manoeuvre(v0, True, kp, ki, prof, (), False, "start")
+        return Manoeuvre(v0, True, kp, ki, prof, (), False, "start", **gains)
     if kind in ("emergency_brake", "service_brake"):
         v0 = m.qty("initial_speed", "speed", "30 km/h", minimum=0.0, strict_min=True,
                    what=" (a brake manoeuvre starts from a running speed)")
         red = br["emergency_reduction"] if kind == "emergency_brake" else br["full_service_reduction"]
-        return Manoeuvre(v0, False, kp, ki, ((0.0, v0, 0.0),), ((0.0, red),), kind == "emergency_brake", kind)
+        return Manoeuvre(v0, False, kp, ki, ((0.0, v0, 0.0),), ((0.0, red),), kind == "emergency_brake", kind,
+                         **gains)
     for key in ("profile", "brake"):
         _table_size(m, key, limits.MAX_PROFILE_POINTS)
     if m.has("profile") and not m.listof("profile"):
@@ -433,7 +437,7 @@ def _manoeuvre(file, raw, cat):
             emergency = emergency or app == "emergency"
         events.append((t, red))
     _increasing(m, "brake", [e[0] for e in events], "t")
-    return Manoeuvre(v0, pid, kp, ki, tuple(prof), tuple(events), emergency, "custom")
+    return Manoeuvre(v0, pid, kp, ki, tuple(prof), tuple(events), emergency, "custom", **gains)
 
 
 def _brake(file, raw, sim):

@@ -91,13 +91,15 @@ class Manoeuvre:
 
     initial_speed: float = 0.0
     pid: bool = True
-    kp: float = 0.9    # [1/s]
-    ki: float = 0.25   # [1/s^2]
+    kp: float = 0.3    # [1/s]
+    ki: float = 0.02   # [1/s^2]
     profile: tuple = ((0.0, 0.0, 0.0),)
     brake_events: tuple = ()
     emergency: bool = False
     name: str = "custom"
     electro_pneumatic: bool = False   # EP braking (DAC data line): distributors follow the command
+    kd: float = 0.5    # [-] derivative gain on the filtered measured acceleration
+    tf: float = 2.0    # [s] time constant of the driver's speed filter
 
 
 @dataclass(frozen=True)

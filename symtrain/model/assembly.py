@@ -224,9 +224,15 @@ class Model:
 
     def _driver(self, t, S, pb, h) -> dict:
         v, x = self.states.sym(S, "v"), self.states.sym(S, "x")
-        return self._fn["driver"](v_lead=ca.dot(pb["lead"], v), x_lead=ca.dot(pb["lead"], x), t=t,
-                                  I=self.states.sym(S, "I"), h=h, p=pb["driver"], profile=pb["profile"],
-                                  limits=pb["limits"])
+        d = self._fn["driver"](v_lead=ca.dot(pb["lead"], v), x_lead=ca.dot(pb["lead"], x), t=t,
+                               **{s.name: self.states.sym(S, s.name) for s in Driver.STATES},
+                               h=h, p=pb["driver"], profile=pb["profile"], limits=pb["limits"])
+        d["next"] = {s.name: d[f"{s.name}_next"] for s in Driver.STATES}
+        return d
+
+    def _driver_held(self, S) -> dict:
+        """The driver's states unchanged (steps without the driver: commanded, HiL)."""
+        return {s.name: self.states.sym(S, s.name) for s in Driver.STATES}
 
     def _loco_command(self, pb, u, u_del):
         remote = pb["loco"][Locomotive.RUNTIME.index("remote"), :]
@@ -262,7 +268,7 @@ class Model:
         pb = self._blocks(P)
         d = self._driver(t, S, pb, h)
         ul = self._loco_command(pb, d["u"], u_del) if self.nL else None
-        S_next, F = self._advance(t, S, pb, h, ul, d["I_next"])
+        S_next, F = self._advance(t, S, pb, h, ul, d["next"])
         return ca.Function("step", [S, P, t, h, u_del], [S_next, d["u"], F],
                            ["S", "P", "t", "h", "u_del"], ["S_next", "u", "F"])
 
@@ -274,7 +280,7 @@ class Model:
         h, u = ca.MX.sym("h"), ca.MX.sym("u")
         pb = self._blocks(P)
         ul = ca.MX.ones(1, self.nL) * u if self.nL else None
-        S_next, F = self._advance(t, S, pb, h, ul, self.states.sym(S, "I"))
+        S_next, F = self._advance(t, S, pb, h, ul, self._driver_held(S))
         return ca.Function("step_commanded", [S, P, t, h, u], [S_next, F],
                            ["S", "P", "t", "h", "u"], ["S_next", "F"])
 
@@ -284,13 +290,13 @@ class Model:
         or HiL target.  ``u`` (n_locos) is the command of each locomotive now, ``u_del`` the
         same delayed by the radio (remote locomotives take it, the others ``u``); ``F_ext``
         (n_vehicles) [N] are external forces on the bodies (a HiL coupling).  No driver:
-        the PID integral is held."""
+        the driver's states are held."""
         t, S, P = self._syms()
         h = ca.MX.sym("h")
         u, u_del, F_x = ca.MX.sym("u", self.nL), ca.MX.sym("u_del", self.nL), ca.MX.sym("F_ext", self.N)
         pb = self._blocks(P)
         ul = self._loco_command(pb, u.T, u_del.T) if self.nL else None
-        S_next, F = self._advance(t, S, pb, h, ul, self.states.sym(S, "I"), F_add=F_x)
+        S_next, F = self._advance(t, S, pb, h, ul, self._driver_held(S), F_add=F_x)
         return ca.Function("step_io", [S, P, t, h, u, u_del, F_x], [S_next, F],
                            ["S", "P", "t", "h", "u", "u_del", "F_ext"], ["S_next", "F"])
 
@@ -307,7 +313,7 @@ class Model:
         return ca.Function("output_io", [S, P, t, u, u_del, F_x], [y],
                            ["S", "P", "t", "u", "u_del", "F_ext"], ["y"])
 
-    def _advance(self, t, S, pb, h, u_locos, I_next, F_add=None):
+    def _advance(self, t, S, pb, h, u_locos, driver_next: dict, F_add=None):
         """One step of the splitting (see the module docstring) for given loco commands;
         ``F_add``: external forces per vehicle (N), None for none."""
         st = self.states
@@ -339,7 +345,7 @@ class Model:
             rest = mech[N:] + h * k1[N:]
             mech_next = ca.vertcat(mech[:N] + h * rest[:N], rest)
         parts = {n: self.mech.sym(mech_next, n) for n in self.mech.blocks}
-        parts.update(p_bc=slow["p_bc_next"].T, bp_drop=slow["bp_drop_next"].T, slip=w, I=I_next)
+        parts.update(p_bc=slow["p_bc_next"].T, bp_drop=slow["bp_drop_next"].T, slip=w, **driver_next)
         if self.pneu is not None:
             Sp = st.sym(S, "pneu")
             parts["pneu"] = self.pneu.step(Sp, self.pneu.blocks(pb["pneu"]), t, h)

@@ -159,7 +159,7 @@ def pack(model: Model, train: Train, cat: Catalogue) -> tuple[np.ndarray, np.nda
     values = {"veh": veh, "loco": locos,
               "sel": sel, "selT": sel.T, "lead": lead, "gap0": 0.5 * (L[:-1] + L[1:]), "track": track_table(train, tc.track),
               "brake": brake_table(train, tc.brake_events),
-              "driver": Driver.pack(m.pid, m.kp, m.ki, scale),
+              "driver": Driver.pack(m.pid, m.kp, m.ki, m.kd, m.tf, scale),
               "profile": profile_table(train, tc.profile, scale),
               "limits": limit_table(train, tc.limits),
               "series": np.zeros((N, 2))}
@@ -172,9 +172,9 @@ def pack(model: Model, train: Train, cat: Catalogue) -> tuple[np.ndarray, np.nda
     P = model.params.pack(values)
     v0 = [m.initial_speed if v.initial_speed is None else v.initial_speed for v in train.vehicles]
     # every state starts at zero (brakes released, no slip, relaxed Maxwell elements, empty
-    # PID integral) except positions, speeds and the pneumatics
+    # PID integral) except positions, speeds, the driver's speed measurement and the pneumatics
     S = {n: np.zeros((b.rows, b.cols)) for n, b in model.states.blocks.items()}
-    S.update(x=initial_positions(train), v=np.array(v0, dtype=float))
+    S.update(x=initial_positions(train), v=np.array(v0, dtype=float), v_m=v0[train.lead])
     if S_pneu is not None:
         S["pneu"] = S_pneu
     return model.states.pack(S), P
