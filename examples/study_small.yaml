@@ -1,5 +1,7 @@
 # A 50-train validation study (the paper's population rule), two manoeuvres, two coupler
-# models; compares the detailed buffer model with the simple coupler (paper Figs. 7, 8).
+# models; compares the detailed buffer model with the paper's comparison model (buffers
+# without rate dependence, same draw gear: TSDYN-like) (paper Figs. 7, 8).  Brakes by the
+# paper's route: the pneumatic brake solved off-line, its pressures fed to the train.
 name: small-validation
 population:
   size: 50
@@ -14,9 +16,10 @@ population:
   rear_locomotives: 1
   radio_delay: 1 s
 manoeuvres: [start, emergency_brake]
+brake: {model: offline}
 variants:
   detailed: {coupler: uic_screw}
-  simple: {coupler: simple}
-compare: [detailed, simple]
+  static_buffers: {coupler: uic_static_buffers}
+compare: [static_buffers, detailed]
 simulation:
   step: 5 ms

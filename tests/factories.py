@@ -37,7 +37,7 @@ def wagons_only(n, payload="50 %", **kw):
     return train_dict(consist, vehicle_types=vt, **kw)
 
 
-def free_wagons(payloads, coupler="simple", coupler_params=None, speeds=None, **kw):
+def free_wagons(payloads, coupler="uic_static", coupler_params=None, speeds=None, **kw):
     """Frictionless wagons only (no locomotive), optional per-wagon initial speeds."""
     vt = {"Free": {"base": "Sgmmns", "params": dict(NO_RESISTANCE)}}
     consist = []

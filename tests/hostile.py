@@ -56,7 +56,7 @@ STUDY = {
                    "payload_max": "100 %", "head_locomotives": 1, "rear_locomotives": 0,
                    "radio_delay": "1 s"},
     "manoeuvres": ["start"],
-    "variants": {"detailed": {"coupler": "uic_screw"}, "simple": {"coupler": "simple"}},
+    "variants": {"detailed": {"coupler": "uic_screw"}, "simple": {"coupler": "uic_static_buffers"}},
     "simulation": {"duration": "0.5 s", "output_step": "0.1 s"},
     "compare": ["simple", "detailed"],
 }

@@ -44,7 +44,7 @@ def test_compiled_equals_vm():
     d = small(coupler="uic_screw", manoeuvre={"kind": "custom", "profile": [
         {"t": "0 s", "command": 0}, {"t": "0.1 s", "command": 0.8}]},
         simulation={"step": "5 ms", "duration": "1 s", "output_step": "5 ms"})
-    d["train"]["couplers"] = {2: "dac", 3: "simple"}
+    d["train"]["couplers"] = {2: "dac", 3: "uic_static"}
     train, cat = build(d)
     a = Simulator(train, cat, backend=Backend.COMPILED).run()
     b = Simulator(train, cat, backend=Backend.VM).run()

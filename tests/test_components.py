@@ -8,7 +8,7 @@ import pytest
 from symtrain.input.catalogue import Catalogue
 from symtrain.components._law import Law
 from symtrain.components.adhesion import hertz, kalker_c11, polach_force
-from symtrain.components.coupler import (BufferScrewCoupler, DigitalAutomaticCoupler, SimpleCoupler,
+from symtrain.components.coupler import (BufferScrewCoupler, DigitalAutomaticCoupler, StaticBufferCoupler, StaticCoupler,
                                          pwl3_inverse, series_drawgear_table)
 from symtrain.components.locomotive import Locomotive
 from symtrain.components.vehicle import BLOCK_LAWS, Vehicle, brake_force
@@ -97,7 +97,7 @@ def test_screw_pretension_self_equilibrated():
 def test_simple_coupler_matches_static_uic_law():
     for d in (-0.08, -0.03, -0.0002, 0.004, 0.03, 0.09):
         a, _ = coupler_force(BufferScrewCoupler, phys("uic_screw", drawgear_hysteresis=0.0, drawgear_damping=0.0), d)
-        b, _ = coupler_force(SimpleCoupler, phys("simple", drawgear_damping=0.0), d)
+        b, _ = coupler_force(StaticCoupler, phys("uic_static", drawgear_damping=0.0), d)
         assert a == pytest.approx(b, rel=1e-12, abs=1e-9)
 
 
@@ -116,7 +116,7 @@ def test_dac_symmetric_with_small_slack():
     assert unload / load == pytest.approx(0.6, rel=1e-3)
 
 
-@pytest.mark.parametrize("cls,name", [(BufferScrewCoupler, "uic_screw"), (SimpleCoupler, "simple"),
+@pytest.mark.parametrize("cls,name", [(BufferScrewCoupler, "uic_screw"), (StaticCoupler, "uic_static"), (StaticBufferCoupler, "uic_static_buffers"),
                                       (DigitalAutomaticCoupler, "dac")])
 def test_smooth_variant_converges_to_exact(cls, name):
     ph = phys(name)
@@ -217,3 +217,22 @@ def test_vehicle_force_balance_by_hand():
     # at 1 mm/s the 5 kN are not enough to stop 52 t in 5 ms: plain sliding friction
     _, a = f(1e-3, 0.0, 0.0, 0.0, p, h, 0.0, 5e3)
     assert float(a) == pytest.approx(-(5e3 + 2.0 * 1e-3 + 0.8 * 1e-6) / 52e3, rel=1e-12)
+
+
+def test_static_buffer_coupler_is_uic_without_buffer_rate_terms():
+    """The paper's comparison model: with the buffers' Maxwell elements relaxed (states 0)
+    and no plunger friction, the UIC law and the static-buffer law agree at every
+    deflection and rate, draw-gear hysteresis included; and its buffers ignore the rate."""
+    uic = phys("uic_screw", drawgear_damping=0.0)
+    sb = phys("uic_static_buffers", drawgear_damping=0.0)
+    for d in (-0.08, -0.03, -0.0002, 0.004, 0.03, 0.09):
+        for dd in (-0.2, 0.0, 0.2):
+            a, _ = coupler_force(BufferScrewCoupler, uic, d, dd)
+            b, _ = coupler_force(StaticBufferCoupler, sb, d, dd)
+            assert a == pytest.approx(b, rel=1e-12, abs=1e-9)
+    # in compression the force does not depend on the rate (no Maxwell, no friction)
+    assert coupler_force(StaticBufferCoupler, sb, -0.03, 0.5)[0] == coupler_force(StaticBufferCoupler, sb, -0.03, -0.5)[0]
+    # in tension the draw-gear hysteresis is kept: loading above unloading by (1 + b)/(1 - b)
+    up, down = (coupler_force(StaticBufferCoupler, sb, 0.03, r)[0] for r in (1.0, -1.0))
+    b = sb["drawgear_hysteresis"]
+    assert up / down == pytest.approx((1 + b) / (1 - b), rel=2e-3)

@@ -97,7 +97,7 @@ def test_strict_yaml(tmp_path):
 _leaf = st.one_of(st.none(), st.booleans(), st.integers(min_value=-2 ** 70, max_value=2 ** 70),
                   st.floats(allow_nan=True, allow_infinity=True), st.text(max_size=12),
                   st.sampled_from(["5 ms", "1e999 s", "-3 km/h", "100 %", "E402B", "Sgmmns", "uic_screw",
-                                   "lead", "remote", "0 s", "1e-300 s", "60 s", "dac", "simple", "offline"]))
+                                   "lead", "remote", "0 s", "1e-300 s", "60 s", "dac", "uic_static", "offline"]))
 _value = st.recursive(_leaf, lambda c: st.one_of(st.lists(c, max_size=3),
                                                  st.dictionaries(st.text(max_size=8), c, max_size=3)),
                       max_leaves=6)

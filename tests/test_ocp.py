@@ -11,7 +11,7 @@ from factories import NO_RESISTANCE, build, train_dict
 def test_tension_limit_sets_the_acceleration():
     vt = {"Free": {"base": "Sgmmns", "params": dict(NO_RESISTANCE)},
           "FreeLoco": {"base": "E402B", "params": dict(NO_RESISTANCE)}}
-    ct = {"damped": {"base": "simple", "params": {"pretension": "100 kN", "drawgear_damping": "1500 kN.s/m"}}}
+    ct = {"damped": {"base": "uic_static", "params": {"pretension": "100 kN", "drawgear_damping": "1500 kN.s/m"}}}
     d = train_dict([{"type": "FreeLoco", "role": "lead"}, {"type": "Free", "payload": "50 %", "count": 2}],
                    vehicle_types=vt, coupler="damped", coupler_types=ct,
                    manoeuvre={"kind": "custom", "initial_speed": "3 m/s", "profile": [{"t": "0 s", "command": 0}]})

@@ -119,7 +119,7 @@ def test_steady_force_distribution_of_accelerating_train():
           "FreeLoco": {"base": "E402B", "params": dict(NO_RESISTANCE)}}
     consist = [{"type": "FreeLoco", "role": "lead"}] + [{"type": "Free", "payload": p} for p in
                                                         ("100 %", "20 %", "60 %", "0 %", "80 %")]
-    ct = {"damped": {"base": "simple", "params": {"pretension": "150 kN", "drawgear_damping": "2000 kN.s/m"}}}
+    ct = {"damped": {"base": "uic_static", "params": {"pretension": "150 kN", "drawgear_damping": "2000 kN.s/m"}}}
     d = train_dict(consist, vehicle_types=vt, coupler="damped", coupler_types=ct,
                    manoeuvre={"kind": "custom", "initial_speed": "5 m/s", "profile": [{"t": "0 s", "command": 0.5}]},
                    simulation={"step": "2 ms", "duration": "20 s", "output_step": "0.1 s"})

@@ -12,6 +12,8 @@ from symtrain.simulation.brake import solve_offline
 
 from conftest import requires_cc
 from factories import build, train_dict
+from symtrain.core.errors import InputError
+from symtrain.simulation.simulator import Simulator
 
 LEAD = {"type": "E402B", "role": "lead"}
 
@@ -203,3 +205,46 @@ def test_configurable_ep_delay():
     s = solve_offline(train, cat, duration=5.0)
     start = np.array([s.t[np.argmax(s.p_bc[:, k] > 0.05e5)] for k in range(1, 11)])
     assert np.all(start >= 0.6) and np.ptp(start) < 0.1
+
+
+def test_external_series_reproduces_the_offline_route(tmp_path):
+    """brake.model: series fed with the offline route's own pressures (npz exactly, CSV in
+    bar with 17 digits) gives the same run."""
+    import csv
+    from symtrain.simulation.brake import solve_offline
+    d = train_dict([{"type": "E402B", "role": "lead"}, {"type": "Sgmmns", "payload": "80 %", "count": 6},
+                    {"type": "E402B", "role": "remote", "radio_delay": "1 s"}],
+                   manoeuvre={"kind": "emergency_brake", "initial_speed": "30 km/h"},
+                   simulation={"step": "5 ms", "duration": "12 s", "output_step": "0.1 s"})
+    d["brake"] = {"model": "offline"}
+    tr, cat = build(d)
+    ref = Simulator(tr, cat).run()
+    bs = solve_offline(tr, cat, tr.brake.pneumatic, duration=13.0)
+    names = [v.name for v in tr.vehicles]
+    np.savez(tmp_path / "p.npz", t=bs.t, p_bc=bs.p_bc, p_bp=bs.p_bp)
+    with open(tmp_path / "p.csv", "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["t [s]"] + [f"p_bc.{n} [bar]" for n in names] + [f"p_bp.{n} [bar]" for n in names])
+        for k in range(len(bs.t)):
+            w.writerow([repr(float(bs.t[k]))] + [repr(float(x / 1e5)) for x in bs.p_bc[k]]
+                       + [repr(float(x / 1e5)) for x in bs.p_bp[k]])
+    for name, tol in (("p.npz", 0.0), ("p.csv", 1e-9)):
+        d["brake"] = {"model": "series", "file": name}
+        tr2, cat2 = build(d, file=str(tmp_path / "train.yaml"))
+        res = Simulator(tr2, cat2).run()
+        assert np.allclose(res["F"], ref["F"], rtol=tol, atol=tol * 1e6), name
+        assert np.allclose(res["p_bc"], ref["p_bc"], rtol=tol, atol=tol * 1e5), name
+        assert ref.max_compression.max() > 20e3          # the brakes did act
+
+
+def test_external_series_errors(tmp_path):
+    d = train_dict([{"type": "E402B", "role": "lead"}, {"type": "Sgmmns"}],
+                   manoeuvre={"kind": "emergency_brake"}, simulation={"duration": "5 s"})
+    (tmp_path / "short.csv").write_text("t [s],p_bc.loco1 [bar],p_bc.wagon001 [bar]\n0,0,0\n1,1,1\n")
+    (tmp_path / "nounit.csv").write_text("t,p_bc.loco1,p_bc.wagon001\n0,0,0\n")
+    (tmp_path / "missing.csv").write_text("t [s],p_bc.loco1 [bar]\n0,0\n10,1\n")
+    for name, msg in (("short.csv", "covers 0 to 1 s"), ("nounit.csv", "expected 'name .unit.'"),
+                      ("missing.csv", "no column for p_bc.wagon001"), ("none.csv", "not found")):
+        d["brake"] = {"model": "series", "file": name}
+        with pytest.raises(InputError, match=msg):
+            build(d, file=str(tmp_path / "train.yaml"))

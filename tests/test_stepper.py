@@ -100,7 +100,7 @@ def test_coupled_pneumatic_brake_command_from_outside():
 def test_external_force_accelerates_a_free_train():
     """A constant external force on the last of three frictionless wagons accelerates the
     whole train by F / sum(m_eq) once the couplings have settled (HiL coupling input)."""
-    d = train_dict([{"type": "Free", "payload": "50 %", "count": 3}], coupler="simple",
+    d = train_dict([{"type": "Free", "payload": "50 %", "count": 3}], coupler="uic_static",
                    vehicle_types={"Free": {"base": "Sgmmns", "params": dict(NO_RESISTANCE)}},
                    simulation={"step": "5 ms", "duration": "1 s", "output_step": "5 ms"})
     train, cat = build(d)

@@ -16,7 +16,7 @@ pytestmark = requires_cc
 
 SPEC = {"name": "t", "population": {"size": 3, "seed": 5, "max_mass": "900 t", "max_length": "400 m"},
         "manoeuvres": ["start", "emergency_brake"],
-        "variants": {"detailed": {"coupler": "uic_screw"}, "simple": {"coupler": "simple"}},
+        "variants": {"detailed": {"coupler": "uic_screw"}, "simple": {"coupler": "uic_static_buffers"}},
         "compare": ["detailed", "simple"], "simulation": {"duration": "8 s"}}
 
 

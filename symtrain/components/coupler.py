@@ -214,20 +214,36 @@ class BufferScrewCoupler(Coupler):
                            ["delta", "ddelta", "s", "p"], ["F", "s_dot"])
 
 
-@register_coupler
-class SimpleCoupler(Coupler):
-    """Piecewise-linear coupler without rate dependence (TSDYN-like, for comparison).
+_STATIC_BUFFER = tuple(p for p in _BUFFER if p.name in (
+    "buffer_preload", "buffer_preload_onset", "buffer_stiffness", "buffer_stroke", "buffer_end_stiffness"))
 
-    Same static characteristic as :class:`BufferScrewCoupler` (buffer preload, linear
-    spring, end stop; draw gear and screw in series; pre-tension or slack) but no Maxwell
-    elements, no friction, no hysteresis: only a small viscous term ``c_v`` on both paths
-    so that oscillations decay.
+
+def _static_buffers(law: Law, delta, q):
+    """Both buffers' force without rate dependence (preload, linear spring, end stop) [N]
+    and the contact indicator."""
+    x = law.ramp(-delta) / 2
+    contact = law.step(-delta)
+    F_buf = contact * (q["F_p"] * law.clip01(x * q["inv_x_p"]) + q["k_s"] * x
+                       + q["k_end"] * law.ramp(x - q["s_max"]))
+    return 2 * F_buf, contact
+
+
+@register_coupler
+class StaticCoupler(Coupler):
+    """UIC coupling reduced to its static characteristics (TSDYN-like): drops the buffers'
+    Maxwell elements and friction *and* the draw gear's hysteresis.
+
+    Same static curves as :class:`BufferScrewCoupler` (buffer preload, linear spring, end
+    stop; draw gear and screw in series; pre-tension or slack); only a small viscous term
+    ``c_v`` on both paths so that oscillations decay:
+
+    .. math::
+
+        F = F_{pwl}(\\delta - e) - 2 F_{buf,static}(\\delta) + c_v \\dot\\delta (H(y) + H(-\\delta))
     """
 
-    KIND = "simple"
-    PARAMS = tuple(p for p in _BUFFER if p.name in (
-        "buffer_preload", "buffer_preload_onset", "buffer_stiffness", "buffer_stroke",
-        "buffer_end_stiffness")) + _DRAW
+    KIND = "uic_static"
+    PARAMS = _STATIC_BUFFER + _DRAW
     STATES = ()
     RUNTIME = ("F_p", "inv_x_p", "k_s", "s_max", "k_end", "dk1", "dk2", "dk3", "dy1", "dy2", "c_v", "e")
 
@@ -243,14 +259,54 @@ class SimpleCoupler(Coupler):
         s = ca.SX.sym("s", 0)
         p = ca.SX.sym("p", len(cls.RUNTIME))
         q = dict(zip(cls.RUNTIME, ca.vertsplit(p)))
-        x = law.ramp(-delta) / 2
-        contact = law.step(-delta)
-        F_buf = contact * (q["F_p"] * law.clip01(x * q["inv_x_p"]) + q["k_s"] * x
-                           + q["k_end"] * law.ramp(x - q["s_max"]))
+        F_buf2, contact = _static_buffers(law, delta, q)
         y = delta - q["e"]
         F_draw = pwl3(law, y, q["dk1"], q["dk2"], q["dk3"], q["dy1"], q["dy2"])
         engaged = law.step(y) + contact
-        F = F_draw - 2 * F_buf + q["c_v"] * ddelta * engaged
+        F = F_draw - F_buf2 + q["c_v"] * ddelta * engaged
+        return ca.Function(cls.KIND, [delta, ddelta, s, p], [F, ca.SX(0, 1)],
+                           ["delta", "ddelta", "s", "p"], ["F", "s_dot"])
+
+
+@register_coupler
+class StaticBufferCoupler(Coupler):
+    """UIC coupling with velocity-independent buffers and the full draw gear: the paper's
+    comparison model ("TSDYN uses a simpler coupler model, neglecting any velocity-varying
+    stiffness and damping" of the buffers).
+
+    Buffers as :class:`StaticCoupler` (no Maxwell elements, no friction, a small viscous
+    term ``c_v`` while in contact); draw gear exactly as :class:`BufferScrewCoupler`
+    (piecewise-linear series law with friction hysteresis :math:`\\beta`):
+
+    .. math::
+
+        F = F_{pwl}(y) (1 + \\beta \\sigma(\\dot y / v_h)) + c_v \\dot y H(y)
+            - 2 F_{buf,static}(\\delta) + c_v \\dot\\delta H(-\\delta), \\quad y = \\delta - e
+    """
+
+    KIND = "uic_static_buffers"
+    PARAMS = _STATIC_BUFFER + _DRAW
+    STATES = ()
+    RUNTIME = StaticCoupler.RUNTIME + ("beta", "v_h")
+
+    @classmethod
+    def pack(cls, phys: dict) -> np.ndarray:
+        return vector(cls.RUNTIME, dict(_static_runtime(phys), beta=phys["drawgear_hysteresis"],
+                                        v_h=phys["drawgear_hysteresis_speed"]))
+
+    rest_deflection = BufferScrewCoupler.rest_deflection
+
+    @classmethod
+    def function(cls, law: Law) -> ca.Function:
+        delta, ddelta = ca.SX.sym("delta"), ca.SX.sym("ddelta")
+        s = ca.SX.sym("s", 0)
+        p = ca.SX.sym("p", len(cls.RUNTIME))
+        q = dict(zip(cls.RUNTIME, ca.vertsplit(p)))
+        F_buf2, contact = _static_buffers(law, delta, q)
+        y = delta - q["e"]
+        F_pwl = pwl3(law, y, q["dk1"], q["dk2"], q["dk3"], q["dy1"], q["dy2"])
+        F_draw = F_pwl * (1 + q["beta"] * law.sgn(ddelta, q["v_h"])) + q["c_v"] * ddelta * law.step(y)
+        F = F_draw - F_buf2 + q["c_v"] * ddelta * contact
         return ca.Function(cls.KIND, [delta, ddelta, s, p], [F, ca.SX(0, 1)],
                            ["delta", "ddelta", "s", "p"], ["F", "s_dot"])
 
@@ -316,4 +372,4 @@ class DigitalAutomaticCoupler(Coupler):
                            ["delta", "ddelta", "s", "p"], ["F", "s_dot"])
 
 
-__all__ = ["COUPLERS", "BufferScrewCoupler", "SimpleCoupler", "DigitalAutomaticCoupler"]
+__all__ = ["COUPLERS", "BufferScrewCoupler", "StaticCoupler", "StaticBufferCoupler", "DigitalAutomaticCoupler"]

@@ -144,7 +144,8 @@ class Distributor:
               State("BC", "Pa", 1e5, "brake cylinder"), State("ACC", "Pa", 1e5, "accelerator chamber"))
 
     @classmethod
-    def pack(cls, d: dict, brake_mode: str, p_max: float, electro_pneumatic: bool, t_ep: float):
+    def pack(cls, d: dict, brake_mode: str, p_max: float, electro_pneumatic: bool, t_ep: float,
+             has_brake: bool = True):
         """Runtime vector of one distributor from the pneumatic data ``d`` (:data:`PARAMS`),
         the vehicle's brake mode (G/P), its load-device pressure [Pa] and the EP setting."""
         q = dict(V_AR=d["aux_reservoir_volume"], V_BC=d["cylinder_volume"],
@@ -153,7 +154,7 @@ class Distributor:
                  A_qs=d["quick_service_area"], A_ar=d["aux_charge_area"],
                  th=d["sensitivity_threshold"], inv_tau_CR=1.0 / d["control_reservoir_tau"],
                  K_d=d["distributor_gain"], p_max=p_max, w_ep=1.0 if electro_pneumatic else 0.0,
-                 t_ep=t_ep, has_brake=1.0, A_acc=d["accelerator_area"], th_acc=d["accelerator_threshold"],
+                 t_ep=t_ep, has_brake=1.0 if has_brake else 0.0, A_acc=d["accelerator_area"], th_acc=d["accelerator_threshold"],
                  inv_tau_acc=1.0 / d["accelerator_tau"])
         return vector(cls.RUNTIME, q)
 

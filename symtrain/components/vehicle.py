@@ -117,7 +117,8 @@ class Vehicle(Component):
 
     @classmethod
     def pack(cls, params, payload: float, is_loco: bool, brake: dict, brake_mode: str,
-             emergency: bool, t_signal: float, source_distance: float, external_brake: bool):
+             emergency: bool, t_signal: float, source_distance: float, external_brake: bool,
+             has_brake: bool = True):
         """Runtime vector of one vehicle from its type ``params`` (SI), its payload [kg],
         the catalogue brake data, its brake mode (G/P), the signal arrival delay [s] and
         the pipe distance to the nearest brake source [m]."""
@@ -144,7 +145,7 @@ class Vehicle(Component):
             inv_tau_rel=math.log(3.8 / 0.4) / brake[f"release_time_{brake_mode}"],
             t_signal=t_signal,
             inv_tau_bp=1.0 / (brake[f"bp_tau0_{mode}"] + brake[f"bp_tau_per_m_{mode}"] * source_distance),
-            has_brake=1.0, w_ext=1.0 if external_brake else 0.0)
+            has_brake=1.0 if has_brake else 0.0, w_ext=1.0 if external_brake else 0.0)
         return vector(cls.RUNTIME, d)
 
     @classmethod

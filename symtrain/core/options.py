@@ -98,6 +98,12 @@ class BrakeModel(enum.Enum):
     EMPIRICAL = "empirical"   # signal propagation + first-order cylinders, in the kernel
     OFFLINE = "offline"       # pneumatic solver first, series fed to the kernel
     COUPLED = "coupled"       # pneumatic states inside the same kernel
+    SERIES = "series"         # pressures computed elsewhere, read from a file, fed to the kernel
+
+    @property
+    def fed(self) -> bool:
+        """Does the train kernel take the pressures as a time series (offline or external)?"""
+        return self in (BrakeModel.OFFLINE, BrakeModel.SERIES)
 
 
 @dataclass(frozen=True)

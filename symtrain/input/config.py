@@ -23,6 +23,7 @@ from symtrain.core.schemes import SCHEMES
 from symtrain.input.train import ROLES, BrakeSettings, Manoeuvre, Simulation, Track, Train, VehicleSpec
 from symtrain.input.generate import generate_consist
 from symtrain.input.reader import read_yaml
+from symtrain.input.series import read_series
 from symtrain.input.units import UnitError, example as parse_example, parse_quantity, to_unit, unit_of
 
 DEFAULT_TRAIN = Path(__file__).resolve().parent.parent / "data" / "trains" / "reference.yaml"
@@ -190,7 +191,7 @@ def parse(raw, file="<input>") -> tuple[Train, Catalogue]:
         raise InputError(file, "manoeuvre", "a traction manoeuvre (start, a speed or command profile) "
                                             "needs a locomotive in the train")
     sim = _simulation(file, top.section("simulation"), vehicles, remotes)
-    brake, ep = _brake(file, top.section("brake"), sim)
+    brake, ep = _brake(file, top.section("brake"), sim, vehicles)
     if ep:
         man = replace(man, electro_pneumatic=True)
     if any(v.is_loco for v in vehicles) and sim.step > MAX_LOCO_STEP:
@@ -440,11 +441,21 @@ def _manoeuvre(file, raw, cat):
     return Manoeuvre(v0, pid, kp, ki, tuple(prof), tuple(events), emergency, "custom", **gains)
 
 
-def _brake(file, raw, sim):
-    b = _Node(file, "brake", raw, ("model", "electro_pneumatic", "cells_per_vehicle", "step", "ep_delay"))
+def _brake(file, raw, sim, vehicles):
+    b = _Node(file, "brake", raw, ("model", "electro_pneumatic", "cells_per_vehicle", "step", "ep_delay",
+                                   "locomotive_air_brake", "file"))
     model = BrakeModel(b.choice("model", tuple(m.value for m in BrakeModel), "empirical"))
     ep = b.boolean("electro_pneumatic", False)
-    if ep and model is BrakeModel.EMPIRICAL:
+    series = None
+    if model is BrakeModel.SERIES:
+        rel = b.string("file", required=True)
+        series = read_series(Path(file).parent / rel, [v.name for v in vehicles], file, b.where("file"))
+        if series.t0 > 0 or series.t_end < sim.duration:
+            raise InputError(file, b.where("file"), f"the series covers {series.t0:g} to {series.t_end:g} s; "
+                                                    f"the run needs 0 to {sim.duration:g} s")
+    elif b.has("file"):
+        raise InputError(file, b.where("file"), "only brake.model: series reads a file")
+    if ep and model not in (BrakeModel.OFFLINE, BrakeModel.COUPLED):
         raise InputError(file, "brake.electro_pneumatic", "needs brake.model: offline or coupled")
     cells = b.integer("cells_per_vehicle", 1, minimum=1, maximum=16)
     h_p = b.qty("step", "time", "2.5 ms", minimum=limits.MIN_STEP, maximum=limits.MAX_STEP)
@@ -456,7 +467,8 @@ def _brake(file, raw, sim):
         opts = PneumaticOptions(cells_per_vehicle=cells, step=h_p, chunk_steps=max(1, int(round(0.05 / h_p))))
     return BrakeSettings(model=model, pneumatic=opts,
                          ep_delay=b.qty("ep_delay", "time", None, minimum=0.0,
-                                        maximum=limits.MAX_COMMAND_DELAY)), ep
+                                        maximum=limits.MAX_COMMAND_DELAY),
+                         locomotive_air_brake=b.boolean("locomotive_air_brake", True), series=series), ep
 
 
 def _smoothing(s: _Node) -> Smoothing:

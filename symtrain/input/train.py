@@ -110,6 +110,8 @@ class BrakeSettings:
     model: BrakeModel = BrakeModel.EMPIRICAL
     pneumatic: PneumaticOptions = field(default_factory=PneumaticOptions)
     ep_delay: float | None = None   # [s] electro-pneumatic command delay (None: catalogue)
+    locomotive_air_brake: bool = True   # locomotives' own cylinders follow the pipe too
+    series: object = None   # brake.model series: the PressureSeries read from brake.file
 
 
 @dataclass(frozen=True)

@@ -16,7 +16,7 @@ from symtrain.components.vehicle import Vehicle
 from symtrain.input.catalogue import Catalogue
 from symtrain.model.assembly import Model
 from symtrain.model.pneumatic import pack_pneumatics, pneumatic_data
-from symtrain.model.tables import loco_selection, step_table
+from symtrain.model.tables import air_brake, loco_selection, step_table
 from symtrain.core.options import BrakeModel
 from symtrain.input.train import Train
 
@@ -33,7 +33,7 @@ def curve_resistance(radius: float, law: str) -> float:
 def vehicle_vector(train: Train, cat: Catalogue, delays: np.ndarray, dist: np.ndarray) -> np.ndarray:
     external = train.brake.model is not BrakeModel.EMPIRICAL
     cols = [Vehicle.pack(v.type.params, v.payload, v.is_loco, cat.brake, v.brake_mode,
-                         train.manoeuvre.emergency, delays[k], dist[k], external)
+                         train.manoeuvre.emergency, delays[k], dist[k], external, air_brake(train, v))
             for k, v in enumerate(train.vehicles)]
     return np.array(cols).T
 

@@ -26,6 +26,7 @@ import yaml
 
 from symtrain.components._law import Law
 from symtrain.components.brake import load_device_pressure
+from symtrain.model.tables import air_brake
 from symtrain.components.pneumatic import P_ATM, PARAMS, R_AIR, BrakeValve, Distributor, Pipe
 from symtrain.core.layout import Layout
 from symtrain.core.options import PneumaticOptions, Smoothing
@@ -152,7 +153,8 @@ def pack_pneumatics(pm: PneumaticModel, train, cat, data: dict | None = None):
         faces.append([1.0 / dxf, d["pipe_friction"] * dxf / D + (d["hose_loss"] if boundary else 0.0)])
     t_ep = train.brake.ep_delay if train.brake.ep_delay is not None else d["ep_delay"]
     dist = [Distributor.pack(d, veh.brake_mode, load_device_pressure(veh.type.params, veh.payload, veh.mass),
-                             train.manoeuvre.electro_pneumatic, t_ep) for veh in train.vehicles]
+                             train.manoeuvre.electro_pneumatic, t_ep, air_brake(train, veh))
+            for veh in train.vehicles]
     valves = [BrakeValve.pack(d, train.vehicles[i].role, train.vehicles[i].radio_delay) for i in train.locos]
     sel = loco_selection(train)
     ev = sorted(train.manoeuvre.brake_events)

@@ -34,3 +34,9 @@ def loco_selection(train: Train) -> np.ndarray:
     for j, i in enumerate(train.locos):
         sel[i, j] = 1.0
     return sel
+
+
+def air_brake(train: Train, veh) -> bool:
+    """Does ``veh`` brake pneumatically?  Wagons always; locomotives unless the train file
+    switches their air brake off (``brake.locomotive_air_brake: false``)."""
+    return not veh.is_loco or train.brake.locomotive_air_brake

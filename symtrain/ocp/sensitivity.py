@@ -85,7 +85,7 @@ def parameter_names(model, train) -> list:
 def _setup(train, catalogue, duration, payload=None):
     """The smooth train, its model, (S0, P) (with ``payload`` if given), step, steps and the
     radio delay in steps — shared by the gradient and the plain peak."""
-    if train.brake.model is BrakeModel.OFFLINE:
+    if train.brake.model.fed:
         raise ValueError("sensitivities need the brake inside the step: use brake.model empirical or coupled")
     tr = smooth_train(train)
     model = model_for(tr.structure())

@@ -227,8 +227,8 @@ def export_library(train, catalogue, out_dir) -> Path:
         Makefile (make, make check: ASan + UBSan + allocation count), CMakeLists.txt
         layout.json         names and offsets of states, parameters and outputs, units
     """
-    if train.brake.model is BrakeModel.OFFLINE:
-        raise InputError(train.source, "brake.model", "the stepping library has no offline brake series; "
+    if train.brake.model.fed:
+        raise InputError(train.source, "brake.model", "the stepping library takes no brake pressure series; "
                          "use brake.model: coupled (the pneumatics run inside) or empirical")
     model = model_for(train.structure())
     spec = stepper_of(model)
@@ -341,8 +341,8 @@ def export_fmu(train, catalogue, out_dir) -> Path:
     from symtrain.codegen.kernel import function_macros
     from symtrain.codegen.stepper import API, STEPPER
 
-    if train.brake.model is BrakeModel.OFFLINE:
-        raise InputError(train.source, "brake.model", "the FMU has no offline brake series; "
+    if train.brake.model.fed:
+        raise InputError(train.source, "brake.model", "the FMU takes no brake pressure series; "
                          "use brake.model: coupled (the pneumatics run inside) or empirical")
     model = model_for(train.structure())
     spec = stepper_of(model)

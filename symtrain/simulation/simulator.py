@@ -40,6 +40,9 @@ def offline_series(train: Train, catalogue: Catalogue, duration: float, compiled
     """The paper's route for ``brake.model: offline``: the brake pipe solved first, alone;
     returns ((t0, dt, array (K, 2N) of cylinder and pipe gauge pressures), solve seconds),
     or (None, 0) for the other brake models."""
+    if train.brake.model is BrakeModel.SERIES:        # computed by another program
+        s = train.brake.series
+        return (s.t0, s.dt, s.values), 0.0
     if train.brake.model is not BrakeModel.OFFLINE:
         return None, 0.0
     bs = solve_offline(train, catalogue, train.brake.pneumatic, duration=duration + 1.0, compiled=compiled)

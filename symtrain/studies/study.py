@@ -85,7 +85,7 @@ POPULATION_KEYS = ("size", "seed", "locomotive", "wagons", "max_mass", "max_leng
 def parse_spec(raw, file="<study>") -> StudySpec:
     """Validate a study file completely, before any run: the population rule, and every
     variant and the simulation settings by reading the input of a probe run with them."""
-    top = Node(file, "", raw, ("name", "population", "manoeuvres", "variants", "simulation", "compare"))
+    top = Node(file, "", raw, ("name", "population", "manoeuvres", "variants", "simulation", "compare", "brake"))
     name = top.string("name") if top.has("name") else Path(str(file)).stem
     pop = Node(file, "population", top.section("population"), POPULATION_KEYS)
     size = pop.integer("size", 50, minimum=1, maximum=MAX_STUDY_RUNS)
@@ -135,8 +135,13 @@ def parse_spec(raw, file="<study>") -> StudySpec:
     if not mans or len(set(mans)) != len(mans):
         raise InputError(file, "manoeuvres", "expected one or more different manoeuvres")
     variants = top.mapping("variants") or {"detailed": {"coupler": "uic_screw"}}
-    for vname, v in variants.items():
+    brake = top.mapping("brake")      # the brake route of every variant that names none
+    inherited = set()
+    for vname, v in list(variants.items()):
         Node(file, f"variants.{vname}", v, ("coupler", "brake"))
+        if brake and "brake" not in v:
+            variants[vname] = {**v, "brake": dict(brake)}
+            inherited.add(vname)
     simulation = top.mapping("simulation")
     compare = tuple(top.listof("compare"))
     if compare and (len(compare) != 2 or len(set(map(str, compare))) != 2
@@ -146,11 +151,11 @@ def parse_spec(raw, file="<study>") -> StudySpec:
     if runs > MAX_STUDY_RUNS:
         raise InputError(file, "population.size", f"{runs} runs; a study has at most {MAX_STUDY_RUNS}")
     spec = StudySpec(name, rule, size, seed, tuple(mans), dict(variants), dict(simulation), compare, str(file))
-    _probe(spec, cat, file)
+    _probe(spec, file, inherited)
     return spec
 
 
-def _probe(spec: StudySpec, cat, file) -> None:
+def _probe(spec: StudySpec, file, inherited=frozenset()) -> None:
     """Read the input of one run per variant and manoeuvre with a two-vehicle train: every
     setting the runs will use is checked now, with the study file's field names."""
     wagon = spec.rule.wagons[0][0]
@@ -167,6 +172,8 @@ def _probe(spec: StudySpec, cat, file) -> None:
                 else:
                     head = next((k for k in where if path == k or path.startswith(k + ".")), None)
                     mapped = f"variants.{vname}.{where[head]}{path[len(head):]}" if head else f"variants.{vname}"
+                    if head == "brake" and vname in inherited:     # the study's own brake section
+                        mapped = path
                 raise InputError(file, mapped, err.message) from None
 
 

@@ -26,9 +26,9 @@ uic_screw:
     pretension:            {value: 0 kN,       source: "[D] loosely coupled freight train"}
     slack:                 {value: 10 mm,      source: "[D] physics.md 2.2 (5-20 mm)"}
     breaking_load:         {value: 850 kN,     source: "[L] EN 15566 / UIC 520 screw coupling"}
-simple:
-  kind: simple
-  description: piecewise-linear coupler, no rate dependence (TSDYN-like)
+uic_static:
+  kind: uic_static
+  description: UIC coupling with static characteristics only - drops the buffers' Maxwell elements and friction and the draw-gear hysteresis (a small viscous term remains)
   params:
     buffer_preload:        {value: 20 kN,      source: "[D] as uic_screw"}
     buffer_preload_onset:  {value: 0.5 mm,     source: "[D] as uic_screw"}
@@ -43,6 +43,26 @@ simple:
     drawgear_hysteresis:   {value: 0,          source: "no rate dependence"}
     drawgear_hysteresis_speed: {value: 0.01 m/s, source: "unused"}
     drawgear_damping:      {value: 40 kN.s/m,  source: "[D] small viscous term"}
+    pretension:            {value: 0 kN,       source: "[D]"}
+    slack:                 {value: 10 mm,      source: "[D]"}
+    breaking_load:         {value: 850 kN,     source: "[L] EN 15566"}
+uic_static_buffers:
+  kind: uic_static_buffers
+  description: the paper's comparison model (TSDYN-like) - velocity-independent buffers (no Maxwell elements, no friction), draw gear as uic_screw with its friction hysteresis
+  params:
+    buffer_preload:        {value: 20 kN,      source: "[D] as uic_screw"}
+    buffer_preload_onset:  {value: 0.5 mm,     source: "[D] as uic_screw"}
+    buffer_stiffness:      {value: 2.3 MN/m,   source: "[D] as uic_screw"}
+    buffer_stroke:         {value: 105 mm,     source: "[V] EN 15551"}
+    buffer_end_stiffness:  {value: 100 MN/m,   source: "[D] as uic_screw"}
+    drawgear_preload:      {value: 20 kN,      source: "[D] as uic_screw"}
+    drawgear_stiffness:    {value: 4 MN/m,     source: "[D] as uic_screw"}
+    drawgear_travel:       {value: 60 mm,      source: "[D] as uic_screw"}
+    drawgear_end_stiffness: {value: 50 MN/m,   source: "[D] as uic_screw"}
+    screw_stiffness:       {value: 40 MN/m,    source: "[D] as uic_screw"}
+    drawgear_hysteresis:   {value: 0.2,        source: "[D] as uic_screw"}
+    drawgear_hysteresis_speed: {value: 0.05 m/s, source: "[D] as uic_screw"}
+    drawgear_damping:      {value: 20 kN.s/m,  source: "[D] as uic_screw (also the buffers' small viscous term)"}
     pretension:            {value: 0 kN,       source: "[D]"}
     slack:                 {value: 10 mm,      source: "[D]"}
     breaking_load:         {value: 850 kN,     source: "[L] EN 15566"}
