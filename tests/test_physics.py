@@ -262,3 +262,31 @@ def test_pid_driver_tracks_the_start_ramp_without_a_limit_cycle():
     # the former PI gains keep swinging: the test can tell a limit cycle
     _, _, old = _start_of_reference({"kp": "0.9 1/s", "ki": "0.25 1/s2", "kd": 0.0})
     assert old(80, 120) > 0.3
+
+
+def test_braking_from_a_steady_run_starts_with_the_running_tension():
+    """initial_state: steady: after the settling run at constant speed on level track every
+    coupler carries the running resistance of the vehicles behind it (Davis A + B v + C v^2),
+    so the braking starts from a stretched train; initial_state: rest starts unloaded."""
+    from symtrain.components.vehicle import Vehicle
+    consist = [{"type": "E402B", "role": "lead"}, {"type": "Sgmmns", "payload": "60 %", "count": 8}]
+    v0 = 60 / 3.6
+    out = {}
+    for state in ("rest", "steady"):
+        man = {"kind": "emergency_brake", "initial_speed": "60 km/h"}
+        if state == "steady":
+            man.update(initial_state="steady", settle="90 s")
+        tr, cat = build(train_dict(consist, manoeuvre=man,
+                                   simulation={"step": "5 ms", "duration": "0.5 s", "output_step": "5 ms"}))
+        sim = Simulator(tr, cat)
+        out[state] = (sim.run(), tr, cat, sim)
+    res, tr, cat, sim = out["steady"]
+    S0, P = pack(sim.model, tr, cat)
+    veh = sim.model.params.unpack(P, "veh").reshape(len(Vehicle.RUNTIME), -1, order="F")
+    R = (veh[Vehicle.RUNTIME.index("A_run")] + veh[Vehicle.RUNTIME.index("B_run")] * v0
+         + veh[Vehicle.RUNTIME.index("C_run")] * v0 ** 2)
+    behind = np.cumsum(R[::-1])[::-1][1:]          # resistance of the vehicles behind coupler k
+    F0 = res["F"][0]
+    assert F0 == pytest.approx(behind, rel=0.03)
+    assert abs(res["v"][0, 0] - v0) < 0.01
+    assert np.abs(out["rest"][0]["F"][0]).max() < 1e3

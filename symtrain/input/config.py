@@ -373,14 +373,14 @@ def _increasing(node: _Node, key, values, field_, strict=False):
 
 # the fields each kind of manoeuvre reads (a field it would ignore is refused)
 MANOEUVRE_KEYS = {"start": ("kind", "acceleration", "initial_speed", "max_speed", "driver"),
-                  "emergency_brake": ("kind", "initial_speed"),
-                  "service_brake": ("kind", "initial_speed"),
+                  "emergency_brake": ("kind", "initial_speed", "initial_state", "settle"),
+                  "service_brake": ("kind", "initial_speed", "initial_state", "settle"),
                   "custom": ("kind", "initial_speed", "driver", "profile", "brake")}
 
 
 def _manoeuvre(file, raw, cat):
     m = _Node(file, "manoeuvre", raw, ("kind", "acceleration", "initial_speed", "max_speed",
-                                        "driver", "profile", "brake"))
+                                        "driver", "profile", "brake", "initial_state", "settle"))
     kind = m.choice("kind", tuple(MANOEUVRE_KEYS), "custom")
     unused = sorted(set(m.raw) - set(MANOEUVRE_KEYS[kind]))
     if unused:
@@ -407,8 +407,12 @@ def _manoeuvre(file, raw, cat):
         v0 = m.qty("initial_speed", "speed", "30 km/h", minimum=0.0, strict_min=True,
                    what=" (a brake manoeuvre starts from a running speed)")
         red = br["emergency_reduction"] if kind == "emergency_brake" else br["full_service_reduction"]
+        state = m.choice("initial_state", ("rest", "steady"), "rest")
+        if m.has("settle") and state != "steady":
+            raise InputError(file, m.where("settle"), "only with initial_state: steady")
+        settle = m.qty("settle", "time", "60 s", minimum=1.0, maximum=3600.0) if state == "steady" else 0.0
         return Manoeuvre(v0, False, kp, ki, ((0.0, v0, 0.0),), ((0.0, red),), kind == "emergency_brake", kind,
-                         **gains)
+                         settle=settle, **gains)
     for key in ("profile", "brake"):
         _table_size(m, key, limits.MAX_PROFILE_POINTS)
     if m.has("profile") and not m.listof("profile"):

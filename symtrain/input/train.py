@@ -99,6 +99,7 @@ class Manoeuvre:
     name: str = "custom"
     electro_pneumatic: bool = False   # EP braking (DAC data line): distributors follow the command
     kd: float = 0.5    # [-] derivative gain on the filtered measured acceleration
+    settle: float = 0.0   # [s] > 0: start from the state of a steady run at initial_speed (brakes)
     tf: float = 2.0    # [s] time constant of the driver's speed filter
 
 

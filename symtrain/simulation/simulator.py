@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from functools import lru_cache
 
 import numpy as np
@@ -80,6 +81,8 @@ class Simulator:
         nsteps = int(round(T / h))
         delay = delay_steps(tr, h)
         S0, P = pack(self.model, tr, self.catalogue)
+        if tr.manoeuvre.settle > 0:
+            S0 = self.steady_state(h, delay)
         v_stop = 0.01 if sim.stop_when_stopped else 0.0
         series, pneu_wall = offline_series(tr, self.catalogue, T, self.kernel.backend is Backend.COMPILED)
         out = self.kernel.run(S0, P, 0.0, h, nsteps, stride, delay, v_stop=v_stop, series=series)
@@ -90,6 +93,29 @@ class Simulator:
         if series is not None:
             res.meta["pneumatic_solve_s"] = pneu_wall
         return res
+
+    def steady_state(self, h: float, delay: int) -> np.ndarray:
+        """The state of the train after running ``manoeuvre.settle`` seconds at its initial
+        speed under the PID driver, no brakes (couplers stretched by the running
+        resistance as a train arrives at a brake application), moved back so that the
+        head is where the manoeuvre starts; the driver's integral and filter restart."""
+        tr, m = self.train, self.train.manoeuvre
+        v0 = m.initial_speed
+        run = replace(tr, manoeuvre=replace(m, pid=True, profile=((0.0, v0, 0.0),), brake_events=(),
+                                            emergency=False, electro_pneumatic=False, settle=0.0),
+                      brake=replace(tr.brake, model=BrakeModel.EMPIRICAL) if tr.brake.model.fed else tr.brake)
+        S0, P = pack(self.model, run, self.catalogue)
+        n = int(round(m.settle / h))
+        out = self.kernel.run(S0, P, 0.0, h, n, max(1, n), delay)
+        if out.status is not Status.OK:
+            raise SimulationError(f"{tr.source}: the steady run before braking stopped: "
+                                  + self._describe_failure(out, h).split(": ", 1)[1])
+        st = self.model.states
+        S = {k: st.unpack(out.S_final, k).reshape((b.rows, b.cols), order="F") for k, b in st.blocks.items()}
+        S["x"] = S["x"] - (S["x"][0, 0] - st.unpack(S0, "x")[0])
+        S["I"] = np.zeros_like(S["I"])
+        S["v_m"] = np.full_like(S["v_m"], S["v"][tr.lead, 0])
+        return st.pack(S)
 
     def _describe_failure(self, out, h) -> str:
         t = out.bad_step * h
