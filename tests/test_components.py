@@ -162,10 +162,19 @@ def test_polach_dry_peak():
         pytest.approx(-float(polach_force(EXACT, 0.2, 5.0, 109.1e3, c.a, c.b, 4.5, 80e9, 0.55, 0.4, 0.6, 1.0, 0.4, 0.0)))
 
 
-def test_traction_and_electric_brake_curves():
-    q = dict(F_max=280e3, P_max=6e6, F_ed=150e3, P_ed=6e6, v_ed1=3 / 3.6, v_ed2=10 / 3.6)
+def _demand(**over):
+    """The demanded rim effort f(u, v) of the catalogue E402B with ``over`` parameters."""
+    from symtrain.input.catalogue import Catalogue
+    cat = Catalogue.bundled()
+    params = {**cat.vehicles["E402B"].params, **over}
+    q = dict(zip(Locomotive.RUNTIME, Locomotive.pack(params, cat.adhesion["dry"], cat.contact, False)))
     u, v = ca.SX.sym("u"), ca.SX.sym("v")
-    f = ca.Function("d", [u, v], [Locomotive.demand(EXACT, u, v, q)])
+    return ca.Function("d", [u, v], [Locomotive.demand(EXACT, u, v, q)])
+
+
+def test_traction_and_electric_brake_curves():
+    # E402B: 280 kN, 6000 kW; ED brake 150 kN, 6000 kW, fading between 3 and 10 km/h
+    f = _demand()
     assert float(f(1.0, 100 / 3.6)) == pytest.approx(6e6 / (100 / 3.6))   # 216 kN power limited
     assert float(f(0.5, 50 / 3.6)) == pytest.approx(140e3)                # half of 280 kN
     assert float(f(-1.0, 50 / 3.6)) == pytest.approx(-150e3)
@@ -236,3 +245,35 @@ def test_static_buffer_coupler_is_uic_without_buffer_rate_terms():
     up, down = (coupler_force(StaticBufferCoupler, sb, 0.03, r)[0] for r in (1.0, -1.0))
     b = sb["drawgear_hysteresis"]
     assert up / down == pytest.approx((1 + b) / (1 - b), rel=2e-3)
+
+
+def test_table_traction_reproduces_its_table():
+    """A measured traction curve and ED-brake curve replace the idealised laws: the demand
+    passes through every knot, is linear between knots and holds beyond the last."""
+    tr = ((0.0, 300e3), (20 / 3.6, 290e3), (60 / 3.6, 250e3), (100 / 3.6, 180e3), (140 / 3.6, 120e3))
+    ed = ((0.0, 0.0), (5 / 3.6, 40e3), (15 / 3.6, 160e3), (120 / 3.6, 90e3))
+    f = _demand(traction_curve=tr, ed_brake_curve=ed)
+    for v, F in tr:
+        assert float(f(1.0, v)) == pytest.approx(F, rel=1e-12)
+        assert float(f(0.5, v)) == pytest.approx(0.5 * F, rel=1e-12)
+    for v, F in ed:
+        assert float(f(-1.0, v)) == pytest.approx(-F, rel=1e-12, abs=1e-6)
+    v = 40 / 3.6                                     # half-way between two knots
+    assert float(f(1.0, v)) == pytest.approx(270e3, rel=1e-12)
+    assert float(f(1.0, 200 / 3.6)) == pytest.approx(120e3, rel=1e-12)   # held beyond
+    assert float(f(1.0, -60 / 3.6)) == pytest.approx(250e3, rel=1e-12)   # by |v| backwards
+
+
+def test_curve_parameters_are_validated():
+    from symtrain.core.errors import InputError
+    from factories import build, train_dict
+    for curve, msg in (([["5 km/h", "1 kN"], ["10 km/h", "1 kN"]], "start at 0"),
+                       ([["0 km/h", "1 kN"], ["0 km/h", "1 kN"]], "increase"),
+                       ([["0 km/h", "-1 kN"], ["10 km/h", "1 kN"]], "not negative"),
+                       ([["0 km/h", "1 kN"]], "2 to 16"),
+                       ([["0 km/h", "1 kN", "x"]], "pairs"),
+                       ([["0 km/h", "1 m"], ["1 km/h", "1 kN"]], "force")):
+        d = train_dict([{"type": "T", "role": "lead"}, {"type": "Sgmmns"}],
+                       vehicle_types={"T": {"base": "E402B", "params": {"traction_curve": curve}}})
+        with pytest.raises(InputError, match=msg):
+            build(d)

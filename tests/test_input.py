@@ -40,7 +40,7 @@ def test_catalogue_values_and_sources():
     assert cat.couplers["uic_screw"].params["breaking_load"] == 850e3
     # every catalogue value carries a source tag
     for entry in list(cat.vehicles.values()) + list(cat.couplers.values()):
-        assert all(entry.sources[k] for k in entry.params), entry.name
+        assert all(entry.sources[k] for k, v in entry.params.items() if v is not None), entry.name
 
 
 def test_reference_train_follows_the_paper_rule():

@@ -30,9 +30,12 @@ import numpy as np
 class Param:
     """A physical parameter read from the catalogue.
 
-    ``dimension`` is a :mod:`symtrain.input.units` dimension (values are SI once loaded)
-    or ``"choice"`` with the allowed strings in ``choices``.  Values must be
-    ``>= minimum`` (``> minimum`` with ``strict``) and ``<= maximum``.
+    ``dimension`` is a :mod:`symtrain.input.units` dimension (values are SI once loaded),
+    ``"choice"`` with the allowed strings in ``choices``, or ``"curve:<x>:<y>"``: a table of
+    ``[x, y]`` pairs (x strictly increasing from 0, y >= 0, at most :data:`CURVE_POINTS`
+    pairs) given as quantities of dimensions x and y.  Values must be ``>= minimum``
+    (``> minimum`` with ``strict``) and ``<= maximum``.  An ``optional`` parameter may be
+    left out of a catalogue entry (its value is then None).
     """
 
     name: str
@@ -42,11 +45,21 @@ class Param:
     strict: bool = False
     choices: tuple = ()
     maximum: float = math.inf
+    optional: bool = False
 
     def check(self, value) -> str | None:
         """What is wrong with ``value`` (SI), or None."""
         if self.dimension == "choice":
             return None if value in self.choices else f"expected one of {', '.join(self.choices)}"
+        if self.dimension.startswith("curve:"):
+            if not 2 <= len(value) <= CURVE_POINTS:
+                return f"expected 2 to {CURVE_POINTS} [x, y] pairs"
+            xs = [x for x, _ in value]
+            if xs[0] != 0 or any(b <= a for a, b in zip(xs, xs[1:])):
+                return "the first column must start at 0 and increase"
+            if any(y < 0 or not math.isfinite(y) for _, y in value):
+                return "the second column must be finite and not negative"
+            return None
         if not math.isfinite(value):
             return "must be finite"
         if value < self.minimum or (self.strict and value == self.minimum):
@@ -56,6 +69,9 @@ class Param:
         if value > self.maximum:
             return f"must be <= {self.maximum:g} (SI)"
         return None
+
+
+CURVE_POINTS = 16     # knots of a table parameter (compiled capacity: padding repeats the last)
 
 
 def positive(name, dimension, doc) -> Param:

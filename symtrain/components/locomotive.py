@@ -18,6 +18,14 @@ the tractive (or, negative, electric braking) effort demanded at the wheel rims:
     F_{dem} = u^+ \\min(F_{max}, P/|v|) - u^- \\min(F_{ED}, P_{ED}/|v|)\\,
               \\mathrm{clip}\\big((|v| - v_1)/(v_2 - v_1), 0, 1\\big)
 
+or, where the locomotive type gives measured curves (``traction_curve``, ``ed_brake_curve``:
+``[speed, force]`` pairs, at most 16, linear between them, held beyond the last),
+:math:`F_{dem} = u^+ T(|v|) - u^- E(|v|)` with the tables in place of the idealised laws
+(the ED table includes its fade).  Axle-load redistribution by the pitch of the body
+under traction or braking is not modelled: the four wheelsets share the static load
+(``Q``), since a longitudinal model has no pitch degree of freedom; its effect on the
+adhesion limit (a few per cent per axle) is within the spread of the Polach data.
+
 **Stiffness.**  The creep law's slope :math:`\\partial F_x/\\partial w \\sim G a b c_{11}/V`
 makes the slip mode very fast at low speed (rate ~1e4 1/s below 1 m/s for the E.402B),
 far beyond any explicit step that suits the coupler dynamics.  The slip states are
@@ -34,7 +42,7 @@ import casadi as ca
 
 from symtrain.components._law import Law
 from symtrain.components.adhesion import hertz, kalker_c11, polach_force
-from symtrain.components.base import Component, Param, State, positive, vector
+from symtrain.components.base import CURVE_POINTS, Component, Param, State, positive, vector
 from symtrain.components.vehicle import COMMON_PARAMS, G
 
 N_AXLES = 4
@@ -55,6 +63,10 @@ LOCOMOTIVE_PARAMS = COMMON_PARAMS + (
     Param("ed_brake_power", "power", "P_ED: electric brake power"),
     Param("ed_fade_low", "speed", "v_1: electric brake zero below"),
     Param("ed_fade_high", "speed", "v_2: electric brake full above"),
+    Param("traction_curve", "curve:speed:force", "measured tractive effort at the rims per speed "
+          "(replaces min(F_max, P/v); held beyond its last speed)", optional=True),
+    Param("ed_brake_curve", "curve:speed:force", "measured electric-brake effort per speed, fade "
+          "included (replaces min(F_ED, P_ED/v) x fade)", optional=True),
 )
 
 
@@ -80,7 +92,9 @@ class Locomotive(Component):
         "mu0", "A_p", "B_p", "kA", "kS",   # Polach parameters
         "V_min",    # creepage speed floor [m/s]
         "remote",   # 1 = takes the radio-delayed command, 0 = the lead's current one
-    )
+        "w_tr", "w_ed",    # 1 = the traction / ED brake effort comes from its table
+    ) + tuple(f"tr_{c}{k}" for c in "vF" for k in range(CURVE_POINTS)) \
+      + tuple(f"ed_{c}{k}" for c in "vF" for k in range(CURVE_POINTS))
 
     @classmethod
     def pack(cls, params, adhesion: dict, contact: dict, remote: bool):
@@ -98,6 +112,13 @@ class Locomotive(Component):
                  c11=kalker_c11(c.a / c.b), G=con["shear_modulus"], mu0=adhesion["mu0"],
                  A_p=adhesion["A"], B_p=adhesion["B"], kA=adhesion["kA"], kS=adhesion["kS"],
                  V_min=con["creep_speed_floor"], remote=1.0 if remote else 0.0)
+        for key, name in (("tr", "traction_curve"), ("ed", "ed_brake_curve")):
+            curve = p.get(name)
+            d[f"w_{key}"] = 0.0 if curve is None else 1.0
+            pts = list(curve or ((0.0, 0.0), (1.0, 0.0)))
+            pts += [pts[-1]] * (CURVE_POINTS - len(pts))          # padding repeats the last knot
+            for k, (x, y) in enumerate(pts):
+                d[f"{key}_v{k}"], d[f"{key}_F{k}"] = x, y
         return vector(cls.RUNTIME, d)
 
     @classmethod
@@ -112,7 +133,14 @@ class Locomotive(Component):
         F_tr = law.fmin(q["F_max"], q["P_max"] / ca.fmax(av, 1e-3), 1e2)
         F_eb = law.fmin(q["F_ed"], q["P_ed"] / ca.fmax(av, 1e-3), 1e2)
         fade = law.clip01((av - q["v_ed1"]) / (q["v_ed2"] - q["v_ed1"]))
-        return law.ramp(u, 1e-3) * F_tr - law.ramp(-u, 1e-3) * F_eb * fade
+
+        def table(key):
+            xs = ca.vertcat(*[q[f"{key}_v{k}"] for k in range(CURVE_POINTS)])
+            ys = ca.vertcat(*[q[f"{key}_F{k}"] for k in range(CURVE_POINTS)])
+            return pwl_time(law, av, xs, ys, CURVE_POINTS)
+        F_tr = q["w_tr"] * table("tr") + (1 - q["w_tr"]) * F_tr
+        F_eb = q["w_ed"] * table("ed") + (1 - q["w_ed"]) * F_eb * fade
+        return law.ramp(u, 1e-3) * F_tr - law.ramp(-u, 1e-3) * F_eb
 
     @staticmethod
     def axle_force(law: Law, w, v, q):

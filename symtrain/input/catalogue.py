@@ -65,6 +65,8 @@ def read_values(raw, spec: tuple[Param, ...], file, path: str, *, partial: bool 
         p = params[name]
         if p.dimension == "choice":
             value = item
+        elif p.dimension.startswith("curve:"):
+            value = _curve(item, p, file, where)
         else:
             try:
                 value = parse_quantity(item, p.dimension)
@@ -76,10 +78,24 @@ def read_values(raw, spec: tuple[Param, ...], file, path: str, *, partial: bool 
         values[name] = value
         sources[name] = src
     if not partial:
+        for p in spec:
+            if p.optional and p.name not in values:
+                values[p.name], sources[p.name] = None, ""
         missing = sorted(set(params) - set(values))
         if missing:
             raise InputError(file, path, f"missing parameters: {', '.join(missing)}")
     return values, sources
+
+
+def _curve(item, p: Param, file, where) -> tuple:
+    """``[[x, y], ...]`` with units (``[["0 km/h", "280 kN"], ...]``) -> ((x, y), ...) SI."""
+    _, dx, dy = p.dimension.split(":")
+    if not isinstance(item, list) or not all(isinstance(r, list) and len(r) == 2 for r in item):
+        raise InputError(file, where, f"expected a list of [{dx}, {dy}] pairs")
+    try:
+        return tuple((parse_quantity(x, dx), parse_quantity(y, dy)) for x, y in item)
+    except UnitError as err:
+        raise InputError(file, where, str(err)) from None
 
 
 def _load_yaml(file: Path):
