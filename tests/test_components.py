@@ -8,7 +8,8 @@ import pytest
 from symtrain.input.catalogue import Catalogue
 from symtrain.components._law import Law
 from symtrain.components.adhesion import hertz, kalker_c11, polach_force
-from symtrain.components.coupler import (BufferScrewCoupler, DigitalAutomaticCoupler, StaticBufferCoupler, StaticCoupler,
+from symtrain.components.coupler import (BufferScrewCoupler, DigitalAutomaticCoupler, ElastomerHookCoupler,
+                                         StaticBufferCoupler, StaticCoupler,
                                          pwl3_inverse, series_drawgear_table)
 from symtrain.components.locomotive import Locomotive
 from symtrain.components.vehicle import BLOCK_LAWS, Vehicle, brake_force
@@ -116,7 +117,7 @@ def test_dac_symmetric_with_small_slack():
     assert unload / load == pytest.approx(0.6, rel=1e-3)
 
 
-@pytest.mark.parametrize("cls,name", [(BufferScrewCoupler, "uic_screw"), (StaticCoupler, "uic_static"), (StaticBufferCoupler, "uic_static_buffers"),
+@pytest.mark.parametrize("cls,name", [(BufferScrewCoupler, "uic_screw"), (StaticCoupler, "uic_static"), (StaticBufferCoupler, "uic_static_buffers"), (ElastomerHookCoupler, "uic_elastomer_hook"),
                                       (DigitalAutomaticCoupler, "dac")])
 def test_smooth_variant_converges_to_exact(cls, name):
     ph = phys(name)
@@ -277,3 +278,33 @@ def test_curve_parameters_are_validated():
                        vehicle_types={"T": {"base": "E402B", "params": {"traction_curve": curve}}})
         with pytest.raises(InputError, match=msg):
             build(d)
+
+
+def test_elastomer_hook_against_hand_calculation():
+    """The paper's hook: nonlinear spring in parallel with a nonlinear damper (catalogue
+    uic_elastomer_hook; loose coupling with 10 mm slack, so y = delta - 10 mm)."""
+    from symtrain.components.coupler import ElastomerHookCoupler as H
+    ph = phys("uic_elastomer_hook")
+    # y = 40 mm, at rest: F = 20 kN + 3.6 MN/m * 0.04 m * (1 + (40/80)^2) = 20 + 180 = 200 kN
+    F, _ = coupler_force(H, ph, 0.050)
+    assert F == pytest.approx(200e3, rel=1e-12)
+    # progressive: tangent stiffness k_h (1 + 3 y^2 / y_c^2) = 3.6 MN/m * 1.75 = 6.3 MN/m
+    k = (coupler_force(H, ph, 0.050 + 1e-6)[0] - coupler_force(H, ph, 0.050 - 1e-6)[0]) / 2e-6
+    assert k == pytest.approx(6.3e6, rel=1e-6)
+    # degressive damper: F_d = c_h v_c z / (z^2 + eps^2)^((1 - a)/2), z = v / v_c
+    for v in (0.01, 0.1, 1.0):
+        z, eps2 = v / 0.1, (0.001 / 0.1) ** 2
+        Fd = 200e3 * 0.1 * z / (z * z + eps2) ** 0.35
+        assert coupler_force(H, ph, 0.050, v)[0] - 200e3 == pytest.approx(Fd, rel=1e-12)
+    assert coupler_force(H, ph, 0.050, 1.0)[0] - 200e3 == pytest.approx(20e3 * 10 ** 0.3, rel=1e-3)
+    # unloading fast: the elastomer cannot push (force >= 0 on the draw path)
+    assert coupler_force(H, ph, 0.012, -5.0)[0] == 0.0
+    # within the slack nothing acts; in compression the buffers are the UIC ones
+    assert coupler_force(H, ph, 0.005)[0] == 0.0
+    uic = phys("uic_screw")
+    for d in (-0.03, -0.08):
+        assert coupler_force(H, ph, d, 0.1)[0] == pytest.approx(coupler_force(BufferScrewCoupler, uic, d, 0.1)[0])
+    # a screw pre-tension: at rest the buffers and the hook balance
+    pt = dict(ph, pretension=100e3)
+    d0 = H.rest_deflection(pt)
+    assert abs(coupler_force(H, pt, d0)[0]) < 1.0

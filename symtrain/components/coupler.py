@@ -132,6 +132,22 @@ def _static_runtime(phys: dict) -> dict:
                 c_v=phys["drawgear_damping"], e=_engagement(phys)[0])
 
 
+def _maxwell_buffers(law: Law, delta, ddelta, s, q):
+    """Force of one side buffer [N] (spring, preload, two Maxwell elements, plunger
+    friction, end stop) and the Maxwell states' rates; see :class:`BufferScrewCoupler`."""
+    x = law.ramp(-delta) / 2           # per-buffer stroke, two buffers in series
+    xd = -ddelta / 2
+    contact = law.step(-delta)
+    F_pre = q["F_p"] * law.clip01(x * q["inv_x_p"])
+    F_el = F_pre + q["k_s"] * x + q["k_end"] * law.ramp(x - q["s_max"])
+    F_m = s[0] + s[1]
+    F_f = q["mu_tan"] * (F_pre + q["k_s"] * x + F_m) * law.sgn(xd, q["v_f"])
+    F_buf = contact * law.ramp(F_el + F_m + F_f)
+    s_dot = ca.vertcat(contact * q["k1"] * xd - s[0] * q["inv_tau1"],
+                       contact * q["k2"] * xd - s[1] * q["inv_tau2"])
+    return F_buf, s_dot
+
+
 @register_coupler
 class BufferScrewCoupler(Coupler):
     """UIC coupling: two side buffers (Cheli–Melzi) + draw gear/screw coupling.
@@ -196,16 +212,7 @@ class BufferScrewCoupler(Coupler):
         s = ca.SX.sym("s", len(cls.STATES))
         p = ca.SX.sym("p", len(cls.RUNTIME))
         q = dict(zip(cls.RUNTIME, ca.vertsplit(p)))
-        x = law.ramp(-delta) / 2           # per-buffer stroke, two buffers in series
-        xd = -ddelta / 2
-        contact = law.step(-delta)
-        F_pre = q["F_p"] * law.clip01(x * q["inv_x_p"])
-        F_el = F_pre + q["k_s"] * x + q["k_end"] * law.ramp(x - q["s_max"])
-        F_m = s[0] + s[1]
-        F_f = q["mu_tan"] * (F_pre + q["k_s"] * x + F_m) * law.sgn(xd, q["v_f"])
-        F_buf = contact * law.ramp(F_el + F_m + F_f)
-        s_dot = ca.vertcat(contact * q["k1"] * xd - s[0] * q["inv_tau1"],
-                           contact * q["k2"] * xd - s[1] * q["inv_tau2"])
+        F_buf, s_dot = _maxwell_buffers(law, delta, ddelta, s, q)
         y = delta - q["e"]
         F_pwl = pwl3(law, y, q["dk1"], q["dk2"], q["dk3"], q["dy1"], q["dy2"])
         F_draw = F_pwl * (1 + q["beta"] * law.sgn(ddelta, q["v_h"])) + q["c_v"] * ddelta * law.step(y)
@@ -311,6 +318,120 @@ class StaticBufferCoupler(Coupler):
                            ["delta", "ddelta", "s", "p"], ["F", "s_dot"])
 
 
+_HOOK = (
+    Param("hook_preload", "force", "F_h0: draw-path preload at first engagement"),
+    positive("hook_preload_onset", "length", "y_p: travel over which the preload builds up"),
+    positive("hook_stiffness", "stiffness", "k_h: initial stiffness of the elastomer draw path"),
+    positive("hook_knee", "length", "y_c: travel at which the cubic term equals the linear one"),
+    Param("hook_damper", "damping", "c_h: damper coefficient at the reference speed"),
+    positive("hook_damper_speed", "speed", "v_c: reference speed of the damper law"),
+    Param("hook_damper_exponent", "ratio", "alpha: F_d ~ |v|^alpha (alpha < 1: degressive)",
+          maximum=1.0),
+    positive("hook_damper_regularisation", "speed", "v_eps: speed below which the damper is linear"),
+    positive("hook_travel", "length", "s_h: travel before the hook goes solid"),
+    positive("hook_end_stiffness", "stiffness", "k_h,end: solid stiffness"),
+    Param("pretension", "force", "F_0: screw pre-tension (0 for a loose coupling)"),
+    Param("slack", "length", "g: free gap of a loose coupling (used when F_0 = 0)"),
+    Param("breaking_load", "force", "minimum breaking load of the coupling (flag only)"),
+)
+
+
+@register_coupler
+class ElastomerHookCoupler(Coupler):
+    r"""UIC coupling whose draw path is the paper's hook model: an elastomer, "a nonlinear
+    spring in parallel with a nonlinear damper"; buffers as :class:`BufferScrewCoupler`.
+
+    Draw path (gear, hook and screw together, as measured at the coupling), engaged for
+    :math:`y = \delta - e > 0`:
+
+    .. math::
+
+        F_{hook} = H(y) \max\big(0,\; F_{h0}\,\mathrm{clip}(y/y_p, 0, 1)
+                   + k_h y (1 + (y/y_c)^2) + k_{h,end} (y - s_h)^+ + F_d(\dot y)\big)
+
+        F_d = c_h v_c \frac{\dot y / v_c}{\big((\dot y / v_c)^2 + (v_\epsilon / v_c)^2\big)^{(1-\alpha)/2}}
+
+    The spring stiffens progressively (tangent :math:`k_h (1 + 3 y^2/y_c^2)`); the damper is
+    degressive for :math:`\alpha < 1` (force :math:`\approx c_h v_c |\dot y/v_c|^\alpha`,
+    linear below :math:`v_\epsilon`); the elastomer cannot push, hence the ``max``.
+    Coupler force :math:`F = F_{hook} - 2 F_{buf}` [N], positive in tension; pre-tension
+    and slack as in the UIC coupling.
+    """
+
+    KIND = "uic_elastomer_hook"
+    PARAMS = _BUFFER + _HOOK
+    STATES = BufferScrewCoupler.STATES
+    RUNTIME = ("F_p", "inv_x_p", "k_s", "k1", "inv_tau1", "k2", "inv_tau2", "mu_tan", "v_f", "s_max", "k_end",
+               "F_h0", "inv_y_p", "k_h", "inv_y_c2", "cv_h", "inv_v_c", "eps2", "half_1ma", "s_h", "k_h_end", "e")
+
+    @classmethod
+    def _draw_inverse(cls, phys: dict, F: float) -> float:
+        """Travel at which the static hook force reaches ``F`` (bisection; monotone law)."""
+        lo, hi = 0.0, 1.0
+        for _ in range(200):
+            mid = 0.5 * (lo + hi)
+            if cls._static_draw(phys, mid) < F:
+                lo = mid
+            else:
+                hi = mid
+        return 0.5 * (lo + hi)
+
+    @staticmethod
+    def _static_draw(phys: dict, y: float) -> float:
+        F = phys["hook_preload"] * min(y / phys["hook_preload_onset"], 1.0)
+        F += phys["hook_stiffness"] * y * (1 + (y / phys["hook_knee"]) ** 2)
+        return F + phys["hook_end_stiffness"] * max(y - phys["hook_travel"], 0.0)
+
+    @classmethod
+    def _engagement(cls, phys: dict) -> tuple[float, float]:
+        F0 = phys["pretension"]
+        if F0 <= 0.0:
+            return phys["slack"], 0.0
+        Fp, xp, ks = phys["buffer_preload"], phys["buffer_preload_onset"], phys["buffer_stiffness"]
+        half = F0 / 2.0
+        x0 = half / (Fp / xp + ks) if half <= Fp + ks * xp else (half - Fp) / ks
+        delta_eq = -2.0 * x0
+        return delta_eq - cls._draw_inverse(phys, F0), delta_eq
+
+    @classmethod
+    def rest_deflection(cls, phys: dict) -> float:
+        return cls._engagement(phys)[1]
+
+    @classmethod
+    def pack(cls, phys: dict) -> np.ndarray:
+        a = phys["hook_damper_exponent"]
+        vc = phys["hook_damper_speed"]
+        d = dict(F_p=phys["buffer_preload"], inv_x_p=1.0 / phys["buffer_preload_onset"],
+                 k_s=phys["buffer_stiffness"], s_max=phys["buffer_stroke"], k_end=phys["buffer_end_stiffness"],
+                 k1=phys["buffer_k1"], inv_tau1=phys["buffer_k1"] / phys["buffer_c1"],
+                 k2=phys["buffer_k2"], inv_tau2=phys["buffer_k2"] / phys["buffer_c2"],
+                 mu_tan=phys["buffer_friction"] * math.tan(phys["buffer_misalignment"]),
+                 v_f=phys["buffer_friction_speed"],
+                 F_h0=phys["hook_preload"], inv_y_p=1.0 / phys["hook_preload_onset"], k_h=phys["hook_stiffness"],
+                 inv_y_c2=1.0 / phys["hook_knee"] ** 2, cv_h=phys["hook_damper"] * vc, inv_v_c=1.0 / vc,
+                 eps2=(phys["hook_damper_regularisation"] / vc) ** 2, half_1ma=(1.0 - a) / 2.0,
+                 s_h=phys["hook_travel"], k_h_end=phys["hook_end_stiffness"], e=cls._engagement(phys)[0])
+        return vector(cls.RUNTIME, d)
+
+    @classmethod
+    def function(cls, law: Law) -> ca.Function:
+        delta, ddelta = ca.SX.sym("delta"), ca.SX.sym("ddelta")
+        s = ca.SX.sym("s", len(cls.STATES))
+        p = ca.SX.sym("p", len(cls.RUNTIME))
+        q = dict(zip(cls.RUNTIME, ca.vertsplit(p)))
+        F_buf, s_dot = _maxwell_buffers(law, delta, ddelta, s, q)
+        y = delta - q["e"]
+        yp = law.ramp(y)
+        z = ddelta * q["inv_v_c"]
+        F_d = q["cv_h"] * z / (z * z + q["eps2"]) ** q["half_1ma"]
+        F_el = (q["F_h0"] * law.clip01(yp * q["inv_y_p"]) + q["k_h"] * yp * (1 + yp * yp * q["inv_y_c2"])
+                + q["k_h_end"] * law.ramp(y - q["s_h"]))
+        F_hook = law.step(y) * law.ramp(F_el + F_d)
+        F = F_hook - 2 * F_buf
+        return ca.Function(cls.KIND, [delta, ddelta, s, p], [F, s_dot],
+                           ["delta", "ddelta", "s", "p"], ["F", "s_dot"])
+
+
 @register_coupler
 class DigitalAutomaticCoupler(Coupler):
     """Digital Automatic Coupler: central coupler, elastomer draft gear both ways, no buffers.
@@ -372,4 +493,5 @@ class DigitalAutomaticCoupler(Coupler):
                            ["delta", "ddelta", "s", "p"], ["F", "s_dot"])
 
 
-__all__ = ["COUPLERS", "BufferScrewCoupler", "StaticCoupler", "StaticBufferCoupler", "DigitalAutomaticCoupler"]
+__all__ = ["COUPLERS", "BufferScrewCoupler", "StaticCoupler", "StaticBufferCoupler", "ElastomerHookCoupler",
+           "DigitalAutomaticCoupler"]

@@ -26,6 +26,35 @@ uic_screw:
     pretension:            {value: 0 kN,       source: "[D] loosely coupled freight train"}
     slack:                 {value: 10 mm,      source: "[D] physics.md 2.2 (5-20 mm)"}
     breaking_load:         {value: 850 kN,     source: "[L] EN 15566 / UIC 520 screw coupling"}
+uic_elastomer_hook:
+  kind: uic_elastomer_hook
+  description: "the paper's hook model: UIC buffers as uic_screw, draw path an elastomer - nonlinear (progressive) spring in parallel with a nonlinear (degressive) damper; the law describes gear, hook and screw together"
+  params:
+    buffer_preload:        {value: 20 kN,      source: "[D] physics.md 2.1"}
+    buffer_preload_onset:  {value: 0.5 mm,     source: "[D] seat compliance; keeps the force continuous at contact"}
+    buffer_stiffness:      {value: 2.3 MN/m,   source: "[D] physics.md 2.1 (262 kN at 105 mm)"}
+    buffer_k1:             {value: 5 MN/m,     source: "[D] physics.md 2.1 (tau1 = 0.02 s)"}
+    buffer_c1:             {value: 100 kN.s/m, source: "[D] physics.md 2.1"}
+    buffer_k2:             {value: 2 MN/m,     source: "[D] physics.md 2.1 (tau2 = 0.5 s)"}
+    buffer_c2:             {value: 1000 kN.s/m, source: "[D] physics.md 2.1"}
+    buffer_friction:       {value: 0.2,        source: "[D] physics.md 2.1 (0.15-0.3)"}
+    buffer_misalignment:   {value: 0 deg,      source: "[D] straight track"}
+    buffer_friction_speed: {value: 0.002 m/s,  source: "[D] physics.md 2.1"}
+    buffer_stroke:         {value: 105 mm,     source: "[V] EN 15551 freight buffers"}
+    buffer_end_stiffness:  {value: 100 MN/m,   source: "[D] physics.md 2.1 (1e8-1e9, low end for the fixed step)"}
+    hook_preload:          {value: 20 kN,      source: "[D] as uic_screw drawgear_preload (physics.md 2.2)"}
+    hook_preload_onset:    {value: 0.5 mm,     source: "[D] as the buffers' onset: keeps the force continuous at engagement"}
+    hook_stiffness:        {value: 3.6 MN/m,   source: "[D] physics.md 2.2 draw gear 4 MN/m in series with the 40 MN/m screw"}
+    hook_knee:             {value: 80 mm,      source: "[D] tangent stiffness rising from 3.6 to 8.7 MN/m over the 60 mm travel (elastomers ~5 -> 20 MN/m, physics.md 2.4)"}
+    hook_damper:           {value: 200 kN.s/m, source: "[D] assumption: 20 kN at 0.1 m/s, the order of the draw-gear friction force at mid travel"}
+    hook_damper_speed:     {value: 0.1 m/s,    source: "[D] reference speed of the damper law"}
+    hook_damper_exponent:  {value: 0.3,        source: "[D] assumption: degressive elastomer/hydraulic damping, force ~ |v|^0.3"}
+    hook_damper_regularisation: {value: 0.001 m/s, source: "[D] linear below 1 mm/s (a finite slope at rest)"}
+    hook_travel:           {value: 60 mm,      source: "[D] physics.md 2.2"}
+    hook_end_stiffness:    {value: 50 MN/m,    source: "[D] physics.md 2.2"}
+    pretension:            {value: 0 kN,       source: "[D] loosely coupled freight train"}
+    slack:                 {value: 10 mm,      source: "[D] physics.md 2.2 (5-20 mm)"}
+    breaking_load:         {value: 850 kN,     source: "[L] EN 15566 / UIC 520 screw coupling"}
 uic_static:
   kind: uic_static
   description: UIC coupling with static characteristics only - drops the buffers' Maxwell elements and friction and the draw-gear hysteresis (a small viscous term remains)
