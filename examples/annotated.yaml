@@ -66,7 +66,7 @@ manoeuvre:
   brake:                           # brake-pipe events at the lead (and remotes after their delay)
     - {t: 40 s, application: full_service}   # or reduction: 0.8 bar
     - {t: 70 s, application: release}
-  driver: {kp: 0.9 1/s, ki: 0.25 1/s2}       # PID gains (per acceleration, scaled by the train)
+  driver: {kp: 0.3 1/s, ki: 0.02 1/s2, kd: 0.5, tf: 2 s}   # PID gains (per acceleration, scaled by the train); D on the filtered measured speed
 
 brake:
   model: coupled                   # empirical (fast) | offline (pipe solved first) | coupled (in the kernel)
