@@ -43,7 +43,7 @@ BASE = {
               "speed_limits": [{"from": "0 m", "value": "80 km/h"}]},
     "adhesion": "dry",
     "manoeuvre": {"kind": "start", "acceleration": "0.1 m/s2", "max_speed": "60 km/h",
-                  "driver": {"kp": "0.9 1/s", "ki": "0.25 1/s2"}},
+                  "driver": {"kp": "0.3 1/s", "ki": "0.02 1/s2", "kd": 0.5, "tf": "2 s"}},
     "simulation": {"scheme": "rk4", "step": "5 ms", "duration": "1 s", "output_step": "0.1 s",
                    "outputs": ["F", "v"], "smoothing": False, "stop_when_stopped": False},
     "brake": {"model": "empirical"},
@@ -206,6 +206,27 @@ def reproductions():
             {"from": "500 m", "value": "40 km/h"}, {"from": "0 m", "value": "80 km/h"}])), expect="error"),
         Case("gradient from negative", dump(_set(b, ("track", "gradient"), [{"from": "-5 m", "value": "1 ‰"}]))),
         Case("offline brake export", dump(_set(b, ("brake",), {"model": "offline"}))),
+    ]
+    # the fields of issue 13: external pressure series, braking from a running state, tables
+    brk = {"kind": "emergency_brake", "initial_speed": "30 km/h"}
+    cases += [
+        Case("series file missing", dump(_set(_set(b, ("manoeuvre",), brk), ("brake",), {"model": "series", "file": "none.csv"})), expect="error"),
+        Case("series file is a folder", dump(_set(_set(b, ("manoeuvre",), brk), ("brake",), {"model": "series", "file": "."})), expect="error"),
+        Case("series file is a device", dump(_set(_set(b, ("manoeuvre",), brk), ("brake",), {"model": "series", "file": "/dev/zero"})), expect="error"),
+        Case("series file is not CSV", dump(_set(_set(b, ("manoeuvre",), brk), ("brake",), {"model": "series", "file": "train.yaml"})), expect="error"),
+        Case("series file null", dump(_set(_set(b, ("manoeuvre",), brk), ("brake",), {"model": "series", "file": None})), expect="error"),
+        Case("file without series", dump(_set(b, ("brake",), {"model": "offline", "file": "x.csv"})), expect="error"),
+        Case("initial_state bad", dump(_set(b, ("manoeuvre",), {**brk, "initial_state": "running"})), expect="error"),
+        Case("settle without steady", dump(_set(b, ("manoeuvre",), {**brk, "settle": "10 s"})), expect="error"),
+        Case("settle 1e9 s", dump(_set(b, ("manoeuvre",), {**brk, "initial_state": "steady", "settle": "1e9 s"})), expect="error"),
+        Case("braking from a steady run", dump(_set(b, ("manoeuvre",), {**brk, "initial_state": "steady", "settle": "5 s"}))),
+        Case("traction curve not a list", dump(_set(b, ("vehicle_types", "heavy"), {"base": "E402B", "params": {"traction_curve": "300 kN"}})), expect="error"),
+        Case("traction curve 100 points", dump(_set(b, ("vehicle_types", "heavy"), {"base": "E402B", "params": {
+            "traction_curve": [[f"{k} km/h", "100 kN"] for k in range(100)]}})), expect="error"),
+        Case("traction curve inf", dump(_set(b, ("vehicle_types", "heavy"), {"base": "E402B", "params": {
+            "traction_curve": [["0 km/h", "1e999 kN"], ["10 km/h", "1 kN"]]}})), expect="error"),
+        Case("driver tf 0", dump(_set(b, ("manoeuvre", "driver", "tf"), "0 s")), expect="error"),
+        Case("driver kd true", dump(_set(b, ("manoeuvre", "driver", "kd"), True)), expect="error"),
     ]
     # exports: the name never forms a path or reaches C unescaped; --out never replaces a
     # folder symtrain did not write
