@@ -34,6 +34,14 @@ def _print_summary(s: dict, out: Path | None) -> None:
     print("\n".join(lines))
 
 
+def _emit(args, text: str, data: dict) -> None:
+    """A command's report: its text, or with ``--json`` the same facts as JSON."""
+    if getattr(args, "json", False):
+        print(json.dumps(data, indent=1, default=str))
+    else:
+        print(text)
+
+
 def cmd_run(args) -> int:
     from symtrain.input.config import DEFAULT_TRAIN, load
     from symtrain.core.options import Backend
@@ -74,9 +82,12 @@ def cmd_study(args) -> int:
         return 130
     extra = "".join([f", {rep.stale} re-run (input or code changed)" if rep.stale else "",
                      f", {rep.retried} retried after a worker died" if rep.retried else ""])
-    print(f"study {spec.name}: {rep.runs} runs ({rep.ran_now} now, {rep.skipped} already done{extra}), "
-          f"{rep.failed} failed{' (--retry-failed runs them again)' if rep.failed else ''}, "
-          f"{rep.compilations} kernel compilations, {rep.wall:.1f} s; results in {out}")
+    _emit(args, f"study {spec.name}: {rep.runs} runs ({rep.ran_now} now, {rep.skipped} already done{extra}), "
+                f"{rep.failed} failed{' (--retry-failed runs them again)' if rep.failed else ''}, "
+                f"{rep.compilations} kernel compilations, {rep.wall:.1f} s; results in {out}",
+          {"study": spec.name, "runs": rep.runs, "ran_now": rep.ran_now, "skipped": rep.skipped,
+           "stale": rep.stale, "retried": rep.retried, "failed": rep.failed,
+           "compilations": rep.compilations, "wall_s": rep.wall, "results": str(out)})
     return 0
 
 
@@ -92,17 +103,21 @@ def cmd_optimise(args) -> int:
                        fix_rear=args.fix_rear, manoeuvres=tuple(args.manoeuvres))
     res = prob.run(size=args.population, iterations=args.iterations, seed=args.seed, workers=args.workers)
     best = prob.arrange(res.best)
-    print(f"{args.objective}: baseline {res.baseline_fitness:.6g}, best {res.best_fitness:.6g} "
-          f"({100 * (res.best_fitness / res.baseline_fitness - 1):+.1f} %) after {res.iterations} iterations, "
-          f"{res.evaluations} evaluations")
     locos = [k for k, v in enumerate(best) if "role" in v]
-    print("locomotives at " + ", ".join(f"{100 * k / (len(best) - 1):.0f} %" for k in locos) + " of the train")
+    _emit(args, f"{args.objective}: baseline {res.baseline_fitness:.6g}, best {res.best_fitness:.6g} "
+                f"({100 * (res.best_fitness / res.baseline_fitness - 1):+.1f} %) after {res.iterations} iterations, "
+                f"{res.evaluations} evaluations\n"
+                "locomotives at " + ", ".join(f"{100 * k / (len(best) - 1):.0f} %" for k in locos) + " of the train",
+          {"objective": args.objective, "baseline": res.baseline_fitness, "best": res.best_fitness,
+           "iterations": res.iterations, "evaluations": res.evaluations, "locomotive_positions": locos,
+           "consist": best})
     if args.out:
         raw = yaml.safe_load(path.read_text())
         raw["train"].pop("generate", None)
         raw["train"]["consist"] = best
         Path(args.out).write_text(yaml.safe_dump(raw, sort_keys=False, allow_unicode=True))
-        print(f"optimised train written to {args.out}")
+        if not args.json:
+            print(f"optimised train written to {args.out}")
     return 0
 
 
@@ -112,10 +127,12 @@ def cmd_export(args) -> int:
     train, cat = load(Path(args.train) if args.train else DEFAULT_TRAIN)
     if args.target == "run":
         folder = ex.export(train, cat, args.out)
-        print(f"standalone kernel of {train.name} in {folder} (make && ./run {train.simulation.duration:g})")
+        _emit(args, f"standalone kernel of {train.name} in {folder} (make && ./run {train.simulation.duration:g})",
+              {"train": train.name, "target": "run", "path": str(folder)})
     elif args.target == "lib":
         folder = ex.export_library(train, cat, args.out)
-        print(f"stepping library of {train.name} in {folder} (make && ./replay; make check: sanitizers)")
+        _emit(args, f"stepping library of {train.name} in {folder} (make && ./replay; make check: sanitizers)",
+              {"train": train.name, "target": "lib", "path": str(folder)})
     else:
         from symtrain.codegen.fmu import FmuError
         try:
@@ -123,11 +140,13 @@ def cmd_export(args) -> int:
         except FmuError as err:
             print(f"error: {err}", file=sys.stderr)
             return 2
-        print(f"FMI 2.0 co-simulation FMU of {train.name}: {path}")
+        _emit(args, f"FMI 2.0 co-simulation FMU of {train.name}: {path}",
+              {"train": train.name, "target": "fmu", "path": str(path)})
     return 0
 
 
 def cmd_sensitivity(args) -> int:
+    lines = []
     import numpy as np
 
     from symtrain.input.config import DEFAULT_TRAIN, load
@@ -139,14 +158,14 @@ def cmd_sensitivity(args) -> int:
         print(f"error: {err}", file=sys.stderr)
         return 2
     q = args.quantity.replace("_", " ")
-    print(f"{train.name}: smooth {q} {s.value / 1e3:.2f} kN (exact {s.exact / 1e3:.2f} kN, smooth - exact "
+    lines.append(f"{train.name}: smooth {q} {s.value / 1e3:.2f} kN (exact {s.exact / 1e3:.2f} kN, smooth - exact "
           f"<= {s.gap_bound / 1e3:.2f} kN), smooth model; adjoint {s.wall:.2f} s (+ {s.setup:.2f} s set-up)")
     wag = [i for i, v in enumerate(train.vehicles) if not v.is_loco]
     order = sorted(wag, key=lambda i: -abs(s.dJ_dpayload[i]))[:args.top]
-    print(f"  largest d({q})/d(payload), kN per tonne:")
+    lines.append(f"  largest d({q})/d(payload), kN per tonne:")
     for i in order:
-        print(f"    {s.vehicles[i]:<12} {s.dJ_dpayload[i]:+10.4f}")   # N/kg == kN/t
-    print("  largest runtime parameters by relative effect d J / d ln(p) [kN]:")
+        lines.append(f"    {s.vehicles[i]:<12} {s.dJ_dpayload[i]:+10.4f}")   # N/kg == kN/t
+    lines.append("  largest runtime parameters by relative effect d J / d ln(p) [kN]:")
     from symtrain.model import model_for, pack
     from symtrain.ocp.sensitivity import smooth_train
     st = smooth_train(train)
@@ -156,7 +175,7 @@ def cmd_sensitivity(args) -> int:
     rel = np.where(comp, s.dJ_dP * P, 0.0)
     for j in np.argsort(-np.abs(rel))[:args.top]:
         b, e, inst = s.names[j]
-        print(f"    {b}.{e} [{inst}]".ljust(44) + f"{rel[j] / 1e3:+10.3f}")
+        lines.append(f"    {b}.{e} [{inst}]".ljust(44) + f"{rel[j] / 1e3:+10.3f}")
     if args.out:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
@@ -175,11 +194,15 @@ def cmd_sensitivity(args) -> int:
         (out / f"sensitivity_{args.quantity}.json").write_text(json.dumps({
             "quantity": args.quantity, "smooth_N": s.value, "exact_N": s.exact, "gap_bound_N": s.gap_bound,
             "vehicles": s.vehicles, "dJ_dpayload_N_per_kg": s.dJ_dpayload.tolist()}, indent=1))
-        print(f"  plot and values in {out}")
+        lines.append(f"  plot and values in {out}")
+    _emit(args, "\n".join(lines), {"train": train.name, "quantity": args.quantity, "smooth_N": s.value, "exact_N": s.exact,
+                      "gap_bound_N": s.gap_bound, "vehicles": s.vehicles,
+                      "dJ_dpayload_N_per_kg": [float(x) for x in s.dJ_dpayload]})
     return 0
 
 
 def cmd_drive(args) -> int:
+    lines = []
     import csv
 
     import numpy as np
@@ -198,21 +221,25 @@ def cmd_drive(args) -> int:
         print(f"error: {err}", file=sys.stderr)
         return 2
     steps = max(1, int(np.ceil(T / (args.intervals * 0.015))))
-    prob = DrivingProblem(train, cat, horizon=T, intervals=args.intervals, steps=steps, tension_max=lim_t,
-                          compression_max=lim_c, distance=dist, stop=args.stop, groups=args.groups,
-                          w_energy=1.0 if args.objective == "energy" else 0.0,
-                          w_speed=1.0 if args.objective == "speed" else 0.0)
+    try:
+        prob = DrivingProblem(train, cat, horizon=T, intervals=args.intervals, steps=steps, tension_max=lim_t,
+                              compression_max=lim_c, distance=dist, stop=args.stop, groups=args.groups,
+                              w_energy=1.0 if args.objective == "energy" else 0.0,
+                              w_speed=1.0 if args.objective == "speed" else 0.0)
+    except ValueError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
     try:
         sol = prob.solve()
     except ValueError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     ex = playback(prob, sol.u.T)
-    print(f"{train.name}: {sol.status} after {sol.iterations} iterations ({sol.solve_seconds:.1f} s solve, "
+    lines.append(f"{train.name}: {sol.status} after {sol.iterations} iterations ({sol.solve_seconds:.1f} s solve, "
           f"{sol.setup_seconds:.1f} s set-up)")
-    print(f"  plan:  max tension {sol.F_max.max() / 1e3:.1f} kN, max compression {-sol.F_min.min() / 1e3:.1f} kN, "
+    lines.append(f"  plan:  max tension {sol.F_max.max() / 1e3:.1f} kN, max compression {-sol.F_min.min() / 1e3:.1f} kN, "
           f"energy {sol.energy / 1e6:.2f} MJ")
-    print(f"  exact: max tension {ex['F'].max() / 1e3:.1f} kN, max compression {-ex['F'].min() / 1e3:.1f} kN, "
+    lines.append(f"  exact: max tension {ex['F'].max() / 1e3:.1f} kN, max compression {-ex['F'].min() / 1e3:.1f} kN, "
           f"energy {ex['energy'] / 1e6:.2f} MJ, distance {ex['x_lead'][-1] - ex['x_lead'][0]:.1f} m, "
           f"final speed {ex['v_lead'][-1] * 3.6:.1f} km/h")
     from symtrain.simulation.export import slug
@@ -242,7 +269,12 @@ def cmd_drive(args) -> int:
         fig.tight_layout()
         fig.savefig(tmp / "drive.png", dpi=110)
         plt.close(fig)
-    print(f"  commands, trajectory and plot in {out}")
+    lines.append(f"  commands, trajectory and plot in {out}")
+    _emit(args, "\n".join(lines), {"train": train.name, "status": sol.status, "success": bool(sol.success),
+                      "iterations": sol.iterations, "solve_s": sol.solve_seconds,
+                      "plan_max_tension_N": float(sol.F_max.max()), "exact_max_tension_N": float(ex["F"].max()),
+                      "exact_max_compression_N": float(-ex["F"].min()), "energy_J": float(ex["energy"]),
+                      "results": str(out)})
     return 0 if sol.success else 3
 
 
@@ -250,8 +282,10 @@ def cmd_check(args) -> int:
     from symtrain.input.config import load
     train, _ = load(args.train)
     st = train.structure()
-    print(f"{args.train}: ok ({len(train.vehicles)} vehicles, {st.n_locos} locomotives, "
-          f"{train.mass / 1e3:.0f} t, {train.length:.0f} m)")
+    _emit(args, f"{args.train}: ok ({len(train.vehicles)} vehicles, {st.n_locos} locomotives, "
+                f"{train.mass / 1e3:.0f} t, {train.length:.0f} m)",
+          {"file": str(args.train), "ok": True, "vehicles": len(train.vehicles), "locomotives": st.n_locos,
+           "mass_t": train.mass / 1e3, "length_m": train.length})
     return 0
 
 
@@ -260,7 +294,9 @@ def _one_line_warning(message, category, filename, lineno, file=None, line=None)
 
 
 def main(argv=None) -> int:
+    from symtrain import __version__
     ap = argparse.ArgumentParser(prog="symtrain", description="Longitudinal dynamics of freight trains")
+    ap.add_argument("--version", action="version", version=f"symtrain {__version__}")
     sub = ap.add_subparsers(dest="cmd", required=True)
     r = sub.add_parser("run", help="simulate a train file (default: the bundled reference train)")
     r.add_argument("train", nargs="?", help="YAML train file")
@@ -319,6 +355,8 @@ def main(argv=None) -> int:
     c = sub.add_parser("check", help="validate a train file without simulating")
     c.add_argument("train")
     c.set_defaults(fn=cmd_check)
+    for p in (st, op, ex, c, se, dr):
+        p.add_argument("--json", action="store_true", help="print the report as JSON")
     args = ap.parse_args(argv)
     warnings.showwarning = _one_line_warning
     try:

@@ -8,7 +8,8 @@ import pytest
 
 from symtrain.simulation.results import load_result
 
-from factories import run, train_dict
+from factories import build, run, train_dict
+from symtrain.simulation.simulator import Simulator
 
 D = train_dict([{"type": "E402B", "role": "lead"}, {"type": "Sgmmns", "payload": "60 %", "count": 4}],
                manoeuvre={"kind": "start", "acceleration": "0.2 m/s2"},
@@ -32,8 +33,8 @@ def test_save_is_atomic_and_loads_back(tmp_path):
     res = run(D)
     out = res.save(tmp_path / "run1")
     got = load_result(out)
-    assert np.array_equal(got["arrays"]["F"], res["F"])
-    assert got["summary"]["vehicles"] == 5
+    assert np.array_equal(got["F"], res["F"])
+    assert got.summary()["vehicles"] == 5
     assert {p.name for p in out.iterdir()} >= {"results.npz", "summary.json", "coupler_forces.png",
                                                "extremes.png", "speed.png"}
     # saving again replaces the folder whole; no temporary folders remain
@@ -89,3 +90,50 @@ def test_names_are_labels_and_foreign_folders_are_never_replaced(tmp_path):
     p = subprocess.run([sys.executable, "-m", "symtrain.cli", "run", "t.yaml", "--no-plots"], cwd=work,
                        capture_output=True, text=True)
     assert p.returncode == 0, p.stderr
+
+
+def test_results_describe_themselves(tmp_path):
+    """Units and coordinates travel with the data; load_result gives back a Result; a
+    wrong name suggests the right one; one sign convention (F signed, compression
+    quantities as magnitudes); the stopping distance without stop_when_stopped."""
+    from symtrain.simulation.results import load_result
+    d = train_dict([{"type": "E402B", "role": "lead"}, {"type": "Sgmmns", "payload": "50 %", "count": 4}],
+                   manoeuvre={"kind": "emergency_brake", "initial_speed": "20 km/h"},
+                   simulation={"step": "5 ms", "duration": "40 s", "output_step": "0.1 s"})
+    tr, cat = build(d)
+    res = Simulator(tr, cat).run()
+    assert res.unit("F") == "N" and res.coords("F") == ("coupler", res.couplers)
+    assert res.coords("v") == ("vehicle", res.vehicles) and res.locomotives == ["loco1"]
+    L = [v.length for v in tr.vehicles]
+    assert res.coupler_position_m == pytest.approx(np.cumsum(L)[:-1])
+    assert res.vehicle_position_m[0] == pytest.approx(L[0] / 2)
+    with pytest.raises(KeyError, match="did you mean v_ref"):
+        res["vref"]
+    # F is signed; max_compression is a magnitude of the same events
+    # (the extremes come from every step, the records every 0.1 s: they bound them)
+    assert res.max_compression.max() >= -res["F"].min() - 1e-6 and res["F"].min() < 0
+    assert (res.max_compression >= 0).all()
+    s = res.summary()
+    assert s["max_compression"]["force_kN"] == pytest.approx(res.max_compression.max() / 1e3)
+    assert not tr.simulation.stop_when_stopped and s["stopping_distance_m"] is not None
+    still = np.argmax(np.all(np.abs(res["v"]) < 0.01, axis=1))
+    assert s["stopping_distance_m"] == pytest.approx(res["x"][still, 0] - res["x"][0, 0])
+    res.save(tmp_path / "r", plots=True)
+    back = load_result(tmp_path / "r")
+    assert type(back) is type(res) and back.couplers == res.couplers and back.locomotives == res.locomotives
+    assert np.array_equal(back["F"], res["F"]) and np.array_equal(back.ext, res.ext[:len(res.couplers)])
+    assert back.summary()["max_tension"] == s["max_tension"]
+
+
+def test_every_command_speaks_json_and_has_a_version(tmp_path):
+    import yaml as _yaml
+    f = tmp_path / "t.yaml"
+    f.write_text(_yaml.safe_dump(D))
+    run_cli = lambda *a: subprocess.run([sys.executable, "-m", "symtrain.cli", *a], cwd=tmp_path,
+                                        capture_output=True, text=True)
+    v = run_cli("--version")
+    assert v.returncode == 0 and v.stdout.startswith("symtrain ")
+    chk = run_cli("check", "t.yaml", "--json")
+    assert chk.returncode == 0 and json.loads(chk.stdout)["vehicles"] == 5
+    exp = run_cli("export", "t.yaml", "--json", "--out", "gen")
+    assert exp.returncode == 0 and (tmp_path / json.loads(exp.stdout)["path"]).is_dir()

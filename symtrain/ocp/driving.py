@@ -143,6 +143,11 @@ class DrivingProblem:
             G[js, g] = 1.0
         return G, [[tr.vehicles[locos[j]].name for j in js] for js in sets]
 
+    def __post_init__(self):
+        if not self.train.couplers or not self.train.locos:
+            raise ValueError(f"{self.train.source}: a driving problem needs a locomotive and at least one "
+                             "coupler (in-train forces to limit)")
+
     def solve(self, ipopt: dict | None = None, guess=None) -> DrivingSolution:
         return single_shooting(self, ipopt, guess)
 

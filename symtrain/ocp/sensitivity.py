@@ -103,6 +103,8 @@ def sensitivity(train, catalogue, quantity: str = "max_tension", rho: float = 20
     import time
     if quantity not in QUANTITIES:
         raise ValueError(f"quantity must be one of {', '.join(QUANTITIES)}")
+    if not train.couplers:
+        raise ValueError(f"{train.source}: a train of one vehicle has no coupler force to differentiate")
     tr, model, S0, P, h, n, delay = _setup(train, catalogue, duration)
     t_setup = time.perf_counter()
     adj = Adjoint(AdjointSpec(model.step, link=model.links))

@@ -39,10 +39,13 @@ def plot_extremes(res, ax=None):
     """Max tension and max compression along the train."""
     plt = _pyplot()
     ax = ax or plt.figure(figsize=(9, 4.5)).gca()
-    idx = np.arange(len(res.couplers))
-    ax.plot(idx, res.max_tension / 1e3, "o-", ms=3, label="max tension")
-    ax.plot(idx, -res.max_compression / 1e3, "s-", ms=3, label="max compression")
-    return _finish(ax, "coupler (from the head)", "force [kN]")
+    x = res.coupler_position_m
+    ax.plot(x, res.max_tension / 1e3, "o-", ms=3, label="max tension")
+    ax.plot(x, -res.max_compression / 1e3, "s-", ms=3, label="max compression (negative)")
+    for k, (name, pos) in enumerate((n, p) for n, p in zip(res.vehicles, res.vehicle_position_m)
+                                    if n in res.locomotives):
+        ax.axvline(pos, color="0.5", lw=0.8, ls=":", label="locomotive" if k == 0 else None)
+    return _finish(ax, "position of the coupling behind the head [m]", "force [kN] (+ tension)")
 
 
 def plot_speed(res, ax=None):
@@ -50,7 +53,8 @@ def plot_speed(res, ax=None):
     ax = ax or plt.figure(figsize=(9, 4.5)).gca()
     ax.plot(res.t, res["v"][:, 0] * 3.6, label="head")
     ax.plot(res.t, res["v"][:, -1] * 3.6, label="tail")
-    ax.plot(res.t, res["v_ref"][:, 0] * 3.6, "k--", lw=1, label="target")
+    if res.meta.get("pid", True):       # a brake or command manoeuvre has no target speed
+        ax.plot(res.t, res["v_ref"][:, 0] * 3.6, "k--", lw=1, label="target")
     return _finish(ax, "time [s]", "speed [km/h]")
 
 

@@ -1,10 +1,25 @@
 """Results of one run: arrays by name, per-coupler extremes, summary, files and plots.
 
+Units and coordinates travel with the data: every array is SI with its unit in
+:data:`symtrain.core.outputs.UNITS` (``Result.unit(name)``); the records are along ``t``
+[s]; per-vehicle arrays along ``vehicles`` (names, head first) at ``vehicle_position_m``
+(centre distance from the head), per-coupler arrays along ``couplers`` ("a-b") at
+``coupler_position_m`` (distance of the coupling from the head); ``locomotives`` names the
+locomotives.
+
+**One sign convention**: a force is signed, positive in tension and negative in
+compression (``F``, ``coupler_F_max``, ``coupler_F_min``, the plots); a quantity whose name
+says *compression* (``max_compression``, ``max_compression_kN``) is the magnitude of the
+compressive force (>= 0).
+
 Saved format (``Result.save(folder)``):
 
 * ``results.npz`` - ``t`` [s] and one array per output name, shape (n_records, n), SI;
-  ``ext_max``, ``ext_t_max``, ``ext_min``, ``ext_t_min`` per coupler (from every step,
-  not only the records);
+  per coupler (from every step, not only the records) ``coupler_F_max`` and
+  ``coupler_F_min`` [N, signed] with their times ``coupler_t_max``, ``coupler_t_min`` [s];
+  the coordinates ``vehicles``, ``vehicle_position_m``, ``couplers``,
+  ``coupler_position_m``, ``locomotives``; :func:`load_result` reads it back as a
+  :class:`Result`;
 * ``summary.json`` - :meth:`Result.summary`;
 * ``*.png`` - plots, when requested.
 
@@ -14,6 +29,7 @@ only replaced by a complete one.
 """
 from __future__ import annotations
 
+import difflib
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -43,6 +59,9 @@ class Result:
     stopped_early: bool
     compiled: bool
     meta: dict = field(default_factory=dict)
+    vehicle_position_m: np.ndarray = None    # (n,) centre of each vehicle behind the head [m]
+    coupler_position_m: np.ndarray = None    # (n-1,) each coupling behind the head [m]
+    locomotives: list = field(default_factory=list)
 
     @classmethod
     def from_run(cls, tr, model, out, h, kernel, P):
@@ -51,16 +70,29 @@ class Result:
         names = [v.name for v in tr.vehicles]
         coup = [f"{names[i]}-{names[i + 1]}" for i in range(len(names) - 1)]
         brk = np.array([c.params.get("breaking_load", np.nan) for c in tr.couplers])
+        L = np.array([v.length for v in tr.vehicles])
         return cls(tr.name, names, coup, out.T, data, out.ext, brk, out.wall,
                    out.steps * h, out.steps, h, out.status is Status.STOPPED,
                    kernel.backend.value == "compiled",
                    {"kernel": kernel.key[:16], "compiled_now": kernel.compiled_now,
                     "source": tr.source, "scheme": tr.simulation.scheme,
-                    "braking": bool(tr.manoeuvre.brake_events),
-                    "pressure_plot_times": list(tr.simulation.pressure_plot_times)})
+                    "braking": bool(tr.manoeuvre.brake_events), "pid": bool(tr.manoeuvre.pid),
+                    "pressure_plot_times": list(tr.simulation.pressure_plot_times)},
+                   tr.centre_offsets(), np.cumsum(L)[:-1], [tr.vehicles[i].name for i in tr.locos])
 
     def __getitem__(self, name: str) -> np.ndarray:
-        return self.data[name]
+        """The recorded array ``name`` (records x items, SI); a wrong name says the right ones."""
+        try:
+            return self.data[name]
+        except KeyError:
+            near = difflib.get_close_matches(str(name), list(self.data), n=3, cutoff=0.4)
+            hint = f"; did you mean {', '.join(near)}?" if near else ""
+            raise KeyError(f"no recorded output {name!r}{hint} (recorded: {', '.join(self.data)})") from None
+
+    @property
+    def names(self) -> list[str]:
+        """The recorded outputs, each with :meth:`unit`."""
+        return list(self.data)
 
     @staticmethod
     def unit(name: str) -> str:
@@ -115,8 +147,72 @@ class Result:
         }
         if self.meta.get("braking"):
             s["brake_application_s"] = [None if np.isnan(a) else float(a) for a in self.application_times()]
-            s["stopping_distance_m"] = s["distance_m"] if self.stopped_early else None
+            s["stopping_distance_m"] = self.stopping_distance()
+        s["units"] = {"force_kN": "kN, max_compression as a magnitude", "time_s": "s", "distance_m": "m"}
         return s
+
+    def stopping_distance(self, v_stop: float = 0.01) -> float | None:
+        """Distance of the head from the start until the whole train stands still
+        (every vehicle below ``v_stop`` m/s) [m]; None if it never does in the run."""
+        if self.stopped_early:
+            return float(self.data["x"][-1, 0] - self.data["x"][0, 0])
+        still = np.all(np.abs(self.data["v"]) < v_stop, axis=1)
+        if not still.any():
+            return None
+        k = int(np.argmax(still))
+        return float(self.data["x"][k, 0] - self.data["x"][0, 0])
+
+    def coords(self, name: str) -> tuple[str, list]:
+        """(dimension, labels) of the columns of ``name``: vehicles, couplers, locomotives,
+        wheelsets or the train."""
+        n = self.data[name].shape[1]
+        if n == len(self.vehicles) and name not in ("F", "delta"):
+            return "vehicle", list(self.vehicles)
+        if name in ("F", "delta"):
+            return "coupler", list(self.couplers)
+        if n == len(self.locomotives):
+            return "locomotive", list(self.locomotives)
+        if self.locomotives and n % len(self.locomotives) == 0 and n > len(self.locomotives):
+            per = n // len(self.locomotives)
+            return "wheelset", [f"{lo}.wheelset{j + 1}" for lo in self.locomotives for j in range(per)]
+        return "train", ["train"] * n
+
+    def to_dataframe(self):
+        """Every recorded quantity as one long pandas table (time, quantity, item, unit,
+        value); needs pandas (``pip install pandas``)."""
+        try:
+            import pandas as pd
+        except ImportError:
+            raise ImportError("Result.to_dataframe needs pandas: pip install pandas") from None
+        frames = []
+        for name, a in self.data.items():
+            _, labels = self.coords(name)
+            for j, lab in enumerate(labels):
+                frames.append(pd.DataFrame({"t_s": self.t, "quantity": name, "item": lab,
+                                            "unit": UNITS[name], "value": a[:, j]}))
+        return pd.concat(frames, ignore_index=True)
+
+    def to_xarray(self):
+        """An xarray Dataset: one variable per output with its unit, coordinates time,
+        vehicle (with position), coupler (with position) and locomotive; needs xarray."""
+        try:
+            import xarray as xr
+        except ImportError:
+            raise ImportError("Result.to_xarray needs xarray: pip install xarray") from None
+        coords = {"t": ("t", self.t, {"units": "s"}),
+                  "vehicle": ("vehicle", list(self.vehicles)),
+                  "vehicle_position": ("vehicle", self.vehicle_position_m, {"units": "m"}),
+                  "coupler": ("coupler", list(self.couplers)),
+                  "coupler_position": ("coupler", self.coupler_position_m, {"units": "m"})}
+        data = {}
+        for name, a in self.data.items():
+            dim, labels = self.coords(name)
+            if dim in ("vehicle", "coupler"):
+                data[name] = (("t", dim), a, {"units": UNITS[name]})
+            else:
+                data[name] = (("t", f"{name}_item"), a, {"units": UNITS[name]})
+                coords[f"{name}_item"] = (f"{name}_item", labels)
+        return xr.Dataset(data, coords=coords, attrs={"train": self.train_name, "force_sign": "+ tension"})
 
     def application_times(self, threshold: float = 0.1e5) -> np.ndarray:
         """First recorded time each brake cylinder exceeds ``threshold`` [Pa] (nan: never)."""
@@ -129,19 +225,38 @@ class Result:
     def save(self, folder, plots: bool = True) -> Path:
         folder = Path(folder)
         with replaced_folder(folder) as tmp:
-            np.savez_compressed(tmp / "results.npz", t=self.t, ext_max=self.ext[:, 0],
-                                ext_t_max=self.ext[:, 1], ext_min=self.ext[:, 2],
-                                ext_t_min=self.ext[:, 3], vehicles=np.array(self.vehicles),
-                                couplers=np.array(self.couplers), **self.data)
+            nC = len(self.couplers)
+            np.savez_compressed(tmp / "results.npz", t=self.t, coupler_F_max=self.ext[:nC, 0],
+                                coupler_t_max=self.ext[:nC, 1], coupler_F_min=self.ext[:nC, 2],
+                                coupler_t_min=self.ext[:nC, 3], vehicles=np.array(self.vehicles),
+                                couplers=np.array(self.couplers, dtype=str),
+                                vehicle_position_m=self.vehicle_position_m,
+                                coupler_position_m=self.coupler_position_m,
+                                locomotives=np.array(self.locomotives, dtype=str),
+                                breaking_N=self.breaking, **self.data)
             (tmp / "summary.json").write_text(json.dumps(self.summary(), indent=1))
             if plots:
                 _plots.plot_all(self, tmp)
         return folder
 
 
-def load_result(folder) -> dict:
-    """Read a saved result folder: (arrays, summary)."""
+_COORDS = ("t", "coupler_F_max", "coupler_t_max", "coupler_F_min", "coupler_t_min", "vehicles", "couplers",
+           "vehicle_position_m", "coupler_position_m", "locomotives", "breaking_N")
+
+
+def load_result(folder) -> Result:
+    """Read a folder written by :meth:`Result.save` back as a :class:`Result`."""
     folder = Path(folder)
-    with np.load(folder / "results.npz") as z:
-        arrays = {k: z[k] for k in z.files}
-    return {"arrays": arrays, "summary": json.loads((folder / "summary.json").read_text())}
+    with np.load(folder / "results.npz", allow_pickle=False) as z:
+        a = {k: z[k] for k in z.files}
+    s = json.loads((folder / "summary.json").read_text())
+    ext = np.column_stack([a["coupler_F_max"], a["coupler_t_max"], a["coupler_F_min"], a["coupler_t_min"]])
+    known = {"train", "vehicles", "max_tension", "max_compression", "final_speed_kmh", "max_speed_kmh",
+             "distance_m", "simulated_s", "steps", "step_s", "run_time_s", "real_time_factor", "compiled",
+             "stopped_early", "over_breaking_load", "couplers", "brake_application_s", "stopping_distance_m",
+             "units"}
+    return Result(s["train"], [str(v) for v in a["vehicles"]], [str(c) for c in a["couplers"]], a["t"],
+                  {k: v for k, v in a.items() if k not in _COORDS}, ext, a["breaking_N"], s["run_time_s"],
+                  s["simulated_s"], s["steps"], s["step_s"], s["stopped_early"], s["compiled"],
+                  {k: v for k, v in s.items() if k not in known}, a["vehicle_position_m"],
+                  a["coupler_position_m"], [str(x) for x in a["locomotives"]])
