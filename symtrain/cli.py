@@ -93,29 +93,50 @@ def cmd_study(args) -> int:
 
 def cmd_optimise(args) -> int:
     import yaml
-    from symtrain.input.config import DEFAULT_TRAIN, load
+    from symtrain.input.config import DEFAULT_TRAIN
+    from symtrain.input.reader import read_yaml
     from symtrain.studies.optimise import Composition, consist_of
     path = Path(args.train) if args.train else DEFAULT_TRAIN
-    train, _ = load(path)
-    if len({c.name for c in train.couplers}) != 1:
-        raise SystemExit("error: optimise needs one coupler type for the whole train")
-    prob = Composition(consist_of(train), objective=args.objective, coupler=train.couplers[0].name,
-                       fix_rear=args.fix_rear, manoeuvres=tuple(args.manoeuvres))
-    res = prob.run(size=args.population, iterations=args.iterations, seed=args.seed, workers=args.workers)
+    raw = read_yaml(path)
+    try:
+        prob = Composition(raw, str(path), objective=args.objective, fix_rear=args.fix_rear,
+                           manoeuvres=tuple(args.manoeuvres) if args.manoeuvres else None)
+    except ValueError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    bar = None
+    if sys.stderr.isatty() and not args.json:
+        from tqdm import tqdm
+        bar = tqdm(desc=f"optimise {args.objective}", unit="candidate")
+
+    def progress(done, best, evals):
+        if bar is not None:
+            bar.n = evals
+            bar.set_postfix(best=f"{best:.4g}")
+            bar.refresh()
+    try:
+        res = prob.run(size=args.population, iterations=args.iterations, seed=args.seed, workers=args.workers,
+                       progress=progress)
+    finally:
+        if bar is not None:
+            bar.close()
     best = prob.arrange(res.best)
-    locos = [k for k, v in enumerate(best) if "role" in v]
-    _emit(args, f"{args.objective}: baseline {res.baseline_fitness:.6g}, best {res.best_fitness:.6g} "
+    consist = consist_of(best)
+    locos = [k for k, v in enumerate(best.vehicles) if v.is_loco]
+    scen = ", ".join(args.manoeuvres) if args.manoeuvres else f"the file's manoeuvre ({prob.train.manoeuvre.name})"
+    _emit(args, f"{args.objective} over {scen}: baseline {res.baseline_fitness:.6g}, best {res.best_fitness:.6g} "
                 f"({100 * (res.best_fitness / res.baseline_fitness - 1):+.1f} %) after {res.iterations} iterations, "
                 f"{res.evaluations} evaluations\n"
-                "locomotives at " + ", ".join(f"{100 * k / (len(best) - 1):.0f} %" for k in locos) + " of the train",
-          {"objective": args.objective, "baseline": res.baseline_fitness, "best": res.best_fitness,
-           "iterations": res.iterations, "evaluations": res.evaluations, "locomotive_positions": locos,
-           "consist": best})
+                "locomotives at " + ", ".join(f"{100 * k / (len(consist) - 1):.0f} %" for k in locos)
+                + " of the train (" + ", ".join(f"{best.vehicles[k].name}: {best.vehicles[k].role}" for k in locos) + ")",
+          {"objective": args.objective, "manoeuvres": args.manoeuvres or [prob.train.manoeuvre.name],
+           "baseline": res.baseline_fitness, "best": res.best_fitness, "iterations": res.iterations,
+           "evaluations": res.evaluations, "locomotive_positions": locos, "consist": consist})
     if args.out:
-        raw = yaml.safe_load(path.read_text())
-        raw["train"].pop("generate", None)
-        raw["train"]["consist"] = best
-        Path(args.out).write_text(yaml.safe_dump(raw, sort_keys=False, allow_unicode=True))
+        out = dict(raw)
+        tr = {k: v for k, v in (raw.get("train") or {}).items() if k not in ("generate", "consist")}
+        out["train"] = {"consist": consist, **tr}
+        Path(args.out).write_text(yaml.safe_dump(out, sort_keys=False, allow_unicode=True))
         if not args.json:
             print(f"optimised train written to {args.out}")
     return 0
@@ -318,7 +339,8 @@ def main(argv=None) -> int:
     op.add_argument("train", nargs="?", help="YAML train file (default: the reference train)")
     op.add_argument("--objective", choices=("J1", "J2"), default="J2",
                     help="J1: max tension; J2: tension and compression vs the baseline")
-    op.add_argument("--manoeuvres", nargs="+", default=["start", "emergency_brake"])
+    op.add_argument("--manoeuvres", nargs="+", choices=("start", "emergency_brake", "service_brake"),
+                    help="score these standard manoeuvres on the file's train (default: the file's own manoeuvre)")
     op.add_argument("--population", type=int, default=20, help="GNA population size Z")
     op.add_argument("--iterations", type=int, default=100)
     op.add_argument("--fix-rear", action="store_true", help="keep the last locomotive at the tail")

@@ -27,16 +27,69 @@ def test_gna_is_reproducible():
     assert a.best == b.best and a.history == b.history
 
 
+def _file(consist, manoeuvre=None, track=None, **kw):
+    from factories import train_dict
+    d = train_dict(consist, manoeuvre=manoeuvre or {"kind": "start"}, track=track,
+                   simulation={"step": "5 ms", "duration": "15 s", "output_step": "0.5 s"}, **kw)
+    return d
+
+
+CONSIST = [{"type": "E402B", "role": "lead"}] + \
+    [{"type": "Sgmmns", "payload": p} for p in ("100 %", "0 %", "100 %", "0 %", "100 %", "0 %")] + \
+    [{"type": "E402B", "role": "remote", "radio_delay": "1 s"}]
+
+
 @requires_cc
 def test_composition_optimisation_never_worse_than_baseline():
-    consist = [{"type": "E402B", "role": "lead"}] + \
-        [{"type": "Sgmmns", "payload": p} for p in ("100 %", "0 %", "100 %", "0 %", "100 %", "0 %")] + \
-        [{"type": "E402B", "role": "remote", "radio_delay": "1 s"}]
-    prob = Composition(consist, objective="J2", manoeuvres=("start",), simulation={"duration": "15 s"})
+    prob = Composition(_file(CONSIST), objective="J2")
     res = prob.run(size=6, iterations=3, patience=3, seed=0, workers=2)
     assert res.best_fitness <= res.baseline_fitness == pytest.approx(1.0)
-    arranged = prob.arrange(res.best)
-    assert arranged[0]["role"] == "lead" and sorted(map(str, arranged)) == sorted(map(str, consist))
+    best = prob.arrange(res.best)
+    assert best.vehicles[0].role == "lead"
+    assert sorted(v.name for v in best.vehicles) == sorted(v.name for v in prob.train.vehicles)
+
+
+@requires_cc
+def test_optimise_scores_the_file_itself():
+    """The candidates are the file's train: its track, manoeuvre and custom types.  The
+    baseline J1 equals a plain run of the file, and a steeper track (another scenario)
+    scores differently."""
+    from symtrain.input.config import parse
+    from symtrain.simulation.simulator import Simulator
+    types = {"Heavy": {"base": "Sgmmns", "params": {"tare": "30 t"}}}
+    consist = CONSIST[:3] + [{"type": "Heavy", "payload": "50 %"}] + CONSIST[3:]
+    level = _file(consist, vehicle_types=types)
+    uphill = _file(consist, vehicle_types=types, track={"gradient": [{"from": "-2000 m", "value": "12 ‰"}]})
+    scores = {}
+    for name, d in (("level", level), ("uphill", uphill)):
+        prob = Composition(d, objective="J1")
+        res = prob.run(size=4, iterations=1, patience=1, seed=0, workers=1)
+        train, cat = parse(d, "<t>")
+        direct = Simulator(train, cat).run().max_tension.max()
+        assert res.baseline_fitness == pytest.approx(direct, rel=1e-12)
+        scores[name] = res.baseline_fitness
+    assert scores["uphill"] > 1.2 * scores["level"]
+    # a custom brake manoeuvre of the file is scored as written
+    brake = _file(consist, vehicle_types=types, manoeuvre={"kind": "emergency_brake", "initial_speed": "40 km/h"})
+    prob = Composition(brake, objective="J1")
+    train, cat = parse(brake, "<t>")
+    assert prob.run(size=2, iterations=1, patience=1, workers=1).baseline_fitness == pytest.approx(
+        Simulator(train, cat).run().max_tension.max(), rel=1e-12)
+
+
+def test_moved_locomotives_follow_the_operating_rule():
+    prob = Composition(_file(CONSIST[:1] + [{"type": "E402B", "role": "multiple"}] + CONSIST[1:-1]
+                             + [{"type": "E402B", "role": "remote", "radio_delay": "2 s"}]))
+    n = prob.n                                  # body: multiple loco, 6 wagons, remote loco
+    mid = [1, 2, 3, 0, 4, 5, 6, 7]              # the wired locomotive to the middle
+    t = prob.arrange(mid)
+    roles = {v.name: (v.role, v.radio_delay) for v in t.vehicles if v.is_loco}
+    assert roles["loco2"] == ("remote", 2.0)    # away from the head: radio-remote, the train's delay
+    front = [7] + list(range(7))                # the rear locomotive right behind the lead
+    t = prob.arrange(front)
+    roles = {v.name: (v.role, v.radio_delay) for v in t.vehicles if v.is_loco}
+    assert roles["loco3"] == ("multiple", 0.0) and roles["loco2"] == ("multiple", 0.0)
+    assert n == 8
 
 
 @requires_cc

@@ -6,6 +6,9 @@ of a given train so that the in-train forces of its manoeuvres are smallest.
 * Decision: the order of all vehicles after the lead locomotive (the lead stays at the head;
   ``fix_rear`` also keeps the last locomotive at the tail).  Every candidate has the same
   vehicles, hence the same structure: one compiled kernel serves the whole optimisation.
+  A candidate is the input file's train reordered (:func:`arranged`): its track, brake,
+  simulation settings, custom types and manoeuvre are kept; a locomotive moved away from
+  the head becomes radio-remote (see :func:`arranged` for the rule).
 * Fitness: ``J1`` = largest tensile force over all couplers and manoeuvres; ``J2`` =
   0.5 LTF/LTF_0 + 0.5 LCF/LCF_0 with the baseline composition's forces (so J2 = 1 for
   the baseline).  Lower is better.
@@ -17,13 +20,14 @@ of a given train so that the in-train forces of its manoeuvres are smallest.
 """
 from __future__ import annotations
 
+import copy
 import os
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from symtrain.studies.study import run_dict
+from symtrain.studies.study import DURATIONS, MANOEUVRES
 
 
 @dataclass
@@ -80,43 +84,105 @@ def gna(fitness, n: int, rng: np.random.Generator, *, size: int = 20, iterations
     return GNAResult(pop[0], fit[0], base if base is not None else float("nan"), history, evals, it)
 
 
-def _forces(args):
-    """Max tension and compression [N] of one consist over the manoeuvres (worker)."""
+_PARSED: dict = {}
+
+
+def _train_of(raw: dict, file: str, manoeuvre):
+    """The train of a file (``manoeuvre``: None for the file's own, else a standard one with
+    its standard duration), parsed once per worker."""
+    import json
+
     from symtrain.input.config import parse
+    key = (json.dumps(raw, sort_keys=True, default=str), file, manoeuvre)
+    if key not in _PARSED:
+        d = copy.deepcopy(raw)
+        if manoeuvre is not None:
+            d["manoeuvre"] = copy.deepcopy(MANOEUVRES[manoeuvre])
+            sim = dict(d.get("simulation") or {})
+            sim["duration"] = DURATIONS[manoeuvre]
+            if manoeuvre != "start":
+                sim["stop_when_stopped"] = True
+            d["simulation"] = sim
+        _PARSED.clear() if len(_PARSED) > 8 else None
+        _PARSED[key] = parse(d, file)
+    return _PARSED[key]
+
+
+def arranged(train, order, fix_rear: bool):
+    """``train`` with its vehicles after the lead in ``order`` (indices into the body: the
+    vehicles after the lead, and before the last one with ``fix_rear``).
+
+    Operating rule for the locomotives: the lead stays at the head; a locomotive in the
+    unbroken block of locomotives right behind the lead is wired to it (``multiple``, no
+    delay); every other locomotive is radio-remote with the train's radio delay (that of
+    its remote locomotives, 1 s if it has none).  Couplings keep their place in the train.
+    """
+    vs = list(train.vehicles)
+    body = vs[1:-1] if fix_rear else vs[1:]
+    new = [vs[0]] + [body[i] for i in order] + ([vs[-1]] if fix_rear else [])
+    delays = [v.radio_delay for v in vs if v.role == "remote"]
+    delay = delays[0] if delays else 1.0
+    out, head_block = [new[0]], True
+    for v in new[1:]:
+        if v.is_loco:
+            role = "multiple" if head_block else "remote"
+            v = replace(v, role=role, radio_delay=0.0 if role == "multiple" else delay)
+        else:
+            head_block = False
+        out.append(v)
+    return replace(train, vehicles=tuple(out))
+
+
+def _forces(args):
+    """Max tension and compression [N] of one arrangement over the manoeuvres (worker)."""
     from symtrain.simulation.simulator import Simulator
-    consist, coupler, manoeuvres, simulation = args
+    raw, file, order, fix_rear, manoeuvres = args
     ltf = lcf = 0.0
     for m in manoeuvres:
-        d = run_dict(consist, m, {"coupler": coupler}, simulation, name="candidate", output_step="1 s")
-        train, cat = parse(d, "<optimise>")
-        r = Simulator(train, cat).run()
+        train, cat = _train_of(raw, file, m)
+        r = Simulator(arranged(train, order, fix_rear), cat).run()
         ltf, lcf = max(ltf, float(r.max_tension.max())), max(lcf, float(r.max_compression.max()))
     return ltf, lcf
 
 
 @dataclass
 class Composition:
-    """The optimisation problem for one train (its consist as YAML entries)."""
+    """The optimisation problem for the train of one input file (its raw YAML mapping).
 
-    consist: list
+    Every candidate is the file's train with its vehicles reordered: track, brake model,
+    simulation settings, custom vehicle and coupler types and (by default) the file's own
+    manoeuvre are those of the file.  ``manoeuvres``: None for the file's manoeuvre, or
+    standard ones (``start``, ``emergency_brake``, ``service_brake``) run on the file's train.
+    """
+
+    raw: dict
+    file: str = "<optimise>"
     objective: str = "J1"
-    manoeuvres: tuple = ("start", "emergency_brake")
-    coupler: str = "uic_screw"
+    manoeuvres: tuple | None = None
     fix_rear: bool = False
     move: int = 5
-    simulation: dict = field(default_factory=dict)
 
     def __post_init__(self):
-        if self.consist[0].get("role") != "lead":
-            raise ValueError("the first vehicle must be the lead locomotive")
+        from symtrain.input.config import parse
         if self.objective not in ("J1", "J2"):
             raise ValueError("objective must be J1 or J2")
-        self.body = self.consist[1:-1] if self.fix_rear else self.consist[1:]
-        self.locos = [i for i, v in enumerate(self.body) if "role" in v]
+        for m in self.manoeuvres or ():
+            if m not in MANOEUVRES:
+                raise ValueError(f"unknown manoeuvre {m!r}; expected one of {', '.join(MANOEUVRES)}")
+        train, _ = parse(copy.deepcopy(self.raw), self.file)
+        if not train.vehicles[0].is_loco or train.vehicles[0].role != "lead":
+            raise ValueError(f"{self.file}: the first vehicle must be the lead locomotive")
+        if len({c.kind for c in train.couplers}) > 1:
+            raise ValueError(f"{self.file}: optimise needs one coupler kind for the whole train")
+        self.train = train
+        body = train.vehicles[1:-1] if self.fix_rear else train.vehicles[1:]
+        self.n = len(body)
+        self.locos = [i for i, v in enumerate(body) if v.is_loco]
+        self._mans = tuple(self.manoeuvres) if self.manoeuvres else (None,)
 
-    def arrange(self, order) -> list:
-        tail = [self.consist[-1]] if self.fix_rear else []
-        return [self.consist[0]] + [self.body[i] for i in order] + tail
+    def arrange(self, order):
+        """The arranged :class:`~symtrain.input.train.Train` of ``order``."""
+        return arranged(self.train, order, self.fix_rear)
 
     def neighbour(self, order, rng):
         o = list(order)
@@ -132,13 +198,15 @@ class Composition:
                 o[a], o[b] = o[b], o[a]
         return o
 
-    def run(self, *, size=20, iterations=100, tol=1e-4, patience=5, seed=0, workers=None) -> GNAResult:
-        n = len(self.body)
-        jobs = lambda orders: [(self.arrange(o), self.coupler, self.manoeuvres, self.simulation)  # noqa: E731
+    def run(self, *, size=20, iterations=100, tol=1e-4, patience=5, seed=0, workers=None,
+            progress=None) -> GNAResult:
+        """``progress(iteration, best_fitness, evaluations)`` is called after every batch."""
+        jobs = lambda orders: [(self.raw, self.file, list(o), self.fix_rear, self._mans)  # noqa: E731
                                for o in orders]
         workers = workers or os.cpu_count() or 1
+        memo: dict = {}
         with ProcessPoolExecutor(max_workers=workers) as pool:
-            base_ltf, base_lcf = _forces(jobs([list(range(n))])[0])
+            base_ltf, base_lcf = _forces(jobs([list(range(self.n))])[0])
 
             def value(f):
                 ltf, lcf = f
@@ -147,16 +215,24 @@ class Composition:
                 return 0.5 * ltf / base_ltf + 0.5 * lcf / base_lcf
 
             def many(orders):
-                return [value(f) for f in pool.map(_forces, jobs(orders))]
-            res = gna(None, n, np.random.default_rng(seed), size=size, iterations=iterations, tol=tol,
-                      patience=patience, neighbour=self.neighbour, baseline=list(range(n)),
+                # repeated candidates are evaluated once
+                new = [o for o in dict.fromkeys(tuple(o) for o in orders) if o not in memo]
+                for o, f in zip(new, pool.map(_forces, jobs(new))):
+                    memo[o] = value(f)
+                if progress is not None:
+                    progress(len(memo), min(memo.values()), len(memo))
+                return [memo[tuple(o)] for o in orders]
+            res = gna(None, self.n, np.random.default_rng(seed), size=size, iterations=iterations, tol=tol,
+                      patience=patience, neighbour=self.neighbour, baseline=list(range(self.n)),
                       evaluate_many=many)
         res.baseline_fitness = value((base_ltf, base_lcf))
+        res.evaluations = len(memo)
         return res
 
 
 def consist_of(train) -> list:
-    """YAML consist entries of a :class:`~symtrain.input.train.Train` (payloads as % of capacity)."""
+    """YAML consist entries of a :class:`~symtrain.input.train.Train` (payloads as % of
+    capacity; roles and radio delays as the train has them; per-vehicle brake modes)."""
     out = []
     for v in train.vehicles:
         if v.is_loco:
@@ -166,5 +242,8 @@ def consist_of(train) -> list:
         else:
             cap = v.type.params["capacity"]
             e = {"type": v.type.name, "payload": f"{100 * v.payload / cap if cap else 0:.6f} %"}
+        e["brake_mode"] = v.brake_mode
+        if v.initial_speed is not None:
+            e["speed"] = f"{v.initial_speed} m/s"
         out.append(e)
     return out
