@@ -15,6 +15,7 @@ them, :mod:`symtrain.core` and :mod:`symtrain.components` are shared by all.
 from symtrain.input.config import DEFAULT_TRAIN, load, parse
 from symtrain.simulation.results import Result, load_result
 from symtrain.simulation.simulator import Simulator
+from symtrain.input.builder import TrainBuilder
 
 __version__ = "0.1.0"
-__all__ = ["DEFAULT_TRAIN", "load", "parse", "Result", "load_result", "Simulator", "__version__"]
+__all__ = ["DEFAULT_TRAIN", "load", "parse", "Result", "load_result", "Simulator", "TrainBuilder", "__version__"]

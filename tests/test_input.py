@@ -136,3 +136,44 @@ def test_large_step_with_locomotives_warns():
     d["simulation"]["step"] = "20 ms"
     with pytest.warns(RuntimeWarning, match="creep splitting is unstable"):
         build(d)
+
+
+def test_python_builder_validates_like_yaml_and_round_trips(tmp_path):
+    import yaml as _yaml
+    from symtrain.input.builder import TrainBuilder
+    b = (TrainBuilder("built").locomotive("E402B").wagons("Sgmmns", payload="80 %", count=5)
+         .locomotive("E402B", role="remote", radio_delay="1 s").coupler("uic_screw").coupler("dac", at=2)
+         .manoeuvre(kind="start", acceleration="0.1 m/s2").simulation(duration="10 s"))
+    b.set_payload(3, "30 %")
+    train, cat = b.build()
+    cap = train.vehicles[1].type.params["capacity"]
+    assert [v.payload for v in train.vehicles] == pytest.approx([0] + [0.8 * cap] * 2 + [0.3 * cap] + [0.8 * cap] * 2 + [0])
+    assert train.couplers[2].name == "dac"
+    # round trip: the YAML reads back to the same train
+    f = tmp_path / "built.yaml"
+    f.write_text(b.to_yaml())
+    again, _ = parse(_yaml.safe_load(f.read_text()), "<builder>")
+    assert again == train
+    # what YAML refuses, the builder refuses with the same message
+    bad = TrainBuilder("x").locomotive().wagons(payload="130 %")
+    with pytest.raises(InputError, match=r"train.consist\[1\].payload: must be <= 100 %"):
+        bad.build()
+    with pytest.raises(InputError, match="expected an integer"):
+        TrainBuilder("x").locomotive().wagons(count=2.5).build()
+
+
+@pytest.mark.usefixtures()
+def test_new_payloads_run_on_the_same_kernel():
+    from symtrain.codegen.cache import builds
+    from symtrain.input.builder import TrainBuilder
+    from symtrain.simulation.simulator import Simulator
+    train, cat = (TrainBuilder("p").locomotive().wagons(payload="50 %", count=4)
+                  .manoeuvre(kind="start").simulation(duration="5 s")).build()
+    sim = Simulator(train, cat)
+    a = sim.run()
+    n = builds()
+    heavy = train.with_payloads([0] + [v.type.params["capacity"] for v in train.vehicles[1:]])
+    b = sim.run(train=heavy)
+    assert builds() == n and b.max_tension.max() > a.max_tension.max()
+    with pytest.raises(ValueError, match="outside"):
+        train.with_payloads([0, -1, 0, 0, 0])

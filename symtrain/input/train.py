@@ -7,7 +7,7 @@ A :class:`Train` is what the YAML file says, resolved against the catalogue and 
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -149,6 +149,23 @@ class Train:
         leads = [v for v in self.vehicles if v.role == "lead"]
         if any(v.is_loco for v in self.vehicles) and len(leads) != 1:
             raise ValueError("a train with locomotives needs exactly one lead locomotive")
+
+    def with_payloads(self, payloads) -> "Train":
+        """The same train with other payloads [kg] (one per vehicle, locomotives 0), each
+        checked against its wagon's capacity: the runtime data of the same structure, so a
+        :class:`~symtrain.simulation.simulator.Simulator` runs it without recompiling."""
+        import math
+        payloads = list(payloads)
+        if len(payloads) != len(self.vehicles):
+            raise ValueError(f"expected {len(self.vehicles)} payloads, got {len(payloads)}")
+        out = []
+        for v, p in zip(self.vehicles, payloads):
+            p = float(p)
+            cap = 0.0 if v.is_loco else v.type.params["capacity"]
+            if not math.isfinite(p) or p < 0 or p > cap * (1 + 1e-12):
+                raise ValueError(f"{v.name}: payload {p:g} kg outside 0 .. {cap:g} kg")
+            out.append(replace(v, payload=p))
+        return replace(self, vehicles=tuple(out))
 
     @property
     def locos(self) -> list[int]:

@@ -73,7 +73,15 @@ class Simulator:
         self.setup_seconds = time.perf_counter() - t0
 
     def run(self, duration: float | None = None, step: float | None = None,
-            output_step: float | None = None) -> Result:
+            output_step: float | None = None, train: Train | None = None) -> Result:
+        """Run the manoeuvre.  ``train``: another train of the same structure (other
+        payloads, stiffnesses, locomotive positions, tables: :meth:`Train.with_payloads`,
+        ...) run on this simulator's compiled kernel, without recompiling."""
+        if train is not None:
+            if train.structure() != self.model.structure:
+                raise ValueError("that train has another structure (vehicle or locomotive count, coupler "
+                                 "kinds, scheme, tables): it needs its own Simulator")
+            self.train = train
         tr, sim = self.train, self.train.simulation
         h = step or sim.step
         T = duration or sim.duration
