@@ -23,8 +23,10 @@ def main():
     ap.add_argument("--quick", action="store_true", help="the reproductions only")
     ap.add_argument("--list", action="store_true", help="print every case's outcome")
     ap.add_argument("--timeout", type=float, default=120.0)
+    ap.add_argument("--others", action="store_true",
+                    help="the reproductions through optimise, sensitivity and drive instead of run")
     args = ap.parse_args()
-    cases = hostile.corpus(full=not args.quick)
+    cases = hostile.corpus(full=not (args.quick or args.others))
     counts = collections.Counter()
     defects = []
     t0 = time.perf_counter()
@@ -32,7 +34,7 @@ def main():
         for k, case in enumerate(cases):
             box = Path(tmp) / f"c{k}"
             box.mkdir()
-            kind, o = hostile.judge(case, box, args.timeout)
+            kind, o = hostile.judge(case, box, args.timeout, others=args.others)
             counts[(case.kind, kind)] += 1
             if kind not in hostile.CLEAN:
                 defects.append((case.label, kind, o.detail))

@@ -397,6 +397,12 @@ def alive(pgid: int) -> list[str]:
     return [line.split()[0] for line in out.splitlines() if line.split() and "Z" not in line.split()[1]]
 
 
+# the other commands, tried on the train reproductions by ``hostile_corpus.py --others``
+OTHERS = (["optimise", "{f}", "--population", "2", "--iterations", "1", "--workers", "1"],
+          ["sensitivity", "{f}"],
+          ["drive", "{f}", "--horizon", "1 s", "--intervals", "2"])
+
+
 def commands(case: Case, file: Path) -> list[list[str]]:
     if case.kind == "study":
         return [["study", str(file.name), "--no-progress", "--workers", "1", *case.args]]
@@ -405,18 +411,23 @@ def commands(case: Case, file: Path) -> list[list[str]]:
     return [["check", file.name], ["run", file.name, "--no-plots", *case.args]]
 
 
-def judge(case: Case, sandbox: Path, timeout: float = 120.0) -> tuple[str, Outcome]:
-    """Run a case's commands (``run`` only after a clean ``check``); the worst outcome."""
+def judge(case: Case, sandbox: Path, timeout: float = 120.0, others: bool = False) -> tuple[str, Outcome]:
+    """Run a case's commands (``run`` only after a clean ``check``); the worst outcome.
+    ``others``: also the other commands (:data:`OTHERS`) on a train file that checks."""
     file = prepare(case, sandbox)
     last = None
-    for argv in commands(case, file):
+    argvs = commands(case, file)
+    if others and case.kind == "train":
+        argvs = argvs[:1] + [[a.format(f=file.name) for a in cmd] for cmd in OTHERS]
+        case = Case(case.label, case.data, case.kind, None if case.args else case.expect)   # --out: run only
+    for argv in argvs:
         o = attempt(argv, sandbox, timeout)
         last = o
         if o.kind not in CLEAN:
             return o.kind, o
         if case.expect == "error" and o.kind == "ok" and argv[0] != "check":
             return "nonsense-ok", o
-        if o.kind != "ok":
+        if o.kind != "ok" and argv[0] == "check":
             break
     if case.expect == "error" and last.kind == "ok":
         return "nonsense-ok", last

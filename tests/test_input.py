@@ -162,7 +162,6 @@ def test_python_builder_validates_like_yaml_and_round_trips(tmp_path):
         TrainBuilder("x").locomotive().wagons(count=2.5).build()
 
 
-@pytest.mark.usefixtures()
 def test_new_payloads_run_on_the_same_kernel():
     from symtrain.codegen.cache import builds
     from symtrain.input.builder import TrainBuilder

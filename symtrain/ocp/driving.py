@@ -309,7 +309,8 @@ def _guess(prob: DrivingProblem, tr, cat, nG) -> np.ndarray:
     down if that run breaks the force limits (a moving, roughly feasible start: from a
     standstill the smooth stiction leaves little gradient at zero effort)."""
     from symtrain.simulation.simulator import Simulator
-    sim = replace(tr.simulation, duration=prob.horizon, step=prob.step, output_step=prob.step)
+    sim = replace(tr.simulation, duration=prob.horizon, step=prob.step, output_step=prob.step,
+                  outputs=())          # every output (the command among them)
     res = Simulator(replace(tr, simulation=sim), cat).run()
     u = res["u"][:, 0]
     n = len(u) - 1

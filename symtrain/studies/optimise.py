@@ -11,7 +11,7 @@ of a given train so that the in-train forces of its manoeuvres are smallest.
   the head becomes radio-remote (see :func:`arranged` for the rule).
 * Fitness: ``J1`` = largest tensile force over all couplers and manoeuvres; ``J2`` =
   0.5 LTF/LTF_0 + 0.5 LCF/LCF_0 with the baseline composition's forces (so J2 = 1 for
-  the baseline).  Lower is better.
+  the baseline; a baseline force below 1 kN, e.g. braking tension, normalises by 1 kN).  Lower is better.
 * GNA: Z random candidates; each iteration makes Z/2 new random candidates (global
   search) and Z/2 neighbours of the best so far (two wagons swapped, or a locomotive moved
   by up to ``move`` places), evaluates them, keeps the best Z.  It stops after
@@ -85,6 +85,7 @@ def gna(fitness, n: int, rng: np.random.Generator, *, size: int = 20, iterations
 
 
 _PARSED: dict = {}
+J2_FLOOR = 1e3      # [N] J2 normaliser of a baseline force below it
 
 
 def _train_of(raw: dict, file: str, manoeuvre):
@@ -176,6 +177,8 @@ class Composition:
             raise ValueError(f"{self.file}: optimise needs one coupler kind for the whole train")
         self.train = train
         body = train.vehicles[1:-1] if self.fix_rear else train.vehicles[1:]
+        if len(body) < 2:
+            raise ValueError(f"{self.file}: {len(train.vehicles)} vehicles: nothing to rearrange")
         self.n = len(body)
         self.locos = [i for i, v in enumerate(body) if v.is_loco]
         self._mans = tuple(self.manoeuvres) if self.manoeuvres else (None,)
@@ -212,7 +215,8 @@ class Composition:
                 ltf, lcf = f
                 if self.objective == "J1":
                     return ltf
-                return 0.5 * ltf / base_ltf + 0.5 * lcf / base_lcf
+                # a force the baseline does not have (braking tension ~ 0) is normalised by 1 kN
+                return 0.5 * ltf / max(base_ltf, J2_FLOOR) + 0.5 * lcf / max(base_lcf, J2_FLOOR)
 
             def many(orders):
                 # repeated candidates are evaluated once
