@@ -47,8 +47,10 @@ class Param:
     maximum: float = math.inf
     optional: bool = False
 
-    def check(self, value) -> str | None:
-        """What is wrong with ``value`` (SI), or None."""
+    def check(self, value, fmt=None) -> str | None:
+        """What is wrong with ``value`` (SI), or None.  ``fmt(limit_si)`` writes a limit in
+        the user's unit (default: the SI number)."""
+        fmt = fmt or (lambda x: f"{x:g} (SI)")
         if self.dimension == "choice":
             return None if value in self.choices else f"expected one of {', '.join(self.choices)}"
         if self.dimension.startswith("curve:"):
@@ -65,9 +67,9 @@ class Param:
         if value < self.minimum or (self.strict and value == self.minimum):
             if self.minimum == 0:
                 return "must be positive" if self.strict else "must not be negative"
-            return f"must be {'>' if self.strict else '>='} {self.minimum:g} (SI)"
+            return f"must be {'>' if self.strict else '>='} {fmt(self.minimum)}"
         if value > self.maximum:
-            return f"must be <= {self.maximum:g} (SI)"
+            return f"must be <= {fmt(self.maximum)}"
         return None
 
 

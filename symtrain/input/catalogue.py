@@ -20,7 +20,7 @@ from symtrain.components.brake import PARAMS as BRAKE_PARAMS
 from symtrain.components.locomotive import LOCOMOTIVE_PARAMS
 from symtrain.components.vehicle import WAGON_PARAMS
 from symtrain.core.errors import InputError
-from symtrain.input.units import UnitError, parse_quantity
+from symtrain.input.units import UnitError, in_unit, parse_quantity
 
 BUNDLED = Path(__file__).resolve().parent.parent / "data" / "catalogue"
 
@@ -72,7 +72,8 @@ def read_values(raw, spec: tuple[Param, ...], file, path: str, *, partial: bool 
                 value = parse_quantity(item, p.dimension)
             except UnitError as err:
                 raise InputError(file, where, str(err)) from None
-        problem = p.check(value)
+        problem = p.check(value, None if p.dimension in ("choice",) or p.dimension.startswith("curve:")
+                          else (lambda x, raw=item, dim=p.dimension: in_unit(x, raw, dim)))
         if problem:
             raise InputError(file, where, f"{problem}, got {item!r}")
         values[name] = value

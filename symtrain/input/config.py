@@ -24,7 +24,7 @@ from symtrain.input.train import ROLES, BrakeSettings, Manoeuvre, Simulation, Tr
 from symtrain.input.generate import generate_consist
 from symtrain.input.reader import read_yaml
 from symtrain.input.series import read_series
-from symtrain.input.units import UnitError, example as parse_example, parse_quantity, to_unit, unit_of
+from symtrain.input.units import UnitError, example as parse_example, in_unit, parse_quantity
 
 DEFAULT_TRAIN = Path(__file__).resolve().parent.parent / "data" / "trains" / "reference.yaml"
 
@@ -74,10 +74,10 @@ class _Node:
                 raise InputError(self.file, self.where(key), str(err).lstrip(": ")) from None
         if minimum is not None and (val < minimum or (strict_min and val == minimum)):
             raise InputError(self.file, self.where(key), f"must be {'>' if strict_min else '>='} "
-                             f"{_in_unit(minimum, raw, dim)}{what or ''}, got {raw!r}")
+                             f"{in_unit(minimum, raw, dim)}{what or ''}, got {raw!r}")
         if maximum is not None and val > maximum:
             raise InputError(self.file, self.where(key),
-                             f"must be <= {_in_unit(maximum, raw, dim)}{what or ''}, got {raw!r}")
+                             f"must be <= {in_unit(maximum, raw, dim)}{what or ''}, got {raw!r}")
         return val
 
     def string(self, key, default=None, *, required=False):
@@ -130,12 +130,6 @@ class _Node:
         if not isinstance(val, (list, tuple)):
             raise InputError(self.file, self.where(key), f"expected a list, got {type(val).__name__}")
         return val
-
-
-def _in_unit(limit_si: float, raw, dim: str) -> str:
-    """A limit in the unit the user wrote the value in (SI unit otherwise)."""
-    unit = unit_of(raw, dim)
-    return f"{to_unit(limit_si, unit):g}" + ("" if unit == "-" else f" {unit}")
 
 
 MAX_GRADIENT = 0.15   # 150 per mille, beyond the steepest adhesion railways (~ 90-135 per mille)
@@ -501,7 +495,7 @@ def _simulation(file, raw, vehicles, remote_delays):
     if duration / step > limits.MAX_STEPS:
         raise InputError(file, s.where("duration"), f"{duration / step:.3g} steps of {step * 1e3:g} ms; "
                          f"a run has at most {limits.MAX_STEPS} steps "
-                         f"({_in_unit(limits.MAX_STEPS * step, s.get('duration'), 'time')} at this step)")
+                         f"({in_unit(limits.MAX_STEPS * step, s.get('duration'), 'time')} at this step)")
     for d in remote_delays:
         if d / step > limits.MAX_DELAY_STEPS:
             raise InputError(file, s.where("step"), f"the radio delay of {d:g} s is {d / step:.3g} steps; "

@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 import re
 
-__all__ = ["UnitError", "DIMENSIONS", "parse_quantity", "to_unit", "unit_of", "example"]
+__all__ = ["UnitError", "DIMENSIONS", "parse_quantity", "to_unit", "unit_of", "in_unit", "example"]
 
 
 class UnitError(ValueError):
@@ -123,6 +123,12 @@ def _finite(x: float, value, prefix: str) -> float:
     if not math.isfinite(x):
         raise UnitError(f"{prefix}expected a finite number, got {value!r}")
     return x
+
+
+def in_unit(value_si: float, written, dimension: str) -> str:
+    """``value_si`` (a limit, for a message) in the unit ``written`` was given in."""
+    unit = unit_of(written, dimension)
+    return f"{to_unit(value_si, unit):g}" + ("" if unit == "-" else f" {unit}")
 
 
 def unit_of(value, dimension: str) -> str:
