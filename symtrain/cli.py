@@ -91,8 +91,40 @@ def cmd_study(args) -> int:
     return 0
 
 
+def _optimise_population(args) -> int:
+    from symtrain.simulation.export import slug
+    from symtrain.studies.population_optimise import GnaSettings, optimise_population
+    from symtrain.studies.study import load_spec
+    spec = load_spec(args.study)
+    name = f"{slug(spec.name)}-optimise-{args.objective}{'-rear' if args.fix_rear else ''}"
+    out = Path(args.out) if args.out else Path("symtrain-studies") / name
+    n = min(args.trains or spec.size, spec.size)
+    done = [0]
+
+    def on_train(r):
+        done[0] += 1
+        if not args.json:
+            print(f"  train {r['train_id']:5d}: LTF {r['ltf_before_kN']:.0f} -> {r['ltf_after_kN']:.0f} kN, "
+                  f"LCF {r['lcf_before_kN']:.0f} -> {r['lcf_after_kN']:.0f} kN, {r['iterations']} iterations, "
+                  f"{r['wall_s']:.0f} s  ({done[0]}/{n})", flush=True)
+    st = optimise_population(spec, out, objective=args.objective, fix_rear=args.fix_rear, trains=n,
+                             gna=GnaSettings(size=args.population, iterations=args.iterations, seed=args.seed),
+                             workers=args.workers, on_train=on_train)
+    lt, lc, it = st["ltf"], st["lcf"], st["iterations"]
+
+    def fmt(e):
+        return (f"{e.get('mean_pct', float('nan')):+.1f} % +- {e.get('std_pct', float('nan')):.1f} "
+                f"(t-test p {e.get('t_test_p', float('nan')):.2g}, Wilcoxon p {e.get('wilcoxon_p', float('nan')):.2g})")
+    _emit(args, f"{spec.name}, {args.objective}{', rear locomotive fixed' if args.fix_rear else ''}, "
+                f"{st['trains']} trains: max LTF {fmt(lt)}; max LCF {fmt(lc)}; iterations {it['mean']:.1f} +- "
+                f"{it['std']:.1f}; {st['wall_s_per_train']:.0f} s per train; results in {out}", {**st, "results": str(out)})
+    return 0
+
+
 def cmd_optimise(args) -> int:
     import yaml
+    if args.study:
+        return _optimise_population(args)
     from symtrain.input.config import DEFAULT_TRAIN
     from symtrain.input.reader import read_yaml
     from symtrain.studies.optimise import Composition, consist_of
@@ -346,7 +378,9 @@ def main(argv=None) -> int:
     op.add_argument("--fix-rear", action="store_true", help="keep the last locomotive at the tail")
     op.add_argument("--seed", type=int, default=0)
     op.add_argument("--workers", type=int)
-    op.add_argument("--out", help="write the optimised train as a YAML file")
+    op.add_argument("--out", help="write the optimised train as a YAML file (with --study: the result folder)")
+    op.add_argument("--study", help="optimise every train of this study file's population instead")
+    op.add_argument("--trains", type=int, help="with --study: only the first N trains")
     op.set_defaults(fn=cmd_optimise)
     ex = sub.add_parser("export", help="write a standalone C bundle of a train (real-time targets)")
     ex.add_argument("train", nargs="?", help="YAML train file (default: the reference train)")

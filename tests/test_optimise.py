@@ -111,3 +111,32 @@ def test_cli_optimise_writes_a_valid_train(tmp_path):
     chk = subprocess.run([sys.executable, "-m", "symtrain.cli", "check", str(tmp_path / "best.yaml")],
                          capture_output=True, text=True)
     assert chk.returncode == 0 and "8 vehicles" in chk.stdout
+
+
+@requires_cc
+def test_population_optimisation_resumes_and_reports_statistics(tmp_path):
+    """Every train of a study population optimised (J1 never above the baseline), a row per
+    train keyed by its inputs (a rerun reuses them), the statistics and the figure."""
+    import json
+    from symtrain.studies.population_optimise import GnaSettings, optimise_population
+    from symtrain.studies.study import parse_spec
+    spec = parse_spec({"name": "tiny", "population": {"size": 3, "seed": 2, "max_mass": "600 t",
+                                                      "max_length": "150 m", "head_locomotives": 1,
+                                                      "rear_locomotives": 1},
+                       "manoeuvres": ["start"], "simulation": {"duration": "15 s"}})
+    g = GnaSettings(size=4, iterations=2, patience=2)
+    seen = []
+    st = optimise_population(spec, tmp_path / "o", "J1", trains=3, gna=g, workers=2, on_train=seen.append)
+    assert len(seen) == 3 and st["trains"] == 3
+    rows = [json.loads(p.read_text()) for p in sorted((tmp_path / "o" / "rows").glob("*.json"))]
+    assert all(r["ltf_after_kN"] <= r["ltf_before_kN"] * (1 + 1e-12) for r in rows)
+    assert all(sorted(r["payload_after_t"]) == pytest.approx(sorted(r["payload_before_t"])) for r in rows)
+    assert st["ltf"]["n"] == 3 and "mean_pct" in st["ltf"] and st["iterations"]["mean"] >= 1
+    assert (tmp_path / "o" / "population_optimisation.png").exists()
+    again = []
+    optimise_population(spec, tmp_path / "o", "J1", trains=3, gna=g, workers=2, on_train=again.append)
+    assert again == []                                   # nothing recomputed
+    changed = []
+    optimise_population(spec, tmp_path / "o", "J1", trains=1, gna=GnaSettings(size=4, iterations=1),
+                        workers=2, on_train=changed.append)
+    assert len(changed) == 1                             # another GNA setting: recomputed

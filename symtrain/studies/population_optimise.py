@@ -1,0 +1,194 @@
+"""Composition optimisation over a population (the paper's case study, Figs. 10-18).
+
+``symtrain optimise --study study.yaml --objective J1 [--fix-rear] [--trains N]``
+
+Every train of the study's population (drawn by its rule, saved as ``population.csv``) is
+optimised by the GNA (:class:`~symtrain.studies.optimise.Composition`) over the study's
+manoeuvres.  Each finished train is one row file ``rows/<train id>.json`` (atomic), keyed
+by the SHA-256 of its consist, the objective, the rear-locomotive rule, the manoeuvres, the
+GNA settings and the code identity: a rerun skips exactly the current rows, so an
+interrupted optimisation resumes and a changed setting never mixes with old rows.  At the
+end: ``stats.json`` (mean and spread of the reductions of max LTF and LCF, paired t-test
+and Wilcoxon signed-rank p-values, iterations to converge) and the figures: mass
+distribution along the train before/after, locomotive positions after, max LTF/LCF
+before/after.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from symtrain.core.files import MARKER, NotOurs
+from symtrain.input.catalogue import Catalogue
+from symtrain.studies.optimise import Composition, _forces
+from symtrain.studies.population import generate_population, load_population, save_population
+from symtrain.studies.study import StudySpec, code_identity, population_digest, train_dict
+
+
+@dataclass(frozen=True)
+class GnaSettings:
+    size: int = 20
+    iterations: int = 100
+    tol: float = 1e-4
+    patience: int = 5
+    seed: int = 0
+
+
+def _key(raw: dict, objective: str, fix_rear: bool, manoeuvres, gna: GnaSettings) -> str:
+    text = json.dumps({"raw": raw, "objective": objective, "fix_rear": fix_rear, "manoeuvres": list(manoeuvres),
+                       "gna": asdict(gna)}, sort_keys=True, default=str)
+    return hashlib.sha256((text + code_identity()).encode()).hexdigest()[:32]
+
+
+def _write(folder: Path, name: str, data: dict) -> None:
+    fd, tmp = tempfile.mkstemp(prefix=".row-", dir=folder)
+    with os.fdopen(fd, "w") as fh:
+        json.dump(data, fh)
+    os.replace(tmp, folder / name)
+
+
+def optimise_population(spec: StudySpec, out, objective: str = "J1", fix_rear: bool = False,
+                        trains: int | None = None, gna: GnaSettings = GnaSettings(), workers: int | None = None,
+                        on_train=None) -> dict:
+    """Optimise the first ``trains`` trains of ``spec``'s population into folder ``out``;
+    returns the statistics (also written to ``stats.json``)."""
+    out = Path(out)
+    if out.exists() and any(out.iterdir()) and not (out / MARKER).is_file():
+        raise NotOurs(f"{out} exists and was not written by symtrain; not writing into it")
+    rows_dir = out / "rows"
+    rows_dir.mkdir(parents=True, exist_ok=True)
+    (out / MARKER).write_text("a symtrain population optimisation\n")
+    pop_file = out / "population.csv"
+    digest = population_digest(spec)
+    meta = out / "optimise.json"
+    if pop_file.exists():
+        old = json.loads(meta.read_text()).get("population") if meta.exists() else None
+        if old != digest:
+            from symtrain.core.errors import InputError
+            raise InputError(spec.source, "population", f"differs from the population in {pop_file}; "
+                                                        "choose another --out folder")
+        population = load_population(pop_file)
+    else:
+        population = generate_population(spec.rule, spec.size, spec.seed, Catalogue())
+        save_population(population, pop_file)
+    _write(out, "optimise.json", {"study": spec.name, "population": digest, "objective": objective,
+                                  "fix_rear": fix_rear, "manoeuvres": list(spec.manoeuvres), "gna": asdict(gna)})
+    rows = []
+    for row in population[:trains]:
+        raw = train_dict(row, spec.manoeuvres[0], {"coupler": "uic_screw", **spec.variants.get(
+            next(iter(spec.variants)), {})}, spec.simulation)
+        key = _key(raw, objective, fix_rear, spec.manoeuvres, gna)
+        f = rows_dir / f"{row.train_id:05d}.json"
+        if f.exists():
+            try:
+                old = json.loads(f.read_text())
+                if old.get("key") == key:
+                    rows.append(old)
+                    continue
+            except ValueError:
+                pass
+        t0 = time.perf_counter()
+        prob = Composition(raw, f"<train {row.train_id}>", objective=objective, fix_rear=fix_rear,
+                           manoeuvres=tuple(spec.manoeuvres))
+        res = prob.run(size=gna.size, iterations=gna.iterations, tol=gna.tol, patience=gna.patience,
+                       seed=gna.seed, workers=workers)
+        job = lambda order: (raw, prob.file, list(order), fix_rear, prob._mans)  # noqa: E731
+        ltf0, lcf0 = _forces(job(range(prob.n)))
+        ltf1, lcf1 = _forces(job(res.best))
+        before, after = prob.train, prob.arrange(res.best)
+        rec = {"train_id": row.train_id, "key": key, "n_vehicles": len(before.vehicles),
+               "ltf_before_kN": ltf0 / 1e3, "ltf_after_kN": ltf1 / 1e3,
+               "lcf_before_kN": lcf0 / 1e3, "lcf_after_kN": lcf1 / 1e3,
+               "fitness_before": res.baseline_fitness, "fitness_after": res.best_fitness,
+               "iterations": res.iterations, "evaluations": res.evaluations, "history": res.history,
+               "wall_s": time.perf_counter() - t0,
+               "payload_before_t": [v.payload / 1e3 for v in before.vehicles],
+               "payload_after_t": [v.payload / 1e3 for v in after.vehicles],
+               "locos_before": [i for i, v in enumerate(before.vehicles) if v.is_loco],
+               "locos_after": [i for i, v in enumerate(after.vehicles) if v.is_loco]}
+        _write(rows_dir, f.name, rec)
+        rows.append(rec)
+        if on_train is not None:
+            on_train(rec)
+    stats = statistics(rows)
+    stats.update(objective=objective, fix_rear=fix_rear, manoeuvres=list(spec.manoeuvres), gna=asdict(gna))
+    _write(out, "stats.json", stats)
+    if rows:
+        plot_population(rows, out, objective)
+    return stats
+
+
+def statistics(rows: list[dict]) -> dict:
+    """Reductions of max LTF and LCF [%] (mean, std, min, max), paired t-test and Wilcoxon
+    signed-rank p-values of before vs after, iterations to converge (mean, std)."""
+    from scipy import stats as st
+    out = {"trains": len(rows)}
+    for key in ("ltf", "lcf"):
+        b = np.array([r[f"{key}_before_kN"] for r in rows])
+        a = np.array([r[f"{key}_after_kN"] for r in rows])
+        ok = b > 1.0
+        d = 100 * (a[ok] - b[ok]) / b[ok]
+        entry = {"n": int(ok.sum())}
+        if d.size:
+            entry.update(mean_pct=float(d.mean()), std_pct=float(d.std(ddof=1)) if d.size > 1 else 0.0,
+                         min_pct=float(d.min()), max_pct=float(d.max()))
+        if d.size >= 2 and np.any(a[ok] != b[ok]):
+            entry["t_test_p"] = float(st.ttest_rel(b[ok], a[ok]).pvalue)
+            entry["wilcoxon_p"] = float(st.wilcoxon(b[ok], a[ok]).pvalue)
+        out[key] = entry
+    it = np.array([r["iterations"] for r in rows], dtype=float)
+    out["iterations"] = {"mean": float(it.mean()) if it.size else None,
+                         "std": float(it.std(ddof=1)) if it.size > 1 else 0.0}
+    out["wall_s_per_train"] = float(np.mean([r["wall_s"] for r in rows])) if rows else None
+    out["evaluations_per_train"] = float(np.mean([r["evaluations"] for r in rows])) if rows else None
+    return out
+
+
+def plot_population(rows: list[dict], out: Path, objective: str) -> None:
+    """Mass distribution along the train before/after (mean payload per tenth of the train),
+    locomotive positions after (fraction of the train), max LTF and LCF before/after."""
+    from symtrain.simulation.plots import _pyplot
+    plt = _pyplot()
+    bins = np.linspace(0, 1, 11)
+
+    def profile(key):
+        acc = [[] for _ in range(10)]
+        for r in rows:
+            p = np.array(r[key])
+            x = np.linspace(0, 1, len(p), endpoint=False) + 0.5 / len(p)
+            for k in range(10):
+                m = (x >= bins[k]) & (x < bins[k + 1])
+                if m.any():
+                    acc[k].append(p[m].mean())
+        return np.array([np.mean(a) if a else np.nan for a in acc])
+    fig, ax = plt.subplots(1, 3, figsize=(15, 4.2))
+    c = 0.5 * (bins[1:] + bins[:-1])
+    ax[0].plot(c, profile("payload_before_t"), "o-", label="before")
+    ax[0].plot(c, profile("payload_after_t"), "s-", label="after")
+    ax[0].set_xlabel("position along the train (0 head, 1 tail)")
+    ax[0].set_ylabel("mean payload per vehicle [t]")
+    ax[0].legend()
+    pos = [i / (r["n_vehicles"] - 1) for r in rows for i in r["locos_after"][1:]]
+    ax[1].hist(pos, bins=20, range=(0, 1))
+    ax[1].set_xlabel("locomotive position after (fraction of the train; lead not shown)")
+    ax[1].set_ylabel("locomotives")
+    for key, mk in (("ltf", "o"), ("lcf", "s")):
+        ax[2].scatter([r[f"{key}_before_kN"] for r in rows], [r[f"{key}_after_kN"] for r in rows],
+                      marker=mk, label=key.upper())
+    lim = max(max(r["ltf_before_kN"], r["lcf_before_kN"]) for r in rows) * 1.05
+    ax[2].plot([0, lim], [0, lim], "k--", lw=0.8)
+    ax[2].set_xlabel("max force before [kN]")
+    ax[2].set_ylabel(f"max force after ({objective}) [kN]")
+    ax[2].legend()
+    for a in ax:
+        a.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(out / "population_optimisation.png", dpi=110)
+    plt.close(fig)
