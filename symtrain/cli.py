@@ -342,6 +342,37 @@ def cmd_check(args) -> int:
     return 0
 
 
+def _positive(text: str) -> int:
+    """argparse type: an integer >= 1."""
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {n}")
+    return n
+
+
+def _count(text: str) -> int:
+    """argparse type: an integer >= 0."""
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
+    if n < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {n}")
+    return n
+
+
+def _workers(text: str) -> int:
+    """argparse type: a worker count, 1 .. MAX_WORKERS."""
+    from symtrain.core.limits import MAX_WORKERS
+    n = _positive(text)
+    if n > MAX_WORKERS:
+        raise argparse.ArgumentTypeError(f"at most {MAX_WORKERS} workers, got {n}")
+    return n
+
+
 def _one_line_warning(message, category, filename, lineno, file=None, line=None):
     print(f"warning: {message}", file=sys.stderr if file is None else file)
 
@@ -363,7 +394,7 @@ def main(argv=None) -> int:
     st.add_argument("study", help="YAML study file")
     st.add_argument("--out", help="study folder (default symtrain-studies/<name>)")
     st.add_argument("--scheduler", help="Dask scheduler address; default: a local process pool")
-    st.add_argument("--workers", type=int, help="local pool size (default: all cores)")
+    st.add_argument("--workers", type=_workers, help="local pool size (default: all cores)")
     st.add_argument("--no-progress", action="store_true")
     st.add_argument("--retry-failed", action="store_true", help="run the failed rows again")
     st.set_defaults(fn=cmd_study)
@@ -373,14 +404,14 @@ def main(argv=None) -> int:
                     help="J1: max tension; J2: tension and compression vs the baseline")
     op.add_argument("--manoeuvres", nargs="+", choices=("start", "emergency_brake", "service_brake"),
                     help="score these standard manoeuvres on the file's train (default: the file's own manoeuvre)")
-    op.add_argument("--population", type=int, default=20, help="GNA population size Z")
-    op.add_argument("--iterations", type=int, default=100)
+    op.add_argument("--population", type=_positive, default=20, help="GNA population size Z")
+    op.add_argument("--iterations", type=_positive, default=100)
     op.add_argument("--fix-rear", action="store_true", help="keep the last locomotive at the tail")
-    op.add_argument("--seed", type=int, default=0)
-    op.add_argument("--workers", type=int)
+    op.add_argument("--seed", type=_count, default=0)
+    op.add_argument("--workers", type=_workers)
     op.add_argument("--out", help="write the optimised train as a YAML file (with --study: the result folder)")
     op.add_argument("--study", help="optimise every train of this study file's population instead")
-    op.add_argument("--trains", type=int, help="with --study: only the first N trains")
+    op.add_argument("--trains", type=_positive, help="with --study: only the first N trains")
     op.set_defaults(fn=cmd_optimise)
     ex = sub.add_parser("export", help="write a standalone C bundle of a train (real-time targets)")
     ex.add_argument("train", nargs="?", help="YAML train file (default: the reference train)")
@@ -393,13 +424,13 @@ def main(argv=None) -> int:
     se.add_argument("train", nargs="?", help="YAML train file (default: the reference train)")
     se.add_argument("--quantity", choices=("max_tension", "max_compression"), default="max_tension")
     se.add_argument("--rho", type=float, default=200.0, help="log-sum-exp sharpness (on F / 100 kN)")
-    se.add_argument("--top", type=int, default=8)
+    se.add_argument("--top", type=_positive, default=8)
     se.add_argument("--out", help="folder for the plot and the values (JSON)")
     se.set_defaults(fn=cmd_sensitivity)
     dr = sub.add_parser("drive", help="optimal commands under in-train force limits (smooth model, IPOPT)")
     dr.add_argument("train", nargs="?", help="YAML train file (default: the reference train)")
     dr.add_argument("--horizon", default="20 s")
-    dr.add_argument("--intervals", type=int, default=5)
+    dr.add_argument("--intervals", type=_positive, default=5)
     dr.add_argument("--tension-max", default="150 kN")
     dr.add_argument("--compression-max", default="300 kN")
     dr.add_argument("--distance", help="the head must be this far on at the horizon (e.g. '500 m')")

@@ -31,3 +31,4 @@ MAX_RECORD_BYTES = 2 * 2 ** 30      # recorded outputs of one run, in memory and
 
 # studies
 MAX_STUDY_RUNS = 1_000_000          # trains x manoeuvres x variants
+MAX_WORKERS = 256                   # local worker processes of a study or an optimisation
