@@ -132,7 +132,7 @@ def test_population_optimisation_resumes_and_reports_statistics(tmp_path):
     assert all(r["ltf_after_kN"] <= r["ltf_before_kN"] * (1 + 1e-12) for r in rows)
     assert all(sorted(r["payload_after_t"]) == pytest.approx(sorted(r["payload_before_t"])) for r in rows)
     assert st["ltf"]["n"] == 3 and "mean_pct" in st["ltf"] and st["iterations"]["mean"] >= 1
-    assert (tmp_path / "o" / "population_optimisation.png").exists()
+    assert (tmp_path / "o" / "population_optimisation.png").exists() and (tmp_path / "o" / "time_histories.png").exists()
     again = []
     optimise_population(spec, tmp_path / "o", "J1", trains=3, gna=g, workers=2, on_train=again.append)
     assert again == []                                   # nothing recomputed

@@ -88,19 +88,19 @@ _PARSED: dict = {}
 J2_FLOOR = 1e3      # [N] J2 normaliser of a baseline force below it
 
 
-def _train_of(raw: dict, file: str, manoeuvre):
+def _train_of(raw: dict, file: str, manoeuvre, duration: str | None = None):
     """The train of a file (``manoeuvre``: None for the file's own, else a standard one with
-    its standard duration), parsed once per worker."""
+    its standard duration or ``duration``), parsed once per worker."""
     import json
 
     from symtrain.input.config import parse
-    key = (json.dumps(raw, sort_keys=True, default=str), file, manoeuvre)
+    key = (json.dumps(raw, sort_keys=True, default=str), file, manoeuvre, duration)
     if key not in _PARSED:
         d = copy.deepcopy(raw)
         if manoeuvre is not None:
             d["manoeuvre"] = copy.deepcopy(MANOEUVRES[manoeuvre])
             sim = dict(d.get("simulation") or {})
-            sim["duration"] = DURATIONS[manoeuvre]
+            sim["duration"] = duration or DURATIONS[manoeuvre]
             if manoeuvre != "start":
                 sim["stop_when_stopped"] = True
             d["simulation"] = sim
@@ -137,10 +137,10 @@ def arranged(train, order, fix_rear: bool):
 def _forces(args):
     """Max tension and compression [N] of one arrangement over the manoeuvres (worker)."""
     from symtrain.simulation.simulator import Simulator
-    raw, file, order, fix_rear, manoeuvres = args
+    raw, file, order, fix_rear, manoeuvres, duration = args
     ltf = lcf = 0.0
     for m in manoeuvres:
-        train, cat = _train_of(raw, file, m)
+        train, cat = _train_of(raw, file, m, duration)
         r = Simulator(arranged(train, order, fix_rear), cat).run()
         ltf, lcf = max(ltf, float(r.max_tension.max())), max(lcf, float(r.max_compression.max()))
     return ltf, lcf
@@ -162,6 +162,7 @@ class Composition:
     manoeuvres: tuple | None = None
     fix_rear: bool = False
     move: int = 5
+    duration: str | None = None      # of the standard manoeuvres (default: their standard ones)
 
     def __post_init__(self):
         from symtrain.input.config import parse
@@ -182,6 +183,10 @@ class Composition:
         self.n = len(body)
         self.locos = [i for i, v in enumerate(body) if v.is_loco]
         self._mans = tuple(self.manoeuvres) if self.manoeuvres else (None,)
+
+    def job(self, order) -> tuple:
+        """The worker's task of evaluating ``order``."""
+        return (self.raw, self.file, list(order), self.fix_rear, self._mans, self.duration)
 
     def arrange(self, order):
         """The arranged :class:`~symtrain.input.train.Train` of ``order``."""
@@ -204,8 +209,7 @@ class Composition:
     def run(self, *, size=20, iterations=100, tol=1e-4, patience=5, seed=0, workers=None,
             progress=None) -> GNAResult:
         """``progress(iteration, best_fitness, evaluations)`` is called after every batch."""
-        jobs = lambda orders: [(self.raw, self.file, list(o), self.fix_rear, self._mans)  # noqa: E731
-                               for o in orders]
+        jobs = lambda orders: [self.job(o) for o in orders]  # noqa: E731
         workers = workers or os.cpu_count() or 1
         memo: dict = {}
         with ProcessPoolExecutor(max_workers=workers) as pool:

@@ -96,12 +96,11 @@ def optimise_population(spec: StudySpec, out, objective: str = "J1", fix_rear: b
                 pass
         t0 = time.perf_counter()
         prob = Composition(raw, f"<train {row.train_id}>", objective=objective, fix_rear=fix_rear,
-                           manoeuvres=tuple(spec.manoeuvres))
+                           manoeuvres=tuple(spec.manoeuvres), duration=spec.simulation.get("duration"))
         res = prob.run(size=gna.size, iterations=gna.iterations, tol=gna.tol, patience=gna.patience,
                        seed=gna.seed, workers=workers)
-        job = lambda order: (raw, prob.file, list(order), fix_rear, prob._mans)  # noqa: E731
-        ltf0, lcf0 = _forces(job(range(prob.n)))
-        ltf1, lcf1 = _forces(job(res.best))
+        ltf0, lcf0 = _forces(prob.job(range(prob.n)))
+        ltf1, lcf1 = _forces(prob.job(res.best))
         before, after = prob.train, prob.arrange(res.best)
         rec = {"train_id": row.train_id, "key": key, "n_vehicles": len(before.vehicles),
                "ltf_before_kN": ltf0 / 1e3, "ltf_after_kN": ltf1 / 1e3,
@@ -112,7 +111,8 @@ def optimise_population(spec: StudySpec, out, objective: str = "J1", fix_rear: b
                "payload_before_t": [v.payload / 1e3 for v in before.vehicles],
                "payload_after_t": [v.payload / 1e3 for v in after.vehicles],
                "locos_before": [i for i, v in enumerate(before.vehicles) if v.is_loco],
-               "locos_after": [i for i, v in enumerate(after.vehicles) if v.is_loco]}
+               "locos_after": [i for i, v in enumerate(after.vehicles) if v.is_loco],
+               "order": [int(i) for i in res.best]}
         _write(rows_dir, f.name, rec)
         rows.append(rec)
         if on_train is not None:
@@ -122,7 +122,38 @@ def optimise_population(spec: StudySpec, out, objective: str = "J1", fix_rear: b
     _write(out, "stats.json", stats)
     if rows:
         plot_population(rows, out, objective)
+        first = population[0]
+        raw = train_dict(first, spec.manoeuvres[0], {"coupler": "uic_screw", **spec.variants.get(
+            next(iter(spec.variants)), {})}, spec.simulation)
+        plot_histories(raw, rows[0], out, spec.manoeuvres, fix_rear, spec.simulation.get("duration"))
     return stats
+
+
+def plot_histories(raw: dict, row: dict, out: Path, manoeuvres, fix_rear: bool, duration=None) -> None:
+    """Time histories of one train before and after (paper Fig. 14): the largest tension
+    and compression over all couplers at each record, per manoeuvre."""
+    from symtrain.simulation.plots import _pyplot
+    from symtrain.simulation.simulator import Simulator
+    from symtrain.studies.optimise import _train_of, arranged
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, len(manoeuvres), figsize=(7 * len(manoeuvres), 4.2), squeeze=False)
+    body = len(row["payload_before_t"]) - (2 if fix_rear else 1)
+    for ax, m in zip(axes[0], manoeuvres):
+        train, cat = _train_of(raw, "<history>", m, duration)
+        for label, order in (("before", list(range(body))), ("after", row.get("order"))):
+            if order is None:
+                continue
+            r = Simulator(arranged(train, order, fix_rear), cat).run()
+            ax.plot(r.t, r["F"].max(axis=1) / 1e3, label=f"max tension, {label}")
+            ax.plot(r.t, r["F"].min(axis=1) / 1e3, ls="--", label=f"max compression (negative), {label}")
+        ax.set_title(f"train {row['train_id']}: {m}")
+        ax.set_xlabel("time [s]")
+        ax.set_ylabel("coupler force [kN] (+ tension)")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out / "time_histories.png", dpi=110)
+    plt.close(fig)
 
 
 def statistics(rows: list[dict]) -> dict:
