@@ -8,7 +8,7 @@ import pytest
 from symtrain.input.catalogue import Catalogue
 from symtrain.components._law import Law
 from symtrain.components.adhesion import hertz, kalker_c11, polach_force
-from symtrain.components.coupler import (BufferScrewCoupler, DigitalAutomaticCoupler, ElastomerHookCoupler,
+from symtrain.components.coupler import (BufferScrewCoupler, DigitalAutomaticCoupler, ElastomerHookCoupler, LinearCoupler,
                                          StaticBufferCoupler, StaticCoupler,
                                          pwl3_inverse, series_drawgear_table)
 from symtrain.components.locomotive import Locomotive
@@ -117,7 +117,7 @@ def test_dac_symmetric_with_small_slack():
     assert unload / load == pytest.approx(0.6, rel=1e-3)
 
 
-@pytest.mark.parametrize("cls,name", [(BufferScrewCoupler, "uic_screw"), (StaticCoupler, "uic_static"), (StaticBufferCoupler, "uic_static_buffers"), (ElastomerHookCoupler, "uic_elastomer_hook"),
+@pytest.mark.parametrize("cls,name", [(BufferScrewCoupler, "uic_screw"), (StaticCoupler, "uic_static"), (StaticBufferCoupler, "uic_static_buffers"), (ElastomerHookCoupler, "uic_elastomer_hook"), (LinearCoupler, "linear"),
                                       (DigitalAutomaticCoupler, "dac")])
 def test_smooth_variant_converges_to_exact(cls, name):
     ph = phys(name)
@@ -127,7 +127,7 @@ def test_smooth_variant_converges_to_exact(cls, name):
         law = Law(Smoothing(enabled=True, width=w))
         errs.append(max(abs(coupler_force(cls, ph, d, 0.01, law=law)[0] - coupler_force(cls, ph, d, 0.01)[0])
                         for d in deltas))
-    assert errs[2] < errs[0] and errs[2] < 1e3  # N, at 1 um smoothing
+    assert (errs[2] < errs[0] or errs[0] < 1e-6) and errs[2] < 1e3  # N, at 1 um smoothing (or exact already)
 
 
 def test_hertz_worked_values():

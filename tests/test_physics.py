@@ -290,3 +290,28 @@ def test_braking_from_a_steady_run_starts_with_the_running_tension():
     assert F0 == pytest.approx(behind, rel=0.03)
     assert abs(res["v"][0, 0] - v0) < 0.01
     assert np.abs(out["rest"][0]["F"][0]).max() < 1e3
+
+
+def test_linear_coupler_two_mass_frequency_and_slack():
+    """The textbook coupling: two free wagons on a linear spring oscillate at
+    omega = sqrt(k (1/m1 + 1/m2)); with slack g they first close the gap at the relative speed."""
+    sim = {"step": "1 ms", "duration": "3 s", "output_step": "1 ms"}
+    d = free_wagons(["50 %", "50 %"], coupler="linear", coupler_params={"stiffness": "4 MN/m"},
+                    speeds=["0.05 m/s", "0 m/s"], simulation=sim)
+    train, cat = build(d)
+    res = Simulator(train, cat).run()
+    m1, m2 = _meq(train, 0, cat), _meq(train, 1, cat)
+    omega = math.sqrt(4e6 * (1 / m1 + 1 / m2))
+    F = res["F"][:, 0]
+    s = np.sign(F)
+    idx = np.nonzero(s[1:] != s[:-1])[0]
+    tz = res.t[idx] - F[idx] * (res.t[idx + 1] - res.t[idx]) / (F[idx + 1] - F[idx])
+    assert np.diff(tz).mean() == pytest.approx(math.pi / omega, rel=1e-3)
+    assert np.max(np.abs(F)) == pytest.approx(4e6 * 0.05 / omega, rel=2e-3)
+    # 20 mm slack (10 mm each way): the force starts when the 10 mm are closed at 0.05 m/s
+    d = free_wagons(["50 %", "50 %"], coupler="linear", coupler_params={"stiffness": "4 MN/m", "slack": "20 mm"},
+                    speeds=["0.05 m/s", "0 m/s"], simulation=sim)
+    train, cat = build(d)
+    res = Simulator(train, cat).run()
+    first = res.t[np.argmax(np.abs(res["F"][:, 0]) > 0)]
+    assert first == pytest.approx(0.010 / 0.05, abs=2e-3)

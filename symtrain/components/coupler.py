@@ -433,6 +433,53 @@ class ElastomerHookCoupler(Coupler):
 
 
 @register_coupler
+class LinearCoupler(Coupler):
+    r"""A textbook coupling for verification: a linear spring and a linear damper acting
+    outside a free slack, the same in tension and compression.
+
+    With total slack :math:`g` (free play, centred on the rest position) and
+    :math:`y = |\delta| - g/2`:
+
+    .. math::
+
+        F = \mathrm{sign}(\delta)\,H(y)\,(k\,y) + c\,\dot\delta\,H(y)
+
+    :math:`k` [N/m] and :math:`c` [N s/m] are the whole coupling's (both vehicles' gear in
+    series).  With :math:`g = 0` two wagons of equivalent masses :math:`m_1, m_2` oscillate at
+    :math:`\omega = \sqrt{k (1/m_1 + 1/m_2)}`.
+    """
+
+    KIND = "linear"
+    PARAMS = (positive("stiffness", "stiffness", "k: spring of the whole coupling"),
+              Param("damping", "damping", "c: viscous damper of the whole coupling"),
+              Param("slack", "length", "g: total free play (g/2 each way from rest)"),
+              Param("breaking_load", "force", "breaking load (flag only)"))
+    STATES = ()
+    RUNTIME = ("k", "c", "half_g")
+
+    @classmethod
+    def pack(cls, phys: dict) -> np.ndarray:
+        return vector(cls.RUNTIME, dict(k=phys["stiffness"], c=phys["damping"], half_g=phys["slack"] / 2))
+
+    @classmethod
+    def rest_deflection(cls, phys: dict) -> float:
+        return 0.0
+
+    @classmethod
+    def function(cls, law: Law) -> ca.Function:
+        delta, ddelta = ca.SX.sym("delta"), ca.SX.sym("ddelta")
+        s = ca.SX.sym("s", 0)
+        p = ca.SX.sym("p", len(cls.RUNTIME))
+        q = dict(zip(cls.RUNTIME, ca.vertsplit(p)))
+        ext = law.ramp(delta - q["half_g"])          # beyond the slack in tension
+        com = law.ramp(-delta - q["half_g"])         # ... in compression
+        engaged = law.step(delta - q["half_g"]) + law.step(-delta - q["half_g"])
+        F = q["k"] * (ext - com) + q["c"] * ddelta * engaged
+        return ca.Function(cls.KIND, [delta, ddelta, s, p], [F, ca.SX(0, 1)],
+                           ["delta", "ddelta", "s", "p"], ["F", "s_dot"])
+
+
+@register_coupler
 class DigitalAutomaticCoupler(Coupler):
     """Digital Automatic Coupler: central coupler, elastomer draft gear both ways, no buffers.
 
@@ -494,4 +541,4 @@ class DigitalAutomaticCoupler(Coupler):
 
 
 __all__ = ["COUPLERS", "BufferScrewCoupler", "StaticCoupler", "StaticBufferCoupler", "ElastomerHookCoupler",
-           "DigitalAutomaticCoupler"]
+           "LinearCoupler", "DigitalAutomaticCoupler"]

@@ -95,6 +95,14 @@ uic_static_buffers:
     pretension:            {value: 0 kN,       source: "[D]"}
     slack:                 {value: 10 mm,      source: "[D]"}
     breaking_load:         {value: 850 kN,     source: "[L] EN 15566"}
+linear:
+  kind: linear
+  description: textbook verification coupling - linear spring and linear damper outside a free slack, the same both ways
+  params:
+    stiffness:             {value: 5 MN/m,     source: "[D] order of a freight coupling (verification cases set their own)"}
+    damping:               {value: 0 kN.s/m,   source: "[D] undamped by default"}
+    slack:                 {value: 0 mm,       source: "[D] no free play by default"}
+    breaking_load:         {value: 850 kN,     source: "[L] EN 15566 / UIC 520 screw coupling"}
 dac:
   kind: dac
   description: Digital Automatic Coupler, central coupler with elastomer draft gears
