@@ -83,12 +83,15 @@ _BUFFER = (
     positive("buffer_end_stiffness", "stiffness", "k_end: end-stop (solid) stiffness"),
 )
 _DRAW = (
-    Param("drawgear_preload", "force", "F_dg0: draw-gear preload"),
-    positive("drawgear_stiffness", "stiffness", "k_dg: draw-gear spring"),
+    Param("drawgear_preload", "force", "F_dg0: draw-gear preload of the MEAN curve (loading curve: "
+          "(1 + beta) F_dg0, unloading (1 - beta) F_dg0)"),
+    positive("drawgear_stiffness", "stiffness", "k_dg: draw-gear stiffness of the MEAN curve (loading curve: "
+             "(1 + beta) k_dg, unloading (1 - beta) k_dg)"),
     positive("drawgear_travel", "length", "s_dg: draw-gear travel before going solid"),
     positive("drawgear_end_stiffness", "stiffness", "k_dg,end: draw gear solid"),
     positive("screw_stiffness", "stiffness", "k_sc: screw coupling and links"),
-    Param("drawgear_hysteresis", "ratio", "beta: F = F_el (1 + beta sigma(y'/v_h)), sigma = regularised sign"),
+    Param("drawgear_hysteresis", "ratio", "beta: F = F_el (1 + beta sigma(y'/v_h)), sigma = regularised sign: "
+          "loading (1 + beta) and unloading (1 - beta) times the mean curve F_el of the other draw-gear values"),
     positive("drawgear_hysteresis_speed", "speed", "v_h: hysteresis switching speed"),
     Param("drawgear_damping", "damping", "c_v: small viscous damping of the draw path"),
     Param("pretension", "force", "F_0: screw pre-tension (0 for a loose coupling)"),
@@ -497,10 +500,13 @@ class DigitalAutomaticCoupler(Coupler):
     KIND = "dac"
     PARAMS = (
         Param("slack", "length", "total free play of the coupler heads"),
-        Param("draftgear_preload", "force", "initial preload of the draft gears"),
+        Param("draftgear_preload", "force", "initial preload of the draft gears, MEAN curve (loading "
+              "(1 + beta) x, unloading (1 - beta) x, beta = (1 - r)/(1 + r))"),
         positive("draftgear_preload_onset", "length", "stroke over which the preload builds up"),
-        positive("draftgear_stiffness_initial", "stiffness", "k_a: initial stiffness"),
-        positive("draftgear_stiffness_final", "stiffness", "k_b: stiffness beyond the knee"),
+        positive("draftgear_stiffness_initial", "stiffness", "k_a: initial stiffness of the MEAN curve "
+                 "(loading curve (1 + beta) k_a)"),
+        positive("draftgear_stiffness_final", "stiffness", "k_b: stiffness beyond the knee, MEAN curve "
+                 "(loading curve (1 + beta) k_b)"),
         Param("draftgear_knee", "length", "y_k: stroke where the stiffness rises"),
         positive("draftgear_stroke", "length", "s: stroke before the end stop"),
         positive("draftgear_end_stiffness", "stiffness", "k_end: end stop"),
