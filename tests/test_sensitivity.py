@@ -82,3 +82,22 @@ def test_gradient_through_the_pid_driver():
     pm[k] -= d
     fd = (smooth_peak(tr, cat, payload=pp) - smooth_peak(tr, cat, payload=pm)) / (2 * d)
     assert s.dJ_dpayload[k] == pytest.approx(fd, rel=1e-4, abs=1e-4 * np.max(np.abs(s.dJ_dpayload)))
+
+
+def test_gradient_payload_distribution_lowers_the_exact_peak():
+    """Adjoint gradients drive SLSQP to move cargo between wagons (total kept, within
+    capacity); the exact re-simulation confirms the lower peak tension (distributed power:
+    a remote locomotive at the tail, 1 s radio delay)."""
+    from factories import build, train_dict
+    from symtrain.ocp.payload import optimise_payloads
+    d = train_dict([{"type": "E402B", "role": "lead"}]
+                   + [{"type": "Sgmmns", "payload": p} for p in ("100 %", "100 %", "100 %", "0 %", "0 %", "0 %")]
+                   + [{"type": "E402B", "role": "remote", "radio_delay": "1 s"}],
+                   manoeuvre={"kind": "start", "acceleration": "0.1 m/s2"},
+                   simulation={"step": "5 ms", "duration": "15 s", "output_step": "0.1 s"})
+    tr, cat = build(d)
+    r = optimise_payloads(tr, cat, max_iterations=15)
+    cap = np.array([0.0 if v.is_loco else v.type.params["capacity"] for v in tr.vehicles])
+    assert r.payload.sum() == pytest.approx(sum(v.payload for v in tr.vehicles), rel=1e-9)
+    assert np.all(r.payload >= -1e-9) and np.all(r.payload <= cap + 1e-6)
+    assert r.J_after < r.J_before and r.exact_after < 0.97 * r.exact_before
