@@ -19,23 +19,9 @@ import tempfile
 import time
 from pathlib import Path
 
-import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 import hostile  # noqa: E402
-
-
-def start(tmp: Path):
-    spec = yaml.safe_load(yaml.safe_dump(hostile.STUDY))
-    spec["population"]["size"] = 12
-    spec["simulation"] = {"duration": "6 s", "output_step": "0.5 s"}
-    (tmp / "study.yaml").write_text(yaml.safe_dump(spec))
-    proc = subprocess.Popen([sys.executable, "-m", "symtrain.cli", "study", "study.yaml", "--workers", "2",
-                             "--no-progress"], cwd=tmp, stderr=subprocess.PIPE, text=True, start_new_session=True)
-    rows = tmp / "symtrain-studies" / "hostile-study" / "rows"
-    while not (rows.exists() and any(rows.glob("*.json"))):
-        time.sleep(0.02)
-    return proc, rows
 
 
 def main():
@@ -44,7 +30,7 @@ def main():
     args = ap.parse_args()
     for k in range(args.repeat):
         with tempfile.TemporaryDirectory() as d:
-            proc, rows = start(Path(d))
+            proc, rows = hostile.start_study(Path(d), stderr=subprocess.PIPE)
             t0 = time.monotonic()
             os.killpg(proc.pid, signal.SIGINT)
             _, err = proc.communicate()
@@ -53,7 +39,7 @@ def main():
             print(f"Ctrl-C #{k + 1}: exit {proc.returncode} after {dt:.2f} s, {len(list(rows.glob('*.json')))} "
                   f"of 24 rows kept, {len(hostile.alive(proc.pid))} processes left; says: {err.strip().splitlines()[-1]}")
         with tempfile.TemporaryDirectory() as d:
-            proc, rows = start(Path(d))
+            proc, rows = hostile.start_study(Path(d), stderr=subprocess.DEVNULL)
             os.kill(proc.pid, signal.SIGKILL)
             proc.wait()
             time.sleep(1.0)

@@ -390,6 +390,23 @@ def attempt(argv: list[str], sandbox: Path, timeout: float = 120.0) -> Outcome:
     return Outcome(kind, code, out, err, detail)
 
 
+def start_study(folder: Path, stderr=None):
+    """Start ``symtrain study`` (2 workers, 24 runs) in its own session in ``folder`` and wait
+    until its first row is on disk; returns (process, rows folder)."""
+    import subprocess
+    spec = yaml.safe_load(yaml.safe_dump(STUDY))
+    spec["population"]["size"] = 12
+    spec["simulation"] = {"duration": "6 s", "output_step": "0.5 s"}
+    (folder / "study.yaml").write_text(yaml.safe_dump(spec))
+    proc = subprocess.Popen([sys.executable, "-m", "symtrain.cli", "study", "study.yaml", "--workers", "2",
+                             "--no-progress"], cwd=folder, stderr=stderr, text=True, start_new_session=True)
+    rows = folder / "symtrain-studies" / "hostile-study" / "rows"
+    t0 = time.monotonic()
+    while not (rows.exists() and any(rows.glob("*.json"))) and time.monotonic() - t0 < 120:
+        time.sleep(0.02)
+    return proc, rows
+
+
 def alive(pgid: int) -> list[str]:
     """Processes of group ``pgid`` still running (zombies are dead: only not yet reaped)."""
     import subprocess

@@ -10,9 +10,7 @@ import math
 import os
 import signal
 import subprocess
-import sys
 import time
-from pathlib import Path
 
 import pytest
 import yaml
@@ -211,16 +209,7 @@ def test_a_killed_worker_is_replaced_and_its_run_retried(tmp_path):
 
 @requires_cc
 def test_workers_die_with_a_killed_client(tmp_path):
-    spec = yaml.safe_load(yaml.safe_dump(hostile.STUDY))
-    spec["population"]["size"] = 12
-    spec["simulation"] = {"duration": "6 s", "output_step": "0.5 s"}
-    (tmp_path / "study.yaml").write_text(yaml.safe_dump(spec))
-    proc = subprocess.Popen([sys.executable, "-m", "symtrain.cli", "study", "study.yaml", "--workers", "2",
-                             "--no-progress"], cwd=tmp_path, stderr=subprocess.DEVNULL, start_new_session=True)
-    rows = tmp_path / "symtrain-studies" / "hostile-study" / "rows"
-    t0 = time.monotonic()
-    while not (rows.exists() and any(rows.glob("*.json"))) and time.monotonic() - t0 < 120:
-        time.sleep(0.05)
+    proc, rows = hostile.start_study(tmp_path, stderr=subprocess.DEVNULL)
     os.kill(proc.pid, signal.SIGKILL)            # the client only
     proc.wait()
     t0 = time.monotonic()
@@ -231,17 +220,7 @@ def test_workers_die_with_a_killed_client(tmp_path):
 
 @requires_cc
 def test_ctrl_c_stops_a_study_and_keeps_its_rows(tmp_path):
-    spec = yaml.safe_load(yaml.safe_dump(hostile.STUDY))
-    spec["population"]["size"] = 12
-    spec["simulation"] = {"duration": "6 s", "output_step": "0.5 s"}
-    (tmp_path / "study.yaml").write_text(yaml.safe_dump(spec))
-    proc = subprocess.Popen([sys.executable, "-m", "symtrain.cli", "study", "study.yaml", "--workers", "2",
-                             "--no-progress"], cwd=tmp_path, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)
-    rows = tmp_path / "symtrain-studies" / "hostile-study" / "rows"
-    t0 = time.monotonic()
-    while not (rows.exists() and any(rows.glob("*.json"))) and time.monotonic() - t0 < 120:
-        time.sleep(0.05)
+    proc, rows = hostile.start_study(tmp_path, stderr=subprocess.PIPE)
     os.killpg(proc.pid, signal.SIGINT)          # what a terminal's Ctrl-C does
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130 and "Traceback" not in err and "kept in" in err, err

@@ -239,52 +239,12 @@ def _static_buffers(law: Law, delta, q):
 
 
 @register_coupler
-class StaticCoupler(Coupler):
-    """UIC coupling reduced to its static characteristics (TSDYN-like): drops the buffers'
-    Maxwell elements and friction *and* the draw gear's hysteresis.
-
-    Same static curves as :class:`BufferScrewCoupler` (buffer preload, linear spring, end
-    stop; draw gear and screw in series; pre-tension or slack); only a small viscous term
-    ``c_v`` on both paths so that oscillations decay:
-
-    .. math::
-
-        F = F_{pwl}(\\delta - e) - 2 F_{buf,static}(\\delta) + c_v \\dot\\delta (H(y) + H(-\\delta))
-    """
-
-    KIND = "uic_static"
-    PARAMS = _STATIC_BUFFER + _DRAW
-    STATES = ()
-    RUNTIME = ("F_p", "inv_x_p", "k_s", "s_max", "k_end", "dk1", "dk2", "dk3", "dy1", "dy2", "c_v", "e")
-
-    @classmethod
-    def pack(cls, phys: dict) -> np.ndarray:
-        return vector(cls.RUNTIME, _static_runtime(phys))
-
-    rest_deflection = BufferScrewCoupler.rest_deflection
-
-    @classmethod
-    def function(cls, law: Law) -> ca.Function:
-        delta, ddelta = ca.SX.sym("delta"), ca.SX.sym("ddelta")
-        s = ca.SX.sym("s", 0)
-        p = ca.SX.sym("p", len(cls.RUNTIME))
-        q = dict(zip(cls.RUNTIME, ca.vertsplit(p)))
-        F_buf2, contact = _static_buffers(law, delta, q)
-        y = delta - q["e"]
-        F_draw = pwl3(law, y, q["dk1"], q["dk2"], q["dk3"], q["dy1"], q["dy2"])
-        engaged = law.step(y) + contact
-        F = F_draw - F_buf2 + q["c_v"] * ddelta * engaged
-        return ca.Function(cls.KIND, [delta, ddelta, s, p], [F, ca.SX(0, 1)],
-                           ["delta", "ddelta", "s", "p"], ["F", "s_dot"])
-
-
-@register_coupler
 class StaticBufferCoupler(Coupler):
     """UIC coupling with velocity-independent buffers and the full draw gear: the paper's
     comparison model ("TSDYN uses a simpler coupler model, neglecting any velocity-varying
     stiffness and damping" of the buffers).
 
-    Buffers as :class:`StaticCoupler` (no Maxwell elements, no friction, a small viscous
+    Buffers without rate dependence (no Maxwell elements, no friction, a small viscous
     term ``c_v`` while in contact); draw gear exactly as :class:`BufferScrewCoupler`
     (piecewise-linear series law with friction hysteresis :math:`\\beta`):
 
@@ -297,7 +257,8 @@ class StaticBufferCoupler(Coupler):
     KIND = "uic_static_buffers"
     PARAMS = _STATIC_BUFFER + _DRAW
     STATES = ()
-    RUNTIME = StaticCoupler.RUNTIME + ("beta", "v_h")
+    RUNTIME = ("F_p", "inv_x_p", "k_s", "s_max", "k_end", "dk1", "dk2", "dk3", "dy1", "dy2", "c_v", "e",
+               "beta", "v_h")
 
     @classmethod
     def pack(cls, phys: dict) -> np.ndarray:
@@ -337,6 +298,28 @@ _HOOK = (
     Param("slack", "length", "g: free gap of a loose coupling (used when F_0 = 0)"),
     Param("breaking_load", "force", "minimum breaking load of the coupling (flag only)"),
 )
+
+
+@register_coupler
+class StaticCoupler(StaticBufferCoupler):
+    """UIC coupling reduced to its static characteristics (TSDYN-like): drops the buffers'
+    Maxwell elements and friction *and* the draw gear's hysteresis.
+
+    The law of :class:`StaticBufferCoupler` with :math:`\\beta = 0`: the same static curves
+    as :class:`BufferScrewCoupler` (buffer preload, linear spring, end stop; draw gear and
+    screw in series; pre-tension or slack) and only a small viscous term ``c_v`` on both
+    paths so that oscillations decay:
+
+    .. math::
+
+        F = F_{pwl}(\\delta - e) - 2 F_{buf,static}(\\delta) + c_v \\dot\\delta (H(y) + H(-\\delta))
+    """
+
+    KIND = "uic_static"
+
+    @classmethod
+    def pack(cls, phys: dict) -> np.ndarray:
+        return vector(cls.RUNTIME, dict(_static_runtime(phys), beta=0.0, v_h=phys["drawgear_hysteresis_speed"]))
 
 
 @register_coupler

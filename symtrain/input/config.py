@@ -6,7 +6,6 @@ documented in ``docs/input-format.md``.
 """
 from __future__ import annotations
 
-import math
 import warnings
 from dataclasses import replace
 from pathlib import Path

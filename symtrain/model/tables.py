@@ -2,8 +2,13 @@
 mapping of a per-instance Function with shared inputs."""
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import casadi as ca
 import numpy as np
+
+if TYPE_CHECKING:
+    from symtrain.input.train import Train
 
 
 def mapped(f: ca.Function, name: str, n: int, shared: tuple[str, ...]) -> ca.Function:

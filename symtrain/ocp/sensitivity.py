@@ -26,7 +26,7 @@ import casadi as ca
 import numpy as np
 
 from symtrain.codegen.adjoint import Adjoint, AdjointSpec
-from symtrain.core.options import BrakeModel, Smoothing
+from symtrain.core.options import Smoothing
 from symtrain.model import delay_steps, model_for, pack
 from symtrain.model.pack import payload_map
 

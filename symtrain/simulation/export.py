@@ -28,7 +28,7 @@ from symtrain.codegen.cache import prefix_of, renamed
 from symtrain.codegen.export import write_sources
 from symtrain.components.vehicle import Vehicle
 from symtrain.core.errors import InputError
-from symtrain.core.options import BrakeModel, CompileOptions
+from symtrain.core.options import CompileOptions
 from symtrain.model import delay_steps, model_for, pack
 from symtrain.model.pack import payload_map
 from symtrain.simulation.simulator import Simulator, loop_of, offline_series, stepper_of

@@ -27,7 +27,7 @@ import numpy as np
 
 from symtrain.core.files import MARKER, NotOurs
 from symtrain.input.catalogue import Catalogue
-from symtrain.studies.optimise import Composition, _forces
+from symtrain.studies.optimise import Composition, _forces, _train_of, arranged
 from symtrain.studies.population import generate_population, load_population, save_population
 from symtrain.studies.study import StudySpec, code_identity, population_digest, train_dict
 
@@ -134,7 +134,6 @@ def plot_histories(raw: dict, row: dict, out: Path, manoeuvres, fix_rear: bool, 
     and compression over all couplers at each record, per manoeuvre."""
     from symtrain.simulation.plots import _pyplot
     from symtrain.simulation.simulator import Simulator
-    from symtrain.studies.optimise import _train_of, arranged
     plt = _pyplot()
     fig, axes = plt.subplots(1, len(manoeuvres), figsize=(7 * len(manoeuvres), 4.2), squeeze=False)
     body = len(row["payload_before_t"]) - (2 if fix_rear else 1)
