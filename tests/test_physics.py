@@ -315,3 +315,17 @@ def test_linear_coupler_two_mass_frequency_and_slack():
     res = Simulator(train, cat).run()
     first = res.t[np.argmax(np.abs(res["F"][:, 0]) > 0)]
     assert first == pytest.approx(0.010 / 0.05, abs=2e-3)
+
+
+def test_initial_gap_starts_the_coupling_stretched():
+    """train.initial_gaps: a linear coupling started 5 mm longer than at rest pulls with
+    k * 5 mm at t = 0; the other couplings start unloaded."""
+    d = free_wagons(["50 %", "50 %", "50 %"], coupler="linear", coupler_params={"stiffness": "4 MN/m"},
+                    simulation={"step": "1 ms", "duration": "0.01 s", "output_step": "1 ms"})
+    d["train"]["initial_gaps"] = {1: "5 mm"}
+    train, cat = build(d)
+    F0 = Simulator(train, cat).run()["F"][0]
+    assert F0[1] == pytest.approx(4e6 * 0.005, rel=1e-9) and abs(F0[0]) < 1e-6   # (positions round off)
+    d["train"]["initial_gaps"] = {5: "5 mm"}
+    with pytest.raises(Exception, match="train.initial_gaps.5: unknown key"):
+        build(d)

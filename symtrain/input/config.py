@@ -164,7 +164,7 @@ def parse(raw, file="<input>") -> tuple[Train, Catalogue]:
             table[name] = derive(n.string("base", required=True), name, n.mapping("params"),
                                  file, n.path)
     tr = _Node(file, "train", top.get("train", required=True),
-               ("consist", "generate", "coupler", "couplers", "brake_mode"))
+               ("consist", "generate", "coupler", "couplers", "brake_mode", "initial_gaps"))
     name = top.string("name", Path(str(file)).stem) if top.has("name") else Path(str(file)).stem
     brake_mode = tr.choice("brake_mode", ("G", "P"), "G")
     if tr.has("consist") == tr.has("generate"):
@@ -177,6 +177,7 @@ def parse(raw, file="<input>") -> tuple[Train, Catalogue]:
         raise InputError(file, "train", "all remote locomotives must share one radio delay (one radio "
                                         f"channel); found {', '.join(f'{d:g} s' for d in sorted(remotes))}")
     couplers = _couplers(tr, cat, file, len(vehicles))
+    gaps = _gaps(tr, file, len(vehicles))
     track = _track(file, top.section("track"))
     adhesion = top.choice("adhesion", ("dry", "wet"), "dry")
     man = _manoeuvre(file, top.get("manoeuvre", required=True), cat)
@@ -199,7 +200,7 @@ def parse(raw, file="<input>") -> tuple[Train, Catalogue]:
     try:
         train = Train(name=name, vehicles=tuple(vehicles),
                       couplers=tuple(couplers), track=track, manoeuvre=man, simulation=sim,
-                      adhesion=adhesion, source=str(file), tables=tables, brake=brake)
+                      adhesion=adhesion, source=str(file), tables=tables, brake=brake, initial_gaps=gaps)
     except ValueError as err:
         raise InputError(file, "train", str(err)) from None
     return train, cat
@@ -312,6 +313,19 @@ def _couplers(tr: _Node, cat, file, n):
             raise InputError(file, f"train.couplers.{k}", f"unknown coupler {name!r}")
         out[k] = cat.couplers[name]
     return out
+
+
+def _gaps(tr: _Node, file, n) -> tuple:
+    """``initial_gaps: {interface index: length}``: a coupling starts that much longer than
+    at rest (negative: shorter, buffers pressed)."""
+    out = [0.0] * max(n - 1, 0)
+    raw = tr.section("initial_gaps")
+    if not isinstance(raw, dict):
+        raise InputError(file, "train.initial_gaps", "expected a mapping {interface index: length}")
+    node = _Node(file, "train.initial_gaps", {str(k): v for k, v in raw.items()}, tuple(str(k) for k in range(n - 1)))
+    for k in raw:
+        out[int(k)] = node.qty(str(k), "length", required=True, minimum=-0.2, maximum=0.2)
+    return tuple(out)
 
 
 def _track(file, raw):

@@ -142,6 +142,7 @@ class Train:
     source: str = "<python>"
     tables: TableCapacity = field(default_factory=TableCapacity)
     brake: BrakeSettings = field(default_factory=BrakeSettings)
+    initial_gaps: tuple = ()        # [m] per coupling: extension beyond its rest deflection at t = 0
 
     def __post_init__(self):
         if len(self.couplers) != len(self.vehicles) - 1:

@@ -119,11 +119,13 @@ def profile_table(train: Train, cap: int, scale: float) -> np.ndarray:
 
 
 def initial_positions(train: Train) -> np.ndarray:
-    """Vehicle centre positions at t = 0 [m]: couplings at rest deflection."""
+    """Vehicle centre positions at t = 0 [m]: couplings at rest deflection plus their
+    ``initial_gaps``."""
     x = np.zeros(len(train.vehicles))
     x[0] = train.track.head_position - train.vehicles[0].length / 2
+    gaps = train.initial_gaps or (0.0,) * len(train.couplers)
     for i, c in enumerate(train.couplers):
-        d0 = COUPLERS[c.kind].rest_deflection(dict(c.params))
+        d0 = COUPLERS[c.kind].rest_deflection(dict(c.params)) + gaps[i]
         x[i + 1] = x[i] - 0.5 * (train.vehicles[i].length + train.vehicles[i + 1].length) - d0
     return x
 
