@@ -37,7 +37,7 @@ BASE = {
                           {"type": "Sgmmns", "payload": "50 %", "count": 2},
                           {"type": "heavy", "payload": "10 %", "brake_mode": "P"},
                           {"type": "E402B", "role": "remote", "radio_delay": "0.5 s"}],
-              "coupler": "uic_screw", "couplers": {0: "stiff"}, "brake_mode": "G"},
+              "coupler": "uic_screw", "couplers": {0: "stiff"}, "brake_mode": "G", "initial_gaps": {1: "2 mm"}},
     "track": {"gradient": [{"from": "0 m", "value": "2 ‰"}],
               "curves": [{"from": "100 m", "to": "300 m", "radius": "600 m"}],
               "speed_limits": [{"from": "0 m", "value": "80 km/h"}]},

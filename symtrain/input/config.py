@@ -149,6 +149,9 @@ def load(path) -> tuple[Train, Catalogue]:
 
 
 def parse(raw, file="<input>") -> tuple[Train, Catalogue]:
+    if isinstance(raw, dict) and "population" in raw and "train" not in raw:
+        raise InputError(file, "", "this is a study file (it has a population): run it with "
+                                   "'symtrain study', or 'symtrain optimise --study'")
     top = _Node(file, "", raw, ("name", "catalogue", "vehicle_types", "coupler_types", "train",
                                 "track", "adhesion", "manoeuvre", "simulation", "brake"))
     catalogues = top.listof("catalogue")
