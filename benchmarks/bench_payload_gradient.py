@@ -7,7 +7,7 @@ Both minimise the max tension of the file's manoeuvre (default: the reference tr
 reorders wagons *and* moves locomotives; gradient (SLSQP on adjoint gradients of the
 smooth peak, :mod:`symtrain.ocp.payload`): moves cargo between wagons, total kept,
 locomotives stay.  Printed: exact max tension before/after (re-simulated with the exact
-laws), simulations used (an adjoint sweep counted as its measured cost in simulations),
+laws), simulations used (an adjoint sweep counted as its cost in simulations, measured here),
 wall time.
 """
 from __future__ import annotations
@@ -18,6 +18,7 @@ import time
 from symtrain.input.config import DEFAULT_TRAIN, load
 from symtrain.input.reader import read_yaml
 from symtrain.ocp.payload import optimise_payloads
+from symtrain.ocp.sensitivity import PayloadGradient
 from symtrain.simulation.simulator import Simulator
 from symtrain.studies.optimise import Composition
 
@@ -30,6 +31,7 @@ def main():
     args = ap.parse_args()
     tr, cat = load(args.train)
     sim = Simulator(tr, cat)
+    sim.run()                                # warm
     t0 = time.perf_counter()
     sim.run()
     t_sim = time.perf_counter() - t0
@@ -38,8 +40,13 @@ def main():
     g = prob.run(size=20, iterations=100, tol=1e-4, patience=5, workers=args.workers)
     t_gna = time.perf_counter() - t0
     p = optimise_payloads(tr, cat, max_iterations=args.iterations)
-    adjoint_cost = 5.3       # simulations per adjoint sweep (benchmarks/bench_sensitivity.py)
-    print(f"{tr.name}: {len(tr.vehicles)} vehicles, one simulation {t_sim:.2f} s")
+    grad = PayloadGradient(tr, cat)
+    grad()                                   # warm: compiled and loaded
+    t0 = time.perf_counter()
+    grad()
+    adjoint_cost = (time.perf_counter() - t0) / t_sim     # simulations per adjoint sweep, measured
+    print(f"{tr.name}: {len(tr.vehicles)} vehicles, one simulation {t_sim:.2f} s, "
+          f"one adjoint sweep {adjoint_cost:.1f} simulations")
     print(f"{'method':34s} {'max tension before':>19s} {'after':>9s} {'change':>8s} {'simulations':>12s} {'wall':>8s}")
     print(f"{'GNA J1 (reorder + move locos)':34s} {g.baseline_fitness / 1e3:16.1f} kN {g.best_fitness / 1e3:6.1f} kN "
           f"{100 * (g.best_fitness / g.baseline_fitness - 1):+7.1f}% {g.evaluations:12d} {t_gna:7.1f}s")

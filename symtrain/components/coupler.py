@@ -94,14 +94,19 @@ _DRAW = (
           "loading (1 + beta) and unloading (1 - beta) times the mean curve F_el of the other draw-gear values"),
     positive("drawgear_hysteresis_speed", "speed", "v_h: hysteresis switching speed"),
     Param("drawgear_damping", "damping", "c_v: small viscous damping of the draw path"),
+)
+_COUPLING = (   # how a UIC coupling is made up, whatever its draw-path law
     Param("pretension", "force", "F_0: screw pre-tension (0 for a loose coupling)"),
     Param("slack", "length", "g: free gap of a loose coupling (used when F_0 = 0)"),
     Param("breaking_load", "force", "minimum breaking load of the screw coupling (flag only)"),
 )
+_DRAW = _DRAW + _COUPLING
 
 
-def _engagement(phys: dict) -> tuple[float, float]:
+def _engagement(phys: dict, draw_inverse=None) -> tuple[float, float]:
     """Draw-path engagement offset ``e`` [m] and static deflection ``delta_eq`` [m].
+    ``draw_inverse(F)``: travel of the draw path at static force F (default: the UIC
+    draw gear and screw in series).
 
     The draw path carries force for ``delta > e``.  A loose coupling (``F_0 = 0``) has
     ``e = g``.  A tightened screw coupling has the buffers pressed and the draw gear
@@ -115,10 +120,13 @@ def _engagement(phys: dict) -> tuple[float, float]:
     Fp, xp, ks = phys["buffer_preload"], phys["buffer_preload_onset"], phys["buffer_stiffness"]
     half = F0 / 2.0
     x0 = half / (Fp / xp + ks) if half <= Fp + ks * xp else (half - Fp) / ks
-    table = series_drawgear_table(phys["drawgear_preload"], phys["drawgear_stiffness"],
-                                  phys["drawgear_travel"], phys["drawgear_end_stiffness"],
-                                  phys["screw_stiffness"])
-    y0 = pwl3_inverse(F0, *table)
+    if draw_inverse is None:
+        table = series_drawgear_table(phys["drawgear_preload"], phys["drawgear_stiffness"],
+                                      phys["drawgear_travel"], phys["drawgear_end_stiffness"],
+                                      phys["screw_stiffness"])
+        y0 = pwl3_inverse(F0, *table)
+    else:
+        y0 = draw_inverse(F0)
     delta_eq = -2.0 * x0
     return delta_eq - y0, delta_eq
 
@@ -133,6 +141,16 @@ def _static_runtime(phys: dict) -> dict:
                 k_s=phys["buffer_stiffness"], s_max=phys["buffer_stroke"],
                 k_end=phys["buffer_end_stiffness"], dk1=k1, dk2=k2, dk3=k3, dy1=y1, dy2=y2,
                 c_v=phys["drawgear_damping"], e=_engagement(phys)[0])
+
+
+def _maxwell_runtime(phys: dict) -> dict:
+    """Runtime entries of the Maxwell buffers (:func:`_maxwell_buffers`)."""
+    return dict(F_p=phys["buffer_preload"], inv_x_p=1.0 / phys["buffer_preload_onset"],
+                k_s=phys["buffer_stiffness"], s_max=phys["buffer_stroke"], k_end=phys["buffer_end_stiffness"],
+                k1=phys["buffer_k1"], inv_tau1=phys["buffer_k1"] / phys["buffer_c1"],
+                k2=phys["buffer_k2"], inv_tau2=phys["buffer_k2"] / phys["buffer_c2"],
+                mu_tan=phys["buffer_friction"] * math.tan(phys["buffer_misalignment"]),
+                v_f=phys["buffer_friction_speed"])
 
 
 def _maxwell_buffers(law: Law, delta, ddelta, s, q):
@@ -196,11 +214,7 @@ class BufferScrewCoupler(Coupler):
 
     @classmethod
     def pack(cls, phys: dict) -> np.ndarray:
-        d = dict(_static_runtime(phys), k1=phys["buffer_k1"],
-                 inv_tau1=phys["buffer_k1"] / phys["buffer_c1"],
-                 k2=phys["buffer_k2"], inv_tau2=phys["buffer_k2"] / phys["buffer_c2"],
-                 mu_tan=phys["buffer_friction"] * math.tan(phys["buffer_misalignment"]),
-                 v_f=phys["buffer_friction_speed"], beta=phys["drawgear_hysteresis"],
+        d = dict(_static_runtime(phys), **_maxwell_runtime(phys), beta=phys["drawgear_hysteresis"],
                  v_h=phys["drawgear_hysteresis_speed"])
         return vector(cls.RUNTIME, d)
 
@@ -294,10 +308,7 @@ _HOOK = (
     positive("hook_damper_regularisation", "speed", "v_eps: speed below which the damper is linear"),
     positive("hook_travel", "length", "s_h: travel before the hook goes solid"),
     positive("hook_end_stiffness", "stiffness", "k_h,end: solid stiffness"),
-    Param("pretension", "force", "F_0: screw pre-tension (0 for a loose coupling)"),
-    Param("slack", "length", "g: free gap of a loose coupling (used when F_0 = 0)"),
-    Param("breaking_load", "force", "minimum breaking load of the coupling (flag only)"),
-)
+) + _COUPLING
 
 
 @register_coupler
@@ -370,14 +381,7 @@ class ElastomerHookCoupler(Coupler):
 
     @classmethod
     def _engagement(cls, phys: dict) -> tuple[float, float]:
-        F0 = phys["pretension"]
-        if F0 <= 0.0:
-            return phys["slack"], 0.0
-        Fp, xp, ks = phys["buffer_preload"], phys["buffer_preload_onset"], phys["buffer_stiffness"]
-        half = F0 / 2.0
-        x0 = half / (Fp / xp + ks) if half <= Fp + ks * xp else (half - Fp) / ks
-        delta_eq = -2.0 * x0
-        return delta_eq - cls._draw_inverse(phys, F0), delta_eq
+        return _engagement(phys, lambda F: cls._draw_inverse(phys, F))
 
     @classmethod
     def rest_deflection(cls, phys: dict) -> float:
@@ -387,12 +391,7 @@ class ElastomerHookCoupler(Coupler):
     def pack(cls, phys: dict) -> np.ndarray:
         a = phys["hook_damper_exponent"]
         vc = phys["hook_damper_speed"]
-        d = dict(F_p=phys["buffer_preload"], inv_x_p=1.0 / phys["buffer_preload_onset"],
-                 k_s=phys["buffer_stiffness"], s_max=phys["buffer_stroke"], k_end=phys["buffer_end_stiffness"],
-                 k1=phys["buffer_k1"], inv_tau1=phys["buffer_k1"] / phys["buffer_c1"],
-                 k2=phys["buffer_k2"], inv_tau2=phys["buffer_k2"] / phys["buffer_c2"],
-                 mu_tan=phys["buffer_friction"] * math.tan(phys["buffer_misalignment"]),
-                 v_f=phys["buffer_friction_speed"],
+        d = dict(_maxwell_runtime(phys),
                  F_h0=phys["hook_preload"], inv_y_p=1.0 / phys["hook_preload_onset"], k_h=phys["hook_stiffness"],
                  inv_y_c2=1.0 / phys["hook_knee"] ** 2, cv_h=phys["hook_damper"] * vc, inv_v_c=1.0 / vc,
                  eps2=(phys["hook_damper_regularisation"] / vc) ** 2, half_1ma=(1.0 - a) / 2.0,

@@ -33,3 +33,4 @@ OUTPUTS: tuple[Output, ...] = (
 NAMES = tuple(o.name for o in OUTPUTS)
 ALWAYS_KEPT = ("x", "v", "F", "v_ref", "p_bc", "p_bp")   # summaries and plots need these
 UNITS = {o.name: o.unit for o in OUTPUTS}
+PER = {o.name: o.per for o in OUTPUTS}

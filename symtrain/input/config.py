@@ -20,7 +20,7 @@ from symtrain.core.errors import InputError
 from symtrain.core.options import COMPONENT_KINDS, BrakeModel, PneumaticOptions, Smoothing, TableCapacity
 from symtrain.core.schemes import SCHEMES
 from symtrain.input.train import ROLES, BrakeSettings, Manoeuvre, Simulation, Track, Train, VehicleSpec
-from symtrain.input.generate import generate_consist
+from symtrain.input.generate import generate_consist, room_problem
 from symtrain.input.reader import read_yaml
 from symtrain.input.series import read_series
 from symtrain.input.units import UnitError, example as parse_example, in_unit, parse_quantity
@@ -78,6 +78,13 @@ class _Node:
             raise InputError(self.file, self.where(key),
                              f"must be <= {in_unit(maximum, raw, dim)}{what or ''}, got {raw!r}")
         return val
+
+    def qtys(self, key, dim, default=(), **limits_) -> tuple:
+        """A list of quantities (``key[k]`` in messages), each checked as :meth:`qty`."""
+        items = self.listof(key, default)
+        node = _Node(self.file, self.path, {f"{key}[{k}]": v for k, v in enumerate(items)},
+                     tuple(f"{key}[{k}]" for k in range(len(items))))
+        return tuple(node.qty(f"{key}[{k}]", dim, required=True, **limits_) for k in range(len(items)))
 
     def string(self, key, default=None, *, required=False):
         """A name (a label: it never becomes a path)."""
@@ -284,10 +291,9 @@ def _generate(tr: _Node, cat, file, brake_mode):
     n_head = g.integer("head_locomotives", 2, minimum=1, maximum=limits.MAX_VEHICLES)
     n_rear = g.integer("rear_locomotives", 1, minimum=0, maximum=limits.MAX_VEHICLES)
     delay = g.qty("radio_delay", "time", "1 s", minimum=0.0, maximum=limits.MAX_COMMAND_DELAY)
-    wagon_len = cat.vehicles[wagon_t].params["length"]
-    if max_len / wagon_len > limits.MAX_VEHICLES:
-        raise InputError(file, g.where("max_length"), f"room for about {max_len / wagon_len:.0f} wagons; "
-                                                      f"a train has at most {limits.MAX_VEHICLES} vehicles")
+    problem = room_problem(max_len, cat.vehicles[wagon_t].params["length"])
+    if problem:
+        raise InputError(file, g.where("max_length"), problem)
     fr = generate_consist(np.random.default_rng(seed), cat.vehicles[loco_t], cat.vehicles[wagon_t],
                           max_mass, max_len, pmin, pmax, n_head, n_rear)
     out = []
@@ -523,15 +529,12 @@ def _simulation(file, raw, vehicles, remote_delays):
                          f"{records:.3g} records of {record} bytes = {records * record / 2 ** 30:.3g} GiB; "
                          f"the recorded outputs may take at most {limits.MAX_RECORD_BYTES / 2 ** 30:g} GiB "
                          "(a longer output_step or a shorter duration)")
-    times = []
-    for k, t in enumerate(s.listof("pressure_plot_times", ["1 s", "2 s", "5 s", "10 s", "20 s"])):
-        times.append(_Node(file, "simulation", {f"pressure_plot_times[{k}]": t}, (f"pressure_plot_times[{k}]",))
-                     .qty(f"pressure_plot_times[{k}]", "time", minimum=0.0))
+    times = s.qtys("pressure_plot_times", "time", ["1 s", "2 s", "5 s", "10 s", "20 s"], minimum=0.0)
     return Simulation(scheme=s.choice("scheme", tuple(SCHEMES), "rk4"), step=step,
                       duration=duration, output_step=out, smoothing=_smoothing(s),
                       backend=s.choice("backend", ("compiled", "vm"), "compiled"),
                       stop_when_stopped=s.boolean("stop_when_stopped", False),
-                      outputs=outputs, pressure_plot_times=tuple(times))
+                      outputs=outputs, pressure_plot_times=times)
 
 
 def _record_width(vehicles) -> int:

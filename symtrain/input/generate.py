@@ -7,6 +7,17 @@ from __future__ import annotations
 
 import numpy as np
 
+from symtrain.core.limits import MAX_VEHICLES
+
+
+def room_problem(max_length: float, shortest_wagon: float) -> str | None:
+    """Why a drawing rule with this length limit could exceed the vehicle limit (or None):
+    checked before drawing, so a huge ``max_length`` is an error, not a hang."""
+    if max_length / shortest_wagon > MAX_VEHICLES:
+        return (f"room for about {max_length / shortest_wagon:.0f} wagons; a train has at most "
+                f"{MAX_VEHICLES} vehicles")
+    return None
+
 
 def generate_consist(rng: np.random.Generator, loco, wagon, max_mass: float, max_length: float,
                      payload_min: float, payload_max: float, n_head: int, n_rear: int) -> list[float]:

@@ -12,12 +12,9 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
-import casadi as ca
 import numpy as np
 
-from symtrain.codegen.adjoint import Adjoint, AdjointSpec
-from symtrain.model.pack import payload_map
-from symtrain.ocp.sensitivity import QUANTITIES, _setup
+from symtrain.ocp.sensitivity import PayloadGradient
 
 
 @dataclass
@@ -41,14 +38,11 @@ def optimise_payloads(train, catalogue, quantity: str = "max_tension", rho: floa
 
     from symtrain.simulation.simulator import Simulator
     t0 = time.perf_counter()
-    tr, model, S0, P0, h, n, delay = _setup(train, catalogue, None)
-    adj = Adjoint(AdjointSpec(model.step, link=model.links))
-    pmap = payload_map(tr, catalogue, model)
-    pay, Pb, v = ca.SX.sym("pay", model.N), ca.SX.sym("Pb", model.params.size), ca.SX.sym("v", model.params.size)
-    vjp = ca.Function("vjp", [pay, Pb, v], [ca.jtimes(pmap(pay, Pb), pay, v, True)])
-    wag = np.array([not v.is_loco for v in tr.vehicles])
-    cap = np.array([0.0 if v.is_loco else v.type.params["capacity"] for v in tr.vehicles])
-    p0 = np.array([v.payload for v in tr.vehicles])
+    grad = PayloadGradient(train, catalogue, quantity, rho, F_ref)
+    N = grad.model.N
+    wag = np.array([not v.is_loco for v in grad.train.vehicles])
+    cap = np.array([0.0 if v.is_loco else v.type.params["capacity"] for v in grad.train.vehicles])
+    p0 = np.array([v.payload for v in grad.train.vehicles])
     total = p0[wag].sum()
     scale = 1e4                      # kg per unit of the decision variable
     count = [0]
@@ -57,16 +51,12 @@ def optimise_payloads(train, catalogue, quantity: str = "max_tension", rho: floa
     def evaluate(z):
         key = z.tobytes()
         if key not in memo:
-            p = np.zeros(model.N)
+            p = np.zeros(N)
             p[wag] = z * scale
-            P = np.array(pmap(p, P0)).ravel()
-            g = adj.gradient(S0, P, 0.0, h, n, delay, QUANTITIES[quantity], rho, F_ref)
-            dP = g.dJ_dP.copy()
-            dP[model.params.blocks["series"].slice()] = 0.0
-            d = np.array(vjp(p, P, dP)).ravel()[wag] * scale
+            g, _, dpay = grad(p)
             count[0] += 1
             memo.clear()
-            memo[key] = (g.J / F_ref, d / F_ref)
+            memo[key] = (g.J / F_ref, dpay[wag] * scale / F_ref)
         return memo[key]
 
     z0 = p0[wag] / scale
@@ -78,7 +68,7 @@ def optimise_payloads(train, catalogue, quantity: str = "max_tension", rho: floa
                    options={"maxiter": max_iterations, "ftol": 1e-6})
     z = np.clip(res.x, 0.0, cap[wag] / scale)
     J1 = evaluate(z)[0] * F_ref
-    best = np.zeros(model.N)
+    best = np.zeros(N)
     best[wag] = z * scale
 
     def exact(payloads):

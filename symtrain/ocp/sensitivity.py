@@ -97,30 +97,51 @@ def _setup(train, catalogue, duration, payload=None):
     return tr, model, S0, P, h, n, delay_steps(tr, h)
 
 
+class PayloadGradient:
+    """The smooth peak ``quantity`` of ``train``'s manoeuvre and its gradients, for any
+    payloads: one compiled adjoint and one packing map, set up once (the smooth model)."""
+
+    def __init__(self, train, catalogue, quantity: str = "max_tension", rho: float = 200.0,
+                 F_ref: float = 1e5, duration: float | None = None):
+        if quantity not in QUANTITIES:
+            raise ValueError(f"quantity must be one of {', '.join(QUANTITIES)}")
+        if not train.couplers:
+            raise ValueError(f"{train.source}: a train of one vehicle has no coupler force to differentiate")
+        self.quantity, self.rho, self.F_ref = quantity, rho, F_ref
+        self.train, self.model, self.S0, self.P0, self.h, self.n, self.delay = _setup(train, catalogue, duration)
+        self.adj = Adjoint(AdjointSpec(self.model.step, link=self.model.links))
+        self.pmap = payload_map(self.train, catalogue, self.model)
+        pay, Pb, v = (ca.SX.sym("pay", self.model.N), ca.SX.sym("Pb", self.model.params.size),
+                      ca.SX.sym("v", self.model.params.size))
+        self.vjp = ca.Function("vjp", [pay, Pb, v], [ca.jtimes(self.pmap(pay, Pb), pay, v, True)])
+
+    def __call__(self, payload=None):
+        """(adjoint result, dJ/dP, dJ/dpayload) at ``payload`` [kg per vehicle] (default:
+        the train's)."""
+        if payload is None:
+            payload, P = np.array([veh.payload for veh in self.train.vehicles]), self.P0
+        else:
+            P = np.array(self.pmap(payload, self.P0)).ravel()
+        g = self.adj.gradient(self.S0, P, 0.0, self.h, self.n, self.delay, QUANTITIES[self.quantity],
+                              self.rho, self.F_ref)
+        dP = g.dJ_dP.copy()
+        dP[self.model.params.blocks["series"].slice()] = 0.0     # written by the loop, not parameters
+        # chain rule through the packing code: dJ/dpayload = (dP/dpayload)^T dJ/dP
+        return g, dP, np.array(self.vjp(payload, P, dP)).ravel()
+
+
 def sensitivity(train, catalogue, quantity: str = "max_tension", rho: float = 200.0, F_ref: float = 1e5,
                 duration: float | None = None) -> Sensitivity:
     """Gradient of the smooth max tension (or compression) of ``train``'s manoeuvre."""
     import time
-    if quantity not in QUANTITIES:
-        raise ValueError(f"quantity must be one of {', '.join(QUANTITIES)}")
-    if not train.couplers:
-        raise ValueError(f"{train.source}: a train of one vehicle has no coupler force to differentiate")
-    tr, model, S0, P, h, n, delay = _setup(train, catalogue, duration)
     t_setup = time.perf_counter()
-    adj = Adjoint(AdjointSpec(model.step, link=model.links))
-    pmap = payload_map(tr, catalogue, model)
-    pay, Pb, v = ca.SX.sym("pay", model.N), ca.SX.sym("Pb", model.params.size), ca.SX.sym("v", model.params.size)
-    vjp = ca.Function("vjp", [pay, Pb, v], [ca.jtimes(pmap(pay, Pb), pay, v, True)])
+    pg = PayloadGradient(train, catalogue, quantity, rho, F_ref, duration)
     setup = time.perf_counter() - t_setup
     w0 = time.perf_counter()
-    g = adj.gradient(S0, P, 0.0, h, n, delay, QUANTITIES[quantity], rho, F_ref)
-    dP = g.dJ_dP.copy()
-    dP[model.params.blocks["series"].slice()] = 0.0     # written by the loop, not parameters
-    # chain rule through the packing code: dJ/dpayload = (dP/dpayload)^T dJ/dP
-    payload = np.array([veh.payload for veh in tr.vehicles])
-    dpay = np.array(vjp(payload, P, dP)).ravel()
+    g, dP, dpay = pg()
     wall = time.perf_counter() - w0
-    return Sensitivity(quantity, g.J, g.max, F_ref * np.log(n * model.nC) / rho, dpay, dP,
+    tr, model = pg.train, pg.model
+    return Sensitivity(quantity, g.J, g.max, F_ref * np.log(pg.n * model.nC) / rho, dpay, dP,
                        parameter_names(model, tr), [veh.name for veh in tr.vehicles], wall, setup)
 
 
@@ -132,4 +153,4 @@ def smooth_peak(train, catalogue, quantity: str = "max_tension", rho: float = 20
         S0, P, 0.0, h, n, delay, QUANTITIES[quantity], rho, F_ref, backward=False).J
 
 
-__all__ = ["Sensitivity", "sensitivity", "smooth_peak", "QUANTITIES"]
+__all__ = ["Sensitivity", "PayloadGradient", "sensitivity", "smooth_peak", "QUANTITIES"]

@@ -38,7 +38,7 @@ import numpy as np
 
 from symtrain.codegen.entry import Status
 from symtrain.core.files import replaced_folder
-from symtrain.core.outputs import ALWAYS_KEPT, UNITS
+from symtrain.core.outputs import ALWAYS_KEPT, PER, UNITS
 from symtrain.simulation import plots as _plots
 
 
@@ -163,19 +163,21 @@ class Result:
         return float(self.data["x"][k, 0] - self.data["x"][0, 0])
 
     def coords(self, name: str) -> tuple[str, list]:
-        """(dimension, labels) of the columns of ``name``: vehicles, couplers, locomotives,
-        wheelsets or the train."""
+        """(dimension, labels) of the columns of ``name`` (what each output is per, from
+        :data:`symtrain.core.outputs.OUTPUTS`): vehicles, couplers, locomotives, wheelsets
+        or the train."""
+        per = PER[name]
         n = self.data[name].shape[1]
-        if n == len(self.vehicles) and name not in ("F", "delta"):
-            return "vehicle", list(self.vehicles)
-        if name in ("F", "delta"):
-            return "coupler", list(self.couplers)
-        if n == len(self.locomotives):
-            return "locomotive", list(self.locomotives)
-        if self.locomotives and n % len(self.locomotives) == 0 and n > len(self.locomotives):
-            per = n // len(self.locomotives)
-            return "wheelset", [f"{lo}.wheelset{j + 1}" for lo in self.locomotives for j in range(per)]
-        return "train", ["train"] * n
+        if per == "vehicle":
+            return per, list(self.vehicles)
+        if per == "coupler":
+            return per, list(self.couplers)
+        if per == "locomotive":
+            return per, list(self.locomotives)
+        if per == "wheelset":
+            k = n // max(len(self.locomotives), 1)
+            return per, [f"{lo}.wheelset{j + 1}" for lo in self.locomotives for j in range(k)]
+        return per, ["train"] * n
 
     def to_dataframe(self):
         """Every recorded quantity as one long pandas table (time, quantity, item, unit,

@@ -209,11 +209,10 @@ class Composition:
     def run(self, *, size=20, iterations=100, tol=1e-4, patience=5, seed=0, workers=None,
             progress=None) -> GNAResult:
         """``progress(iteration, best_fitness, evaluations)`` is called after every batch."""
-        jobs = lambda orders: [self.job(o) for o in orders]  # noqa: E731
         workers = workers or os.cpu_count() or 1
         memo: dict = {}
         with ProcessPoolExecutor(max_workers=workers) as pool:
-            base_ltf, base_lcf = _forces(jobs([list(range(self.n))])[0])
+            base_ltf, base_lcf = _forces(self.job(range(self.n)))
 
             def value(f):
                 ltf, lcf = f
@@ -225,7 +224,7 @@ class Composition:
             def many(orders):
                 # repeated candidates are evaluated once
                 new = [o for o in dict.fromkeys(tuple(o) for o in orders) if o not in memo]
-                for o, f in zip(new, pool.map(_forces, jobs(new))):
+                for o, f in zip(new, pool.map(_forces, [self.job(o) for o in new])):
                     memo[o] = value(f)
                 if progress is not None:
                     progress(len(memo), min(memo.values()), len(memo))

@@ -17,19 +17,15 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
-import tempfile
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
-from symtrain.core.files import MARKER, NotOurs
-from symtrain.input.catalogue import Catalogue
 from symtrain.studies.optimise import Composition, _forces, _train_of, arranged
-from symtrain.studies.population import generate_population, load_population, save_population
-from symtrain.studies.study import StudySpec, code_identity, population_digest, train_dict
+from symtrain.studies.study import (StudySpec, claim, code_identity, folder_population, population_digest,
+                                    train_dict, write_json)
 
 
 @dataclass(frozen=True)
@@ -47,11 +43,11 @@ def _key(raw: dict, objective: str, fix_rear: bool, manoeuvres, gna: GnaSettings
     return hashlib.sha256((text + code_identity()).encode()).hexdigest()[:32]
 
 
-def _write(folder: Path, name: str, data: dict) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=".row-", dir=folder)
-    with os.fdopen(fd, "w") as fh:
-        json.dump(data, fh)
-    os.replace(tmp, folder / name)
+def _raw(spec: StudySpec, row) -> dict:
+    """The input of one train of the population: the study's first variant (coupler, brake)
+    and simulation settings; the optimiser replaces its manoeuvre by the study's."""
+    variant = {"coupler": "uic_screw", **spec.variants.get(next(iter(spec.variants)), {})}
+    return train_dict(row, spec.manoeuvres[0], variant, spec.simulation)
 
 
 def optimise_population(spec: StudySpec, out, objective: str = "J1", fix_rear: bool = False,
@@ -60,30 +56,15 @@ def optimise_population(spec: StudySpec, out, objective: str = "J1", fix_rear: b
     """Optimise the first ``trains`` trains of ``spec``'s population into folder ``out``;
     returns the statistics (also written to ``stats.json``)."""
     out = Path(out)
-    if out.exists() and any(out.iterdir()) and not (out / MARKER).is_file():
-        raise NotOurs(f"{out} exists and was not written by symtrain; not writing into it")
+    claim(out)
     rows_dir = out / "rows"
-    rows_dir.mkdir(parents=True, exist_ok=True)
-    (out / MARKER).write_text("a symtrain population optimisation\n")
-    pop_file = out / "population.csv"
-    digest = population_digest(spec)
-    meta = out / "optimise.json"
-    if pop_file.exists():
-        old = json.loads(meta.read_text()).get("population") if meta.exists() else None
-        if old != digest:
-            from symtrain.core.errors import InputError
-            raise InputError(spec.source, "population", f"differs from the population in {pop_file}; "
-                                                        "choose another --out folder")
-        population = load_population(pop_file)
-    else:
-        population = generate_population(spec.rule, spec.size, spec.seed, Catalogue())
-        save_population(population, pop_file)
-    _write(out, "optimise.json", {"study": spec.name, "population": digest, "objective": objective,
-                                  "fix_rear": fix_rear, "manoeuvres": list(spec.manoeuvres), "gna": asdict(gna)})
+    population = folder_population(spec, out, out / "optimise.json")
+    write_json(out, "optimise.json", {"study": spec.name, "population": population_digest(spec),
+                                      "objective": objective, "fix_rear": fix_rear,
+                                      "manoeuvres": list(spec.manoeuvres), "gna": asdict(gna)})
     rows = []
     for row in population[:trains]:
-        raw = train_dict(row, spec.manoeuvres[0], {"coupler": "uic_screw", **spec.variants.get(
-            next(iter(spec.variants)), {})}, spec.simulation)
+        raw = _raw(spec, row)
         key = _key(raw, objective, fix_rear, spec.manoeuvres, gna)
         f = rows_dir / f"{row.train_id:05d}.json"
         if f.exists():
@@ -113,19 +94,17 @@ def optimise_population(spec: StudySpec, out, objective: str = "J1", fix_rear: b
                "locos_before": [i for i, v in enumerate(before.vehicles) if v.is_loco],
                "locos_after": [i for i, v in enumerate(after.vehicles) if v.is_loco],
                "order": [int(i) for i in res.best]}
-        _write(rows_dir, f.name, rec)
+        write_json(rows_dir, f.name, rec)
         rows.append(rec)
         if on_train is not None:
             on_train(rec)
     stats = statistics(rows)
     stats.update(objective=objective, fix_rear=fix_rear, manoeuvres=list(spec.manoeuvres), gna=asdict(gna))
-    _write(out, "stats.json", stats)
+    write_json(out, "stats.json", stats)
     if rows:
         plot_population(rows, out, objective)
-        first = population[0]
-        raw = train_dict(first, spec.manoeuvres[0], {"coupler": "uic_screw", **spec.variants.get(
-            next(iter(spec.variants)), {})}, spec.simulation)
-        plot_histories(raw, rows[0], out, spec.manoeuvres, fix_rear, spec.simulation.get("duration"))
+        plot_histories(_raw(spec, population[0]), rows[0], out, spec.manoeuvres, fix_rear,
+                       spec.simulation.get("duration"))
     return stats
 
 

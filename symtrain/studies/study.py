@@ -44,6 +44,7 @@ from symtrain.core.process import die_with_parent
 from symtrain.core.limits import MAX_COMMAND_DELAY, MAX_STUDY_RUNS, MAX_VEHICLES
 from symtrain.input.catalogue import Catalogue
 from symtrain.input.config import Node, parse
+from symtrain.input.generate import room_problem
 from symtrain.input.reader import read_yaml
 from symtrain.studies.population import Rule, generate_population, load_population, save_population
 
@@ -106,28 +107,21 @@ def parse_spec(raw, file="<study>") -> StudySpec:
     pmax = pop.qty("payload_max", "ratio", 1.0, minimum=pmin, maximum=1.0, what=" (payload_min)")
     payload = ("uniform", pmin, pmax)
     if pop.has("payload_choice"):
-        choices = pop.listof("payload_choice")
+        choices = pop.qtys("payload_choice", "ratio", minimum=0.0, maximum=1.0)
         if not choices:
             raise InputError(file, "population.payload_choice", "expected at least one payload")
-        c = Node(file, "population", {f"payload_choice[{k}]": v for k, v in enumerate(choices)},
-                 tuple(f"payload_choice[{k}]" for k in range(len(choices))))
-        payload = ("choice", tuple(c.qty(f"payload_choice[{k}]", "ratio", minimum=0.0, maximum=1.0)
-                                   for k in range(len(choices))))
-    middle = pop.listof("middle")
-    m = Node(file, "population", {f"middle[{k}]": v for k, v in enumerate(middle)},
-             tuple(f"middle[{k}]" for k in range(len(middle))))
+        payload = ("choice", choices)
     rule = Rule(locomotive=loco, wagons=shares,
                 max_mass=pop.qty("max_mass", "mass", "3200 t", minimum=0.0, strict_min=True),
                 max_length=pop.qty("max_length", "length", "1500 m", minimum=0.0, strict_min=True),
                 payload=payload,
                 head_locomotives=pop.integer("head_locomotives", 2, minimum=1, maximum=MAX_VEHICLES),
                 rear_locomotives=pop.integer("rear_locomotives", 1, minimum=0, maximum=MAX_VEHICLES),
-                middle=tuple(m.qty(f"middle[{k}]", "ratio", minimum=0.0, maximum=1.0) for k in range(len(middle))),
+                middle=pop.qtys("middle", "ratio", minimum=0.0, maximum=1.0),
                 radio_delay=pop.qty("radio_delay", "time", "1 s", minimum=0.0, maximum=MAX_COMMAND_DELAY))
-    shortest = min(cat.vehicles[k].params["length"] for k, _ in shares)
-    if rule.max_length / shortest > MAX_VEHICLES:
-        raise InputError(file, "population.max_length", f"room for about {rule.max_length / shortest:.0f} "
-                                                        f"wagons; a train has at most {MAX_VEHICLES} vehicles")
+    problem = room_problem(rule.max_length, min(cat.vehicles[k].params["length"] for k, _ in shares))
+    if problem:
+        raise InputError(file, "population.max_length", problem)
     mans = top.listof("manoeuvres", ["start", "emergency_brake"])
     for k, man in enumerate(mans):
         if not isinstance(man, str) or man not in MANOEUVRES:
@@ -229,11 +223,16 @@ def run_one(task) -> dict:
     return out
 
 
-def _write_row(folder: Path, row: dict) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=".row-", dir=folder)
+def write_json(folder: Path, name: str, data: dict) -> None:
+    """``folder/name`` as JSON, atomically (a reader never sees half a file)."""
+    fd, tmp = tempfile.mkstemp(prefix=f".{name}-", dir=folder)
     with os.fdopen(fd, "w") as fh:
-        json.dump(row, fh)
-    os.replace(tmp, folder / f"{row['run_id']}.json")
+        json.dump(data, fh, indent=1)
+    os.replace(tmp, folder / name)
+
+
+def _write_row(folder: Path, row: dict) -> None:
+    write_json(folder, f"{row['run_id']}.json", row)
 
 
 @lru_cache(maxsize=1)
@@ -305,13 +304,33 @@ class StudyInterrupted(KeyboardInterrupt):
 MAX_ATTEMPTS = 3    # a run whose worker process dies this often is recorded as failed
 
 
-def _claim(out: Path) -> None:
-    """The study folder is symtrain's: new, or written by symtrain before (its marker)."""
+def claim(out: Path) -> None:
+    """A study (or population optimisation) folder is symtrain's: new, or written by
+    symtrain before (its marker); its ``rows`` folder exists afterwards."""
     if out.exists() and (not out.is_dir() or (any(out.iterdir()) and not (out / MARKER).is_file())):
         raise NotOurs(f"{out} exists and was not written by symtrain; not writing into it "
                       "(choose another --out folder)")
     (out / "rows").mkdir(parents=True, exist_ok=True)
     (out / MARKER).write_text("a symtrain study folder\n")
+
+
+def folder_population(spec: StudySpec, out: Path, meta_file: Path) -> list:
+    """The population of ``spec`` in folder ``out``: drawn once into ``population.csv``; a
+    folder whose population (recorded in ``meta_file``) differs is refused."""
+    pop_file = out / "population.csv"
+    if not pop_file.exists():
+        population = generate_population(spec.rule, spec.size, spec.seed, Catalogue())
+        save_population(population, pop_file)
+        return population
+    try:
+        old = json.loads(meta_file.read_text()).get("population")
+    except (OSError, ValueError):
+        old = None
+    if old != population_digest(spec):
+        raise InputError(spec.source, "population",
+                         f"differs from the population already drawn in {pop_file} (size, seed or rule "
+                         "changed); its trains cannot be mixed with new ones: choose another --out folder")
+    return load_population(pop_file)
 
 
 def _worker_init() -> None:
@@ -372,24 +391,9 @@ def run_study(spec: StudySpec, out, *, scheduler: str | None = None, workers: in
     is on disk.  Ctrl-C stops the workers at once and raises :class:`StudyInterrupted`.
     """
     out = Path(out)
-    _claim(out)
+    claim(out)
     rows_dir = out / "rows"
-    pop_file = out / "population.csv"
-    digest = population_digest(spec)
-    meta_file = out / "study.json"
-    if pop_file.exists():
-        try:
-            old = json.loads(meta_file.read_text()).get("population")
-        except (OSError, ValueError):
-            old = None
-        if old != digest:
-            raise InputError(spec.source, "population",
-                             f"differs from the population already drawn in {pop_file} (size, seed or rule "
-                             "changed); its trains cannot be mixed with new ones: choose another --out folder")
-        population = load_population(pop_file)
-    else:
-        population = generate_population(spec.rule, spec.size, spec.seed, Catalogue())
-        save_population(population, pop_file)
+    population = folder_population(spec, out, out / "study.json")
     tasks = []
     for r in population:
         for m in spec.manoeuvres:
@@ -397,12 +401,10 @@ def run_study(spec: StudySpec, out, *, scheduler: str | None = None, workers: in
                 tasks.append((run_id(r.train_id, m, v), r, m, v, spec.variants[v], spec.simulation,
                               run_key(train_dict(r, m, spec.variants[v], spec.simulation))))
     keys = {t[0]: t[6] for t in tasks}
-    fd, tmp = tempfile.mkstemp(prefix=".study-", dir=out)
-    with os.fdopen(fd, "w") as fh:
-        json.dump({"name": spec.name, "source": spec.source, "size": spec.size, "seed": spec.seed,
-                   "population": digest, "manoeuvres": spec.manoeuvres, "variants": spec.variants,
-                   "simulation": spec.simulation, "code": code_identity(), "runs": keys}, fh, indent=1)
-    os.replace(tmp, meta_file)
+    write_json(out, "study.json", {"name": spec.name, "source": spec.source, "size": spec.size, "seed": spec.seed,
+                                   "population": population_digest(spec), "manoeuvres": spec.manoeuvres,
+                                   "variants": spec.variants, "simulation": spec.simulation,
+                                   "code": code_identity(), "runs": keys})
     done = _current(rows_dir, keys, retry_failed)
     present = {p.stem for p in rows_dir.glob("*.json")}
     todo = [t for t in tasks if t[0] not in done]
