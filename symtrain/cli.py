@@ -295,6 +295,11 @@ def cmd_drive(args) -> int:
     lines.append(f"  exact: max tension {ex['F'].max() / 1e3:.1f} kN, max compression {-ex['F'].min() / 1e3:.1f} kN, "
           f"energy {ex['energy'] / 1e6:.2f} MJ, distance {ex['x_lead'][-1] - ex['x_lead'][0]:.1f} m, "
           f"final speed {ex['v_lead'][-1] * 3.6:.1f} km/h")
+    moved = abs(ex["x_lead"][-1] - ex["x_lead"][0]) > 0.01 or abs(ex["v_lead"][-1] - ex["v_lead"][0]) > 0.01
+    if not moved:       # IPOPT may stop at the smooth model's stationary point at rest
+        print("warning: the solver's command leaves the train where it was (a stationary point of the "
+              "smooth model at rest, not a useful driving strategy); see docs/optimal-control.md",
+              file=sys.stderr)
     from symtrain.simulation.export import slug
     out = Path(args.out) if args.out else Path("symtrain-out") / f"{slug(train.name)}-drive"
     from symtrain.core.files import replaced_folder
@@ -324,6 +329,7 @@ def cmd_drive(args) -> int:
         plt.close(fig)
     lines.append(f"  commands, trajectory and plot in {out}")
     _emit(args, "\n".join(lines), {"train": train.name, "status": sol.status, "success": bool(sol.success),
+                      "moved": bool(moved),
                       "iterations": sol.iterations, "solve_s": sol.solve_seconds,
                       "plan_max_tension_N": float(sol.F_max.max()), "exact_max_tension_N": float(ex["F"].max()),
                       "exact_max_compression_N": float(-ex["F"].min()), "energy_J": float(ex["energy"]),
