@@ -57,6 +57,24 @@ E_REF = 1e8     # [J] energy scale of the objective (~28 kWh)
 V_REF = 10.0    # [m/s]
 
 
+def group_matrix(tr, groups: str) -> tuple[np.ndarray, list]:
+    """(n_locos x n_groups) 0/1 matrix and the locomotive names of each group: ``"single"``
+    (every locomotive) or ``"distributed"`` (the lead group — the lead and its wired
+    multiple units — and each radio-remote locomotive separately)."""
+    locos = tr.locos
+    if groups == "single":
+        sets = [list(range(len(locos)))]
+    elif groups == "distributed":
+        lead = [j for j, i in enumerate(locos) if tr.vehicles[i].role != "remote"]
+        sets = [lead] + [[j] for j, i in enumerate(locos) if tr.vehicles[i].role == "remote"]
+    else:
+        raise ValueError("groups must be 'single' or 'distributed'")
+    G = np.zeros((len(locos), len(sets)))
+    for g, js in enumerate(sets):
+        G[js, g] = 1.0
+    return G, [[tr.vehicles[locos[j]].name for j in js] for js in sets]
+
+
 @dataclass
 class DrivingSolution:
     t: np.ndarray            # interval boundaries [s]
@@ -128,20 +146,7 @@ class DrivingProblem:
         return smooth_train(self.train)
 
     def group_matrix(self) -> tuple[np.ndarray, list]:
-        """(n_locos x n_groups) 0/1 matrix and the locomotive names of each group."""
-        tr = self.train
-        locos = tr.locos
-        if self.groups == "single":
-            sets = [list(range(len(locos)))]
-        elif self.groups == "distributed":
-            lead = [j for j, i in enumerate(locos) if tr.vehicles[i].role != "remote"]
-            sets = [lead] + [[j] for j, i in enumerate(locos) if tr.vehicles[i].role == "remote"]
-        else:
-            raise ValueError("groups must be 'single' or 'distributed'")
-        G = np.zeros((len(locos), len(sets)))
-        for g, js in enumerate(sets):
-            G[js, g] = 1.0
-        return G, [[tr.vehicles[locos[j]].name for j in js] for js in sets]
+        return group_matrix(self.train, self.groups)
 
     def __post_init__(self):
         if not self.train.couplers or not self.train.locos:
@@ -423,4 +428,4 @@ def playback(prob: DrivingProblem, U, G=None, exact: bool = True) -> dict:
     return {"F": np.array(Fs), "x_lead": np.array(xs), "v_lead": np.array(vs), "energy": E}
 
 
-__all__ = ["DrivingProblem", "DrivingSolution", "single_shooting", "playback"]
+__all__ = ["DrivingProblem", "DrivingSolution", "single_shooting", "playback", "group_matrix"]
