@@ -254,6 +254,99 @@ def cmd_sensitivity(args) -> int:
     return 0
 
 
+def _drive_route(args, train, cat) -> int:
+    """``drive --arrival``: the least-energy run to a stop ``--distance`` on at the arrival
+    time over the train file's track (symtrain.ocp.route), checked by exact playback."""
+    import csv
+
+    import numpy as np
+
+    from symtrain.core.files import replaced_folder
+    from symtrain.input.units import UnitError, parse_quantity
+    from symtrain.ocp.route import RouteProblem, quasi_static
+    from symtrain.simulation.export import slug
+    try:
+        T = parse_quantity(args.arrival, "time")
+        if args.distance is None:
+            raise UnitError("--distance: the route's stop (e.g. '5 km') is needed with --arrival")
+        L = parse_quantity(args.distance, "length")
+        lim_t = parse_quantity(args.tension_max, "force")
+        lim_c = parse_quantity(args.compression_max, "force")
+        prob = RouteProblem(train, cat, distance=L, arrival=T, tension_max=lim_t, compression_max=lim_c,
+                            groups=args.groups)
+    except (UnitError, ValueError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+
+    def log(row):
+        if not getattr(args, "json", False) and sys.stderr.isatty():
+            print(f"  round {row['round']}: {row['status']}, plan max tension {row['plan_tension_N'] / 1e3:.1f} kN, "
+                  f"exact {row['exact_tension_N'] / 1e3:.1f} kN", file=sys.stderr)
+    sol = quasi_static(prob, log=log)
+    pb, last, ag = sol.playback, sol.history[-1], sol.agreement
+    lines = [f"{train.name}: {sol.status} after {len(sol.history)} rounds, {sol.iterations} IPOPT iterations "
+             f"({sol.setup_seconds:.1f} s set-up, {sol.solve_seconds:.1f} s solve, {sol.playback_seconds:.1f} s playback)",
+             f"  plan:  max tension {last['plan_tension_N'] / 1e3:.1f} kN, max compression "
+             f"{-last['plan_compression_N'] / 1e3:.1f} kN, energy {sol.energy_plan / 1e6:.1f} MJ",
+             f"  exact: max tension {last['exact_tension_N'] / 1e3:.1f} kN, max compression "
+             f"{-last['exact_compression_N'] / 1e3:.1f} kN, energy {pb['energy'] / 1e6:.1f} MJ, distance "
+             f"{last['exact_distance_m']:.1f} m, final speed {pb['v_lead'][-1] * 3.6:.2f} km/h",
+             f"  agreement: tension {100 * ag['tension']:.2f} %, compression {100 * ag['compression']:.2f} % "
+             f"(of the limits), arrival {100 * ag['arrival']:.3f} %"]
+    out = Path(args.out) if args.out else Path("symtrain-out") / f"{slug(train.name)}-route"
+    with replaced_folder(out) as tmp:
+        with open(tmp / "commands.csv", "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(["t_s"] + ["+".join(g) for g in sol.groups])
+            for k, t in enumerate(sol.t_knots):
+                w.writerow([f"{t:.6g}"] + [f"{u:.6f}" for u in sol.u[k]])
+        np.savez_compressed(tmp / "trajectory.npz", t=pb["t"], F=pb["F"], x_lead=pb["x_lead"], v_lead=pb["v_lead"],
+                            u=pb["u"].T, plan_t=sol.t, plan_s=sol.s, plan_v=sol.v, plan_F_max=sol.F_plan,
+                            plan_F_min=sol.Fc_plan)
+        (tmp / "rounds.json").write_text(json.dumps(sol.history, indent=1))
+        from symtrain.simulation.plots import _pyplot
+        plt = _pyplot()
+        fig, ax = plt.subplots(3, 1, figsize=(9, 8))
+        t = pb["t"]
+        ax[0].fill_between(t, pb["F"].min(axis=1) / 1e3, pb["F"].max(axis=1) / 1e3, alpha=0.4,
+                           label="in-train force envelope (exact)")
+        ax[0].plot(sol.t, sol.F_plan.max(axis=1) / 1e3, "k--", lw=0.8, label="plan (corrected)")
+        ax[0].plot(sol.t, sol.Fc_plan.min(axis=1) / 1e3, "k--", lw=0.8)
+        ax[0].axhline(lim_t / 1e3, color="r", lw=0.8, label="limits")
+        ax[0].axhline(-lim_c / 1e3, color="r", lw=0.8)
+        ax[0].set_xlabel("time [s]")
+        ax[0].set_ylabel("coupler force [kN]")
+        ax[0].legend(fontsize=8)
+        x = pb["x_lead"] - pb["x_lead"][0]
+        ax[1].plot(x / 1e3, pb["v_lead"] * 3.6, label="speed (exact)")
+        sl = sorted(train.track.speed_limits)
+        if sl:
+            xs = [max(a, 0.0) for a, _ in sl] + [L]
+            ax[1].step(np.array(xs) / 1e3, [v * 3.6 for _, v in sl] + [sl[-1][1] * 3.6], where="post",
+                       color="r", lw=0.8, label="line speed")
+        ax[1].set_xlabel("distance [km]")
+        ax[1].set_ylabel("speed [km/h]")
+        ax[1].legend(fontsize=8)
+        for g, name in enumerate(sol.groups):
+            ax[2].plot(t, pb["u"][g], label="+".join(name))
+        ax[2].set_xlabel("time [s]")
+        ax[2].set_ylabel("command [-]")
+        ax[2].legend(fontsize=8)
+        fig.tight_layout()
+        fig.savefig(tmp / "route.png", dpi=110)
+        plt.close(fig)
+    lines.append(f"  commands, trajectory, rounds and plot in {out}")
+    _emit(args, "\n".join(lines), {
+        "train": train.name, "status": sol.status, "success": bool(sol.success), "rounds": len(sol.history),
+        "iterations": sol.iterations, "setup_s": sol.setup_seconds, "solve_s": sol.solve_seconds,
+        "playback_s": sol.playback_seconds, "plan_max_tension_N": last["plan_tension_N"],
+        "plan_max_compression_N": -last["plan_compression_N"], "exact_max_tension_N": last["exact_tension_N"],
+        "exact_max_compression_N": -last["exact_compression_N"], "exact_distance_m": last["exact_distance_m"],
+        "exact_final_speed_m_s": float(pb["v_lead"][-1]), "energy_J": float(pb["energy"]),
+        "plan_energy_J": float(sol.energy_plan), "agreement": ag, "results": str(out)})
+    return 0 if sol.success else 3
+
+
 def cmd_drive(args) -> int:
     lines = []
     import csv
@@ -265,6 +358,8 @@ def cmd_drive(args) -> int:
     from symtrain.ocp import DrivingProblem
     from symtrain.ocp.driving import playback
     train, cat = load(Path(args.train) if args.train else DEFAULT_TRAIN)
+    if args.arrival is not None:
+        return _drive_route(args, train, cat)
     try:
         T = parse_quantity(args.horizon, "time")
         lim_t = parse_quantity(args.tension_max, "force")
@@ -437,7 +532,10 @@ def main(argv=None) -> int:
     dr.add_argument("--intervals", type=_positive, default=5)
     dr.add_argument("--tension-max", default="150 kN")
     dr.add_argument("--compression-max", default="300 kN")
-    dr.add_argument("--distance", help="the head must be this far on at the horizon (e.g. '500 m')")
+    dr.add_argument("--distance", help="the head must be this far on at the horizon (e.g. '500 m'); with "
+                    "--arrival: the stop")
+    dr.add_argument("--arrival", help="route mode: stop --distance on at this time (e.g. '600 s'), least "
+                    "energy over the file's track, quasi-static plan checked by exact playback")
     dr.add_argument("--stop", action="store_true", help="at rest at the horizon")
     dr.add_argument("--groups", choices=("single", "distributed"), default="single")
     dr.add_argument("--objective", choices=("speed", "energy"), default="speed")

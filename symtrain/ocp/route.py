@@ -44,8 +44,9 @@ separately), likewise the speed and the arrival position, and the NLP is solved 
 with these as parameters — until the playback's force peaks and arrival agree with the
 plan's within ``tolerance``.  At convergence the played-back exact trajectory is the one
 the constraints were imposed on: its peaks are within the limits by construction.  The
-collocation is trapezoidal on ``nodes`` segments; the NLP (exact Hessian, sparse) is
-CasADi's SX, solved by IPOPT.
+collocation is trapezoidal on ``nodes`` segments; the NLP (sparse) is
+CasADi's (the node function SX with the train's data folded in, mapped over the nodes),
+solved by IPOPT with a limited-memory Hessian by default.
 
 **Verified** by the playback itself (:class:`RouteSolution` reports plan vs. exact), and
 compared with the PID driver following a timetable speed profile on the same route
@@ -61,9 +62,8 @@ import casadi as ca
 import numpy as np
 
 from symtrain.components._law import Law
-from symtrain.components.locomotive import MAX_STABLE_STEP, Locomotive
+from symtrain.components.locomotive import MAX_STABLE_STEP, N_AXLES, Locomotive
 from symtrain.components.vehicle import Vehicle
-from symtrain.input.train import Manoeuvre
 from symtrain.model import model_for, pack
 from symtrain.model.tables import loco_selection
 from symtrain.ocp.driving import group_matrix
@@ -86,7 +86,9 @@ class RouteProblem:
     ``rate_max`` [1/s]; ``w_du``: weight of the command changes; ``step``: the playback
     step of the exact model [s]; ``corrections``: at most this many playback/modifier
     rounds; ``tolerance``: relative agreement of plan and playback that ends them; ``rho``: sharpness
-    of the log-sum-exp over the couplers (on F / limit).
+    of the log-sum-exp over the couplers (on F / limit); ``hessian``: IPOPT's
+    ``"limited-memory"`` (default: measured 3.8x faster on the 54-vehicle route than the
+    exact Hessian, whose evaluation in CasADi's VM dominates its iterations) or ``"exact"``.
     """
 
     train: object
@@ -104,6 +106,7 @@ class RouteProblem:
     corrections: int = 6
     tolerance: float = 0.02
     rho: float = 400.0
+    hessian: str = "limited-memory"
 
     def __post_init__(self):
         tr = self.train
@@ -113,6 +116,8 @@ class RouteProblem:
             raise ValueError("distance and arrival time must be positive")
         if self.step > MAX_STABLE_STEP:
             raise ValueError(f"playback step {self.step * 1e3:g} ms above the stable {MAX_STABLE_STEP * 1e3:g} ms")
+        if self.hessian not in ("limited-memory", "exact"):
+            raise ValueError("hessian must be 'limited-memory' or 'exact'")
         if self.knots < 2 or self.nodes < self.knots:
             raise ValueError("need knots >= 2 and nodes >= knots")
         vmax = max(self.distance / self.arrival, 0)
@@ -219,9 +224,12 @@ def _node_function(model, tr, G, P, off) -> ca.Function:
     q = dict(zip(Vehicle.RUNTIME, ca.vertsplit(veh)))     # rows: (1, N) each
     sgn = v / ca.sqrt(v * v + SPEED_EPS ** 2)
     R = (q["B_run"] * v + q["C_run"] * v * ca.fabs(v) + sl["F_grade"] + sl["F_coulomb"] * sgn).T
-    m_eq = (1.0 / q["inv_m_eq"]).T
     u_l = ca.mtimes(ca.DM(G), Ug)
     loco = ca.SX(pb["loco"])
+    ql = dict(zip(Locomotive.RUNTIME, ca.vertsplit(loco)))       # rows: (1, nL) each
+    # the body's equivalent mass, plus the wheelsets' and motors' rotation on a locomotive
+    # (it turns with the speed at the quasi-static, creep-free limit)
+    m_eq = (1.0 / q["inv_m_eq"]).T + ca.mtimes(ca.SX(pb["sel"]), (N_AXLES * ql["J_eq"] / ql["r"] ** 2).T)
     F_dem = ca.vertcat(*[Locomotive.demand(llaw, u_l[l], v, dict(zip(Locomotive.RUNTIME, ca.vertsplit(loco[:, l]))))
                          for l in range(nL)])
     adh = adhesion_limits(model, tr, np.asarray(P).ravel())
@@ -240,6 +248,20 @@ def _node_function(model, tr, G, P, off) -> ca.Function:
                        [a, F, gT, gC, ca.dot(F_dem, v * ca.SX.ones(nL, 1)), v_lim, margin],
                        ["s", "v", "U", "dT", "dC", "lim"],
                        ["a", "F", "g_T", "g_C", "power", "v_lim", "adh_margin"])
+
+
+def quasi_static_forces(train, catalogue, s: float, v: float, u, groups: str = "single") -> dict:
+    """The quasi-static train at head position ``s`` [m], speed ``v`` [m/s] and group
+    commands ``u``: its acceleration ``a`` [m/s^2] and coupler forces ``F`` [N] (tension
+    positive), with the train file's data and smooth laws — the plan's model, for checks."""
+    tr = smooth_train(train)
+    model = model_for(tr.structure())
+    S0, P0 = pack(model, tr, catalogue)
+    x0 = np.asarray(S0[model.states.blocks["x"].slice()]).ravel()
+    G, _ = group_matrix(tr, groups)
+    f = _node_function(model, tr, G, P0, x0[int(tr.lead)] - x0)
+    r = f(s=s, v=v, U=np.atleast_1d(u), dT=0, dC=0, lim=[1, 1, 1])
+    return {"a": float(r["a"]), "F": np.array(r["F"]).ravel()}
 
 
 class _Transcription:
@@ -300,7 +322,8 @@ class _Transcription:
         self.solver = ca.nlpsol("route", "ipopt", {"x": x, "f": f, "g": ca.vertcat(*g), "p": p},
                                 {"expand": EXPAND, "print_time": False,
                                  "ipopt": {"print_level": 0, "sb": "yes", "max_iter": 300, "tol": 1e-6,
-                                           "mu_strategy": "adaptive", "linear_solver": "mumps"}})
+                                           "mu_strategy": "adaptive", "linear_solver": "mumps",
+                                           "hessian_approximation": prob.hessian}})
         self.evaluate = ca.Function("route_plan", [x, p], [F, F - dC, E, s, v, F + dT],
                                     ["x", "p"], ["F_qs", "F_comp", "E", "s", "v", "F_tens"])
 
@@ -461,4 +484,4 @@ def quasi_static(prob: RouteProblem, log=None) -> RouteSolution:
                          (prob.tension_max, prob.compression_max))
 
 
-__all__ = ["RouteProblem", "RouteSolution", "quasi_static", "playback_route", "pid_reference"]
+__all__ = ["RouteProblem", "RouteSolution", "quasi_static", "playback_route", "pid_reference", "quasi_static_forces"]

@@ -1,0 +1,103 @@
+"""Driving a route: least energy to a stop at a target and arrival time, in one run.
+
+    python benchmarks/bench_route.py [--quick]
+
+The route is ``examples/route_5km.yaml``: level, 5 per mille up from 1.5 to 3.5 km, a
+500 m curve, a 40 km/h restriction (60 km/h elsewhere); stop at 5 km at t = 600 s.  For
+trains of 10, 20 and 54 vehicles (the 54 is the reference train: three E.402B, the third
+at the rear under radio control; the others a lead E.402B and loaded Sgmmns wagons):
+
+1. the PID driver following a timetable speed profile (0.1 m/s^2 up, cruise, 0.1 m/s^2
+   down to the target at the arrival time): its energy at the rims, peaks, where it stopped;
+2. the route OCP (``symtrain.ocp.route``) with the tension and compression limits at 80 %
+   of the PID run's peaks (they bind; the PID run breaks them) and, on the reference train,
+   at 105 % (the PID run respects them too: the energy comparison is like for like): rounds, IPOPT iterations, set-up, solve and
+   playback times, the plan's and the exact playback's peaks, distance and energy.
+
+Times are single runs on this 2-core machine.
+"""
+from __future__ import annotations
+
+import argparse
+import copy
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from symtrain import parse  # noqa: E402
+from symtrain.model.tables import loco_selection  # noqa: E402
+from symtrain.ocp.route import RouteProblem, pid_reference, quasi_static  # noqa: E402
+
+ROUTE = ROOT / "examples" / "route_5km.yaml"
+
+
+def train_of(n: int):
+    d = yaml.safe_load(ROUTE.read_text())
+    if n != 54:
+        d["name"] = f"loco_{n - 1}_wagons"
+        d["train"] = {"consist": [{"type": "E402B", "role": "lead"},
+                                  {"type": "Sgmmns", "payload": "80 %", "count": n - 1}], "coupler": "uic_screw"}
+    return parse(copy.deepcopy(d), str(ROUTE))
+
+
+def pid_figures(prob):
+    res = pid_reference(prob)
+    tr = prob.train
+    v_l = res["v"] @ loco_selection(tr)
+    dt = np.diff(res.t)
+    E = float(np.sum((res["F_dem"][:-1] * v_l[:-1]).sum(axis=1) * dt))
+    lead = int(tr.lead)
+    x = res["x"][:, lead] - res["x"][0, lead]
+    k = int(np.searchsorted(res.t, prob.arrival))
+    return {"energy": E, "tension": float(res["F"].max()), "compression": float(-res["F"].min()),
+            "distance_at_arrival": float(x[min(k, len(x) - 1)]), "stopped_at": float(x[-1])}
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--quick", action="store_true", help="10 and 20 vehicles only")
+    args = ap.parse_args()
+    sizes = (10, 20) if args.quick else (10, 20, 54)
+    rows = []
+    cases = [(n, 0.8) for n in sizes] + ([] if args.quick else [(54, 1.05)])
+    for n, frac in cases:
+        tr, cat = train_of(n)
+        base = RouteProblem(tr, cat, distance=5000.0, arrival=600.0)
+        pid = pid_figures(base)
+        lim_t = round(frac * pid["tension"] / 10e3) * 10e3
+        lim_c = round(frac * pid["compression"] / 10e3) * 10e3
+        prob = RouteProblem(tr, cat, distance=5000.0, arrival=600.0, tension_max=lim_t, compression_max=lim_c)
+        t0 = time.perf_counter()
+        sol = quasi_static(prob)
+        wall = time.perf_counter() - t0
+        last, pb = sol.history[-1], sol.playback
+        rows.append((n, pid, lim_t, lim_c, sol, wall, last, pb))
+        print(f"{n} vehicles: {sol.status}, {len(sol.history)} rounds, {wall:.1f} s", flush=True)
+    print()
+    print("| vehicles | PID energy | PID max T / C | PID at 600 s / stopped | limits T / C | status | rounds | "
+          "IPOPT it. | set-up | solve | playback | total | plan T / C | exact T / C | exact distance | "
+          "exact energy | saved |")
+    print("|---" * 17 + "|")
+    for n, pid, lt, lc, sol, wall, last, pb in rows:
+        print(f"| {n} | {pid['energy'] / 1e6:.0f} MJ | {pid['tension'] / 1e3:.0f} / {pid['compression'] / 1e3:.0f} kN | "
+              f"{pid['distance_at_arrival']:.0f} / {pid['stopped_at']:.0f} m | {lt / 1e3:.0f} / {lc / 1e3:.0f} kN | "
+              f"{sol.status} | {len(sol.history)} | {sol.iterations} | {sol.setup_seconds:.1f} s | "
+              f"{sol.solve_seconds:.1f} s | {sol.playback_seconds:.1f} s | {wall:.1f} s | "
+              f"{last['plan_tension_N'] / 1e3:.1f} / {-last['plan_compression_N'] / 1e3:.1f} kN | "
+              f"{last['exact_tension_N'] / 1e3:.1f} / {-last['exact_compression_N'] / 1e3:.1f} kN | "
+              f"{last['exact_distance_m']:.1f} m | {pb['energy'] / 1e6:.0f} MJ | "
+              f"{100 * (1 - pb['energy'] / pid['energy']):.1f} % |")
+        ag = sol.agreement
+        print(f"|   | agreement plan vs exact: tension {100 * ag['tension']:.2f} %, compression "
+              f"{100 * ag['compression']:.2f} %, arrival {100 * ag['arrival']:.3f} %; exact final speed "
+              f"{pb['v_lead'][-1] * 3.6:.2f} km/h |" + " |" * 15)
+
+
+if __name__ == "__main__":
+    main()
