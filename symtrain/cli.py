@@ -282,7 +282,11 @@ def _drive_route(args, train, cat) -> int:
         if not getattr(args, "json", False) and sys.stderr.isatty():
             print(f"  round {row['round']}: {row['status']}, plan max tension {row['plan_tension_N'] / 1e3:.1f} kN, "
                   f"exact {row['exact_tension_N'] / 1e3:.1f} kN", file=sys.stderr)
-    sol = quasi_static(prob, log=log)
+    try:
+        sol = quasi_static(prob, log=log)
+    except ValueError as err:        # e.g. no timetable the PID guess can follow
+        print(f"error: {err}", file=sys.stderr)
+        return 2
     pb, last, ag = sol.playback, sol.history[-1], sol.agreement
     lines = [f"{train.name}: {sol.status} after {len(sol.history)} rounds, {sol.iterations} IPOPT iterations "
              f"({sol.setup_seconds:.1f} s set-up, {sol.solve_seconds:.1f} s solve, {sol.playback_seconds:.1f} s playback)",

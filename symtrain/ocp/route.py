@@ -62,6 +62,7 @@ import casadi as ca
 import numpy as np
 
 from symtrain.components._law import Law
+from symtrain.core import limits
 from symtrain.components.locomotive import MAX_STABLE_STEP, N_AXLES, Locomotive
 from symtrain.components.vehicle import Vehicle
 from symtrain.model import model_for, pack
@@ -120,9 +121,13 @@ class RouteProblem:
             raise ValueError("hessian must be 'limited-memory' or 'exact'")
         if self.knots < 2 or self.nodes < self.knots:
             raise ValueError("need knots >= 2 and nodes >= knots")
-        vmax = max(self.distance / self.arrival, 0)
-        if vmax * 3.6 > 300:
+        if self.distance / self.arrival * 3.6 > 300:
             raise ValueError(f"{self.distance:g} m in {self.arrival:g} s is not a train run")
+        steps = self.arrival / self.step
+        record = steps * len(tr.couplers) * 8           # the playback keeps every step's forces
+        if steps > limits.MAX_STEPS or record > limits.MAX_RECORD_BYTES:
+            raise ValueError(f"arrival {self.arrival:g} s at {self.step * 1e3:g} ms: {steps:.3g} steps, "
+                             f"{record / 2 ** 30:.3g} GiB of forces; at most {limits.MAX_RECORD_BYTES / 2 ** 30:g} GiB")
 
     def group_matrix(self):
         return group_matrix(self.train, self.groups)
