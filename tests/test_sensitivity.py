@@ -102,21 +102,3 @@ def test_gradient_payload_distribution_lowers_the_exact_peak():
     assert np.all(r.payload >= -1e-9) and np.all(r.payload <= cap + 1e-6)
     assert r.J_after < r.J_before and r.exact_after < 0.97 * r.exact_before
 
-
-def test_step_vjp_does_not_read_the_nominal_outputs():
-    """The VJP hands the reverse Function zeros for the step's outputs (one step cheaper):
-    it equals the VJP given the evaluated outputs."""
-    import casadi as ca
-    from symtrain.codegen.adjoint import vjp
-    tr, cat = train()
-    model = model_for(smooth_train(tr).structure())
-    S0, P0 = pack(model, smooth_train(tr), cat)
-    step = model.step
-    rng = np.random.default_rng(3)
-    args = {"S": S0 * (1 + 1e-3 * rng.standard_normal(S0.shape)), "P": P0, "t": 1.5, "h": 5e-3,
-            "u_del": rng.uniform(-1, 1, step.sparsity_in(step.index_in("u_del")).shape)}
-    seeds = {f"lam_{n.replace('_next', '')}": rng.standard_normal(step.sparsity_out(i).shape)
-             for i, n in enumerate(step.name_out())}
-    fast, ref = vjp(step)(**args, **seeds), vjp(step, evaluate_outputs=True)(**args, **seeds)
-    for k in ref:
-        assert np.array_equal(np.array(ca.DM(fast[k])), np.array(ca.DM(ref[k]))), k

@@ -24,24 +24,14 @@ from symtrain.core.options import CompileOptions
 ADJOINT = Path(__file__).with_name("adjoint.c")
 
 
-def nominal_outputs(step: ca.Function, ins, evaluate: bool = False) -> list:
-    """What :func:`vjp` hands the reverse Function as the step's outputs: zeros, or with
-    ``evaluate`` the outputs themselves (the check that they are not read)."""
-    if evaluate:
-        return step.call(ins)
-    return [ca.MX.zeros(step.sparsity_out(i)) for i in range(step.n_out())]
-
-
-def vjp(step: ca.Function, evaluate_outputs: bool = False) -> ca.Function:
+def vjp(step: ca.Function) -> ca.Function:
     """``step_vjp(S, P, t, h, u_del, lam_S, lam_u, lam_F) -> (adj_S, adj_P, adj_u_del)``:
     the transposed Jacobian of ``step`` applied to the output seeds."""
     ins = [ca.MX.sym(n, step.sparsity_in(i)) for i, n in enumerate(step.name_in())]
     seeds = [ca.MX.sym(f"lam_{n.replace('_next', '')}", step.sparsity_out(i)) for i, n in enumerate(step.name_out())]
+    outs = step.call(ins)
     rev = step.reverse(1)
-    # the reverse Function re-evaluates the step for the values it needs and does not read
-    # the nominal outputs it is given, so zeros stand in for them: evaluating them would
-    # cost one more step per VJP (tests/test_sensitivity.py checks both give the same)
-    adj = rev.call(ins + nominal_outputs(step, ins, evaluate_outputs) + seeds)
+    adj = rev.call(ins + outs + seeds)
     keep = [step.index_in(n) for n in ("S", "P", "u_del")]
     return ca.Function("step_vjp", ins + seeds, [adj[i] for i in keep],
                        list(step.name_in()) + [s.name() for s in seeds], ["adj_S", "adj_P", "adj_u_del"])
