@@ -436,6 +436,81 @@ def cmd_drive(args) -> int:
     return 0 if sol.success else 3
 
 
+def cmd_rig(args) -> int:
+    """One coupling on the test rig: a prescribed deflection (cycle, sine, ramp) or an impact."""
+    import csv
+
+    import numpy as np
+
+    from symtrain.core.files import replaced_folder
+    from symtrain.input.catalogue import Catalogue
+    from symtrain.input.config import load
+    from symtrain.input.units import UnitError, parse_quantity
+    from symtrain.simulation import rig
+    from symtrain.simulation.export import slug
+    cat = load(Path(args.train))[1] if args.train else Catalogue.bundled()
+    if args.coupler not in cat.couplers:
+        print(f"error: unknown coupler type {args.coupler!r}; known: {', '.join(sorted(cat.couplers))}",
+              file=sys.stderr)
+        return 2
+    entry = cat.couplers[args.coupler]
+    try:
+        step = parse_quantity(args.step, "time") if args.step else None
+        if args.impact:
+            m = parse_quantity(args.mass, "mass")
+            v = parse_quantity(args.speed, "speed")
+            m2 = parse_quantity(args.other_mass, "mass") if args.other_mass else None
+            res = rig.impact(entry, m, v, m2, step=step or 1e-4, exact=not args.smooth,
+                             duration=parse_quantity(args.duration, "time"))
+        else:
+            A = parse_quantity(args.amplitude, "length")
+            start = parse_quantity(args.start, "length")
+            if args.history == "cycle":
+                rate = parse_quantity(args.rate, "speed")
+                hist = rig.cycle(A, rate, args.cycles, start)
+            elif args.history == "sine":
+                hist = rig.sine(A, parse_quantity(args.frequency, "rate"), args.cycles, start)
+            else:
+                rate = parse_quantity(args.rate, "speed")
+                hist = rig.ramp(start + A, rate, start)
+            if step is None:       # 0.1 mm of deflection per step, at most 1 ms
+                top = np.max(np.abs(np.diff(hist[1]) / np.diff(hist[0])))
+                step = min(1e-3, 1e-4 / max(top, 1e-9))
+            res = rig.drive(entry, hist, step=step, exact=not args.smooth)
+    except (UnitError, ValueError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    summ = res.summary()
+    out = Path(args.out) if args.out else Path("symtrain-out") / f"rig-{slug(args.coupler)}"
+    with replaced_folder(out) as tmp:
+        with open(tmp / "history.csv", "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(["t_s", "deflection_m", "rate_m_s", "force_N"])
+            stride = max(1, len(res.t) // 20000)
+            for k in range(0, len(res.t), stride):
+                w.writerow([f"{res.t[k]:.9g}", f"{res.delta[k]:.9g}", f"{res.ddelta[k]:.9g}", f"{res.F[k]:.9g}"])
+        (tmp / "summary.json").write_text(json.dumps(summ, indent=1, default=float))
+        if not args.impact:
+            rig.plot_loop(res, tmp / "loop.png")
+    if args.impact:
+        other = "a wall" if summ["other_mass_kg"] is None else f"{summ['other_mass_kg'] / 1e3:g} t at rest"
+        text = (f"{args.coupler}: impact of {summ['mass_kg'] / 1e3:g} t at {summ['speed_m_s'] * 3.6:.2f} km/h on {other}: "
+                f"peak {summ['peak_force_N'] / 1e3:.1f} kN, contact {summ['contact_time_s'] * 1e3:.1f} ms, "
+                f"restitution {summ['restitution']:.3f}, absorbed {summ['absorbed_J'] / 1e3:.2f} kJ")
+    else:
+        text = (f"{args.coupler} ({'exact' if not args.smooth else 'smooth'} law), {summ['steps']} steps: "
+                f"input {summ['input_J'] / 1e3:.3f} kJ, returned {summ['returned_J'] / 1e3:.3f} kJ, dissipated "
+                f"{summ['dissipated_J'] / 1e3:.3f} kJ ({100 * summ['ratio']:.1f} %)")
+        sp = summ.get("specified")
+        if sp:
+            text += (f"\n  catalogue loop (beta {sp['beta']:.3f}): input {sp['input_J'] / 1e3:.3f} kJ, dissipated "
+                     f"{sp['dissipated_J'] / 1e3:.3f} kJ; rig / catalogue: input {summ['input_J'] / sp['input_J']:.3f}, "
+                     f"dissipated {summ['dissipated_J'] / sp['dissipated_J']:.3f}")
+    text += f"\n  history, summary and plot in {out}"
+    _emit(args, text, dict(summ, results=str(out)))
+    return 0
+
+
 def cmd_check(args) -> int:
     from symtrain.input.config import load
     train, _ = load(args.train)
@@ -548,7 +623,25 @@ def main(argv=None) -> int:
     c = sub.add_parser("check", help="validate a train file without simulating")
     c.add_argument("train")
     c.set_defaults(fn=cmd_check)
-    for p in (st, op, ex, c, se, dr):
+    rg = sub.add_parser("rig", help="coupler test rig: prescribed deflection (cycle, sine, ramp) or impact")
+    rg.add_argument("train", nargs="?", help="train file whose coupler types to use (default: the catalogue)")
+    rg.add_argument("--coupler", required=True, help="coupler type name (catalogue or the file's coupler_types)")
+    rg.add_argument("--history", choices=("cycle", "sine", "ramp"), default="cycle")
+    rg.add_argument("--amplitude", default="80 mm", help="> 0 tension, < 0 compression (buffers)")
+    rg.add_argument("--start", default="0 mm", help="deflection the history starts from")
+    rg.add_argument("--rate", default="1 mm/s", help="cycle and ramp")
+    rg.add_argument("--frequency", default="1 Hz", help="sine")
+    rg.add_argument("--cycles", type=_positive, default=1)
+    rg.add_argument("--impact", action="store_true", help="impact test instead of a deflection history")
+    rg.add_argument("--mass", default="80 t", help="impact: the striking wagon")
+    rg.add_argument("--speed", default="5 km/h", help="impact: approach speed")
+    rg.add_argument("--other-mass", help="impact: the struck wagon (default: a fixed wall)")
+    rg.add_argument("--duration", default="2 s", help="impact: simulated time")
+    rg.add_argument("--step", help="fixed step (default: 0.1 mm of deflection per step, at most 1 ms; impact 0.1 ms)")
+    rg.add_argument("--smooth", action="store_true", help="the smooth variant of the laws (gradients)")
+    rg.add_argument("--out", help="result folder (default symtrain-out/rig-<coupler>)")
+    rg.set_defaults(fn=cmd_rig)
+    for p in (st, op, ex, c, se, dr, rg):
         p.add_argument("--json", action="store_true", help="print the report as JSON")
     args = ap.parse_args(argv)
     warnings.showwarning = _one_line_warning

@@ -29,7 +29,7 @@ _UNITS: dict[str, tuple[float, str]] = {
     # time
     "s": (1.0, "time"), "ms": (1e-3, "time"), "min": (60.0, "time"), "h": (3600.0, "time"),
     # speed
-    "m/s": (1.0, "speed"), "km/h": (1 / 3.6, "speed"),
+    "m/s": (1.0, "speed"), "mm/s": (1e-3, "speed"), "km/h": (1 / 3.6, "speed"),
     # acceleration
     "m/s2": (1.0, "acceleration"), "m/s^2": (1.0, "acceleration"), "m/s²": (1.0, "acceleration"),
     # force
@@ -64,7 +64,7 @@ _UNITS: dict[str, tuple[float, str]] = {
     # rate of pressure / force
     "kN/s": (1e3, "force_rate"), "N/s": (1.0, "force_rate"),
     "s/m": (1.0, "slowness"),
-    "1/s": (1.0, "rate"), "1/s2": (1.0, "rate2"), "1/s^2": (1.0, "rate2"),
+    "1/s": (1.0, "rate"), "Hz": (1.0, "rate"), "1/s2": (1.0, "rate2"), "1/s^2": (1.0, "rate2"),
 }
 
 DIMENSIONS = frozenset(d for _, d in _UNITS.values())

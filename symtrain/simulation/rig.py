@@ -1,0 +1,310 @@
+"""Coupler test rig: one coupling driven by a prescribed deflection, or an impact test.
+
+The rig evaluates the same coupler law the train model maps over its couplings
+(:meth:`Coupler.function`: ``f(delta, ddelta, s, p) -> (F, s_dot)``, sign convention of
+:mod:`symtrain.components.coupler`: ``delta < 0`` buffer compression, ``F > 0`` tension),
+with the catalogue (or train-file) parameters of one coupler type, exact or smooth.
+
+* **Prescribed deflection** (:func:`drive`): ``delta(t)`` piecewise linear through the
+  points of a history (:func:`cycle`, :func:`sine`, :func:`ramp`), the coupler's states
+  (Maxwell elements) advanced by RK4 with ``delta`` linear within each step.  Reported: the
+  force–deflection loop, the work put in (``F d(delta) > 0``), the work returned, their
+  difference (dissipated over a closed cycle) and ratio; for couplers whose catalogue data
+  define a loop by a friction ratio (draw gear hysteresis ``beta``: loading ``(1 + beta)``,
+  unloading ``(1 - beta)`` times the mean curve) the same figures of that specified loop.
+* **Impact** (:func:`impact`): a wagon of mass ``m`` at ``speed`` striking a fixed wall or a
+  free wagon of mass ``m2`` at rest through the coupling, starting with the buffers just
+  touching (``delta = 0``): the relative motion :math:`\\ddot\\delta = -F / m_{red}`,
+  :math:`m_{red} = m m_2 / (m + m_2)` (``m`` for a wall), by RK4.  Reported: peak force,
+  contact time, restitution (relative separation over approach speed), energy absorbed.
+
+All in SI.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from symtrain.components._law import Law
+from symtrain.components.base import COUPLERS
+from symtrain.core.options import Smoothing
+from symtrain.simulation.plots import _pyplot
+
+MAX_RIG_STEPS = 20_000_000    # one rig run (memory: a few doubles per step)
+
+
+def _law(exact: bool) -> Law:
+    return Law(Smoothing(enabled=not exact))
+
+
+def cycle(amplitude: float, rate: float, cycles: int = 1, start: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Quasi-static triangle: ``start -> start + amplitude -> start``, ``cycles`` times, at
+    ``rate`` [m/s].  Returns (t [s], delta [m]) knots."""
+    if rate <= 0 or amplitude == 0 or cycles < 1:
+        raise ValueError("cycle: need rate > 0, amplitude != 0, cycles >= 1")
+    T = abs(amplitude) / rate
+    t = np.arange(2 * cycles + 1) * T
+    d = start + amplitude * (np.arange(2 * cycles + 1) % 2)
+    return t, d
+
+
+def sine(amplitude: float, frequency: float, cycles: int = 1, start: float = 0.0,
+         points_per_cycle: int = 400) -> tuple[np.ndarray, np.ndarray]:
+    """``start + amplitude sin(2 pi f t)`` over ``cycles`` periods, as knots."""
+    if frequency <= 0 or amplitude == 0 or cycles < 1:
+        raise ValueError("sine: need frequency > 0, amplitude != 0, cycles >= 1")
+    t = np.linspace(0.0, cycles / frequency, cycles * points_per_cycle + 1)
+    return t, start + amplitude * np.sin(2 * np.pi * frequency * t)
+
+
+def ramp(to: float, rate: float, start: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """``start -> to`` at ``rate`` [m/s]."""
+    if rate <= 0 or to == start:
+        raise ValueError("ramp: need rate > 0 and to != start")
+    return np.array([0.0, abs(to - start) / rate]), np.array([start, to])
+
+
+@dataclass(frozen=True)
+class RigResult:
+    """A rig run: time [s], deflection [m], deflection rate [m/s], force [N]."""
+
+    coupler: str
+    kind: str
+    exact: bool
+    t: np.ndarray
+    delta: np.ndarray
+    ddelta: np.ndarray
+    F: np.ndarray
+    specified: dict | None = None      # the catalogue loop's figures (J), where defined
+    mean: np.ndarray | None = None     # [N] the catalogue's mean curve along delta, where defined
+
+    @property
+    def work(self) -> np.ndarray:
+        """Work put into the coupling per step [J] (trapezoidal in delta)."""
+        return 0.5 * (self.F[1:] + self.F[:-1]) * np.diff(self.delta)
+
+    @property
+    def input_energy(self) -> float:
+        """[J] work put in (loading)."""
+        w = self.work
+        return float(w[w > 0].sum())
+
+    @property
+    def returned_energy(self) -> float:
+        """[J] work given back (unloading)."""
+        w = self.work
+        return float(-w[w < 0].sum())
+
+    @property
+    def dissipated(self) -> float:
+        """[J] put in minus given back (over a closed cycle: the loop area)."""
+        return self.input_energy - self.returned_energy
+
+    @property
+    def ratio(self) -> float:
+        """Dissipated over input energy [-]."""
+        return self.dissipated / self.input_energy if self.input_energy > 0 else float("nan")
+
+    def summary(self) -> dict:
+        out = {"coupler": self.coupler, "kind": self.kind, "exact": self.exact, "steps": len(self.t) - 1,
+               "max_tension_N": float(self.F.max()), "max_compression_N": float(-self.F.min()),
+               "input_J": self.input_energy, "returned_J": self.returned_energy,
+               "dissipated_J": self.dissipated, "ratio": self.ratio}
+        if self.specified:
+            out["specified"] = self.specified
+        return out
+
+
+def _coupler(entry):
+    cls = COUPLERS[entry.kind]
+    return cls, np.asarray(cls.pack(dict(entry.params)), dtype=float)
+
+
+def _drive_function(cls, law: Law, n: int) -> ca.Function:
+    """RK4 of the coupler states over one step with delta linear in time; mapaccum'd."""
+    f = cls.function(law)
+    ns = len(cls.STATES)
+    X, d0, dd, h = ca.SX.sym("X", ns + 1), ca.SX.sym("d0"), ca.SX.sym("dd"), ca.SX.sym("h")
+    s = X[:ns] if ns else ca.SX(0, 1)            # states, then the force at the step's end
+    p = ca.SX.sym("p", len(cls.RUNTIME))
+
+    def rate(tau, x):
+        return f(d0 + dd * tau, dd, x, p)[1] if ns else ca.SX(0, 1)
+    if ns:
+        k1 = rate(0, s)
+        k2 = rate(h / 2, s + h / 2 * k1)
+        k3 = rate(h / 2, s + h / 2 * k2)
+        k4 = rate(h, s + h * k3)
+        s1 = s + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    else:
+        s1 = s
+    F1 = f(d0 + dd * h, dd, s1, p)[0]
+    step = ca.Function("rig_step", [X, d0, dd, h, p], [ca.vertcat(s1, F1)])
+    return step.mapaccum("rig", n)
+
+
+def drive(entry, history, step: float = 1e-3, exact: bool = True) -> RigResult:
+    """Drive coupler type ``entry`` (a catalogue :class:`Entry`) through ``history``
+    (t, delta knots, e.g. :func:`cycle`) at a fixed ``step`` [s]."""
+    t_k, d_k = (np.asarray(a, dtype=float) for a in history)
+    if t_k.ndim != 1 or t_k.shape != d_k.shape or len(t_k) < 2 or np.any(np.diff(t_k) <= 0):
+        raise ValueError("history: increasing times and one deflection per time")
+    if not np.all(np.isfinite(d_k)) or not (0 < step <= 1.0):
+        raise ValueError("history: finite deflections; step in (0, 1] s")
+    n = int(np.ceil((t_k[-1] - t_k[0]) / step))
+    if n > MAX_RIG_STEPS:
+        raise ValueError(f"{n} steps; at most {MAX_RIG_STEPS} (raise the step)")
+    t = t_k[0] + np.arange(n + 1) * step
+    t[-1] = min(t[-1], t_k[-1])
+    d = np.interp(t, t_k, d_k)
+    h = np.diff(t)
+    dd = np.diff(d) / h
+    cls, p = _coupler(entry)
+    law = _law(exact)
+    run = _drive_function(cls, law, n)
+    ns = len(cls.STATES)
+    out = np.array(run(np.zeros(ns + 1), d[:-1][None, :], dd[None, :], h[None, :], p))
+    f = cls.function(law)
+    F0 = float(f(d[0], dd[0], np.zeros(ns), p)[0])
+    F = np.concatenate([[F0], out[ns, :]])
+    rate = np.concatenate([[dd[0]], dd])
+    spec, mean = _specified(cls, p, d)
+    return RigResult(entry.name, entry.kind, exact, t, d, rate, F, spec, mean)
+
+
+def _specified(cls, p, d) -> tuple[dict | None, np.ndarray | None]:
+    """The catalogue loop along the same deflections: loading (1 + beta) x the mean curve,
+    unloading (1 - beta) x, for couplers whose friction is a ratio ``beta`` of a mean curve
+    (the draw gear of the UIC couplings on the tension side with the buffers apart, the
+    DAC's draft gears both ways)."""
+    if "beta" not in cls.RUNTIME:
+        return None, None
+    q = dict(zip(cls.RUNTIME, p))
+    if "e" in q and (np.min(d) < 0.0):        # UIC: buffers in contact: not the draw gear's loop
+        return None, None
+    f = cls.function(_law(True))
+    ns = len(cls.STATES)
+    mean = np.array([float(f(x, 0.0, np.zeros(ns), p)[0]) for x in d])
+    beta = q["beta"]
+    dm = 0.5 * (mean[1:] + mean[:-1])
+    dx = np.diff(d)
+    load = dm * dx > 0
+    w_in = float(((1 + beta) * dm * dx)[load].sum())
+    w_out = float(-((1 - beta) * dm * dx)[~load].sum())
+    return ({"input_J": w_in, "returned_J": w_out, "dissipated_J": w_in - w_out,
+             "ratio": (w_in - w_out) / w_in if w_in > 0 else float("nan"), "beta": beta}, mean)
+
+
+@dataclass(frozen=True)
+class ImpactResult:
+    coupler: str
+    mass: float                 # [kg] striking wagon
+    other_mass: float | None    # [kg] struck wagon (None: a fixed wall)
+    speed: float                # [m/s] approach speed
+    t: np.ndarray
+    delta: np.ndarray
+    ddelta: np.ndarray
+    F: np.ndarray
+
+    @property
+    def reduced_mass(self) -> float:
+        m, m2 = self.mass, self.other_mass
+        return m if m2 is None else m * m2 / (m + m2)
+
+    @property
+    def peak_force(self) -> float:
+        """[N] largest compression force (positive)."""
+        return float(-self.F.min())
+
+    def _contact(self) -> tuple[int, int]:
+        """Indices where the first compression phase (F < 0) starts and ends."""
+        on = np.flatnonzero(self.F < 0)
+        if not len(on):
+            return 0, 0
+        i0 = int(on[0])
+        off = np.flatnonzero(self.F[i0:] >= 0)
+        return i0, (i0 + int(off[0])) if len(off) else len(self.F) - 1
+
+    @property
+    def contact_time(self) -> float:
+        """[s] duration of the first compression phase."""
+        i0, i1 = self._contact()
+        return float(self.t[i1] - self.t[i0])
+
+    @property
+    def restitution(self) -> float:
+        """Relative separation speed when that phase ends, over the approach speed [-]."""
+        return float(self.ddelta[self._contact()[1]] / self.speed)
+
+    @property
+    def absorbed(self) -> float:
+        """[J] relative kinetic energy lost in that phase: (1 - e^2) m_red v^2 / 2."""
+        return float(0.5 * self.reduced_mass * (self.speed ** 2 - self.ddelta[self._contact()[1]] ** 2))
+
+    def summary(self) -> dict:
+        return {"coupler": self.coupler, "mass_kg": self.mass, "other_mass_kg": self.other_mass,
+                "speed_m_s": self.speed, "peak_force_N": self.peak_force, "contact_time_s": self.contact_time,
+                "restitution": self.restitution, "absorbed_J": self.absorbed}
+
+
+def impact(entry, mass: float, speed: float, other_mass: float | None = None, step: float = 1e-4,
+           duration: float = 2.0, exact: bool = True) -> ImpactResult:
+    """A wagon of ``mass`` [kg] at ``speed`` [m/s] strikes a wall (``other_mass=None``) or a
+    free wagon at rest through coupler type ``entry``; buffers touching at t = 0."""
+    if not (mass > 0 and speed > 0 and (other_mass is None or other_mass > 0)):
+        raise ValueError("impact: masses and speed must be positive")
+    if not (0 < step <= 1e-2) or not (0 < duration <= 600):
+        raise ValueError("impact: step in (0, 10 ms], duration in (0, 600 s]")
+    n = int(np.ceil(duration / step))
+    if n > MAX_RIG_STEPS:
+        raise ValueError(f"{n} steps; at most {MAX_RIG_STEPS}")
+    cls, p = _coupler(entry)
+    f = cls.function(_law(exact))
+    ns = len(cls.STATES)
+    m_red = mass if other_mass is None else mass * other_mass / (mass + other_mass)
+    X, h, P = ca.SX.sym("X", 2 + ns + 1), ca.SX.sym("h"), ca.SX.sym("p", len(cls.RUNTIME))
+
+    def rhs(x):
+        F, sd = f(x[0], x[1], x[2:2 + ns], P)
+        return ca.vertcat(x[1], -F / m_red, sd if ns else ca.SX(0, 1)), F
+    x = X[:2 + ns]                       # delta, ddelta, coupler states; then the force
+    k1, _ = rhs(x)
+    k2, _ = rhs(x + h / 2 * k1)
+    k3, _ = rhs(x + h / 2 * k2)
+    k4, _ = rhs(x + h * k3)
+    x1 = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    _, F1 = rhs(x1)
+    run = ca.Function("rig_impact_step", [X, h, P], [ca.vertcat(x1, F1)]).mapaccum("rig_impact", n)
+    x0 = np.concatenate([[0.0, -speed], np.zeros(ns), [0.0]])
+    out = np.array(run(x0, step, p))
+    t = np.arange(n + 1) * step
+    d = np.concatenate([[0.0], out[0]])
+    dd = np.concatenate([[-speed], out[1]])
+    F = np.concatenate([[float(f(0.0, -speed, np.zeros(ns), p)[0])], out[2 + ns]])
+    return ImpactResult(entry.name, mass, other_mass, speed, t, d, dd, F)
+
+
+def plot_loop(res: RigResult, path) -> None:
+    """The force–deflection loop (and the specified one, where defined) to ``path``."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(7, 5))
+    ax.plot(res.delta * 1e3, res.F / 1e3, label=f"{res.coupler} ({'exact' if res.exact else 'smooth'} law)")
+    if res.mean is not None:
+        beta = res.specified["beta"]
+        for sgn, lab in ((1, "catalogue loading (1 + beta) x mean"), (-1, "catalogue unloading (1 - beta) x mean")):
+            ax.plot(res.delta * 1e3, (1 + sgn * beta) * res.mean / 1e3, "--", lw=0.8, label=lab)
+    ax.set_xlabel("deflection [mm] (< 0: buffers compressed)")
+    ax.set_ylabel("coupler force [kN] (> 0: tension)")
+    r = res.summary()
+    ax.set_title(f"input {r['input_J'] / 1e3:.2f} kJ, dissipated {r['dissipated_J'] / 1e3:.2f} kJ "
+                 f"({100 * r['ratio']:.1f} %)", fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+__all__ = ["cycle", "sine", "ramp", "drive", "impact", "RigResult", "ImpactResult", "plot_loop"]

@@ -1,0 +1,54 @@
+"""The coupler test rig (symtrain.simulation.rig) against hand-derived cases."""
+import numpy as np
+import pytest
+
+from symtrain.input.catalogue import Catalogue
+from symtrain.simulation import rig
+
+CAT = Catalogue.bundled()
+
+
+def linear(k=5e6, c=0.0, slack=0.0):
+    e = CAT.couplers["linear"]
+    from dataclasses import replace
+    from types import MappingProxyType
+    return replace(e, params=MappingProxyType(dict(e.params, stiffness=k, damping=c, slack=slack)))
+
+
+@pytest.mark.parametrize("other", [80e3, None])
+def test_impact_of_two_masses_through_a_spring(other):
+    """Undamped spring k, masses m and m2 (or a wall): peak force v sqrt(k m_red), contact
+    for half a period pi sqrt(m_red / k), separation at the approach speed."""
+    k, m, v = 5e6, 20e3, 2.0
+    r = rig.impact(linear(k), m, v, other, step=1e-4, duration=1.0)
+    m_red = m if other is None else m * other / (m + other)
+    assert r.peak_force == pytest.approx(v * np.sqrt(k * m_red), rel=1e-5)
+    assert r.contact_time == pytest.approx(np.pi * np.sqrt(m_red / k), abs=2e-4)
+    assert r.restitution == pytest.approx(1.0, abs=1e-4)
+    assert abs(r.absorbed) < 1e-4 * 0.5 * m_red * v * v
+
+
+def test_damper_dissipates_pi_c_omega_amplitude_squared_per_cycle():
+    """F = k delta + c ddelta through delta = A sin(w t): the spring returns what it takes,
+    the damper dissipates pi c w A^2 per cycle."""
+    k, c, A, f = 5e6, 2e5, 0.01, 2.0
+    r = rig.drive(linear(k, c), rig.sine(A, f, cycles=2, points_per_cycle=2000), step=2.5e-4)
+    assert r.dissipated == pytest.approx(2 * np.pi * c * (2 * np.pi * f) * A * A, rel=2e-3)
+
+
+def test_spring_cycle_takes_half_k_a_squared_and_returns_it():
+    k, A = 5e6, 0.05
+    r = rig.drive(linear(k), rig.cycle(A, 1e-2), step=1e-2)
+    assert r.input_energy == pytest.approx(0.5 * k * A * A, rel=1e-9)
+    assert r.dissipated == pytest.approx(0.0, abs=1e-6 * r.input_energy)
+    assert r.specified is None                       # no catalogue loop for a linear coupler
+
+
+def test_catalogue_loop_of_the_uic_draw_gear_at_a_high_rate():
+    """At 100 mm/s (twice the hysteresis band) the draw gear's loop is the catalogue one
+    within 1.5 %: loading (1 + beta), unloading (1 - beta) times the mean curve."""
+    r = rig.drive(CAT.couplers["uic_screw"], rig.cycle(0.08, 0.1), step=1e-3)
+    sp = r.specified
+    assert sp is not None and sp["beta"] == pytest.approx(0.2)
+    assert r.input_energy == pytest.approx(sp["input_J"], rel=0.015)
+    assert r.dissipated == pytest.approx(sp["dissipated_J"], rel=0.015)
