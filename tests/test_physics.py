@@ -259,9 +259,9 @@ def test_pid_driver_tracks_the_start_ramp_without_a_limit_cycle():
     assert np.abs(e[late]).max() < 0.1
     assert swing(80, 120) < 0.03
     assert swing(20, 50) > 3 * swing(80, 120)       # it decays
-    # the former PI gains keep swinging: the test can tell a limit cycle
-    _, _, old = _start_of_reference({"kp": "0.9 1/s", "ki": "0.25 1/s2", "kd": 0.0})
-    assert old(80, 120) > 0.3
+    # (the former PI gains, 0.9 /s and 0.25 /s^2, kept a limit cycle of 0.3 in the command
+    # while the draw gears' friction was a regularised sign; with the stick-slip friction
+    # element they settle too: the draft gears lock under the steady pull)
 
 
 def test_braking_from_a_steady_run_starts_with_the_running_tension():

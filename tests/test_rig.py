@@ -52,3 +52,31 @@ def test_catalogue_loop_of_the_uic_draw_gear_at_a_high_rate():
     assert sp is not None and sp["beta"] == pytest.approx(0.2)
     assert r.input_energy == pytest.approx(sp["input_J"], rel=0.015)
     assert r.dissipated == pytest.approx(sp["dissipated_J"], rel=0.015)
+
+
+@pytest.mark.parametrize("name,amplitude", [("uic_screw", 0.08), ("dac", 0.05)])
+@pytest.mark.parametrize("rate", [1e-3, 0.1])
+def test_quasi_static_loop_is_the_catalogue_loop_at_every_rate(name, amplitude, rate):
+    """Issue 9: with the stick-slip friction element the draw gear (UIC) and the draft
+    gears (DAC) dissipate the specified loop area and take the specified input energy within
+    1 %, at 1 mm/s as at 100 mm/s (the regularised sign of the smooth variant gave 2 % (UIC)
+    and 10 % (DAC) of the loop at 1 mm/s)."""
+    r = rig.drive(CAT.couplers[name], rig.cycle(amplitude, rate), step=min(1e-3, 1e-4 / rate))
+    sp = r.specified
+    assert r.input_energy == pytest.approx(sp["input_J"], rel=0.01)
+    assert r.dissipated == pytest.approx(sp["dissipated_J"], rel=0.01)
+    # the smooth variant (gradients) keeps its viscous band: at 1 mm/s it is a damper
+    if rate == 1e-3:
+        smooth = rig.drive(CAT.couplers[name], rig.cycle(amplitude, rate), step=1e-3, exact=False)
+        assert smooth.dissipated < 0.25 * sp["dissipated_J"]
+
+
+@pytest.mark.parametrize("name,hold", [("uic_screw", 0.05), ("dac", 0.03)])
+def test_draft_gear_holds_a_steady_deflection_without_creep(name, hold):
+    """Stretched to a deflection and held: the force stays on the loading branch (the
+    friction element sticks), no relaxation towards the mean curve."""
+    t = np.array([0.0, hold / 0.01, hold / 0.01 + 100.0])
+    r = rig.drive(CAT.couplers[name], (t, np.array([0.0, hold, hold])), step=1e-3)
+    held = r.F[r.t > t[1] + 1.0]
+    assert np.ptp(held) <= 1e-9 * held.max()
+    assert held[-1] == pytest.approx((1 + r.specified["beta"]) * r.mean[-1], rel=0.02)

@@ -121,6 +121,18 @@ class Coupler(Component):
     def function(cls, law):  # pragma: no cover - interface
         raise NotImplementedError
 
+    @classmethod
+    def projection(cls, law):
+        """``project(delta, s, p) -> s_next``, applied to the coupler's states once after every
+        step (a friction element's return mapping), or None (states integrated only)."""
+        return None
+
+    @classmethod
+    def initial_states(cls, phys: dict, delta0: float) -> list:
+        """The states at t = 0 for a coupling at deflection ``delta0`` [m]: relaxed (zero),
+        and a friction anchor (state ``friction_anchor``) at ``delta0`` (unloaded)."""
+        return [delta0 if st.name == "friction_anchor" else 0.0 for st in cls.STATES]
+
 
 COUPLERS: dict[str, type[Coupler]] = {}
 

@@ -90,9 +90,12 @@ _DRAW = (
     positive("drawgear_travel", "length", "s_dg: draw-gear travel before going solid"),
     positive("drawgear_end_stiffness", "stiffness", "k_dg,end: draw gear solid"),
     positive("screw_stiffness", "stiffness", "k_sc: screw coupling and links"),
-    Param("drawgear_hysteresis", "ratio", "beta: F = F_el (1 + beta sigma(y'/v_h)), sigma = regularised sign: "
-          "loading (1 + beta) and unloading (1 - beta) times the mean curve F_el of the other draw-gear values"),
-    positive("drawgear_hysteresis_speed", "speed", "v_h: hysteresis switching speed"),
+    Param("drawgear_hysteresis", "ratio", "beta: friction limit per unit of the mean curve F_el of the other "
+          "draw-gear values: loading (1 + beta) F_el, unloading (1 - beta) F_el, sticking in between"),
+    positive("drawgear_hysteresis_speed", "speed", "v_h: switching speed of the smooth variant's regularised "
+             "friction (the exact variant has none)"),
+    positive("drawgear_lock_stiffness", "stiffness", "k_t: stick stiffness of the friction element (exact "
+             "variant): the friction force reverses over 2 beta F / k_t"),
     Param("drawgear_damping", "damping", "c_v: small viscous damping of the draw path"),
 )
 _COUPLING = (   # how a UIC coupling is made up, whatever its draw-path law
@@ -153,6 +156,47 @@ def _maxwell_runtime(phys: dict) -> dict:
                 v_f=phys["buffer_friction_speed"])
 
 
+FRICTION_ANCHOR = State("friction_anchor", "m", 1e-2, "deflection at which the draw/draft-gear friction "
+                        "element is unloaded (Jenkins element; exact variant)")
+
+
+def gear_friction(law: Law, delta, ddelta, z, F_mean, beta, k_t, v_h):
+    """Friction force of a draw/draft gear [N] whose limit is ``beta F_mean`` (``F_mean >= 0``:
+    the magnitude of the gear's mean curve).
+
+    Exact variant: a Jenkins element (stick spring ``k_t`` in series with a Coulomb
+    slider), :math:`F_f = \\mathrm{clip}(k_t (\\delta - z), -\\beta F_{mean}, \\beta F_{mean})`,
+    with the anchor ``z`` held over the step and updated after it by the return mapping
+    :func:`friction_anchor_next`: the element sticks exactly (no creep, no viscous band)
+    while the force it must carry is below the limit and slides at the limit otherwise,
+    at any rate.  Smooth variant (gradients): :math:`\\beta F_{mean} \\sigma(\\dot\\delta / v_h)`,
+    a regularised sign that acts as a damper below ``v_h`` (the difference is measured in
+    tests/test_rig.py)."""
+    if law.smooth:
+        return beta * F_mean * law.sgn(ddelta, v_h)
+    lim = beta * F_mean
+    return ca.fmin(ca.fmax(k_t * (delta - z), -lim), lim)
+
+
+def friction_anchor_next(delta, z, F_mean, beta, k_t):
+    """Return mapping of the Jenkins element at the end of a step: the anchor moves so that
+    the stick spring carries exactly the (clipped) friction force (backward Euler of the
+    slider: exact and unconditionally stable)."""
+    lim = beta * F_mean
+    return delta - ca.fmin(ca.fmax(k_t * (delta - z), -lim), lim) / k_t
+
+
+def _anchor_projection(kind: str, runtime: tuple, n_states: int, mean) -> ca.Function:
+    """``project(delta, s, p) -> s_next``: the last state (the friction anchor) by the return
+    mapping with the mean curve ``mean(delta, q)``, the others unchanged."""
+    delta, s, p = ca.SX.sym("delta"), ca.SX.sym("s", n_states), ca.SX.sym("p", len(runtime))
+    q = dict(zip(runtime, ca.vertsplit(p)))
+    z = friction_anchor_next(delta, s[n_states - 1], mean(delta, q), q["beta"], q["k_t"])
+    kept = [s[i] for i in range(n_states - 1)]
+    return ca.Function(f"{kind}_project", [delta, s, p], [ca.vertcat(*kept, z)],
+                       ["delta", "s", "p"], ["s_next"])
+
+
 def _maxwell_buffers(law: Law, delta, ddelta, s, q):
     """Force of one side buffer [N] (spring, preload, two Maxwell elements, plunger
     friction, end stop) and the Maxwell states' rates; see :class:`BufferScrewCoupler`."""
@@ -197,9 +241,11 @@ class BufferScrewCoupler(Coupler):
 
     .. math::
 
-        F_{draw} = F_{pwl}(y) (1 + \\beta \\sigma(\\dot y / v_h)) + c_v \\dot y H(y)
+        F_{draw} = F_{pwl}(y) + F_f + c_v \\dot y H(y)
 
-    Coupler force :math:`F = F_{draw} - 2 F_{buf}` [N], positive in tension.  With a
+    with the friction :math:`F_f` of a Jenkins element limited to :math:`\\beta F_{pwl}(y)`
+    (:func:`gear_friction`: sticks exactly below the limit; the smooth variant is
+    :math:`\\beta F_{pwl} \\sigma(\\dot y / v_h)`).  Coupler force :math:`F = F_{draw} - 2 F_{buf}` [N], positive in tension.  With a
     screw pre-tension :math:`F_0` the engagement offset :math:`e < 0` makes buffers and
     draw gear pre-loaded against each other at rest; when the vehicles separate far enough
     to offset the pre-tension the buffer force vanishes (paper, "Couplers").
@@ -208,15 +254,27 @@ class BufferScrewCoupler(Coupler):
     KIND = "uic_screw"
     PARAMS = _BUFFER + _DRAW
     STATES = (State("buffer_maxwell1", "N", 1e4, "force of the fast Maxwell element, per buffer"),
-              State("buffer_maxwell2", "N", 1e4, "force of the slow Maxwell element, per buffer"))
+              State("buffer_maxwell2", "N", 1e4, "force of the slow Maxwell element, per buffer"),
+              FRICTION_ANCHOR)
     RUNTIME = ("F_p", "inv_x_p", "k_s", "k1", "inv_tau1", "k2", "inv_tau2", "mu_tan", "v_f", "s_max", "k_end",
-               "dk1", "dk2", "dk3", "dy1", "dy2", "beta", "v_h", "c_v", "e")
+               "dk1", "dk2", "dk3", "dy1", "dy2", "beta", "v_h", "c_v", "e", "k_t")
 
     @classmethod
     def pack(cls, phys: dict) -> np.ndarray:
         d = dict(_static_runtime(phys), **_maxwell_runtime(phys), beta=phys["drawgear_hysteresis"],
-                 v_h=phys["drawgear_hysteresis_speed"])
+                 v_h=phys["drawgear_hysteresis_speed"], k_t=phys["drawgear_lock_stiffness"])
         return vector(cls.RUNTIME, d)
+
+    @staticmethod
+    def _draw_mean(law: Law, delta, q):
+        """The draw gear's mean curve F_pwl(delta - e) [N] (>= 0)."""
+        return pwl3(law, delta - q["e"], q["dk1"], q["dk2"], q["dk3"], q["dy1"], q["dy2"])
+
+    @classmethod
+    def projection(cls, law: Law):
+        if law.smooth:
+            return None
+        return _anchor_projection(cls.KIND, cls.RUNTIME, len(cls.STATES), lambda d, q: cls._draw_mean(law, d, q))
 
     @classmethod
     def rest_deflection(cls, phys: dict) -> float:
@@ -231,10 +289,11 @@ class BufferScrewCoupler(Coupler):
         q = dict(zip(cls.RUNTIME, ca.vertsplit(p)))
         F_buf, s_dot = _maxwell_buffers(law, delta, ddelta, s, q)
         y = delta - q["e"]
-        F_pwl = pwl3(law, y, q["dk1"], q["dk2"], q["dk3"], q["dy1"], q["dy2"])
-        F_draw = F_pwl * (1 + q["beta"] * law.sgn(ddelta, q["v_h"])) + q["c_v"] * ddelta * law.step(y)
+        F_pwl = cls._draw_mean(law, delta, q)
+        F_draw = (F_pwl + gear_friction(law, delta, ddelta, s[2], F_pwl, q["beta"], q["k_t"], q["v_h"])
+                  + q["c_v"] * ddelta * law.step(y))
         F = F_draw - 2 * F_buf
-        return ca.Function(cls.KIND, [delta, ddelta, s, p], [F, s_dot],
+        return ca.Function(cls.KIND, [delta, ddelta, s, p], [F, ca.vertcat(s_dot, 0)],
                            ["delta", "ddelta", "s", "p"], ["F", "s_dot"])
 
 
@@ -264,35 +323,45 @@ class StaticBufferCoupler(Coupler):
 
     .. math::
 
-        F = F_{pwl}(y) (1 + \\beta \\sigma(\\dot y / v_h)) + c_v \\dot y H(y)
+        F = F_{pwl}(y) + F_f + c_v \\dot y H(y)
             - 2 F_{buf,static}(\\delta) + c_v \\dot\\delta H(-\\delta), \\quad y = \\delta - e
+
+    (:math:`F_f`: the draw gear's friction, :func:`gear_friction`, limit :math:`\\beta F_{pwl}`).
     """
 
     KIND = "uic_static_buffers"
     PARAMS = _STATIC_BUFFER + _DRAW
-    STATES = ()
+    STATES = (FRICTION_ANCHOR,)
     RUNTIME = ("F_p", "inv_x_p", "k_s", "s_max", "k_end", "dk1", "dk2", "dk3", "dy1", "dy2", "c_v", "e",
-               "beta", "v_h")
+               "beta", "v_h", "k_t")
 
     @classmethod
     def pack(cls, phys: dict) -> np.ndarray:
         return vector(cls.RUNTIME, dict(_static_runtime(phys), beta=phys["drawgear_hysteresis"],
-                                        v_h=phys["drawgear_hysteresis_speed"]))
+                                        v_h=phys["drawgear_hysteresis_speed"], k_t=phys["drawgear_lock_stiffness"]))
 
     rest_deflection = BufferScrewCoupler.rest_deflection
+    _draw_mean = BufferScrewCoupler._draw_mean
+
+    @classmethod
+    def projection(cls, law: Law):
+        if law.smooth:
+            return None
+        return _anchor_projection(cls.KIND, cls.RUNTIME, len(cls.STATES), lambda d, q: cls._draw_mean(law, d, q))
 
     @classmethod
     def function(cls, law: Law) -> ca.Function:
         delta, ddelta = ca.SX.sym("delta"), ca.SX.sym("ddelta")
-        s = ca.SX.sym("s", 0)
+        s = ca.SX.sym("s", len(cls.STATES))
         p = ca.SX.sym("p", len(cls.RUNTIME))
         q = dict(zip(cls.RUNTIME, ca.vertsplit(p)))
         F_buf2, contact = _static_buffers(law, delta, q)
         y = delta - q["e"]
-        F_pwl = pwl3(law, y, q["dk1"], q["dk2"], q["dk3"], q["dy1"], q["dy2"])
-        F_draw = F_pwl * (1 + q["beta"] * law.sgn(ddelta, q["v_h"])) + q["c_v"] * ddelta * law.step(y)
+        F_pwl = cls._draw_mean(law, delta, q)
+        F_draw = (F_pwl + gear_friction(law, delta, ddelta, s[0], F_pwl, q["beta"], q["k_t"], q["v_h"])
+                  + q["c_v"] * ddelta * law.step(y))
         F = F_draw - F_buf2 + q["c_v"] * ddelta * contact
-        return ca.Function(cls.KIND, [delta, ddelta, s, p], [F, ca.SX(0, 1)],
+        return ca.Function(cls.KIND, [delta, ddelta, s, p], [F, ca.SX.zeros(1)],
                            ["delta", "ddelta", "s", "p"], ["F", "s_dot"])
 
 
@@ -330,7 +399,8 @@ class StaticCoupler(StaticBufferCoupler):
 
     @classmethod
     def pack(cls, phys: dict) -> np.ndarray:
-        return vector(cls.RUNTIME, dict(_static_runtime(phys), beta=0.0, v_h=phys["drawgear_hysteresis_speed"]))
+        return vector(cls.RUNTIME, dict(_static_runtime(phys), beta=0.0, v_h=phys["drawgear_hysteresis_speed"],
+                                        k_t=phys["drawgear_lock_stiffness"]))
 
 
 @register_coupler
@@ -357,7 +427,7 @@ class ElastomerHookCoupler(Coupler):
 
     KIND = "uic_elastomer_hook"
     PARAMS = _BUFFER + _HOOK
-    STATES = BufferScrewCoupler.STATES
+    STATES = BufferScrewCoupler.STATES[:2]       # the buffers' Maxwell elements (no gear friction)
     RUNTIME = ("F_p", "inv_x_p", "k_s", "k1", "inv_tau1", "k2", "inv_tau2", "mu_tan", "v_f", "s_max", "k_end",
                "F_h0", "inv_y_p", "k_h", "inv_y_c2", "cv_h", "inv_v_c", "eps2", "half_1ma", "s_h", "k_h_end", "e")
 
@@ -472,8 +542,12 @@ class DigitalAutomaticCoupler(Coupler):
 
     .. math::
 
-        F = \\operatorname{sign}(\\delta)\\, \\big(F_{pre}\\,\\mathrm{clip}(y/y_p, 0, 1) + k_a y^+ + (k_b - k_a)(y - y_k)^+
-            + (k_{end} - k_b)(y - s)^+\\big)(1 + \\beta \\sigma(\\dot y / v_h))
+        F = \\operatorname{sign}(\\delta)\\, F_{mag} + F_f, \\quad
+        F_{mag} = F_{pre}\\,\\mathrm{clip}(y/y_p, 0, 1) + k_a y^+ + (k_b - k_a)(y - y_k)^+
+            + (k_{end} - k_b)(y - s)^+
+
+    with the friction :math:`F_f` limited to :math:`\\beta F_{mag}` (:func:`gear_friction`: a
+    Jenkins element, exact; smooth variant :math:`\\beta F_{mag} \\sigma(\\dot\\delta / v_h)`).
 
     :math:`\\beta = (1 - r)/(1 + r)` from the unloading/loading force ratio r of the elastomer.
     The same law acts in tension and compression (symmetric draft gears).
@@ -493,12 +567,13 @@ class DigitalAutomaticCoupler(Coupler):
         positive("draftgear_stroke", "length", "s: stroke before the end stop"),
         positive("draftgear_end_stiffness", "stiffness", "k_end: end stop"),
         Param("unloading_ratio", "ratio", "r: unloading/loading force ratio", maximum=1.0),
-        positive("hysteresis_speed", "speed", "v_h"),
+        positive("hysteresis_speed", "speed", "v_h: switching speed of the smooth variant's regularised friction"),
+        positive("lock_stiffness", "stiffness", "k_t: stick stiffness of the friction element (exact variant)"),
         Param("damping", "damping", "c_v: small viscous term"),
         Param("breaking_load", "force", "tension strength (flag only)"),
     )
-    STATES = ()
-    RUNTIME = ("g", "F_pre", "inv_y_p", "ka", "kb", "yk", "s", "k_end", "beta", "v_h", "c_v")
+    STATES = (FRICTION_ANCHOR,)
+    RUNTIME = ("g", "F_pre", "inv_y_p", "ka", "kb", "yk", "s", "k_end", "beta", "v_h", "c_v", "k_t")
 
     @classmethod
     def pack(cls, phys: dict) -> np.ndarray:
@@ -507,24 +582,35 @@ class DigitalAutomaticCoupler(Coupler):
                  ka=phys["draftgear_stiffness_initial"], kb=phys["draftgear_stiffness_final"],
                  yk=phys["draftgear_knee"], s=phys["draftgear_stroke"],
                  k_end=phys["draftgear_end_stiffness"], beta=(1 - r) / (1 + r),
-                 v_h=phys["hysteresis_speed"], c_v=phys["damping"])
+                 v_h=phys["hysteresis_speed"], c_v=phys["damping"], k_t=phys["lock_stiffness"])
         return vector(cls.RUNTIME, d)
+
+    @staticmethod
+    def _magnitude(law: Law, delta, q):
+        """(sign, magnitude of the mean curve) at deflection ``delta``."""
+        a = law.absv(delta)
+        sgn = ca.tanh(delta / law.eps) if law.smooth else ca.sign(delta)
+        y = a - q["g"]
+        return sgn, (q["F_pre"] * law.clip01(y * q["inv_y_p"]) + q["ka"] * law.ramp(y)
+                     + (q["kb"] - q["ka"]) * law.ramp(y - q["yk"]) + (q["k_end"] - q["kb"]) * law.ramp(y - q["s"]))
+
+    @classmethod
+    def projection(cls, law: Law):
+        if law.smooth:
+            return None
+        return _anchor_projection(cls.KIND, cls.RUNTIME, len(cls.STATES), lambda d, q: cls._magnitude(law, d, q)[1])
 
     @classmethod
     def function(cls, law: Law) -> ca.Function:
         delta, ddelta = ca.SX.sym("delta"), ca.SX.sym("ddelta")
-        s = ca.SX.sym("s", 0)
+        s = ca.SX.sym("s", len(cls.STATES))
         p = ca.SX.sym("p", len(cls.RUNTIME))
         q = dict(zip(cls.RUNTIME, ca.vertsplit(p)))
-        a = law.absv(delta)
-        sgn = ca.tanh(delta / law.eps) if law.smooth else ca.sign(delta)
-        y = a - q["g"]
-        yd = sgn * ddelta
-        F_mag = (q["F_pre"] * law.clip01(y * q["inv_y_p"]) + q["ka"] * law.ramp(y)
-                 + (q["kb"] - q["ka"]) * law.ramp(y - q["yk"])
-                 + (q["k_end"] - q["kb"]) * law.ramp(y - q["s"]))
-        F = sgn * F_mag * (1 + q["beta"] * law.sgn(yd, q["v_h"])) + q["c_v"] * ddelta * law.step(y)
-        return ca.Function(cls.KIND, [delta, ddelta, s, p], [F, ca.SX(0, 1)],
+        sgn, F_mag = cls._magnitude(law, delta, q)
+        y = law.absv(delta) - q["g"]
+        F = (sgn * F_mag + gear_friction(law, delta, ddelta, s[0], F_mag, q["beta"], q["k_t"], q["v_h"])
+             + q["c_v"] * ddelta * law.step(y))
+        return ca.Function(cls.KIND, [delta, ddelta, s, p], [F, ca.SX.zeros(1)],
                            ["delta", "ddelta", "s", "p"], ["F", "s_dot"])
 
 

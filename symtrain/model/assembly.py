@@ -130,7 +130,22 @@ class Model:
             m["slip"] = mapped(Locomotive.slip_function(loco), "locos_slip", nL, ("h",))
         for k in self.kinds:
             m[k] = COUPLERS[k].function(laws["coupler"]).map(len(self.groups[k]), "serial")
+            proj = COUPLERS[k].projection(laws["coupler"])
+            if proj is not None:
+                m[f"project_{k}"] = proj.map(len(self.groups[k]), "serial")
         return m
+
+    def _project(self, parts: dict, pb) -> None:
+        """Per-step updates of coupler states (friction anchors) at the step's end deflections."""
+        kinds = [k for k in self.kinds if f"project_{k}" in self._fn]
+        if not kinds or not self.nC:
+            return
+        x = parts["x"]
+        delta = x[:-1] - x[1:] - pb["gap0"]
+        for k in kinds:
+            idx = self.groups[k]
+            d = delta.T if len(idx) == self.nC else ca.horzcat(*[delta[i] for i in idx])
+            parts[f"cs_{k}"] = self._fn[f"project_{k}"](delta=d, s=parts[f"cs_{k}"], p=pb[f"cp_{k}"])["s_next"]
 
     def _blocks(self, P) -> dict:
         """Every parameter block sliced once, so all stages share the same MX nodes
@@ -345,6 +360,7 @@ class Model:
             rest = mech[N:] + h * k1[N:]
             mech_next = ca.vertcat(mech[:N] + h * rest[:N], rest)
         parts = {n: self.mech.sym(mech_next, n) for n in self.mech.blocks}
+        self._project(parts, pb)
         parts.update(p_bc=slow["p_bc_next"].T, bp_drop=slow["bp_drop_next"].T, slip=w, **driver_next)
         if self.pneu is not None:
             Sp = st.sym(S, "pneu")

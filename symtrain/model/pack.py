@@ -174,9 +174,16 @@ def pack(model: Model, train: Train, cat: Catalogue) -> tuple[np.ndarray, np.nda
     P = model.params.pack(values)
     v0 = [m.initial_speed if v.initial_speed is None else v.initial_speed for v in train.vehicles]
     # every state starts at zero (brakes released, no slip, relaxed Maxwell elements, empty
-    # PID integral) except positions, speeds, the driver's speed measurement and the pneumatics
+    # PID integral) except positions, speeds, the driver's speed measurement, the pneumatics
+    # and the couplers' friction anchors (unloaded at the initial deflection)
     S = {n: np.zeros((b.rows, b.cols)) for n, b in model.states.blocks.items()}
-    S.update(x=initial_positions(train), v=np.array(v0, dtype=float), v_m=v0[train.lead])
+    x0 = initial_positions(train)
+    S.update(x=x0, v=np.array(v0, dtype=float), v_m=v0[train.lead])
+    delta0 = x0[:-1] - x0[1:] - values["gap0"]
+    for k in model.kinds:
+        if COUPLERS[k].STATES:
+            S[f"cs_{k}"] = np.array([COUPLERS[k].initial_states(dict(train.couplers[i].params), delta0[i])
+                                     for i in model.groups[k]]).T
     if S_pneu is not None:
         S["pneu"] = S_pneu
     return model.states.pack(S), P

@@ -140,6 +140,9 @@ def _drive_function(cls, law: Law, n: int) -> ca.Function:
         s1 = s + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     else:
         s1 = s
+    proj = cls.projection(law)
+    if proj is not None:        # per-step state updates, as in the train model
+        s1 = proj(d0 + dd * h, s1, p)
     F1 = f(d0 + dd * h, dd, s1, p)[0]
     step = ca.Function("rig_step", [X, d0, dd, h, p], [ca.vertcat(s1, F1)])
     return step.mapaccum("rig", n)
@@ -165,18 +168,19 @@ def drive(entry, history, step: float = 1e-3, exact: bool = True) -> RigResult:
     law = _law(exact)
     run = _drive_function(cls, law, n)
     ns = len(cls.STATES)
-    out = np.array(run(np.zeros(ns + 1), d[:-1][None, :], dd[None, :], h[None, :], p))
+    s0 = np.array(cls.initial_states(dict(entry.params), float(d[0])), dtype=float)
+    out = np.array(run(np.concatenate([s0, [0.0]]), d[:-1][None, :], dd[None, :], h[None, :], p))
     f = cls.function(law)
-    F0 = float(f(d[0], dd[0], np.zeros(ns), p)[0])
+    F0 = float(f(d[0], dd[0], s0, p)[0])
     F = np.concatenate([[F0], out[ns, :]])
     rate = np.concatenate([[dd[0]], dd])
-    spec, mean = _specified(cls, p, d)
+    spec, mean = _specified(cls, p, t, d)
     return RigResult(entry.name, entry.kind, exact, t, d, rate, F, spec, mean)
 
 
-def _specified(cls, p, d) -> tuple[dict | None, np.ndarray | None]:
+def _specified(cls, p, t, d) -> tuple[dict | None, np.ndarray | None]:
     """The catalogue loop along the same deflections: loading (1 + beta) x the mean curve,
-    unloading (1 - beta) x, for couplers whose friction is a ratio ``beta`` of a mean curve
+    unloading (1 - beta) x, plus the viscous term c_v x rate where engaged, for couplers whose friction is a ratio ``beta`` of a mean curve
     (the draw gear of the UIC couplings on the tension side with the buffers apart, the
     DAC's draft gears both ways)."""
     if "beta" not in cls.RUNTIME:
@@ -185,14 +189,18 @@ def _specified(cls, p, d) -> tuple[dict | None, np.ndarray | None]:
     if "e" in q and (np.min(d) < 0.0):        # UIC: buffers in contact: not the draw gear's loop
         return None, None
     f = cls.function(_law(True))
-    ns = len(cls.STATES)
-    mean = np.array([float(f(x, 0.0, np.zeros(ns), p)[0]) for x in d])
+    phys = dict(zip(cls.RUNTIME, p))
+    # the mean curve: no rate, the friction element unloaded (its anchor at the deflection)
+    mean = np.array([float(f(x, 0.0, np.array(cls.initial_states(phys, float(x)), dtype=float), p)[0]) for x in d])
     beta = q["beta"]
     dm = 0.5 * (mean[1:] + mean[:-1])
     dx = np.diff(d)
     load = dm * dx > 0
-    w_in = float(((1 + beta) * dm * dx)[load].sum())
-    w_out = float(-((1 - beta) * dm * dx)[~load].sum())
+    # the catalogue's small viscous term c_v acts where the gear is engaged (and is part of
+    # the specification): + c_v |rate| |d delta| on both branches
+    visc = q.get("c_v", 0.0) * np.abs(dx) * np.abs(dx) / np.maximum(np.diff(t), 1e-300) * (dm != 0)
+    w_in = float(((1 + beta) * np.abs(dm * dx) + visc)[load].sum())
+    w_out = float(((1 - beta) * np.abs(dm * dx) - visc)[~load].sum())
     return ({"input_J": w_in, "returned_J": w_out, "dissipated_J": w_in - w_out,
              "ratio": (w_in - w_out) / w_in if w_in > 0 else float("nan"), "beta": beta}, mean)
 
@@ -275,14 +283,18 @@ def impact(entry, mass: float, speed: float, other_mass: float | None = None, st
     k3, _ = rhs(x + h / 2 * k2)
     k4, _ = rhs(x + h * k3)
     x1 = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    proj = cls.projection(_law(exact))
+    if proj is not None and ns:
+        x1 = ca.vertcat(x1[:2], proj(x1[0], x1[2:2 + ns], P))
     _, F1 = rhs(x1)
     run = ca.Function("rig_impact_step", [X, h, P], [ca.vertcat(x1, F1)]).mapaccum("rig_impact", n)
-    x0 = np.concatenate([[0.0, -speed], np.zeros(ns), [0.0]])
+    s0 = np.array(cls.initial_states(dict(entry.params), 0.0), dtype=float)
+    x0 = np.concatenate([[0.0, -speed], s0, [0.0]])
     out = np.array(run(x0, step, p))
     t = np.arange(n + 1) * step
     d = np.concatenate([[0.0], out[0]])
     dd = np.concatenate([[-speed], out[1]])
-    F = np.concatenate([[float(f(0.0, -speed, np.zeros(ns), p)[0])], out[2 + ns]])
+    F = np.concatenate([[float(f(0.0, -speed, s0, p)[0])], out[2 + ns]])
     return ImpactResult(entry.name, mass, other_mass, speed, t, d, dd, F)
 
 

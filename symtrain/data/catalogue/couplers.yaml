@@ -21,7 +21,8 @@ uic_screw:
     drawgear_end_stiffness: {value: 50 MN/m,   source: "[D] physics.md 2.2"}
     screw_stiffness:       {value: 40 MN/m,    source: "[D] physics.md 2.2 (30-60 MN/m)"}
     drawgear_hysteresis:   {value: 0.2,        source: "[D] physics.md 2.2 (0.2-0.3)"}
-    drawgear_hysteresis_speed: {value: 0.05 m/s, source: "[D] below this relative speed the friction hysteresis acts as a damper; smaller values make it the stiffest mode of the chain"}
+    drawgear_hysteresis_speed: {value: 0.05 m/s, source: "[D] smooth variant only (gradients): below this relative speed the friction acts as a damper"}
+    drawgear_lock_stiffness: {value: 300 MN/m, source: "[D] stick stiffness of the draw gear's friction element (wedges locked): the friction force reverses over 2 beta F / k (0.2 mm at 150 kN); exact variant only"}
     drawgear_damping:      {value: 20 kN.s/m,  source: "[D] small viscous term"}
     pretension:            {value: 0 kN,       source: "[D] loosely coupled freight train"}
     slack:                 {value: 10 mm,      source: "[D] physics.md 2.2 (5-20 mm)"}
@@ -71,6 +72,7 @@ uic_static:
     screw_stiffness:       {value: 40 MN/m,    source: "[D] as uic_screw"}
     drawgear_hysteresis:   {value: 0,          source: "no rate dependence"}
     drawgear_hysteresis_speed: {value: 0.01 m/s, source: "unused"}
+    drawgear_lock_stiffness: {value: 300 MN/m, source: "unused (beta = 0)"}
     drawgear_damping:      {value: 40 kN.s/m,  source: "[D] small viscous term"}
     pretension:            {value: 0 kN,       source: "[D]"}
     slack:                 {value: 10 mm,      source: "[D]"}
@@ -91,6 +93,7 @@ uic_static_buffers:
     screw_stiffness:       {value: 40 MN/m,    source: "[D] as uic_screw"}
     drawgear_hysteresis:   {value: 0.2,        source: "[D] as uic_screw"}
     drawgear_hysteresis_speed: {value: 0.05 m/s, source: "[D] as uic_screw"}
+    drawgear_lock_stiffness: {value: 300 MN/m, source: "[D] as uic_screw"}
     drawgear_damping:      {value: 20 kN.s/m,  source: "[D] as uic_screw (also the buffers' small viscous term)"}
     pretension:            {value: 0 kN,       source: "[D]"}
     slack:                 {value: 10 mm,      source: "[D]"}
@@ -116,6 +119,7 @@ dac:
     draftgear_stroke:           {value: 55 mm,     source: "[D] physics.md 2.3 (50-60 mm)"}
     draftgear_end_stiffness:    {value: 100 MN/m,  source: "[D]"}
     unloading_ratio:            {value: 0.6,       source: "[D] physics.md 2.3 (0.5-0.7)"}
-    hysteresis_speed:           {value: 0.01 m/s,  source: "[D]"}
+    hysteresis_speed:           {value: 0.01 m/s,  source: "[D] smooth variant only (gradients)"}
+    lock_stiffness:             {value: 1000 MN/m, source: "[D] stick stiffness of the draft gears' friction element: the friction force reverses over 2 beta F / k (0.2 mm at 400 kN); exact variant only"}
     damping:                    {value: 20 kN.s/m, source: "[D]"}
     breaking_load:              {value: 1000 kN,   source: "[D/L] physics.md 2.3"}
