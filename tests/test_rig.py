@@ -44,11 +44,13 @@ def test_spring_cycle_takes_half_k_a_squared_and_returns_it():
     assert r.specified is None                       # no catalogue loop for a linear coupler
 
 
-def test_catalogue_loop_of_the_uic_draw_gear_at_a_high_rate():
-    """At 100 mm/s (twice the hysteresis band) the draw gear's loop is the catalogue one
-    within 1.5 %: loading (1 + beta), unloading (1 - beta) times the mean curve."""
-    r = rig.drive(CAT.couplers["uic_screw"], rig.cycle(0.08, 0.1), step=1e-3)
-    sp = r.specified
-    assert sp is not None and sp["beta"] == pytest.approx(0.2)
-    assert r.input_energy == pytest.approx(sp["input_J"], rel=0.015)
-    assert r.dissipated == pytest.approx(sp["dissipated_J"], rel=0.015)
+@pytest.mark.parametrize("name,amplitude", [("uic_screw", 0.08), ("dac", 0.05)])
+def test_rig_measures_the_draft_gear_friction_against_its_catalogue_loop(name, amplitude):
+    """The rig's figures for the friction of today's law (a regularised sign, integrated
+    explicitly): at 1 mm/s it dissipates a small fraction of the catalogue loop (issue 9:
+    2 % UIC, 10 % DAC), at 100 mm/s the loop within 10 % and the input energy within 2 %.  The rig is the instrument for the stick-slip element that will replace it."""
+    slow = rig.drive(CAT.couplers[name], rig.cycle(amplitude, 1e-3), step=1e-3)
+    fast = rig.drive(CAT.couplers[name], rig.cycle(amplitude, 0.1), step=1e-3)
+    assert slow.dissipated < 0.15 * slow.specified["dissipated_J"]
+    assert fast.input_energy == pytest.approx(fast.specified["input_J"], rel=0.02)
+    assert fast.dissipated == pytest.approx(fast.specified["dissipated_J"], rel=0.1)

@@ -170,13 +170,13 @@ def drive(entry, history, step: float = 1e-3, exact: bool = True) -> RigResult:
     F0 = float(f(d[0], dd[0], np.zeros(ns), p)[0])
     F = np.concatenate([[F0], out[ns, :]])
     rate = np.concatenate([[dd[0]], dd])
-    spec, mean = _specified(cls, p, d)
+    spec, mean = _specified(cls, p, t, d)
     return RigResult(entry.name, entry.kind, exact, t, d, rate, F, spec, mean)
 
 
-def _specified(cls, p, d) -> tuple[dict | None, np.ndarray | None]:
+def _specified(cls, p, t, d) -> tuple[dict | None, np.ndarray | None]:
     """The catalogue loop along the same deflections: loading (1 + beta) x the mean curve,
-    unloading (1 - beta) x, for couplers whose friction is a ratio ``beta`` of a mean curve
+    unloading (1 - beta) x, plus the viscous term c_v x rate where engaged, for couplers whose friction is a ratio ``beta`` of a mean curve
     (the draw gear of the UIC couplings on the tension side with the buffers apart, the
     DAC's draft gears both ways)."""
     if "beta" not in cls.RUNTIME:
@@ -191,8 +191,11 @@ def _specified(cls, p, d) -> tuple[dict | None, np.ndarray | None]:
     dm = 0.5 * (mean[1:] + mean[:-1])
     dx = np.diff(d)
     load = dm * dx > 0
-    w_in = float(((1 + beta) * dm * dx)[load].sum())
-    w_out = float(-((1 - beta) * dm * dx)[~load].sum())
+    # the catalogue's small viscous term c_v acts where the gear is engaged (and is part of
+    # the specification): + c_v |rate| |d delta| on both branches
+    visc = q.get("c_v", 0.0) * dx * dx / np.maximum(np.diff(t), 1e-300) * (dm != 0)
+    w_in = float(((1 + beta) * np.abs(dm * dx) + visc)[load].sum())
+    w_out = float(((1 - beta) * np.abs(dm * dx) - visc)[~load].sum())
     return ({"input_J": w_in, "returned_J": w_out, "dissipated_J": w_in - w_out,
              "ratio": (w_in - w_out) / w_in if w_in > 0 else float("nan"), "beta": beta}, mean)
 
