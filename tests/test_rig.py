@@ -44,31 +44,22 @@ def test_spring_cycle_takes_half_k_a_squared_and_returns_it():
     assert r.specified is None                       # no catalogue loop for a linear coupler
 
 
-def test_catalogue_loop_of_the_uic_draw_gear_at_a_high_rate():
-    """At 100 mm/s (twice the hysteresis band) the draw gear's loop is the catalogue one
-    within 1.5 %: loading (1 + beta), unloading (1 - beta) times the mean curve."""
-    r = rig.drive(CAT.couplers["uic_screw"], rig.cycle(0.08, 0.1), step=1e-3)
-    sp = r.specified
-    assert sp is not None and sp["beta"] == pytest.approx(0.2)
-    assert r.input_energy == pytest.approx(sp["input_J"], rel=0.015)
-    assert r.dissipated == pytest.approx(sp["dissipated_J"], rel=0.015)
-
-
 @pytest.mark.parametrize("name,amplitude", [("uic_screw", 0.08), ("dac", 0.05)])
 @pytest.mark.parametrize("rate", [1e-3, 0.1])
 def test_quasi_static_loop_is_the_catalogue_loop_at_every_rate(name, amplitude, rate):
     """Issue 9: with the stick-slip friction element the draw gear (UIC) and the draft
     gears (DAC) dissipate the specified loop area and take the specified input energy within
-    1 %, at 1 mm/s as at 100 mm/s (the regularised sign of the smooth variant gave 2 % (UIC)
-    and 10 % (DAC) of the loop at 1 mm/s)."""
+    1 %, at 1 mm/s as at 100 mm/s (the regularised sign they replace gave 2 % (UIC) and 10 %
+    (DAC) of the loop at 1 mm/s)."""
     r = rig.drive(CAT.couplers[name], rig.cycle(amplitude, rate), step=min(1e-3, 1e-4 / rate))
     sp = r.specified
     assert r.input_energy == pytest.approx(sp["input_J"], rel=0.01)
     assert r.dissipated == pytest.approx(sp["dissipated_J"], rel=0.01)
-    # the smooth variant (gradients) keeps its viscous band: at 1 mm/s it is a damper
+    # the smooth variant (gradients: the same element with smooth clips) is within 2 %
     if rate == 1e-3:
         smooth = rig.drive(CAT.couplers[name], rig.cycle(amplitude, rate), step=1e-3, exact=False)
-        assert smooth.dissipated < 0.25 * sp["dissipated_J"]
+        assert smooth.dissipated == pytest.approx(r.dissipated, rel=0.02)
+        assert smooth.input_energy == pytest.approx(r.input_energy, rel=0.02)
 
 
 @pytest.mark.parametrize("name,hold", [("uic_screw", 0.05), ("dac", 0.03)])

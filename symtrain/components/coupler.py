@@ -92,8 +92,6 @@ _DRAW = (
     positive("screw_stiffness", "stiffness", "k_sc: screw coupling and links"),
     Param("drawgear_hysteresis", "ratio", "beta: friction limit per unit of the mean curve F_el of the other "
           "draw-gear values: loading (1 + beta) F_el, unloading (1 - beta) F_el, sticking in between"),
-    positive("drawgear_hysteresis_speed", "speed", "v_h: switching speed of the smooth variant's regularised "
-             "friction (the exact variant has none)"),
     positive("drawgear_lock_stiffness", "stiffness", "k_t: stick stiffness of the friction element (exact "
              "variant): the friction force reverses over 2 beta F / k_t"),
     Param("drawgear_damping", "damping", "c_v: small viscous damping of the draw path"),
@@ -160,38 +158,45 @@ FRICTION_ANCHOR = State("friction_anchor", "m", 1e-2, "deflection at which the d
                         "element is unloaded (Jenkins element; exact variant)")
 
 
-def gear_friction(law: Law, delta, ddelta, z, F_mean, beta, k_t, v_h):
+FRICTION_SMOOTHING = 1e2    # [N] width of the smooth variant's clips of the friction force
+
+
+def _clip(law: Law, x, lim):
+    """clip(x, -lim, lim) (``lim >= 0``) from the law's ramps: exact, or smooth over
+    :data:`FRICTION_SMOOTHING` newtons."""
+    if not law.smooth:
+        return ca.fmin(ca.fmax(x, -lim), lim)
+    return x - law.ramp(x - lim, FRICTION_SMOOTHING) + law.ramp(-lim - x, FRICTION_SMOOTHING)
+
+
+def gear_friction(law: Law, delta, z, F_mean, beta, k_t):
     """Friction force of a draw/draft gear [N] whose limit is ``beta F_mean`` (``F_mean >= 0``:
-    the magnitude of the gear's mean curve).
+    the magnitude of the gear's mean curve): a Jenkins element (stick spring ``k_t`` in
+    series with a Coulomb slider),
 
-    Exact variant: a Jenkins element (stick spring ``k_t`` in series with a Coulomb
-    slider), :math:`F_f = \\mathrm{clip}(k_t (\\delta - z), -\\beta F_{mean}, \\beta F_{mean})`,
-    with the anchor ``z`` held over the step and updated after it by the return mapping
-    :func:`friction_anchor_next`: the element sticks exactly (no creep, no viscous band)
-    while the force it must carry is below the limit and slides at the limit otherwise,
-    at any rate.  Smooth variant (gradients): :math:`\\beta F_{mean} \\sigma(\\dot\\delta / v_h)`,
-    a regularised sign that acts as a damper below ``v_h`` (the difference is measured in
-    tests/test_rig.py)."""
-    if law.smooth:
-        return beta * F_mean * law.sgn(ddelta, v_h)
-    lim = beta * F_mean
-    return ca.fmin(ca.fmax(k_t * (delta - z), -lim), lim)
+    .. math:: F_f = \\mathrm{clip}(k_t (\\delta - z), -\\beta F_{mean}, \\beta F_{mean})
+
+    with the anchor ``z`` held over the step and moved after it by the return mapping
+    :func:`friction_anchor_next`.  So the element sticks exactly (no creep, no viscous band)
+    while the force it must carry is below the limit and slides at the limit otherwise, at
+    any rate; the force reverses over a travel of :math:`2 \\beta F_{mean} / k_t`.  The
+    smooth variant (gradients) has the same element with the clips smoothed over 100 N."""
+    return _clip(law, k_t * (delta - z), beta * F_mean)
 
 
-def friction_anchor_next(delta, z, F_mean, beta, k_t):
+def friction_anchor_next(law: Law, delta, z, F_mean, beta, k_t):
     """Return mapping of the Jenkins element at the end of a step: the anchor moves so that
     the stick spring carries exactly the (clipped) friction force (backward Euler of the
     slider: exact and unconditionally stable)."""
-    lim = beta * F_mean
-    return delta - ca.fmin(ca.fmax(k_t * (delta - z), -lim), lim) / k_t
+    return delta - _clip(law, k_t * (delta - z), beta * F_mean) / k_t
 
 
-def _anchor_projection(kind: str, runtime: tuple, n_states: int, mean) -> ca.Function:
+def _anchor_projection(law: Law, kind: str, runtime: tuple, n_states: int, mean) -> ca.Function:
     """``project(delta, s, p) -> s_next``: the last state (the friction anchor) by the return
     mapping with the mean curve ``mean(delta, q)``, the others unchanged."""
     delta, s, p = ca.SX.sym("delta"), ca.SX.sym("s", n_states), ca.SX.sym("p", len(runtime))
     q = dict(zip(runtime, ca.vertsplit(p)))
-    z = friction_anchor_next(delta, s[n_states - 1], mean(delta, q), q["beta"], q["k_t"])
+    z = friction_anchor_next(law, delta, s[n_states - 1], mean(delta, q), q["beta"], q["k_t"])
     kept = [s[i] for i in range(n_states - 1)]
     return ca.Function(f"{kind}_project", [delta, s, p], [ca.vertcat(*kept, z)],
                        ["delta", "s", "p"], ["s_next"])
@@ -244,8 +249,8 @@ class BufferScrewCoupler(Coupler):
         F_{draw} = F_{pwl}(y) + F_f + c_v \\dot y H(y)
 
     with the friction :math:`F_f` of a Jenkins element limited to :math:`\\beta F_{pwl}(y)`
-    (:func:`gear_friction`: sticks exactly below the limit; the smooth variant is
-    :math:`\\beta F_{pwl} \\sigma(\\dot y / v_h)`).  Coupler force :math:`F = F_{draw} - 2 F_{buf}` [N], positive in tension.  With a
+    (:func:`gear_friction`: sticks exactly below the limit, slides at it).  Coupler force
+    :math:`F = F_{draw} - 2 F_{buf}` [N], positive in tension.  With a
     screw pre-tension :math:`F_0` the engagement offset :math:`e < 0` makes buffers and
     draw gear pre-loaded against each other at rest; when the vehicles separate far enough
     to offset the pre-tension the buffer force vanishes (paper, "Couplers").
@@ -257,12 +262,12 @@ class BufferScrewCoupler(Coupler):
               State("buffer_maxwell2", "N", 1e4, "force of the slow Maxwell element, per buffer"),
               FRICTION_ANCHOR)
     RUNTIME = ("F_p", "inv_x_p", "k_s", "k1", "inv_tau1", "k2", "inv_tau2", "mu_tan", "v_f", "s_max", "k_end",
-               "dk1", "dk2", "dk3", "dy1", "dy2", "beta", "v_h", "c_v", "e", "k_t")
+               "dk1", "dk2", "dk3", "dy1", "dy2", "beta", "c_v", "e", "k_t")
 
     @classmethod
     def pack(cls, phys: dict) -> np.ndarray:
         d = dict(_static_runtime(phys), **_maxwell_runtime(phys), beta=phys["drawgear_hysteresis"],
-                 v_h=phys["drawgear_hysteresis_speed"], k_t=phys["drawgear_lock_stiffness"])
+                 k_t=phys["drawgear_lock_stiffness"])
         return vector(cls.RUNTIME, d)
 
     @staticmethod
@@ -272,9 +277,7 @@ class BufferScrewCoupler(Coupler):
 
     @classmethod
     def projection(cls, law: Law):
-        if law.smooth:
-            return None
-        return _anchor_projection(cls.KIND, cls.RUNTIME, len(cls.STATES), lambda d, q: cls._draw_mean(law, d, q))
+        return _anchor_projection(law, cls.KIND, cls.RUNTIME, len(cls.STATES), lambda d, q: cls._draw_mean(law, d, q))
 
     @classmethod
     def rest_deflection(cls, phys: dict) -> float:
@@ -290,7 +293,7 @@ class BufferScrewCoupler(Coupler):
         F_buf, s_dot = _maxwell_buffers(law, delta, ddelta, s, q)
         y = delta - q["e"]
         F_pwl = cls._draw_mean(law, delta, q)
-        F_draw = (F_pwl + gear_friction(law, delta, ddelta, s[2], F_pwl, q["beta"], q["k_t"], q["v_h"])
+        F_draw = (F_pwl + gear_friction(law, delta, s[2], F_pwl, q["beta"], q["k_t"])
                   + q["c_v"] * ddelta * law.step(y))
         F = F_draw - 2 * F_buf
         return ca.Function(cls.KIND, [delta, ddelta, s, p], [F, ca.vertcat(s_dot, 0)],
@@ -333,21 +336,19 @@ class StaticBufferCoupler(Coupler):
     PARAMS = _STATIC_BUFFER + _DRAW
     STATES = (FRICTION_ANCHOR,)
     RUNTIME = ("F_p", "inv_x_p", "k_s", "s_max", "k_end", "dk1", "dk2", "dk3", "dy1", "dy2", "c_v", "e",
-               "beta", "v_h", "k_t")
+               "beta", "k_t")
 
     @classmethod
     def pack(cls, phys: dict) -> np.ndarray:
         return vector(cls.RUNTIME, dict(_static_runtime(phys), beta=phys["drawgear_hysteresis"],
-                                        v_h=phys["drawgear_hysteresis_speed"], k_t=phys["drawgear_lock_stiffness"]))
+                                        k_t=phys["drawgear_lock_stiffness"]))
 
     rest_deflection = BufferScrewCoupler.rest_deflection
     _draw_mean = BufferScrewCoupler._draw_mean
 
     @classmethod
     def projection(cls, law: Law):
-        if law.smooth:
-            return None
-        return _anchor_projection(cls.KIND, cls.RUNTIME, len(cls.STATES), lambda d, q: cls._draw_mean(law, d, q))
+        return _anchor_projection(law, cls.KIND, cls.RUNTIME, len(cls.STATES), lambda d, q: cls._draw_mean(law, d, q))
 
     @classmethod
     def function(cls, law: Law) -> ca.Function:
@@ -358,7 +359,7 @@ class StaticBufferCoupler(Coupler):
         F_buf2, contact = _static_buffers(law, delta, q)
         y = delta - q["e"]
         F_pwl = cls._draw_mean(law, delta, q)
-        F_draw = (F_pwl + gear_friction(law, delta, ddelta, s[0], F_pwl, q["beta"], q["k_t"], q["v_h"])
+        F_draw = (F_pwl + gear_friction(law, delta, s[0], F_pwl, q["beta"], q["k_t"])
                   + q["c_v"] * ddelta * law.step(y))
         F = F_draw - F_buf2 + q["c_v"] * ddelta * contact
         return ca.Function(cls.KIND, [delta, ddelta, s, p], [F, ca.SX.zeros(1)],
@@ -399,8 +400,7 @@ class StaticCoupler(StaticBufferCoupler):
 
     @classmethod
     def pack(cls, phys: dict) -> np.ndarray:
-        return vector(cls.RUNTIME, dict(_static_runtime(phys), beta=0.0, v_h=phys["drawgear_hysteresis_speed"],
-                                        k_t=phys["drawgear_lock_stiffness"]))
+        return vector(cls.RUNTIME, dict(_static_runtime(phys), beta=0.0, k_t=phys["drawgear_lock_stiffness"]))
 
 
 @register_coupler
@@ -547,7 +547,7 @@ class DigitalAutomaticCoupler(Coupler):
             + (k_{end} - k_b)(y - s)^+
 
     with the friction :math:`F_f` limited to :math:`\\beta F_{mag}` (:func:`gear_friction`: a
-    Jenkins element, exact; smooth variant :math:`\\beta F_{mag} \\sigma(\\dot\\delta / v_h)`).
+    Jenkins element that sticks exactly below the limit and slides at it).
 
     :math:`\\beta = (1 - r)/(1 + r)` from the unloading/loading force ratio r of the elastomer.
     The same law acts in tension and compression (symmetric draft gears).
@@ -567,13 +567,12 @@ class DigitalAutomaticCoupler(Coupler):
         positive("draftgear_stroke", "length", "s: stroke before the end stop"),
         positive("draftgear_end_stiffness", "stiffness", "k_end: end stop"),
         Param("unloading_ratio", "ratio", "r: unloading/loading force ratio", maximum=1.0),
-        positive("hysteresis_speed", "speed", "v_h: switching speed of the smooth variant's regularised friction"),
         positive("lock_stiffness", "stiffness", "k_t: stick stiffness of the friction element (exact variant)"),
         Param("damping", "damping", "c_v: small viscous term"),
         Param("breaking_load", "force", "tension strength (flag only)"),
     )
     STATES = (FRICTION_ANCHOR,)
-    RUNTIME = ("g", "F_pre", "inv_y_p", "ka", "kb", "yk", "s", "k_end", "beta", "v_h", "c_v", "k_t")
+    RUNTIME = ("g", "F_pre", "inv_y_p", "ka", "kb", "yk", "s", "k_end", "beta", "c_v", "k_t")
 
     @classmethod
     def pack(cls, phys: dict) -> np.ndarray:
@@ -582,7 +581,7 @@ class DigitalAutomaticCoupler(Coupler):
                  ka=phys["draftgear_stiffness_initial"], kb=phys["draftgear_stiffness_final"],
                  yk=phys["draftgear_knee"], s=phys["draftgear_stroke"],
                  k_end=phys["draftgear_end_stiffness"], beta=(1 - r) / (1 + r),
-                 v_h=phys["hysteresis_speed"], c_v=phys["damping"], k_t=phys["lock_stiffness"])
+                 c_v=phys["damping"], k_t=phys["lock_stiffness"])
         return vector(cls.RUNTIME, d)
 
     @staticmethod
@@ -596,9 +595,7 @@ class DigitalAutomaticCoupler(Coupler):
 
     @classmethod
     def projection(cls, law: Law):
-        if law.smooth:
-            return None
-        return _anchor_projection(cls.KIND, cls.RUNTIME, len(cls.STATES), lambda d, q: cls._magnitude(law, d, q)[1])
+        return _anchor_projection(law, cls.KIND, cls.RUNTIME, len(cls.STATES), lambda d, q: cls._magnitude(law, d, q)[1])
 
     @classmethod
     def function(cls, law: Law) -> ca.Function:
@@ -608,7 +605,7 @@ class DigitalAutomaticCoupler(Coupler):
         q = dict(zip(cls.RUNTIME, ca.vertsplit(p)))
         sgn, F_mag = cls._magnitude(law, delta, q)
         y = law.absv(delta) - q["g"]
-        F = (sgn * F_mag + gear_friction(law, delta, ddelta, s[0], F_mag, q["beta"], q["k_t"], q["v_h"])
+        F = (sgn * F_mag + gear_friction(law, delta, s[0], F_mag, q["beta"], q["k_t"])
              + q["c_v"] * ddelta * law.step(y))
         return ca.Function(cls.KIND, [delta, ddelta, s, p], [F, ca.SX.zeros(1)],
                            ["delta", "ddelta", "s", "p"], ["F", "s_dot"])

@@ -198,7 +198,7 @@ def _specified(cls, p, t, d) -> tuple[dict | None, np.ndarray | None]:
     load = dm * dx > 0
     # the catalogue's small viscous term c_v acts where the gear is engaged (and is part of
     # the specification): + c_v |rate| |d delta| on both branches
-    visc = q.get("c_v", 0.0) * np.abs(dx) * np.abs(dx) / np.maximum(np.diff(t), 1e-300) * (dm != 0)
+    visc = q.get("c_v", 0.0) * dx * dx / np.maximum(np.diff(t), 1e-300) * (dm != 0)
     w_in = float(((1 + beta) * np.abs(dm * dx) + visc)[load].sum())
     w_out = float(((1 - beta) * np.abs(dm * dx) - visc)[~load].sum())
     return ({"input_J": w_in, "returned_J": w_out, "dissipated_J": w_in - w_out,
