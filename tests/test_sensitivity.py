@@ -38,7 +38,8 @@ def test_payload_gradient_matches_central_differences(quantity):
     scale = np.max(np.abs(s.dJ_dpayload))
     assert scale > 0 and np.all(s.dJ_dpayload[list(tr.locos)] == 0)
     for k in (1, 4, 8):
-        dp = 1.0     # [kg]: the smooth contact laws are sharp (0.1 mm), larger steps truncate
+        dp = 0.1     # [kg]: the smooth laws are sharp (contacts 0.1 mm, the draw-gear friction
+        #              element's stick spring ~3 um over its 1 kN clip): 1 kg steps truncate (2e-3)
         pp, pm = pay.copy(), pay.copy()
         pp[k] += dp
         pm[k] -= dp
@@ -100,5 +101,7 @@ def test_gradient_payload_distribution_lowers_the_exact_peak():
     cap = np.array([0.0 if v.is_loco else v.type.params["capacity"] for v in tr.vehicles])
     assert r.payload.sum() == pytest.approx(sum(v.payload for v in tr.vehicles), rel=1e-9)
     assert np.all(r.payload >= -1e-9) and np.all(r.payload <= cap + 1e-6)
-    assert r.J_after < r.J_before and r.exact_after < 0.97 * r.exact_before
+    # (at least -3 % with the regularised-sign friction, -2.4 % with the stick-slip element, whose
+    # locked draft gears transmit more of the start's pull)
+    assert r.J_after < r.J_before and r.exact_after < 0.98 * r.exact_before
 

@@ -158,7 +158,7 @@ FRICTION_ANCHOR = State("friction_anchor", "m", 1e-2, "deflection at which the d
                         "element is unloaded (Jenkins element; exact variant)")
 
 
-FRICTION_SMOOTHING = 1e2    # [N] width of the smooth variant's clips of the friction force
+FRICTION_SMOOTHING = 1e3    # [N] width of the smooth variant's clips of the friction force
 
 
 def _clip(law: Law, x, lim):
@@ -180,7 +180,7 @@ def gear_friction(law: Law, delta, z, F_mean, beta, k_t):
     :func:`friction_anchor_next`.  So the element sticks exactly (no creep, no viscous band)
     while the force it must carry is below the limit and slides at the limit otherwise, at
     any rate; the force reverses over a travel of :math:`2 \\beta F_{mean} / k_t`.  The
-    smooth variant (gradients) has the same element with the clips smoothed over 100 N."""
+    smooth variant (gradients) has the same element with the clips smoothed over 1 kN."""
     return _clip(law, k_t * (delta - z), beta * F_mean)
 
 

@@ -294,7 +294,7 @@ class _Transcription:
         sn, vn = ca.MX.sym("s", 1, K + 1), ca.MX.sym("v", 1, K + 1)      # scaled decisions
         s, v = S_SCALE * sn, V_SCALE * vn
         dT, dC = ca.MX.sym("dT", nC, K + 1), ca.MX.sym("dC", nC, K + 1)
-        dv, ds = ca.MX.sym("dv", 1, K + 1), ca.MX.sym("ds")
+        dv, ds, dvT = ca.MX.sym("dv", 1, K + 1), ca.MX.sym("ds"), ca.MX.sym("dvT")
         s0 = ca.MX.sym("s0")
         Un = ca.mtimes(U, ca.DM(W.T))                       # (nG, K+1)
         lim = ca.MX.sym("lim", 3)
@@ -310,7 +310,7 @@ class _Transcription:
         g = [ca.vec(defect[0, :]) / 10.0, ca.vec(defect[1, :]),
              ca.vec(gT), ca.vec(gC),
              ca.vec(v + dv - vl), ca.vec(adh) / 1e5, ca.vec(dU),
-             (s[0, -1] + ds - s0 - prob.distance) / 100.0, v[0, -1] + dv[0, -1]]
+             (s[0, -1] + ds - s0 - prob.distance) / 100.0, v[0, -1] + dvT]
         inf = np.inf
         du_max = prob.rate_max * (self.tk[1] - self.tk[0])
         self.lbg = np.concatenate([np.zeros(2 * K), np.full(2 * (K + 1), -inf),
@@ -322,7 +322,7 @@ class _Transcription:
         ng = [K, K, K + 1, K + 1, K + 1, model.nL * (K + 1), nG * (M - 1), 1, 1]
         assert sum(ng) == len(self.lbg)
         x = ca.vertcat(ca.vec(U), ca.vec(sn), ca.vec(vn))
-        p = ca.vertcat(ca.vec(dT), ca.vec(dC), ca.vec(dv), ds, s0, lim)
+        p = ca.vertcat(ca.vec(dT), ca.vec(dC), ca.vec(dv), ds, dvT, s0, lim)
         self.shapes = dict(nG=nG, M=M, K=K, nC=nC, N=N)
         self.solver = ca.nlpsol("route", "ipopt", {"x": x, "f": f, "g": ca.vertcat(*g), "p": p},
                                 {"expand": EXPAND, "print_time": False,
@@ -439,14 +439,14 @@ def quasi_static(prob: RouteProblem, log=None) -> RouteSolution:
     U_g[:, 0] = 0.0
     xg = np.concatenate([U_g.ravel(order="F"), s_g / S_SCALE, v_g / V_SCALE])
     lbx, ubx = tp.bounds(x0[lead], v0)
-    mods = dict(dT=np.zeros((nC, K1)), dC=np.zeros((nC, K1)), dv=np.zeros(K1), ds=0.0)
+    mods = dict(dT=np.zeros((nC, K1)), dC=np.zeros((nC, K1)), dv=np.zeros(K1), ds=0.0, dvT=0.0)
     setup = time.perf_counter() - t_setup
     hist, iters, t_solve, t_play = [], 0, 0.0, 0.0
     lam = {}
     sol = None
     for rnd in range(prob.corrections + 1):
         p = np.concatenate([mods["dT"].ravel(order="F"), mods["dC"].ravel(order="F"), mods["dv"],
-                            [mods["ds"], x0[lead], prob.tension_max, prob.compression_max, prob.rho]])
+                            [mods["ds"], mods["dvT"], x0[lead], prob.tension_max, prob.compression_max, prob.rho]])
         t0 = time.perf_counter()
         r = tp.solver(x0=xg, p=p, lbx=lbx, ubx=ubx, lbg=tp.lbg, ubg=tp.ubg, **lam)
         t_solve += time.perf_counter() - t0
@@ -480,8 +480,10 @@ def quasi_static(prob: RouteProblem, log=None) -> RouteSolution:
         if ok and agree and rnd > 0:
             break
         # modifiers: what the exact dynamics add to the quasi-static plan around each node
+        # (the speed limit takes the window's largest speed; the stop, the final speed)
         mods = dict(dT=Fmax.T - F_qs, dC=F_qs - Fmin.T, dv=vmax - v,
-                    ds=float(pb["x_lead"][-1] - pb["x_lead"][0] - (s[-1] - s[0])))
+                    ds=float(pb["x_lead"][-1] - pb["x_lead"][0] - (s[-1] - s[0])),
+                    dvT=float(pb["v_lead"][-1] - v[-1]))
     U, s, v, F_tens, F_comp, E, pb, st = sol
     return RouteSolution(tp.tk, U.T, tp.names, tp.t, s, v, F_tens.T, F_comp.T, E, pb, hist,
                          bool(st.get("success", False)) and len(hist) <= prob.corrections + 1,
