@@ -55,11 +55,13 @@ def test_quasi_static_loop_is_the_catalogue_loop_at_every_rate(name, amplitude, 
     sp = r.specified
     assert r.input_energy == pytest.approx(sp["input_J"], rel=0.01)
     assert r.dissipated == pytest.approx(sp["dissipated_J"], rel=0.01)
-    # the smooth variant (gradients: the same element with smooth clips) is within 2 %
+    # the smooth variant (gradients: the same element, clips smoothed over 1 kN, so it slides
+    # ~0.5 kN below the limit): measured 6 % (UIC) and 1 % (DAC) less loop at 1 mm/s
     if rate == 1e-3:
         smooth = rig.drive(CAT.couplers[name], rig.cycle(amplitude, rate), step=1e-3, exact=False)
-        assert smooth.dissipated == pytest.approx(r.dissipated, rel=0.02)
-        assert smooth.input_energy == pytest.approx(r.input_energy, rel=0.02)
+        assert smooth.dissipated == pytest.approx(r.dissipated, rel=0.08)
+        assert smooth.dissipated < r.dissipated
+        assert smooth.input_energy == pytest.approx(r.input_energy, rel=0.03)
 
 
 @pytest.mark.parametrize("name,hold", [("uic_screw", 0.05), ("dac", 0.03)])

@@ -163,7 +163,8 @@ FRICTION_SMOOTHING = 1e3    # [N] width of the smooth variant's clips of the fri
 
 def _clip(law: Law, x, lim):
     """clip(x, -lim, lim) (``lim >= 0``) from the law's ramps: exact, or smooth over
-    :data:`FRICTION_SMOOTHING` newtons."""
+    :data:`FRICTION_SMOOTHING` newtons (a width relative to the limit, 1 %, made the
+    optimal-control NLP stall: the low-load clips are then too sharp)."""
     if not law.smooth:
         return ca.fmin(ca.fmax(x, -lim), lim)
     return x - law.ramp(x - lim, FRICTION_SMOOTHING) + law.ramp(-lim - x, FRICTION_SMOOTHING)
@@ -180,7 +181,8 @@ def gear_friction(law: Law, delta, z, F_mean, beta, k_t):
     :func:`friction_anchor_next`.  So the element sticks exactly (no creep, no viscous band)
     while the force it must carry is below the limit and slides at the limit otherwise, at
     any rate; the force reverses over a travel of :math:`2 \\beta F_{mean} / k_t`.  The
-    smooth variant (gradients) has the same element with the clips smoothed over 1 kN."""
+    smooth variant (gradients) has the same element with the clips smoothed over 1 kN
+    (it slides about 0.5 kN below the limit: the UIC loop at 1 mm/s is 6 % smaller)."""
     return _clip(law, k_t * (delta - z), beta * F_mean)
 
 
