@@ -25,8 +25,9 @@ def phys(name, **over):
 
 
 def coupler_force(cls, ph, delta, ddelta=0.0, s=None, law=EXACT):
+    """Force and state rates; states default to relaxed, a friction element unloaded."""
     f = cls.function(law)
-    s = np.zeros(len(cls.STATES)) if s is None else s
+    s = np.array(cls.initial_states(ph, delta), dtype=float) if s is None else s
     F, sd = f(delta, ddelta, s, cls.pack(ph))
     return float(F), np.array(sd).ravel()
 
@@ -54,7 +55,7 @@ def test_buffer_preload_builds_up_continuously():
 def test_maxwell_elements_and_rate_dependence():
     ph = phys("uic_screw")
     # closing at 0.2 m/s -> each buffer at 0.1 m/s: dF_mj/dt = k_j * 0.1 - F_mj * k_j / c_j
-    s = np.array([5e3, 2e3])
+    s = np.array([5e3, 2e3, -0.05])          # Maxwell forces, the draw-gear friction anchor
     _, sd = coupler_force(BufferScrewCoupler, ph, -0.05, -0.2, s)
     assert sd[0] == pytest.approx(5e6 * 0.1 - 5e3 * 5e6 / 1e5, rel=1e-12)
     assert sd[1] == pytest.approx(2e6 * 0.1 - 2e3 * 2e6 / 1e6, rel=1e-12)
@@ -111,10 +112,14 @@ def test_dac_symmetric_with_small_slack():
     assert coupler_force(DigitalAutomaticCoupler, ph, 0.0015)[0] == 0.0   # inside 2 mm play
     # y = 20 mm: F = 30 kN + 5 MN/m * 0.02 (below the 30 mm knee)
     assert coupler_force(DigitalAutomaticCoupler, ph, 0.022)[0] == pytest.approx(130e3, rel=1e-12)
-    # unloading is softer than loading (hysteresis ratio 0.6)
-    load, _ = coupler_force(DigitalAutomaticCoupler, ph, 0.022, 1.0)
-    unload, _ = coupler_force(DigitalAutomaticCoupler, ph, 0.022, -1.0)
-    assert unload / load == pytest.approx(0.6, rel=1e-3)
+    # unloading is softer than loading (ratio 0.6): the friction element slid from below
+    # (anchor behind the deflection) or from above
+    load, _ = coupler_force(DigitalAutomaticCoupler, ph, 0.022, 0.0, np.array([0.022 - 0.01]))
+    unload, _ = coupler_force(DigitalAutomaticCoupler, ph, 0.022, 0.0, np.array([0.022 + 0.01]))
+    assert unload / load == pytest.approx(0.6, rel=1e-12)
+    # between, the element sticks: k_t (delta - z), here 1000 MN/m x 10 um = 10 kN
+    mid, _ = coupler_force(DigitalAutomaticCoupler, ph, 0.022, 0.0, np.array([0.022 - 1e-5]))
+    assert mid == pytest.approx(130e3 + 10e3, rel=1e-9)
 
 
 @pytest.mark.parametrize("cls,name", [(BufferScrewCoupler, "uic_screw"), (StaticCoupler, "uic_static"), (StaticBufferCoupler, "uic_static_buffers"), (ElastomerHookCoupler, "uic_elastomer_hook"), (LinearCoupler, "linear"),
@@ -232,7 +237,7 @@ def test_vehicle_force_balance_by_hand():
 def test_static_buffer_coupler_is_uic_without_buffer_rate_terms():
     """The paper's comparison model: with the buffers' Maxwell elements relaxed (states 0)
     and no plunger friction, the UIC law and the static-buffer law agree at every
-    deflection and rate, draw-gear hysteresis included; and its buffers ignore the rate."""
+    deflection and rate (draw-gear friction element unloaded); and its buffers ignore the rate."""
     uic = phys("uic_screw", drawgear_damping=0.0)
     sb = phys("uic_static_buffers", drawgear_damping=0.0)
     for d in (-0.08, -0.03, -0.0002, 0.004, 0.03, 0.09):
@@ -243,9 +248,9 @@ def test_static_buffer_coupler_is_uic_without_buffer_rate_terms():
     # in compression the force does not depend on the rate (no Maxwell, no friction)
     assert coupler_force(StaticBufferCoupler, sb, -0.03, 0.5)[0] == coupler_force(StaticBufferCoupler, sb, -0.03, -0.5)[0]
     # in tension the draw-gear hysteresis is kept: loading above unloading by (1 + b)/(1 - b)
-    up, down = (coupler_force(StaticBufferCoupler, sb, 0.03, r)[0] for r in (1.0, -1.0))
+    up, down = (coupler_force(StaticBufferCoupler, sb, 0.03, 0.0, np.array([0.03 + dz]))[0] for dz in (-0.01, 0.01))
     b = sb["drawgear_hysteresis"]
-    assert up / down == pytest.approx((1 + b) / (1 - b), rel=2e-3)
+    assert up / down == pytest.approx((1 + b) / (1 - b), rel=1e-12)
 
 
 def test_table_traction_reproduces_its_table():

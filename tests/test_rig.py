@@ -45,12 +45,31 @@ def test_spring_cycle_takes_half_k_a_squared_and_returns_it():
 
 
 @pytest.mark.parametrize("name,amplitude", [("uic_screw", 0.08), ("dac", 0.05)])
-def test_rig_measures_the_draft_gear_friction_against_its_catalogue_loop(name, amplitude):
-    """The rig's figures for the friction of today's law (a regularised sign, integrated
-    explicitly): at 1 mm/s it dissipates a small fraction of the catalogue loop (issue 9:
-    2 % UIC, 10 % DAC), at 100 mm/s the loop within 10 % and the input energy within 2 %.  The rig is the instrument for the stick-slip element that will replace it."""
-    slow = rig.drive(CAT.couplers[name], rig.cycle(amplitude, 1e-3), step=1e-3)
-    fast = rig.drive(CAT.couplers[name], rig.cycle(amplitude, 0.1), step=1e-3)
-    assert slow.dissipated < 0.15 * slow.specified["dissipated_J"]
-    assert fast.input_energy == pytest.approx(fast.specified["input_J"], rel=0.02)
-    assert fast.dissipated == pytest.approx(fast.specified["dissipated_J"], rel=0.1)
+@pytest.mark.parametrize("rate", [1e-3, 0.1])
+def test_quasi_static_loop_is_the_catalogue_loop_at_every_rate(name, amplitude, rate):
+    """Issue 9: with the stick-slip friction element the draw gear (UIC) and the draft
+    gears (DAC) dissipate the specified loop area and take the specified input energy within
+    1 %, at 1 mm/s as at 100 mm/s (the regularised sign they replace gave 2 % (UIC) and 10 %
+    (DAC) of the loop at 1 mm/s)."""
+    r = rig.drive(CAT.couplers[name], rig.cycle(amplitude, rate), step=min(1e-3, 1e-4 / rate))
+    sp = r.specified
+    assert r.input_energy == pytest.approx(sp["input_J"], rel=0.01)
+    assert r.dissipated == pytest.approx(sp["dissipated_J"], rel=0.01)
+    # the smooth variant (gradients: the same element, clips smoothed over 1 kN, so it slides
+    # ~0.5 kN below the limit): measured 6 % (UIC) and 1 % (DAC) less loop at 1 mm/s
+    if rate == 1e-3:
+        smooth = rig.drive(CAT.couplers[name], rig.cycle(amplitude, rate), step=1e-3, exact=False)
+        assert smooth.dissipated == pytest.approx(r.dissipated, rel=0.08)
+        assert smooth.dissipated < r.dissipated
+        assert smooth.input_energy == pytest.approx(r.input_energy, rel=0.03)
+
+
+@pytest.mark.parametrize("name,hold", [("uic_screw", 0.05), ("dac", 0.03)])
+def test_draft_gear_holds_a_steady_deflection_without_creep(name, hold):
+    """Stretched to a deflection and held: the force stays on the loading branch (the
+    friction element sticks), no relaxation towards the mean curve."""
+    t = np.array([0.0, hold / 0.01, hold / 0.01 + 100.0])
+    r = rig.drive(CAT.couplers[name], (t, np.array([0.0, hold, hold])), step=1e-3)
+    held = r.F[r.t > t[1] + 1.0]
+    assert np.ptp(held) <= 1e-9 * held.max()
+    assert held[-1] == pytest.approx((1 + r.specified["beta"]) * r.mean[-1], rel=0.02)
