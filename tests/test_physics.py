@@ -329,3 +329,24 @@ def test_initial_gap_starts_the_coupling_stretched():
     d["train"]["initial_gaps"] = {5: "5 mm"}
     with pytest.raises(Exception, match="train.initial_gaps.5: unknown key"):
         build(d)
+
+
+def test_train_held_under_steady_tension_shows_no_draft_gear_creep():
+    """Wagons braked (full service, P mode), the locomotive pulling with a constant command:
+    once the brakes hold, the coupler deflections stay put — the draw gears' friction
+    elements stick (a friction law with a viscous band lets the gears creep towards the mean
+    curve for as long as the pull lasts) — and the first coupling carries the pull (less
+    what the locomotive's own brake holds)."""
+    d = train_dict([{"type": "E402B", "role": "lead"}, {"type": "Sgmmns", "payload": "100 %", "count": 3}],
+                   manoeuvre={"kind": "custom", "profile": [{"t": "0 s", "command": 0}, {"t": "10 s", "command": 0.5},
+                                                            {"t": "120 s", "command": 0.5}],
+                              "brake": [{"t": "0 s", "application": "full_service"}]},
+                   simulation={"step": "5 ms", "duration": "120 s", "output_step": "0.5 s"})
+    d["train"]["brake_mode"] = "P"
+    res = run(d)
+    late = res.t >= 40.0
+    delta = res["delta"][late]
+    assert np.max(np.ptp(delta, axis=0)) < 1e-6                      # [m]: no creep
+    assert np.all(np.abs(res["v"][late]) < 1e-6)                     # held
+    F = res["F"][late]
+    assert F[:, 0].min() > 20e3 and np.max(np.ptp(F, axis=0)) < 1.0   # [N]: steady tension
