@@ -350,3 +350,15 @@ def test_train_held_under_steady_tension_shows_no_draft_gear_creep():
     assert np.all(np.abs(res["v"][late]) < 1e-6)                     # held
     F = res["F"][late]
     assert F[:, 0].min() > 20e3 and np.max(np.ptp(F, axis=0)) < 1.0   # [N]: steady tension
+    # and the gear stays on its loading branch, (1 + beta) x the mean curve at its deflection:
+    # it does not creep back to the mean curve (where a regularised-sign friction ends up)
+    from symtrain.components.base import COUPLERS
+    from symtrain.components._law import Law
+    from symtrain.core.options import Smoothing
+    train, cat = build(d)
+    c = train.couplers[0]
+    cls, ph = COUPLERS[c.kind], dict(c.params)
+    f = cls.function(Law(Smoothing()))
+    d0 = float(delta[-1, 0])
+    mean = float(f(d0, 0.0, np.array(cls.initial_states(ph, d0), dtype=float), cls.pack(ph))[0])
+    assert F[-1, 0] == pytest.approx((1 + ph["drawgear_hysteresis"]) * mean, rel=0.01)
