@@ -454,6 +454,8 @@ def cmd_rig(args) -> int:
               file=sys.stderr)
         return 2
     entry = cat.couplers[args.coupler]
+    if args.fit:
+        return _rig_fit(args, entry)
     try:
         step = parse_quantity(args.step, "time") if args.step else None
         if args.impact:
@@ -508,6 +510,46 @@ def cmd_rig(args) -> int:
                      f"dissipated {summ['dissipated_J'] / sp['dissipated_J']:.3f}")
     text += f"\n  history, summary and plot in {out}"
     _emit(args, text, dict(summ, results=str(out)))
+    return 0
+
+
+def _rig_fit(args, entry) -> int:
+    """``rig --fit loop.csv``: the coupler type's parameters fitted to a measured loop."""
+    import yaml
+
+    from symtrain.core.files import replaced_folder
+    from symtrain.simulation import rig
+    from symtrain.simulation.export import slug
+    names = [n.strip() for n in args.params.split(",")] if args.params else None
+    try:
+        t, d, F = rig.read_loop(args.fit)
+        res = rig.fit(entry, t, d, F, names)
+    except OSError as err:
+        print(f"error: {args.fit}: {err.strerror}", file=sys.stderr)
+        return 2
+    except ValueError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    summ = res.summary()
+    out = Path(args.out) if args.out else Path("symtrain-out") / f"rig-{slug(args.coupler)}-fit"
+    from symtrain.components.base import COUPLERS
+    from symtrain.input.units import in_unit
+    dims = {p.name: p.dimension for p in COUPLERS[entry.kind].PARAMS}
+    as_text = {k: in_unit(v, None, dims[k]) for k, v in res.values.items()}
+    fitted = {f"{args.coupler}_fitted": {"base": args.coupler,
+                                          "params": {k: (float(t) if dims[k] == "ratio" else t) for k, t in as_text.items()}}}
+    with replaced_folder(out) as tmp:
+        (tmp / "summary.json").write_text(json.dumps(summ, indent=1, default=float))
+        (tmp / "coupler_types.yaml").write_text(
+            "# fitted by symtrain rig --fit; paste under coupler_types: in a train file\n"
+            + yaml.safe_dump(fitted, sort_keys=False))
+        rig.plot_fit(t, d, F, res, tmp / "fit.png")
+    lines = [f"{args.coupler}: fitted to {args.fit} ({len(t)} samples, {res.evaluations} evaluations): "
+             f"residual RMS {res.rms / 1e3:.2f} kN ({100 * res.rms / res.peak:.2f} % of the peak; "
+             f"{res.rms_start / 1e3:.2f} kN with the catalogue values)"]
+    lines += [f"  {k}: {res.start[k]:.6g} -> {v:.6g}" for k, v in res.values.items()]
+    lines.append(f"  coupler_types entry and summary in {out}")
+    _emit(args, "\n".join(lines), dict(summ, results=str(out)))
     return 0
 
 
@@ -639,6 +681,9 @@ def main(argv=None) -> int:
     rg.add_argument("--duration", default="2 s", help="impact: simulated time")
     rg.add_argument("--step", help="fixed step (default: 0.1 mm of deflection per step, at most 1 ms; impact 0.1 ms)")
     rg.add_argument("--smooth", action="store_true", help="the smooth variant of the laws (gradients)")
+    rg.add_argument("--fit", help="CSV of a measured loop (deflection_m, force_N[, t_s]): fit the type's parameters")
+    rg.add_argument("--params", help="with --fit: comma-separated parameter names (default: the gear's curve "
+                    "and friction ratio)")
     rg.add_argument("--out", help="result folder (default symtrain-out/rig-<coupler>)")
     rg.set_defaults(fn=cmd_rig)
     for p in (st, op, ex, c, se, dr, rg):

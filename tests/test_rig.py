@@ -73,3 +73,25 @@ def test_draft_gear_holds_a_steady_deflection_without_creep(name, hold):
     held = r.F[r.t > t[1] + 1.0]
     assert np.ptp(held) <= 1e-9 * held.max()
     assert held[-1] == pytest.approx((1 + r.specified["beta"]) * r.mean[-1], rel=0.02)
+
+
+@pytest.mark.parametrize("name,true", [
+    ("uic_screw", {"drawgear_preload": 30e3, "drawgear_stiffness": 5.5e6, "drawgear_hysteresis": 0.27}),
+    ("dac", {"draftgear_preload": 40e3, "draftgear_stiffness_initial": 6e6, "draftgear_stiffness_final": 18e6,
+             "unloading_ratio": 0.5})])
+def test_fit_recovers_the_parameters_of_a_measured_loop(name, true, tmp_path):
+    """A loop 'measured' on the rig with other parameters (exact law, written as the rig's
+    CSV), fitted from the catalogue values by least squares on the smooth law's gradients:
+    the parameters come back within 3 % and the residual is a fraction of a per cent."""
+    from dataclasses import replace
+    from types import MappingProxyType
+    e = CAT.couplers[name]
+    meas = rig.drive(replace(e, params=MappingProxyType({**e.params, **true})), rig.cycle(0.05, 0.01), step=5e-3)
+    path = tmp_path / "loop.csv"
+    path.write_text("t_s,deflection_m,force_N\n" + "".join(f"{a:.17g},{b:.17g},{c:.17g}\n" for a, b, c in
+                                                             zip(meas.t, meas.delta, meas.F)))
+    t, d, F = rig.read_loop(path)
+    r = rig.fit(e, t, d, F)
+    assert r.rms_start > 0.05 * r.peak and r.rms < 0.005 * r.peak
+    for k, v in true.items():
+        assert r.values[k] == pytest.approx(v, rel=0.03), k

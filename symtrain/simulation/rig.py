@@ -319,4 +319,159 @@ def plot_loop(res: RigResult, path) -> None:
     plt.close(fig)
 
 
-__all__ = ["cycle", "sine", "ramp", "drive", "impact", "RigResult", "ImpactResult", "plot_loop"]
+@dataclass(frozen=True)
+class FitResult:
+    """Catalogue parameters fitted to a measured force–deflection history."""
+
+    coupler: str
+    names: tuple            # the fitted physical parameters
+    start: dict             # their starting values (SI)
+    values: dict            # the fitted values (SI)
+    rms: float              # [N] residual RMS at the fit
+    rms_start: float        # [N] at the start
+    peak: float             # [N] largest |measured force|
+    evaluations: int
+    status: str
+    entry: object           # the coupler type with the fitted values
+
+    def summary(self) -> dict:
+        return {"coupler": self.coupler, "fitted": self.values, "start": self.start, "rms_N": self.rms,
+                "rms_start_N": self.rms_start, "rms_relative": self.rms / self.peak if self.peak else float("nan"),
+                "evaluations": self.evaluations, "status": self.status}
+
+
+DEFAULT_FIT = {"uic_screw": ("drawgear_preload", "drawgear_stiffness", "drawgear_hysteresis"),
+               "uic_static_buffers": ("drawgear_preload", "drawgear_stiffness", "drawgear_hysteresis"),
+               "dac": ("draftgear_preload", "draftgear_stiffness_initial", "draftgear_stiffness_final",
+                       "unloading_ratio"),
+               "linear": ("stiffness", "damping")}
+
+
+def read_loop(path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A measured loop from CSV: columns ``t_s`` (optional), ``deflection_m``, ``force_N``
+    (header required; the rig's own ``history.csv`` qualifies).  Without times the points
+    are taken 1 mm/s apart (quasi-static)."""
+    import csv
+    with open(path, newline="") as fh:
+        rows = list(csv.reader(fh))
+    if len(rows) < 3:
+        raise ValueError(f"{path}: expected a header and at least two rows")
+    head = [h.strip() for h in rows[0]]
+    for col in ("deflection_m", "force_N"):
+        if col not in head:
+            raise ValueError(f"{path}: no column {col!r} (header: {', '.join(head)})")
+    try:
+        data = np.array([[float(x) for x in r] for r in rows[1:] if r], dtype=float)
+    except ValueError as err:
+        raise ValueError(f"{path}: {err}") from None
+    if data.ndim != 2 or data.shape[1] != len(head) or not np.all(np.isfinite(data)):
+        raise ValueError(f"{path}: every row needs {len(head)} finite numbers")
+    d, F = data[:, head.index("deflection_m")], data[:, head.index("force_N")]
+    if "t_s" in head:
+        t = data[:, head.index("t_s")]
+    else:
+        t = np.concatenate([[0.0], np.cumsum(np.maximum(np.abs(np.diff(d)), 1e-9) / 1e-3)])
+    if np.any(np.diff(t) <= 0):
+        raise ValueError(f"{path}: times must increase")
+    return t, d, F
+
+
+def fit(entry, t, delta, F_meas, names=None, exact: bool = False) -> FitResult:
+    """Least-squares fit of the physical parameters ``names`` of coupler type ``entry`` to
+    a measured history (``t``, ``delta``, ``F_meas``): the rig drives the same law through
+    the measured deflections (one step per sample), the residual is F_model - F_meas at
+    the samples, its Jacobian with respect to the runtime vector comes from CasADi (the smooth
+    variant by default: the exact clips have zero or no derivative at the switches) and is
+    chained with the packing's (central differences of ``pack``)."""
+    from dataclasses import replace
+    from types import MappingProxyType
+
+    from scipy.optimize import least_squares
+    cls = COUPLERS[entry.kind]
+    names = tuple(names or DEFAULT_FIT.get(entry.kind, ()))
+    known = {p.name for p in cls.PARAMS}
+    bad = [n for n in names if n not in known]
+    if not names or bad:
+        raise ValueError(f"fit: parameters {bad or '(none)'} not of a {entry.kind} coupler; it has "
+                         f"{', '.join(sorted(known))}")
+    t, delta, F_meas = (np.asarray(a, dtype=float) for a in (t, delta, F_meas))
+    n = len(t) - 1
+    if n < len(names) or n > MAX_RIG_STEPS:
+        raise ValueError(f"fit: {n + 1} samples for {len(names)} parameters")
+    h = np.diff(t)
+    dd = np.diff(delta) / h
+    law = _law(exact)
+    run = _drive_function(cls, law, n)
+    ns = len(cls.STATES)
+    base = dict(entry.params)
+    x0 = np.array([float(base[k]) for k in names])
+    scale = np.where(np.abs(x0) > 0, np.abs(x0), 1.0)
+    P = ca.MX.sym("p", len(cls.RUNTIME))
+    S0 = ca.MX.sym("s0", ns + 1)
+    out = run(S0, ca.DM(delta[:-1]).T, ca.DM(dd).T, ca.DM(h).T, P)
+    Fm = out[ns, :].T
+    model = ca.Function("rig_fit", [S0, P], [Fm, ca.jacobian(Fm, P)])
+
+    def phys(x):
+        return {**base, **{k: float(v) for k, v in zip(names, x * scale)}}
+
+    def evaluate(x):
+        ph = phys(x)
+        p = np.asarray(cls.pack(ph), dtype=float)
+        s0 = np.concatenate([np.asarray(cls.initial_states(ph, float(delta[0])), dtype=float), [0.0]])
+        F, J = model(s0, p)
+        return ph, p, np.array(F).ravel(), np.array(J)
+    count = [0]
+
+    def residual(x):
+        count[0] += 1
+        return (evaluate(x)[2] - F_meas[1:]) / peak
+
+    def jacobian(x):
+        ph, p, _, J = evaluate(x)
+        cols = []
+        for j in range(len(names)):         # d runtime / d (scaled) parameter, by the packing code
+            e = 1e-6 * max(abs(x[j]), 1.0)
+            xp, xm = x.copy(), x.copy()
+            xp[j] += e
+            xm[j] -= e
+            dp = (np.asarray(cls.pack(phys(xp)), dtype=float) - np.asarray(cls.pack(phys(xm)), dtype=float)) / (2 * e)
+            cols.append(J @ dp)
+        return np.column_stack(cols) / peak
+    peak = float(np.max(np.abs(F_meas))) or 1.0
+    lo_n = np.array([_bound(cls, k, "minimum", 0.0) for k in names]) / scale
+    hi_n = np.array([_bound(cls, k, "maximum", np.inf) for k in names]) / scale
+    r0 = residual(np.ones(len(names)))
+    sol = least_squares(residual, np.ones(len(names)), jac=jacobian, bounds=(lo_n, hi_n), x_scale="jac")
+    values = {k: float(v) for k, v in zip(names, sol.x * scale)}
+    fitted = replace(entry, params=MappingProxyType({**base, **values}))
+    rms = float(np.sqrt(np.mean((sol.fun * peak) ** 2)))
+    return FitResult(entry.name, names, {k: float(base[k]) for k in names}, values, rms,
+                     float(np.sqrt(np.mean((r0 * peak) ** 2))), peak, count[0], sol.message, fitted)
+
+
+def _bound(cls, name, which, default):
+    p = next(p for p in cls.PARAMS if p.name == name)
+    v = getattr(p, which, None)
+    return default if v is None else v
+
+
+def plot_fit(t, delta, F_meas, res: FitResult, path) -> None:
+    """Measured and fitted loops (the fitted type driven through the measured deflections)."""
+    plt = _pyplot()
+    model = drive(res.entry, (t, delta), step=float(np.min(np.diff(t))))
+    fig, ax = plt.subplots(figsize=(7, 5))
+    ax.plot(np.asarray(delta) * 1e3, np.asarray(F_meas) / 1e3, ".", ms=2, label="measured")
+    ax.plot(model.delta * 1e3, model.F / 1e3, lw=1, label="fitted (exact law)")
+    ax.set_xlabel("deflection [mm]")
+    ax.set_ylabel("coupler force [kN]")
+    ax.set_title(f"{res.coupler}: residual RMS {res.rms / 1e3:.2f} kN", fontsize=10)
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+__all__ = ["cycle", "sine", "ramp", "drive", "impact", "fit", "read_loop", "RigResult", "ImpactResult",
+           "FitResult", "plot_loop", "plot_fit"]
