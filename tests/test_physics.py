@@ -362,3 +362,31 @@ def test_train_held_under_steady_tension_shows_no_draft_gear_creep():
     d0 = float(delta[-1, 0])
     mean = float(f(d0, 0.0, np.array(cls.initial_states(ph, d0), dtype=float), cls.pack(ph))[0])
     assert F[-1, 0] == pytest.approx((1 + ph["drawgear_hysteresis"]) * mean, rel=0.01)
+
+
+def test_ideal_adhesion_is_a_traction_source_without_creep():
+    """adhesion: ideal: the locomotive's rim effort reaches the body at once with no slip
+    to speak of, so a frictionless locomotive + wagon accelerates at F_dem over the train's
+    equivalent mass (bodies and the locomotive's rotating wheelsets); on dry rail the same
+    run needs a slip of millimetres per second."""
+    vt = {"Free": {"base": "Sgmmns", "params": dict(NO_RESISTANCE)},
+          "FreeLoco": {"base": "E402B", "params": dict(NO_RESISTANCE)}}
+    out = {}
+    for adh in ("ideal", "dry"):
+        d = train_dict([{"type": "FreeLoco", "role": "lead"}, {"type": "Free", "payload": "50 %"}], vehicle_types=vt,
+                       coupler="uic_static", coupler_types=None,
+                       manoeuvre={"kind": "custom", "initial_speed": "2 m/s",
+                                  "profile": [{"t": "0 s", "command": 0.3}]},
+                       simulation={"step": "5 ms", "duration": "20 s", "output_step": "0.5 s"})
+        d["adhesion"] = adh
+        train, cat = build(d)
+        out[adh] = (train, cat, run(d))
+    train, cat, res = out["ideal"]
+    lp = train.vehicles[0].type.params
+    m_rot = 4 * (lp["wheelset_inertia"] + lp["gear_ratio"] ** 2 * lp["rotor_inertia"]) / (lp["wheel_diameter"] / 2) ** 2
+    M = _meq(train, 0, cat) + _meq(train, 1, cat) + m_rot
+    late = res.t >= 10
+    a = np.polyfit(res.t[late], res["v"][late, 0], 1)[0]
+    assert a == pytest.approx(float(res["F_dem"][-1, 0]) / M, rel=2e-3)
+    assert np.max(np.abs(res["slip"][late])) < 1e-4
+    assert np.max(np.abs(out["dry"][2]["slip"][late])) > 1e-3

@@ -15,6 +15,8 @@ import yaml
 
 from symtrain.components import COUPLERS
 from symtrain.components.adhesion import ADHESION_PARAMS, CONTACT_PARAMS
+
+ADHESION_SETS = ("dry", "wet", "ideal")   # the bundled Polach sets (ideal: no creep, no limit)
 from symtrain.components.base import Param
 from symtrain.components.brake import PARAMS as BRAKE_PARAMS
 from symtrain.components.locomotive import LOCOMOTIVE_PARAMS
@@ -143,7 +145,7 @@ class Catalogue:
         adh = _load_yaml(BUNDLED / "adhesion.yaml")
         self.contact = read_values(adh["contact"], CONTACT_PARAMS, BUNDLED / "adhesion.yaml", "contact")[0]
         self.adhesion = {k: read_values(adh[k], ADHESION_PARAMS, BUNDLED / "adhesion.yaml", k)[0]
-                         for k in ("dry", "wet")}
+                         for k in ADHESION_SETS}
         self.brake = read_values(_load_yaml(BUNDLED / "brake.yaml"), BRAKE_PARAMS, BUNDLED / "brake.yaml", "")[0]
 
     def _add_vehicle(self, file: Path):

@@ -15,7 +15,7 @@ import numpy as np
 from symtrain.components.locomotive import MAX_STABLE_STEP as MAX_LOCO_STEP, Locomotive
 from symtrain.core import limits
 from symtrain.core.outputs import NAMES as OUTPUT_NAMES, OUTPUTS
-from symtrain.input.catalogue import Catalogue
+from symtrain.input.catalogue import ADHESION_SETS, Catalogue
 from symtrain.core.errors import InputError
 from symtrain.core.options import COMPONENT_KINDS, BrakeModel, PneumaticOptions, Smoothing, TableCapacity
 from symtrain.core.schemes import SCHEMES
@@ -189,7 +189,7 @@ def parse(raw, file="<input>") -> tuple[Train, Catalogue]:
     couplers = _couplers(tr, cat, file, len(vehicles))
     gaps = _gaps(tr, file, len(vehicles))
     track = _track(file, top.section("track"))
-    adhesion = top.choice("adhesion", ("dry", "wet"), "dry")
+    adhesion = top.choice("adhesion", ADHESION_SETS, "dry")
     man = _manoeuvre(file, top.get("manoeuvre", required=True), cat)
     if (man.pid or any(c for _, _, c in man.profile)) and not any(v.is_loco for v in vehicles):
         raise InputError(file, "manoeuvre", "a traction manoeuvre (start, a speed or command profile) "

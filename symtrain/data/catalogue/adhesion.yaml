@@ -17,3 +17,13 @@ wet:
   mu0: {value: 0.3,   source: "[L] Polach 2005, wet"}
   A:   {value: 0.4,   source: "[L] Polach 2005, wet"}
   B:   {value: 0.2 s/m, source: "[L] Polach 2005, wet"}
+# ideal: a verification knob, a traction source without wheel-rail creep: no adhesion limit
+# (mu0 = 100) and a contact 1000 times stiffer in creep than dry rail, so the creep force
+# follows the demand within milliseconds at a slip of ~1e-6 m/s (the wheelsets' rotation
+# still adds its inertia)
+ideal:
+  kA:  {value: 1000,  source: "[D] verification: creep slope x 1000"}
+  kS:  {value: 1000,  source: "[D] verification: creep slope x 1000"}
+  mu0: {value: 100,   source: "[D] verification: no adhesion limit"}
+  A:   {value: 1.0,   source: "[D] verification: no falling friction"}
+  B:   {value: 0 s/m, source: "[D] verification: no falling friction"}
