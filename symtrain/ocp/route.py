@@ -324,11 +324,16 @@ class _Transcription:
         x = ca.vertcat(ca.vec(U), ca.vec(sn), ca.vec(vn))
         p = ca.vertcat(ca.vec(dT), ca.vec(dC), ca.vec(dv), ds, dvT, s0, lim)
         self.shapes = dict(nG=nG, M=M, K=K, nC=nC, N=N)
-        self.solver = ca.nlpsol("route", "ipopt", {"x": x, "f": f, "g": ca.vertcat(*g), "p": p},
-                                {"expand": EXPAND, "print_time": False,
-                                 "ipopt": {"print_level": 0, "sb": "yes", "max_iter": 300, "tol": 1e-6,
-                                           "mu_strategy": "adaptive", "linear_solver": "mumps",
-                                           "hessian_approximation": prob.hessian}})
+        nlp = {"x": x, "f": f, "g": ca.vertcat(*g), "p": p}
+        ipopt = {"print_level": 0, "sb": "yes", "max_iter": 300, "tol": 1e-6, "mu_strategy": "adaptive",
+                 "linear_solver": "mumps", "hessian_approximation": prob.hessian}
+        self.solver = ca.nlpsol("route", "ipopt", nlp, {"expand": EXPAND, "print_time": False, "ipopt": ipopt})
+        # the correction rounds start from the previous round's primal-dual solution: a warm
+        # start keeps IPOPT near it instead of pushing it back into the interior
+        warm = dict(ipopt, warm_start_init_point="yes", warm_start_bound_push=1e-6,
+                    warm_start_slack_bound_push=1e-6, warm_start_mult_bound_push=1e-6, mu_init=1e-5)
+        self.warm_solver = ca.nlpsol("route_warm", "ipopt", nlp, {"expand": EXPAND, "print_time": False,
+                                                                  "ipopt": warm})
         self.evaluate = ca.Function("route_plan", [x, p], [F, F - dC, E, s, v, F + dT],
                                     ["x", "p"], ["F_qs", "F_comp", "E", "s", "v", "F_tens"])
 
@@ -448,9 +453,10 @@ def quasi_static(prob: RouteProblem, log=None) -> RouteSolution:
         p = np.concatenate([mods["dT"].ravel(order="F"), mods["dC"].ravel(order="F"), mods["dv"],
                             [mods["ds"], mods["dvT"], x0[lead], prob.tension_max, prob.compression_max, prob.rho]])
         t0 = time.perf_counter()
-        r = tp.solver(x0=xg, p=p, lbx=lbx, ubx=ubx, lbg=tp.lbg, ubg=tp.ubg, **lam)
+        solver = tp.warm_solver if lam else tp.solver
+        r = solver(x0=xg, p=p, lbx=lbx, ubx=ubx, lbg=tp.lbg, ubg=tp.ubg, **lam)
         t_solve += time.perf_counter() - t0
-        st = tp.solver.stats()
+        st = solver.stats()
         if log:
             log({k: round(v, 3) for k, v in st.items() if k.startswith("t_wall")})
         iters += int(st.get("iter_count", 0))
