@@ -74,7 +74,7 @@ E_REF = 1e8          # [J] energy scale of the objective (~28 kWh)
 SPEED_EPS = 0.05     # [m/s] sign(v) smoothing of the Coulomb resistances in the plan
 LIMIT_BLEND = 5.0    # [m] width of the speed-limit steps in the plan
 LIMIT_LEAD = 15.0    # [m] the plan sees a restriction this much earlier (and later at the rear)
-EXPAND = False
+EXPAND = False       # the NLP as MX over the mapped node function: expanding it to SX took 87 s to build
 STOP_SPEED = 0.05    # [m/s] "at rest" at the arrival
 S_SCALE, V_SCALE = 1e3, 10.0    # [m], [m/s]: the NLP's position and speed decisions are per these
 
@@ -483,7 +483,8 @@ def quasi_static(prob: RouteProblem, log=None) -> RouteSolution:
         agree = (abs(row["exact_tension_N"] - row["plan_tension_N"]) <= prob.tolerance * prob.tension_max
                  and abs(row["exact_compression_N"] - row["plan_compression_N"]) <= prob.tolerance * prob.compression_max
                  and abs(row["exact_distance_m"] - prob.distance) <= prob.tolerance * prob.distance)
-        if ok and agree and rnd > 0:
+        done = bool(ok and agree)
+        if done and rnd > 0:
             break
         # modifiers: what the exact dynamics add to the quasi-static plan around each node
         # (the speed limit takes the window's largest speed; the stop, the final speed)
@@ -491,9 +492,12 @@ def quasi_static(prob: RouteProblem, log=None) -> RouteSolution:
                     ds=float(pb["x_lead"][-1] - pb["x_lead"][0] - (s[-1] - s[0])),
                     dvT=float(pb["v_lead"][-1] - v[-1]))
     U, s, v, F_tens, F_comp, E, pb, st = sol
-    return RouteSolution(tp.tk, U.T, tp.names, tp.t, s, v, F_tens.T, F_comp.T, E, pb, hist,
-                         bool(st.get("success", False)) and len(hist) <= prob.corrections + 1,
-                         str(st.get("return_status")), iters, t_solve, t_play, setup,
+    status = str(st.get("return_status"))
+    if st.get("success", False) and not done:
+        status += f"; plan and exact playback still differ by more than {100 * prob.tolerance:g} %"
+    # success: IPOPT solved the last round *and* the exact playback reproduces it
+    return RouteSolution(tp.tk, U.T, tp.names, tp.t, s, v, F_tens.T, F_comp.T, E, pb, hist, done,
+                         status, iters, t_solve, t_play, setup,
                          (prob.tension_max, prob.compression_max))
 
 
