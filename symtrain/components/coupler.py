@@ -190,7 +190,7 @@ def friction_anchor_next(law: Law, delta, z, F_mean, beta, k_t):
     """Return mapping of the Jenkins element at the end of a step: the anchor moves so that
     the stick spring carries exactly the (clipped) friction force (backward Euler of the
     slider: exact and unconditionally stable)."""
-    return delta - _clip(law, k_t * (delta - z), beta * F_mean) / k_t
+    return delta - gear_friction(law, delta, z, F_mean, beta, k_t) / k_t
 
 
 def _anchor_projection(law: Law, kind: str, runtime: tuple, n_states: int, mean) -> ca.Function:
@@ -347,10 +347,7 @@ class StaticBufferCoupler(Coupler):
 
     rest_deflection = BufferScrewCoupler.rest_deflection
     _draw_mean = BufferScrewCoupler._draw_mean
-
-    @classmethod
-    def projection(cls, law: Law):
-        return _anchor_projection(law, cls.KIND, cls.RUNTIME, len(cls.STATES), lambda d, q: cls._draw_mean(law, d, q))
+    projection = classmethod(BufferScrewCoupler.projection.__func__)   # same draw gear, own layout
 
     @classmethod
     def function(cls, law: Law) -> ca.Function:
@@ -588,12 +585,11 @@ class DigitalAutomaticCoupler(Coupler):
 
     @staticmethod
     def _magnitude(law: Law, delta, q):
-        """(sign, magnitude of the mean curve) at deflection ``delta``."""
-        a = law.absv(delta)
+        """(sign, magnitude of the mean curve, travel y beyond the play) at ``delta``."""
         sgn = ca.tanh(delta / law.eps) if law.smooth else ca.sign(delta)
-        y = a - q["g"]
+        y = law.absv(delta) - q["g"]
         return sgn, (q["F_pre"] * law.clip01(y * q["inv_y_p"]) + q["ka"] * law.ramp(y)
-                     + (q["kb"] - q["ka"]) * law.ramp(y - q["yk"]) + (q["k_end"] - q["kb"]) * law.ramp(y - q["s"]))
+                     + (q["kb"] - q["ka"]) * law.ramp(y - q["yk"]) + (q["k_end"] - q["kb"]) * law.ramp(y - q["s"])), y
 
     @classmethod
     def projection(cls, law: Law):
@@ -605,8 +601,7 @@ class DigitalAutomaticCoupler(Coupler):
         s = ca.SX.sym("s", len(cls.STATES))
         p = ca.SX.sym("p", len(cls.RUNTIME))
         q = dict(zip(cls.RUNTIME, ca.vertsplit(p)))
-        sgn, F_mag = cls._magnitude(law, delta, q)
-        y = law.absv(delta) - q["g"]
+        sgn, F_mag, y = cls._magnitude(law, delta, q)
         F = (sgn * F_mag + gear_friction(law, delta, s[0], F_mag, q["beta"], q["k_t"])
              + q["c_v"] * ddelta * law.step(y))
         return ca.Function(cls.KIND, [delta, ddelta, s, p], [F, ca.SX.zeros(1)],

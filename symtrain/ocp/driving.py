@@ -396,36 +396,40 @@ def playback(prob: DrivingProblem, U, G=None, exact: bool = True) -> dict:
     """The commands ``U`` (groups x intervals) through the compiled stepping library:
     ``exact`` laws (the verification) or the smooth ones (the plan).  Returns per step the
     coupler forces, the lead position and speed, and the energy."""
-    from symtrain.codegen.stepper import Stepper
-    from symtrain.simulation.simulator import stepper_of
     tr = prob.train if exact else prob.smooth_train()
     if G is None:
         G, _ = prob.group_matrix()
-    model = model_for(tr.structure())
-    st = Stepper(stepper_of(model))
-    S0, P = pack(model, tr, prob.catalogue)
-    st.init(S0, P, 0.0, prob.step, 0)
-    ob = model.outputs.blocks
-    lead = int(tr.lead)
-    sel = loco_selection(tr)
-    Fs, xs, vs, E = [], [], [], 0.0
     U = np.asarray(U, dtype=float).reshape(G.shape[1], prob.intervals)
-    for k in range(prob.intervals):
-        u = G @ U[:, k]
-        for _ in range(prob.steps):
-            st.set_command(u if len(u) else 0.0)
-            y = st.outputs()
-            Fs.append(y[ob["F"].slice()])
-            xs.append(y[ob["x"].slice()][lead])
-            vs.append(y[ob["v"].slice()][lead])
-            if len(u):
-                E += prob.step * float(y[ob["F_dem"].slice()] @ (sel.T @ y[ob["v"].slice()]))
+    ul = np.repeat(G @ U, prob.steps, axis=1)              # each interval's command, every step
+    return play_commands(tr, prob.catalogue, prob.step, np.hstack([ul, ul[:, -1:]]))
+
+
+def play_commands(train, catalogue, step: float, ul) -> dict:
+    """Locomotive commands ``ul`` (locomotives x (steps + 1): one column per step, then the
+    end) through the compiled stepping library, no radio delay: per step the coupler
+    forces [N], the lead's position [m] and speed [m/s]; the energy at the rims [J]."""
+    from symtrain.codegen.stepper import Stepper
+    from symtrain.simulation.simulator import stepper_of
+    model = model_for(train.structure())
+    st = Stepper(stepper_of(model))
+    S0, P = pack(model, train, catalogue)
+    st.init(S0, P, 0.0, step, 0)
+    ob = model.outputs.blocks
+    lead, sel = int(train.lead), loco_selection(train)
+    ul = np.asarray(ul, dtype=float).reshape(model.nL, -1)
+    n = ul.shape[1] - 1
+    Fs, xs, vs, E = np.empty((n + 1, model.nC)), np.empty(n + 1), np.empty(n + 1), 0.0
+    sF, sx, sv, sd = ob["F"].slice(), ob["x"].slice(), ob["v"].slice(), ob["F_dem"].slice()
+    for j in range(n + 1):
+        st.set_command(ul[:, j] if model.nL else 0.0)
+        y = st.outputs()
+        Fs[j] = y[sF]
+        xs[j], vs[j] = y[sx][lead], y[sv][lead]
+        if j < n:
+            if model.nL:
+                E += step * float(y[sd] @ (sel.T @ y[sv]))
             st.step()
-    y = st.outputs()
-    Fs.append(y[ob["F"].slice()])
-    xs.append(y[ob["x"].slice()][lead])
-    vs.append(y[ob["v"].slice()][lead])
-    return {"F": np.array(Fs), "x_lead": np.array(xs), "v_lead": np.array(vs), "energy": E}
+    return {"F": Fs, "x_lead": xs, "v_lead": vs, "energy": E}
 
 
-__all__ = ["DrivingProblem", "DrivingSolution", "single_shooting", "playback", "group_matrix"]
+__all__ = ["DrivingProblem", "DrivingSolution", "single_shooting", "playback", "play_commands", "group_matrix"]

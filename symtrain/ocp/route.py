@@ -63,11 +63,11 @@ import numpy as np
 
 from symtrain.components._law import Law
 from symtrain.core import limits
-from symtrain.components.locomotive import MAX_STABLE_STEP, N_AXLES, Locomotive
+from symtrain.core.options import Smoothing
+from symtrain.components.locomotive import MAX_STABLE_STEP, N_AXLES, Locomotive, pwl_time
 from symtrain.components.vehicle import Vehicle
 from symtrain.model import model_for, pack
-from symtrain.model.tables import loco_selection
-from symtrain.ocp.driving import group_matrix
+from symtrain.ocp.driving import group_matrix, play_commands
 from symtrain.ocp.sensitivity import smooth_train
 
 E_REF = 1e8          # [J] energy scale of the objective (~28 kWh)
@@ -164,10 +164,11 @@ class RouteSolution:
                 "arrival": abs(last["exact_distance_m"] - last["plan_distance_m"]) / last["plan_distance_m"]}
 
 
-def _speed_limit(s, table, cap):
-    """Line speed at position ``s`` from the pack's limit table, steps blended over metres."""
+def _speed_limit(law: Law, s, table, cap):
+    """Line speed at position ``s`` from the pack's limit table, its steps blended over
+    :data:`LIMIT_BLEND` metres by the (smooth) law's Heaviside."""
     starts, changes = table[:cap], table[cap:]
-    return ca.dot(changes, 0.5 * (1 + ca.tanh((s - starts) / LIMIT_BLEND)))
+    return ca.dot(changes, law.step(s - starts, LIMIT_BLEND))
 
 
 def _ks(x, rho):
@@ -195,14 +196,6 @@ def adhesion_limits(model, tr, P) -> np.ndarray:
     for l in range(model.nL):
         F = np.array(fm(W.ravel(), V.ravel(), np.tile(loco[:, l:l + 1], (1, W.size)))).reshape(W.shape)
         out[l] = F.max(axis=1)
-    return out
-
-
-def _pwl(x, xs, ys):
-    """Piecewise-linear interpolation through (xs, ys) (numeric knots), held outside."""
-    out = ys[0]
-    for k in range(len(xs) - 1):
-        out = out + (ys[k + 1] - ys[k]) * ca.fmin(ca.fmax((x - xs[k]) / (xs[k + 1] - xs[k]), 0), 1)
     return out
 
 
@@ -238,14 +231,17 @@ def _node_function(model, tr, G, P, off) -> ca.Function:
     F_dem = ca.vertcat(*[Locomotive.demand(llaw, u_l[l], v, dict(zip(Locomotive.RUNTIME, ca.vertsplit(loco[:, l]))))
                          for l in range(nL)])
     adh = adhesion_limits(model, tr, np.asarray(P).ravel())
-    margin = ca.vertcat(*[_pwl(v, ADH_SPEEDS, adh[l]) - ca.fabs(F_dem[l]) for l in range(nL)])
+    exact = Law(Smoothing())        # the table's knots are numbers: plain linear interpolation
+    margin = ca.vertcat(*[pwl_time(exact, v, ca.DM(ADH_SPEEDS), ca.DM(adh[l]), len(ADH_SPEEDS)) - ca.fabs(F_dem[l])
+                          for l in range(nL)])
     T = ca.mtimes(ca.SX(pb["sel"]), F_dem)                # (N, 1) tractive force per vehicle
     a = ca.sum1(T - R) / ca.sum1(m_eq)
     net = T - R - m_eq * a
     F = ca.cumsum(net)[:N - 1]
     cap = tc.limits
     lim_tab = np.asarray(pb["limits"]).ravel()
-    v_lim = ca.fmin(_speed_limit(s + LIMIT_LEAD, lim_tab, cap), _speed_limit(s - off[N - 1] - LIMIT_LEAD, lim_tab, cap))
+    v_lim = ca.fmin(_speed_limit(law, s + LIMIT_LEAD, lim_tab, cap),
+                    _speed_limit(law, s - off[N - 1] - LIMIT_LEAD, lim_tab, cap))
     dT, dC, lim = ca.SX.sym("dT", N - 1), ca.SX.sym("dC", N - 1), ca.SX.sym("lim", 3)
     gT = _ks((F + dT) / lim[0] - 1, lim[2])
     gC = _ks((dC - F) / lim[1] - 1, lim[2])
@@ -357,33 +353,13 @@ class _Transcription:
 
 def playback_route(prob: RouteProblem, t_knots, U, G, train=None, catalogue=None) -> dict:
     """Commands linear between the knots (groups x knots) through the compiled stepping
-    library with the exact laws: per step the coupler forces [N], the head position [m]
-    and speed [m/s]; the energy at the rims [J]."""
-    from symtrain.codegen.stepper import Stepper
-    from symtrain.simulation.simulator import stepper_of
-    tr = train or prob.train
-    model = model_for(tr.structure())
-    st = Stepper(stepper_of(model))
-    S0, P = pack(model, tr, catalogue or prob.catalogue)
-    h = prob.step
-    st.init(S0, P, 0.0, h, 0)
-    ob = model.outputs.blocks
-    lead, sel = int(tr.lead), loco_selection(tr)
-    n = int(round(prob.arrival / h))
-    t = np.arange(n + 1) * h
+    library with the exact laws (:func:`symtrain.ocp.driving.play_commands`), plus the
+    times [s] and the group commands per step."""
+    n = int(round(prob.arrival / prob.step))
+    t = np.arange(n + 1) * prob.step
     Ut = np.array([np.interp(t, t_knots, U[g]) for g in range(U.shape[0])])   # (groups, steps)
-    ul = G @ Ut
-    Fs, xs, vs, E = np.empty((n + 1, model.nC)), np.empty(n + 1), np.empty(n + 1), 0.0
-    sF, sx, sv, sd = ob["F"].slice(), ob["x"].slice(), ob["v"].slice(), ob["F_dem"].slice()
-    for j in range(n + 1):
-        st.set_command(ul[:, j])
-        y = st.outputs()
-        Fs[j] = y[sF]
-        xs[j], vs[j] = y[sx][lead], y[sv][lead]
-        if j < n:
-            E += h * float(y[sd] @ (sel.T @ y[sv]))
-            st.step()
-    return {"t": t, "F": Fs, "x_lead": xs, "v_lead": vs, "energy": E, "u": Ut}
+    out = play_commands(train or prob.train, catalogue or prob.catalogue, prob.step, G @ Ut)
+    return dict(out, t=t, u=Ut)
 
 
 def _window_extremes(pb, t_nodes):

@@ -29,10 +29,12 @@ import numpy as np
 
 from symtrain.components._law import Law
 from symtrain.components.base import COUPLERS
+from symtrain.core import schemes
 from symtrain.core.options import Smoothing
 from symtrain.simulation.plots import _pyplot
 
 MAX_RIG_STEPS = 20_000_000    # one rig run (memory: a few doubles per step)
+RK4 = schemes.get("rk4")      # the coupler states and the impact's relative motion
 
 
 def _law(exact: bool) -> Law:
@@ -131,15 +133,8 @@ def _drive_function(cls, law: Law, n: int) -> ca.Function:
     p = ca.SX.sym("p", len(cls.RUNTIME))
 
     def rate(tau, x):
-        return f(d0 + dd * tau, dd, x, p)[1] if ns else ca.SX(0, 1)
-    if ns:
-        k1 = rate(0, s)
-        k2 = rate(h / 2, s + h / 2 * k1)
-        k3 = rate(h / 2, s + h / 2 * k2)
-        k4 = rate(h, s + h * k3)
-        s1 = s + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    else:
-        s1 = s
+        return f(d0 + dd * tau, dd, x, p)[1]
+    s1 = schemes.explicit_rk_step(RK4, rate, 0, s, h) if ns else s
     proj = cls.projection(law)
     if proj is not None:        # per-step state updates, as in the train model
         s1 = proj(d0 + dd * h, s1, p)
@@ -174,11 +169,11 @@ def drive(entry, history, step: float = 1e-3, exact: bool = True) -> RigResult:
     F0 = float(f(d[0], dd[0], s0, p)[0])
     F = np.concatenate([[F0], out[ns, :]])
     rate = np.concatenate([[dd[0]], dd])
-    spec, mean = _specified(cls, p, t, d)
+    spec, mean = _specified(cls, dict(entry.params), p, t, d)
     return RigResult(entry.name, entry.kind, exact, t, d, rate, F, spec, mean)
 
 
-def _specified(cls, p, t, d) -> tuple[dict | None, np.ndarray | None]:
+def _specified(cls, phys: dict, p, t, d) -> tuple[dict | None, np.ndarray | None]:
     """The catalogue loop along the same deflections: loading (1 + beta) x the mean curve,
     unloading (1 - beta) x, plus the viscous term c_v x rate where engaged, for couplers whose friction is a ratio ``beta`` of a mean curve
     (the draw gear of the UIC couplings on the tension side with the buffers apart, the
@@ -189,7 +184,6 @@ def _specified(cls, p, t, d) -> tuple[dict | None, np.ndarray | None]:
     if "e" in q and (np.min(d) < 0.0):        # UIC: buffers in contact: not the draw gear's loop
         return None, None
     f = cls.function(_law(True))
-    phys = dict(zip(cls.RUNTIME, p))
     # the mean curve: no rate, the friction element unloaded (its anchor at the deflection)
     mean = np.array([float(f(x, 0.0, np.array(cls.initial_states(phys, float(x)), dtype=float), p)[0]) for x in d])
     beta = q["beta"]
@@ -278,11 +272,7 @@ def impact(entry, mass: float, speed: float, other_mass: float | None = None, st
         F, sd = f(x[0], x[1], x[2:2 + ns], P)
         return ca.vertcat(x[1], -F / m_red, sd if ns else ca.SX(0, 1)), F
     x = X[:2 + ns]                       # delta, ddelta, coupler states; then the force
-    k1, _ = rhs(x)
-    k2, _ = rhs(x + h / 2 * k1)
-    k3, _ = rhs(x + h / 2 * k2)
-    k4, _ = rhs(x + h * k3)
-    x1 = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    x1 = schemes.explicit_rk_step(RK4, lambda _t, y: rhs(y)[0], 0, x, h)
     proj = cls.projection(_law(exact))
     if proj is not None and ns:
         x1 = ca.vertcat(x1[:2], proj(x1[0], x1[2:2 + ns], P))
@@ -439,8 +429,9 @@ def fit(entry, t, delta, F_meas, names=None, exact: bool = False) -> FitResult:
             cols.append(J @ dp)
         return np.column_stack(cols) / peak
     peak = float(np.max(np.abs(F_meas))) or 1.0
-    lo_n = np.array([_bound(cls, k, "minimum", 0.0) for k in names]) / scale
-    hi_n = np.array([_bound(cls, k, "maximum", np.inf) for k in names]) / scale
+    spec = {p.name: p for p in cls.PARAMS}
+    lo_n = np.array([spec[k].minimum for k in names]) / scale
+    hi_n = np.array([spec[k].maximum for k in names]) / scale
     r0 = residual(np.ones(len(names)))
     sol = least_squares(residual, np.ones(len(names)), jac=jacobian, bounds=(lo_n, hi_n), x_scale="jac")
     values = {k: float(v) for k, v in zip(names, sol.x * scale)}
@@ -448,12 +439,6 @@ def fit(entry, t, delta, F_meas, names=None, exact: bool = False) -> FitResult:
     rms = float(np.sqrt(np.mean((sol.fun * peak) ** 2)))
     return FitResult(entry.name, names, {k: float(base[k]) for k in names}, values, rms,
                      float(np.sqrt(np.mean((r0 * peak) ** 2))), peak, count[0], sol.message, fitted)
-
-
-def _bound(cls, name, which, default):
-    p = next(p for p in cls.PARAMS if p.name == name)
-    v = getattr(p, which, None)
-    return default if v is None else v
 
 
 def plot_fit(t, delta, F_meas, res: FitResult, path) -> None:
