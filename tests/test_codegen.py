@@ -269,3 +269,28 @@ def test_remote_with_zero_radio_delay_follows_the_lead_at_once():
     res = Simulator(*build(d)).run()
     assert res["F_dem"][-1, 1] > 0
     assert np.allclose(res["F_dem"][:, 1], res["F_dem"][:, 0], rtol=1e-9, atol=1e-6)
+
+
+def test_trimmed_stage_functions_equal_the_full_ones():
+    """A component Function cut to the parameter rows it reads gives the same outputs as the
+    full one for any values of the rows it dropped (which it then provably ignores)."""
+    from symtrain.components import COUPLERS
+    from symtrain.components._law import Law
+    from symtrain.components.vehicle import Vehicle
+    from symtrain.model.tables import trimmed
+    rng = np.random.default_rng(3)
+    law = Law(Smoothing(enabled=True, width=1e-4))
+    cut = 0
+    for f in (Vehicle.function(law), Vehicle.slow(law, 8, 4), COUPLERS["uic_screw"].function(law),
+              COUPLERS["dac"].function(law), COUPLERS["uic_screw"].projection(law)):
+        g, rows = trimmed(f)
+        cut += len(rows) < f.size1_in("p")
+        args = [rng.uniform(0.5, 2.0, f.sparsity_in(i).shape) for i in range(f.n_in())]
+        ip = f.index_in("p")
+        other = [a.copy() for a in args]
+        other[ip][[i for i in range(f.size1_in("p")) if i not in rows]] = 7.0
+        short = list(args)
+        short[ip] = args[ip][rows]
+        for a, b, c in zip(f.call(args), f.call(other), g.call(short)):
+            assert np.array_equal(np.array(a), np.array(c)) and np.array_equal(np.array(b), np.array(c))
+    assert cut >= 2          # the vehicle stage reads 3 of its 26 rows, the projection 8 of 20

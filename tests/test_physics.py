@@ -89,6 +89,7 @@ def test_gradient_averaged_over_vehicle_length():
     import casadi as ca
     slow = model._fn["slow"]
     veh = model.params.unpack(P, "veh").reshape(len(Vehicle.RUNTIME), -1, order="F")
+    veh = veh[model._components[1]["slow"][1], :]        # the rows the slow Function reads
     out = slow(ca.DM([[100.0]]), 0, 0, 0, 0, veh, 0.0, 0.0, model.params.unpack(P, "track"), model.params.unpack(P, "brake"))
     assert float(out[0]) == pytest.approx(train.vehicles[0].mass * G * 0.010, rel=1e-12)
 

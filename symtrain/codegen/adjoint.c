@@ -12,7 +12,8 @@
  * exceeds the exact maximum Fmax by at most F_ref log(n) / rho.  Backward: the adjoint
  * lam_k = dJ/dS_k runs from the last step to the first through step_vjp, and the adjoint of
  * the driver's command flows back through the radio delay line.  Cost: one forward run and
- * one reverse sweep, whatever the number of parameters.
+ * one reverse sweep, whatever the number of parameters.  Denormals are flushed to zero
+ * for the sweep (as in the runner: the same forward run, at the same speed).
  */
 #include <math.h>
 #include <stdint.h>
@@ -37,6 +38,7 @@ int ADJOINT(const symtrain_adj_args* a)
   const casadi_int* spF = STEP_SPARSITY_OUT(STEP_OUT_F);
   if (!spF || spF[0] != nC || spF[1] != 1 || nC < 1) return ST_BADARG;
   if (n < 1 || d < 0 || !(a->h > 0) || !(a->rho > 0) || !(a->F_ref > 0) || fabs(a->sign) != 1.0) return ST_BADARG;
+  FTZ_ON                                            /* restored at done: */
   casadi_int a1, r1, i1, w1, a2, r2, i2, w2;
   STEP_WORK(&a1, &r1, &i1, &w1);
   STEP_VJP_WORK(&a2, &r2, &i2, &w2);
@@ -83,7 +85,10 @@ int ADJOINT(const symtrain_adj_args* a)
     double ud = (d > 0 && k >= d) ? a->u_tape[k - d] : 0.0;
     double lam_u = d > 0 ? ring[k % d] : 0.0;      /* dJ/du_k through step k + d's delayed command */
     double adj_ud = 0.0;
-    for (int64_t c = 0; c < nC; ++c) lamF[c] = a->sign * exp(s * (a->sign * a->F_tape[k * nC + c] - Fmax)) / Z;
+    for (int64_t c = 0; c < nC; ++c) {            /* exp underflows to 0 below -745 */
+      double e = s * (a->sign * a->F_tape[k * nC + c] - Fmax);
+      lamF[c] = e > -745.0 ? a->sign * exp(e) / Z : 0.0;
+    }
     arg[STEP_VJP_IN_S] = a->tape + k * nS; arg[STEP_VJP_IN_P] = a->P0; arg[STEP_VJP_IN_t] = &t;
     arg[STEP_VJP_IN_h] = &h; arg[STEP_VJP_IN_u_del] = &ud; arg[STEP_VJP_IN_lam_S] = lam;
     arg[STEP_VJP_IN_lam_u] = &lam_u; arg[STEP_VJP_IN_lam_F] = lamF;
@@ -96,5 +101,6 @@ int ADJOINT(const symtrain_adj_args* a)
   memcpy(a->dJ_dS0, lam, sizeof(double) * nS);
 done:
   free(arg); free(res); free(iw); free(w); free(lam); free(adj_S); free(adj_P); free(lamF); free(ring);
+  FTZ_OFF
   return status;
 }

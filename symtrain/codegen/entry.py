@@ -114,6 +114,17 @@ def c_status() -> str:
     return "\n".join(f"#define ST_{s.name} {int(s)}" for s in Status)
 
 
+def c_flush_denormals() -> str:
+    """``FTZ_ON`` / ``FTZ_OFF``: flush denormals to zero inside a whole-run loop.  Relaxing
+    internal states (Maxwell forces of separated buffers, smooth switches far from their
+    threshold) decay into the denormal range, where x86 arithmetic is ~100x slower; values
+    below 1e-308 carry no physics.  The caller's mode is restored on return."""
+    return "\n".join([
+        "#if defined(__SSE2__)", "#include <xmmintrin.h>",
+        "#define FTZ_ON unsigned int csr_saved = _mm_getcsr(); _mm_setcsr(csr_saved | 0x8040);",
+        "#define FTZ_OFF _mm_setcsr(csr_saved);", "#else", "#define FTZ_ON", "#define FTZ_OFF", "#endif"])
+
+
 class RunArgs(ctypes.Structure):
     _fields_ = [(f.name, _CTYPES[f.kind]) for f in RUN_ARGS]
 

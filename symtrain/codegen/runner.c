@@ -11,6 +11,7 @@
  *   - keeps running extremes of every coupler force with their times,
  *   - stops on a non-finite state or a runaway coupler force and reports where,
  *   - records OUTPUT(S, P, t, u_del) every `stride` steps,
+ *   - flushes denormals to zero for the run (FTZ_ON/FTZ_OFF, from the header),
  *   - writes time-series inputs (the offline brake solution) into the parameter copy:
  *     n_series columns sampled every dts from t0s, linearly interpolated, at P[p_off..].
  * Every size and offset of the arguments is checked against the generated functions' own
@@ -20,17 +21,6 @@
 #include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
-#if defined(__SSE2__)
-#include <xmmintrin.h>
-/* Flush denormals to zero during the run: relaxing internal states (Maxwell forces of
- * separated buffers) decay into the denormal range, where x86 arithmetic is ~100x
- * slower.  Values below 1e-308 carry no physics; the caller's mode is restored. */
-#define FTZ_ON unsigned int csr_saved = _mm_getcsr(); _mm_setcsr(csr_saved | 0x8040);
-#define FTZ_OFF _mm_setcsr(csr_saved);
-#else
-#define FTZ_ON
-#define FTZ_OFF
-#endif
 
 #include "symtrain_loop.h"
 

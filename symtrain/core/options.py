@@ -59,7 +59,7 @@ class CompileOptions:
     # are global functions; exported from a shared library every call to them would go
     # through the PLT and never be inlined (a fifth of the step time).  Only the kernel's
     # entry points are exported.  -ffp-contract=off keeps compiled == VM to the last bit.
-    flags: tuple[str, ...] = ("-O2", "-fPIC", "-shared", "-std=c99", "-ffp-contract=off",
+    flags: tuple[str, ...] = ("-O3", "-fPIC", "-shared", "-std=c99", "-ffp-contract=off",
                               "-fvisibility=hidden", "-fno-semantic-interposition")
 
 

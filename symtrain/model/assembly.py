@@ -48,7 +48,7 @@ from symtrain.core.layout import Layout
 from symtrain.core.options import COMPONENT_KINDS, Structure
 from symtrain.core.outputs import OUTPUTS
 from symtrain.model.pneumatic import PneumaticModel
-from symtrain.model.tables import mapped
+from symtrain.model.tables import mapped, trimmed
 
 BP_NOMINAL = 5e5  # [Pa] gauge: brake-pipe pressure of the empirical model (output only)
 N_AXLES = len(Locomotive.STATES)
@@ -117,23 +117,37 @@ class Model:
                                for o in OUTPUTS])
 
     # ---------------------------------------------------------------- components
+    @property
+    def _fn(self) -> dict:
+        return self._components[0]
+
     @cached_property
-    def _fn(self):
+    def _components(self) -> tuple[dict, dict]:
+        """The mapped component Functions, and for each one that reads only some rows of its
+        parameter block (:func:`trimmed`): the block's name and those rows."""
         tc, laws, N, nL = self.structure.tables, self.laws, self.N, self.nL
+        reads = {}
+
+        def trim(name, f, block):
+            f, reads[name] = trimmed(f)
+            reads[name] = (block, reads[name])
+            return f
+
         veh, loco = laws["vehicle"], laws["locomotive"]
-        m = {"vehicle": mapped(Vehicle.function(veh), "vehicles", N, ("h",)),
-             "slow": mapped(Vehicle.slow(veh, tc.track, tc.brake_events), "vehicles_slow", N,
-                             ("t", "h", "track", "brake")),
+        m = {"vehicle": mapped(trim("vehicle", Vehicle.function(veh), "veh"), "vehicles", N, ("h",)),
+             "slow": mapped(trim("slow", Vehicle.slow(veh, tc.track, tc.brake_events), "veh"),
+                            "vehicles_slow", N, ("t", "h", "track", "brake")),
              "driver": Driver.function(laws["driver"], tc.profile, tc.limits)}
         if nL:
-            m["creep"] = Locomotive.creep_function(loco).map(nL, "serial")
+            m["creep"] = trim("creep", Locomotive.creep_function(loco), "loco").map(nL, "serial")
             m["slip"] = mapped(Locomotive.slip_function(loco), "locos_slip", nL, ("h",))
         for k in self.kinds:
-            m[k] = COUPLERS[k].function(laws["coupler"]).map(len(self.groups[k]), "serial")
+            n = len(self.groups[k])
+            m[k] = trim(k, COUPLERS[k].function(laws["coupler"]), f"cp_{k}").map(n, "serial")
             proj = COUPLERS[k].projection(laws["coupler"])
             if proj is not None:
-                m[f"project_{k}"] = proj.map(len(self.groups[k]), "serial")
-        return m
+                m[f"project_{k}"] = trim(f"project_{k}", proj, f"cp_{k}").map(n, "serial")
+        return m, reads
 
     def _project(self, parts: dict, pb) -> None:
         """Per-step updates of coupler states (friction anchors) at the step's end deflections."""
@@ -145,19 +159,22 @@ class Model:
         for k in kinds:
             idx = self.groups[k]
             d = delta.T if len(idx) == self.nC else ca.horzcat(*[delta[i] for i in idx])
-            parts[f"cs_{k}"] = self._fn[f"project_{k}"](delta=d, s=parts[f"cs_{k}"], p=pb[f"cp_{k}"])["s_next"]
+            parts[f"cs_{k}"] = self._fn[f"project_{k}"](delta=d, s=parts[f"cs_{k}"], p=pb[f"project_{k}.p"])["s_next"]
 
     def _blocks(self, P) -> dict:
         """Every parameter block sliced once, so all stages share the same MX nodes
         (slicing anew per stage would copy the parameter vector at every stage)."""
-        return {n: self.params.sym(P, n) for n in self.params.blocks}
+        pb = {n: self.params.sym(P, n) for n in self.params.blocks}
+        for fn, (block, rows) in self._components[1].items():   # the rows each stage reads
+            pb[f"{fn}.p"] = pb[block] if len(rows) == pb[block].size1() else pb[block][rows, :]
+        return pb
 
     def _slow(self, t, h, S, pb) -> dict:
         """Per-step zero-order-hold inputs and the brake update (each 1 x N), by name."""
         st = self.states
         return self._fn["slow"](x=st.sym(S, "x").T, v=st.sym(S, "v").T, p_bc=st.sym(S, "p_bc").T,
                                 bp_drop=st.sym(S, "bp_drop").T, p_bc_ext=self._p_bc_ext(S, pb).T,
-                                p=pb["veh"], t=t, h=h, track=pb["track"], brake=pb["brake"])
+                                p=pb["slow.p"], t=t, h=h, track=pb["track"], brake=pb["brake"])
 
     def _p_bc_ext(self, S, pb):
         """Cylinder pressure of the pneumatic model: coupled states, else the offline series
@@ -186,7 +203,7 @@ class Model:
             dd = ddelta.T if whole else ca.horzcat(*[ddelta[i] for i in idx])
             ns = len(COUPLERS[k].STATES)
             s = self.states.sym(S, f"cs_{k}") if ns else ca.MX(0, len(idx))
-            r = self._fn[k](delta=d, ddelta=dd, s=s, p=pb[f"cp_{k}"])
+            r = self._fn[k](delta=d, ddelta=dd, s=s, p=pb[f"{k}.p"])
             F = r["F"]
             if whole:
                 parts = [F.T]
@@ -215,14 +232,14 @@ class Model:
     def _body(self, r, pb, F_ext, slow, h):
         """Body forces for given coupler forces ``r`` (so a new F_ext needs no coupler call)."""
         b = self._fn["vehicle"](v=r["v"].T, F_front=r["Ff"].T, F_rear=r["Fr"].T, F_ext=F_ext.T,
-                                p=pb["veh"], h=h, F_grade=slow["F_grade"], F_coulomb=slow["F_coulomb"])
+                                p=pb["vehicle.p"], h=h, F_grade=slow["F_grade"], F_coulomb=slow["F_coulomb"])
         return {**r, "F_rest": b["F_rest"].T, "a": b["a"].T}
 
     def _creep(self, w, pb, v):
         """Creep force per vehicle (N) and per locomotive, for slips ``w`` (4 x n_locos)."""
         if not self.nL:
             return ca.MX.zeros(self.N), ca.MX(0, 1)
-        Fl = self._fn["creep"](w=w, v=ca.mtimes(pb["selT"], v).T, p=pb["loco"])["F"].T
+        Fl = self._fn["creep"](w=w, v=ca.mtimes(pb["selT"], v).T, p=pb["creep.p"])["F"].T
         return ca.mtimes(pb["sel"], Fl), Fl
 
     def _derivative(self, r):

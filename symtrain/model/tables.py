@@ -11,6 +11,24 @@ if TYPE_CHECKING:
     from symtrain.input.train import Train
 
 
+def trimmed(f: ca.Function, name: str = "p") -> tuple[ca.Function, list[int]]:
+    """``f`` with its input ``name`` cut to the entries some output depends on, and the
+    indices of those entries.  A stage Function that reads 3 of a vehicle's 26 runtime
+    parameters then carries 3 through every call and every reverse sweep, not 26 (the
+    adjoint of an unused entry is a structural zero that the generated code would still
+    copy and add, per instance and per stage)."""
+    i = f.index_in(name)
+    rows = sorted({int(c) for o in range(f.n_out()) for c in f.jac_sparsity(o, i).get_col()})
+    if len(rows) == f.size1_in(i):
+        return f, rows
+    ins = [ca.SX.sym(n, f.sparsity_in(k)) for k, n in enumerate(f.name_in())]
+    full = ca.SX.zeros(f.size1_in(i))
+    ins[i] = ca.SX.sym(name, len(rows))
+    full[rows] = ins[i]
+    outs = f.call([full if k == i else x for k, x in enumerate(ins)])
+    return ca.Function(f.name(), ins, outs, list(f.name_in()), list(f.name_out())), rows
+
+
 def mapped(f: ca.Function, name: str, n: int, shared: tuple[str, ...]) -> ca.Function:
     """``f`` mapped over ``n`` instances; the ``shared`` inputs (by name) are passed once
     instead of being copied n times."""
