@@ -149,3 +149,28 @@ def test_exported_library_replay_is_sanitizer_clean_and_allocation_free(tmp_path
     assert float(got["max_compression_N"]) == pytest.approx(-res["F"].min(), rel=1e-9)
     # and the plain build is warning-free under -Wall -Wextra -Werror
     subprocess.run(["make", "-s", "replay"], cwd=folder, check=True, capture_output=True, timeout=600)
+
+
+def test_play_equals_the_host_driven_steps():
+    """``play`` (the loop in C) gives exactly what set_command / get_outputs / step called
+    from the host give, radio delay included; a bad output index is refused."""
+    tr, cat = reference(duration="3 s")
+    model = model_for(tr.structure())
+    S0, P = pack(model, tr, cat)
+    h = tr.simulation.step
+    d = delay_steps(tr, h)
+    n = 400
+    u = np.clip(np.sin(np.linspace(0, 6, n + 1))[:, None] * np.linspace(0.5, 1.0, model.nL)[None, :], -1, 1)
+    idx = np.arange(model.outputs.size)
+    a, b = Stepper(stepper_of(model)), Stepper(stepper_of(model))
+    a.init(S0, P, 0.0, h, d)
+    b.init(S0, P, 0.0, h, d)
+    Y = a.play(u, idx)
+    for k in range(n + 1):
+        b.set_command(u[k])
+        assert np.array_equal(b.outputs(), Y[k])
+        if k < n:
+            assert b.step() == 0
+    assert np.array_equal(a.state(), b.state())
+    with pytest.raises(RuntimeError, match="BADARG"):
+        a.play(u[:2], [model.outputs.size])

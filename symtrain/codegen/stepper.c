@@ -13,6 +13,9 @@
  *   step(mem)                                    advance one step of size h
  *   get_outputs(mem, y[NY])                      the recorded outputs at the current time
  *   get_state(mem, S[NS]), time(mem), status(mem), terminate(mem)
+ *   play(mem, n, u[(n+1) NL], nsel, idx[nsel], Y[(n+1) nsel], done)
+ *                                                open loop: per row k the commands u[k],
+ *                                                the outputs idx recorded, then a step
  *
  * Internally every array is casadi_real (double by default; -Dcasadi_real=float gives a
  * single-precision build), the API speaks double.
@@ -161,17 +164,46 @@ SYMTRAIN_API int SYMTRAIN_STEP(symtrain_stepper_mem* m)
   return ST_OK;
 }
 
-SYMTRAIN_API int SYMTRAIN_GET_OUTPUTS(symtrain_stepper_mem* m, double* y)
+/* the outputs at the current time into m->y */
+static int eval_outputs(symtrain_stepper_mem* m)
 {
-  if (!live(m) || !y) return ST_BADARG;
   casadi_real u_del[SYMTRAIN_NL + 1];
   delayed_command(m, u_del);
   casadi_real t = (casadi_real)m->t;
   m->arg[OUTPUT_IO_IN_S] = m->S; m->arg[OUTPUT_IO_IN_P] = m->P; m->arg[OUTPUT_IO_IN_t] = &t;
   m->arg[OUTPUT_IO_IN_u] = m->u; m->arg[OUTPUT_IO_IN_u_del] = u_del; m->arg[OUTPUT_IO_IN_F_ext] = m->F_ext;
   m->res[OUTPUT_IO_OUT_y] = m->y;
-  if (OUTPUT_IO(m->arg, m->res, m->iw, m->w, 0)) return ST_EVAL;
+  return OUTPUT_IO(m->arg, m->res, m->iw, m->w, 0) ? ST_EVAL : ST_OK;
+}
+
+SYMTRAIN_API int SYMTRAIN_GET_OUTPUTS(symtrain_stepper_mem* m, double* y)
+{
+  if (!live(m) || !y) return ST_BADARG;
+  int st = eval_outputs(m);
+  if (st) return st;
   for (int i = 0; i < SYMTRAIN_NY; ++i) y[i] = (double)m->y[i];
+  return ST_OK;
+}
+
+/* Open-loop playback of a command schedule, the same calls as set_command / get_outputs /
+ * step from a host, without a host call per step: for k = 0..n the commands u[k NL ..]
+ * are set, the outputs y[idx[j]] written to Y[k nsel + j], and (for k < n) one step made.
+ * *done: rows written.  Stops at the first status other than OK and returns it. */
+SYMTRAIN_API int SYMTRAIN_PLAY(symtrain_stepper_mem* m, int64_t n, const double* u, int64_t nsel,
+                               const int64_t* idx, double* Y, int64_t* done)
+{
+  if (!live(m) || n < 0 || nsel < 0 || !done || (SYMTRAIN_NL > 0 && !u) || (nsel > 0 && (!idx || !Y)))
+    return ST_BADARG;
+  *done = 0;
+  for (int64_t j = 0; j < nsel; ++j) if (idx[j] < 0 || idx[j] >= SYMTRAIN_NY) return ST_BADARG;
+  for (int64_t k = 0; k <= n; ++k) {
+    int st = SYMTRAIN_SET_COMMAND(m, u + k * SYMTRAIN_NL);
+    if (!st) st = eval_outputs(m);
+    if (st) return st;
+    for (int64_t j = 0; j < nsel; ++j) Y[k * nsel + j] = (double)m->y[idx[j]];
+    *done = k + 1;
+    if (k < n && (st = SYMTRAIN_STEP(m))) return st;
+  }
   return ST_OK;
 }
 

@@ -29,7 +29,7 @@ STEP_IO = (("S", "P", "t", "h", "u", "u_del", "F_ext"), ("S_next", "F"))
 OUTPUT_IO = (("S", "P", "t", "u", "u_del", "F_ext"), ("y",))
 # the API, each exported as <prefix><name>; the header maps SYMTRAIN_<NAME> onto it
 API = ("mem_size", "init", "set_command", "set_brake", "set_forces", "step", "get_outputs",
-       "get_state", "time", "status", "terminate")
+       "get_state", "time", "status", "terminate", "play")
 MAX_DELAY = 4096   # steps of radio delay the ring buffer holds (20 s at 5 ms)
 
 
@@ -106,6 +106,8 @@ class StepperSpec:
                   "SYMTRAIN_API double SYMTRAIN_TIME(const symtrain_stepper_mem* m);",
                   "SYMTRAIN_API int SYMTRAIN_STATUS(const symtrain_stepper_mem* m);",
                   "SYMTRAIN_API int SYMTRAIN_TERMINATE(symtrain_stepper_mem* m);",
+                  "SYMTRAIN_API int SYMTRAIN_PLAY(symtrain_stepper_mem* m, int64_t n, const double* u, "
+                  "int64_t nsel, const int64_t* idx, double* Y, int64_t* done);",
                   "#endif", ""]
         return "\n".join(lines)
 
@@ -133,6 +135,8 @@ class Stepper:
             self._f[n].argtypes = [ctypes.c_void_p, dp]
         for n in ("step", "time", "status", "terminate"):
             self._f[n].argtypes = [ctypes.c_void_p]
+        i64 = ctypes.POINTER(ctypes.c_int64)
+        self._f["play"].argtypes = [ctypes.c_void_p, ctypes.c_int64, dp, ctypes.c_int64, i64, dp, i64]
         self.mem_bytes = int(self._f["mem_size"]())
         self._mem = ctypes.create_string_buffer(self.mem_bytes)
 
@@ -174,6 +178,22 @@ class Stepper:
         S = np.zeros(self.sizes["NS"])
         self._check(self._f["get_state"](self._mem, self._ptr(S)), "get_state")
         return S
+
+    def play(self, u, idx) -> np.ndarray:
+        """Open-loop playback in C: ``u`` (rows k = 0..n, one command per locomotive) is
+        set before row k's outputs ``idx`` are recorded and (but the last) a step made;
+        returns the (n + 1, len(idx)) records.  Raises on a failing step, saying where."""
+        nL = max(self.sizes["NL"], 1)
+        u = np.ascontiguousarray(np.asarray(u, dtype=float).reshape(-1, nL))
+        idx = np.ascontiguousarray(idx, dtype=np.int64)
+        Y = np.zeros((u.shape[0], idx.size))
+        done = ctypes.c_int64(0)
+        st = Status(self._f["play"](self._mem, u.shape[0] - 1, self._ptr(u), idx.size,
+                                    idx.ctypes.data_as(ctypes.POINTER(ctypes.c_int64)), self._ptr(Y),
+                                    ctypes.byref(done)))
+        if st is not Status.OK:
+            raise RuntimeError(f"stepping library: play returned {st.name} at row {done.value} of {u.shape[0]}")
+        return Y
 
     @property
     def time(self) -> float:

@@ -7,6 +7,7 @@ change the generated C (masses, stiffnesses, gains, tables) are runtime data and
 from __future__ import annotations
 
 import enum
+import dataclasses
 from dataclasses import dataclass, field
 
 
@@ -61,6 +62,12 @@ class CompileOptions:
     # entry points are exported.  -ffp-contract=off keeps compiled == VM to the last bit.
     flags: tuple[str, ...] = ("-O3", "-fPIC", "-shared", "-std=c99", "-ffp-contract=off",
                               "-fvisibility=hidden", "-fno-semantic-interposition")
+
+    def at_level(self, level: str) -> "CompileOptions":
+        """The same options with the optimisation level ``level`` (``"-O1"``): for code run
+        per solver iteration rather than per step, where compile time matters more."""
+        flags = tuple(level if f.startswith("-O") else f for f in self.flags)
+        return dataclasses.replace(self, flags=flags if level in flags else (level,) + flags)
 
 
 @dataclass(frozen=True)

@@ -415,21 +415,20 @@ def play_commands(train, catalogue, step: float, ul) -> dict:
     S0, P = pack(model, train, catalogue)
     st.init(S0, P, 0.0, step, 0)
     ob = model.outputs.blocks
-    lead, sel = int(train.lead), loco_selection(train)
+    lead, locos = int(train.lead), list(train.locos)
     ul = np.asarray(ul, dtype=float).reshape(model.nL, -1)
     n = ul.shape[1] - 1
-    Fs, xs, vs, E = np.empty((n + 1, model.nC)), np.empty(n + 1), np.empty(n + 1), 0.0
-    sF, sx, sv, sd = ob["F"].slice(), ob["x"].slice(), ob["v"].slice(), ob["F_dem"].slice()
-    for j in range(n + 1):
-        st.set_command(ul[:, j] if model.nL else 0.0)
-        y = st.outputs()
-        Fs[j] = y[sF]
-        xs[j], vs[j] = y[sx][lead], y[sv][lead]
-        if j < n:
-            if model.nL:
-                E += step * float(y[sd] @ (sel.T @ y[sv]))
-            st.step()
-    return {"F": Fs, "x_lead": xs, "v_lead": vs, "energy": E}
+    # the outputs kept per step: every coupler force, the lead's position and speed, each
+    # locomotive's demanded force and its speed (the energy at the rims)
+    cols = {"F": np.arange(ob["F"].size), "x": [lead], "v": [lead] + locos, "F_dem": np.arange(ob["F_dem"].size)}
+    idx = np.concatenate([ob[k].offset + np.asarray(c, dtype=np.int64) for k, c in cols.items()])
+    u = ul.T if model.nL else np.zeros((n + 1, 1))
+    Y = st.play(u, idx)                       # the whole run in C: no host call per step
+    nC = ob["F"].size
+    F, x, v = Y[:, :nC], Y[:, nC], Y[:, nC + 1]
+    v_l, F_dem = Y[:, nC + 2:nC + 2 + len(locos)], Y[:, nC + 2 + len(locos):]
+    E = step * float(np.sum(F_dem[:-1] * v_l[:-1])) if model.nL else 0.0
+    return {"F": F, "x_lead": x, "v_lead": v, "energy": E}
 
 
 __all__ = ["DrivingProblem", "DrivingSolution", "single_shooting", "playback", "play_commands", "group_matrix"]

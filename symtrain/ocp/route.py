@@ -61,12 +61,15 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from symtrain.codegen.cache import Bundle, CompilerMissing, compile_bundle
 from symtrain.components._law import Law
 from symtrain.core import limits
-from symtrain.core.options import Smoothing
+from symtrain.core.layout import Layout
+from symtrain.core.options import CompileOptions, Smoothing
 from symtrain.components.locomotive import MAX_STABLE_STEP, N_AXLES, Locomotive, pwl_time
 from symtrain.components.vehicle import Vehicle
 from symtrain.model import model_for, pack
+from symtrain.model.tables import mapped
 from symtrain.ocp.driving import group_matrix, play_commands
 from symtrain.ocp.sensitivity import smooth_train
 
@@ -199,10 +202,28 @@ def adhesion_limits(model, tr, P) -> np.ndarray:
     return out
 
 
-def _node_function(model, tr, G, P, off) -> ca.Function:
-    """``qs(s, v, U_g, dT, dC, lim) -> (a, F[nC], g_T, g_C, power, v_lim, adh[nL])`` of the
-    quasi-static train with the runtime data ``P`` and the vehicle offsets ``off`` [m]
-    folded in as constants (SX folds what they decide: a third of the expression is left).
+def data_layout(model) -> Layout:
+    """The runtime data of the plan's node function (one definition): the vehicles' and
+    locomotives' runtime blocks, the locomotive placement, the track and speed-limit
+    tables, each vehicle's offset behind the head [m] and the adhesion-limit table [N]."""
+    P = model.params.blocks
+    return Layout([(n, P[n].rows, P[n].cols) for n in ("veh", "loco", "sel", "track", "limits")]
+                  + [("off", model.N, 1), ("adh", model.nL, len(ADH_SPEEDS))])
+
+
+def route_data(model, tr, P, off) -> np.ndarray:
+    """The numbers of :func:`data_layout` for the train ``tr`` with runtime vector ``P``."""
+    lay = data_layout(model)
+    P = np.asarray(P).ravel()
+    vals = {n: model.params.unpack(P, n).reshape(lay.blocks[n].rows, lay.blocks[n].cols, order="F")
+            for n in ("veh", "loco", "sel", "track", "limits")}
+    return lay.pack(dict(vals, off=off, adh=adhesion_limits(model, tr, P)))
+
+
+def _node_function(model, tr, G) -> ca.Function:
+    """``qs(s, v, U_g, dT, dC, lim, data) -> (a, F[nC], g_T, g_C, power, v_lim, adh[nL])``
+    of the quasi-static train; ``data`` (:func:`data_layout`) holds every number of the
+    train and the track (the transcription folds them in: :func:`folded`).
     ``g_T``, ``g_C``: the log-sum-exp over the couplers of the corrected forces against the
     limits ``lim = (T_max, C_max, rho)`` (<= 0)."""
     law = Law(tr.simulation.smoothing.law_for("vehicle"))
@@ -211,44 +232,57 @@ def _node_function(model, tr, G, P, off) -> ca.Function:
     N, nL = model.N, model.nL
     s, v = ca.SX.sym("s"), ca.SX.sym("v")
     Ug = ca.SX.sym("U", G.shape[1])
-    P = ca.DM(P)
-    pb = {n: model.params.sym(P, n) for n in ("veh", "loco", "sel", "track", "brake", "limits")}
+    lay = data_layout(model)
+    data = ca.SX.sym("data", lay.size)
+    pb = {n: lay.sym(data, n) for n in lay.blocks}
+    off = pb["off"]
     slow = Vehicle.slow(law, tc.track, tc.brake_events)
     zero = ca.SX.zeros(1, N)
-    veh = ca.SX(pb["veh"])
-    sl = slow.map(N, "serial")(x=(s - ca.DM(off)).T, v=v * ca.SX.ones(1, N), p_bc=zero, bp_drop=zero,
-                               p_bc_ext=zero, p=veh, t=0, h=1e-3, track=ca.repmat(ca.SX(pb["track"]), 1, N),
-                               brake=ca.repmat(ca.SX(pb["brake"]), 1, N))
+    veh = pb["veh"]
+    # no air brake in the plan: zero cylinder pressure (the brake-event table then has no effect)
+    sl = slow.map(N, "serial")(x=(s - off).T, v=v * ca.SX.ones(1, N), p_bc=zero, bp_drop=zero,
+                               p_bc_ext=zero, p=veh, t=0, h=1e-3, track=ca.repmat(pb["track"], 1, N),
+                               brake=ca.SX.zeros(2 * tc.brake_events, N))
     q = dict(zip(Vehicle.RUNTIME, ca.vertsplit(veh)))     # rows: (1, N) each
     sgn = v / ca.sqrt(v * v + SPEED_EPS ** 2)
     R = (q["B_run"] * v + q["C_run"] * v * ca.fabs(v) + sl["F_grade"] + sl["F_coulomb"] * sgn).T
     u_l = ca.mtimes(ca.DM(G), Ug)
-    loco = ca.SX(pb["loco"])
+    loco = pb["loco"]
     ql = dict(zip(Locomotive.RUNTIME, ca.vertsplit(loco)))       # rows: (1, nL) each
     # the body's equivalent mass, plus the wheelsets' and motors' rotation on a locomotive
     # (it turns with the speed at the quasi-static, creep-free limit)
-    m_eq = (1.0 / q["inv_m_eq"]).T + ca.mtimes(ca.SX(pb["sel"]), (N_AXLES * ql["J_eq"] / ql["r"] ** 2).T)
+    m_eq = (1.0 / q["inv_m_eq"]).T + ca.mtimes(pb["sel"], (N_AXLES * ql["J_eq"] / ql["r"] ** 2).T)
     F_dem = ca.vertcat(*[Locomotive.demand(llaw, u_l[l], v, dict(zip(Locomotive.RUNTIME, ca.vertsplit(loco[:, l]))))
                          for l in range(nL)])
-    adh = adhesion_limits(model, tr, np.asarray(P).ravel())
     exact = Law(Smoothing())        # the table's knots are numbers: plain linear interpolation
-    margin = ca.vertcat(*[pwl_time(exact, v, ca.DM(ADH_SPEEDS), ca.DM(adh[l]), len(ADH_SPEEDS)) - ca.fabs(F_dem[l])
+    margin = ca.vertcat(*[pwl_time(exact, v, ca.DM(ADH_SPEEDS), pb["adh"][l, :].T, len(ADH_SPEEDS)) - ca.fabs(F_dem[l])
                           for l in range(nL)])
-    T = ca.mtimes(ca.SX(pb["sel"]), F_dem)                # (N, 1) tractive force per vehicle
+    T = ca.mtimes(pb["sel"], F_dem)                # (N, 1) tractive force per vehicle
     a = ca.sum1(T - R) / ca.sum1(m_eq)
     net = T - R - m_eq * a
     F = ca.cumsum(net)[:N - 1]
     cap = tc.limits
-    lim_tab = np.asarray(pb["limits"]).ravel()
-    v_lim = ca.fmin(_speed_limit(law, s + LIMIT_LEAD, lim_tab, cap),
-                    _speed_limit(law, s - off[N - 1] - LIMIT_LEAD, lim_tab, cap))
+    v_lim = ca.fmin(_speed_limit(law, s + LIMIT_LEAD, pb["limits"], cap),
+                    _speed_limit(law, s - off[N - 1] - LIMIT_LEAD, pb["limits"], cap))
     dT, dC, lim = ca.SX.sym("dT", N - 1), ca.SX.sym("dC", N - 1), ca.SX.sym("lim", 3)
     gT = _ks((F + dT) / lim[0] - 1, lim[2])
     gC = _ks((dC - F) / lim[1] - 1, lim[2])
-    return ca.Function("route_node", [s, v, Ug, dT, dC, lim],
+    return ca.Function("route_node", [s, v, Ug, dT, dC, lim, data],
                        [a, F, gT, gC, ca.dot(F_dem, v * ca.SX.ones(nL, 1)), v_lim, margin],
-                       ["s", "v", "U", "dT", "dC", "lim"],
+                       ["s", "v", "U", "dT", "dC", "lim", "data"],
                        ["a", "F", "g_T", "g_C", "power", "v_lim", "adh_margin"])
+
+
+def folded(f: ca.Function, name: str, value) -> ca.Function:
+    """The SX Function ``f`` with its input ``name`` fixed to the numbers ``value``: SX
+    propagates them, so what they decide is computed once (the padding entries of the
+    track tables, the train's constant masses and resistances): the route's node function
+    keeps about a third of its operations, in the virtual machine and in C."""
+    i = f.index_in(name)
+    ins = [ca.SX.sym(n, f.sparsity_in(k)) for k, n in enumerate(f.name_in()) if k != i]
+    args = ins[:i] + [ca.DM(value)] + ins[i:]
+    names = [n for k, n in enumerate(f.name_in()) if k != i]
+    return ca.Function(f.name(), ins, f.call(args), names, list(f.name_out()))
 
 
 def quasi_static_forces(train, catalogue, s: float, v: float, u, groups: str = "single") -> dict:
@@ -260,16 +294,48 @@ def quasi_static_forces(train, catalogue, s: float, v: float, u, groups: str = "
     S0, P0 = pack(model, tr, catalogue)
     x0 = np.asarray(S0[model.states.blocks["x"].slice()]).ravel()
     G, _ = group_matrix(tr, groups)
-    f = _node_function(model, tr, G, P0, x0[int(tr.lead)] - x0)
-    r = f(s=s, v=v, U=np.atleast_1d(u), dT=0, dC=0, lim=[1, 1, 1])
+    f = _node_function(model, tr, G)
+    r = f(s=s, v=v, U=np.atleast_1d(u), dT=0, dC=0, lim=[1, 1, 1], data=route_data(model, tr, P0, x0[int(tr.lead)] - x0))
     return {"a": float(r["a"]), "F": np.array(r["F"]).ravel()}
+
+
+def nlp_functions(x, p, f, g, exact_hessian: bool):
+    """The NLP's oracle ``(x, p) -> (f, g)`` and the derivatives IPOPT calls (objective
+    gradient, constraint Jacobian with its sparsity, with ``exact_hessian`` the Lagrangian's
+    Hessian), generated C through the kernel cache (keyed by their code: one build per
+    problem structure, the train's numbers are parameters); returns the oracle, the
+    ``nlpsol`` options that hand IPOPT the compiled derivatives, and whether they are
+    compiled (without a C compiler: CasADi's virtual machine, as before)."""
+    fns = [("nlp", ca.Function("nlp", [x, p], [f, g], ["x", "p"], ["f", "g"])),
+           ("nlp_grad_f", ca.Function("nlp_grad_f", [x, p], [f, ca.gradient(f, x)], ["x", "p"], ["f", "grad_f_x"])),
+           ("nlp_jac_g", ca.Function("nlp_jac_g", [x, p], [g, ca.jacobian(g, x)], ["x", "p"], ["g", "jac_g_x"]))]
+    if exact_hessian:
+        lf, lg = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g.shape[0])
+        H = ca.triu(ca.hessian(lf * f + ca.dot(lg, g), x)[0])
+        fns.append(("nlp_hess_l", ca.Function("nlp_hess_l", [x, p, lf, lg], [H], ["x", "p", "lam_f", "lam_g"],
+                                              ["hess_gamma_x_x"])))
+    base = {"print_time": False}
+    try:
+        # -O1: evaluated a few hundred times per solve, not per step; -O3 took 2.4x longer
+        # to build the 54-vehicle route's functions (33 vs 14 s) for the same solve time
+        lib = compile_bundle(Bundle("route NLP", tuple(fns)), CompileOptions().at_level("-O1"))
+    except CompilerMissing:
+        return fns[0][1], dict(base, expand=EXPAND), False
+    ext = {role: lib.external(role) for role, _ in fns}
+    opts = {"grad_f": ext["nlp_grad_f"], "jac_g": ext["nlp_jac_g"],
+            # the multipliers come from IPOPT; the base class would differentiate the
+            # oracle again to recompute them, which a compiled oracle does not offer
+            "no_nlp_grad": True, "calc_lam_p": False, "calc_lam_x": False, "calc_f": False, "calc_g": False}
+    if exact_hessian:
+        opts["hess_lag"] = ext["nlp_hess_l"]
+    return ext["nlp"], dict(base, **opts), True
 
 
 class _Transcription:
     """The NLP of one problem's structure; the vehicle data and the modifiers are its
     parameters, so every correction round reuses it."""
 
-    def __init__(self, prob: RouteProblem, model, tr, P, off):
+    def __init__(self, prob: RouteProblem, model, tr, data):
         self.prob = prob
         G, self.names = prob.group_matrix()
         self.G = G
@@ -285,14 +351,14 @@ class _Transcription:
             w = (tt - self.tk[j]) / (self.tk[j + 1] - self.tk[j])
             W[k, j], W[k, j + 1] = 1 - w, w
         self.W = W
-        node = _node_function(model, tr, G, P, off).map(K + 1, "serial")
+        node = mapped(folded(_node_function(model, tr, G), "data", data), "route_nodes", K + 1, ("lim",))
         U = ca.MX.sym("U", nG, M)
         sn, vn = ca.MX.sym("s", 1, K + 1), ca.MX.sym("v", 1, K + 1)      # scaled decisions
         s, v = S_SCALE * sn, V_SCALE * vn
         dT, dC = ca.MX.sym("dT", nC, K + 1), ca.MX.sym("dC", nC, K + 1)
         dv, ds, dvT = ca.MX.sym("dv", 1, K + 1), ca.MX.sym("ds"), ca.MX.sym("dvT")
         s0 = ca.MX.sym("s0")
-        Un = ca.mtimes(U, ca.DM(W.T))                       # (nG, K+1)
+        Un = ca.mtimes(U, ca.sparsify(ca.DM(W.T)))          # (nG, K+1); two knots per node
         lim = ca.MX.sym("lim", 3)
         a, F, gT, gC, pw, vl, adh = node(s, v, Un, dT, dC, lim)
         h = T / K
@@ -320,16 +386,15 @@ class _Transcription:
         x = ca.vertcat(ca.vec(U), ca.vec(sn), ca.vec(vn))
         p = ca.vertcat(ca.vec(dT), ca.vec(dC), ca.vec(dv), ds, dvT, s0, lim)
         self.shapes = dict(nG=nG, M=M, K=K, nC=nC, N=N)
-        nlp = {"x": x, "f": f, "g": ca.vertcat(*g), "p": p}
         ipopt = {"print_level": 0, "sb": "yes", "max_iter": 300, "tol": 1e-6, "mu_strategy": "adaptive",
                  "linear_solver": "mumps", "hessian_approximation": prob.hessian}
-        self.solver = ca.nlpsol("route", "ipopt", nlp, {"expand": EXPAND, "print_time": False, "ipopt": ipopt})
         # the correction rounds start from the previous round's primal-dual solution: a warm
         # start keeps IPOPT near it instead of pushing it back into the interior
         warm = dict(ipopt, warm_start_init_point="yes", warm_start_bound_push=1e-6,
                     warm_start_slack_bound_push=1e-6, warm_start_mult_bound_push=1e-6, mu_init=1e-5)
-        self.warm_solver = ca.nlpsol("route_warm", "ipopt", nlp, {"expand": EXPAND, "print_time": False,
-                                                                  "ipopt": warm})
+        oracle, extra, self.compiled = nlp_functions(x, p, f, ca.vertcat(*g), prob.hessian == "exact")
+        self.solver = ca.nlpsol("route", "ipopt", oracle, dict(extra, ipopt=ipopt))
+        self.warm_solver = ca.nlpsol("route_warm", "ipopt", oracle, dict(extra, ipopt=warm))
         self.evaluate = ca.Function("route_plan", [x, p], [F, F - dC, E, s, v, F + dT],
                                     ["x", "p"], ["F_qs", "F_comp", "E", "s", "v", "F_tens"])
 
@@ -407,7 +472,7 @@ def quasi_static(prob: RouteProblem, log=None) -> RouteSolution:
     lead = int(trs.lead)
     off = x0[lead] - x0
     v0 = 0.0
-    tp = _Transcription(prob, model, trs, P0, off)
+    tp = _Transcription(prob, model, trs, route_data(model, trs, P0, off))
     sh = tp.shapes
     K1, nC = sh["K"] + 1, sh["nC"]
     # the guess: the PID driver on a timetable profile of the same route
