@@ -50,7 +50,6 @@ import numpy as np
 from symtrain.codegen.cache import Bundle, CompilerMissing, compile_bundle
 from symtrain.components.locomotive import MAX_STABLE_STEP
 from symtrain.model import model_for, pack
-from symtrain.model.tables import loco_selection
 from symtrain.ocp.sensitivity import smooth_train
 
 E_REF = 1e8     # [J] energy scale of the objective (~28 kWh)
