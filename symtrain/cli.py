@@ -42,6 +42,9 @@ def _emit(args, text: str, data: dict) -> None:
         print(text)
 
 
+LONG_RUN_STEPS = 200_000   # a run this long (a few seconds or more) shows a progress bar on a terminal
+
+
 def cmd_run(args) -> int:
     from symtrain.input.config import DEFAULT_TRAIN, load
     from symtrain.core.options import Backend
@@ -52,7 +55,16 @@ def cmd_run(args) -> int:
     t0 = time.perf_counter()
     sim = Simulator(train, cat, backend=Backend(args.backend) if args.backend else None)
     setup = time.perf_counter() - t0
-    res = sim.run()
+    steps = int(round(train.simulation.duration / train.simulation.step))
+    bar = None
+    if sys.stderr.isatty() and not args.json and steps >= LONG_RUN_STEPS:
+        from tqdm import tqdm
+        bar = tqdm(total=steps, desc=train.name, unit="step", unit_scale=True, leave=False)
+    try:
+        res = sim.run(progress=(lambda done: bar.update(done - bar.n)) if bar is not None else None)
+    finally:
+        if bar is not None:
+            bar.close()
     res.meta["setup_s"] = setup
     out = None
     if not args.no_save:
@@ -109,7 +121,7 @@ def _optimise_population(args) -> int:
                   f"{r['wall_s']:.0f} s  ({done[0]}/{n})", flush=True)
     st = optimise_population(spec, out, objective=args.objective, fix_rear=args.fix_rear, trains=n,
                              gna=GnaSettings(size=args.population, iterations=args.iterations, seed=args.seed),
-                             workers=args.workers, on_train=on_train)
+                             workers=args.workers, on_train=on_train, scheduler=args.scheduler)
     lt, lc, it = st["ltf"], st["lcf"], st["iterations"]
 
     def fmt(e):
@@ -125,6 +137,8 @@ def cmd_optimise(args) -> int:
     import yaml
     if args.study:
         return _optimise_population(args)
+    if args.scheduler:
+        raise InputError("<command line>", "--scheduler", "distributes a population: use it with --study")
     from symtrain.input.config import DEFAULT_TRAIN
     from symtrain.input.reader import read_yaml
     from symtrain.studies.optimise import Composition, consist_of
@@ -632,6 +646,8 @@ def main(argv=None) -> int:
     op.add_argument("--out", help="write the optimised train as a YAML file (with --study: the result folder)")
     op.add_argument("--study", help="optimise every train of this study file's population instead")
     op.add_argument("--trains", type=_positive, help="with --study: only the first N trains")
+    op.add_argument("--scheduler", help="with --study: a Dask scheduler address (tcp://host:8786); every "
+                                        "train is one task on the cluster")
     op.set_defaults(fn=cmd_optimise)
     ex = sub.add_parser("export", help="write a standalone C bundle of a train (real-time targets)")
     ex.add_argument("train", nargs="?", help="YAML train file (default: the reference train)")

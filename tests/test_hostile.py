@@ -295,3 +295,36 @@ def test_read_only_cache_builds_privately(fresh_cache, monkeypatch, capsys):
     res = Simulator(train, cat).run()
     assert res.compiled and "not writable" in capsys.readouterr().err
     assert not fresh_cache.exists() or not any(fresh_cache.iterdir())
+
+
+@requires_cc
+def test_progress_calls_and_ctrl_c_during_one_long_run(tmp_path):
+    """A run reports its progress from inside the C loop; Ctrl-C during a long run stops it
+    within a fraction of a second (exit 130, no traceback, no results folder), not after
+    the whole run."""
+    import copy
+    import sys
+
+    import yaml
+
+    from symtrain import DEFAULT_TRAIN, Simulator, parse
+    from symtrain.codegen.kernel import PROGRESS_EVERY
+    d = yaml.safe_load(DEFAULT_TRAIN.read_text())
+    d["simulation"]["duration"] = "30 s"
+    train, cat = parse(copy.deepcopy(d))
+    seen = []
+    res = Simulator(train, cat).run(progress=seen.append)
+    n = res.steps
+    assert seen == list(range(PROGRESS_EVERY, n + 1, PROGRESS_EVERY))
+    d["simulation"]["duration"] = "3 h"                  # ~2 min of C loop on this machine
+    f = tmp_path / "long.yaml"
+    f.write_text(yaml.safe_dump(d))
+    proc = subprocess.Popen([sys.executable, "-m", "symtrain.cli", "run", str(f), "--out", str(tmp_path / "out")],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    time.sleep(8)                                        # parsed, compiled (cached) and in the loop
+    t0 = time.monotonic()
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert time.monotonic() - t0 < 5
+    assert proc.returncode == 130 and "Traceback" not in err, err
+    assert not (tmp_path / "out").exists()

@@ -140,3 +140,29 @@ def test_population_optimisation_resumes_and_reports_statistics(tmp_path):
     optimise_population(spec, tmp_path / "o", "J1", trains=1, gna=GnaSettings(size=4, iterations=1),
                         workers=2, on_train=changed.append)
     assert len(changed) == 1                             # another GNA setting: recomputed
+
+
+def test_population_optimisation_on_dask_equals_the_local_one(tmp_path):
+    """Every train one task on a Dask cluster: the same rows as the local run (the GNA is
+    seeded and the simulations deterministic), written as the tasks finish."""
+    import json
+    distributed = pytest.importorskip("distributed")
+    from symtrain.studies.population_optimise import GnaSettings, optimise_population
+    from symtrain.studies.study import parse_spec
+    spec = parse_spec({"name": "tiny", "population": {"size": 2, "seed": 5, "max_mass": "500 t",
+                                                      "max_length": "120 m", "head_locomotives": 1,
+                                                      "rear_locomotives": 1},
+                       "manoeuvres": ["start"], "simulation": {"duration": "10 s"}})
+    g = GnaSettings(size=4, iterations=2, patience=2)
+    local = optimise_population(spec, tmp_path / "local", "J2", trains=2, gna=g, workers=2)
+    seen = []
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster, distributed.Client(cluster) as client:
+        dask = optimise_population(spec, tmp_path / "dask", "J2", trains=2, gna=g, client=client,
+                                   on_train=seen.append)
+    assert len(seen) == 2
+    for name in ("00000.json", "00001.json"):
+        a, b = (json.loads((tmp_path / d / "rows" / name).read_text()) for d in ("local", "dask"))
+        for k in ("fitness_after", "ltf_after_kN", "lcf_after_kN", "order", "iterations", "evaluations"):
+            assert a[k] == b[k], k
+    assert dask["ltf"]["mean_pct"] == pytest.approx(local["ltf"]["mean_pct"], abs=1e-12)

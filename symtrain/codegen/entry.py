@@ -28,12 +28,14 @@ class Status(enum.IntEnum):
     EVAL = 5        # a generated function reported an evaluation error
     BADARG = 6      # sizes or offsets in the argument struct disagree with the kernel
     TABLE_FULL = 7  # a brake command found no free slot in the runtime event table
+    INTERRUPTED = 8  # the progress callback asked to stop (Ctrl-C during a long run)
 
 
 @dataclass(frozen=True)
 class Field:
     name: str
-    kind: str     # "int", "real", "in" (const real*), "out" (real*), "out_int" (int64*)
+    kind: str     # "int", "real", "in" (const real*), "out" (real*), "out_int" (int64*),
+                  # "callback" (int (*)(int64_t), may be NULL)
     doc: str
 
 
@@ -65,6 +67,8 @@ RUN_ARGS: tuple[Field, ...] = (
     Field("T", "out", "record times [n_rec]"),
     Field("ext", "out", "per coupler (max, t_max, min, t_min) [nC x 4]"),
     Field("info", "out_int", "steps done, records written, bad index, bad step [4]"),
+    Field("progress", "callback", "called with the steps done every progress_every steps; nonzero: stop"),
+    Field("progress_every", "int", "steps between progress calls (0: never)"),
 )
 
 # the adjoint (reverse) sweep of a smooth max of the coupler forces: codegen/adjoint.c
@@ -93,10 +97,12 @@ ADJ_ARGS: tuple[Field, ...] = (
 INFO_SIZE = 4
 EXT_COLUMNS = 4
 
+PROGRESS = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_int64)   # int (*)(int64_t steps_done)
 _C = {"int": "int64_t", "real": "double", "in": "const double*", "out": "double*",
-      "out_int": "int64_t*"}
+      "out_int": "int64_t*", "callback": "int (*)(int64_t)"}
 _CTYPES = {"int": ctypes.c_int64, "real": ctypes.c_double, "in": ctypes.POINTER(ctypes.c_double),
-           "out": ctypes.POINTER(ctypes.c_double), "out_int": ctypes.POINTER(ctypes.c_int64)}
+           "out": ctypes.POINTER(ctypes.c_double), "out_int": ctypes.POINTER(ctypes.c_int64),
+           "callback": PROGRESS}
 STRUCT = "symtrain_run_args"
 
 
@@ -105,7 +111,8 @@ ADJ_STRUCT = "symtrain_adj_args"
 
 def c_struct(name: str = STRUCT, fields: tuple[Field, ...] = RUN_ARGS) -> str:
     lines = [f"typedef struct {name} {{"]
-    lines += [f"  {_C[f.kind]} {f.name};  /* {f.doc} */" for f in fields]
+    lines += [f"  {_C[f.kind].replace('(*)', f'(*{f.name})')};  /* {f.doc} */" if f.kind == "callback"
+              else f"  {_C[f.kind]} {f.name};  /* {f.doc} */" for f in fields]
     lines.append(f"}} {name};")
     return "\n".join(lines)
 
@@ -122,7 +129,10 @@ def c_flush_denormals() -> str:
     return "\n".join([
         "#if defined(__SSE2__)", "#include <xmmintrin.h>",
         "#define FTZ_ON unsigned int csr_saved = _mm_getcsr(); _mm_setcsr(csr_saved | 0x8040);",
-        "#define FTZ_OFF _mm_setcsr(csr_saved);", "#else", "#define FTZ_ON", "#define FTZ_OFF", "#endif"])
+        "#define FTZ_OFF _mm_setcsr(csr_saved);",
+        "#define FTZ_PAUSE _mm_setcsr(csr_saved);  /* around a call out (the caller's mode) */",
+        "#define FTZ_RESUME _mm_setcsr(csr_saved | 0x8040);",
+        "#else", "#define FTZ_ON", "#define FTZ_OFF", "#define FTZ_PAUSE", "#define FTZ_RESUME", "#endif"])
 
 
 class RunArgs(ctypes.Structure):
@@ -154,6 +164,8 @@ def fill(values: dict, cls=RunArgs, fields: tuple[Field, ...] = RUN_ARGS):
                 raise OverflowError(f"run argument {f.name} = {v} does not fit a 64-bit integer")
         elif f.kind == "real":
             v = float(v)
+        elif f.kind == "callback":
+            v = v if v is not None else PROGRESS()        # NULL: no calls
         else:
             want = np.int64 if f.kind == "out_int" else np.float64
             if not (isinstance(v, np.ndarray) and v.dtype == want and v.flags.c_contiguous):
@@ -165,5 +177,5 @@ def fill(values: dict, cls=RunArgs, fields: tuple[Field, ...] = RUN_ARGS):
     return a
 
 
-__all__ = ["Status", "RUN_ARGS", "RunArgs", "ADJ_ARGS", "AdjArgs", "fill", "c_struct", "c_status", "STRUCT",
+__all__ = ["Status", "PROGRESS", "RUN_ARGS", "RunArgs", "ADJ_ARGS", "AdjArgs", "fill", "c_struct", "c_status", "STRUCT",
            "ADJ_STRUCT", "INFO_SIZE", "EXT_COLUMNS"]

@@ -12,8 +12,11 @@ compiled == VM test.  It is slow by design.
 """
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import re
+import signal
+import threading
 import time
 import warnings
 from dataclasses import dataclass
@@ -29,6 +32,7 @@ from symtrain.codegen.entry import EXT_COLUMNS, INFO_SIZE, Status
 from symtrain.core.options import Backend, CompileOptions
 
 RUNNER = Path(__file__).with_name("runner.c")
+PROGRESS_EVERY = 2000   # steps between the loop's progress calls (~30 ms of the reference train)
 ROLES = ("step", "output")
 # the named inputs and outputs runner.c uses (by the generated STEP_IN_<name> macros)
 STEP_IO = (("S", "P", "t", "h", "u_del"), ("S_next", "u", "F"))
@@ -172,9 +176,14 @@ class Kernel:
         return self.library.folder if self.library is not None else None
 
     def run(self, S0, P, t0: float, h: float, nsteps: int, stride: int, delay: int,
-            F_runaway: float = 2e7, v_stop: float = 0.0, series=None) -> RunOutput:
+            F_runaway: float = 2e7, v_stop: float = 0.0, series=None, progress=None) -> RunOutput:
         """Run ``nsteps`` steps.  ``series``: optional (t0, dt, array (K, series_size)) written
-        into the series block of P at every step (linear interpolation)."""
+        into the series block of P at every step (linear interpolation).  ``progress``:
+        optional ``progress(steps_done)``, called every :data:`PROGRESS_EVERY` steps.
+
+        Ctrl-C during the run (main thread, Python's default handler) stops the loop within
+        :data:`PROGRESS_EVERY` steps and raises ``KeyboardInterrupt`` here, instead of
+        waiting for the whole run in C."""
         sp = self.spec
         S0 = np.ascontiguousarray(S0, dtype=float)
         P = np.ascontiguousarray(P, dtype=float)
@@ -187,12 +196,24 @@ class Kernel:
             arr = np.ascontiguousarray(arr, dtype=float)
             if arr.ndim != 2 or arr.shape[1] != sp.series_size or arr.shape[0] < 1:
                 raise ValueError(f"series must have {sp.series_size} columns, got shape {arr.shape}")
-        if self.backend is Backend.COMPILED:
-            return self._run_compiled(S0, P, t0, h, nsteps, stride, delay, F_runaway, v_stop,
-                                      ts0, dts, arr)
-        return _run_vm(sp, S0, P.copy(), t0, h, nsteps, stride, delay, F_runaway, v_stop, (ts0, dts, arr))
+        if self.backend is not Backend.COMPILED:
+            return _run_vm(sp, S0, P.copy(), t0, h, nsteps, stride, delay, F_runaway, v_stop, (ts0, dts, arr),
+                           progress)
+        with _interruptible() as interrupted:
+            def tick(done):
+                if progress is not None:
+                    try:
+                        progress(int(done))
+                    except Exception:          # a failing display never stops a run
+                        pass
+                return 1 if interrupted() else 0
+            out = self._run_compiled(S0, P, t0, h, nsteps, stride, delay, F_runaway, v_stop, ts0, dts, arr,
+                                     entry.PROGRESS(tick))
+            if out.status is Status.INTERRUPTED:
+                raise KeyboardInterrupt
+        return out
 
-    def _run_compiled(self, S0, P, t0, h, nsteps, stride, delay, F_runaway, v_stop, ts0, dts, arr):
+    def _run_compiled(self, S0, P, t0, h, nsteps, stride, delay, F_runaway, v_stop, ts0, dts, arr, tick):
         sp = self.spec
         n_rec = nsteps // stride + 2
         buf = {"S_out": np.zeros(sp.nS), "Y": np.zeros((n_rec, sp.nY)), "T": np.zeros(n_rec),
@@ -202,7 +223,7 @@ class Kernel:
             nS=sp.nS, nP=sp.nP, nC=sp.nC, nY=sp.nY, v_off=sp.v_offset, nv=sp.n_vehicles,
             S0=S0, P0=P, t0=t0, h=h, nsteps=nsteps, stride=stride, delay=delay, F_runaway=F_runaway,
             v_stop=v_stop, series=series, n_series=arr.shape[1], n_samp=arr.shape[0], t0s=ts0, dts=dts,
-            p_off=sp.series_offset, n_rec=n_rec, **buf))
+            p_off=sp.series_offset, n_rec=n_rec, progress=tick, progress_every=PROGRESS_EVERY, **buf))
         w0 = time.perf_counter()
         st = Status(self._run(ctypes.byref(args)))
         wall = time.perf_counter() - w0
@@ -225,7 +246,28 @@ def _series_at(t, ts0, dts, arr):
     return arr[i] + f * (arr[i + 1] - arr[i])
 
 
-def _run_vm(sp: LoopSpec, S0, P, t0, h, nsteps, stride, delay, F_runaway, v_stop, series) -> RunOutput:
+@contextlib.contextmanager
+def _interruptible():
+    """While the C loop runs: Ctrl-C sets a flag (which the loop's progress call reads)
+    instead of raising at once, where Python would only see it after the whole run.  Only
+    in the main thread and only over Python's own default handler (a caller's handler,
+    e.g. a study's, is left alone)."""
+    hit = []
+    swap = (threading.current_thread() is threading.main_thread()
+            and signal.getsignal(signal.SIGINT) is signal.default_int_handler)
+    if swap:
+        signal.signal(signal.SIGINT, lambda *_: hit.append(True))
+    try:
+        yield lambda: bool(hit)
+    finally:
+        if swap:
+            signal.signal(signal.SIGINT, signal.default_int_handler)
+    if hit:
+        raise KeyboardInterrupt
+
+
+def _run_vm(sp: LoopSpec, S0, P, t0, h, nsteps, stride, delay, F_runaway, v_stop, series,
+            progress=None) -> RunOutput:
     """The loop of ``runner.c``, line for line, over the CasADi VM."""
     ts0, dts, arr = series
     step, out = sp.step, sp.output
@@ -270,6 +312,8 @@ def _run_vm(sp: LoopSpec, S0, P, t0, h, nsteps, stride, delay, F_runaway, v_stop
             break
         S = Sn
         done = k + 1
+        if progress is not None and done % PROGRESS_EVERY == 0:
+            progress(done)
     wall = time.perf_counter() - w0
     return RunOutput(status, np.array(Ts), np.array(Ys), S, ext, done, bad, bad_step, wall)
 

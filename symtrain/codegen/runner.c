@@ -12,6 +12,8 @@
  *   - stops on a non-finite state or a runaway coupler force and reports where,
  *   - records OUTPUT(S, P, t, u_del) every `stride` steps,
  *   - flushes denormals to zero for the run (FTZ_ON/FTZ_OFF, from the header),
+ *   - calls progress(steps done) every progress_every steps if given (a progress bar;
+ *     a nonzero return stops the run with ST_INTERRUPTED: Ctrl-C during a long run),
  *   - writes time-series inputs (the offline brake solution) into the parameter copy:
  *     n_series columns sampled every dts from t0s, linearly interpolated, at P[p_off..].
  * Every size and offset of the arguments is checked against the generated functions' own
@@ -43,7 +45,7 @@ static int args_ok(const symtrain_run_args* a)
   const casadi_int* spF = STEP_SPARSITY_OUT(STEP_OUT_F);
   if (!spF || spF[0] != a->nC || spF[1] != 1) return 0;
   if (a->v_off < 0 || a->nv < 0 || a->v_off > a->nS - a->nv) return 0;
-  if (a->nsteps < 0 || a->stride < 1 || a->delay < 0 || !(a->h > 0)) return 0;
+  if (a->nsteps < 0 || a->stride < 1 || a->delay < 0 || !(a->h > 0) || a->progress_every < 0) return 0;
   if (a->n_rec < a->nsteps / a->stride + 2) return 0;
   if (a->n_series < 0) return 0;
   if (a->n_series > 0 && (!a->series || a->p_off < 0 || a->p_off > a->nP - a->n_series
@@ -137,6 +139,12 @@ int RUN(const symtrain_run_args* a)
     if (status) break;
     memcpy(S, Sn, sizeof(double) * nS);
     info[0] = k + 1;
+    if (a->progress && a->progress_every > 0 && (k + 1) % a->progress_every == 0) {
+      FTZ_PAUSE
+      int stop = a->progress(k + 1);
+      FTZ_RESUME
+      if (stop) { status = ST_INTERRUPTED; break; }
+    }
   }
   info[1] = nrec;
   memcpy(a->S_out, S, sizeof(double) * nS);

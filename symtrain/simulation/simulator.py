@@ -72,10 +72,11 @@ class Simulator:
         self.setup_seconds = time.perf_counter() - t0
 
     def run(self, duration: float | None = None, step: float | None = None,
-            output_step: float | None = None, train: Train | None = None) -> Result:
+            output_step: float | None = None, train: Train | None = None, progress=None) -> Result:
         """Run the manoeuvre.  ``train``: another train of the same structure (other
         payloads, stiffnesses, locomotive positions, tables: :meth:`Train.with_payloads`,
-        ...) run on this simulator's compiled kernel, without recompiling."""
+        ...) run on this simulator's compiled kernel, without recompiling.  ``progress``:
+        optional ``progress(steps_done)`` called during the loop (a progress bar)."""
         if train is not None:
             if train.structure() != self.model.structure:
                 raise ValueError("that train has another structure (vehicle or locomotive count, coupler "
@@ -92,7 +93,8 @@ class Simulator:
             S0 = self.steady_state(h, delay)
         v_stop = 0.01 if sim.stop_when_stopped else 0.0
         series, pneu_wall = offline_series(tr, self.catalogue, T, self.kernel.backend is Backend.COMPILED)
-        out = self.kernel.run(S0, P, 0.0, h, nsteps, stride, delay, v_stop=v_stop, series=series)
+        out = self.kernel.run(S0, P, 0.0, h, nsteps, stride, delay, v_stop=v_stop, series=series,
+                              progress=progress)
         if out.status not in (Status.OK, Status.STOPPED):
             raise SimulationError(self._describe_failure(out, h))
         res = Result.from_run(tr, self.model, out, h, self.kernel, P)

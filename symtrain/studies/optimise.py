@@ -20,6 +20,7 @@ of a given train so that the in-train forces of its manoeuvres are smallest.
 """
 from __future__ import annotations
 
+import contextlib
 import copy
 import os
 from concurrent.futures import ProcessPoolExecutor
@@ -90,10 +91,13 @@ J2_FLOOR = 1e3      # [N] J2 normaliser of a baseline force below it
 
 def _train_of(raw: dict, file: str, manoeuvre, duration: str | None = None):
     """The train of a file (``manoeuvre``: None for the file's own, else a standard one with
-    its standard duration or ``duration``), parsed once per worker."""
+    its standard duration or ``duration``), its catalogue and its Simulator: parsed, built
+    and loaded once per worker (every arrangement has the same structure, so the kernel,
+    its cache key and the loaded library serve every candidate the worker evaluates)."""
     import json
 
     from symtrain.input.config import parse
+    from symtrain.simulation.simulator import Simulator
     key = (json.dumps(raw, sort_keys=True, default=str), file, manoeuvre, duration)
     if key not in _PARSED:
         d = copy.deepcopy(raw)
@@ -105,7 +109,8 @@ def _train_of(raw: dict, file: str, manoeuvre, duration: str | None = None):
                 sim["stop_when_stopped"] = True
             d["simulation"] = sim
         _PARSED.clear() if len(_PARSED) > 8 else None
-        _PARSED[key] = parse(d, file)
+        train, cat = parse(d, file)
+        _PARSED[key] = (train, cat, Simulator(train, cat))
     return _PARSED[key]
 
 
@@ -136,14 +141,21 @@ def arranged(train, order, fix_rear: bool):
 
 def _forces(args):
     """Max tension and compression [N] of one arrangement over the manoeuvres (worker)."""
-    from symtrain.simulation.simulator import Simulator
     raw, file, order, fix_rear, manoeuvres, duration = args
     ltf = lcf = 0.0
     for m in manoeuvres:
-        train, cat = _train_of(raw, file, m, duration)
-        r = Simulator(arranged(train, order, fix_rear), cat).run()
+        train, _, sim = _train_of(raw, file, m, duration)
+        r = sim.run(train=arranged(train, order, fix_rear))
         ltf, lcf = max(ltf, float(r.max_tension.max())), max(lcf, float(r.max_compression.max()))
     return ltf, lcf
+
+
+class _Serial:
+    """A process pool's ``map`` in this process."""
+
+    @staticmethod
+    def map(fn, items):
+        return map(fn, items)
 
 
 @dataclass
@@ -208,10 +220,11 @@ class Composition:
 
     def run(self, *, size=20, iterations=100, tol=1e-4, patience=5, seed=0, workers=None,
             progress=None) -> GNAResult:
-        """``progress(iteration, best_fitness, evaluations)`` is called after every batch."""
+        """``progress(iteration, best_fitness, evaluations)`` is called after every batch.
+        ``workers=1`` evaluates in this process (no pool: e.g. inside a Dask worker)."""
         workers = workers or os.cpu_count() or 1
         memo: dict = {}
-        with ProcessPoolExecutor(max_workers=workers) as pool:
+        with (ProcessPoolExecutor(max_workers=workers) if workers > 1 else contextlib.nullcontext(_Serial())) as pool:
             base_ltf, base_lcf = _forces(self.job(range(self.n)))
 
             def value(f):

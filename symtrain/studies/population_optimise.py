@@ -24,8 +24,9 @@ from pathlib import Path
 import numpy as np
 
 from symtrain.studies.optimise import Composition, _forces, _train_of, arranged
-from symtrain.studies.study import (StudySpec, claim, code_identity, folder_population, population_digest,
-                                    train_dict, write_json)
+from symtrain.core.errors import InputError
+from symtrain.studies.study import (MAX_ATTEMPTS, StudySpec, claim, code_identity, folder_population,
+                                    population_digest, train_dict, write_json)
 
 
 @dataclass(frozen=True)
@@ -50,11 +51,44 @@ def _raw(spec: StudySpec, row) -> dict:
     return train_dict(row, spec.manoeuvres[0], variant, spec.simulation)
 
 
+def optimise_train(raw: dict, train_id: int, key: str, objective: str, fix_rear: bool, manoeuvres,
+                   duration, gna: GnaSettings, workers: int | None) -> dict:
+    """One train of the population optimised: its row (a plain dict).  Module-level and
+    free of the result folder, so a Dask worker can run it (``workers=1``: the candidates
+    are evaluated in the worker's own process)."""
+    t0 = time.perf_counter()
+    prob = Composition(raw, f"<train {train_id}>", objective=objective, fix_rear=fix_rear,
+                       manoeuvres=tuple(manoeuvres), duration=duration)
+    res = prob.run(size=gna.size, iterations=gna.iterations, tol=gna.tol, patience=gna.patience,
+                   seed=gna.seed, workers=workers)
+    ltf0, lcf0 = _forces(prob.job(range(prob.n)))
+    ltf1, lcf1 = _forces(prob.job(res.best))
+    before, after = prob.train, prob.arrange(res.best)
+    return {"train_id": train_id, "key": key, "n_vehicles": len(before.vehicles),
+            "ltf_before_kN": ltf0 / 1e3, "ltf_after_kN": ltf1 / 1e3,
+            "lcf_before_kN": lcf0 / 1e3, "lcf_after_kN": lcf1 / 1e3,
+            "fitness_before": res.baseline_fitness, "fitness_after": res.best_fitness,
+            "iterations": res.iterations, "evaluations": res.evaluations, "history": res.history,
+            "wall_s": time.perf_counter() - t0,
+            "payload_before_t": [v.payload / 1e3 for v in before.vehicles],
+            "payload_after_t": [v.payload / 1e3 for v in after.vehicles],
+            "locos_before": [i for i, v in enumerate(before.vehicles) if v.is_loco],
+            "locos_after": [i for i, v in enumerate(after.vehicles) if v.is_loco],
+            "order": [int(i) for i in res.best]}
+
+
 def optimise_population(spec: StudySpec, out, objective: str = "J1", fix_rear: bool = False,
                         trains: int | None = None, gna: GnaSettings = GnaSettings(), workers: int | None = None,
-                        on_train=None) -> dict:
+                        on_train=None, scheduler: str | None = None, client=None) -> dict:
     """Optimise the first ``trains`` trains of ``spec``'s population into folder ``out``;
-    returns the statistics (also written to ``stats.json``)."""
+    returns the statistics (also written to ``stats.json``).
+
+    Locally the trains run one after another, each GNA evaluating its candidates on a pool
+    of ``workers`` processes.  With a Dask ``scheduler`` address (or a ``client``) every
+    train is one task on the cluster (its candidates evaluated inside that worker), so a
+    cluster of W workers optimises W trains at a time; the rows are written here as the
+    tasks finish (a lost worker's train is retried), so an interrupted run resumes.
+    """
     out = Path(out)
     claim(out)
     rows_dir = out / "rows"
@@ -62,7 +96,7 @@ def optimise_population(spec: StudySpec, out, objective: str = "J1", fix_rear: b
     write_json(out, "optimise.json", {"study": spec.name, "population": population_digest(spec),
                                       "objective": objective, "fix_rear": fix_rear,
                                       "manoeuvres": list(spec.manoeuvres), "gna": asdict(gna)})
-    rows = []
+    done, todo = {}, []
     for row in population[:trains]:
         raw = _raw(spec, row)
         key = _key(raw, objective, fix_rear, spec.manoeuvres, gna)
@@ -71,33 +105,25 @@ def optimise_population(spec: StudySpec, out, objective: str = "J1", fix_rear: b
             try:
                 old = json.loads(f.read_text())
                 if old.get("key") == key:
-                    rows.append(old)
+                    done[row.train_id] = old
                     continue
             except ValueError:
                 pass
-        t0 = time.perf_counter()
-        prob = Composition(raw, f"<train {row.train_id}>", objective=objective, fix_rear=fix_rear,
-                           manoeuvres=tuple(spec.manoeuvres), duration=spec.simulation.get("duration"))
-        res = prob.run(size=gna.size, iterations=gna.iterations, tol=gna.tol, patience=gna.patience,
-                       seed=gna.seed, workers=workers)
-        ltf0, lcf0 = _forces(prob.job(range(prob.n)))
-        ltf1, lcf1 = _forces(prob.job(res.best))
-        before, after = prob.train, prob.arrange(res.best)
-        rec = {"train_id": row.train_id, "key": key, "n_vehicles": len(before.vehicles),
-               "ltf_before_kN": ltf0 / 1e3, "ltf_after_kN": ltf1 / 1e3,
-               "lcf_before_kN": lcf0 / 1e3, "lcf_after_kN": lcf1 / 1e3,
-               "fitness_before": res.baseline_fitness, "fitness_after": res.best_fitness,
-               "iterations": res.iterations, "evaluations": res.evaluations, "history": res.history,
-               "wall_s": time.perf_counter() - t0,
-               "payload_before_t": [v.payload / 1e3 for v in before.vehicles],
-               "payload_after_t": [v.payload / 1e3 for v in after.vehicles],
-               "locos_before": [i for i, v in enumerate(before.vehicles) if v.is_loco],
-               "locos_after": [i for i, v in enumerate(after.vehicles) if v.is_loco],
-               "order": [int(i) for i in res.best]}
-        write_json(rows_dir, f.name, rec)
-        rows.append(rec)
+        todo.append((raw, row.train_id, key, objective, fix_rear, tuple(spec.manoeuvres),
+                     spec.simulation.get("duration"), gna))
+
+    def take(rec):
+        write_json(rows_dir, f"{rec['train_id']:05d}.json", rec)
+        done[rec["train_id"]] = rec
         if on_train is not None:
             on_train(rec)
+
+    if todo and (client is not None or scheduler is not None):
+        _on_dask(todo, take, spec, scheduler, client)
+    else:
+        for task in todo:
+            take(optimise_train(*task, workers))
+    rows = [done[row.train_id] for row in population[:trains] if row.train_id in done]
     stats = statistics(rows)
     stats.update(objective=objective, fix_rear=fix_rear, manoeuvres=list(spec.manoeuvres), gna=asdict(gna))
     write_json(out, "stats.json", stats)
@@ -108,20 +134,45 @@ def optimise_population(spec: StudySpec, out, objective: str = "J1", fix_rear: b
     return stats
 
 
+def _on_dask(todo, take, spec, scheduler, client) -> None:
+    """Every train of ``todo`` as one task on a Dask cluster; ``take`` each row as it comes."""
+    try:
+        from distributed import Client, as_completed
+    except ImportError:
+        raise InputError(spec.source, "--scheduler", "needs the Dask extra: pip install 'symtrain[dask]'") from None
+    own = None
+    if client is None:
+        try:
+            client = own = Client(scheduler, timeout="10s")
+        except (OSError, TimeoutError, ValueError) as err:
+            raise InputError(spec.source, "--scheduler",
+                             f"cannot reach the Dask scheduler at {scheduler!r}: {err}") from None
+    try:
+        futures = [client.submit(optimise_train, *task, 1, pure=False, retries=MAX_ATTEMPTS - 1) for task in todo]
+        try:
+            for fut in as_completed(futures):
+                take(fut.result())
+        except BaseException:
+            client.cancel(futures)
+            raise
+    finally:
+        if own is not None:
+            own.close()
+
+
 def plot_histories(raw: dict, row: dict, out: Path, manoeuvres, fix_rear: bool, duration=None) -> None:
     """Time histories of one train before and after (paper Fig. 14): the largest tension
     and compression over all couplers at each record, per manoeuvre."""
     from symtrain.simulation.plots import _pyplot
-    from symtrain.simulation.simulator import Simulator
     plt = _pyplot()
     fig, axes = plt.subplots(1, len(manoeuvres), figsize=(7 * len(manoeuvres), 4.2), squeeze=False)
     body = len(row["payload_before_t"]) - (2 if fix_rear else 1)
     for ax, m in zip(axes[0], manoeuvres):
-        train, cat = _train_of(raw, "<history>", m, duration)
+        train, _, sim = _train_of(raw, "<history>", m, duration)
         for label, order in (("before", list(range(body))), ("after", row.get("order"))):
             if order is None:
                 continue
-            r = Simulator(arranged(train, order, fix_rear), cat).run()
+            r = sim.run(train=arranged(train, order, fix_rear))
             ax.plot(r.t, r["F"].max(axis=1) / 1e3, label=f"max tension, {label}")
             ax.plot(r.t, r["F"].min(axis=1) / 1e3, ls="--", label=f"max compression (negative), {label}")
         ax.set_title(f"train {row['train_id']}: {m}")

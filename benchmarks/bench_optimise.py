@@ -1,0 +1,72 @@
+"""One composition optimisation of the reference train, this checkout against another
+revision, measured side by side in one run.
+
+    python benchmarks/bench_optimise.py [REV] [--objective J2]   # default REV: 748d4cd
+
+The case of issue 12: ``symtrain optimise`` on the bundled reference train (54 vehicles),
+J2, the standard start and emergency-brake manoeuvres, Z = 20 and the paper's stopping rule
+(the CLI's defaults), seed 1, two workers.  REV is checked out with ``git worktree`` into a
+temporary folder (removed at the end); each tree runs in a fresh process with its own
+kernel cache, first once to build its kernels (not timed), then timed.  Printed: wall time,
+iterations, distinct candidates evaluated, time per candidate, the fitness reached, and
+the ratio of the wall times.  Only the CLI is used, so any revision with ``optimise
+--json`` can be compared.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def run(tree: Path, cache: Path, objective: str) -> dict:
+    env = dict(os.environ, SYMTRAIN_CACHE=str(cache), PYTHONPATH=str(tree))
+    cmd = [sys.executable, "-m", "symtrain.cli", "optimise", "--objective", objective,
+           "--manoeuvres", "start", "emergency_brake", "--seed", "1", "--workers", "2", "--json"]
+    t0 = time.perf_counter()
+    out = subprocess.run(cmd, env=env, cwd=tree, capture_output=True, text=True)
+    wall = time.perf_counter() - t0
+    if out.returncode != 0:
+        raise SystemExit(f"{tree}: {out.stderr.strip()[-2000:]}")
+    rep = json.loads(out.stdout)
+    rep["wall_process"] = wall
+    return rep
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("rev", nargs="?", default="748d4cd")
+    ap.add_argument("--objective", default="J2", choices=("J1", "J2"))
+    args = ap.parse_args()
+    tmp = Path(tempfile.mkdtemp(prefix="symtrain-bench-opt-"))
+    other = tmp / "other"
+    subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(other), args.rev],
+                   check=True, capture_output=True)
+    try:
+        trees = {"this checkout": (ROOT, tmp / "cache-this"), args.rev: (other, tmp / "cache-other")}
+        for tree, cache in trees.values():          # build the kernels; not timed
+            run(tree, cache, args.objective)
+        reps = {name: run(tree, cache, args.objective) for name, (tree, cache) in trees.items()}
+    finally:
+        subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(other)], capture_output=True)
+        shutil.rmtree(tmp, ignore_errors=True)
+    print(f"reference train, {args.objective}, start + emergency brake, Z = 20, seed 1, 2 workers (warm cache)\n")
+    print(f"   {'tree':<16}{'wall [s]':>10}{'iterations':>12}{'candidates':>12}{'s/candidate':>13}{'fitness':>10}")
+    for name, r in reps.items():
+        wall = r.get("wall_s", r["wall_process"])
+        print(f"   {name:<16}{wall:>10.1f}{r['iterations']:>12}{r['evaluations']:>12}"
+              f"{wall / r['evaluations']:>13.4f}{r['best']:>10.4f}")
+    a, b = (reps[k].get("wall_s", reps[k]["wall_process"]) for k in reps)
+    print(f"\n   wall time, this checkout / {args.rev}: {a / b:.3f}")
+
+
+if __name__ == "__main__":
+    main()
