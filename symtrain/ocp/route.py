@@ -91,8 +91,11 @@ class RouteProblem:
     step of the exact model [s]; ``corrections``: at most this many playback/modifier
     rounds; ``tolerance``: relative agreement of plan and playback that ends them; ``rho``: sharpness
     of the log-sum-exp over the couplers (on F / limit); ``hessian``: IPOPT's
-    ``"limited-memory"`` (default: measured 3.8x faster on the 54-vehicle route than the
-    exact Hessian, whose evaluation in CasADi's VM dominates its iterations) or ``"exact"``.
+    ``"limited-memory"`` (default) or ``"exact"`` (the Lagrangian's Hessian, compiled like
+    the other NLP functions: on 10 vehicles 93 iterations and 0.5 s of solve against 231
+    and 1.2 s, but its symbolic construction and build grow fast with the train: on 54
+    vehicles it had not finished building after 90 s, when it was stopped, while the whole
+    limited-memory route solves in about 25 s).
     """
 
     train: object
