@@ -24,8 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from symtrain.studies.optimise import Composition, _forces, _train_of, arranged
-from symtrain.core.errors import InputError
-from symtrain.studies.study import (MAX_ATTEMPTS, StudySpec, claim, code_identity, folder_population,
+from symtrain.studies.study import (StudySpec, claim, code_identity, dask_map, folder_population,
                                     population_digest, train_dict, write_json)
 
 
@@ -119,7 +118,7 @@ def optimise_population(spec: StudySpec, out, objective: str = "J1", fix_rear: b
             on_train(rec)
 
     if todo and (client is not None or scheduler is not None):
-        _on_dask(todo, take, spec, scheduler, client)
+        dask_map(_optimise_task, todo, take, spec.source, scheduler, client)
     else:
         for task in todo:
             take(optimise_train(*task, workers))
@@ -134,30 +133,9 @@ def optimise_population(spec: StudySpec, out, objective: str = "J1", fix_rear: b
     return stats
 
 
-def _on_dask(todo, take, spec, scheduler, client) -> None:
-    """Every train of ``todo`` as one task on a Dask cluster; ``take`` each row as it comes."""
-    try:
-        from distributed import Client, as_completed
-    except ImportError:
-        raise InputError(spec.source, "--scheduler", "needs the Dask extra: pip install 'symtrain[dask]'") from None
-    own = None
-    if client is None:
-        try:
-            client = own = Client(scheduler, timeout="10s")
-        except (OSError, TimeoutError, ValueError) as err:
-            raise InputError(spec.source, "--scheduler",
-                             f"cannot reach the Dask scheduler at {scheduler!r}: {err}") from None
-    try:
-        futures = [client.submit(optimise_train, *task, 1, pure=False, retries=MAX_ATTEMPTS - 1) for task in todo]
-        try:
-            for fut in as_completed(futures):
-                take(fut.result())
-        except BaseException:
-            client.cancel(futures)
-            raise
-    finally:
-        if own is not None:
-            own.close()
+def _optimise_task(task) -> dict:
+    """One train of the population on a Dask worker: its candidates in the worker's process."""
+    return optimise_train(*task, 1)
 
 
 def plot_histories(raw: dict, row: dict, out: Path, manoeuvres, fix_rear: bool, duration=None) -> None:

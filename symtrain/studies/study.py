@@ -376,6 +376,33 @@ def _run_local(todo, workers, take) -> int:
     return retried
 
 
+def dask_map(fn, items, take, source: str, scheduler: str | None, client=None) -> None:
+    """``fn`` over ``items`` on a Dask cluster (``client``, or one connected to ``scheduler``
+    for the call), ``take(result)`` as each finishes; a task whose worker is lost is retried
+    (``MAX_ATTEMPTS``); an error or Ctrl-C cancels the rest."""
+    try:
+        from distributed import Client, as_completed
+    except ImportError:
+        raise InputError(source, "--scheduler", "needs the Dask extra: pip install 'symtrain[dask]'") from None
+    own = None
+    if client is None:
+        try:
+            client = own = Client(scheduler, timeout="10s")
+        except (OSError, TimeoutError, ValueError) as err:
+            raise InputError(source, "--scheduler", f"cannot reach the Dask scheduler at {scheduler!r}: {err}") from None
+    try:
+        futures = client.map(fn, items, pure=False, retries=MAX_ATTEMPTS - 1)
+        try:
+            for fut in as_completed(futures):
+                take(fut.result())
+        except BaseException:
+            client.cancel(futures)
+            raise
+    finally:
+        if own is not None:
+            own.close()
+
+
 def run_study(spec: StudySpec, out, *, scheduler: str | None = None, workers: int | None = None,
               progress: bool = True, max_runs: int | None = None, client=None,
               on_row=None, retry_failed: bool = False) -> StudyReport:
@@ -433,27 +460,9 @@ def run_study(spec: StudySpec, out, *, scheduler: str | None = None, workers: in
         if on_row is not None:
             on_row(row)
 
-    own_client = None
     try:
         if client is not None or scheduler is not None:
-            try:
-                from distributed import Client, as_completed as d_completed
-            except ImportError:
-                raise InputError(spec.source, "--scheduler", "needs the Dask extra: "
-                                                             "pip install 'symtrain[dask]'") from None
-            if client is None:
-                try:
-                    client = own_client = Client(scheduler, timeout="10s")
-                except (OSError, TimeoutError, ValueError) as err:
-                    raise InputError(spec.source, "--scheduler", f"cannot reach the Dask scheduler at "
-                                                                 f"{scheduler!r}: {err}") from None
-            futures = client.map(run_one, todo, pure=False, retries=MAX_ATTEMPTS - 1)
-            try:
-                for fut in d_completed(futures):
-                    take(fut.result())
-            except BaseException:
-                client.cancel(futures)
-                raise
+            dask_map(run_one, todo, take, spec.source, scheduler, client)
         elif todo:
             retried = _run_local(todo, workers or os.cpu_count() or 1, take)
     except KeyboardInterrupt:
@@ -461,8 +470,6 @@ def run_study(spec: StudySpec, out, *, scheduler: str | None = None, workers: in
     finally:
         if bar is not None:
             bar.close()
-        if own_client is not None:
-            own_client.close()
     wall = time.perf_counter() - t0
     current = _current(rows_dir, keys)
     rows = read_rows(out)
