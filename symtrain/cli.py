@@ -287,7 +287,7 @@ def _drive_route(args, train, cat) -> int:
         lim_t = parse_quantity(args.tension_max, "force")
         lim_c = parse_quantity(args.compression_max, "force")
         prob = RouteProblem(train, cat, distance=L, arrival=T, tension_max=lim_t, compression_max=lim_c,
-                            groups=args.groups)
+                            groups=args.groups, time_weight=args.time_weight)
     except (UnitError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
@@ -310,7 +310,7 @@ def _drive_route(args, train, cat) -> int:
              f"{-last['exact_compression_N'] / 1e3:.1f} kN, energy {pb['energy'] / 1e6:.1f} MJ, distance "
              f"{last['exact_distance_m']:.1f} m, final speed {pb['v_lead'][-1] * 3.6:.2f} km/h",
              f"  agreement: tension {100 * ag['tension']:.2f} %, compression {100 * ag['compression']:.2f} % "
-             f"(of the limits), arrival {100 * ag['arrival']:.3f} %"]
+             f"(of the limits), arrival {100 * ag['arrival']:.3f} %; at rest at {sol.t[-1]:.1f} s"]
     out = Path(args.out) if args.out else Path("symtrain-out") / f"{slug(train.name)}-route"
     with replaced_folder(out) as tmp:
         with open(tmp / "commands.csv", "w", newline="") as fh:
@@ -673,6 +673,9 @@ def main(argv=None) -> int:
                     "--arrival: the stop")
     dr.add_argument("--arrival", help="route mode: stop --distance on at this time (e.g. '600 s'), least "
                     "energy over the file's track, quasi-static plan checked by exact playback")
+    dr.add_argument("--time-weight", type=float, default=0.0,
+                    help="route mode: objective energy/100 MJ + this x (run time / --arrival); > 0 frees the "
+                         "run time, --arrival is then the latest arrival (0, default: least energy, on time)")
     dr.add_argument("--stop", action="store_true", help="at rest at the horizon")
     dr.add_argument("--groups", choices=("single", "distributed"), default="single")
     dr.add_argument("--objective", choices=("speed", "energy"), default="speed")

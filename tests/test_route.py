@@ -55,3 +55,23 @@ def test_route_plan_with_binding_tension_limit_is_reproduced_by_the_exact_playba
     assert last["exact_distance_m"] == pytest.approx(L, rel=0.02)
     assert pb["v_lead"][-1] < 0.2                                                  # stopped
     assert np.all(pb["v_lead"] <= 50 / 3.6 * 1.02)                                 # line speed
+
+
+def test_a_time_weight_trades_energy_for_an_earlier_arrival():
+    """With a weight on the run time the arrival time becomes the latest: the plan arrives
+    earlier, uses more energy, and still stops at the target within the limits (exact
+    playback)."""
+    d = train_dict([{"type": "E402B", "role": "lead"}, {"type": "Sgmmns", "payload": "80 %", "count": 7}],
+                   manoeuvre={"kind": "start"}, simulation={"step": "10 ms", "duration": "10 s"}, track=TRACK)
+    train, cat = build(d)
+    L, T = 1500.0, 300.0
+    kw = dict(distance=L, arrival=T, knots=12, nodes=96, step=10e-3, tension_max=150e3, compression_max=150e3)
+    on_time = quasi_static(RouteProblem(train, cat, **kw))
+    fast = quasi_static(RouteProblem(train, cat, time_weight=5.0, **kw))
+    assert on_time.success and fast.success, fast.history
+    assert on_time.t[-1] == pytest.approx(T)
+    assert fast.t[-1] < 0.95 * T                                                   # earlier
+    assert fast.playback["energy"] > on_time.playback["energy"]                    # at an energy cost
+    last = fast.history[-1]
+    assert last["exact_distance_m"] == pytest.approx(L, rel=0.02) and fast.playback["v_lead"][-1] < 0.2
+    assert fast.playback["F"].max() <= 1.02 * 150e3 and np.all(fast.playback["v_lead"] <= 50 / 3.6 * 1.02)

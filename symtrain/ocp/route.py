@@ -10,8 +10,12 @@ continuous (what a driver's controller or a distributed-power link applies).
 
 .. math::
 
-    \\min_U \\; \\frac{E}{E_{ref}} + w_{du} \\sum_k |U_{k+1} - U_k|^2, \\qquad
-    E = \\int_0^T \\sum_l F_{dem,l}\\, v \\, dt
+    \\min_{U, T} \\; \\frac{E}{E_{ref}} + w_{du} \\sum_k |U_{k+1} - U_k|^2 + w_T \\frac{T}{T_{arr}},
+    \\qquad E = \\int_0^T \\sum_l F_{dem,l}\\, v \\, dt
+
+(``time_weight`` :math:`w_T = 0`, the default: least energy with the run time :math:`T`
+fixed at the arrival time :math:`T_{arr}`; :math:`w_T > 0`: a weighted mix of energy and
+time, :math:`T` free in :math:`[0.3, 1]\\, T_{arr}`, the arrival then being the latest)
 
 subject to: the head ``distance`` on and at rest at ``T``; for every coupler and every
 collocation node ``-C_max <= F_c <= T_max``; ``v <= v_lim`` at the head and at the rear
@@ -79,6 +83,7 @@ LIMIT_BLEND = 5.0    # [m] width of the speed-limit steps in the plan
 LIMIT_LEAD = 15.0    # [m] the plan sees a restriction this much earlier (and later at the rear)
 EXPAND = False       # the NLP as MX over the mapped node function: expanding it to SX took 87 s to build
 STOP_SPEED = 0.05    # [m/s] "at rest" at the arrival
+T_MIN_FRACTION = 0.3  # with a time weight the run time is free down to this fraction of the arrival
 S_SCALE, V_SCALE = 1e3, 10.0    # [m], [m/s]: the NLP's position and speed decisions are per these
 
 
@@ -114,6 +119,7 @@ class RouteProblem:
     tolerance: float = 0.02
     rho: float = 400.0
     hessian: str = "limited-memory"
+    time_weight: float = 0.0
 
     def __post_init__(self):
         tr = self.train
@@ -123,6 +129,8 @@ class RouteProblem:
             raise ValueError("distance and arrival time must be positive")
         if self.step > MAX_STABLE_STEP:
             raise ValueError(f"playback step {self.step * 1e3:g} ms above the stable {MAX_STABLE_STEP * 1e3:g} ms")
+        if not 0.0 <= self.time_weight <= 1e3:
+            raise ValueError("time_weight must be between 0 and 1000")
         if self.hessian not in ("limited-memory", "exact"):
             raise ValueError("hessian must be 'limited-memory' or 'exact'")
         if self.knots < 2 or self.nodes < self.knots:
@@ -344,19 +352,22 @@ class _Transcription:
         self.G = G
         nG, N, K, M = G.shape[1], model.N, prob.nodes, prob.knots
         nC = N - 1
-        T = prob.arrival
-        self.t = np.linspace(0, T, K + 1)
-        self.tk = np.linspace(0, T, M)
-        # linear interpolation of the knots at the nodes
+        # nodes and knots evenly spaced over the run time T (fixed at the arrival time, or a
+        # decision in [T_MIN_FRACTION, 1] x arrival with a time weight): the interpolation
+        # weights do not depend on T
+        tn, tkn = np.linspace(0, 1, K + 1), np.linspace(0, 1, M)
         W = np.zeros((K + 1, M))
-        for k, tt in enumerate(self.t):
-            j = min(int(np.searchsorted(self.tk, tt, side="right")) - 1, M - 2)
-            w = (tt - self.tk[j]) / (self.tk[j + 1] - self.tk[j])
+        for k, tt in enumerate(tn):
+            j = min(int(np.searchsorted(tkn, tt, side="right")) - 1, M - 2)
+            w = (tt - tkn[j]) / (tkn[j + 1] - tkn[j])
             W[k, j], W[k, j + 1] = 1 - w, w
+        self.tn, self.tkn = tn, tkn
         self.W = W
         node = mapped(folded(_node_function(model, tr, G), "data", data), "route_nodes", K + 1, ("lim",))
         U = ca.MX.sym("U", nG, M)
         sn, vn = ca.MX.sym("s", 1, K + 1), ca.MX.sym("v", 1, K + 1)      # scaled decisions
+        Tn = ca.MX.sym("T")                                              # run time / arrival
+        T = prob.arrival * Tn
         s, v = S_SCALE * sn, V_SCALE * vn
         dT, dC = ca.MX.sym("dT", nC, K + 1), ca.MX.sym("dC", nC, K + 1)
         dv, ds, dvT = ca.MX.sym("dv", 1, K + 1), ca.MX.sym("ds"), ca.MX.sym("dvT")
@@ -369,24 +380,23 @@ class _Transcription:
                             v[1:] - v[:-1] - 0.5 * h * (a[1:] + a[:-1]))
         E = 0.5 * h * (ca.sum2(pw[:-1]) + ca.sum2(pw[1:]))
         dU = U[:, 1:] - U[:, :-1]
-        f = E / E_REF + prob.w_du * ca.sumsqr(dU)
+        f = E / E_REF + prob.w_du * ca.sumsqr(dU) + prob.time_weight * Tn
         # every coupler at every node, aggregated per node by a log-sum-exp over the couplers
         # (conservative: >= the largest, by at most log(nC)/rho of the limit)
         g = [ca.vec(defect[0, :]) / 10.0, ca.vec(defect[1, :]),
              ca.vec(gT), ca.vec(gC),
-             ca.vec(v + dv - vl), ca.vec(adh) / 1e5, ca.vec(dU),
+             ca.vec(v + dv - vl), ca.vec(adh) / 1e5, ca.vec(dU) / (prob.rate_max * T / (M - 1)),
              (s[0, -1] + ds - s0 - prob.distance) / 100.0, v[0, -1] + dvT]
         inf = np.inf
-        du_max = prob.rate_max * (self.tk[1] - self.tk[0])
         self.lbg = np.concatenate([np.zeros(2 * K), np.full(2 * (K + 1), -inf),
                                    np.full(K + 1, -inf), np.zeros(model.nL * (K + 1)),
-                                   np.full(nG * (M - 1), -du_max), [0.0], [0.0]])
+                                   np.full(nG * (M - 1), -1.0), [0.0], [0.0]])
         self.ubg = np.concatenate([np.zeros(2 * K), np.zeros(2 * (K + 1)),
                                    np.zeros(K + 1), np.full(model.nL * (K + 1), inf),
-                                   np.full(nG * (M - 1), du_max), [0.0], [STOP_SPEED]])
+                                   np.full(nG * (M - 1), 1.0), [0.0], [STOP_SPEED]])
         ng = [K, K, K + 1, K + 1, K + 1, model.nL * (K + 1), nG * (M - 1), 1, 1]
         assert sum(ng) == len(self.lbg)
-        x = ca.vertcat(ca.vec(U), ca.vec(sn), ca.vec(vn))
+        x = ca.vertcat(ca.vec(U), ca.vec(sn), ca.vec(vn), Tn)
         p = ca.vertcat(ca.vec(dT), ca.vec(dC), ca.vec(dv), ds, dvT, s0, lim)
         self.shapes = dict(nG=nG, M=M, K=K, nC=nC, N=N)
         ipopt = {"print_level": 0, "sb": "yes", "max_iter": 300, "tol": 1e-6, "mu_strategy": "adaptive",
@@ -404,8 +414,10 @@ class _Transcription:
     def bounds(self, s0: float, v0: float):
         sh = self.shapes
         nU = sh["nG"] * sh["M"]
-        lbx = np.concatenate([np.full(nU, -1.0), np.full(sh["K"] + 1, -np.inf), np.zeros(sh["K"] + 1)])
-        ubx = np.concatenate([np.full(nU, 1.0), np.full(sh["K"] + 1, np.inf), np.full(sh["K"] + 1, np.inf)])
+        free = self.prob.time_weight > 0
+        lbx = np.concatenate([np.full(nU, -1.0), np.full(sh["K"] + 1, -np.inf), np.zeros(sh["K"] + 1),
+                              [T_MIN_FRACTION if free else 1.0]])
+        ubx = np.concatenate([np.full(nU, 1.0), np.full(sh["K"] + 1, np.inf), np.full(sh["K"] + 1, np.inf), [1.0]])
         lbx[:sh["nG"]] = ubx[:sh["nG"]] = 0.0          # the controller starts at zero
         lbx[nU] = ubx[nU] = s0 / S_SCALE
         lbx[nU + sh["K"] + 1] = ubx[nU + sh["K"] + 1] = v0 / V_SCALE
@@ -416,14 +428,15 @@ class _Transcription:
         nU = sh["nG"] * sh["M"]
         x = np.asarray(x).ravel()
         U = x[:nU].reshape(sh["nG"], sh["M"], order="F")
-        return U, S_SCALE * x[nU:nU + sh["K"] + 1], V_SCALE * x[nU + sh["K"] + 1:]
+        K1 = sh["K"] + 1
+        return U, S_SCALE * x[nU:nU + K1], V_SCALE * x[nU + K1:nU + 2 * K1], self.prob.arrival * x[-1]
 
 
 def playback_route(prob: RouteProblem, t_knots, U, G, train=None, catalogue=None) -> dict:
     """Commands linear between the knots (groups x knots) through the compiled stepping
-    library with the exact laws (:func:`symtrain.ocp.driving.play_commands`), plus the
-    times [s] and the group commands per step."""
-    n = int(round(prob.arrival / prob.step))
+    library with the exact laws (:func:`symtrain.ocp.driving.play_commands`) until the last
+    knot, plus the times [s] and the group commands per step."""
+    n = int(round(t_knots[-1] / prob.step))
     t = np.arange(n + 1) * prob.step
     Ut = np.array([np.interp(t, t_knots, U[g]) for g in range(U.shape[0])])   # (groups, steps)
     out = play_commands(train or prob.train, catalogue or prob.catalogue, prob.step, G @ Ut)
@@ -481,12 +494,12 @@ def quasi_static(prob: RouteProblem, log=None) -> RouteSolution:
     # the guess: the PID driver on a timetable profile of the same route
     res = pid_reference(prob)
     tt = res.t
-    s_g = np.interp(tp.t, tt, res["x"][:, lead] - x0[lead] + x0[lead])
-    v_g = np.interp(tp.t, tt, res["v"][:, lead])
-    u_g = np.interp(tp.tk, tt, res["u"][:, 0])
+    s_g = np.interp(prob.arrival * tp.tn, tt, res["x"][:, lead])
+    v_g = np.interp(prob.arrival * tp.tn, tt, res["v"][:, lead])
+    u_g = np.interp(prob.arrival * tp.tkn, tt, res["u"][:, 0])
     U_g = np.tile(np.clip(u_g, -1, 1), (sh["nG"], 1))
     U_g[:, 0] = 0.0
-    xg = np.concatenate([U_g.ravel(order="F"), s_g / S_SCALE, v_g / V_SCALE])
+    xg = np.concatenate([U_g.ravel(order="F"), s_g / S_SCALE, v_g / V_SCALE, [1.0]])
     lbx, ubx = tp.bounds(x0[lead], v0)
     mods = dict(dT=np.zeros((nC, K1)), dC=np.zeros((nC, K1)), dv=np.zeros(K1), ds=0.0, dvT=0.0)
     setup = time.perf_counter() - t_setup
@@ -506,23 +519,25 @@ def quasi_static(prob: RouteProblem, log=None) -> RouteSolution:
         iters += int(st.get("iter_count", 0))
         xg = np.array(r["x"]).ravel()
         lam = {"lam_x0": r["lam_x"], "lam_g0": r["lam_g"]}
-        U, s, v = tp.unpack(xg)
+        U, s, v, T = tp.unpack(xg)
+        t_nodes, t_knots = T * tp.tn, T * tp.tkn
         ev = tp.evaluate(xg, p)
         F_qs, F_comp, E, F_tens = np.array(ev[0]), np.array(ev[1]), float(ev[2]), np.array(ev[5])
         t0 = time.perf_counter()
-        pb = playback_route(prob, tp.tk, U, tp.G)
+        pb = playback_route(prob, t_knots, U, tp.G)
         t_play += time.perf_counter() - t0
-        Fmax, Fmin, vmax = _window_extremes(pb, tp.t)
+        Fmax, Fmin, vmax = _window_extremes(pb, t_nodes)
         row = {"round": rnd, "status": str(st.get("return_status")), "iterations": int(st.get("iter_count", 0)),
                "plan_tension_N": float(F_tens.max()), "plan_compression_N": float(F_comp.min()),
                "exact_tension_N": float(pb["F"].max()), "exact_compression_N": float(pb["F"].min()),
                "plan_distance_m": float(s[-1] - s[0] + mods["ds"]),
                "exact_distance_m": float(pb["x_lead"][-1] - pb["x_lead"][0]),
-               "exact_final_speed": float(pb["v_lead"][-1]), "plan_energy_J": E, "exact_energy_J": pb["energy"]}
+               "exact_final_speed": float(pb["v_lead"][-1]), "plan_energy_J": E, "exact_energy_J": pb["energy"],
+               "arrival_s": float(T)}
         hist.append(row)
         if log:
             log(row)
-        sol = (U, s, v, F_tens, F_comp, E, pb, st)
+        sol = (U, s, v, F_tens, F_comp, E, pb, st, t_nodes, t_knots)
         ok = st.get("success", False)
         agree = (abs(row["exact_tension_N"] - row["plan_tension_N"]) <= prob.tolerance * prob.tension_max
                  and abs(row["exact_compression_N"] - row["plan_compression_N"]) <= prob.tolerance * prob.compression_max
@@ -535,12 +550,12 @@ def quasi_static(prob: RouteProblem, log=None) -> RouteSolution:
         mods = dict(dT=Fmax.T - F_qs, dC=F_qs - Fmin.T, dv=vmax - v,
                     ds=float(pb["x_lead"][-1] - pb["x_lead"][0] - (s[-1] - s[0])),
                     dvT=float(pb["v_lead"][-1] - v[-1]))
-    U, s, v, F_tens, F_comp, E, pb, st = sol
+    U, s, v, F_tens, F_comp, E, pb, st, t_nodes, t_knots = sol
     status = str(st.get("return_status"))
     if st.get("success", False) and not done:
         status += f"; plan and exact playback still differ by more than {100 * prob.tolerance:g} %"
     # success: IPOPT solved the last round *and* the exact playback reproduces it
-    return RouteSolution(tp.tk, U.T, tp.names, tp.t, s, v, F_tens.T, F_comp.T, E, pb, hist, done,
+    return RouteSolution(t_knots, U.T, tp.names, t_nodes, s, v, F_tens.T, F_comp.T, E, pb, hist, done,
                          status, iters, t_solve, t_play, setup,
                          (prob.tension_max, prob.compression_max))
 
