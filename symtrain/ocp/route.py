@@ -100,7 +100,7 @@ class RouteProblem:
     the other NLP functions: on 10 vehicles 93 iterations and 0.5 s of solve against 231
     and 1.2 s, but its symbolic construction and build grow fast with the train: on 54
     vehicles it had not finished building after 90 s, when it was stopped, while the whole
-    limited-memory route solves in about 25 s).
+    limited-memory route solves in about 17 s).
     """
 
     train: object
