@@ -18,13 +18,12 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import shutil
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
+from worktree import ROOT, other_revision
 
 _RUN = r"""
 import copy, json, sys, time, yaml
@@ -55,11 +54,7 @@ def main():
     ap.add_argument("rev", nargs="?", default="HEAD~1")
     ap.add_argument("--rounds", type=int, default=3, help="alternating rounds per tree")
     args = ap.parse_args()
-    tmp = Path(tempfile.mkdtemp(prefix="symtrain-compare-"))
-    other = tmp / "tree"
-    subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(other), args.rev],
-                   check=True, capture_output=True)
-    try:
+    with other_revision(args.rev, "symtrain-compare-") as (tmp, other):
         trees = {"this": ROOT, args.rev: other}
         best = {}
         for case, payload in (("reference (54)", ""), ("rule, payload <= 60 %", "60 %")):
@@ -86,9 +81,6 @@ def main():
             print(f"{'':<24}ratio this / {args.rev}: time per step {a['wall'] / a['steps'] / (b['wall'] / b['steps']):.3f},"
                   f" warm setup {a['setup'] / b['setup']:.2f}, cold setup "
                   f"{best[(case, 'this', 'cold')]['setup'] / best[(case, args.rev, 'cold')]['setup']:.2f}\n")
-    finally:
-        subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(other)], capture_output=True)
-        shutil.rmtree(tmp, ignore_errors=True)
 
 
 if __name__ == "__main__":

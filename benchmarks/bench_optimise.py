@@ -17,14 +17,12 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import shutil
 import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
+from worktree import ROOT, other_revision
 
 
 def run(tree: Path, cache: Path, objective: str) -> dict:
@@ -46,18 +44,11 @@ def main():
     ap.add_argument("rev", nargs="?", default="748d4cd")
     ap.add_argument("--objective", default="J2", choices=("J1", "J2"))
     args = ap.parse_args()
-    tmp = Path(tempfile.mkdtemp(prefix="symtrain-bench-opt-"))
-    other = tmp / "other"
-    subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(other), args.rev],
-                   check=True, capture_output=True)
-    try:
+    with other_revision(args.rev, "symtrain-bench-opt-") as (tmp, other):
         trees = {"this checkout": (ROOT, tmp / "cache-this"), args.rev: (other, tmp / "cache-other")}
         for tree, cache in trees.values():          # build the kernels; not timed
             run(tree, cache, args.objective)
         reps = {name: run(tree, cache, args.objective) for name, (tree, cache) in trees.items()}
-    finally:
-        subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(other)], capture_output=True)
-        shutil.rmtree(tmp, ignore_errors=True)
     print(f"reference train, {args.objective}, start + emergency brake, Z = 20, seed 1, 2 workers (warm cache)\n")
     print(f"   {'tree':<16}{'wall [s]':>10}{'iterations':>12}{'candidates':>12}{'s/candidate':>13}{'fitness':>10}")
     for name, r in reps.items():

@@ -1,0 +1,25 @@
+"""The other revision of a side-by-side benchmark: checked out with ``git worktree`` into a
+temporary folder, which also holds the trees' kernel caches; both removed at the end."""
+from __future__ import annotations
+
+import contextlib
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@contextlib.contextmanager
+def other_revision(rev: str, prefix: str):
+    """``(tmp, tree)``: a scratch folder and ``rev`` checked out in it."""
+    tmp = Path(tempfile.mkdtemp(prefix=prefix))
+    tree = tmp / "tree"
+    subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(tree), rev],
+                   check=True, capture_output=True)
+    try:
+        yield tmp, tree
+    finally:
+        subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(tree)], capture_output=True)
+        shutil.rmtree(tmp, ignore_errors=True)
