@@ -83,6 +83,7 @@ LIMIT_BLEND = 5.0    # [m] width of the speed-limit steps in the plan
 LIMIT_LEAD = 15.0    # [m] the plan sees a restriction this much earlier (and later at the rear)
 EXPAND = False       # the NLP as MX over the mapped node function: expanding it to SX took 87 s to build
 STOP_SPEED = 0.05    # [m/s] "at rest" at the arrival
+MAX_ITER = 1000      # IPOPT iterations per round (about 0.02 s each on 54 vehicles in C)
 T_MIN_FRACTION = 0.3  # with a time weight the run time is free down to this fraction of the arrival
 S_SCALE, V_SCALE = 1e3, 10.0    # [m], [m/s]: the NLP's position and speed decisions are per these
 
@@ -399,7 +400,7 @@ class _Transcription:
         x = ca.vertcat(ca.vec(U), ca.vec(sn), ca.vec(vn), Tn)
         p = ca.vertcat(ca.vec(dT), ca.vec(dC), ca.vec(dv), ds, dvT, s0, lim)
         self.shapes = dict(nG=nG, M=M, K=K, nC=nC, N=N)
-        ipopt = {"print_level": 0, "sb": "yes", "max_iter": 300, "tol": 1e-6, "mu_strategy": "adaptive",
+        ipopt = {"print_level": 0, "sb": "yes", "max_iter": MAX_ITER, "tol": 1e-6, "mu_strategy": "adaptive",
                  "linear_solver": "mumps", "hessian_approximation": prob.hessian}
         # the correction rounds start from the previous round's primal-dual solution: a warm
         # start keeps IPOPT near it instead of pushing it back into the interior
