@@ -98,8 +98,8 @@ INFO_SIZE = 4
 EXT_COLUMNS = 4
 
 PROGRESS = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_int64)   # int (*)(int64_t steps_done)
-_C = {"int": "int64_t", "real": "double", "in": "const double*", "out": "double*",
-      "out_int": "int64_t*", "callback": "int (*)(int64_t)"}
+_C = {"int": "int64_t {}", "real": "double {}", "in": "const double* {}", "out": "double* {}",
+      "out_int": "int64_t* {}", "callback": "int (*{})(int64_t)"}     # C declarations of a field
 _CTYPES = {"int": ctypes.c_int64, "real": ctypes.c_double, "in": ctypes.POINTER(ctypes.c_double),
            "out": ctypes.POINTER(ctypes.c_double), "out_int": ctypes.POINTER(ctypes.c_int64),
            "callback": PROGRESS}
@@ -111,8 +111,7 @@ ADJ_STRUCT = "symtrain_adj_args"
 
 def c_struct(name: str = STRUCT, fields: tuple[Field, ...] = RUN_ARGS) -> str:
     lines = [f"typedef struct {name} {{"]
-    lines += [f"  {_C[f.kind].replace('(*)', f'(*{f.name})')};  /* {f.doc} */" if f.kind == "callback"
-              else f"  {_C[f.kind]} {f.name};  /* {f.doc} */" for f in fields]
+    lines += [f"  {_C[f.kind].format(f.name)};  /* {f.doc} */" for f in fields]
     lines.append(f"}} {name};")
     return "\n".join(lines)
 

@@ -209,9 +209,7 @@ class Kernel:
                 return 1 if interrupted() else 0
             out = self._run_compiled(S0, P, t0, h, nsteps, stride, delay, F_runaway, v_stop, ts0, dts, arr,
                                      entry.PROGRESS(tick))
-            if out.status is Status.INTERRUPTED:
-                raise KeyboardInterrupt
-        return out
+        return out          # (an interrupted run raised KeyboardInterrupt on leaving the block)
 
     def _run_compiled(self, S0, P, t0, h, nsteps, stride, delay, F_runaway, v_stop, ts0, dts, arr, tick):
         sp = self.spec

@@ -39,6 +39,8 @@ class GNAResult:
     history: list = field(default_factory=list)    # best fitness after each iteration
     evaluations: int = 0
     iterations: int = 0
+    baseline_forces: tuple = ()     # (max tension, max compression) [N] of the baseline
+    best_forces: tuple = ()         # and of the best
 
 
 def gna(fitness, n: int, rng: np.random.Generator, *, size: int = 20, iterations: int = 100,
@@ -223,9 +225,11 @@ class Composition:
         """``progress(iteration, best_fitness, evaluations)`` is called after every batch.
         ``workers=1`` evaluates in this process (no pool: e.g. inside a Dask worker)."""
         workers = workers or os.cpu_count() or 1
-        memo: dict = {}
+        memo: dict = {}          # order -> fitness
+        forces: dict = {}        # order -> (max tension, max compression) [N]
         with (ProcessPoolExecutor(max_workers=workers) if workers > 1 else contextlib.nullcontext(_Serial())) as pool:
-            base_ltf, base_lcf = _forces(self.job(range(self.n)))
+            base = tuple(range(self.n))
+            forces[base] = base_ltf, base_lcf = _forces(self.job(base))
 
             def value(f):
                 ltf, lcf = f
@@ -238,15 +242,17 @@ class Composition:
                 # repeated candidates are evaluated once
                 new = [o for o in dict.fromkeys(tuple(o) for o in orders) if o not in memo]
                 for o, f in zip(new, pool.map(_forces, [self.job(o) for o in new])):
-                    memo[o] = value(f)
+                    forces[o], memo[o] = f, value(f)
                 if progress is not None:
                     progress(len(memo), min(memo.values()), len(memo))
                 return [memo[tuple(o)] for o in orders]
+            memo[base] = value(forces[base])          # the baseline is not evaluated twice
             res = gna(None, self.n, np.random.default_rng(seed), size=size, iterations=iterations, tol=tol,
                       patience=patience, neighbour=self.neighbour, baseline=list(range(self.n)),
                       evaluate_many=many)
-        res.baseline_fitness = value((base_ltf, base_lcf))
+        res.baseline_fitness = value(forces[base])
         res.evaluations = len(memo)
+        res.baseline_forces, res.best_forces = forces[base], forces[tuple(res.best)]
         return res
 
 

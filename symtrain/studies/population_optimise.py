@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from symtrain.studies.optimise import Composition, _forces, _train_of, arranged
+from symtrain.studies.optimise import Composition, _train_of, arranged
 from symtrain.studies.study import (StudySpec, claim, code_identity, dask_map, folder_population,
                                     population_digest, train_dict, write_json)
 
@@ -60,8 +60,7 @@ def optimise_train(raw: dict, train_id: int, key: str, objective: str, fix_rear:
                        manoeuvres=tuple(manoeuvres), duration=duration)
     res = prob.run(size=gna.size, iterations=gna.iterations, tol=gna.tol, patience=gna.patience,
                    seed=gna.seed, workers=workers)
-    ltf0, lcf0 = _forces(prob.job(range(prob.n)))
-    ltf1, lcf1 = _forces(prob.job(res.best))
+    (ltf0, lcf0), (ltf1, lcf1) = res.baseline_forces, res.best_forces
     before, after = prob.train, prob.arrange(res.best)
     return {"train_id": train_id, "key": key, "n_vehicles": len(before.vehicles),
             "ltf_before_kN": ltf0 / 1e3, "ltf_after_kN": ltf1 / 1e3,
