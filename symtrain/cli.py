@@ -287,7 +287,7 @@ def _drive_route(args, train, cat) -> int:
         lim_t = parse_quantity(args.tension_max, "force")
         lim_c = parse_quantity(args.compression_max, "force")
         prob = RouteProblem(train, cat, distance=L, arrival=T, tension_max=lim_t, compression_max=lim_c,
-                            groups=args.groups, time_weight=args.time_weight)
+                            groups=args.groups, time_weight=args.time_weight, air_brake=args.air_brake)
     except (UnitError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
@@ -310,14 +310,22 @@ def _drive_route(args, train, cat) -> int:
              f"{-last['exact_compression_N'] / 1e3:.1f} kN, energy {pb['energy'] / 1e6:.1f} MJ, distance "
              f"{last['exact_distance_m']:.1f} m, final speed {pb['v_lead'][-1] * 3.6:.2f} km/h",
              f"  agreement: tension {100 * ag['tension']:.2f} %, compression {100 * ag['compression']:.2f} % "
-             f"(of the limits), arrival {100 * ag['arrival']:.3f} %; at rest at {sol.t[-1]:.1f} s"]
+             f"(of the limits), arrival {100 * ag['arrival']:.3f} %; at rest at {sol.t[-1]:.1f} s",
+             f"  line speed along the whole train: at most {100 * (1 + ag['speed']):.1f} % of the limit in force"]
+    full_service = cat.brake["full_service_reduction"]
+    if sol.air is not None:
+        lines.append(f"  air brake: up to {sol.air.max() * full_service / 1e5:.2f} bar brake-pipe reduction "
+                     f"({100 * sol.air.max():.0f} % of a full-service application)")
     out = Path(args.out) if args.out else Path("symtrain-out") / f"{slug(train.name)}-route"
     with replaced_folder(out) as tmp:
         with open(tmp / "commands.csv", "w", newline="") as fh:
             w = csv.writer(fh)
-            w.writerow(["t_s"] + ["+".join(g) for g in sol.groups])
+            # traction/ED command per group (linear between the knots); with the air brake, the
+            # brake-pipe reduction held from each knot to the next [bar]
+            air = None if sol.air is None else np.append(sol.air, sol.air[-1]) * full_service / 1e5
+            w.writerow(["t_s"] + ["+".join(g) for g in sol.groups] + ([] if air is None else ["air_brake_bar"]))
             for k, t in enumerate(sol.t_knots):
-                w.writerow([f"{t:.6g}"] + [f"{u:.6f}" for u in sol.u[k]])
+                w.writerow([f"{t:.6g}"] + [f"{u:.6f}" for u in sol.u[k]] + ([] if air is None else [f"{air[k]:.4f}"]))
         np.savez_compressed(tmp / "trajectory.npz", t=pb["t"], F=pb["F"], x_lead=pb["x_lead"], v_lead=pb["v_lead"],
                             u=pb["u"].T, plan_t=sol.t, plan_s=sol.s, plan_v=sol.v, plan_F_max=sol.F_plan,
                             plan_F_min=sol.Fc_plan)
@@ -347,6 +355,9 @@ def _drive_route(args, train, cat) -> int:
         ax[1].legend(fontsize=8)
         for g, name in enumerate(sol.groups):
             ax[2].plot(t, pb["u"][g], label="+".join(name))
+        if sol.air is not None:
+            ax[2].step(sol.t_knots, -np.append(sol.air, sol.air[-1]), where="post", color="k", lw=0.9,
+                       label="air brake (- x full service)")
         ax[2].set_xlabel("time [s]")
         ax[2].set_ylabel("command [-]")
         ax[2].legend(fontsize=8)
@@ -361,7 +372,8 @@ def _drive_route(args, train, cat) -> int:
         "plan_max_compression_N": -last["plan_compression_N"], "exact_max_tension_N": last["exact_tension_N"],
         "exact_max_compression_N": -last["exact_compression_N"], "exact_distance_m": last["exact_distance_m"],
         "exact_final_speed_m_s": float(pb["v_lead"][-1]), "energy_J": float(pb["energy"]),
-        "plan_energy_J": float(sol.energy_plan), "agreement": ag, "results": str(out)})
+        "plan_energy_J": float(sol.energy_plan), "agreement": ag, "results": str(out),
+        "air_brake_max_reduction_Pa": None if sol.air is None else float(sol.air.max() * full_service)})
     return 0 if sol.success else 3
 
 
@@ -676,6 +688,9 @@ def main(argv=None) -> int:
     dr.add_argument("--time-weight", type=float, default=0.0,
                     help="route mode: objective energy/100 MJ + this x (run time / --arrival); > 0 frees the "
                          "run time, --arrival is then the latest arrival (0, default: least energy, on time)")
+    dr.add_argument("--air-brake", action="store_true",
+                    help="route mode: the driver's brake valve is a decision too (service applications, "
+                         "one level per knot interval), beside traction and the ED brake")
     dr.add_argument("--stop", action="store_true", help="at rest at the horizon")
     dr.add_argument("--groups", choices=("single", "distributed"), default="single")
     dr.add_argument("--objective", choices=("speed", "energy"), default="speed")

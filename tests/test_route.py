@@ -75,3 +75,125 @@ def test_a_time_weight_trades_energy_for_an_earlier_arrival():
     last = fast.history[-1]
     assert last["exact_distance_m"] == pytest.approx(L, rel=0.02) and fast.playback["v_lead"][-1] < 0.2
     assert fast.playback["F"].max() <= 1.02 * 150e3 and np.all(fast.playback["v_lead"] <= 50 / 3.6 * 1.02)
+
+
+DOWNHILL = {"gradient": [{"from": "-1 km", "value": "0 ‰"}, {"from": "300 m", "value": "-20 ‰"}],
+            "speed_limits": [{"from": "-1 km", "value": "50 km/h"}]}
+
+
+def test_the_plans_cylinder_pressures_follow_the_simulated_brake():
+    """The plan's air-brake law (delayed steps through the pipe and cylinder lags) against
+    the simulator's empirical brake for a graduated application, a further step and a
+    partial release: the same cylinder pressures within 1 % of a full application."""
+    import casadi as ca
+    import dataclasses
+
+    from symtrain.components.vehicle import Vehicle
+    from symtrain.model import model_for, pack
+    from symtrain.ocp.route import air_pressures, air_responses, route_train
+    from symtrain.ocp.sensitivity import smooth_train
+    d = train_dict([{"type": "E402B", "role": "lead"}, {"type": "Sgmmns", "payload": "80 %", "count": 7}],
+                   manoeuvre={"kind": "start"}, simulation={"step": "10 ms", "duration": "200 s", "output_step": "1 s"})
+    train, cat = build(d)
+    prob = RouteProblem(train, cat, distance=1500.0, arrival=300.0, air_brake=True)
+    full = cat.brake["full_service_reduction"]
+    t_ev, level = np.array([0.0, 20.0, 60.0, 100.0]), np.array([0.0, 0.33, 0.8, 0.1])
+    tr = route_train(prob, t_ev, level * full)
+    tr = dataclasses.replace(tr, manoeuvre=dataclasses.replace(tr.manoeuvre, pid=False, profile=((0.0, 0.0, 0.0),)))
+    res = Simulator(tr, cat).run()
+    trs = smooth_train(tr)
+    model = model_for(trs.structure())
+    _, P = pack(model, trs, cat)
+    veh = np.array(model.params.sym(ca.DM(P), "veh"))
+    q = {k: ca.DM(veh[i:i + 1, :]) for i, k in enumerate(Vehicle.RUNTIME)}
+    n = len(t_ev)
+    p_full = 3.8e5
+    for t in (25.0, 40.0, 70.0, 90.0, 110.0, 150.0, 199.0):
+        m = int(np.searchsorted(t_ev, t, side="right"))          # steps so far
+        levels = np.concatenate([np.zeros(n + 1 - m), level[:m]])
+        ages = np.concatenate([np.zeros(n - m), t - t_ev[:m]])
+        phi_fill, phi_release = air_responses(ca.DM(ages), q)
+        plan = np.array(air_pressures(ca.DM(levels), phi_fill, phi_release, q, full)).ravel()
+        sim = res["p_bc"][np.argmin(np.abs(res.t - t))]
+        braked = sim > 0.2e5           # above the return spring's threshold (the plan rounds it)
+        assert braked.any()
+        np.testing.assert_allclose(plan[braked], sim[braked], atol=0.01 * p_full)
+
+
+def test_the_air_brake_stops_a_train_the_ed_brake_alone_cannot_hold_within_the_compression_limit():
+    """Down a 20 per mille grade with a 60 kN compression limit the locomotive's ED brake
+    cannot stop the train at the target (the wagons push it): infeasible.  With the air
+    brake as a decision the plan applies it (graduated, at the end of the run), and the exact
+    playback stops at the target within the limits."""
+    d = train_dict([{"type": "E402B", "role": "lead"}, {"type": "Sgmmns", "payload": "80 %", "count": 7}],
+                   manoeuvre={"kind": "start"}, simulation={"step": "10 ms", "duration": "10 s"}, track=DOWNHILL)
+    train, cat = build(d)
+    L, C = 1500.0, 60e3
+    kw = dict(distance=L, arrival=300.0, knots=12, nodes=96, step=10e-3, tension_max=150e3, compression_max=C)
+    ed_only = quasi_static(RouteProblem(train, cat, **kw))
+    assert not ed_only.success
+    sol = quasi_static(RouteProblem(train, cat, air_brake=True, **kw))
+    assert sol.success, sol.history
+    assert sol.air.max() > 0.1                                                     # applied
+    pb, last, ag = sol.playback, sol.history[-1], sol.agreement
+    assert ag["tension"] < 0.02 and ag["compression"] < 0.02 and ag["arrival"] < 0.02
+    assert pb["F"].min() >= -1.02 * C and pb["F"].max() <= 1.02 * 150e3
+    assert last["exact_distance_m"] == pytest.approx(L, rel=0.02) and pb["v_lead"][-1] < 0.2
+    assert np.all(pb["v_lead"] <= 50 / 3.6 * 1.02)
+
+
+def test_a_restriction_shorter_than_the_train_holds_while_any_vehicle_is_in_it():
+    """By hand: vehicles 0, 50 and 100 m behind the head, 30 km/h from 20 to 60 m, 60 km/h
+    elsewhere.  With the head at 90 m neither end is in the restriction but the middle
+    vehicle (at 40 m) is: the limit is 30 km/h there.  Then a route plan with such a
+    restriction keeps it along the whole train in the exact playback."""
+    from types import SimpleNamespace
+
+    from symtrain.ocp.route import speed_excess
+    track = SimpleNamespace(speed_limits=((-1e3, 60 / 3.6), (20.0, 30 / 3.6), (60.0, 60 / 3.6)))
+    off = np.array([0.0, 50.0, 100.0])
+    v = 40 / 3.6
+    assert speed_excess(track, [90.0], [v], off) == pytest.approx(40 / 30 - 1)
+    assert speed_excess(track, [170.0], [v], off) == pytest.approx(40 / 60 - 1)   # all past it
+    d = train_dict([{"type": "E402B", "role": "lead"}, {"type": "Sgmmns", "payload": "80 %", "count": 7}],
+                   manoeuvre={"kind": "start"}, simulation={"step": "10 ms", "duration": "10 s"},
+                   track={"speed_limits": [{"from": "-1 km", "value": "50 km/h"}, {"from": "700 m", "value": "30 km/h"},
+                                           {"from": "760 m", "value": "50 km/h"}]})
+    train, cat = build(d)
+    sol = quasi_static(RouteProblem(train, cat, distance=1500.0, arrival=300.0, knots=12, nodes=96, step=10e-3,
+                                    tension_max=300e3, compression_max=300e3))
+    assert sol.success, sol.history
+    assert sol.agreement["speed"] <= 0.02
+    x = sol.playback["x_lead"] - sol.playback["x_lead"][0]
+    head_past_rear_before = (x > 760.0 + 15) & (x - (train.vehicles[0].length + 7 * train.vehicles[1].length) < 700.0 - 15)
+    assert head_past_rear_before.any()                     # the train spans the whole restriction ...
+    assert np.all(sol.playback["v_lead"][head_past_rear_before] <= 30 / 3.6 * 1.02)   # ... and keeps it
+
+
+def test_drive_route_command_writes_the_air_brake_plan(tmp_path):
+    """``symtrain drive --arrival --air-brake`` on the downhill case: exit 0, the report as
+    JSON with the exact playback's figures, the brake-pipe reduction per knot in the
+    commands file and the plot."""
+    import csv
+    import json
+    import subprocess
+    import sys
+
+    import yaml
+    d = train_dict([{"type": "E402B", "role": "lead"}, {"type": "Sgmmns", "payload": "80 %", "count": 7}],
+                   manoeuvre={"kind": "start"}, simulation={"step": "10 ms", "duration": "10 s"}, track=DOWNHILL)
+    f = tmp_path / "downhill.yaml"
+    f.write_text(yaml.safe_dump(d, allow_unicode=True))
+    p = subprocess.run([sys.executable, "-m", "symtrain.cli", "drive", str(f), "--distance", "1500 m", "--arrival",
+                        "300 s", "--compression-max", "60 kN", "--air-brake", "--json", "--out", str(tmp_path / "o")],
+                       capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    rep = json.loads(p.stdout)
+    assert rep["success"] and rep["exact_max_compression_N"] <= 1.02 * 60e3
+    assert rep["exact_distance_m"] == pytest.approx(1500.0, rel=0.02) and rep["agreement"]["speed"] <= 0.02
+    rows = list(csv.reader(open(tmp_path / "o" / "commands.csv")))
+    assert rows[0][-1] == "air_brake_bar" and len(rows) == 25
+    air = np.array([float(r[-1]) for r in rows[1:]])
+    assert air.min() >= -1e-6 and air.max() > 0.1
+    assert air.max() == pytest.approx(rep["air_brake_max_reduction_Pa"] / 1e5, abs=1e-3)
+    assert (tmp_path / "o" / "route.png").exists() and (tmp_path / "o" / "trajectory.npz").exists()

@@ -75,6 +75,28 @@ def distributor_target(law: Law, drop, q):
     return q["has_brake"] * law.ramp(law.fmin(q["K_d"] * drop, q["p_max"], 1e2), 1e2)
 
 
+def two_lag_step(x, tau1, tau2, e2=None):
+    """Response at ``x`` [s] after a unit step through two first-order lags in series
+    (time constants ``tau1``, ``tau2`` [s]), zero before the step:
+
+    .. math:: \\phi(x) = 1 - \\frac{\\tau_1 e^{-x/\\tau_1} - \\tau_2 e^{-x/\\tau_2}}{\\tau_1 - \\tau_2},
+              \\quad x \\ge 0
+
+    (starting with zero value and slope, so :math:`\\phi(\\max(x, 0))` is continuously
+    differentiable).  The brake-pipe lag followed by the cylinder's filling, in the linear
+    range of the distributor: the route plan's air brake (:mod:`symtrain.ocp.route`).  Equal
+    time constants are separated by 0.2 % (the limit is :math:`1 - (1 + x/\\tau) e^{-x/\\tau}`).
+    Elementwise on CasADi matrices or numbers; ``e2``: :math:`e^{-\\max(x, 0)/\\tau_2}` if the
+    caller has it."""
+    xp = ca.fmax(x, 0.0)
+    sep = ca.fabs(tau1 - tau2) < 1e-3 * tau1
+    if e2 is None:
+        e2 = ca.exp(-xp / tau2)
+    tau2 = ca.if_else(sep, 1.002 * tau2, tau2)
+    e2 = ca.if_else(sep, ca.exp(-xp / tau2), e2)
+    return 1.0 - (tau1 * ca.exp(-xp / tau1) - tau2 * e2) / (tau1 - tau2)
+
+
 def signal_delays(positions: np.ndarray, sources: list[tuple[float, float]], c_p: float) -> np.ndarray:
     """Arrival delay of the brake command at each vehicle [s].
 

@@ -202,11 +202,7 @@ def parse(raw, file="<input>") -> tuple[Train, Catalogue]:
         warnings.warn(f"{file}: simulation.step = {sim.step * 1e3:g} ms: with locomotives the "
                       f"wheel-rail creep splitting is unstable above about {MAX_LOCO_STEP * 1e3:g} ms",
                       RuntimeWarning, stacklevel=2)
-    # table sizes are structure: round up to powers of two so that similar files share a kernel
-    tables = TableCapacity(track=_cap(2 * len(track.curves), len(track.gradient) + 1, base=8),
-                           profile=_cap(2 * len(man.profile) + 1, base=8),
-                           brake_events=_cap(len(man.brake_events), base=4),
-                           limits=_cap(len(track.speed_limits), base=4))
+    tables = table_capacity(track, man)
     try:
         train = Train(name=name, vehicles=tuple(vehicles),
                       couplers=tuple(couplers), track=track, manoeuvre=man, simulation=sim,
@@ -214,6 +210,15 @@ def parse(raw, file="<input>") -> tuple[Train, Catalogue]:
     except ValueError as err:
         raise InputError(file, "train", str(err)) from None
     return train, cat
+
+
+def table_capacity(track, man) -> TableCapacity:
+    """The table sizes of a track and a manoeuvre.  They are structure (they shape the
+    kernel): rounded up to powers of two so that similar files share a kernel."""
+    return TableCapacity(track=_cap(2 * len(track.curves), len(track.gradient) + 1, base=8),
+                         profile=_cap(2 * len(man.profile) + 1, base=8),
+                         brake_events=_cap(len(man.brake_events), base=4),
+                         limits=_cap(len(track.speed_limits), base=4))
 
 
 def _cap(*n, base=16):

@@ -6,16 +6,24 @@ track: gradients and curves along the distance, line speed limits.  Decisions: o
 command per locomotive group (``"distributed"``: the lead group and each radio-remote
 locomotive; ``"single"``: one for all), piecewise linear between ``knots`` evenly spaced
 in time, so the command rate is a bound on knot differences and the command is
-continuous (what a driver's controller or a distributed-power link applies).
+continuous (what a driver's controller or a distributed-power link applies).  With
+``air_brake``, also the driver's brake valve: a brake-pipe reduction level
+:math:`A_m \\in [0, 1]` x the full-service reduction held from knot :math:`m` to the next
+(graduated service applications and releases, propagated along the pipe from the lead and
+the radio-remote locomotives: :func:`_air_pressures`).
 
 .. math::
 
-    \\min_{U, T} \\; \\frac{E}{E_{ref}} + w_{du} \\sum_k |U_{k+1} - U_k|^2 + w_T \\frac{T}{T_{arr}},
+    \\min_{U, A, T} \\; \\frac{E}{E_{ref}} + w_{du} \\Big(\\sum_k |U_{k+1} - U_k|^2
+    + \\sum_m (A_{m+1} - A_m)^2\\Big) + w_A \\sum_m A_m + w_T \\frac{T}{T_{arr}},
     \\qquad E = \\int_0^T \\sum_l F_{dem,l}\\, v \\, dt
 
 (``time_weight`` :math:`w_T = 0`, the default: least energy with the run time :math:`T`
 fixed at the arrival time :math:`T_{arr}`; :math:`w_T > 0`: a weighted mix of energy and
-time, :math:`T` free in :math:`[0.3, 1]\\, T_{arr}`, the arrival then being the latest)
+time, :math:`T` free in :math:`[0.3, 1]\\, T_{arr}`, the arrival then being the latest;
+:math:`w_A` = :data:`AIR_WEIGHT`: the air brake dissipates what the ED brake would return
+and wears the blocks, so the plan applies it where the ED brake cannot do the job within
+the limits)
 
 subject to: the head ``distance`` on and at rest at ``T``; for every coupler and every
 collocation node ``-C_max <= F_c <= T_max``; ``v <= v_lim`` at the head and at the rear
@@ -46,7 +54,10 @@ the neighbourhood of each node (slack run-out, the draft gears, the oscillations
 change excites) becomes the modifier :math:`\\Delta_c(t_k)` (tension and compression
 separately), likewise the speed and the arrival position, and the NLP is solved again
 with these as parameters — until the playback's force peaks and arrival agree with the
-plan's within ``tolerance``.  At convergence the played-back exact trajectory is the one
+plan's within ``tolerance`` and the exact train has stopped (:data:`ARRIVED_SPEED`).  If
+the exact run is still moving at the end, the plan's stop moves forward by the time the
+exact train needs to stop (a stop window of nodes at rest: an offset on the final speed
+could not ask the plan for less than rest).  At convergence the played-back exact trajectory is the one
 the constraints were imposed on: its peaks are within the limits by construction.  The
 collocation is trapezoidal on ``nodes`` segments; the NLP (sparse) is
 CasADi's (the node function SX with the train's data folded in, mapped over the nodes),
@@ -67,9 +78,11 @@ import numpy as np
 
 from symtrain.codegen.cache import Bundle, CompilerMissing, compile_bundle
 from symtrain.components._law import Law
+from symtrain.components.brake import two_lag_step
 from symtrain.core import limits
 from symtrain.core.layout import Layout
 from symtrain.core.options import CompileOptions, Smoothing
+from symtrain.input.config import table_capacity
 from symtrain.components.locomotive import MAX_STABLE_STEP, N_AXLES, Locomotive, pwl_time
 from symtrain.components.vehicle import Vehicle
 from symtrain.model import model_for, pack
@@ -81,11 +94,21 @@ E_REF = 1e8          # [J] energy scale of the objective (~28 kWh)
 SPEED_EPS = 0.05     # [m/s] sign(v) smoothing of the Coulomb resistances in the plan
 LIMIT_BLEND = 5.0    # [m] width of the speed-limit steps in the plan
 LIMIT_LEAD = 15.0    # [m] the plan sees a restriction this much earlier (and later at the rear)
+LIMIT_SHARPNESS = 50.0  # [s/m] soft minimum of the line speed over the train: below the least by <= log(N+2)/50 m/s
 EXPAND = False       # the NLP as MX over the mapped node function: expanding it to SX took 87 s to build
-STOP_SPEED = 0.05    # [m/s] "at rest" at the arrival
+STOP_SPEED = 0.05    # [m/s] "at rest" at the arrival, in the plan
+ARRIVED_SPEED = 0.2  # [m/s] the exact playback has arrived if its final speed is below this
+STOP_DECEL = 0.05    # [m/s^2] least deceleration assumed when the exact run is still moving at the end
+STOP_WINDOW = 0.25   # the plan's stop may move forward by at most this fraction of the run
 MAX_ITER = 1000      # IPOPT iterations per round (about 0.02 s each on 54 vehicles in C)
 T_MIN_FRACTION = 0.3  # with a time weight the run time is free down to this fraction of the arrival
 S_SCALE, V_SCALE = 1e3, 10.0    # [m], [m/s]: the NLP's position and speed decisions are per these
+AIR_SETTLED = 7.0   # the plan's air brake: a step has settled after this many of the largest time constants
+AIR_WEIGHT = 1e-3   # objective per air-brake level [x full service] held over a knot interval: the blocks'
+                    # wear; it also keeps the level's bound at zero strictly active where the air brake is not
+                    # needed (below the return springs a small level brakes nothing: IPOPT stalled there)
+AIR_ROUND = 5e3     # [Pa] the plan's rounding of the distributor cap and the return-spring threshold
+AIR_SPLIT = 1e-3    # [x full service] smoothing of the split of a level change into application and release
 
 
 @dataclass(frozen=True)
@@ -101,7 +124,8 @@ class RouteProblem:
     the other NLP functions: on 10 vehicles 93 iterations and 0.5 s of solve against 231
     and 1.2 s, but its symbolic construction and build grow fast with the train: on 54
     vehicles it had not finished building after 90 s, when it was stopped, while the whole
-    limited-memory route solves in about 17 s).
+    limited-memory route solves in about 17 s).  ``air_brake``: the driver's brake valve is
+    a decision too (service applications, :func:`_air_pressures`).
     """
 
     train: object
@@ -121,6 +145,7 @@ class RouteProblem:
     rho: float = 400.0
     hessian: str = "limited-memory"
     time_weight: float = 0.0
+    air_brake: bool = False
 
     def __post_init__(self):
         tr = self.train
@@ -168,22 +193,45 @@ class RouteSolution:
     playback_seconds: float    # exact playbacks, all rounds
     setup_seconds: float       # NLP build + PID guess
     limits: tuple = (1.0, 1.0)  # (tension, compression) limits [N]
+    air: np.ndarray | None = None  # (knots - 1,) air-brake level from each knot on [x full service], if planned
 
     @property
     def agreement(self) -> dict:
         """Relative differences of the exact playback from the plan: tension and compression
-        peaks (per limit) and the distance run (per distance)."""
+        peaks (per limit) and the distance run (per distance); and the exact run's largest
+        excess over the line speed anywhere along the train (per limit, <= 0: kept)."""
         pb, last = self.playback, self.history[-1]
         return {"tension": abs(pb["F"].max() - self.F_plan.max()) / self.limits[0],
                 "compression": abs(pb["F"].min() - self.Fc_plan.min()) / self.limits[1],
-                "arrival": abs(last["exact_distance_m"] - last["plan_distance_m"]) / last["plan_distance_m"]}
+                "arrival": abs(last["exact_distance_m"] - last["plan_distance_m"]) / last["plan_distance_m"],
+                "speed": last["exact_speed_excess"]}
 
 
 def _speed_limit(law: Law, s, table, cap):
-    """Line speed at position ``s`` from the pack's limit table, its steps blended over
-    :data:`LIMIT_BLEND` metres by the (smooth) law's Heaviside."""
+    """Line speed at the positions ``s`` (a column) from the pack's limit table, its steps
+    blended over :data:`LIMIT_BLEND` metres by the (smooth) law's Heaviside."""
     starts, changes = table[:cap], table[cap:]
-    return ca.dot(changes, law.step(s - starts, LIMIT_BLEND))
+    n = s.shape[0]
+    return ca.mtimes(law.step(ca.repmat(s.T, cap, 1) - ca.repmat(starts, 1, n), LIMIT_BLEND).T, changes)
+
+
+def line_speed(track, x) -> np.ndarray:
+    """The line speed limit [m/s] at the positions ``x`` [m] (numbers; the first section's
+    limit holds before it, no limit on a track without any)."""
+    sec = sorted(track.speed_limits)
+    if not sec:
+        return np.full(np.shape(x), np.inf)
+    starts = np.array([a for a, _ in sec])
+    vals = np.array([v for _, v in sec])
+    return vals[np.clip(np.searchsorted(starts, x, side="right") - 1, 0, len(sec) - 1)]
+
+
+def speed_excess(track, x_lead, v_lead, off) -> float:
+    """Largest relative excess of the speed over the line speed anywhere along the train,
+    max (v - v_lim) / v_lim (<= 0: kept), vehicle ``j`` at ``x_lead - off[j]`` [m]: a
+    restriction holds while any vehicle is in it, also one shorter than the train."""
+    lim = np.min(line_speed(track, np.subtract.outer(np.asarray(x_lead), np.asarray(off))), axis=1)
+    return float(np.max((np.asarray(v_lead) - lim) / lim))
 
 
 def _ks(x, rho):
@@ -232,12 +280,100 @@ def route_data(model, tr, P, off) -> np.ndarray:
     return lay.pack(dict(vals, off=off, adh=adhesion_limits(model, tr, P)))
 
 
-def _node_function(model, tr, G) -> ca.Function:
-    """``qs(s, v, U_g, dT, dC, lim, data) -> (a, F[nC], g_T, g_C, power, v_lim, adh[nL])``
-    of the quasi-static train; ``data`` (:func:`data_layout`) holds every number of the
-    train and the track (the transcription folds them in: :func:`folded`).
+def air_responses(ages, q):
+    """The response of every vehicle's brake cylinder to the window's brake-valve steps:
+    ``(phi_fill, phi_release)``, (window, N) each, :math:`\\phi(a_i - t_{s,j}; \\tau_{bp,j},
+    \\tau_{fill,j})` and the same with :math:`\\tau_{rel,j}` — step :math:`i` of age
+    :math:`a_i` [s] (``ages``, a column) seen by vehicle :math:`j` after its signal delay
+    :math:`t_{s,j}`, through its brake-pipe lag and its cylinder's filling or release lag
+    (:func:`~symtrain.components.brake.two_lag_step`).  ``q``: the vehicles' runtime rows."""
+    n = ages.shape[0]
+    N = q["t_signal"].shape[1]
+    rep = {k: ca.repmat(q[k], n, 1) for k in ("t_signal", "inv_tau_bp", "inv_tau_fill", "inv_tau_rel")}
+    age = ca.repmat(ages, 1, N)
+    x = age - rep["t_signal"]                                          # (window, N)
+    # the cylinder lags' exponentials written as exp(-age/tau) exp(t_s/tau) (capped at 1 before
+    # the signal arrives): the first factor is the same for every vehicle of a brake mode, so
+    # once the train's numbers are folded in (:func:`folded`) they are shared
+    return tuple(two_lag_step(x, 1.0 / rep["inv_tau_bp"], 1.0 / rep[k],
+                              ca.fmin(ca.exp(-age * rep[k]) * ca.exp(rep["t_signal"] * rep[k]), 1.0))
+                 for k in ("inv_tau_fill", "inv_tau_rel"))
+
+
+def air_pressures(levels, phi_fill, phi_release, q, full_service: float):
+    """Brake-cylinder pressure [Pa] of every vehicle (a (1, N) row) under the plan's
+    air-brake command: the brake-valve level :math:`r(t)` [x the full-service reduction
+    ``full_service`` Pa], constant between the knots, a step :math:`\\Delta r_m` at each,
+    applications through the filling lag and releases through the release lag
+    (:func:`air_responses`), the distributor mapping the reduction to a pressure
+    (:func:`~symtrain.components.brake.distributor_target`), :func:`air_reduction` then
+    :func:`air_distributor`:
+
+    .. math:: p_{bc,j}(t) = p^*_j\\Big(r_{fs} \\big[r_0 + \\sum_m \\Delta r_m^+ \\phi(t - t_m - t_{s,j};
+              \\tau_{bp,j}, \\tau_{fill,j}) + \\Delta r_m^- \\phi(t - t_m - t_{s,j}; \\tau_{bp,j},
+              \\tau_{rel,j})\\big]\\Big)
+
+    — the empirical brake's laws with its distributor limits applied after the cylinder lag
+    instead of before it (what the exact playback then corrects).  ``levels``: the level
+    settled before the node's window (``r_0``), then one per window knot; linear in them
+    but for the split of each change into an application and a release (smoothed over
+    :data:`AIR_SPLIT`).
+
+    The distributor's cap and the return spring's threshold :math:`p_{th} = F_{ret} /
+    A_{cyl}` (below it the blocks do not touch the wheel) are rounded over
+    :data:`AIR_ROUND` Pa: the pressure returned is :math:`p_{th} + \\mathrm{ramp}(p - p_{th})`,
+    so the block force is smooth in the level (with the exact corners IPOPT stalled at a
+    level that just reaches the threshold; released, the rounding leaves ~50 N per vehicle)."""
+    return air_distributor(air_reduction(levels, phi_fill, phi_release, full_service), q)
+
+
+def air_reduction(levels, phi_fill, phi_release, full_service: float):
+    """The brake-pipe reduction [Pa] each vehicle's distributor has followed (the linear part
+    of :func:`air_pressures`, (1, N)); every argument may be a CasADi matrix or numbers."""
+    d = levels[1:] - levels[:-1]
+    up = 0.5 * (d + ca.sqrt(d * d + AIR_SPLIT ** 2))
+    return full_service * (levels[0] + ca.mtimes(up.T, phi_fill) + ca.mtimes((d - up).T, phi_release))
+
+
+def air_distributor(reduction, q):
+    """Brake-cylinder pressure [Pa] from the followed reduction (the rounded distributor and
+    return-spring threshold of :func:`air_pressures`)."""
+    rnd = Law(Smoothing(enabled=True, width=AIR_ROUND))
+    p = rnd.fmin(q["K_d"] * reduction, q["p_max"])
+    p_th = q["F_ret"] / ca.fmax(q["A_cyl"], 1e-6)
+    return q["has_brake"] * (p_th + rnd.ramp(p - p_th))
+
+
+def _air_reduction_function(air: int, N: int, full_service: float, diff_responses: bool) -> ca.Function:
+    """``air_reduction(A[air + 1], phi_fill, phi_release) -> reduction (1, N)`` of one node
+    (:func:`air_reduction`).  Unless ``diff_responses`` the responses are marked as not to
+    be differentiated (numbers when the run time is fixed): the constraint Jacobian then has
+    only the levels' columns (the responses' would be 2 x window x N per node)."""
+    levels = ca.SX.sym("A", air + 1)
+    phi_f, phi_r = ca.SX.sym("phi_fill", air, N), ca.SX.sym("phi_release", air, N)
+    return ca.Function("air_reduction", [levels, phi_f, phi_r], [air_reduction(levels, phi_f, phi_r, full_service)],
+                       ["A", "phi_fill", "phi_release"], ["reduction"],
+                       {"is_diff_in": [True, diff_responses, diff_responses]})
+
+
+def _air_response_function(model, air: int) -> ca.Function:
+    """``air_response(age[air], data) -> (phi_fill, phi_release)`` (:func:`air_responses`)
+    with the vehicles' rows from the route data (:func:`data_layout`)."""
+    lay = data_layout(model)
+    data, age = ca.SX.sym("data", lay.size), ca.SX.sym("age", air)
+    q = dict(zip(Vehicle.RUNTIME, ca.vertsplit(lay.sym(data, "veh"))))
+    return ca.Function("air_response", [age, data], list(air_responses(age, q)), ["age", "data"],
+                       ["phi_fill", "phi_release"])
+
+
+def _node_function(model, tr, G, air: bool = False) -> ca.Function:
+    """``qs(s, v, U_g, dT, dC, lim, data[, reduction]) -> (a, F[nC], g_T, g_C, power, v_lim,
+    adh[nL], F_air)`` of the quasi-static train; ``data`` (:func:`data_layout`) holds every
+    number of the train and the track (the transcription folds them in: :func:`folded`).
     ``g_T``, ``g_C``: the log-sum-exp over the couplers of the corrected forces against the
-    limits ``lim = (T_max, C_max, rho)`` (<= 0)."""
+    limits ``lim = (T_max, C_max, rho)`` (<= 0).  With ``air``, the brake-pipe reduction
+    each distributor has followed (:func:`air_reduction`, (1, N) [Pa]) sets the cylinder
+    pressures (:func:`air_distributor`); ``F_air`` [N]: the train's total brake-block force."""
     law = Law(tr.simulation.smoothing.law_for("vehicle"))
     llaw = Law(tr.simulation.smoothing.law_for("locomotive"))
     tc = model.structure.tables
@@ -251,11 +387,19 @@ def _node_function(model, tr, G) -> ca.Function:
     slow = Vehicle.slow(law, tc.track, tc.brake_events)
     zero = ca.SX.zeros(1, N)
     veh = pb["veh"]
-    # no air brake in the plan: zero cylinder pressure (the brake-event table then has no effect)
-    sl = slow.map(N, "serial")(x=(s - off).T, v=v * ca.SX.ones(1, N), p_bc=zero, bp_drop=zero,
-                               p_bc_ext=zero, p=veh, t=0, h=1e-3, track=ca.repmat(pb["track"], 1, N),
-                               brake=ca.SX.zeros(2 * tc.brake_events, N))
     q = dict(zip(Vehicle.RUNTIME, ca.vertsplit(veh)))     # rows: (1, N) each
+    extra_in = []
+    if air:
+        reduction = ca.SX.sym("reduction", 1, N)
+        p_bc = air_distributor(reduction, q)
+        extra_in = [reduction]
+    else:
+        p_bc = zero
+    # the cylinder pressures are the plan's (the brake-event table has no effect), whichever
+    # model (empirical or pneumatic) the playback takes them from
+    sl = slow.map(N, "serial")(x=(s - off).T, v=v * ca.SX.ones(1, N), p_bc=p_bc, bp_drop=zero,
+                               p_bc_ext=p_bc, p=veh, t=0, h=1e-3, track=ca.repmat(pb["track"], 1, N),
+                               brake=ca.SX.zeros(2 * tc.brake_events, N))
     sgn = v / ca.sqrt(v * v + SPEED_EPS ** 2)
     R = (q["B_run"] * v + q["C_run"] * v * ca.fabs(v) + sl["F_grade"] + sl["F_coulomb"] * sgn).T
     u_l = ca.mtimes(ca.DM(G), Ug)
@@ -274,15 +418,24 @@ def _node_function(model, tr, G) -> ca.Function:
     net = T - R - m_eq * a
     F = ca.cumsum(net)[:N - 1]
     cap = tc.limits
-    v_lim = ca.fmin(_speed_limit(law, s + LIMIT_LEAD, pb["limits"], cap),
-                    _speed_limit(law, s - off[N - 1] - LIMIT_LEAD, pb["limits"], cap))
+    # the line speed at the head (seen LIMIT_LEAD early), at every vehicle and at the rear
+    # (LIMIT_LEAD late): a restriction shorter than the train holds while any vehicle is in it
+    pos = ca.vertcat(s + LIMIT_LEAD, s - off, s - off[N - 1] - LIMIT_LEAD)
+    v_lim = -_ks(-_speed_limit(law, pos, pb["limits"], cap), LIMIT_SHARPNESS)
     dT, dC, lim = ca.SX.sym("dT", N - 1), ca.SX.sym("dC", N - 1), ca.SX.sym("lim", 3)
     gT = _ks((F + dT) / lim[0] - 1, lim[2])
     gC = _ks((dC - F) / lim[1] - 1, lim[2])
-    return ca.Function("route_node", [s, v, Ug, dT, dC, lim, data],
-                       [a, F, gT, gC, ca.dot(F_dem, v * ca.SX.ones(nL, 1)), v_lim, margin],
-                       ["s", "v", "U", "dT", "dC", "lim", "data"],
-                       ["a", "F", "g_T", "g_C", "power", "v_lim", "adh_margin"])
+    return ca.Function("route_node", [s, v, Ug, dT, dC, lim, data] + extra_in,
+                       [a, F, gT, gC, ca.dot(F_dem, v * ca.SX.ones(nL, 1)), v_lim, margin, ca.sum2(sl["F_B"])],
+                       ["s", "v", "U", "dT", "dC", "lim", "data"] + (["reduction"] if air else []),
+                       ["a", "F", "g_T", "g_C", "power", "v_lim", "adh_margin", "F_air"])
+
+
+def _subset(f: ca.Function, names) -> ca.Function:
+    """The SX Function ``f`` with only the outputs ``names`` (the rest of its graph pruned)."""
+    ins = [ca.SX.sym(n, f.sparsity_in(k)) for k, n in enumerate(f.name_in())]
+    out = f.call(dict(zip(f.name_in(), ins)))
+    return ca.Function(f.name(), ins, [out[n] for n in names], list(f.name_in()), list(names))
 
 
 def folded(f: ca.Function, name: str, value) -> ca.Function:
@@ -294,7 +447,9 @@ def folded(f: ca.Function, name: str, value) -> ca.Function:
     ins = [ca.SX.sym(n, f.sparsity_in(k)) for k, n in enumerate(f.name_in()) if k != i]
     args = ins[:i] + [ca.DM(value)] + ins[i:]
     names = [n for k, n in enumerate(f.name_in()) if k != i]
-    return ca.Function(f.name(), ins, f.call(args), names, list(f.name_out()))
+    # equal subexpressions the numbers make (e.g. the same time constant on many vehicles)
+    # computed once
+    return ca.Function(f.name(), ins, ca.cse(f.call(args)), names, list(f.name_out()))
 
 
 def quasi_static_forces(train, catalogue, s: float, v: float, u, groups: str = "single") -> dict:
@@ -353,6 +508,7 @@ class _Transcription:
         self.G = G
         nG, N, K, M = G.shape[1], model.N, prob.nodes, prob.knots
         nC = N - 1
+        free = prob.time_weight > 0
         # nodes and knots evenly spaced over the run time T (fixed at the arrival time, or a
         # decision in [T_MIN_FRACTION, 1] x arrival with a time weight): the interpolation
         # weights do not depend on T
@@ -364,41 +520,85 @@ class _Transcription:
             W[k, j], W[k, j + 1] = 1 - w, w
         self.tn, self.tkn = tn, tkn
         self.W = W
-        node = mapped(folded(_node_function(model, tr, G), "data", data), "route_nodes", K + 1, ("lim",))
+        # the air-brake levels, one per knot interval, and the window of knots whose steps
+        # have not settled at a node (the settled ones add up to the window's base level)
+        nA = M - 1 if prob.air_brake else 0
+        self.window = _air_window(prob, model, data, M) if nA else 0
+        # the decision vector (one definition): commands at the knots, air-brake levels,
+        # scaled positions and speeds at the nodes, run time / arrival
+        self.x_layout = Layout([("U", nG, M), ("A", nA, 1), ("s", 1, K + 1), ("v", 1, K + 1), ("T", 1, 1)])
+        fn = folded(_node_function(model, tr, G, bool(nA)), "data", data)
+        # what the NLP needs of each node, and what only the report needs (the coupler forces
+        # one by one, the brake force): the constraint Jacobian then differentiates 8 outputs
+        # per node instead of 62 on the reference train
+        node = mapped(_subset(fn, ("a", "g_T", "g_C", "power", "v_lim", "adh_margin")), "route_nodes", K + 1, ("lim",))
+        node_report = mapped(_subset(fn, ("F", "F_air")), "route_report", K + 1, ("lim",))
         U = ca.MX.sym("U", nG, M)
+        A = ca.MX.sym("A", nA)
         sn, vn = ca.MX.sym("s", 1, K + 1), ca.MX.sym("v", 1, K + 1)      # scaled decisions
         Tn = ca.MX.sym("T")                                              # run time / arrival
         T = prob.arrival * Tn
         s, v = S_SCALE * sn, V_SCALE * vn
         dT, dC = ca.MX.sym("dT", nC, K + 1), ca.MX.sym("dC", nC, K + 1)
-        dv, ds, dvT = ca.MX.sym("dv", 1, K + 1), ca.MX.sym("ds"), ca.MX.sym("dvT")
+        dv, ds = ca.MX.sym("dv", 1, K + 1), ca.MX.sym("ds")
+        stop = ca.MX.sym("stop", 1, K + 1)            # 1 at the nodes where the plan is at rest
         s0 = ca.MX.sym("s0")
         Un = ca.mtimes(U, ca.sparsify(ca.DM(W.T)))          # (nG, K+1); two knots per node
         lim = ca.MX.sym("lim", 3)
-        a, F, gT, gC, pw, vl, adh = node(s, v, Un, dT, dC, lim)
+        args = [s, v, Un, dT, dC, lim]
+        nphi = (self.window, N * (K + 1)) if nA and not free else (0, 1)
+        phi_f, phi_r = ca.MX.sym("phi_fill", *nphi), ca.MX.sym("phi_release", *nphi)
+        self.phi = [np.zeros(nphi), np.zeros(nphi)]
+        if nA:
+            sel, age = _air_selection(tn, tkn, self.window)
+            # the vehicles' responses to each node's window of steps, from the steps' ages:
+            # numbers when the run time is fixed (NLP parameters: computed once, nothing to
+            # differentiate), else functions of T; the reductions they give, linear in the
+            # levels but for the application/release split, per node and vehicle
+            nW = self.window
+            resp = mapped(folded(_air_response_function(model, nW), "data", data), "air_responses", K + 1, ())
+            if free:
+                phi_f, phi_r = resp(T * ca.DM(age))
+            else:
+                self.phi = [np.array(r) for r in resp(prob.arrival * age)]
+            L = ca.reshape(ca.mtimes(sel, A), nW + 1, K + 1)
+            red = mapped(_air_reduction_function(nW, N, prob.catalogue.brake["full_service_reduction"], free),
+                         "air_reductions", K + 1, ())
+            args += [red(L, phi_f, phi_r)]
+        a, gT, gC, pw, vl, adh = node(*args)
+        F, F_air = node_report(*args)
         h = T / K
         defect = ca.vertcat(s[1:] - s[:-1] - 0.5 * h * (v[1:] + v[:-1]),
                             v[1:] - v[:-1] - 0.5 * h * (a[1:] + a[:-1]))
         E = 0.5 * h * (ca.sum2(pw[:-1]) + ca.sum2(pw[1:]))
         dU = U[:, 1:] - U[:, :-1]
-        f = E / E_REF + prob.w_du * ca.sumsqr(dU) + prob.time_weight * Tn
+        dA = ca.sumsqr(A[1:] - A[:-1]) if nA > 1 else 0.0
+        f = E / E_REF + prob.w_du * (ca.sumsqr(dU) + dA) + prob.time_weight * Tn + AIR_WEIGHT * ca.sum1(A)
         # every coupler at every node, aggregated per node by a log-sum-exp over the couplers
         # (conservative: >= the largest, by at most log(nC)/rho of the limit)
         g = [ca.vec(defect[0, :]) / 10.0, ca.vec(defect[1, :]),
              ca.vec(gT), ca.vec(gC),
              ca.vec(v + dv - vl), ca.vec(adh) / 1e5, ca.vec(dU) / (prob.rate_max * T / (M - 1)),
-             (s[0, -1] + ds - s0 - prob.distance) / 100.0, v[0, -1] + dvT]
+             (s[0, -1] + ds - s0 - prob.distance) / 100.0, ca.vec(stop * v)]
         inf = np.inf
         self.lbg = np.concatenate([np.zeros(2 * K), np.full(2 * (K + 1), -inf),
                                    np.full(K + 1, -inf), np.zeros(model.nL * (K + 1)),
-                                   np.full(nG * (M - 1), -1.0), [0.0], [0.0]])
+                                   np.full(nG * (M - 1), -1.0), [0.0], np.full(K + 1, -inf)])
         self.ubg = np.concatenate([np.zeros(2 * K), np.zeros(2 * (K + 1)),
                                    np.zeros(K + 1), np.full(model.nL * (K + 1), inf),
-                                   np.full(nG * (M - 1), 1.0), [0.0], [STOP_SPEED]])
-        ng = [K, K, K + 1, K + 1, K + 1, model.nL * (K + 1), nG * (M - 1), 1, 1]
+                                   np.full(nG * (M - 1), 1.0), [0.0], np.full(K + 1, STOP_SPEED)])
+        ng = [K, K, K + 1, K + 1, K + 1, model.nL * (K + 1), nG * (M - 1), 1, K + 1]
         assert sum(ng) == len(self.lbg)
-        x = ca.vertcat(ca.vec(U), ca.vec(sn), ca.vec(vn), Tn)
-        p = ca.vertcat(ca.vec(dT), ca.vec(dC), ca.vec(dv), ds, dvT, s0, lim)
+        x = self.x_layout.stack({"U": U, "A": A, "s": sn, "v": vn, "T": Tn})
+        # the parameters (one definition): the modifiers, the start position, the limits
+        # (tension, compression, log-sum-exp sharpness), the stop mask and, with the air brake
+        # and a fixed run time, the vehicles' brake responses (:func:`air_responses`)
+        self.p_layout = Layout([("dT", nC, K + 1), ("dC", nC, K + 1), ("dv", 1, K + 1), ("ds", 1, 1),
+                                ("s0", 1, 1), ("lim", 3, 1), ("stop", 1, K + 1),
+                                ("phi_fill",) + nphi, ("phi_release",) + nphi])
+        p = self.p_layout.stack({"dT": dT, "dC": dC, "dv": dv, "ds": ds, "s0": s0, "lim": lim, "stop": stop,
+                                 "phi_fill": phi_f if not free else ca.MX(*nphi),
+                                 "phi_release": phi_r if not free else ca.MX(*nphi)})
         self.shapes = dict(nG=nG, M=M, K=K, nC=nC, N=N)
         ipopt = {"print_level": 0, "sb": "yes", "max_iter": MAX_ITER, "tol": 1e-6, "mu_strategy": "adaptive",
                  "linear_solver": "mumps", "hessian_approximation": prob.hessian}
@@ -409,52 +609,115 @@ class _Transcription:
         oracle, extra, self.compiled = nlp_functions(x, p, f, ca.vertcat(*g), prob.hessian == "exact")
         self.solver = ca.nlpsol("route", "ipopt", oracle, dict(extra, ipopt=ipopt))
         self.warm_solver = ca.nlpsol("route_warm", "ipopt", oracle, dict(extra, ipopt=warm))
-        self.evaluate = ca.Function("route_plan", [x, p], [F, F - dC, E, s, v, F + dT],
-                                    ["x", "p"], ["F_qs", "F_comp", "E", "s", "v", "F_tens"])
+        self.evaluate = ca.Function("route_plan", [x, p], [F, F - dC, E, s, v, F + dT, F_air],
+                                    ["x", "p"], ["F_qs", "F_comp", "E", "s", "v", "F_tens", "F_air"])
 
     def bounds(self, s0: float, v0: float):
-        sh = self.shapes
-        nU = sh["nG"] * sh["M"]
+        sh, lay = self.shapes, self.x_layout
         free = self.prob.time_weight > 0
-        lbx = np.concatenate([np.full(nU, -1.0), np.full(sh["K"] + 1, -np.inf), np.zeros(sh["K"] + 1),
-                              [T_MIN_FRACTION if free else 1.0]])
-        ubx = np.concatenate([np.full(nU, 1.0), np.full(sh["K"] + 1, np.inf), np.full(sh["K"] + 1, np.inf), [1.0]])
-        lbx[:sh["nG"]] = ubx[:sh["nG"]] = 0.0          # the controller starts at zero
-        lbx[nU] = ubx[nU] = s0 / S_SCALE
-        lbx[nU + sh["K"] + 1] = ubx[nU + sh["K"] + 1] = v0 / V_SCALE
+        U_lo, U_hi = np.full((sh["nG"], sh["M"]), -1.0), np.full((sh["nG"], sh["M"]), 1.0)
+        U_lo[:, 0] = U_hi[:, 0] = 0.0                    # the controller starts at zero
+        nA = lay.blocks["A"].size
+        s_lo, s_hi = np.full(sh["K"] + 1, -np.inf), np.full(sh["K"] + 1, np.inf)
+        v_lo, v_hi = np.zeros(sh["K"] + 1), np.full(sh["K"] + 1, np.inf)
+        s_lo[0] = s_hi[0] = s0 / S_SCALE
+        v_lo[0] = v_hi[0] = v0 / V_SCALE
+        lbx = lay.pack({"U": U_lo, "A": np.zeros(nA), "s": s_lo, "v": v_lo, "T": T_MIN_FRACTION if free else 1.0})
+        ubx = lay.pack({"U": U_hi, "A": np.ones(nA), "s": s_hi, "v": v_hi, "T": 1.0})
         return lbx, ubx
 
+    def guess(self, U, s, v) -> np.ndarray:
+        """The decision vector of commands ``U`` (groups x knots), node positions and speeds
+        [m, m/s], no air brake, the run time at the arrival."""
+        return self.x_layout.pack({"U": U, "A": np.zeros(self.x_layout.blocks["A"].size),
+                                   "s": s / S_SCALE, "v": v / V_SCALE, "T": 1.0})
+
     def unpack(self, x):
-        sh = self.shapes
-        nU = sh["nG"] * sh["M"]
-        x = np.asarray(x).ravel()
-        U = x[:nU].reshape(sh["nG"], sh["M"], order="F")
-        K1 = sh["K"] + 1
-        return U, S_SCALE * x[nU:nU + K1], V_SCALE * x[nU + K1:nU + 2 * K1], self.prob.arrival * x[-1]
+        """(commands (groups x knots), air-brake levels [x full service], node positions [m],
+        node speeds [m/s], run time [s]) of the decision vector ``x``."""
+        lay, x = self.x_layout, np.asarray(x).ravel()
+        U = lay.unpack(x, "U").reshape(self.shapes["nG"], self.shapes["M"], order="F")
+        # the air-brake levels clipped to their bounds (IPOPT relaxes them by ~1e-8)
+        return (U, np.clip(lay.unpack(x, "A"), 0.0, 1.0), S_SCALE * lay.unpack(x, "s"), V_SCALE * lay.unpack(x, "v"),
+                self.prob.arrival * float(lay.unpack(x, "T")[0]))
 
 
-def playback_route(prob: RouteProblem, t_knots, U, G, train=None, catalogue=None) -> dict:
-    """Commands linear between the knots (groups x knots) through the compiled stepping
-    library with the exact laws (:func:`symtrain.ocp.driving.play_commands`) until the last
-    knot, plus the times [s] and the group commands per step."""
+def _air_window(prob: RouteProblem, model, data, M: int) -> int:
+    """How many knots back an air-brake step still matters at a node: the latest signal
+    arrival plus :data:`AIR_SETTLED` of the longest brake time constant (pipe, filling,
+    release), in knot spacings at the shortest run time."""
+    veh = data_layout(model).unpack(data, "veh").reshape(len(Vehicle.RUNTIME), model.N, order="F")
+    row = dict(zip(Vehicle.RUNTIME, veh))
+    tau = max(float(np.max(1.0 / row[k])) for k in ("inv_tau_bp", "inv_tau_fill", "inv_tau_rel"))
+    settle = float(np.max(row["t_signal"])) + AIR_SETTLED * tau
+    spacing = (T_MIN_FRACTION if prob.time_weight > 0 else 1.0) * prob.arrival / (M - 1)
+    return int(min(M - 1, np.ceil(settle / spacing) + 1))
+
+
+def _air_selection(tn, tkn, window: int):
+    """Per node: which air-brake levels (one per knot interval, constant from its knot on)
+    its window sees — a sparse selection ((window + 1) (nodes) x levels; before the first
+    knot, level 0) — and each window step's age in run times ((window) x nodes)."""
+    M, K1 = len(tkn), len(tn)
+    rows, cols = [], []
+    age = np.zeros((window, K1))
+    for k, tt in enumerate(tn):
+        m = min(int(np.searchsorted(tkn, tt, side="right")) - 1, M - 2)
+        for i in range(window + 1):
+            j = m - window + i
+            if j >= 0:
+                rows.append(k * (window + 1) + i)
+                cols.append(j)
+            if i and j >= 0:
+                age[i - 1, k] = tt - tkn[j]
+    sel = ca.DM(ca.Sparsity.triplet((window + 1) * K1, M - 1, rows, cols), 1.0)
+    return sel, age
+
+
+def route_train(prob: RouteProblem, t_events=(), levels=()):
+    """The train as the route runs it: from rest with the brakes released, whatever the
+    file's manoeuvre, and the plan's air-brake steps — service applications, brake-pipe
+    reductions ``levels`` [Pa] from the times ``t_events`` [s] on — its only brake events."""
+    tr = prob.train
+    man = dataclasses.replace(tr.manoeuvre, name="route", initial_speed=0.0, settle=0.0, emergency=False,
+                              brake_events=tuple((float(t), float(r)) for t, r in zip(t_events, levels)))
+    return dataclasses.replace(tr, manoeuvre=man, tables=table_capacity(tr.track, man))
+
+
+def playback_route(prob: RouteProblem, t_knots, U, G, air=None) -> dict:
+    """Commands linear between the knots (groups x knots) and, with ``air`` (one level per
+    knot interval [x full service]), the air-brake steps at the knots, through the compiled
+    stepping library with the exact laws (:func:`symtrain.ocp.driving.play_commands`) until
+    the last knot, plus the times [s] and the group commands per step."""
     n = int(round(t_knots[-1] / prob.step))
     t = np.arange(n + 1) * prob.step
     Ut = np.array([np.interp(t, t_knots, U[g]) for g in range(U.shape[0])])   # (groups, steps)
-    out = play_commands(train or prob.train, catalogue or prob.catalogue, prob.step, G @ Ut)
+    if air is not None and len(air):
+        train = route_train(prob, t_knots[:-1], np.asarray(air) * prob.catalogue.brake["full_service_reduction"])
+    else:
+        train = route_train(prob)
+    out = play_commands(train, prob.catalogue, prob.step, G @ Ut)
     return dict(out, t=t, u=Ut)
 
 
-def _window_extremes(pb, t_nodes):
-    """Per node, the played-back force envelope over the node's neighbourhood (half a
-    segment each side): (max, min) arrays (nodes, couplers), and the speed's max."""
+def _window_extremes(pb, t_nodes, s_nodes):
+    """Per node, the played-back force envelope over the node's neighbourhood in time (half
+    a segment each side): (max, min) arrays (nodes, couplers); and the played-back speed's
+    max where the head passed the node's plan position (the limits are along the track, and
+    the exact run may be ahead of or behind the plan in time), in time where it did not."""
     h = t_nodes[1] - t_nodes[0]
-    idx = np.clip(np.round((pb["t"] / h)).astype(int), 0, len(t_nodes) - 1)   # nearest node of each step
     K1, nC = len(t_nodes), pb["F"].shape[1]
-    Fmax, Fmin, vmax = np.full((K1, nC), -np.inf), np.full((K1, nC), np.inf), np.full(K1, -np.inf)
+    idx = np.clip(np.round((pb["t"] / h)).astype(int), 0, K1 - 1)   # nearest node of each step
+    Fmax, Fmin, vt, vs = (np.full((K1, nC), -np.inf), np.full((K1, nC), np.inf), np.full(K1, -np.inf),
+                          np.full(K1, -np.inf))
     np.maximum.at(Fmax, idx, pb["F"])
     np.minimum.at(Fmin, idx, pb["F"])
-    np.maximum.at(vmax, idx, pb["v_lead"])
-    return Fmax, Fmin, vmax
+    np.maximum.at(vt, idx, pb["v_lead"])
+    # nearest node by position: the midpoints between the plan's node positions split the track
+    mid = 0.5 * (s_nodes[1:] + s_nodes[:-1])
+    js = np.searchsorted(mid, pb["x_lead"])
+    np.maximum.at(vs, js, pb["v_lead"])
+    return Fmax, Fmin, np.where(np.isfinite(vs), vs, vt)
 
 
 def pid_reference(prob: RouteProblem, accel: float = 0.1, decel: float = 0.1, extra: float = 60.0):
@@ -474,14 +737,19 @@ def pid_reference(prob: RouteProblem, accel: float = 0.1, decel: float = 0.1, ex
     prof = ((0.0, 0.0, 0.0), (t1, vc, 0.0), (t2, vc, 0.0), (T, 0.0, 0.0))
     tr = prob.train
     man = dataclasses.replace(tr.manoeuvre, pid=True, profile=prof, brake_events=(), initial_speed=0.0,
-                              name="timetable")
+                              settle=0.0, emergency=False, name="timetable")
     sim = dataclasses.replace(tr.simulation, duration=T + extra, step=prob.step, output_step=max(prob.step, 0.05))
-    return Simulator(dataclasses.replace(tr, manoeuvre=man, simulation=sim), prob.catalogue).run()
+    return Simulator(dataclasses.replace(tr, manoeuvre=man, simulation=sim, tables=table_capacity(tr.track, man)),
+                     prob.catalogue).run()
 
 
 def quasi_static(prob: RouteProblem, log=None) -> RouteSolution:
     t_setup = time.perf_counter()
-    trs = smooth_train(prob.train)
+    # the plan's data from the train as the route runs it (its brake signal delays and time
+    # constants those of a service application; the event levels do not enter the plan)
+    M = prob.knots
+    trs = smooth_train(route_train(prob, *((prob.arrival * np.linspace(0, 1, M)[:-1], np.zeros(M - 1))
+                                           if prob.air_brake else ())))
     model = model_for(trs.structure())
     S0, P0 = pack(model, trs, prob.catalogue)
     xb = model.states.blocks["x"]
@@ -500,16 +768,19 @@ def quasi_static(prob: RouteProblem, log=None) -> RouteSolution:
     u_g = np.interp(prob.arrival * tp.tkn, tt, res["u"][:, 0])
     U_g = np.tile(np.clip(u_g, -1, 1), (sh["nG"], 1))
     U_g[:, 0] = 0.0
-    xg = np.concatenate([U_g.ravel(order="F"), s_g / S_SCALE, v_g / V_SCALE, [1.0]])
+    xg = tp.guess(U_g, s_g, v_g)
     lbx, ubx = tp.bounds(x0[lead], v0)
-    mods = dict(dT=np.zeros((nC, K1)), dC=np.zeros((nC, K1)), dv=np.zeros(K1), ds=0.0, dvT=0.0)
+    mods = dict(dT=np.zeros((nC, K1)), dC=np.zeros((nC, K1)), dv=np.zeros(K1), ds=0.0)
+    n_stop = 1                     # the plan is at rest at its last node ...
     setup = time.perf_counter() - t_setup
     hist, iters, t_solve, t_play = [], 0, 0.0, 0.0
     lam = {}
     sol = None
     for rnd in range(prob.corrections + 1):
-        p = np.concatenate([mods["dT"].ravel(order="F"), mods["dC"].ravel(order="F"), mods["dv"],
-                            [mods["ds"], mods["dvT"], x0[lead], prob.tension_max, prob.compression_max, prob.rho]])
+        stop = np.zeros(K1)
+        stop[K1 - n_stop:] = 1.0
+        p = tp.p_layout.pack(dict(mods, s0=x0[lead], lim=[prob.tension_max, prob.compression_max, prob.rho],
+                                  stop=stop, phi_fill=tp.phi[0], phi_release=tp.phi[1]))
         t0 = time.perf_counter()
         solver = tp.warm_solver if lam else tp.solver
         r = solver(x0=xg, p=p, lbx=lbx, ubx=ubx, lbg=tp.lbg, ubg=tp.ubg, **lam)
@@ -520,45 +791,55 @@ def quasi_static(prob: RouteProblem, log=None) -> RouteSolution:
         iters += int(st.get("iter_count", 0))
         xg = np.array(r["x"]).ravel()
         lam = {"lam_x0": r["lam_x"], "lam_g0": r["lam_g"]}
-        U, s, v, T = tp.unpack(xg)
+        U, A, s, v, T = tp.unpack(xg)
         t_nodes, t_knots = T * tp.tn, T * tp.tkn
         ev = tp.evaluate(xg, p)
         F_qs, F_comp, E, F_tens = np.array(ev[0]), np.array(ev[1]), float(ev[2]), np.array(ev[5])
         t0 = time.perf_counter()
-        pb = playback_route(prob, t_knots, U, tp.G)
+        pb = playback_route(prob, t_knots, U, tp.G, air=A)
         t_play += time.perf_counter() - t0
-        Fmax, Fmin, vmax = _window_extremes(pb, t_nodes)
+        Fmax, Fmin, vmax = _window_extremes(pb, t_nodes, s)
         row = {"round": rnd, "status": str(st.get("return_status")), "iterations": int(st.get("iter_count", 0)),
                "plan_tension_N": float(F_tens.max()), "plan_compression_N": float(F_comp.min()),
                "exact_tension_N": float(pb["F"].max()), "exact_compression_N": float(pb["F"].min()),
                "plan_distance_m": float(s[-1] - s[0] + mods["ds"]),
                "exact_distance_m": float(pb["x_lead"][-1] - pb["x_lead"][0]),
                "exact_final_speed": float(pb["v_lead"][-1]), "plan_energy_J": E, "exact_energy_J": pb["energy"],
-               "arrival_s": float(T)}
+               "arrival_s": float(T), "max_air_brake": float(A.max()) if A.size else 0.0,
+               "exact_speed_excess": speed_excess(prob.train.track, pb["x_lead"], pb["v_lead"], off)}
         hist.append(row)
         if log:
             log(row)
-        sol = (U, s, v, F_tens, F_comp, E, pb, st, t_nodes, t_knots)
+        sol = (U, A, s, v, F_tens, F_comp, E, pb, st, t_nodes, t_knots)
         ok = st.get("success", False)
         agree = (abs(row["exact_tension_N"] - row["plan_tension_N"]) <= prob.tolerance * prob.tension_max
                  and abs(row["exact_compression_N"] - row["plan_compression_N"]) <= prob.tolerance * prob.compression_max
-                 and abs(row["exact_distance_m"] - prob.distance) <= prob.tolerance * prob.distance)
+                 and abs(row["exact_distance_m"] - prob.distance) <= prob.tolerance * prob.distance
+                 and row["exact_final_speed"] <= ARRIVED_SPEED
+                 and row["exact_speed_excess"] <= prob.tolerance)
         done = bool(ok and agree)
         if done and rnd > 0:
             break
         # modifiers: what the exact dynamics add to the quasi-static plan around each node
-        # (the speed limit takes the window's largest speed; the stop, the final speed)
+        # (the speed limit takes the window's largest speed)
         mods = dict(dT=Fmax.T - F_qs, dC=F_qs - Fmin.T, dv=vmax - v,
-                    ds=float(pb["x_lead"][-1] - pb["x_lead"][0] - (s[-1] - s[0])),
-                    dvT=float(pb["v_lead"][-1] - v[-1]))
-    U, s, v, F_tens, F_comp, E, pb, st, t_nodes, t_knots = sol
+                    ds=float(pb["x_lead"][-1] - pb["x_lead"][0] - (s[-1] - s[0])))
+        # ... and, if the exact run is still moving at the end, from as much earlier as the
+        # exact run needs to stop at its deceleration over the last tenth of the run
+        v_end = float(pb["v_lead"][-1])
+        if v_end > STOP_SPEED:
+            k9 = int(0.9 * (len(pb["t"]) - 1))
+            dec = max((pb["v_lead"][k9] - v_end) / (pb["t"][-1] - pb["t"][k9]), STOP_DECEL)
+            n_stop = min(n_stop + int(np.ceil(v_end / dec / (t_nodes[1] - t_nodes[0]))), max(1, int(STOP_WINDOW * K1)))
+    U, A, s, v, F_tens, F_comp, E, pb, st, t_nodes, t_knots = sol
     status = str(st.get("return_status"))
     if st.get("success", False) and not done:
         status += f"; plan and exact playback still differ by more than {100 * prob.tolerance:g} %"
     # success: IPOPT solved the last round *and* the exact playback reproduces it
     return RouteSolution(t_knots, U.T, tp.names, t_nodes, s, v, F_tens.T, F_comp.T, E, pb, hist, done,
                          status, iters, t_solve, t_play, setup,
-                         (prob.tension_max, prob.compression_max))
+                         (prob.tension_max, prob.compression_max), A if prob.air_brake else None)
 
 
-__all__ = ["RouteProblem", "RouteSolution", "quasi_static", "playback_route", "pid_reference", "quasi_static_forces"]
+__all__ = ["RouteProblem", "RouteSolution", "quasi_static", "playback_route", "pid_reference", "quasi_static_forces",
+           "route_train"]
