@@ -12,7 +12,11 @@ at the rear under radio control; the others a lead E.402B and loaded Sgmmns wago
 2. the route OCP (``symtrain.ocp.route``) with the tension and compression limits at 80 %
    of the PID run's peaks (they bind; the PID run breaks them) and, on the reference train,
    at 105 % (the PID run respects them too: the energy comparison is like for like): rounds, IPOPT iterations, set-up, solve and
-   playback times, the plan's and the exact playback's peaks, distance and energy.
+   playback times, the plan's and the exact playback's peaks, distance and energy;
+3. the reference train on ``examples/route_descent.yaml`` (10 per mille down from 1 km to the
+   stop at 5 km, a 40 km/h restriction shorter than the train) with 400 / 250 kN limits:
+   with the ED brake alone (it cannot hold the train at rest on the grade) and with the air
+   brake as a decision (``air_brake=True``).
 
 Times are single runs on this 2-core machine.
 """
@@ -35,15 +39,16 @@ from symtrain.model.tables import loco_selection  # noqa: E402
 from symtrain.ocp.route import RouteProblem, pid_reference, quasi_static  # noqa: E402
 
 ROUTE = ROOT / "examples" / "route_5km.yaml"
+DESCENT = ROOT / "examples" / "route_descent.yaml"
 
 
-def train_of(n: int):
-    d = yaml.safe_load(ROUTE.read_text())
+def train_of(n: int, route=ROUTE):
+    d = yaml.safe_load(route.read_text())
     if n != 54:
         d["name"] = f"loco_{n - 1}_wagons"
         d["train"] = {"consist": [{"type": "E402B", "role": "lead"},
                                   {"type": "Sgmmns", "payload": "80 %", "count": n - 1}], "coupler": "uic_screw"}
-    return parse(copy.deepcopy(d), str(ROUTE))
+    return parse(copy.deepcopy(d), str(route))
 
 
 def pid_figures(prob):
@@ -65,24 +70,31 @@ def main():
     args = ap.parse_args()
     sizes = (10, 20) if args.quick else (10, 20, 54)
     rows = []
-    cases = [(n, 0.8) for n in sizes] + ([] if args.quick else [(54, 1.05)])
-    for n, frac in cases:
-        tr, cat = train_of(n)
-        base = RouteProblem(tr, cat, distance=5000.0, arrival=600.0)
+    # (route, vehicles, limits as a fraction of the PID run's peaks or (T, C) [N], air brake)
+    cases = [(ROUTE, n, 0.8, False) for n in sizes] + ([] if args.quick else [
+        (ROUTE, 54, 1.05, False), (DESCENT, 54, (400e3, 250e3), False), (DESCENT, 54, (400e3, 250e3), True)])
+    for route, n, lim, air in cases:
+        tr, cat = train_of(n, route)
+        base = RouteProblem(tr, cat, distance=5000.0, arrival=600.0, groups="distributed")
         pid = pid_figures(base)
-        lim_t = round(frac * pid["tension"] / 10e3) * 10e3
-        lim_c = round(frac * pid["compression"] / 10e3) * 10e3
-        prob = RouteProblem(tr, cat, distance=5000.0, arrival=600.0, tension_max=lim_t, compression_max=lim_c)
+        if isinstance(lim, tuple):
+            lim_t, lim_c = lim
+        else:
+            lim_t = round(lim * pid["tension"] / 10e3) * 10e3
+            lim_c = round(lim * pid["compression"] / 10e3) * 10e3
+        prob = RouteProblem(tr, cat, distance=5000.0, arrival=600.0, tension_max=lim_t, compression_max=lim_c,
+                            air_brake=air, groups="distributed")
         t0 = time.perf_counter()
         sol = quasi_static(prob)
         wall = time.perf_counter() - t0
         last, pb = sol.history[-1], sol.playback
-        rows.append((n, pid, lim_t, lim_c, sol, wall, last, pb))
-        print(f"{n} vehicles: {sol.status}, {len(sol.history)} rounds, {wall:.1f} s", flush=True)
+        name = f"{n}{' descent' if route is DESCENT else ''}{' air' if air else ''}"
+        rows.append((name, pid, lim_t, lim_c, sol, wall, last, pb))
+        print(f"{name} vehicles: {sol.status}, {len(sol.history)} rounds, {wall:.1f} s", flush=True)
     print()
     print("| vehicles | PID energy | PID max T / C | PID at 600 s / stopped | limits T / C | status | rounds | "
           "IPOPT it. | set-up | solve | playback | total | plan T / C | exact T / C | exact distance | "
-          "exact energy | saved |")
+          "exact energy | energy vs PID |")
     print("|---" * 17 + "|")
     for n, pid, lt, lc, sol, wall, last, pb in rows:
         print(f"| {n} | {pid['energy'] / 1e6:.0f} MJ | {pid['tension'] / 1e3:.0f} / {pid['compression'] / 1e3:.0f} kN | "
@@ -92,11 +104,13 @@ def main():
               f"{last['plan_tension_N'] / 1e3:.1f} / {-last['plan_compression_N'] / 1e3:.1f} kN | "
               f"{last['exact_tension_N'] / 1e3:.1f} / {-last['exact_compression_N'] / 1e3:.1f} kN | "
               f"{last['exact_distance_m']:.1f} m | {pb['energy'] / 1e6:.0f} MJ | "
-              f"{100 * (1 - pb['energy'] / pid['energy']):.1f} % |")
+              f"{100 * (pb['energy'] - pid['energy']) / abs(pid['energy']):+.1f} % |")
         ag = sol.agreement
+        air = "" if sol.air is None else f"; air brake up to {100 * sol.air.max():.0f} % of full service"
         print(f"|   | agreement plan vs exact: tension {100 * ag['tension']:.2f} %, compression "
               f"{100 * ag['compression']:.2f} %, arrival {100 * ag['arrival']:.3f} %; exact final speed "
-              f"{pb['v_lead'][-1] * 3.6:.2f} km/h |" + " |" * 15)
+              f"{pb['v_lead'][-1] * 3.6:.2f} km/h; largest speed {100 * (1 + ag['speed']):.1f} % of the line speed"
+              f"{air} |" + " |" * 15)
 
 
 if __name__ == "__main__":
