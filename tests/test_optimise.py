@@ -50,6 +50,20 @@ def test_composition_optimisation_never_worse_than_baseline():
 
 
 @requires_cc
+@pytest.mark.parametrize("objective", ["J1", "J2"])
+def test_dropping_hopeless_candidates_changes_nothing_but_the_work(objective):
+    """A candidate whose first manoeuvre already makes it no better than the population's
+    worst is not simulated further: the search (every population, the best, its forces) is
+    the one that simulates every candidate completely, with fewer simulations."""
+    prob = Composition(_file(CONSIST), objective=objective, manoeuvres=("start", "emergency_brake"), duration="20 s")
+    kw = dict(size=8, iterations=8, patience=8, seed=2, workers=1)
+    full, lean = prob.run(drop=False, **kw), prob.run(drop=True, **kw)
+    assert full.abandoned == 0 and lean.abandoned > 0
+    assert lean.best == full.best and lean.history == full.history and lean.iterations == full.iterations
+    assert lean.best_forces == full.best_forces and lean.evaluations == full.evaluations
+
+
+@requires_cc
 def test_optimise_scores_the_file_itself():
     """The candidates are the file's train: its track, manoeuvre and custom types.  The
     baseline J1 equals a plain run of the file, and a steeper track (another scenario)

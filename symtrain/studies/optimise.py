@@ -41,6 +41,7 @@ class GNAResult:
     iterations: int = 0
     baseline_forces: tuple = ()     # (max tension, max compression) [N] of the baseline
     best_forces: tuple = ()         # and of the best
+    abandoned: int = 0              # candidates dropped before their last manoeuvre (see Composition.run)
 
 
 def gna(fitness, n: int, rng: np.random.Generator, *, size: int = 20, iterations: int = 100,
@@ -49,8 +50,11 @@ def gna(fitness, n: int, rng: np.random.Generator, *, size: int = 20, iterations
     """Minimise ``fitness(order)`` over orders of ``n`` items (generic GNA).
 
     ``neighbour(order, rng)`` and ``random_candidate(rng)`` define the search space (default:
-    permutations with two-element swaps); ``evaluate_many(list_of_orders)`` may evaluate a
-    batch in parallel (default: one by one).
+    permutations with two-element swaps); ``evaluate_many(list_of_orders, worse_than)`` may
+    evaluate a batch in parallel (default: one by one).  ``worse_than`` is the fitness a
+    candidate must beat to enter the population (None for the first one): a candidate known
+    to be no better may return any value >= it instead of its fitness, the search is the same
+    (the population's worst never rises, so such a candidate is never selected later either).
     """
     size = max(2, size - size % 2)
     random_candidate = random_candidate or (lambda r: list(r.permutation(n)))
@@ -61,11 +65,11 @@ def gna(fitness, n: int, rng: np.random.Generator, *, size: int = 20, iterations
         o[i], o[j] = o[j], o[i]
         return o
     neighbour = neighbour or swap
-    evaluate_many = evaluate_many or (lambda orders: [fitness(o) for o in orders])
+    evaluate_many = evaluate_many or (lambda orders, worse_than: [fitness(o) for o in orders])
     pop = [random_candidate(rng) for _ in range(size)]
     if baseline is not None:
         pop[0] = list(baseline)
-    fit = list(evaluate_many(pop))
+    fit = list(evaluate_many(pop, None))
     evals = len(pop)
     base = fit[0] if baseline is not None else None
     order = np.argsort(fit)
@@ -74,7 +78,7 @@ def gna(fitness, n: int, rng: np.random.Generator, *, size: int = 20, iterations
     for it in range(1, iterations + 1):
         kids = [random_candidate(rng) for _ in range(size // 2)]
         kids += [neighbour(pop[0], rng) for _ in range(size // 2)]
-        kf = list(evaluate_many(kids))
+        kf = list(evaluate_many(kids, fit[-1]))
         evals += len(kids)
         allp, allf = pop + kids, fit + kf
         order = np.argsort(allf, kind="stable")[:size]
@@ -141,15 +145,30 @@ def arranged(train, order, fix_rear: bool):
     return replace(train, vehicles=tuple(out))
 
 
+def fitness_of(objective: str, ltf: float, lcf: float, base: tuple) -> float:
+    """J1: the max tension [N]; J2: the mean of max tension and max compression, each per
+    the baseline's (``base``: its (max tension, max compression) [N]).  Both grow with either
+    force, so the forces of some manoeuvres bound the fitness of all of them from below."""
+    if objective == "J1":
+        return ltf
+    # a force the baseline does not have (braking tension ~ 0) is normalised by 1 kN
+    return 0.5 * ltf / max(base[0], J2_FLOOR) + 0.5 * lcf / max(base[1], J2_FLOOR)
+
+
 def _forces(args):
-    """Max tension and compression [N] of one arrangement over the manoeuvres (worker)."""
-    raw, file, order, fix_rear, manoeuvres, duration = args
+    """Max tension and compression [N] of one arrangement over the manoeuvres (worker), and
+    whether they are complete.  With ``drop = (objective, baseline forces, worse_than)`` the
+    candidate is dropped after a manoeuvre if its fitness so far is already no better than
+    ``worse_than`` (the remaining manoeuvres can only raise it): forces so far, False."""
+    raw, file, order, fix_rear, manoeuvres, duration, drop = args
     ltf = lcf = 0.0
-    for m in manoeuvres:
+    for k, m in enumerate(manoeuvres):
         train, _, sim = _train_of(raw, file, m, duration)
         r = sim.run(train=arranged(train, order, fix_rear))
         ltf, lcf = max(ltf, float(r.max_tension.max())), max(lcf, float(r.max_compression.max()))
-    return ltf, lcf
+        if drop is not None and k < len(manoeuvres) - 1 and fitness_of(drop[0], ltf, lcf, drop[1]) >= drop[2]:
+            return ltf, lcf, False
+    return ltf, lcf, True
 
 
 class _Serial:
@@ -198,9 +217,9 @@ class Composition:
         self.locos = [i for i, v in enumerate(body) if v.is_loco]
         self._mans = tuple(self.manoeuvres) if self.manoeuvres else (None,)
 
-    def job(self, order) -> tuple:
-        """The worker's task of evaluating ``order``."""
-        return (self.raw, self.file, list(order), self.fix_rear, self._mans, self.duration)
+    def job(self, order, drop=None) -> tuple:
+        """The worker's task of evaluating ``order`` (``drop``: see :func:`_forces`)."""
+        return (self.raw, self.file, list(order), self.fix_rear, self._mans, self.duration, drop)
 
     def arrange(self, order):
         """The arranged :class:`~symtrain.input.train.Train` of ``order``."""
@@ -221,28 +240,32 @@ class Composition:
         return o
 
     def run(self, *, size=20, iterations=100, tol=1e-4, patience=5, seed=0, workers=None,
-            progress=None) -> GNAResult:
+            progress=None, drop=True) -> GNAResult:
         """``progress(iteration, best_fitness, evaluations)`` is called after every batch.
-        ``workers=1`` evaluates in this process (no pool: e.g. inside a Dask worker)."""
+        ``workers=1`` evaluates in this process (no pool: e.g. inside a Dask worker).
+        ``drop``: a candidate whose first manoeuvres already make it no better than the
+        population's worst is not simulated further (:func:`_forces`; the search and its
+        result are the same, ``abandoned`` counts them)."""
         workers = workers or os.cpu_count() or 1
-        memo: dict = {}          # order -> fitness
-        forces: dict = {}        # order -> (max tension, max compression) [N]
+        memo: dict = {}          # order -> fitness (of a dropped candidate: a lower bound)
+        forces: dict = {}        # order -> (max tension, max compression) [N], complete or not
         with (ProcessPoolExecutor(max_workers=workers) if workers > 1 else contextlib.nullcontext(_Serial())) as pool:
             base = tuple(range(self.n))
-            forces[base] = base_ltf, base_lcf = _forces(self.job(base))
+            ltf0, lcf0, _ = _forces(self.job(base))
+            forces[base] = ltf0, lcf0
+            dropped = set()
 
             def value(f):
-                ltf, lcf = f
-                if self.objective == "J1":
-                    return ltf
-                # a force the baseline does not have (braking tension ~ 0) is normalised by 1 kN
-                return 0.5 * ltf / max(base_ltf, J2_FLOOR) + 0.5 * lcf / max(base_lcf, J2_FLOOR)
+                return fitness_of(self.objective, f[0], f[1], (ltf0, lcf0))
 
-            def many(orders):
+            def many(orders, worse_than):
                 # repeated candidates are evaluated once
                 new = [o for o in dict.fromkeys(tuple(o) for o in orders) if o not in memo]
-                for o, f in zip(new, pool.map(_forces, [self.job(o) for o in new])):
-                    forces[o], memo[o] = f, value(f)
+                cut = (self.objective, (ltf0, lcf0), worse_than) if drop and worse_than is not None else None
+                for o, (ltf, lcf, whole) in zip(new, pool.map(_forces, [self.job(o, cut) for o in new])):
+                    forces[o], memo[o] = (ltf, lcf), value((ltf, lcf))
+                    if not whole:
+                        dropped.add(o)
                 if progress is not None:
                     progress(len(memo), min(memo.values()), len(memo))
                 return [memo[tuple(o)] for o in orders]
@@ -250,8 +273,9 @@ class Composition:
             res = gna(None, self.n, np.random.default_rng(seed), size=size, iterations=iterations, tol=tol,
                       patience=patience, neighbour=self.neighbour, baseline=list(range(self.n)),
                       evaluate_many=many)
+        assert tuple(res.best) not in dropped
         res.baseline_fitness = value(forces[base])
-        res.evaluations = len(memo)
+        res.evaluations, res.abandoned = len(memo), len(dropped)
         res.baseline_forces, res.best_forces = forces[base], forces[tuple(res.best)]
         return res
 
