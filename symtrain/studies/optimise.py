@@ -155,6 +155,18 @@ def fitness_of(objective: str, ltf: float, lcf: float, base: tuple) -> float:
     return 0.5 * ltf / max(base[0], J2_FLOOR) + 0.5 * lcf / max(base[1], J2_FLOOR)
 
 
+def _per_manoeuvre(args) -> list:
+    """(max tension [N], max compression [N], simulated time [s]) of one arrangement in each
+    manoeuvre, in order."""
+    raw, file, order, fix_rear, manoeuvres, duration, _ = args
+    out = []
+    for m in manoeuvres:
+        train, _, sim = _train_of(raw, file, m, duration)
+        r = sim.run(train=arranged(train, order, fix_rear))
+        out.append((float(r.max_tension.max()), float(r.max_compression.max()), float(r.t[-1])))
+    return out
+
+
 def _forces(args):
     """Max tension and compression [N] of one arrangement over the manoeuvres (worker), and
     whether they are complete.  With ``drop = (objective, baseline forces, worse_than)`` the
@@ -217,9 +229,10 @@ class Composition:
         self.locos = [i for i, v in enumerate(body) if v.is_loco]
         self._mans = tuple(self.manoeuvres) if self.manoeuvres else (None,)
 
-    def job(self, order, drop=None) -> tuple:
-        """The worker's task of evaluating ``order`` (``drop``: see :func:`_forces`)."""
-        return (self.raw, self.file, list(order), self.fix_rear, self._mans, self.duration, drop)
+    def job(self, order, drop=None, manoeuvres=None) -> tuple:
+        """The worker's task of evaluating ``order`` (``drop``: see :func:`_forces`) in the
+        ``manoeuvres`` (default: the problem's, in its order)."""
+        return (self.raw, self.file, list(order), self.fix_rear, manoeuvres or self._mans, self.duration, drop)
 
     def arrange(self, order):
         """The arranged :class:`~symtrain.input.train.Train` of ``order``."""
@@ -251,18 +264,24 @@ class Composition:
         forces: dict = {}        # order -> (max tension, max compression) [N], complete or not
         with (ProcessPoolExecutor(max_workers=workers) if workers > 1 else contextlib.nullcontext(_Serial())) as pool:
             base = tuple(range(self.n))
-            ltf0, lcf0, _ = _forces(self.job(base))
+            parts = _per_manoeuvre(self.job(base))
+            ltf0, lcf0 = max(p[0] for p in parts), max(p[1] for p in parts)
             forces[base] = ltf0, lcf0
             dropped = set()
 
             def value(f):
                 return fitness_of(self.objective, f[0], f[1], (ltf0, lcf0))
+            # the candidates' manoeuvres in the order that bounds their fitness soonest: the
+            # most fitness per simulated second on the baseline first (J1: the start, which
+            # makes the tension; J2: the short emergency brake, which makes the compression)
+            mans = tuple(m for _, m in sorted(((-value(p[:2]) / max(p[2], 1e-3), k), m)
+                                              for k, (p, m) in enumerate(zip(parts, self._mans))))
 
             def many(orders, worse_than):
                 # repeated candidates are evaluated once
                 new = [o for o in dict.fromkeys(tuple(o) for o in orders) if o not in memo]
                 cut = (self.objective, (ltf0, lcf0), worse_than) if drop and worse_than is not None else None
-                for o, (ltf, lcf, whole) in zip(new, pool.map(_forces, [self.job(o, cut) for o in new])):
+                for o, (ltf, lcf, whole) in zip(new, pool.map(_forces, [self.job(o, cut, mans) for o in new])):
                     forces[o], memo[o] = (ltf, lcf), value((ltf, lcf))
                     if not whole:
                         dropped.add(o)
