@@ -197,3 +197,20 @@ def test_drive_route_command_writes_the_air_brake_plan(tmp_path):
     assert air.min() >= -1e-6 and air.max() > 0.1
     assert air.max() == pytest.approx(rep["air_brake_max_reduction_Pa"] / 1e5, abs=1e-3)
     assert (tmp_path / "o" / "route.png").exists() and (tmp_path / "o" / "trajectory.npz").exists()
+
+
+def test_the_air_brake_with_a_free_run_time():
+    """With a time weight the brake responses are functions of the run time (the other
+    branch of the transcription): the downhill run arrives earlier, braking harder with the
+    air brake, and the exact playback still stops at the target within the limits."""
+    d = train_dict([{"type": "E402B", "role": "lead"}, {"type": "Sgmmns", "payload": "80 %", "count": 7}],
+                   manoeuvre={"kind": "start"}, simulation={"step": "10 ms", "duration": "10 s"}, track=DOWNHILL)
+    train, cat = build(d)
+    kw = dict(distance=1500.0, arrival=300.0, knots=12, nodes=96, step=10e-3, tension_max=150e3, compression_max=60e3,
+              air_brake=True)
+    on_time, fast = quasi_static(RouteProblem(train, cat, **kw)), quasi_static(RouteProblem(train, cat, time_weight=5.0, **kw))
+    assert on_time.success and fast.success, fast.history
+    assert fast.t[-1] < 0.9 * on_time.t[-1] and fast.air.max() > on_time.air.max()
+    ag, pb = fast.agreement, fast.playback
+    assert ag["tension"] < 0.02 and ag["compression"] < 0.02 and ag["arrival"] < 0.02 and ag["speed"] <= 0.02
+    assert pb["F"].min() >= -1.02 * 60e3 and pb["v_lead"][-1] < 0.2

@@ -155,16 +155,18 @@ def fitness_of(objective: str, ltf: float, lcf: float, base: tuple) -> float:
     return 0.5 * ltf / max(base[0], J2_FLOOR) + 0.5 * lcf / max(base[1], J2_FLOOR)
 
 
+def _in_manoeuvre(raw, file, order, fix_rear, manoeuvre, duration) -> tuple:
+    """(max tension [N], max compression [N], simulated time [s]) of one arrangement in one
+    manoeuvre."""
+    train, _, sim = _train_of(raw, file, manoeuvre, duration)
+    r = sim.run(train=arranged(train, order, fix_rear))
+    return float(r.max_tension.max()), float(r.max_compression.max()), float(r.t[-1])
+
+
 def _per_manoeuvre(args) -> list:
-    """(max tension [N], max compression [N], simulated time [s]) of one arrangement in each
-    manoeuvre, in order."""
+    """:func:`_in_manoeuvre` of one arrangement in each manoeuvre, in order."""
     raw, file, order, fix_rear, manoeuvres, duration, _ = args
-    out = []
-    for m in manoeuvres:
-        train, _, sim = _train_of(raw, file, m, duration)
-        r = sim.run(train=arranged(train, order, fix_rear))
-        out.append((float(r.max_tension.max()), float(r.max_compression.max()), float(r.t[-1])))
-    return out
+    return [_in_manoeuvre(raw, file, order, fix_rear, m, duration) for m in manoeuvres]
 
 
 def _forces(args):
@@ -175,9 +177,8 @@ def _forces(args):
     raw, file, order, fix_rear, manoeuvres, duration, drop = args
     ltf = lcf = 0.0
     for k, m in enumerate(manoeuvres):
-        train, _, sim = _train_of(raw, file, m, duration)
-        r = sim.run(train=arranged(train, order, fix_rear))
-        ltf, lcf = max(ltf, float(r.max_tension.max())), max(lcf, float(r.max_compression.max()))
+        t, c, _ = _in_manoeuvre(raw, file, order, fix_rear, m, duration)
+        ltf, lcf = max(ltf, t), max(lcf, c)
         if drop is not None and k < len(manoeuvres) - 1 and fitness_of(drop[0], ltf, lcf, drop[1]) >= drop[2]:
             return ltf, lcf, False
     return ltf, lcf, True
