@@ -391,6 +391,10 @@ def cmd_drive(args) -> int:
     train, cat = load(Path(args.train) if args.train else DEFAULT_TRAIN)
     if args.arrival is not None:
         return _drive_route(args, train, cat)
+    route_only = [flag for flag, on in (("--air-brake", args.air_brake), ("--time-weight", args.time_weight != 0.0)) if on]
+    if route_only:
+        print(f"error: {', '.join(route_only)}: route mode only (give --arrival and --distance)", file=sys.stderr)
+        return 2
     try:
         T = parse_quantity(args.horizon, "time")
         lim_t = parse_quantity(args.tension_max, "force")

@@ -214,3 +214,13 @@ def test_the_air_brake_with_a_free_run_time():
     ag, pb = fast.agreement, fast.playback
     assert ag["tension"] < 0.02 and ag["compression"] < 0.02 and ag["arrival"] < 0.02 and ag["speed"] <= 0.02
     assert pb["F"].min() >= -1.02 * 60e3 and pb["v_lead"][-1] < 0.2
+
+
+def test_route_only_options_without_a_route_are_refused():
+    """``--air-brake`` and ``--time-weight`` mean nothing to the short-horizon problem: a
+    one-line error, exit 2, instead of being ignored."""
+    import subprocess
+    import sys
+    for extra in (["--air-brake"], ["--time-weight", "2"]):
+        p = subprocess.run([sys.executable, "-m", "symtrain.cli", "drive", *extra], capture_output=True, text=True)
+        assert p.returncode == 2 and "route mode only" in p.stderr and "Traceback" not in p.stderr
