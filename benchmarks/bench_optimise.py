@@ -55,12 +55,12 @@ def main():
                 for seed in args.seeds}
     print(f"reference train, {args.objective}, start + emergency brake, Z = 20, 2 workers (warm cache)\n")
     print(f"   {'seed':<6}{'tree':<16}{'wall [s]':>10}{'iterations':>12}{'candidates':>12}{'dropped':>9}"
-          f"{'s/candidate':>13}{'fitness':>10}")
+          f"{'s/candidate':>13}{'fitness':>14}")
     for seed, rs in reps.items():
         for name, r in rs.items():
             wall = r.get("wall_s", r["wall_process"])
             print(f"   {seed:<6}{name:<16}{wall:>10.1f}{r['iterations']:>12}{r['evaluations']:>12}"
-                  f"{str(r.get('abandoned', '-')):>9}{wall / r['evaluations']:>13.4f}{r['best']:>10.4f}")
+                  f"{str(r.get('abandoned', '-')):>9}{wall / r['evaluations']:>13.4f}{r['best']:>14.6g}")
         a, b = (rs[k].get("wall_s", rs[k]["wall_process"]) for k in rs)
         print(f"   {'':<6}wall time, this checkout / {args.rev}: {a / b:.3f}")
 
