@@ -314,6 +314,8 @@ def _drive_route(args, train, cat) -> int:
              f"(of the limits), arrival {100 * ag['arrival']:.3f} %; at rest at {sol.t[-1]:.1f} s",
              f"  line speed along the whole train: at most {100 * (1 + ag['speed']):.1f} % of the limit in force"]
     full_service = cat.brake["full_service_reduction"]
+    # the air-brake level at every knot (the last interval's level also at the end)
+    air_knots = None if sol.air is None else np.append(sol.air, sol.air[-1])
     if sol.air is not None:
         lines.append(f"  air brake: up to {sol.air.max() * full_service / 1e5:.2f} bar brake-pipe reduction "
                      f"({100 * sol.air.max():.0f} % of a full-service application)")
@@ -323,7 +325,7 @@ def _drive_route(args, train, cat) -> int:
             w = csv.writer(fh)
             # traction/ED command per group (linear between the knots); with the air brake, the
             # brake-pipe reduction held from each knot to the next [bar]
-            air = None if sol.air is None else np.append(sol.air, sol.air[-1]) * full_service / 1e5
+            air = None if sol.air is None else air_knots * full_service / 1e5
             w.writerow(["t_s"] + ["+".join(g) for g in sol.groups] + ([] if air is None else ["air_brake_bar"]))
             for k, t in enumerate(sol.t_knots):
                 w.writerow([f"{t:.6g}"] + [f"{u:.6f}" for u in sol.u[k]] + ([] if air is None else [f"{air[k]:.4f}"]))
@@ -357,7 +359,7 @@ def _drive_route(args, train, cat) -> int:
         for g, name in enumerate(sol.groups):
             ax[2].plot(t, pb["u"][g], label="+".join(name))
         if sol.air is not None:
-            ax[2].step(sol.t_knots, -np.append(sol.air, sol.air[-1]), where="post", color="k", lw=0.9,
+            ax[2].step(sol.t_knots, -air_knots, where="post", color="k", lw=0.9,
                        label="air brake (- x full service)")
         ax[2].set_xlabel("time [s]")
         ax[2].set_ylabel("command [-]")

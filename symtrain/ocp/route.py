@@ -529,8 +529,7 @@ class _Transcription:
         self.x_layout = Layout([("U", nG, M), ("A", nA, 1), ("s", 1, K + 1), ("v", 1, K + 1), ("T", 1, 1)])
         fn = folded(_node_function(model, tr, G, bool(nA)), "data", data)
         # what the NLP needs of each node, and what only the report needs (the coupler forces
-        # one by one, the brake force): the constraint Jacobian then differentiates 8 outputs
-        # per node instead of 62 on the reference train
+        # one by one, the brake force), so the oracle and its derivatives carry only the former
         node = mapped(_subset(fn, ("a", "g_T", "g_C", "power", "v_lim", "adh_margin")), "route_nodes", K + 1, ("lim",))
         node_report = mapped(_subset(fn, ("F", "F_air")), "route_report", K + 1, ("lim",))
         U = ca.MX.sym("U", nG, M)
@@ -735,9 +734,8 @@ def pid_reference(prob: RouteProblem, accel: float = 0.1, decel: float = 0.1, ex
     vc = (T - np.sqrt(disc)) / (2 * c)
     t1, t2 = vc / accel, T - vc / decel
     prof = ((0.0, 0.0, 0.0), (t1, vc, 0.0), (t2, vc, 0.0), (T, 0.0, 0.0))
-    tr = prob.train
-    man = dataclasses.replace(tr.manoeuvre, pid=True, profile=prof, brake_events=(), initial_speed=0.0,
-                              settle=0.0, emergency=False, name="timetable")
+    tr = route_train(prob)           # from rest, no brake events: the route's own start
+    man = dataclasses.replace(tr.manoeuvre, pid=True, profile=prof, name="timetable")
     sim = dataclasses.replace(tr.simulation, duration=T + extra, step=prob.step, output_step=max(prob.step, 0.05))
     return Simulator(dataclasses.replace(tr, manoeuvre=man, simulation=sim, tables=table_capacity(tr.track, man)),
                      prob.catalogue).run()
