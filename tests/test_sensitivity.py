@@ -105,3 +105,48 @@ def test_gradient_payload_distribution_lowers_the_exact_peak():
     # locked draft gears transmit more of the start's pull)
     assert r.J_after < r.J_before and r.exact_after < 0.98 * r.exact_before
 
+
+
+def test_taped_reverse_equals_the_reverse_of_the_step():
+    """The sweep's vector-Jacobian product reads the component calls' values from the
+    forward run's tape instead of evaluating them again: the same numbers as CasADi's
+    reverse of the whole step, and the same state, command and forces forward."""
+    import casadi as ca
+    from symtrain.codegen.adjoint import taped
+    tr, cat = train()
+    st = smooth_train(tr)
+    model = model_for(st.structure())
+    S0, P = pack(model, st, cat)
+    step = model.step
+    tape, rev = taped(step)
+    assert tape.size1_out("Z") > 0
+    calls = [rev.instruction_MX(k).which_function().name() for k in range(rev.n_instructions())
+             if rev.instruction_id(k) == ca.OP_CALL]
+    assert calls and all(c.startswith("adj") for c in calls)     # no forward call left
+    rng = np.random.default_rng(1)
+    S = S0 + 1e-3 * rng.standard_normal(S0.size)
+    lam = [rng.standard_normal(step.size1_out(i)) for i in range(step.n_out())]
+    args = dict(S=S, P=P, t=0.7, h=st.simulation.step, u_del=0.3)
+    fwd, out = step(**args), tape(**args)
+    for n in step.name_out():
+        np.testing.assert_array_equal(np.array(out[n]), np.array(fwd[n]))
+    ref = step.reverse(1)(**args, **{f"out_{n}": fwd[n] for n in step.name_out()},
+                          **{f"adj_{n}": l for n, l in zip(step.name_out(), lam)})
+    got = rev(**args, Z=out["Z"], **{f"lam_{n.replace('_next', '')}": l for n, l in zip(step.name_out(), lam)})
+    for n in ("S", "P", "u_del"):
+        np.testing.assert_allclose(np.array(got[f"adj_{n}"]), np.array(ref[f"adj_{n}"]), rtol=1e-12, atol=1e-9)
+
+
+def test_a_tape_beyond_the_memory_limit_is_refused(monkeypatch):
+    """The tape grows with the run; beyond its limit a clear error, before any allocation."""
+    from symtrain.core import limits
+    tr, cat = train(duration="2 s")
+    st = smooth_train(tr)
+    model = model_for(st.structure())
+    S0, P = pack(model, st, cat)
+    adj = Adjoint(AdjointSpec(model.step))
+    n = 400
+    monkeypatch.setattr(limits, "MAX_TAPE_BYTES", adj.tape_bytes(n) - 1)
+    with pytest.raises(ValueError, match="adjoint's tape of 400 steps"):
+        adj.gradient(S0, P, 0.0, st.simulation.step, n, 0)
+    assert adj.gradient(S0, P, 0.0, st.simulation.step, n - 1, 0).J > 0

@@ -1,10 +1,12 @@
 /* symtrain adjoint sweep: the gradient of a smooth maximum of the coupler forces over a
  * whole run, with respect to every runtime parameter and the initial state.
  *
- * Compiled with the CasADi-generated `step` and its vector-Jacobian product `step_vjp`
- * and the generated header symtrain_adjoint.h (argument struct, names, input/output
- * positions).  Forward: the same fixed-step loop as runner.c (radio-delayed command of the
- * remote locomotives included), every state kept on the tape.  The objective is
+ * Compiled with the CasADi-generated `step_tape` (the step, which also returns the values
+ * Z of its component calls that the reverse reads) and the vector-Jacobian product
+ * `step_vjp` that reads them, and the generated header symtrain_adjoint.h (argument
+ * struct, names, input/output positions).  Forward: the same fixed-step loop as runner.c
+ * (radio-delayed command of the remote locomotives included), every state and every Z
+ * kept on the tape.  The objective is
  *
  *     J = Fmax + F_ref / rho * log( sum_k sum_c exp(rho (s F_kc - Fmax) / F_ref) )
  *
@@ -31,16 +33,17 @@ static int column(const casadi_int* sp, int64_t n)
 __attribute__((visibility("default")))
 int ADJOINT(const symtrain_adj_args* a)
 {
-  if (!a || !a->S0 || !a->P0 || !a->tape || !a->u_tape || !a->F_tape || !a->J || !a->dJ_dP || !a->dJ_dS0)
+  if (!a || !a->S0 || !a->P0 || !a->tape || !a->u_tape || !a->F_tape || !a->Z_tape || !a->J || !a->dJ_dP || !a->dJ_dS0)
     return ST_BADARG;
-  const int64_t nS = a->nS, nP = a->nP, nC = a->nC, n = a->nsteps, d = a->delay;
-  if (!column(STEP_SPARSITY_IN(STEP_IN_S), nS) || !column(STEP_SPARSITY_IN(STEP_IN_P), nP)) return ST_BADARG;
-  const casadi_int* spF = STEP_SPARSITY_OUT(STEP_OUT_F);
+  const int64_t nS = a->nS, nP = a->nP, nC = a->nC, nZ = a->nZ, n = a->nsteps, d = a->delay;
+  if (!column(STEP_TAPE_SPARSITY_IN(STEP_TAPE_IN_S), nS) || !column(STEP_TAPE_SPARSITY_IN(STEP_TAPE_IN_P), nP)
+      || !column(STEP_TAPE_SPARSITY_OUT(STEP_TAPE_OUT_Z), nZ)) return ST_BADARG;
+  const casadi_int* spF = STEP_TAPE_SPARSITY_OUT(STEP_TAPE_OUT_F);
   if (!spF || spF[0] != nC || spF[1] != 1 || nC < 1) return ST_BADARG;
   if (n < 1 || d < 0 || !(a->h > 0) || !(a->rho > 0) || !(a->F_ref > 0) || fabs(a->sign) != 1.0) return ST_BADARG;
   FTZ_ON                                            /* restored at done: */
   casadi_int a1, r1, i1, w1, a2, r2, i2, w2;
-  STEP_WORK(&a1, &r1, &i1, &w1);
+  STEP_TAPE_WORK(&a1, &r1, &i1, &w1);
   STEP_VJP_WORK(&a2, &r2, &i2, &w2);
   casadi_int na = a1 > a2 ? a1 : a2, nr = r1 > r2 ? r1 : r2, ni = i1 > i2 ? i1 : i2, nw = w1 > w2 ? w1 : w2;
   const casadi_real** arg = malloc(sizeof(casadi_real*) * na);
@@ -60,10 +63,11 @@ int ADJOINT(const symtrain_adj_args* a)
   for (int64_t k = 0; k < n; ++k) {
     double t = a->t0 + (double)k * a->h, h = a->h;
     double ud = (d > 0 && k >= d) ? a->u_tape[k - d] : 0.0;
-    arg[STEP_IN_S] = a->tape + k * nS; arg[STEP_IN_P] = a->P0; arg[STEP_IN_t] = &t; arg[STEP_IN_h] = &h;
-    arg[STEP_IN_u_del] = &ud;
-    res[STEP_OUT_S_next] = a->tape + (k + 1) * nS; res[STEP_OUT_u] = a->u_tape + k; res[STEP_OUT_F] = a->F_tape + k * nC;
-    if (STEP(arg, res, iw, w, 0)) { status = ST_EVAL; goto done; }
+    arg[STEP_TAPE_IN_S] = a->tape + k * nS; arg[STEP_TAPE_IN_P] = a->P0; arg[STEP_TAPE_IN_t] = &t;
+    arg[STEP_TAPE_IN_h] = &h; arg[STEP_TAPE_IN_u_del] = &ud;
+    res[STEP_TAPE_OUT_S_next] = a->tape + (k + 1) * nS; res[STEP_TAPE_OUT_u] = a->u_tape + k;
+    res[STEP_TAPE_OUT_F] = a->F_tape + k * nC; res[STEP_TAPE_OUT_Z] = a->Z_tape + k * nZ;
+    if (STEP_TAPE(arg, res, iw, w, 0)) { status = ST_EVAL; goto done; }
     for (int64_t c = 0; c < nC; ++c) {
       double f = a->sign * a->F_tape[k * nC + c];
       if (!isfinite(f)) { status = ST_NONFINITE; goto done; }
@@ -90,7 +94,8 @@ int ADJOINT(const symtrain_adj_args* a)
       lamF[c] = e > -745.0 ? a->sign * exp(e) / Z : 0.0;
     }
     arg[STEP_VJP_IN_S] = a->tape + k * nS; arg[STEP_VJP_IN_P] = a->P0; arg[STEP_VJP_IN_t] = &t;
-    arg[STEP_VJP_IN_h] = &h; arg[STEP_VJP_IN_u_del] = &ud; arg[STEP_VJP_IN_lam_S] = lam;
+    arg[STEP_VJP_IN_h] = &h; arg[STEP_VJP_IN_u_del] = &ud; arg[STEP_VJP_IN_Z] = a->Z_tape + k * nZ;
+    arg[STEP_VJP_IN_lam_S] = lam;
     arg[STEP_VJP_IN_lam_u] = &lam_u; arg[STEP_VJP_IN_lam_F] = lamF;
     res[STEP_VJP_OUT_adj_S] = adj_S; res[STEP_VJP_OUT_adj_P] = adj_P; res[STEP_VJP_OUT_adj_u_del] = &adj_ud;
     if (STEP_VJP(arg, res, iw, w, 0)) { status = ST_EVAL; goto done; }

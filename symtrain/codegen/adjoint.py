@@ -1,5 +1,6 @@
 """Adjoint (reverse-mode) gradients of a whole run, compiled: the C sweep ``adjoint.c`` over
-the generated ``step`` and its vector-Jacobian product.
+the generated step and its vector-Jacobian product (:func:`taped`: the forward run keeps
+the component calls' values that the reverse reads).
 
 :class:`AdjointSpec` is what it needs of a model (the step Function); :class:`Adjoint`
 loads it through the one cache and returns the smooth maximum of the coupler forces and
@@ -20,22 +21,57 @@ from symtrain.codegen import entry
 from symtrain.codegen.cache import Bundle, compile_bundle
 from symtrain.codegen.entry import Status
 from symtrain.codegen.kernel import STEP_IO, function_macros
+from symtrain.core import limits
 from symtrain.core.options import CompileOptions
 
 ADJOINT = Path(__file__).with_name("adjoint.c")
 
 
-def vjp(step: ca.Function) -> ca.Function:
-    """``step_vjp(S, P, t, h, u_del, lam_S, lam_u, lam_F) -> (adj_S, adj_P, adj_u_del)``:
-    the transposed Jacobian of ``step`` applied to the output seeds."""
+def _seeds(step: ca.Function) -> list:
+    return [ca.MX.sym(f"lam_{n.replace('_next', '')}", step.sparsity_out(i)) for i, n in enumerate(step.name_out())]
+
+
+def taped(step: ca.Function) -> tuple[ca.Function, ca.Function]:
+    """The step that also returns what its reverse needs, and the reverse that reads it:
+
+    * ``step_tape(S, P, t, h, u_del) -> (S_next, u, F, Z)``, where ``Z`` stacks the outputs
+      of the step's component calls (coupler, vehicle, locomotive Functions) that the
+      vector-Jacobian product reads;
+    * ``step_vjp(S, P, t, h, u_del, Z, lam_S, lam_u, lam_F) -> (adj_S, adj_P, adj_u_del)``.
+
+    CasADi's reverse of the step (``step.reverse(1)``) evaluates the step's component
+    calls again before their reverse; here the forward run keeps them (the sweep stores ``Z`` per step, a tape of
+    intermediate values as in reverse-mode AD), so the reverse sweep evaluates each
+    component's reverse only.  The step's MX graph is inlined, differentiated at the MX
+    level and its call outputs replaced by the symbols of ``Z``
+    (``casadi.graph_substitute``): the component Functions stay mapped, so the code does
+    not grow with the train."""
     ins = [ca.MX.sym(n, step.sparsity_in(i)) for i, n in enumerate(step.name_in())]
-    seeds = [ca.MX.sym(f"lam_{n.replace('_next', '')}", step.sparsity_out(i)) for i, n in enumerate(step.name_out())]
-    outs = step.call(ins)
-    rev = step.reverse(1)
-    adj = rev.call(ins + outs + seeds)
-    keep = [step.index_in(n) for n in ("S", "P", "u_del")]
-    return ca.Function("step_vjp", ins + seeds, [adj[i] for i in keep],
-                       list(step.name_in()) + [s.name() for s in seeds], ["adj_S", "adj_P", "adj_u_del"])
+    outs = step.call(ins, True)
+    seeds = _seeds(step)
+    adj = ca.reverse(outs, ins, [seeds])[0]
+    keep = [adj[step.index_in(n)] for n in ("S", "P", "u_del")]
+    graph = ca.Function("graph", ins, outs)
+    calls = [graph.instruction_MX(k) for k in range(graph.n_instructions())
+             if graph.instruction_id(k) == ca.OP_CALL]
+    values = [c.get_output(i) for c in calls for i in range(c.n_out())]
+    values = [v for v in values if v.nnz() > 0]
+    syms = [ca.MX.sym(f"z{i}", v.sparsity()) for i, v in enumerate(values)]
+    keep = ca.graph_substitute(keep, values, syms)
+    read = {z.name() for z in ca.symvar(ca.veccat(*keep))}
+    used = [(v, z) for v, z in zip(values, syms) if z.name() in read]   # what the reverse reads
+    values, syms = [v for v, _ in used], [z for _, z in used]
+    Z = ca.MX.sym("Z", sum(v.nnz() for v in values))
+    parts, o = [], 0
+    for z in syms:                      # Z holds the nonzeros of each value in turn
+        parts.append(ca.MX(z.sparsity(), Z[o:o + z.nnz()]))
+        o += z.nnz()
+    keep = ca.substitute(keep, syms, parts)
+    tape = ca.Function("step_tape", ins, outs + [ca.veccat(*values)], list(step.name_in()),
+                       list(step.name_out()) + ["Z"])
+    rev = ca.Function("step_vjp", ins + [Z] + seeds, keep,
+                      list(step.name_in()) + ["Z"] + [s.name() for s in seeds], ["adj_S", "adj_P", "adj_u_del"])
+    return tape, rev
 
 
 def adjoint_header(prefix: str, functions: dict) -> str:
@@ -43,7 +79,7 @@ def adjoint_header(prefix: str, functions: dict) -> str:
              "#ifndef SYMTRAIN_ADJOINT_H", "#define SYMTRAIN_ADJOINT_H", "#include <stdint.h>",
              entry.c_status(), entry.c_flush_denormals(),
              entry.c_struct(entry.ADJ_STRUCT, entry.ADJ_ARGS)]
-    lines += function_macros(prefix, functions, ("step", "step_vjp"))
+    lines += function_macros(prefix, functions, ("step_tape", "step_vjp"))
     lines += [f"#define ADJOINT {prefix}adjoint", f"int ADJOINT(const {entry.ADJ_STRUCT}* a);", "#endif", ""]
     return "\n".join(lines)
 
@@ -58,8 +94,14 @@ class AdjointSpec:
             raise ValueError(f"step: expected {STEP_IO}")
 
     @cached_property
+    def functions(self) -> tuple[ca.Function, ca.Function]:
+        """``(step_tape, step_vjp)`` (:func:`taped`)."""
+        return taped(self.step)
+
+    @cached_property
     def bundle(self) -> Bundle:
-        return Bundle("adjoint sweep", (("step", self.step), ("step_vjp", vjp(self.step))),
+        tape, rev = self.functions
+        return Bundle("adjoint sweep", (("step_tape", tape), ("step_vjp", rev)),
                       sources=(ADJOINT,), header=adjoint_header, header_name="symtrain_adjoint.h",
                       exports=("adjoint",), link=tuple(self.link))
 
@@ -84,18 +126,30 @@ class Adjoint:
         self._f.argtypes = [ctypes.POINTER(entry.AdjArgs)]
         self._tape = None
 
+    def tape_bytes(self, nsteps: int) -> int:
+        """Memory of the tape for ``nsteps`` steps: every state, command, coupler force and
+        component value the reverse reads (13.6 kB per step on the 54-vehicle reference train)."""
+        f = self.spec.functions[0]
+        per = f.size1_in("S") + 1 + f.size1_out("F") + f.size1_out("Z")
+        return 8 * (per * nsteps + f.size1_in("S"))
+
     def gradient(self, S0, P, t0: float, h: float, nsteps: int, delay: int, sign: float = 1.0,
                  rho: float = 200.0, F_ref: float = 1e5, backward: bool = True) -> Gradient:
         """J and (with ``backward``) its gradient; see ``adjoint.c``.  The tape (every state
         of the run) is kept between calls of the same length, so an optimiser's repeated
         gradients do not fault in fresh pages each time."""
-        f = self.spec.step
-        nS, nP, nC = f.size1_in("S"), f.size1_in("P"), f.size1_out("F")
+        f = self.spec.functions[0]
+        nS, nP, nC, nZ = f.size1_in("S"), f.size1_in("P"), f.size1_out("F"), f.size1_out("Z")
+        need = self.tape_bytes(nsteps)
+        if need > limits.MAX_TAPE_BYTES:
+            raise ValueError(f"the adjoint's tape of {nsteps} steps would take {need / 2 ** 30:.1f} GiB, more than "
+                             f"{limits.MAX_TAPE_BYTES / 2 ** 30:g} GiB: shorten simulation.duration or lengthen "
+                             f"simulation.step")
         if self._tape is None or self._tape["u_tape"].size != nsteps + 1:
             self._tape = {"tape": np.zeros((nsteps + 1, nS)), "u_tape": np.zeros(nsteps + 1),
-                          "F_tape": np.zeros((nsteps, nC))}
+                          "F_tape": np.zeros((nsteps, nC)), "Z_tape": np.zeros((nsteps, nZ))}
         buf = {**self._tape, "J": np.zeros(2), "dJ_dP": np.zeros(nP), "dJ_dS0": np.zeros(nS)}
-        args = entry.fill(dict(nS=nS, nP=nP, nC=nC, S0=np.ascontiguousarray(S0, float),
+        args = entry.fill(dict(nS=nS, nP=nP, nC=nC, nZ=nZ, S0=np.ascontiguousarray(S0, float),
                                P0=np.ascontiguousarray(P, float), t0=t0, h=h, nsteps=nsteps, delay=delay,
                                sign=sign, rho=rho, F_ref=F_ref, backward=int(backward), **buf),
                           entry.AdjArgs, entry.ADJ_ARGS)
@@ -107,4 +161,4 @@ class Adjoint:
         return Gradient(float(buf["J"][0]), float(buf["J"][1]), buf["dJ_dP"], buf["dJ_dS0"], wall)
 
 
-__all__ = ["Adjoint", "AdjointSpec", "Gradient", "vjp"]
+__all__ = ["Adjoint", "AdjointSpec", "Gradient", "taped"]

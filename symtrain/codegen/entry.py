@@ -89,6 +89,8 @@ ADJ_ARGS: tuple[Field, ...] = (
     Field("tape", "out", "states of every step [(nsteps + 1) x nS] (workspace)"),
     Field("u_tape", "out", "driver command of every step [nsteps + 1] (workspace)"),
     Field("F_tape", "out", "coupler forces of every step [nsteps x nC] (workspace)"),
+    Field("nZ", "int", "component-call values per step that the reverse reads (checked)"),
+    Field("Z_tape", "out", "those values of every step [nsteps x nZ] (workspace)"),
     Field("J", "out", "smooth max, exact max [2]"),
     Field("dJ_dP", "out", "gradient with respect to P [nP]"),
     Field("dJ_dS0", "out", "gradient with respect to S0 [nS]"),
