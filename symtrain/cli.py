@@ -213,6 +213,42 @@ def cmd_export(args) -> int:
     return 0
 
 
+def _sensitivity_forward(args, train, cat) -> int:
+    """``sensitivity --wrt``: every run output and its derivatives with respect to the named
+    parameters, by forward mode."""
+    import json
+
+    from symtrain.ocp.sensitivity import TANGENT_OUTPUTS, tangents
+    try:
+        tg = tangents(train, cat, args.wrt, rho=args.rho)
+    except ValueError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    per = {w: ("kg" if w.startswith("payload:") else "unit of the runtime entry (SI)") for w in tg.wrt}
+    lines = [f"{train.name}: run outputs (smooth model) and their derivatives, forward mode over {len(tg.wrt)} "
+             f"parameter(s): {tg.wall:.2f} s (+ {tg.setup:.2f} s set-up)"]
+    for j, w in enumerate(tg.wrt):
+        lines.append(f"  d / d {w}  (per {per[w]})")
+        for k, val in tg.values.items():
+            unit = TANGENT_OUTPUTS[k][0]
+            lines.append(f"    {k:<24}{val:>14.6g} {unit:<4} {tg.derivatives[k][j]:>+14.6g} {unit} per {per[w].split()[0]}")
+    for k, (t, c) in tg.where.items():
+        lines.append(f"  {k.replace('_', ' ')} at t = {t:.3f} s, coupler {c}")
+    lines.append("  the train stands at the end: distance = stopping distance" if tg.at_rest
+                 else "  the train is still moving at the end: distance is not a stopping distance")
+    data = {"train": train.name, "wrt": tg.wrt, "per": per, "at_rest": tg.at_rest,
+            "outputs": {k: {"value": tg.values[k], "unit": TANGENT_OUTPUTS[k][0], "doc": TANGENT_OUTPUTS[k][1],
+                            "derivatives": [float(x) for x in tg.derivatives[k]]} for k in tg.values},
+            "where": {k: {"t_s": t, "coupler": c} for k, (t, c) in tg.where.items()}}
+    if args.out:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "tangents.json").write_text(json.dumps(data, indent=1))
+        lines.append(f"  values in {out / 'tangents.json'}")
+    _emit(args, "\n".join(lines), data)
+    return 0
+
+
 def cmd_sensitivity(args) -> int:
     lines = []
     import numpy as np
@@ -220,6 +256,8 @@ def cmd_sensitivity(args) -> int:
     from symtrain.input.config import DEFAULT_TRAIN, load
     from symtrain.ocp.sensitivity import sensitivity
     train, cat = load(Path(args.train) if args.train else DEFAULT_TRAIN)
+    if args.wrt:
+        return _sensitivity_forward(args, train, cat)
     try:
         s = sensitivity(train, cat, args.quantity, rho=args.rho)
     except ValueError as err:
@@ -675,12 +713,16 @@ def main(argv=None) -> int:
                     help="run: whole-manoeuvre C bundle; lib: stepping library (real-time/HiL) with an "
                          "example host; fmu: FMI 2.0 co-simulation FMU")
     ex.set_defaults(fn=cmd_export)
-    se = sub.add_parser("sensitivity", help="gradients of the peak coupler force (adjoint, smooth model)")
+    se = sub.add_parser("sensitivity", help="gradients of the peak coupler force (adjoint, smooth model); "
+                                             "--wrt: of every run output (forward mode)")
     se.add_argument("train", nargs="?", help="YAML train file (default: the reference train)")
     se.add_argument("--quantity", choices=("max_tension", "max_compression"), default="max_tension")
     se.add_argument("--rho", type=float, default=200.0, help="log-sum-exp sharpness (on F / 100 kN)")
     se.add_argument("--top", type=_positive, default=8)
     se.add_argument("--out", help="folder for the plot and the values (JSON)")
+    se.add_argument("--wrt", nargs="+", metavar="NAME",
+                    help="forward mode instead: every run output (peaks, final speed, distance) differentiated "
+                         "with respect to these parameters (payload:<vehicle> or <block>.<entry>[<instance>])")
     se.set_defaults(fn=cmd_sensitivity)
     dr = sub.add_parser("drive", help="optimal commands under in-train force limits (smooth model, IPOPT)")
     dr.add_argument("train", nargs="?", help="YAML train file (default: the reference train)")

@@ -150,3 +150,88 @@ def test_a_tape_beyond_the_memory_limit_is_refused(monkeypatch):
     with pytest.raises(ValueError, match="adjoint's tape of 400 steps"):
         adj.gradient(S0, P, 0.0, st.simulation.step, n, 0)
     assert adj.gradient(S0, P, 0.0, st.simulation.step, n - 1, 0).J > 0
+
+
+def braking_train():
+    d = train_dict(CONSIST, manoeuvre={"kind": "emergency_brake", "initial_speed": "30 km/h"},
+                   simulation={"step": "5 ms", "duration": "40 s", "output_step": "0.05 s"})
+    return build(d)
+
+
+def test_forward_mode_matches_central_differences_and_the_adjoint():
+    """Emergency brake to rest: the peaks, the final speed and the stopping distance
+    differentiated by one tangent run with respect to a payload and a buffer stiffness,
+    against central differences of the same outputs (0.01 kg and 1e-5 relative steps: the
+    smooth contact laws are sharp), and the smooth peaks against the adjoint."""
+    from symtrain.ocp.sensitivity import TANGENT_OUTPUTS, tangents
+    tr, cat = braking_train()
+    k_s = "cp_uic_screw.k_s[wagon002-wagon003]"
+    tg = tangents(tr, cat, ["payload:wagon003", k_s])
+    assert set(tg.values) == set(TANGENT_OUTPUTS) and tg.at_rest
+    assert tg.values["distance"] > 50 and abs(tg.values["final_speed"]) < 1e-6
+    pay = np.array([v.payload for v in tr.vehicles])
+    d = 0.01
+    up, down = pay.copy(), pay.copy()
+    up[3] += d
+    down[3] -= d
+    a = tangents(tr.with_payloads(up), cat, ["payload:wagon003"]).values
+    b = tangents(tr.with_payloads(down), cat, ["payload:wagon003"]).values
+    for k in ("max_tension", "max_compression", "smooth_max_tension", "smooth_max_compression", "distance"):
+        fd = (a[k] - b[k]) / (2 * d)
+        assert tg.derivatives[k][0] == pytest.approx(fd, rel=1e-3), k
+    assert abs(tg.derivatives["final_speed"][0]) < 1e-12          # at rest whatever the payload
+    # the raw stiffness: central differences through the same sweep
+    from symtrain.codegen.tangent import TangentSpec, TangentSweep
+    from symtrain.ocp.sensitivity import _setup, parameter_names
+    st, model, S0, P, h, n, delay = _setup(tr, cat, None)
+    j = [f"{b_}.{e}[{i}]" for b_, e, i in parameter_names(model, st)].index(k_s)
+    sweep = TangentSweep(TangentSpec(model.step, 1, link=model.links))
+    eps = 1e-5 * P[j]          # truncation and round-off balance here (1e-4: 2e-3 off, 1e-6: 7e-3)
+    Pp, Pm = P.copy(), P.copy()
+    Pp[j] += eps
+    Pm[j] -= eps
+    rp, rm = (sweep.run(S0, Q, 0.0, 0.0, 0.0, h, n, delay) for Q in (Pp, Pm))
+    for k in ("max_compression", "smooth_max_compression"):
+        assert tg.derivatives[k][1] == pytest.approx((rp.peaks[k] - rm.peaks[k]) / (2 * eps), rel=2e-3), k
+    # the smooth peaks are the adjoint's J: the same derivatives by the other mode
+    for q in ("max_tension", "max_compression"):
+        s = sensitivity(tr, cat, q)
+        assert tg.values[f"smooth_{q}"] == pytest.approx(s.value, rel=1e-12)
+        assert tg.derivatives[f"smooth_{q}"][0] == pytest.approx(s.dJ_dpayload[3], rel=1e-7)
+        assert tg.derivatives[f"smooth_{q}"][1] == pytest.approx(s.dJ_dP[j], rel=1e-7)
+
+
+def test_forward_mode_names_are_checked():
+    from symtrain.ocp.sensitivity import tangents
+    tr, cat = train(duration="1 s")
+    for wrt, msg in ((["payload:wagon03"], "did you mean wagon003"), (["payload:loco1"], "locomotive"),
+                     (["cp_uic_screw.k_s[wagon002]"], "not a runtime parameter"), ([], "at least one"),
+                     (["payload:wagon001", "payload:wagon001"], "twice")):
+        with pytest.raises(ValueError, match=msg):
+            tangents(tr, cat, wrt)
+
+
+def test_sensitivity_wrt_command(tmp_path):
+    """``symtrain sensitivity --wrt``: JSON with every output, its unit and derivatives, the
+    values file; a wrong name is one line and exit code 2."""
+    import json
+    import subprocess
+    import sys
+
+    import yaml
+    d = train_dict(CONSIST, manoeuvre={"kind": "emergency_brake", "initial_speed": "30 km/h"},
+                   simulation={"step": "5 ms", "duration": "20 s", "output_step": "0.05 s"})
+    f = tmp_path / "brake.yaml"
+    f.write_text(yaml.safe_dump(d, allow_unicode=True))
+    cmd = [sys.executable, "-m", "symtrain.cli", "sensitivity", str(f)]
+    p = subprocess.run(cmd + ["--wrt", "payload:wagon002", "cp_uic_screw.k_s[wagon002-wagon003]", "--json",
+                              "--out", str(tmp_path / "o")], capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    rep = json.loads(p.stdout)
+    assert rep["wrt"] == ["payload:wagon002", "cp_uic_screw.k_s[wagon002-wagon003]"] and rep["at_rest"]
+    assert rep["outputs"]["distance"]["unit"] == "m" and rep["outputs"]["max_tension"]["unit"] == "N"
+    assert all(len(o["derivatives"]) == 2 for o in rep["outputs"].values())
+    assert rep["outputs"]["distance"]["derivatives"][0] > 0          # a heavier wagon stops later
+    assert json.loads((tmp_path / "o" / "tangents.json").read_text()) == rep
+    p = subprocess.run(cmd + ["--wrt", "payload:wagon02"], capture_output=True, text=True)
+    assert p.returncode == 2 and p.stderr.count("\n") == 1 and "did you mean wagon002" in p.stderr

@@ -96,8 +96,32 @@ ADJ_ARGS: tuple[Field, ...] = (
     Field("dJ_dS0", "out", "gradient with respect to S0 [nS]"),
 )
 
+# the tangent (forward-mode) sweep of a run's outputs along a few directions: codegen/tangent.c
+TAN_ARGS: tuple[Field, ...] = (
+    Field("nS", "int", "state size (checked against the step function)"),
+    Field("nP", "int", "parameter size (checked)"),
+    Field("nC", "int", "couplers (checked)"),
+    Field("nd", "int", "directions (checked against the tangent step)"),
+    Field("S0", "in", "initial state [nS]"),
+    Field("P0", "in", "parameters [nP]"),
+    Field("dS0", "in", "initial-state directions [nd x nS], one row per direction"),
+    Field("dP", "in", "parameter directions [nd x nP], one row per direction"),
+    Field("t0", "real", "start time [s]"),
+    Field("h", "real", "step [s]"),
+    Field("nsteps", "int", "steps"),
+    Field("delay", "int", "radio delay [steps]"),
+    Field("rho", "real", "sharpness of the log-sum-exp (dimensionless, on F / F_ref)"),
+    Field("F_ref", "real", "force scale of the log-sum-exp [N]"),
+    Field("S_out", "out", "final state [nS]"),
+    Field("dS_out", "out", "its derivatives [nd x nS]"),
+    Field("peaks", "out", "max tension, max compression (> 0), their smooth maxima [N] [4]"),
+    Field("d_peaks", "out", "their derivatives [4 x nd]"),
+    Field("where", "out_int", "step and coupler of the max tension, of the max compression [4]"),
+)
+
 INFO_SIZE = 4
 EXT_COLUMNS = 4
+PEAKS = ("max_tension", "max_compression", "smooth_max_tension", "smooth_max_compression")
 
 PROGRESS = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_int64)   # int (*)(int64_t steps_done)
 _C = {"int": "int64_t {}", "real": "double {}", "in": "const double* {}", "out": "double* {}",
@@ -109,6 +133,7 @@ STRUCT = "symtrain_run_args"
 
 
 ADJ_STRUCT = "symtrain_adj_args"
+TAN_STRUCT = "symtrain_tan_args"
 
 
 def c_struct(name: str = STRUCT, fields: tuple[Field, ...] = RUN_ARGS) -> str:
@@ -142,6 +167,10 @@ class RunArgs(ctypes.Structure):
 
 class AdjArgs(ctypes.Structure):
     _fields_ = [(f.name, _CTYPES[f.kind]) for f in ADJ_ARGS]
+
+
+class TanArgs(ctypes.Structure):
+    _fields_ = [(f.name, _CTYPES[f.kind]) for f in TAN_ARGS]
 
 
 INT64_MAX = 2 ** 63 - 1
@@ -178,5 +207,5 @@ def fill(values: dict, cls=RunArgs, fields: tuple[Field, ...] = RUN_ARGS):
     return a
 
 
-__all__ = ["Status", "PROGRESS", "RUN_ARGS", "RunArgs", "ADJ_ARGS", "AdjArgs", "fill", "c_struct", "c_status", "STRUCT",
-           "ADJ_STRUCT", "INFO_SIZE", "EXT_COLUMNS"]
+__all__ = ["Status", "PROGRESS", "RUN_ARGS", "RunArgs", "ADJ_ARGS", "AdjArgs", "TAN_ARGS", "TanArgs", "fill",
+           "c_struct", "c_status", "STRUCT", "ADJ_STRUCT", "TAN_STRUCT", "INFO_SIZE", "EXT_COLUMNS", "PEAKS"]

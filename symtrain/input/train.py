@@ -169,6 +169,11 @@ class Train:
         return replace(self, vehicles=tuple(out))
 
     @property
+    def coupler_names(self) -> list[str]:
+        """Each coupling's label, ``<front vehicle>-<rear vehicle>``, head first."""
+        return [f"{a.name}-{b.name}" for a, b in zip(self.vehicles[:-1], self.vehicles[1:])]
+
+    @property
     def locos(self) -> list[int]:
         """Indices of the locomotives, head first (the lead one is among them)."""
         return [i for i, v in enumerate(self.vehicles) if v.is_loco]

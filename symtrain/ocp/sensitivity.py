@@ -70,7 +70,7 @@ def parameter_names(model, train) -> list:
     locos = [veh[i] for i in train.locos]
     rows = {"veh": (Vehicle.RUNTIME, veh), "loco": (Locomotive.RUNTIME, locos), "driver": (Driver.RUNTIME, [""])}
     for k, idx in model.groups.items():
-        rows[f"cp_{k}"] = (COUPLERS[k].RUNTIME, [f"{veh[i]}-{veh[i + 1]}" for i in idx])
+        rows[f"cp_{k}"] = (COUPLERS[k].RUNTIME, [train.coupler_names[i] for i in idx])
     out = []
     for name, b in model.params.blocks.items():
         for j in range(b.size):
@@ -153,4 +153,93 @@ def smooth_peak(train, catalogue, quantity: str = "max_tension", rho: float = 20
         S0, P, 0.0, h, n, delay, QUANTITIES[quantity], rho, F_ref, backward=False).J
 
 
-__all__ = ["Sensitivity", "PayloadGradient", "sensitivity", "smooth_peak", "QUANTITIES"]
+# the outputs of the tangent sweep: name -> (unit, what)
+TANGENT_OUTPUTS = {
+    "max_tension": ("N", "largest coupler tension over couplers and steps (derivative at the argmax)"),
+    "max_compression": ("N", "largest coupler compression, as a magnitude (derivative at the argmax)"),
+    "smooth_max_tension": ("N", "the log-sum-exp maximum of the adjoint"),
+    "smooth_max_compression": ("N", "the same for the compression"),
+    "final_speed": ("m/s", "speed of the head at the end of the run"),
+    "distance": ("m", "distance run by the head; the stopping distance when the train stands at the end"),
+}
+AT_REST = 0.01      # [m/s] every vehicle below this at the end: the run ends at rest
+
+
+@dataclass
+class Tangents:
+    """Run outputs of the smooth model and their derivatives with respect to a few
+    parameters, by forward mode (:mod:`symtrain.codegen.tangent`)."""
+
+    wrt: list                  # the parameters, as named ("payload:<vehicle>" or "<block>.<entry>[<instance>]")
+    values: dict               # output -> value [SI, TANGENT_OUTPUTS]
+    derivatives: dict          # output -> [d output / d parameter for each of wrt]; per kg for payloads,
+                               # per SI unit of the runtime entry otherwise
+    at_rest: bool              # every vehicle below AT_REST at the end ("distance" is the stopping distance)
+    where: dict                # output -> (time [s], coupler name) of the exact peaks
+    wall: float                # seconds of the sweep
+    setup: float = 0.0         # seconds: building (or loading) the compiled sweep
+
+    def units(self) -> dict:
+        return {k: TANGENT_OUTPUTS[k][0] for k in self.values}
+
+
+def _direction(name: str, model, train, catalogue, names: list, P) -> np.ndarray:
+    """The parameter direction of ``name`` (a row of dP): a unit runtime entry, or the
+    packing code's derivative with respect to a vehicle's payload [per kg]."""
+    import difflib
+    vehicles = [v.name for v in train.vehicles]
+    if name.startswith("payload:"):
+        veh = name.split(":", 1)[1]
+        if veh not in vehicles:
+            close = difflib.get_close_matches(veh, vehicles, 3)
+            raise ValueError(f"parameter {name!r}: no vehicle {veh!r}" + (f"; did you mean {', '.join(close)}?" if close
+                                                                    else f" (vehicles: {vehicles[0]} ... {vehicles[-1]})"))
+        i = vehicles.index(veh)
+        if train.vehicles[i].is_loco:
+            raise ValueError(f"parameter {name!r}: {veh} is a locomotive, it carries no payload")
+        pay = ca.SX.sym("pay", model.N)
+        col = ca.Function("col", [pay], [ca.jacobian(payload_map(train, catalogue, model)(pay, P), pay)[:, i]])
+        return np.array(col([v.payload for v in train.vehicles])).ravel()
+    labels = [f"{b}.{e}[{k}]" for b, e, k in names]
+    if name not in labels:
+        close = difflib.get_close_matches(name, labels, 3)
+        raise ValueError(f"parameter {name!r}: not a runtime parameter"
+                         + (f"; did you mean {', '.join(close)}?" if close else
+                            " (payload:<vehicle> or <block>.<entry>[<instance>], e.g. " + labels[0] + ")"))
+    d = np.zeros(model.params.size)
+    d[labels.index(name)] = 1.0
+    return d
+
+
+def tangents(train, catalogue, wrt, rho: float = 200.0, F_ref: float = 1e5,
+             duration: float | None = None) -> Tangents:
+    """Every output of :data:`TANGENT_OUTPUTS` of ``train``'s manoeuvre (smooth model) and
+    its derivatives with respect to each parameter of ``wrt``, in one forward-mode run
+    (its cost grows with the number of parameters; for many, the adjoint)."""
+    import time
+    from symtrain.codegen.tangent import TangentSpec, TangentSweep
+    wrt = list(wrt)
+    if not wrt:
+        raise ValueError("name at least one parameter to differentiate with respect to")
+    if len(set(wrt)) != len(wrt):
+        raise ValueError("a parameter is named twice")
+    if not train.couplers:
+        raise ValueError(f"{train.source}: a train of one vehicle has no coupler force to differentiate")
+    t_setup = time.perf_counter()
+    tr, model, S0, P, h, n, delay = _setup(train, catalogue, duration)
+    names = parameter_names(model, tr)
+    dP = np.array([_direction(w, model, tr, catalogue, names, P) for w in wrt])
+    sweep = TangentSweep(TangentSpec(model.step, len(wrt), link=model.links))
+    setup = time.perf_counter() - t_setup
+    r = sweep.run(S0, P, 0.0, dP, 0.0, h, n, delay, rho, F_ref)
+    x, v = model.states.blocks["x"].slice(), model.states.blocks["v"].slice()
+    values = {k: float(r.peaks[k]) for k in r.peaks}
+    deriv = {k: np.array(r.d_peaks[k]) for k in r.peaks}
+    values["final_speed"], deriv["final_speed"] = float(r.S[v][0]), r.dS[:, v][:, 0].copy()
+    values["distance"], deriv["distance"] = float(r.S[x][0] - S0[x][0]), r.dS[:, x][:, 0].copy()
+    where = {k: (step * h, tr.coupler_names[c]) for k, (step, c) in r.where.items()}   # F of step k: at its start
+    return Tangents(wrt, values, deriv, bool(np.all(np.abs(r.S[v]) < AT_REST)), where, r.wall, setup)
+
+
+__all__ = ["Sensitivity", "PayloadGradient", "Tangents", "sensitivity", "smooth_peak", "tangents", "QUANTITIES",
+           "TANGENT_OUTPUTS"]

@@ -311,7 +311,7 @@ static const double FMU_PAYLOAD0[SYMTRAIN_NV] = {{{payload}}};
 def output_names(train, model) -> list[tuple[str, str, str]]:
     """(name, unit, description) of every entry of the output vector, from its layout."""
     veh = [v.name for v in train.vehicles]
-    coup = [f"{veh[i]}-{veh[i + 1]}" for i in range(len(veh) - 1)]
+    coup = train.coupler_names
     locos = [veh[i] for i in train.locos]
     out = []
     for b in model.outputs.blocks.values():

@@ -68,7 +68,7 @@ class Result:
         keep = set(tr.simulation.outputs or model.outputs.blocks) | set(ALWAYS_KEPT)
         data = {n: out.Y[:, model.outputs.blocks[n].slice()] for n in model.outputs.blocks if n in keep}
         names = [v.name for v in tr.vehicles]
-        coup = [f"{names[i]}-{names[i + 1]}" for i in range(len(names) - 1)]
+        coup = tr.coupler_names
         brk = np.array([c.params.get("breaking_load", np.nan) for c in tr.couplers])
         L = np.array([v.length for v in tr.vehicles])
         return cls(tr.name, names, coup, out.T, data, out.ext, brk, out.wall,
