@@ -26,6 +26,7 @@ import casadi as ca
 import numpy as np
 
 from symtrain.codegen.adjoint import Adjoint, AdjointSpec
+from symtrain.codegen.tangent import TangentSpec, TangentSweep
 from symtrain.core.options import Smoothing
 from symtrain.model import delay_steps, model_for, pack
 from symtrain.model.pack import payload_map
@@ -217,7 +218,6 @@ def tangents(train, catalogue, wrt, rho: float = 200.0, F_ref: float = 1e5,
     its derivatives with respect to each parameter of ``wrt``, in one forward-mode run
     (its cost grows with the number of parameters; for many, the adjoint)."""
     import time
-    from symtrain.codegen.tangent import TangentSpec, TangentSweep
     wrt = list(wrt)
     if not wrt:
         raise ValueError("name at least one parameter to differentiate with respect to")
