@@ -172,7 +172,7 @@ def cmd_optimise(args) -> int:
     scen = ", ".join(args.manoeuvres) if args.manoeuvres else f"the file's manoeuvre ({prob.train.manoeuvre.name})"
     _emit(args, f"{args.objective} over {scen}: baseline {res.baseline_fitness:.6g}, best {res.best_fitness:.6g} "
                 f"({100 * (res.best_fitness / res.baseline_fitness - 1):+.1f} %) after {res.iterations} iterations, "
-                f"{res.evaluations} evaluations ({res.abandoned} dropped after their first manoeuvres)\n"
+                f"{res.evaluations} evaluations ({res.abandoned} dropped before the end of their runs)\n"
                 "locomotives at " + ", ".join(f"{100 * k / (len(consist) - 1):.0f} %" for k in locos)
                 + " of the train (" + ", ".join(f"{best.vehicles[k].name}: {best.vehicles[k].role}" for k in locos) + ")",
           {"objective": args.objective, "manoeuvres": args.manoeuvres or [prob.train.manoeuvre.name],

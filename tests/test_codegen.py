@@ -55,6 +55,37 @@ def test_compiled_equals_vm():
     assert np.allclose(a.ext, b.ext, rtol=1e-12, atol=1e-9)
 
 
+@pytest.mark.parametrize("weights", [(1.0, 0.0), (0.5 / 20e3, 0.5 / 5e3)])
+def test_a_bound_stops_the_run_at_the_step_it_is_reached(weights):
+    """``bound = (w_t, w_c, T0, C0, J)``: the run stops after the first step whose coupler
+    forces bring w_t max(T0, max tension) + w_c max(C0, max compression) to J (an
+    optimiser's candidate that can no longer win), the same step compiled and in the VM,
+    with the forces so far; found here by hand from the complete run's records (every
+    step's forces)."""
+    d = small(coupler="uic_screw", manoeuvre={"kind": "custom", "profile": [
+        {"t": "0 s", "command": 0}, {"t": "0.1 s", "command": 0.8}]},
+        simulation={"step": "5 ms", "duration": "1 s", "output_step": "5 ms"})
+    train, cat = build(d)
+    sim = Simulator(train, cat)
+    full = sim.run()
+    F = full["F"][:-1]                        # the forces of steps 0 .. n-1 (records at their start)
+    T0, C0 = 1e3, 2e3                         # forces of "earlier manoeuvres"
+    score = (weights[0] * np.maximum(T0, np.maximum.accumulate(F.max(axis=1)))
+             + weights[1] * np.maximum(C0, np.maximum.accumulate((-F).max(axis=1))))
+    J = 0.5 * (score[0] + score[-1])
+    k = int(np.argmax(score >= J))
+    assert 0 < k < len(F) - 1
+    for backend in (Backend.COMPILED, Backend.VM):
+        r = Simulator(train, cat, backend=backend).run(bound=(*weights, T0, C0, J))
+        assert r.meta["bound_reached"] and r.steps == k + 1, backend
+        assert r.ext[:, 0].max() == pytest.approx(F[:k + 1].max(), rel=1e-12)
+        assert -r.ext[:, 2].min() == pytest.approx((-F[:k + 1]).max(), rel=1e-12)
+    never = sim.run(bound=(*weights, T0, C0, np.inf))
+    assert "bound_reached" not in never.meta and never.steps == full.steps
+    with pytest.raises(ValueError, match="bound"):
+        sim.run(bound=(-1.0, 0.0, 0.0, 0.0, 1.0))
+
+
 def test_radio_delay_is_exact():
     # command steps to 0.5 at t = 0.2 s; the remote locomotive follows exactly 20 ms later
     d = small(manoeuvre={"kind": "custom", "profile": [{"t": "0 s", "command": 0}, {"t": "0.2 s", "command": 0},

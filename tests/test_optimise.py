@@ -52,9 +52,10 @@ def test_composition_optimisation_never_worse_than_baseline():
 @requires_cc
 @pytest.mark.parametrize("objective", ["J1", "J2"])
 def test_dropping_hopeless_candidates_changes_nothing_but_the_work(objective):
-    """A candidate whose first manoeuvre already makes it no better than the population's
-    worst is not simulated further: the search (every population, the best, its forces) is
-    the one that simulates every candidate completely, with fewer simulations."""
+    """A candidate whose forces so far already make it no better than the population's
+    worst is not simulated further (its run stops at that step, its other manoeuvres are
+    not run): the search (every population, the best, its forces) is the one that
+    simulates every candidate completely, with fewer simulations."""
     prob = Composition(_file(CONSIST), objective=objective, manoeuvres=("start", "emergency_brake"), duration="20 s")
     kw = dict(size=8, iterations=8, patience=8, seed=2, workers=1)
     full, lean = prob.run(drop=False, **kw), prob.run(drop=True, **kw)

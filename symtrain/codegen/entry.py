@@ -29,6 +29,7 @@ class Status(enum.IntEnum):
     BADARG = 6      # sizes or offsets in the argument struct disagree with the kernel
     TABLE_FULL = 7  # a brake command found no free slot in the runtime event table
     INTERRUPTED = 8  # the progress callback asked to stop (Ctrl-C during a long run)
+    BOUND = 9       # the forces so far reached the caller's bound (the rest of the run is not needed)
 
 
 @dataclass(frozen=True)
@@ -69,7 +70,10 @@ RUN_ARGS: tuple[Field, ...] = (
     Field("info", "out_int", "steps done, records written, bad index, bad step [4]"),
     Field("progress", "callback", "called with the steps done every progress_every steps; nonzero: stop"),
     Field("progress_every", "int", "steps between progress calls (0: never)"),
+    Field("bound", "in", "(w_t, w_c, T0, C0, J) [5]: stop with ST_BOUND once w_t max(T0, max tension) + "
+          "w_c max(C0, max compression) >= J, forces [N] over every coupler and step so far; NULL: never"),
 )
+BOUND_SIZE = 5
 
 # the adjoint (reverse) sweep of a smooth max of the coupler forces: codegen/adjoint.c
 ADJ_ARGS: tuple[Field, ...] = (
@@ -208,4 +212,5 @@ def fill(values: dict, cls=RunArgs, fields: tuple[Field, ...] = RUN_ARGS):
 
 
 __all__ = ["Status", "PROGRESS", "RUN_ARGS", "RunArgs", "ADJ_ARGS", "AdjArgs", "TAN_ARGS", "TanArgs", "fill",
-           "c_struct", "c_status", "STRUCT", "ADJ_STRUCT", "TAN_STRUCT", "INFO_SIZE", "EXT_COLUMNS", "PEAKS"]
+           "c_struct", "c_status", "STRUCT", "ADJ_STRUCT", "TAN_STRUCT", "INFO_SIZE", "EXT_COLUMNS", "PEAKS",
+           "BOUND_SIZE"]

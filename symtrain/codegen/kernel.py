@@ -176,10 +176,13 @@ class Kernel:
         return self.library.folder if self.library is not None else None
 
     def run(self, S0, P, t0: float, h: float, nsteps: int, stride: int, delay: int,
-            F_runaway: float = 2e7, v_stop: float = 0.0, series=None, progress=None) -> RunOutput:
+            F_runaway: float = 2e7, v_stop: float = 0.0, series=None, progress=None, bound=None) -> RunOutput:
         """Run ``nsteps`` steps.  ``series``: optional (t0, dt, array (K, series_size)) written
         into the series block of P at every step (linear interpolation).  ``progress``:
         optional ``progress(steps_done)``, called every :data:`PROGRESS_EVERY` steps.
+        ``bound``: optional ``(w_t, w_c, T0, C0, J)``: the run stops with ``Status.BOUND``
+        once ``w_t max(T0, max tension) + w_c max(C0, max compression) >= J`` (forces in N,
+        over every coupler and step so far; ``T0``, ``C0``: the forces of earlier runs).
 
         Ctrl-C during the run (main thread, Python's default handler) stops the loop within
         :data:`PROGRESS_EVERY` steps and raises ``KeyboardInterrupt`` here, instead of
@@ -196,9 +199,12 @@ class Kernel:
             arr = np.ascontiguousarray(arr, dtype=float)
             if arr.ndim != 2 or arr.shape[1] != sp.series_size or arr.shape[0] < 1:
                 raise ValueError(f"series must have {sp.series_size} columns, got shape {arr.shape}")
+        bound = np.array([0.0, 0.0, 0.0, 0.0, np.inf] if bound is None else bound, dtype=float)
+        if bound.shape != (entry.BOUND_SIZE,) or np.any(bound[:2] < 0) or np.isnan(bound).any():
+            raise ValueError("bound: expected (w_t >= 0, w_c >= 0, T0, C0, J)")
         if self.backend is not Backend.COMPILED:
             return _run_vm(sp, S0, P.copy(), t0, h, nsteps, stride, delay, F_runaway, v_stop, (ts0, dts, arr),
-                           progress)
+                           progress, bound)
         with _interruptible() as interrupted:
             def tick(done):
                 if progress is not None:
@@ -208,10 +214,10 @@ class Kernel:
                         pass
                 return 1 if interrupted() else 0
             out = self._run_compiled(S0, P, t0, h, nsteps, stride, delay, F_runaway, v_stop, ts0, dts, arr,
-                                     entry.PROGRESS(tick))
+                                     entry.PROGRESS(tick), bound)
         return out          # (an interrupted run raised KeyboardInterrupt on leaving the block)
 
-    def _run_compiled(self, S0, P, t0, h, nsteps, stride, delay, F_runaway, v_stop, ts0, dts, arr, tick):
+    def _run_compiled(self, S0, P, t0, h, nsteps, stride, delay, F_runaway, v_stop, ts0, dts, arr, tick, bound):
         sp = self.spec
         n_rec = nsteps // stride + 2
         buf = {"S_out": np.zeros(sp.nS), "Y": np.zeros((n_rec, sp.nY)), "T": np.zeros(n_rec),
@@ -221,7 +227,7 @@ class Kernel:
             nS=sp.nS, nP=sp.nP, nC=sp.nC, nY=sp.nY, v_off=sp.v_offset, nv=sp.n_vehicles,
             S0=S0, P0=P, t0=t0, h=h, nsteps=nsteps, stride=stride, delay=delay, F_runaway=F_runaway,
             v_stop=v_stop, series=series, n_series=arr.shape[1], n_samp=arr.shape[0], t0s=ts0, dts=dts,
-            p_off=sp.series_offset, n_rec=n_rec, progress=tick, progress_every=PROGRESS_EVERY, **buf))
+            p_off=sp.series_offset, n_rec=n_rec, progress=tick, progress_every=PROGRESS_EVERY, bound=bound, **buf))
         w0 = time.perf_counter()
         st = Status(self._run(ctypes.byref(args)))
         wall = time.perf_counter() - w0
@@ -265,7 +271,7 @@ def _interruptible():
 
 
 def _run_vm(sp: LoopSpec, S0, P, t0, h, nsteps, stride, delay, F_runaway, v_stop, series,
-            progress=None) -> RunOutput:
+            progress=None, bound=(0.0, 0.0, 0.0, 0.0, np.inf)) -> RunOutput:
     """The loop of ``runner.c``, line for line, over the CasADi VM."""
     ts0, dts, arr = series
     step, out = sp.step, sp.output
@@ -276,6 +282,7 @@ def _run_vm(sp: LoopSpec, S0, P, t0, h, nsteps, stride, delay, F_runaway, v_stop
     S = S0.copy()
     Ys, Ts = [], []
     status, bad, bad_step, done = Status.OK, -1, -1, 0
+    Tmax = Cmax = -np.inf
     w0 = time.perf_counter()
     for k in range(nsteps + 1):
         t = t0 + k * h
@@ -304,6 +311,11 @@ def _run_vm(sp: LoopSpec, S0, P, t0, h, nsteps, stride, delay, F_runaway, v_stop
         ext[up, 0], ext[up, 1] = F[up], t
         dn = F < ext[:, 2]
         ext[dn, 2], ext[dn, 3] = F[dn], t
+        if nC:
+            Tmax, Cmax = max(Tmax, F.max()), max(Cmax, -F.min())
+        if bound[0] * max(Tmax, bound[2]) + bound[1] * max(Cmax, bound[3]) >= bound[4]:
+            status, bad_step, S, done = Status.BOUND, k, Sn, k + 1
+            break
         nf = np.nonzero(~np.isfinite(Sn))[0]
         if nf.size:
             status, bad, bad_step = Status.NONFINITE, int(nf[0]), k

@@ -10,6 +10,8 @@
  *   - keeps the radio-delay ring buffer of the driver command (exact fixed-step delay),
  *   - keeps running extremes of every coupler force with their times,
  *   - stops on a non-finite state or a runaway coupler force and reports where,
+ *   - stops (ST_BOUND) once the forces so far reach the caller's bound, if given (an
+ *     optimiser's candidate that can no longer win needs no more steps),
  *   - records OUTPUT(S, P, t, u_del) every `stride` steps,
  *   - flushes denormals to zero for the run (FTZ_ON/FTZ_OFF, from the header),
  *   - calls progress(steps done) every progress_every steps if given (a progress bar;
@@ -103,6 +105,7 @@ int RUN(const symtrain_run_args* a)
   int64_t nrec = 0;
   info[0] = 0; info[2] = -1; info[3] = -1;
   double t = a->t0, u = 0.0, udel = 0.0;
+  double Tmax = -INFINITY, Cmax = -INFINITY;      /* over every coupler and step so far (for a->bound) */
   for (int64_t k = 0; k <= a->nsteps; ++k) {
     t = a->t0 + (double)k * h;
     udel = delay > 0 ? ring[k % nbuf] : 0.0;
@@ -131,8 +134,15 @@ int RUN(const symtrain_run_args* a)
       if (!(fabs(f) <= a->F_runaway)) { status = isfinite(f) ? ST_RUNAWAY : ST_NONFINITE; info[2] = nS + c; break; }
       if (f > ext[4*c]) { ext[4*c] = f; ext[4*c+1] = t; }
       if (f < ext[4*c+2]) { ext[4*c+2] = f; ext[4*c+3] = t; }
+      if (f > Tmax) Tmax = f;
+      if (-f > Cmax) Cmax = -f;
     }
     if (status) { info[3] = k; break; }
+    if (a->bound) {
+      const double* b = a->bound;
+      double J = b[0] * (Tmax > b[2] ? Tmax : b[2]) + b[1] * (Cmax > b[3] ? Cmax : b[3]);
+      if (J >= b[4]) { status = ST_BOUND; info[3] = k; memcpy(S, Sn, sizeof(double) * nS); info[0] = k + 1; break; }
+    }
     for (int64_t i = 0; i < nS; ++i) {
       if (!isfinite(Sn[i])) { status = ST_NONFINITE; info[2] = i; info[3] = k; break; }
     }

@@ -72,11 +72,15 @@ class Simulator:
         self.setup_seconds = time.perf_counter() - t0
 
     def run(self, duration: float | None = None, step: float | None = None,
-            output_step: float | None = None, train: Train | None = None, progress=None) -> Result:
+            output_step: float | None = None, train: Train | None = None, progress=None,
+            bound=None) -> Result:
         """Run the manoeuvre.  ``train``: another train of the same structure (other
         payloads, stiffnesses, locomotive positions, tables: :meth:`Train.with_payloads`,
         ...) run on this simulator's compiled kernel, without recompiling.  ``progress``:
-        optional ``progress(steps_done)`` called during the loop (a progress bar)."""
+        optional ``progress(steps_done)`` called during the loop (a progress bar).
+        ``bound``: ``(w_t, w_c, T0, C0, J)``, stop once ``w_t max(T0, max tension) + w_c
+        max(C0, max compression) >= J`` [N] (:meth:`Kernel.run`): the result then covers
+        the run up to that step and ``meta["bound_reached"]`` is True."""
         if train is not None:
             if train.structure() != self.model.structure:
                 raise ValueError("that train has another structure (vehicle or locomotive count, coupler "
@@ -94,11 +98,13 @@ class Simulator:
         v_stop = 0.01 if sim.stop_when_stopped else 0.0
         series, pneu_wall = offline_series(tr, self.catalogue, T, self.kernel.backend is Backend.COMPILED)
         out = self.kernel.run(S0, P, 0.0, h, nsteps, stride, delay, v_stop=v_stop, series=series,
-                              progress=progress)
-        if out.status not in (Status.OK, Status.STOPPED):
+                              progress=progress, bound=bound)
+        if out.status not in (Status.OK, Status.STOPPED, Status.BOUND):
             raise SimulationError(self._describe_failure(out, h))
         res = Result.from_run(tr, self.model, out, h, self.kernel, P)
         res.meta["brake_model"] = tr.brake.model.value
+        if out.status is Status.BOUND:
+            res.meta["bound_reached"] = True
         if series is not None:
             res.meta["pneumatic_solve_s"] = pneu_wall
         return res

@@ -41,7 +41,7 @@ class GNAResult:
     iterations: int = 0
     baseline_forces: tuple = ()     # (max tension, max compression) [N] of the baseline
     best_forces: tuple = ()         # and of the best
-    abandoned: int = 0              # candidates dropped before their last manoeuvre (see Composition.run)
+    abandoned: int = 0              # candidates dropped before the end of their runs (see Composition.run)
 
 
 def gna(fitness, n: int, rng: np.random.Generator, *, size: int = 20, iterations: int = 100,
@@ -155,31 +155,45 @@ def fitness_of(objective: str, ltf: float, lcf: float, base: tuple) -> float:
     return 0.5 * ltf / max(base[0], J2_FLOOR) + 0.5 * lcf / max(base[1], J2_FLOOR)
 
 
-def _in_manoeuvre(raw, file, order, fix_rear, manoeuvre, duration) -> tuple:
-    """(max tension [N], max compression [N], simulated time [s]) of one arrangement in one
-    manoeuvre."""
+def _in_manoeuvre(raw, file, order, fix_rear, manoeuvre, duration, bound=None) -> tuple:
+    """(max tension [N], max compression [N], simulated time [s], complete) of one
+    arrangement in one manoeuvre; ``bound``: stop the run once the forces reach it
+    (:meth:`~symtrain.simulation.simulator.Simulator.run`), then the forces so far and
+    ``complete`` False."""
     train, _, sim = _train_of(raw, file, manoeuvre, duration)
-    r = sim.run(train=arranged(train, order, fix_rear))
-    return float(r.max_tension.max()), float(r.max_compression.max()), float(r.t[-1])
+    r = sim.run(train=arranged(train, order, fix_rear), bound=bound)
+    return (float(r.max_tension.max()), float(r.max_compression.max()), float(r.t[-1]),
+            not r.meta.get("bound_reached", False))
+
+
+def _bound(objective: str, base: tuple, ltf: float, lcf: float, worse_than: float) -> tuple:
+    """The run bound (:meth:`Simulator.run`) at which a candidate with forces ``ltf``,
+    ``lcf`` so far reaches fitness ``worse_than`` (:func:`fitness_of`, linear in the two
+    forces)."""
+    if objective == "J1":
+        return (1.0, 0.0, ltf, lcf, worse_than)
+    return (0.5 / max(base[0], J2_FLOOR), 0.5 / max(base[1], J2_FLOOR), ltf, lcf, worse_than)
 
 
 def _per_manoeuvre(args) -> list:
     """:func:`_in_manoeuvre` of one arrangement in each manoeuvre, in order."""
     raw, file, order, fix_rear, manoeuvres, duration, _ = args
-    return [_in_manoeuvre(raw, file, order, fix_rear, m, duration) for m in manoeuvres]
+    return [_in_manoeuvre(raw, file, order, fix_rear, m, duration)[:3] for m in manoeuvres]
 
 
 def _forces(args):
     """Max tension and compression [N] of one arrangement over the manoeuvres (worker), and
     whether they are complete.  With ``drop = (objective, baseline forces, worse_than)`` the
-    candidate is dropped after a manoeuvre if its fitness so far is already no better than
-    ``worse_than`` (the remaining manoeuvres can only raise it): forces so far, False."""
+    candidate is dropped as soon as its fitness so far is no better than ``worse_than``
+    (the rest of the run and the remaining manoeuvres can only raise it): every run stops
+    at the step where its forces reach that (:func:`_bound`); forces so far, False."""
     raw, file, order, fix_rear, manoeuvres, duration, drop = args
     ltf = lcf = 0.0
-    for k, m in enumerate(manoeuvres):
-        t, c, _ = _in_manoeuvre(raw, file, order, fix_rear, m, duration)
+    for m in manoeuvres:
+        bound = _bound(drop[0], drop[1], ltf, lcf, drop[2]) if drop is not None else None
+        t, c, _, whole = _in_manoeuvre(raw, file, order, fix_rear, m, duration, bound)
         ltf, lcf = max(ltf, t), max(lcf, c)
-        if drop is not None and k < len(manoeuvres) - 1 and fitness_of(drop[0], ltf, lcf, drop[1]) >= drop[2]:
+        if not whole or (drop is not None and fitness_of(drop[0], ltf, lcf, drop[1]) >= drop[2]):
             return ltf, lcf, False
     return ltf, lcf, True
 
@@ -257,9 +271,10 @@ class Composition:
             progress=None, drop=True) -> GNAResult:
         """``progress(iteration, best_fitness, evaluations)`` is called after every batch.
         ``workers=1`` evaluates in this process (no pool: e.g. inside a Dask worker).
-        ``drop``: a candidate whose first manoeuvres already make it no better than the
-        population's worst is not simulated further (:func:`_forces`; the search and its
-        result are the same, ``abandoned`` counts them)."""
+        ``drop``: a candidate whose forces so far already make it no better than the
+        population's worst is not simulated further: its run stops at that step, its
+        other manoeuvres are not run (:func:`_forces`; the search and its result are the
+        same, ``abandoned`` counts them)."""
         workers = workers or os.cpu_count() or 1
         memo: dict = {}          # order -> fitness (of a dropped candidate: a lower bound)
         forces: dict = {}        # order -> (max tension, max compression) [N], complete or not
