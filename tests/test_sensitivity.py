@@ -206,7 +206,8 @@ def test_forward_mode_names_are_checked():
     tr, cat = train(duration="1 s")
     for wrt, msg in ((["payload:wagon03"], "did you mean wagon003"), (["payload:loco1"], "locomotive"),
                      (["cp_uic_screw.k_s[wagon002]"], "not a runtime parameter"), ([], "at least one"),
-                     (["payload:wagon001", "payload:wagon001"], "twice")):
+                     (["payload:wagon001", "payload:wagon001"], "twice"),
+                     ([f"veh.inv_m_eq[wagon00{i % 8 + 1}]" for i in range(17)], "at most 16")):
         with pytest.raises(ValueError, match=msg):
             tangents(tr, cat, wrt)
 

@@ -29,6 +29,7 @@ MAX_COMMAND_DELAY = 60.0            # [s] radio (remote locomotives) and EP comm
 MAX_DELAY_STEPS = 2 ** 20           # entries of that delay line
 MAX_RECORD_BYTES = 2 * 2 ** 30      # recorded outputs of one run, in memory and on disk
 MAX_TAPE_BYTES = 4 * 2 ** 30        # the adjoint sweep's tape (states and component values per step)
+MAX_TANGENT_DIRECTIONS = 16         # forward-mode parameters at once (each is part of the generated code)
 
 # studies
 MAX_STUDY_RUNS = 1_000_000          # trains x manoeuvres x variants

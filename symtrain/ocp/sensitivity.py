@@ -27,6 +27,7 @@ import numpy as np
 
 from symtrain.codegen.adjoint import Adjoint, AdjointSpec
 from symtrain.codegen.tangent import TangentSpec, TangentSweep
+from symtrain.core import limits
 from symtrain.core.options import Smoothing
 from symtrain.model import delay_steps, model_for, pack
 from symtrain.model.pack import payload_map
@@ -221,6 +222,9 @@ def tangents(train, catalogue, wrt, rho: float = 200.0, F_ref: float = 1e5,
     wrt = list(wrt)
     if not wrt:
         raise ValueError("name at least one parameter to differentiate with respect to")
+    if len(wrt) > limits.MAX_TANGENT_DIRECTIONS:
+        raise ValueError(f"{len(wrt)} parameters: forward mode takes at most {limits.MAX_TANGENT_DIRECTIONS} "
+                         f"at once (its code grows with them); for many parameters of one output, the adjoint")
     if len(set(wrt)) != len(wrt):
         raise ValueError("a parameter is named twice")
     if not train.couplers:
