@@ -326,7 +326,8 @@ def _drive_route(args, train, cat) -> int:
         lim_t = parse_quantity(args.tension_max, "force")
         lim_c = parse_quantity(args.compression_max, "force")
         prob = RouteProblem(train, cat, distance=L, arrival=T, tension_max=lim_t, compression_max=lim_c,
-                            groups=args.groups, time_weight=args.time_weight, air_brake=args.air_brake)
+                            groups=args.groups, time_weight=args.time_weight, air_brake=args.air_brake,
+                            recovery=args.recovery)
     except (UnitError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
@@ -346,7 +347,8 @@ def _drive_route(args, train, cat) -> int:
              f"  plan:  max tension {last['plan_tension_N'] / 1e3:.1f} kN, max compression "
              f"{-last['plan_compression_N'] / 1e3:.1f} kN, energy {sol.energy_plan / 1e6:.1f} MJ",
              f"  exact: max tension {last['exact_tension_N'] / 1e3:.1f} kN, max compression "
-             f"{-last['exact_compression_N'] / 1e3:.1f} kN, energy {pb['energy'] / 1e6:.1f} MJ, distance "
+             f"{-last['exact_compression_N'] / 1e3:.1f} kN, energy {pb['energy'] / 1e6:.1f} MJ (traction "
+             f"{pb['energy_traction'] / 1e6:.1f}, ED brake {pb['energy_braking'] / 1e6:.1f} MJ), distance "
              f"{last['exact_distance_m']:.1f} m, final speed {pb['v_lead'][-1] * 3.6:.2f} km/h",
              f"  agreement: tension {100 * ag['tension']:.2f} %, compression {100 * ag['compression']:.2f} % "
              f"(of the limits), arrival {100 * ag['arrival']:.3f} %; at rest at {sol.t[-1]:.1f} s",
@@ -413,6 +415,8 @@ def _drive_route(args, train, cat) -> int:
         "plan_max_compression_N": -last["plan_compression_N"], "exact_max_tension_N": last["exact_tension_N"],
         "exact_max_compression_N": -last["exact_compression_N"], "exact_distance_m": last["exact_distance_m"],
         "exact_final_speed_m_s": float(pb["v_lead"][-1]), "energy_J": float(pb["energy"]),
+        "traction_energy_J": float(pb["energy_traction"]), "ed_brake_energy_J": float(pb["energy_braking"]),
+        "recovery": prob.recovery,
         "plan_energy_J": float(sol.energy_plan), "agreement": ag, "results": str(out),
         "air_brake_max_reduction_Pa": None if sol.air is None else float(sol.air.max() * full_service)})
     return 0 if sol.success else 3
@@ -431,7 +435,8 @@ def cmd_drive(args) -> int:
     train, cat = load(Path(args.train) if args.train else DEFAULT_TRAIN)
     if args.arrival is not None:
         return _drive_route(args, train, cat)
-    route_only = [flag for flag, on in (("--air-brake", args.air_brake), ("--time-weight", args.time_weight != 0.0)) if on]
+    route_only = [flag for flag, on in (("--air-brake", args.air_brake), ("--time-weight", args.time_weight != 0.0),
+                                        ("--recovery", args.recovery != 1.0)) if on]
     if route_only:
         print(f"error: {', '.join(route_only)}: route mode only (give --arrival and --distance)", file=sys.stderr)
         return 2
@@ -740,6 +745,9 @@ def main(argv=None) -> int:
     dr.add_argument("--air-brake", action="store_true",
                     help="route mode: the driver's brake valve is a decision too (service applications, "
                          "one level per knot interval), beside traction and the ED brake")
+    dr.add_argument("--recovery", type=float, default=1.0,
+                    help="route mode: share of the ED brake's energy at the rims counted as returned (0 .. 1, "
+                         "default 1); the energy is traction minus this x ED braking")
     dr.add_argument("--stop", action="store_true", help="at rest at the horizon")
     dr.add_argument("--groups", choices=("single", "distributed"), default="single")
     dr.add_argument("--objective", choices=("speed", "energy"), default="speed")

@@ -224,3 +224,34 @@ def test_route_only_options_without_a_route_are_refused():
     for extra in (["--air-brake"], ["--time-weight", "2"]):
         p = subprocess.run([sys.executable, "-m", "symtrain.cli", "drive", *extra], capture_output=True, text=True)
         assert p.returncode == 2 and "route mode only" in p.stderr and "Traceback" not in p.stderr
+
+
+def test_a_restriction_holds_until_the_rear_has_passed_it():
+    """The line speed as the head must keep it for an 800 m train, by hand: a 40 km/h
+    section from 2000 to 2500 m holds to 3300 m; of two overlapping ones the lower holds."""
+    from symtrain.ocp.route import held_until_rear
+    assert held_until_rear(((0, 16.7), (2000, 11.1), (2500, 16.7)), 800) == ((0, 16.7), (2000, 11.1), (3300, 16.7))
+    assert held_until_rear(((0, 16.7), (2000, 11.1), (2100, 16.7), (2300, 5.0), (2400, 16.7)), 800) == (
+        (0, 16.7), (2000, 11.1), (2300, 5.0), (3200, 16.7))
+    assert held_until_rear((), 800) == ()
+
+
+def test_a_lower_ed_recovery_makes_the_plan_brake_less():
+    """``recovery``: the energy is traction minus that share of the ED brake's energy.  The
+    playback's energy is that sum, and when braking returns nothing the least-energy plan
+    brakes less (it coasts to the stop) and draws no more traction than with everything
+    returned."""
+    d = train_dict([{"type": "E402B", "role": "lead"}, {"type": "Sgmmns", "payload": "80 %", "count": 7}],
+                   manoeuvre={"kind": "start"}, simulation={"step": "10 ms", "duration": "10 s"}, track=TRACK)
+    train, cat = build(d)
+    kw = dict(distance=1500.0, arrival=300.0, knots=12, nodes=96, step=10e-3)
+    full, none = (quasi_static(RouteProblem(train, cat, recovery=eta, **kw)) for eta in (1.0, 0.0))
+    assert full.success and none.success
+    for sol, eta in ((full, 1.0), (none, 0.0)):
+        pb = sol.playback
+        assert pb["energy"] == pytest.approx(pb["energy_traction"] - eta * pb["energy_braking"], rel=1e-12)
+        assert pb["energy_traction"] > 0 and pb["v_lead"][-1] < 0.2
+    assert none.playback["energy_braking"] < 0.5 * full.playback["energy_braking"]
+    assert none.playback["energy_traction"] <= 1.01 * full.playback["energy_traction"]
+    with pytest.raises(ValueError, match="recovery"):
+        RouteProblem(train, cat, recovery=1.5, **kw)

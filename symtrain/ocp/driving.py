@@ -403,10 +403,23 @@ def playback(prob: DrivingProblem, U, G=None, exact: bool = True) -> dict:
     return play_commands(tr, prob.catalogue, prob.step, np.hstack([ul, ul[:, -1:]]))
 
 
+def rim_energy(dt, F_dem, v_l, recovery: float = 1.0) -> dict:
+    """Energy at the locomotives' rims of a run: ``dt`` [s] per sample (a number or one per
+    sample), ``F_dem`` and ``v_l`` (samples x locomotives) [N, m/s].  ``traction`` [J] (the
+    positive power), ``braking`` [J] (the ED brake's, as a positive number) and ``energy`` =
+    traction - ``recovery`` x braking."""
+    P = np.asarray(F_dem, dtype=float) * np.asarray(v_l, dtype=float)
+    dt = np.asarray(dt, dtype=float).reshape(-1, *([1] * (P.ndim - 1))) if np.ndim(dt) else float(dt)
+    trac, brk = float(np.sum(np.maximum(P, 0.0) * dt)), float(np.sum(np.maximum(-P, 0.0) * dt))
+    return {"traction": trac, "braking": brk, "energy": trac - recovery * brk}
+
+
 def play_commands(train, catalogue, step: float, ul) -> dict:
     """Locomotive commands ``ul`` (locomotives x (steps + 1): one column per step, then the
     end) through the compiled stepping library, no radio delay: per step the coupler
-    forces [N], the lead's position [m] and speed [m/s]; the energy at the rims [J]."""
+    forces [N], the lead's position [m] and speed [m/s]; the energy at the rims [J]
+    (:func:`rim_energy`: ``energy`` with all the ED brake's energy returned,
+    ``energy_traction``, ``energy_braking``)."""
     from symtrain.codegen.stepper import Stepper
     from symtrain.simulation.simulator import stepper_of
     model = model_for(train.structure())
@@ -426,8 +439,10 @@ def play_commands(train, catalogue, step: float, ul) -> dict:
     nC = ob["F"].size
     F, x, v = Y[:, :nC], Y[:, nC], Y[:, nC + 1]
     v_l, F_dem = Y[:, nC + 2:nC + 2 + len(locos)], Y[:, nC + 2 + len(locos):]
-    E = step * float(np.sum(F_dem[:-1] * v_l[:-1])) if model.nL else 0.0
-    return {"F": F, "x_lead": x, "v_lead": v, "energy": E}
+    E = rim_energy(step, F_dem[:-1], v_l[:-1]) if model.nL else {"traction": 0.0, "braking": 0.0, "energy": 0.0}
+    return {"F": F, "x_lead": x, "v_lead": v, "energy": E["energy"], "energy_traction": E["traction"],
+            "energy_braking": E["braking"]}
 
 
-__all__ = ["DrivingProblem", "DrivingSolution", "single_shooting", "playback", "play_commands", "group_matrix"]
+__all__ = ["DrivingProblem", "DrivingSolution", "single_shooting", "playback", "play_commands", "group_matrix",
+           "rim_energy"]

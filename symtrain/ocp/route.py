@@ -16,9 +16,11 @@ the radio-remote locomotives: :func:`_air_pressures`).
 
     \\min_{U, A, T} \\; \\frac{E}{E_{ref}} + w_{du} \\Big(\\sum_k |U_{k+1} - U_k|^2
     + \\sum_m (A_{m+1} - A_m)^2\\Big) + w_A \\sum_m A_m + w_T \\frac{T}{T_{arr}},
-    \\qquad E = \\int_0^T \\sum_l F_{dem,l}\\, v \\, dt
+    \\qquad E = \\int_0^T \\sum_l \\big(P_l^+ - \\eta\\, P_l^-\\big)\\, dt, \\quad P_l = F_{dem,l}\\, v
 
-(``time_weight`` :math:`w_T = 0`, the default: least energy with the run time :math:`T`
+(:math:`P_l^\\pm`: the traction and the ED-brake power of locomotive :math:`l` at the rims;
+:math:`\\eta` = ``recovery``, the share of the ED brake's energy counted as returned, 1 by
+default; ``time_weight`` :math:`w_T = 0`, the default: least energy with the run time :math:`T`
 fixed at the arrival time :math:`T_{arr}`; :math:`w_T > 0`: a weighted mix of energy and
 time, :math:`T` free in :math:`[0.3, 1]\\, T_{arr}`, the arrival then being the latest;
 :math:`w_A` = :data:`AIR_WEIGHT`: the air brake dissipates what the ED brake would return
@@ -109,6 +111,7 @@ AIR_WEIGHT = 1e-3   # objective per air-brake level [x full service] held over a
                     # needed (below the return springs a small level brakes nothing: IPOPT stalled there)
 AIR_ROUND = 5e3     # [Pa] the plan's rounding of the distributor cap and the return-spring threshold
 AIR_SPLIT = 1e-3    # [x full service] smoothing of the split of a level change into application and release
+POWER_EPS = 1e3     # [W] the plan's rounding of a locomotive's traction power at zero (recovery < 1)
 
 
 @dataclass(frozen=True)
@@ -125,7 +128,10 @@ class RouteProblem:
     and 1.2 s, but its symbolic construction and build grow fast with the train: on 54
     vehicles it had not finished building after 90 s, when it was stopped, while the whole
     limited-memory route solves in about 17 s).  ``air_brake``: the driver's brake valve is
-    a decision too (service applications, :func:`_air_pressures`).
+    a decision too (service applications, :func:`_air_pressures`).  ``recovery``: the share
+    of the ED brake's energy at the rims that counts as returned (1: all of it, the
+    default; motor, converter and line losses and a line that cannot take it make it less):
+    the energy is the traction energy minus ``recovery`` x the ED-brake energy.
     """
 
     train: object
@@ -146,6 +152,7 @@ class RouteProblem:
     hessian: str = "limited-memory"
     time_weight: float = 0.0
     air_brake: bool = False
+    recovery: float = 1.0
 
     def __post_init__(self):
         tr = self.train
@@ -157,6 +164,9 @@ class RouteProblem:
             raise ValueError(f"playback step {self.step * 1e3:g} ms above the stable {MAX_STABLE_STEP * 1e3:g} ms")
         if not 0.0 <= self.time_weight <= 1e3:
             raise ValueError("time_weight must be between 0 and 1000")
+        if not 0.0 <= self.recovery <= 1.0:
+            raise ValueError("recovery (the share of the ED brake's energy that counts as returned) must be "
+                             "between 0 and 1")
         if self.hessian not in ("limited-memory", "exact"):
             raise ValueError("hessian must be 'limited-memory' or 'exact'")
         if self.knots < 2 or self.nodes < self.knots:
@@ -367,8 +377,10 @@ def _air_response_function(model, air: int) -> ca.Function:
 
 
 def _node_function(model, tr, G, air: bool = False) -> ca.Function:
-    """``qs(s, v, U_g, dT, dC, lim, data[, reduction]) -> (a, F[nC], g_T, g_C, power, v_lim,
-    adh[nL], F_air)`` of the quasi-static train; ``data`` (:func:`data_layout`) holds every
+    """``qs(s, v, U_g, dT, dC, lim, data[, reduction]) -> (a, F[nC], g_T, g_C, power,
+    traction_power, v_lim, adh[nL], F_air)`` of the quasi-static train (``power``: at the
+    rims, < 0 in ED braking; ``traction_power``: its positive part, rounded over
+    :data:`POWER_EPS` per locomotive); ``data`` (:func:`data_layout`) holds every
     number of the train and the track (the transcription folds them in: :func:`folded`).
     ``g_T``, ``g_C``: the log-sum-exp over the couplers of the corrected forces against the
     limits ``lim = (T_max, C_max, rho)`` (<= 0).  With ``air``, the brake-pipe reduction
@@ -413,6 +425,7 @@ def _node_function(model, tr, G, air: bool = False) -> ca.Function:
     exact = Law(Smoothing())        # the table's knots are numbers: plain linear interpolation
     margin = ca.vertcat(*[pwl_time(exact, v, ca.DM(ADH_SPEEDS), pb["adh"][l, :].T, len(ADH_SPEEDS)) - ca.fabs(F_dem[l])
                           for l in range(nL)])
+    P_l = F_dem * v                                # (nL, 1) [W] at the rims, < 0 braking
     T = ca.mtimes(pb["sel"], F_dem)                # (N, 1) tractive force per vehicle
     a = ca.sum1(T - R) / ca.sum1(m_eq)
     net = T - R - m_eq * a
@@ -426,9 +439,10 @@ def _node_function(model, tr, G, air: bool = False) -> ca.Function:
     gT = _ks((F + dT) / lim[0] - 1, lim[2])
     gC = _ks((dC - F) / lim[1] - 1, lim[2])
     return ca.Function("route_node", [s, v, Ug, dT, dC, lim, data] + extra_in,
-                       [a, F, gT, gC, ca.dot(F_dem, v * ca.SX.ones(nL, 1)), v_lim, margin, ca.sum2(sl["F_B"])],
+                       [a, F, gT, gC, ca.sum1(P_l), ca.sum1(0.5 * (P_l + ca.sqrt(P_l * P_l + POWER_EPS ** 2))),
+                        v_lim, margin, ca.sum2(sl["F_B"])],
                        ["s", "v", "U", "dT", "dC", "lim", "data"] + (["reduction"] if air else []),
-                       ["a", "F", "g_T", "g_C", "power", "v_lim", "adh_margin", "F_air"])
+                       ["a", "F", "g_T", "g_C", "power", "traction_power", "v_lim", "adh_margin", "F_air"])
 
 
 def _subset(f: ca.Function, names) -> ca.Function:
@@ -530,7 +544,8 @@ class _Transcription:
         fn = folded(_node_function(model, tr, G, bool(nA)), "data", data)
         # what the NLP needs of each node, and what only the report needs (the coupler forces
         # one by one, the brake force), so the oracle and its derivatives carry only the former
-        node = mapped(_subset(fn, ("a", "g_T", "g_C", "power", "v_lim", "adh_margin")), "route_nodes", K + 1, ("lim",))
+        outs = ("a", "g_T", "g_C", "power", "v_lim", "adh_margin") + (("traction_power",) if prob.recovery < 1 else ())
+        node = mapped(_subset(fn, outs), "route_nodes", K + 1, ("lim",))
         node_report = mapped(_subset(fn, ("F", "F_air")), "route_report", K + 1, ("lim",))
         U = ca.MX.sym("U", nG, M)
         A = ca.MX.sym("A", nA)
@@ -564,9 +579,11 @@ class _Transcription:
             red = mapped(_air_reduction_function(nW, N, prob.catalogue.brake["full_service_reduction"], free),
                          "air_reductions", K + 1, ())
             args += [red(L, phi_f, phi_r)]
-        a, gT, gC, pw, vl, adh = node(*args)
+        a, gT, gC, pw, vl, adh, *pos = node(*args)
         F, F_air = node_report(*args)
         h = T / K
+        if pos:     # traction + recovery x ED brake = recovery x power + (1 - recovery) x traction
+            pw = prob.recovery * pw + (1.0 - prob.recovery) * pos[0]
         defect = ca.vertcat(s[1:] - s[:-1] - 0.5 * h * (v[1:] + v[:-1]),
                             v[1:] - v[:-1] - 0.5 * h * (a[1:] + a[:-1]))
         E = 0.5 * h * (ca.sum2(pw[:-1]) + ca.sum2(pw[1:]))
@@ -687,7 +704,8 @@ def playback_route(prob: RouteProblem, t_knots, U, G, air=None) -> dict:
     """Commands linear between the knots (groups x knots) and, with ``air`` (one level per
     knot interval [x full service]), the air-brake steps at the knots, through the compiled
     stepping library with the exact laws (:func:`symtrain.ocp.driving.play_commands`) until
-    the last knot, plus the times [s] and the group commands per step."""
+    the last knot, plus the times [s] and the group commands per step; ``energy`` counts
+    ``prob.recovery`` of the ED brake's energy as returned."""
     n = int(round(t_knots[-1] / prob.step))
     t = np.arange(n + 1) * prob.step
     Ut = np.array([np.interp(t, t_knots, U[g]) for g in range(U.shape[0])])   # (groups, steps)
@@ -696,6 +714,7 @@ def playback_route(prob: RouteProblem, t_knots, U, G, air=None) -> dict:
     else:
         train = route_train(prob)
     out = play_commands(train, prob.catalogue, prob.step, G @ Ut)
+    out["energy"] = out["energy_traction"] - prob.recovery * out["energy_braking"]
     return dict(out, t=t, u=Ut)
 
 
@@ -719,12 +738,34 @@ def _window_extremes(pb, t_nodes, s_nodes):
     return Fmax, Fmin, np.where(np.isfinite(vs), vs, vt)
 
 
-def pid_reference(prob: RouteProblem, accel: float = 0.1, decel: float = 0.1, extra: float = 60.0):
+def held_until_rear(speed_limits, length: float) -> tuple:
+    """Line speed sections ``((s_from, v_max), ...)`` [m, m/s] as the head must keep them
+    for a train ``length`` [m] long: a section's limit holds until the rear has left it
+    (from its start to its end + ``length``), the lowest where they overlap."""
+    sec = sorted(speed_limits)
+    if not sec:
+        return ()
+    ends = [b[0] for b in sec[1:]] + [np.inf]
+    cuts = sorted({s0 for s0, _ in sec} | {e + length for e in ends if np.isfinite(e)})
+
+    def at(x):
+        return min(v for (s0, v), e in zip(sec, ends) if s0 <= x < e + length)
+    out = []
+    for x in cuts:
+        v = at(x)
+        if not out or out[-1][1] != v:
+            out.append((float(x), float(v)))
+    return tuple(out)
+
+
+def pid_reference(prob: RouteProblem, accel: float = 0.1, decel: float = 0.1, extra: float = 60.0,
+                  rear_clears: bool = False):
     """The PID driver of the train file on the same route, following a timetable speed
     profile: accelerate at ``accel``, cruise, brake at ``decel`` to stand at the target at
     the arrival time (the cruising speed solves distance = area); the driver also holds the
-    line speed limit at the head.  Runs ``extra`` seconds past the arrival so the train can
-    come to rest.  Returns the Result."""
+    line speed limit at the head — with ``rear_clears`` each limit until the rear has passed
+    it, as the route plan must (:func:`held_until_rear`).  Runs ``extra`` seconds past the
+    arrival so the train can come to rest.  Returns the Result."""
     from symtrain.simulation.simulator import Simulator
     L, T = prob.distance, prob.arrival
     c = 0.5 / accel + 0.5 / decel
@@ -735,6 +776,10 @@ def pid_reference(prob: RouteProblem, accel: float = 0.1, decel: float = 0.1, ex
     t1, t2 = vc / accel, T - vc / decel
     prof = ((0.0, 0.0, 0.0), (t1, vc, 0.0), (t2, vc, 0.0), (T, 0.0, 0.0))
     tr = route_train(prob)           # from rest, no brake events: the route's own start
+    if rear_clears:
+        length = float(sum(v.length for v in tr.vehicles))
+        tr = dataclasses.replace(tr, track=dataclasses.replace(
+            tr.track, speed_limits=held_until_rear(tr.track.speed_limits, length)))
     man = dataclasses.replace(tr.manoeuvre, pid=True, profile=prof, name="timetable")
     sim = dataclasses.replace(tr.simulation, duration=T + extra, step=prob.step, output_step=max(prob.step, 0.05))
     return Simulator(dataclasses.replace(tr, manoeuvre=man, simulation=sim, tables=table_capacity(tr.track, man)),
@@ -839,5 +884,6 @@ def quasi_static(prob: RouteProblem, log=None) -> RouteSolution:
                          (prob.tension_max, prob.compression_max), A if prob.air_brake else None)
 
 
-__all__ = ["RouteProblem", "RouteSolution", "quasi_static", "playback_route", "pid_reference", "quasi_static_forces",
+__all__ = ["RouteProblem", "RouteSolution", "quasi_static", "playback_route", "pid_reference", "held_until_rear",
+           "quasi_static_forces",
            "route_train"]
