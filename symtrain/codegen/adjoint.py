@@ -121,9 +121,7 @@ class Adjoint:
     def __init__(self, spec: AdjointSpec, options: CompileOptions = CompileOptions()):
         self.spec = spec
         self.library = compile_bundle(spec.bundle, options)
-        self._f = self.library.symbol("adjoint")
-        self._f.restype = ctypes.c_int
-        self._f.argtypes = [ctypes.POINTER(entry.AdjArgs)]
+        self._f = entry.struct_entry(self.library, "adjoint", entry.AdjArgs)
         self._tape = None
 
     def tape_bytes(self, nsteps: int) -> int:

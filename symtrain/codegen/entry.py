@@ -177,6 +177,14 @@ class TanArgs(ctypes.Structure):
     _fields_ = [(f.name, _CTYPES[f.kind]) for f in TAN_ARGS]
 
 
+def struct_entry(library, name: str, cls):
+    """The exported C function ``int name(const cls*)`` of a loaded ``library``."""
+    f = library.symbol(name)
+    f.restype = ctypes.c_int
+    f.argtypes = [ctypes.POINTER(cls)]
+    return f
+
+
 INT64_MAX = 2 ** 63 - 1
 
 
@@ -211,6 +219,6 @@ def fill(values: dict, cls=RunArgs, fields: tuple[Field, ...] = RUN_ARGS):
     return a
 
 
-__all__ = ["Status", "PROGRESS", "RUN_ARGS", "RunArgs", "ADJ_ARGS", "AdjArgs", "TAN_ARGS", "TanArgs", "fill",
+__all__ = ["Status", "PROGRESS", "RUN_ARGS", "RunArgs", "ADJ_ARGS", "AdjArgs", "TAN_ARGS", "TanArgs", "fill", "struct_entry",
            "c_struct", "c_status", "STRUCT", "ADJ_STRUCT", "TAN_STRUCT", "INFO_SIZE", "EXT_COLUMNS", "PEAKS",
            "BOUND_SIZE"]

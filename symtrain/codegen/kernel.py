@@ -166,9 +166,7 @@ class Kernel:
                 self.backend = Backend.VM
             else:
                 self.compiled_now, self.build_seconds = self.library.built_now, self.library.build_seconds
-                self._run = self.library.symbol("run")
-                self._run.restype = ctypes.c_int
-                self._run.argtypes = [ctypes.POINTER(entry.RunArgs)]
+                self._run = entry.struct_entry(self.library, "run", entry.RunArgs)
 
     @property
     def folder(self) -> Path | None:

@@ -87,9 +87,7 @@ class TangentSweep:
     def __init__(self, spec: TangentSpec, options: CompileOptions = CompileOptions()):
         self.spec = spec
         self.library = compile_bundle(spec.bundle, options)
-        self._f = self.library.symbol("tangent")
-        self._f.restype = ctypes.c_int
-        self._f.argtypes = [ctypes.POINTER(entry.TanArgs)]
+        self._f = entry.struct_entry(self.library, "tangent", entry.TanArgs)
 
     def run(self, S0, P, dS0, dP, t0: float, h: float, nsteps: int, delay: int, rho: float = 200.0,
             F_ref: float = 1e5) -> Tangent:
