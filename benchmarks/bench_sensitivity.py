@@ -6,7 +6,7 @@ For the train file's manoeuvre on the smooth model: the wall time of one simulat
 (compiled, best of 3), of the adjoint gradient of the smooth max tension with respect to
 every payload (forward run with tape + reverse sweep + chain rule through the packing,
 best of 3), their ratio, and the gradient against central differences (1 kg steps) for a
-few wagons; then forward mode (every output along 1 and 4 payloads, best of 3) in
+few wagons; the sweep with the tape in segments (checkpoints); then forward mode (every output along 1 and 4 payloads, best of 3) in
 simulations of the same run.
 """
 from __future__ import annotations
@@ -23,7 +23,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from symtrain import DEFAULT_TRAIN, Simulator, parse  # noqa: E402
-from symtrain.ocp.sensitivity import sensitivity, smooth_peak, smooth_train, tangents  # noqa: E402
+from symtrain.ocp.sensitivity import PayloadGradient, sensitivity, smooth_peak, smooth_train, tangents  # noqa: E402
 
 
 def main():
@@ -54,6 +54,11 @@ def main():
         fd = (smooth_peak(tr, cat, payload=pp) - smooth_peak(tr, cat, payload=pm)) / 2.0
         print(f"   {tr.vehicles[k].name:<10}{s.dJ_dpayload[k]:>16.6f}{fd:>16.6f}"
               f"{abs(s.dJ_dpayload[k] - fd) / max(abs(fd), 1e-12):>12.2e}")
+    pg = PayloadGradient(tr, cat)
+    K = int(np.ceil(np.sqrt(pg.n)))
+    t_seg = min(pg.adj.gradient(pg.S0, pg.P0, 0.0, pg.h, pg.n, pg.delay, segment=K).wall for _ in range(3))
+    print(f"\n   the tape in segments of {K} steps (checkpoints; a run too long for the whole tape): "
+          f"{t_seg:.3f} s, {t_seg / t_sim:.2f} simulations (sweep only)")
     print("\n   forward mode (peaks, final speed, distance along each direction):")
     for nd in (1, 4):
         wrt = [f"payload:{tr.vehicles[i].name}" for i in wag[:nd]]

@@ -137,19 +137,32 @@ def test_taped_reverse_equals_the_reverse_of_the_step():
         np.testing.assert_allclose(np.array(got[f"adj_{n}"]), np.array(ref[f"adj_{n}"]), rtol=1e-12, atol=1e-9)
 
 
-def test_a_tape_beyond_the_memory_limit_is_refused(monkeypatch):
-    """The tape grows with the run; beyond its limit a clear error, before any allocation."""
+def test_a_tape_beyond_the_memory_limit_runs_in_segments(monkeypatch):
+    """The tape grows with the run; beyond its limit the states are kept per segment with
+    a checkpoint at each segment's start, and each earlier segment runs again before its
+    reverse: the same gradient to the last bit, for any segment length; beyond the limit
+    even in segments, a clear error before any allocation."""
     from symtrain.core import limits
     tr, cat = train(duration="2 s")
     st = smooth_train(tr)
     model = model_for(st.structure())
     S0, P = pack(model, st, cat)
     adj = Adjoint(AdjointSpec(model.step))
-    n = 400
+    n, h, delay = 400, st.simulation.step, 100
+    whole = adj.gradient(S0, P, 0.0, h, n, delay)
+    assert whole.segment == n
+    for K in (1, 7, 100, 399):                    # 7: the last segment is shorter
+        g = adj.gradient(S0, P, 0.0, h, n, delay, segment=K)
+        assert g.segment == K and g.J == whole.J
+        np.testing.assert_array_equal(g.dJ_dP, whole.dJ_dP)
+        np.testing.assert_array_equal(g.dJ_dS0, whole.dJ_dS0)
     monkeypatch.setattr(limits, "MAX_TAPE_BYTES", adj.tape_bytes(n) - 1)
+    g = adj.gradient(S0, P, 0.0, h, n, delay)
+    assert g.segment == 20 and adj.tape_bytes(n, 20) < adj.tape_bytes(n) / 5
+    np.testing.assert_array_equal(g.dJ_dP, whole.dJ_dP)
+    monkeypatch.setattr(limits, "MAX_TAPE_BYTES", adj.tape_bytes(n, 20) - 1)
     with pytest.raises(ValueError, match="adjoint's tape of 400 steps"):
-        adj.gradient(S0, P, 0.0, st.simulation.step, n, 0)
-    assert adj.gradient(S0, P, 0.0, st.simulation.step, n - 1, 0).J > 0
+        adj.gradient(S0, P, 0.0, h, n, delay)
 
 
 def braking_train():

@@ -9,6 +9,7 @@ its gradient with respect to every runtime parameter and the initial state.
 from __future__ import annotations
 
 import ctypes
+import math
 import time
 from dataclasses import dataclass
 from functools import cached_property
@@ -113,6 +114,7 @@ class Gradient:
     dJ_dP: np.ndarray   # [N per unit of each runtime parameter]
     dJ_dS0: np.ndarray
     wall: float         # seconds of the forward run + reverse sweep
+    segment: int = 0    # steps per tape segment (the whole run: nothing run again)
 
 
 class Adjoint:
@@ -124,39 +126,57 @@ class Adjoint:
         self._f = entry.struct_entry(self.library, "adjoint", entry.AdjArgs)
         self._tape = None
 
-    def tape_bytes(self, nsteps: int) -> int:
-        """Memory of the tape for ``nsteps`` steps: every state, command, coupler force and
-        component value the reverse reads (13.6 kB per step on the 54-vehicle reference train)."""
+    def tape_bytes(self, nsteps: int, segment: int | None = None) -> int:
+        """Memory of the tape for ``nsteps`` steps in segments of ``segment`` steps (default:
+        the whole run): every command and coupler force, and per segment step the state and
+        the component values the reverse reads (13.6 kB per step on the 54-vehicle reference
+        train with the whole run on the tape), one state per segment."""
         f = self.spec.functions[0]
-        per = f.size1_in("S") + 1 + f.size1_out("F") + f.size1_out("Z")
-        return 8 * (per * nsteps + f.size1_in("S"))
+        nS, nC, nZ = f.size1_in("S"), f.size1_out("F"), f.size1_out("Z")
+        K = nsteps if segment is None else segment
+        return 8 * ((nC + 1) * nsteps + 1 + (nS + nZ) * K + nS * (-(-nsteps // K)))
+
+    def segment_for(self, nsteps: int) -> int:
+        """The whole run if its tape fits :data:`~symtrain.core.limits.MAX_TAPE_BYTES`, else
+        segments of about sqrt(nsteps) steps (each run once more in the reverse sweep)."""
+        if self.tape_bytes(nsteps) <= limits.MAX_TAPE_BYTES:
+            return nsteps
+        return max(1, math.isqrt(nsteps - 1) + 1)
 
     def gradient(self, S0, P, t0: float, h: float, nsteps: int, delay: int, sign: float = 1.0,
-                 rho: float = 200.0, F_ref: float = 1e5, backward: bool = True) -> Gradient:
-        """J and (with ``backward``) its gradient; see ``adjoint.c``.  The tape (every state
-        of the run) is kept between calls of the same length, so an optimiser's repeated
-        gradients do not fault in fresh pages each time."""
+                 rho: float = 200.0, F_ref: float = 1e5, backward: bool = True,
+                 segment: int | None = None) -> Gradient:
+        """J and (with ``backward``) its gradient; see ``adjoint.c``.  ``segment``: steps per
+        tape segment (default :meth:`segment_for`: the whole run when it fits, else
+        checkpoints and one more forward run).  The tape is kept between calls of the same
+        length, so an optimiser's repeated gradients do not fault in fresh pages each time."""
         f = self.spec.functions[0]
         nS, nP, nC, nZ = f.size1_in("S"), f.size1_in("P"), f.size1_out("F"), f.size1_out("Z")
-        need = self.tape_bytes(nsteps)
+        K = self.segment_for(nsteps) if segment is None else int(segment)
+        if not 1 <= K <= nsteps:
+            raise ValueError(f"segment: between 1 and {nsteps} steps")
+        need = self.tape_bytes(nsteps, K)
         if need > limits.MAX_TAPE_BYTES:
-            raise ValueError(f"the adjoint's tape of {nsteps} steps would take {need / 2 ** 30:.1f} GiB, more than "
-                             f"{limits.MAX_TAPE_BYTES / 2 ** 30:g} GiB: shorten simulation.duration or lengthen "
-                             f"simulation.step")
-        if self._tape is None or self._tape["u_tape"].size != nsteps + 1:
-            self._tape = {"tape": np.zeros((nsteps + 1, nS)), "u_tape": np.zeros(nsteps + 1),
-                          "F_tape": np.zeros((nsteps, nC)), "Z_tape": np.zeros((nsteps, nZ))}
-        buf = {**self._tape, "J": np.zeros(2), "dJ_dP": np.zeros(nP), "dJ_dS0": np.zeros(nS)}
+            raise ValueError(f"the adjoint's tape of {nsteps} steps would take {need / 2 ** 30:.1f} GiB even in "
+                             f"segments, more than {limits.MAX_TAPE_BYTES / 2 ** 30:g} GiB: shorten "
+                             f"simulation.duration or lengthen simulation.step")
+        shape = (nsteps, K)
+        if self._tape is None or self._tape["shape"] != shape:
+            self._tape = {"shape": shape, "tape": np.zeros((K, nS)), "u_tape": np.zeros(nsteps + 1),
+                          "F_tape": np.zeros((nsteps, nC)), "Z_tape": np.zeros((K, nZ)),
+                          "checkpoints": np.zeros((-(-nsteps // K), nS))}
+        buf = {k: v for k, v in self._tape.items() if k != "shape"}
+        buf.update(J=np.zeros(2), dJ_dP=np.zeros(nP), dJ_dS0=np.zeros(nS))
         args = entry.fill(dict(nS=nS, nP=nP, nC=nC, nZ=nZ, S0=np.ascontiguousarray(S0, float),
                                P0=np.ascontiguousarray(P, float), t0=t0, h=h, nsteps=nsteps, delay=delay,
-                               sign=sign, rho=rho, F_ref=F_ref, backward=int(backward), **buf),
+                               sign=sign, rho=rho, F_ref=F_ref, backward=int(backward), segment=K, **buf),
                           entry.AdjArgs, entry.ADJ_ARGS)
         w0 = time.perf_counter()
         st = Status(self._f(ctypes.byref(args)))
         wall = time.perf_counter() - w0
         if st is not Status.OK:
             raise RuntimeError(f"adjoint sweep returned {st.name}")
-        return Gradient(float(buf["J"][0]), float(buf["J"][1]), buf["dJ_dP"], buf["dJ_dS0"], wall)
+        return Gradient(float(buf["J"][0]), float(buf["J"][1]), buf["dJ_dP"], buf["dJ_dS0"], wall, K)
 
 
 __all__ = ["Adjoint", "AdjointSpec", "Gradient", "taped"]
