@@ -8,6 +8,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 
+STANDSTILL = 0.01   # [m/s] every vehicle slower than this: the train stands (stop_when_stopped,
+                    # the stopping distance, a sensitivity run ending at rest)
+
+
 @dataclass(frozen=True)
 class Output:
     name: str

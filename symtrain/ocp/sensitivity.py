@@ -29,6 +29,7 @@ from symtrain.codegen.adjoint import Adjoint, AdjointSpec
 from symtrain.codegen.tangent import TangentSpec, TangentSweep
 from symtrain.core import limits
 from symtrain.core.options import Smoothing
+from symtrain.core.outputs import STANDSTILL
 from symtrain.model import delay_steps, model_for, pack
 from symtrain.model.pack import payload_map
 
@@ -164,7 +165,6 @@ TANGENT_OUTPUTS = {
     "final_speed": ("m/s", "speed of the head at the end of the run"),
     "distance": ("m", "distance run by the head; the stopping distance when the train stands at the end"),
 }
-AT_REST = 0.01      # [m/s] every vehicle below this at the end: the run ends at rest
 
 
 @dataclass
@@ -176,7 +176,7 @@ class Tangents:
     values: dict               # output -> value [SI, TANGENT_OUTPUTS]
     derivatives: dict          # output -> [d output / d parameter for each of wrt]; per kg for payloads,
                                # per SI unit of the runtime entry otherwise
-    at_rest: bool              # every vehicle below AT_REST at the end ("distance" is the stopping distance)
+    at_rest: bool              # every vehicle below STANDSTILL at the end ("distance" is the stopping distance)
     where: dict                # output -> (time [s], coupler name) of the exact peaks
     wall: float                # seconds of the sweep
     setup: float = 0.0         # seconds: building (or loading) the compiled sweep
@@ -242,7 +242,7 @@ def tangents(train, catalogue, wrt, rho: float = 200.0, F_ref: float = 1e5,
     values["final_speed"], deriv["final_speed"] = float(r.S[v][0]), r.dS[:, v][:, 0].copy()
     values["distance"], deriv["distance"] = float(r.S[x][0] - S0[x][0]), r.dS[:, x][:, 0].copy()
     where = {k: (step * h, tr.coupler_names[c]) for k, (step, c) in r.where.items()}   # F of step k: at its start
-    return Tangents(wrt, values, deriv, bool(np.all(np.abs(r.S[v]) < AT_REST)), where, r.wall, setup)
+    return Tangents(wrt, values, deriv, bool(np.all(np.abs(r.S[v]) < STANDSTILL)), where, r.wall, setup)
 
 
 __all__ = ["Sensitivity", "PayloadGradient", "Tangents", "sensitivity", "smooth_peak", "tangents", "QUANTITIES",

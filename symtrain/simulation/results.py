@@ -38,7 +38,7 @@ import numpy as np
 
 from symtrain.codegen.entry import Status
 from symtrain.core.files import replaced_folder
-from symtrain.core.outputs import ALWAYS_KEPT, PER, UNITS
+from symtrain.core.outputs import ALWAYS_KEPT, PER, STANDSTILL, UNITS
 from symtrain.simulation import plots as _plots
 
 
@@ -151,7 +151,7 @@ class Result:
         s["units"] = {"force_kN": "kN, max_compression as a magnitude", "time_s": "s", "distance_m": "m"}
         return s
 
-    def stopping_distance(self, v_stop: float = 0.01) -> float | None:
+    def stopping_distance(self, v_stop: float = STANDSTILL) -> float | None:
         """Distance of the head from the start until the whole train stands still
         (every vehicle below ``v_stop`` m/s) [m]; None if it never does in the run."""
         if self.stopped_early:

@@ -10,6 +10,7 @@ from symtrain.codegen.kernel import Kernel, LoopSpec, Status
 from symtrain.codegen.stepper import StepperSpec
 from symtrain.core.errors import SimulationError
 from symtrain.core.options import Backend, BrakeModel, CompileOptions
+from symtrain.core.outputs import STANDSTILL
 from symtrain.input.catalogue import Catalogue
 from symtrain.input.train import Train
 from symtrain.model import Model, delay_steps, model_for, pack
@@ -95,7 +96,7 @@ class Simulator:
         S0, P = pack(self.model, tr, self.catalogue)
         if tr.manoeuvre.settle > 0:
             S0 = self.steady_state(h, delay)
-        v_stop = 0.01 if sim.stop_when_stopped else 0.0
+        v_stop = STANDSTILL if sim.stop_when_stopped else 0.0
         series, pneu_wall = offline_series(tr, self.catalogue, T, self.kernel.backend is Backend.COMPILED)
         out = self.kernel.run(S0, P, 0.0, h, nsteps, stride, delay, v_stop=v_stop, series=series,
                               progress=progress, bound=bound)
