@@ -249,3 +249,33 @@ def test_sensitivity_wrt_command(tmp_path):
     assert json.loads((tmp_path / "o" / "tangents.json").read_text()) == rep
     p = subprocess.run(cmd + ["--wrt", "payload:wagon02"], capture_output=True, text=True)
     assert p.returncode == 2 and p.stderr.count("\n") == 1 and "did you mean wagon002" in p.stderr
+
+
+def test_ctrl_c_stops_a_long_sweep():
+    """A SIGINT (a terminal's Ctrl-C) during a sweep stops it within a few thousand steps
+    and raises KeyboardInterrupt, instead of after the whole run: measured against the
+    same sweep left to finish."""
+    import os
+    import signal
+    import threading
+    import time
+    from symtrain.codegen.tangent import TangentSpec, TangentSweep
+    tr, cat = train(duration="1 s")
+    st = smooth_train(tr)
+    model = model_for(st.structure())
+    S0, P = pack(model, st, cat)
+    n, h = 100_000, st.simulation.step
+    adj, tan = Adjoint(AdjointSpec(model.step)), TangentSweep(TangentSpec(model.step, 1))
+    runs = {"adjoint": lambda: adj.gradient(S0, P, 0.0, h, n, 0, segment=1000),
+            "tangent": lambda: tan.run(S0, P, 0.0, 0.0, 0.0, h, n, 0)}
+    for name, run in runs.items():
+        t0 = time.perf_counter()
+        run()
+        whole = time.perf_counter() - t0
+        timer = threading.Timer(0.1 * whole, os.kill, (os.getpid(), signal.SIGINT))
+        t0 = time.perf_counter()
+        timer.start()
+        with pytest.raises(KeyboardInterrupt):
+            run()
+        assert time.perf_counter() - t0 < 0.6 * whole, name
+        timer.join()

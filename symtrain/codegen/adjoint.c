@@ -28,6 +28,13 @@
 #include "symtrain_adjoint.h"
 
 
+/* every progress_every steps of work: the caller's callback (Ctrl-C); nonzero stops the sweep */
+#define TICK(count) do { \
+    if (a->progress && a->progress_every > 0 && (count) % a->progress_every == 0) { \
+      FTZ_PAUSE int stop_ = a->progress(count); FTZ_RESUME \
+      if (stop_) { status = ST_INTERRUPTED; goto done; } \
+    } } while (0)
+
 static int column(const casadi_int* sp, int64_t n)
 {
   return sp != 0 && sp[0] == n && sp[1] == 1 && (sp[2] == 1 || sp[3] == n);
@@ -69,6 +76,7 @@ int ADJOINT(const symtrain_adj_args* a)
   /* forward: step k's state in slot k % K of the segment tape, every K-th state a checkpoint */
   memcpy(cur, a->S0, sizeof(double) * nS);
   double Fmax = -INFINITY;
+  int64_t work = 0;                                 /* steps of work done (forward, again, reverse) */
   for (int64_t k = 0; k < n; ++k) {
     double t = a->t0 + (double)k * a->h, h = a->h;
     double ud = (d > 0 && k >= d) ? a->u_tape[k - d] : 0.0;
@@ -87,6 +95,7 @@ int ADJOINT(const symtrain_adj_args* a)
     }
     for (int64_t i = 0; i < nS; ++i) if (!isfinite(nxt[i])) { status = ST_NONFINITE; goto done; }
     double* tmp = cur; cur = nxt; nxt = tmp;
+    TICK(++work);
   }
   double Z = 0.0, s = a->rho / a->F_ref;
   for (int64_t k = 0; k < n * nC; ++k) Z += exp(s * (a->sign * a->F_tape[k] - Fmax));
@@ -114,6 +123,7 @@ int ADJOINT(const symtrain_adj_args* a)
         res[STEP_TAPE_OUT_F] = Fs; res[STEP_TAPE_OUT_Z] = a->Z_tape + (k - k0) * nZ;
         if (STEP_TAPE(arg, res, iw, w, 0)) { status = ST_EVAL; goto done; }
         double* tmp = cur; cur = nxt; nxt = tmp;
+        TICK(++work);
       }
     }
     for (int64_t k = k1 - 1; k >= k0; --k) {
@@ -134,6 +144,7 @@ int ADJOINT(const symtrain_adj_args* a)
       for (int64_t i = 0; i < nP; ++i) a->dJ_dP[i] += adj_P[i];
       memcpy(lam, adj_S, sizeof(double) * nS);
       if (d > 0) ring[k % d] = adj_ud;                 /* read by step k - d */
+      TICK(++work);
     }
   }
   memcpy(a->dJ_dS0, lam, sizeof(double) * nS);

@@ -21,7 +21,7 @@ import numpy as np
 from symtrain.codegen import entry
 from symtrain.codegen.cache import Bundle, compile_bundle
 from symtrain.codegen.entry import Status
-from symtrain.codegen.kernel import STEP_IO, function_macros
+from symtrain.codegen.kernel import PROGRESS_EVERY, STEP_IO, function_macros
 from symtrain.core import limits
 from symtrain.core.options import CompileOptions
 
@@ -167,12 +167,15 @@ class Adjoint:
                           "checkpoints": np.zeros((-(-nsteps // K), nS))}
         buf = {k: v for k, v in self._tape.items() if k != "shape"}
         buf.update(J=np.zeros(2), dJ_dP=np.zeros(nP), dJ_dS0=np.zeros(nS))
-        args = entry.fill(dict(nS=nS, nP=nP, nC=nC, nZ=nZ, S0=np.ascontiguousarray(S0, float),
-                               P0=np.ascontiguousarray(P, float), t0=t0, h=h, nsteps=nsteps, delay=delay,
-                               sign=sign, rho=rho, F_ref=F_ref, backward=int(backward), segment=K, **buf),
-                          entry.AdjArgs, entry.ADJ_ARGS)
         w0 = time.perf_counter()
-        st = Status(self._f(ctypes.byref(args)))
+        with entry.interruptible() as interrupted:      # Ctrl-C stops the sweep within PROGRESS_EVERY steps
+            tick = entry.stop_on_interrupt(interrupted)
+            args = entry.fill(dict(nS=nS, nP=nP, nC=nC, nZ=nZ, S0=np.ascontiguousarray(S0, float),
+                                   P0=np.ascontiguousarray(P, float), t0=t0, h=h, nsteps=nsteps, delay=delay,
+                                   sign=sign, rho=rho, F_ref=F_ref, backward=int(backward), segment=K,
+                                   progress=tick, progress_every=PROGRESS_EVERY, **buf),
+                              entry.AdjArgs, entry.ADJ_ARGS)
+            st = Status(self._f(ctypes.byref(args)))
         wall = time.perf_counter() - w0
         if st is not Status.OK:
             raise RuntimeError(f"adjoint sweep returned {st.name}")

@@ -12,8 +12,11 @@ generated from it too (:func:`c_status`).  Nothing here is written twice by hand
 """
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import enum
+import signal
+import threading
 from dataclasses import dataclass
 
 
@@ -100,6 +103,8 @@ ADJ_ARGS: tuple[Field, ...] = (
     Field("J", "out", "smooth max, exact max [2]"),
     Field("dJ_dP", "out", "gradient with respect to P [nP]"),
     Field("dJ_dS0", "out", "gradient with respect to S0 [nS]"),
+    Field("progress", "callback", "called with the steps done every progress_every steps; nonzero: stop"),
+    Field("progress_every", "int", "steps between progress calls (0: never)"),
 )
 
 # the tangent (forward-mode) sweep of a run's outputs along a few directions: codegen/tangent.c
@@ -123,6 +128,8 @@ TAN_ARGS: tuple[Field, ...] = (
     Field("peaks", "out", "max tension, max compression (> 0), their smooth maxima [N] [4]"),
     Field("d_peaks", "out", "their derivatives [4 x nd]"),
     Field("where", "out_int", "step and coupler of the max tension, of the max compression [4]"),
+    Field("progress", "callback", "called with the steps done every progress_every steps; nonzero: stop"),
+    Field("progress_every", "int", "steps between progress calls (0: never)"),
 )
 
 INFO_SIZE = 4
@@ -179,6 +186,31 @@ class TanArgs(ctypes.Structure):
     _fields_ = [(f.name, _CTYPES[f.kind]) for f in TAN_ARGS]
 
 
+@contextlib.contextmanager
+def interruptible():
+    """While the C loop runs: Ctrl-C sets a flag (which the loop's progress call reads)
+    instead of raising at once, where Python would only see it after the whole run.  Only
+    in the main thread and only over Python's own default handler (a caller's handler,
+    e.g. a study's, is left alone)."""
+    hit = []
+    swap = (threading.current_thread() is threading.main_thread()
+            and signal.getsignal(signal.SIGINT) is signal.default_int_handler)
+    if swap:
+        signal.signal(signal.SIGINT, lambda *_: hit.append(True))
+    try:
+        yield lambda: bool(hit)
+    finally:
+        if swap:
+            signal.signal(signal.SIGINT, signal.default_int_handler)
+    if hit:
+        raise KeyboardInterrupt
+
+
+def stop_on_interrupt(interrupted):
+    """A :data:`PROGRESS` callback that asks the loop to stop once ``interrupted()``."""
+    return PROGRESS(lambda done: 1 if interrupted() else 0)
+
+
 def struct_entry(library, name: str, cls):
     """The exported C function ``int name(const cls*)`` of a loaded ``library``."""
     f = library.symbol(name)
@@ -221,6 +253,7 @@ def fill(values: dict, cls=RunArgs, fields: tuple[Field, ...] = RUN_ARGS):
     return a
 
 
-__all__ = ["Status", "PROGRESS", "RUN_ARGS", "RunArgs", "ADJ_ARGS", "AdjArgs", "TAN_ARGS", "TanArgs", "fill", "struct_entry",
+__all__ = ["Status", "PROGRESS", "RUN_ARGS", "RunArgs", "ADJ_ARGS", "AdjArgs", "TAN_ARGS", "TanArgs", "fill", "struct_entry", "interruptible",
+           "stop_on_interrupt",
            "c_struct", "c_status", "STRUCT", "ADJ_STRUCT", "TAN_STRUCT", "INFO_SIZE", "EXT_COLUMNS", "PEAKS",
            "BOUND_SIZE"]

@@ -12,11 +12,8 @@ compiled == VM test.  It is slow by design.
 """
 from __future__ import annotations
 
-import contextlib
 import ctypes
 import re
-import signal
-import threading
 import time
 import warnings
 from dataclasses import dataclass
@@ -203,7 +200,7 @@ class Kernel:
         if self.backend is not Backend.COMPILED:
             return _run_vm(sp, S0, P.copy(), t0, h, nsteps, stride, delay, F_runaway, v_stop, (ts0, dts, arr),
                            progress, bound)
-        with _interruptible() as interrupted:
+        with entry.interruptible() as interrupted:
             def tick(done):
                 if progress is not None:
                     try:
@@ -246,26 +243,6 @@ def _series_at(t, ts0, dts, arr):
         return arr[-1]
     f = s - i
     return arr[i] + f * (arr[i + 1] - arr[i])
-
-
-@contextlib.contextmanager
-def _interruptible():
-    """While the C loop runs: Ctrl-C sets a flag (which the loop's progress call reads)
-    instead of raising at once, where Python would only see it after the whole run.  Only
-    in the main thread and only over Python's own default handler (a caller's handler,
-    e.g. a study's, is left alone)."""
-    hit = []
-    swap = (threading.current_thread() is threading.main_thread()
-            and signal.getsignal(signal.SIGINT) is signal.default_int_handler)
-    if swap:
-        signal.signal(signal.SIGINT, lambda *_: hit.append(True))
-    try:
-        yield lambda: bool(hit)
-    finally:
-        if swap:
-            signal.signal(signal.SIGINT, signal.default_int_handler)
-    if hit:
-        raise KeyboardInterrupt
 
 
 def _run_vm(sp: LoopSpec, S0, P, t0, h, nsteps, stride, delay, F_runaway, v_stop, series,

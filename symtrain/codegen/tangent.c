@@ -23,6 +23,13 @@
 
 #include "symtrain_tangent.h"
 
+/* every progress_every steps of work: the caller's callback (Ctrl-C); nonzero stops the sweep */
+#define TICK(count) do { \
+    if (a->progress && a->progress_every > 0 && (count) % a->progress_every == 0) { \
+      FTZ_PAUSE int stop_ = a->progress(count); FTZ_RESUME \
+      if (stop_) { status = ST_INTERRUPTED; goto done; } \
+    } } while (0)
+
 typedef struct {
   double m, Z;          /* running max of s F, sum of the weights */
   double* G;            /* sum of w s dF per direction [nd] */
@@ -122,6 +129,7 @@ int TANGENT(const symtrain_tan_args* a)
     for (int64_t i = 0; i < nS * nd; ++i) if (!isfinite(dSn[i])) { status = ST_NONFINITE; goto done; }
     double* tmp = S; S = Sn; Sn = tmp;
     tmp = dS; dS = dSn; dSn = tmp;
+    TICK(k + 1);
   }
   memcpy(a->S_out, S, sizeof(double) * nS);
   memcpy(a->dS_out, dS, sizeof(double) * nS * nd);

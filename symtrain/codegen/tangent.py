@@ -20,7 +20,7 @@ import numpy as np
 from symtrain.codegen import entry
 from symtrain.codegen.cache import Bundle, compile_bundle
 from symtrain.codegen.entry import PEAKS, Status
-from symtrain.codegen.kernel import STEP_IO, function_macros
+from symtrain.codegen.kernel import PROGRESS_EVERY, STEP_IO, function_macros
 from symtrain.core.options import CompileOptions
 
 TANGENT = Path(__file__).with_name("tangent.c")
@@ -98,11 +98,15 @@ class TangentSweep:
         dS0, dP = (np.ascontiguousarray(np.broadcast_to(x, (nd, m)), float) for x, m in ((dS0, nS), (dP, nP)))
         buf = {"S_out": np.zeros(nS), "dS_out": np.zeros((nd, nS)), "peaks": np.zeros(len(PEAKS)),
                "d_peaks": np.zeros((len(PEAKS), nd)), "where": np.zeros(4, np.int64)}
-        args = entry.fill(dict(nS=nS, nP=nP, nC=f.size1_out("F"), nd=nd, S0=np.ascontiguousarray(S0, float),
-                               P0=np.ascontiguousarray(P, float), dS0=dS0, dP=dP, t0=t0, h=h, nsteps=nsteps,
-                               delay=delay, rho=rho, F_ref=F_ref, **buf), entry.TanArgs, entry.TAN_ARGS)
         w0 = time.perf_counter()
-        st = Status(self._f(ctypes.byref(args)))
+        with entry.interruptible() as interrupted:      # Ctrl-C stops the sweep within PROGRESS_EVERY steps
+            tick = entry.stop_on_interrupt(interrupted)
+            args = entry.fill(dict(nS=nS, nP=nP, nC=f.size1_out("F"), nd=nd, S0=np.ascontiguousarray(S0, float),
+                                   P0=np.ascontiguousarray(P, float), dS0=dS0, dP=dP, t0=t0, h=h, nsteps=nsteps,
+                                   delay=delay, rho=rho, F_ref=F_ref, progress=tick,
+                                   progress_every=PROGRESS_EVERY, **buf),
+                              entry.TanArgs, entry.TAN_ARGS)
+            st = Status(self._f(ctypes.byref(args)))
         wall = time.perf_counter() - w0
         if st is not Status.OK:
             raise RuntimeError(f"tangent sweep returned {st.name}")
