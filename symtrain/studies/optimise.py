@@ -145,14 +145,22 @@ def arranged(train, order, fix_rear: bool):
     return replace(train, vehicles=tuple(out))
 
 
-def fitness_of(objective: str, ltf: float, lcf: float, base: tuple) -> float:
-    """J1: the max tension [N]; J2: the mean of max tension and max compression, each per
-    the baseline's (``base``: its (max tension, max compression) [N]).  Both grow with either
-    force, so the forces of some manoeuvres bound the fitness of all of them from below."""
+def fitness_weights(objective: str, base: tuple) -> tuple:
+    """(w_t, w_c): the fitness is ``w_t * max tension + w_c * max compression`` [N].  J1:
+    (1, 0), the max tension; J2: the mean of the two, each per the baseline's (``base``:
+    its (max tension, max compression) [N]; a force the baseline does not have, e.g. braking
+    tension ~ 0, per 1 kN)."""
     if objective == "J1":
-        return ltf
-    # a force the baseline does not have (braking tension ~ 0) is normalised by 1 kN
-    return 0.5 * ltf / max(base[0], J2_FLOOR) + 0.5 * lcf / max(base[1], J2_FLOOR)
+        return 1.0, 0.0
+    return 0.5 / max(base[0], J2_FLOOR), 0.5 / max(base[1], J2_FLOOR)
+
+
+def fitness_of(objective: str, ltf: float, lcf: float, base: tuple) -> float:
+    """The fitness of forces ``ltf``, ``lcf`` [N] (:func:`fitness_weights`).  It grows with
+    either force, so the forces of some manoeuvres, or of part of a run, bound the fitness of
+    the whole from below."""
+    w_t, w_c = fitness_weights(objective, base)
+    return w_t * ltf + w_c * lcf
 
 
 def _in_manoeuvre(raw, file, order, fix_rear, manoeuvre, duration, bound=None) -> tuple:
@@ -168,11 +176,8 @@ def _in_manoeuvre(raw, file, order, fix_rear, manoeuvre, duration, bound=None) -
 
 def _bound(objective: str, base: tuple, ltf: float, lcf: float, worse_than: float) -> tuple:
     """The run bound (:meth:`Simulator.run`) at which a candidate with forces ``ltf``,
-    ``lcf`` so far reaches fitness ``worse_than`` (:func:`fitness_of`, linear in the two
-    forces)."""
-    if objective == "J1":
-        return (1.0, 0.0, ltf, lcf, worse_than)
-    return (0.5 / max(base[0], J2_FLOOR), 0.5 / max(base[1], J2_FLOOR), ltf, lcf, worse_than)
+    ``lcf`` so far reaches fitness ``worse_than``."""
+    return (*fitness_weights(objective, base), ltf, lcf, worse_than)
 
 
 def _per_manoeuvre(args) -> list:
