@@ -28,13 +28,6 @@
 #include "symtrain_adjoint.h"
 
 
-/* every progress_every steps of work: the caller's callback (Ctrl-C); nonzero stops the sweep */
-#define TICK(count) do { \
-    if (a->progress && a->progress_every > 0 && (count) % a->progress_every == 0) { \
-      FTZ_PAUSE int stop_ = a->progress(count); FTZ_RESUME \
-      if (stop_) { status = ST_INTERRUPTED; goto done; } \
-    } } while (0)
-
 static int column(const casadi_int* sp, int64_t n)
 {
   return sp != 0 && sp[0] == n && sp[1] == 1 && (sp[2] == 1 || sp[3] == n);

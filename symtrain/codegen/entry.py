@@ -174,6 +174,19 @@ def c_flush_denormals() -> str:
         "#else", "#define FTZ_ON", "#define FTZ_OFF", "#define FTZ_PAUSE", "#define FTZ_RESUME", "#endif"])
 
 
+def c_tick() -> str:
+    """``TICK(count)``, for a sweep over an argument struct ``a`` with ``progress`` and
+    ``progress_every``, a ``status`` and a ``done:`` label: every ``progress_every`` steps of
+    work it calls the caller's callback (Ctrl-C) and stops with ``ST_INTERRUPTED`` on a
+    nonzero answer."""
+    return "\n".join([
+        "#define TICK(count) do { \\",
+        "    if (a->progress && a->progress_every > 0 && (count) % a->progress_every == 0) { \\",
+        "      FTZ_PAUSE int stop_ = a->progress(count); FTZ_RESUME \\",
+        "      if (stop_) { status = ST_INTERRUPTED; goto done; } \\",
+        "    } } while (0)"])
+
+
 class RunArgs(ctypes.Structure):
     _fields_ = [(f.name, _CTYPES[f.kind]) for f in RUN_ARGS]
 
@@ -255,5 +268,5 @@ def fill(values: dict, cls=RunArgs, fields: tuple[Field, ...] = RUN_ARGS):
 
 __all__ = ["Status", "PROGRESS", "RUN_ARGS", "RunArgs", "ADJ_ARGS", "AdjArgs", "TAN_ARGS", "TanArgs", "fill", "struct_entry", "interruptible",
            "stop_on_interrupt",
-           "c_struct", "c_status", "STRUCT", "ADJ_STRUCT", "TAN_STRUCT", "INFO_SIZE", "EXT_COLUMNS", "PEAKS",
+           "c_struct", "c_status", "c_tick", "STRUCT", "ADJ_STRUCT", "TAN_STRUCT", "INFO_SIZE", "EXT_COLUMNS", "PEAKS",
            "BOUND_SIZE"]

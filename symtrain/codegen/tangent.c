@@ -23,13 +23,6 @@
 
 #include "symtrain_tangent.h"
 
-/* every progress_every steps of work: the caller's callback (Ctrl-C); nonzero stops the sweep */
-#define TICK(count) do { \
-    if (a->progress && a->progress_every > 0 && (count) % a->progress_every == 0) { \
-      FTZ_PAUSE int stop_ = a->progress(count); FTZ_RESUME \
-      if (stop_) { status = ST_INTERRUPTED; goto done; } \
-    } } while (0)
-
 typedef struct {
   double m, Z;          /* running max of s F, sum of the weights */
   double* G;            /* sum of w s dF per direction [nd] */
