@@ -224,14 +224,16 @@ def _sensitivity_forward(args, train, cat) -> int:
     except ValueError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    per = {w: ("kg" if w.startswith("payload:") else "unit of the runtime entry (SI)") for w in tg.wrt}
+    payload = {w: w.startswith("payload:") for w in tg.wrt}
+    per = {w: "kg" if payload[w] else "unit of the runtime entry (SI)" for w in tg.wrt}
     lines = [f"{train.name}: run outputs (smooth model) and their derivatives, forward mode over {len(tg.wrt)} "
              f"parameter(s): {tg.wall:.2f} s (+ {tg.setup:.2f} s set-up)"]
     for j, w in enumerate(tg.wrt):
         lines.append(f"  d / d {w}  (per {per[w]})")
         for k, val in tg.values.items():
             unit = TANGENT_OUTPUTS[k][0]
-            lines.append(f"    {k:<24}{val:>14.6g} {unit:<4} {tg.derivatives[k][j]:>+14.6g} {unit} per {per[w].split()[0]}")
+            lines.append(f"    {k:<24}{val:>14.6g} {unit:<4} {tg.derivatives[k][j]:>+14.6g} {unit} per "
+                         f"{'kg' if payload[w] else 'unit'}")
     for k, (t, c) in tg.where.items():
         lines.append(f"  {k.replace('_', ' ')} at t = {t:.3f} s, coupler {c}")
     lines.append("  the train stands at the end: distance = stopping distance" if tg.at_rest

@@ -28,11 +28,6 @@
 #include "symtrain_adjoint.h"
 
 
-static int column(const casadi_int* sp, int64_t n)
-{
-  return sp != 0 && sp[0] == n && sp[1] == 1 && (sp[2] == 1 || sp[3] == n);
-}
-
 __attribute__((visibility("default")))
 int ADJOINT(const symtrain_adj_args* a)
 {
@@ -40,8 +35,8 @@ int ADJOINT(const symtrain_adj_args* a)
       || !a->dJ_dP || !a->dJ_dS0)
     return ST_BADARG;
   const int64_t nS = a->nS, nP = a->nP, nC = a->nC, nZ = a->nZ, n = a->nsteps, d = a->delay, K = a->segment;
-  if (!column(STEP_TAPE_SPARSITY_IN(STEP_TAPE_IN_S), nS) || !column(STEP_TAPE_SPARSITY_IN(STEP_TAPE_IN_P), nP)
-      || !column(STEP_TAPE_SPARSITY_OUT(STEP_TAPE_OUT_Z), nZ)) return ST_BADARG;
+  if (!dense(STEP_TAPE_SPARSITY_IN(STEP_TAPE_IN_S), nS, 1) || !dense(STEP_TAPE_SPARSITY_IN(STEP_TAPE_IN_P), nP, 1)
+      || !dense(STEP_TAPE_SPARSITY_OUT(STEP_TAPE_OUT_Z), nZ, 1)) return ST_BADARG;
   const casadi_int* spF = STEP_TAPE_SPARSITY_OUT(STEP_TAPE_OUT_F);
   if (!spF || spF[0] != nC || spF[1] != 1 || nC < 1) return ST_BADARG;
   if (n < 1 || K < 1 || K > n || d < 0 || !(a->h > 0) || !(a->rho > 0) || !(a->F_ref > 0) || fabs(a->sign) != 1.0) return ST_BADARG;

@@ -8,9 +8,7 @@ its gradient with respect to every runtime parameter and the initial state.
 """
 from __future__ import annotations
 
-import ctypes
 import math
-import time
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -26,10 +24,6 @@ from symtrain.core import limits
 from symtrain.core.options import CompileOptions
 
 ADJOINT = Path(__file__).with_name("adjoint.c")
-
-
-def _seeds(step: ca.Function) -> list:
-    return [ca.MX.sym(f"lam_{n.replace('_next', '')}", step.sparsity_out(i)) for i, n in enumerate(step.name_out())]
 
 
 def taped(step: ca.Function) -> tuple[ca.Function, ca.Function]:
@@ -49,7 +43,7 @@ def taped(step: ca.Function) -> tuple[ca.Function, ca.Function]:
     not grow with the train."""
     ins = [ca.MX.sym(n, step.sparsity_in(i)) for i, n in enumerate(step.name_in())]
     outs = step.call(ins, True)
-    seeds = _seeds(step)
+    seeds = [ca.MX.sym(f"lam_{n.replace('_next', '')}", step.sparsity_out(i)) for i, n in enumerate(step.name_out())]
     adj = ca.reverse(outs, ins, [seeds])[0]
     keep = [adj[step.index_in(n)] for n in ("S", "P", "u_del")]
     graph = ca.Function("graph", ins, outs)
@@ -80,7 +74,7 @@ def adjoint_header(prefix: str, functions: dict) -> str:
              "#ifndef SYMTRAIN_ADJOINT_H", "#define SYMTRAIN_ADJOINT_H", "#include <stdint.h>",
              entry.c_status(), entry.c_flush_denormals(), entry.c_tick(),
              entry.c_struct(entry.ADJ_STRUCT, entry.ADJ_ARGS)]
-    lines += function_macros(prefix, functions, ("step_tape", "step_vjp"))
+    lines += function_macros(prefix, functions, ("step_tape", "step_vjp")) + [entry.c_dense()]
     lines += [f"#define ADJOINT {prefix}adjoint", f"int ADJOINT(const {entry.ADJ_STRUCT}* a);", "#endif", ""]
     return "\n".join(lines)
 
@@ -124,7 +118,7 @@ class Adjoint:
         self.spec = spec
         self.library = compile_bundle(spec.bundle, options)
         self._f = entry.struct_entry(self.library, "adjoint", entry.AdjArgs)
-        self._tape = None
+        self._tape, self._tape_shape = None, None
 
     def tape_bytes(self, nsteps: int, segment: int | None = None) -> int:
         """Memory of the tape for ``nsteps`` steps in segments of ``segment`` steps (default:
@@ -160,23 +154,16 @@ class Adjoint:
             raise ValueError(f"the adjoint's tape of {nsteps} steps would take {need / 2 ** 30:.1f} GiB even in "
                              f"segments, more than {limits.MAX_TAPE_BYTES / 2 ** 30:g} GiB: shorten "
                              f"simulation.duration or lengthen simulation.step")
-        shape = (nsteps, K)
-        if self._tape is None or self._tape["shape"] != shape:
-            self._tape = {"shape": shape, "tape": np.zeros((K, nS)), "u_tape": np.zeros(nsteps + 1),
-                          "F_tape": np.zeros((nsteps, nC)), "Z_tape": np.zeros((K, nZ)),
-                          "checkpoints": np.zeros((-(-nsteps // K), nS))}
-        buf = {k: v for k, v in self._tape.items() if k != "shape"}
-        buf.update(J=np.zeros(2), dJ_dP=np.zeros(nP), dJ_dS0=np.zeros(nS))
-        w0 = time.perf_counter()
-        with entry.interruptible() as interrupted:      # Ctrl-C stops the sweep within PROGRESS_EVERY steps
-            tick = entry.stop_on_interrupt(interrupted)
-            args = entry.fill(dict(nS=nS, nP=nP, nC=nC, nZ=nZ, S0=np.ascontiguousarray(S0, float),
-                                   P0=np.ascontiguousarray(P, float), t0=t0, h=h, nsteps=nsteps, delay=delay,
-                                   sign=sign, rho=rho, F_ref=F_ref, backward=int(backward), segment=K,
-                                   progress=tick, progress_every=PROGRESS_EVERY, **buf),
-                              entry.AdjArgs, entry.ADJ_ARGS)
-            st = Status(self._f(ctypes.byref(args)))
-        wall = time.perf_counter() - w0
+        if self._tape_shape != (nsteps, K):
+            self._tape_shape = (nsteps, K)
+            self._tape = {"tape": np.zeros((K, nS)), "u_tape": np.zeros(nsteps + 1), "F_tape": np.zeros((nsteps, nC)),
+                          "Z_tape": np.zeros((K, nZ)), "checkpoints": np.zeros((-(-nsteps // K), nS))}
+        buf = dict(self._tape, J=np.zeros(2), dJ_dP=np.zeros(nP), dJ_dS0=np.zeros(nS))
+        st, wall = entry.call(self._f, dict(nS=nS, nP=nP, nC=nC, nZ=nZ, S0=np.ascontiguousarray(S0, float),
+                                            P0=np.ascontiguousarray(P, float), t0=t0, h=h, nsteps=nsteps,
+                                            delay=delay, sign=sign, rho=rho, F_ref=F_ref, backward=int(backward),
+                                            segment=K, **buf),
+                              entry.AdjArgs, entry.ADJ_ARGS, PROGRESS_EVERY)   # Ctrl-C stops the sweep
         if st is not Status.OK:
             raise RuntimeError(f"adjoint sweep returned {st.name}")
         return Gradient(float(buf["J"][0]), float(buf["J"][1]), buf["dJ_dP"], buf["dJ_dS0"], wall, K)

@@ -43,6 +43,12 @@ class Field:
     doc: str
 
 
+# the progress callback of every whole-run loop (a progress bar, Ctrl-C)
+PROGRESS_FIELDS: tuple[Field, ...] = (
+    Field("progress", "callback", "called with the steps done every progress_every steps; nonzero: stop"),
+    Field("progress_every", "int", "steps between progress calls (0: never)"),
+)
+
 RUN_ARGS: tuple[Field, ...] = (
     Field("nS", "int", "state size (checked against the step function)"),
     Field("nP", "int", "parameter size (checked against the step function)"),
@@ -71,8 +77,7 @@ RUN_ARGS: tuple[Field, ...] = (
     Field("T", "out", "record times [n_rec]"),
     Field("ext", "out", "per coupler (max, t_max, min, t_min) [nC x 4]"),
     Field("info", "out_int", "steps done, records written, bad index, bad step [4]"),
-    Field("progress", "callback", "called with the steps done every progress_every steps; nonzero: stop"),
-    Field("progress_every", "int", "steps between progress calls (0: never)"),
+    *PROGRESS_FIELDS,
     Field("bound", "in", "(w_t, w_c, T0, C0, J) [5]: stop with ST_BOUND once w_t max(T0, max tension) + "
           "w_c max(C0, max compression) >= J, forces [N] over every coupler and step so far; NULL: never"),
 )
@@ -103,8 +108,7 @@ ADJ_ARGS: tuple[Field, ...] = (
     Field("J", "out", "smooth max, exact max [2]"),
     Field("dJ_dP", "out", "gradient with respect to P [nP]"),
     Field("dJ_dS0", "out", "gradient with respect to S0 [nS]"),
-    Field("progress", "callback", "called with the steps done every progress_every steps; nonzero: stop"),
-    Field("progress_every", "int", "steps between progress calls (0: never)"),
+    *PROGRESS_FIELDS,
 )
 
 # the tangent (forward-mode) sweep of a run's outputs along a few directions: codegen/tangent.c
@@ -128,8 +132,7 @@ TAN_ARGS: tuple[Field, ...] = (
     Field("peaks", "out", "max tension, max compression (> 0), their smooth maxima [N] [4]"),
     Field("d_peaks", "out", "their derivatives [4 x nd]"),
     Field("where", "out_int", "step and coupler of the max tension, of the max compression [4]"),
-    Field("progress", "callback", "called with the steps done every progress_every steps; nonzero: stop"),
-    Field("progress_every", "int", "steps between progress calls (0: never)"),
+    *PROGRESS_FIELDS,
 )
 
 INFO_SIZE = 4
@@ -172,6 +175,18 @@ def c_flush_denormals() -> str:
         "#define FTZ_PAUSE _mm_setcsr(csr_saved);  /* around a call out (the caller's mode) */",
         "#define FTZ_RESUME _mm_setcsr(csr_saved | 0x8040);",
         "#else", "#define FTZ_ON", "#define FTZ_OFF", "#define FTZ_PAUSE", "#define FTZ_RESUME", "#endif"])
+
+
+def c_dense() -> str:
+    """``dense(sp, rows, cols)``: whether a generated sparsity pattern is a dense rows x cols
+    matrix (CasADi writes {nrow, ncol, colind[ncol + 1], rows}, or {nrow, ncol, 1} for a
+    dense one; colind[0] is 0 in the long form).  For the hand-written C to check the sizes
+    of the generated functions it calls."""
+    return "\n".join([
+        "static inline int dense(const casadi_int* sp, int64_t rows, int64_t cols)",
+        "{",
+        "  return sp != 0 && sp[0] == rows && sp[1] == cols && (sp[2] == 1 || sp[2 + cols] == rows * cols);",
+        "}"])
 
 
 def c_tick() -> str:
@@ -224,6 +239,19 @@ def stop_on_interrupt(interrupted):
     return PROGRESS(lambda done: 1 if interrupted() else 0)
 
 
+def call(f, values: dict, cls, fields: tuple[Field, ...], progress_every: int):
+    """Fill ``cls`` from ``values`` (:func:`fill`) with a progress callback that stops the
+    loop on Ctrl-C (:func:`interruptible`) and call ``f`` with it: (status, wall seconds).
+    Ctrl-C raises ``KeyboardInterrupt`` here once the loop has stopped."""
+    import time
+    w0 = time.perf_counter()
+    with interruptible() as interrupted:
+        tick = stop_on_interrupt(interrupted)
+        args = fill(dict(values, progress=tick, progress_every=progress_every), cls, fields)
+        st = Status(f(ctypes.byref(args)))
+    return st, time.perf_counter() - w0
+
+
 def struct_entry(library, name: str, cls):
     """The exported C function ``int name(const cls*)`` of a loaded ``library``."""
     f = library.symbol(name)
@@ -267,6 +295,6 @@ def fill(values: dict, cls=RunArgs, fields: tuple[Field, ...] = RUN_ARGS):
 
 
 __all__ = ["Status", "PROGRESS", "RUN_ARGS", "RunArgs", "ADJ_ARGS", "AdjArgs", "TAN_ARGS", "TanArgs", "fill", "struct_entry", "interruptible",
-           "stop_on_interrupt",
-           "c_struct", "c_status", "c_tick", "STRUCT", "ADJ_STRUCT", "TAN_STRUCT", "INFO_SIZE", "EXT_COLUMNS", "PEAKS",
+           "stop_on_interrupt", "call", "PROGRESS_FIELDS",
+           "c_struct", "c_status", "c_tick", "c_dense", "STRUCT", "ADJ_STRUCT", "TAN_STRUCT", "INFO_SIZE", "EXT_COLUMNS", "PEAKS",
            "BOUND_SIZE"]

@@ -29,20 +29,13 @@
 #include "symtrain_loop.h"
 
 
-/* a dense column of n entries.  CasADi sparsity: {nrow, ncol, colind[ncol + 1], rows},
- * or {nrow, ncol, 1} for a dense matrix (colind[0] is 0 in the long form) */
-static int dense_column(const casadi_int* sp, int64_t n)
-{
-  return sp != 0 && sp[0] == n && sp[1] == 1 && (sp[2] == 1 || sp[3] == n);
-}
-
 static int args_ok(const symtrain_run_args* a)
 {
   if (!a || !a->S0 || !a->P0 || !a->S_out || !a->Y || !a->T || !a->ext || !a->info) return 0;
-  if (!dense_column(STEP_SPARSITY_IN(STEP_IN_S), a->nS) || !dense_column(STEP_SPARSITY_OUT(STEP_OUT_S_next), a->nS)
-      || !dense_column(STEP_SPARSITY_IN(STEP_IN_P), a->nP) || !dense_column(OUTPUT_SPARSITY_IN(OUTPUT_IN_S), a->nS)
-      || !dense_column(OUTPUT_SPARSITY_IN(OUTPUT_IN_P), a->nP)
-      || !dense_column(OUTPUT_SPARSITY_OUT(OUTPUT_OUT_y), a->nY))
+  if (!dense(STEP_SPARSITY_IN(STEP_IN_S), a->nS, 1) || !dense(STEP_SPARSITY_OUT(STEP_OUT_S_next), a->nS, 1)
+      || !dense(STEP_SPARSITY_IN(STEP_IN_P), a->nP, 1) || !dense(OUTPUT_SPARSITY_IN(OUTPUT_IN_S), a->nS, 1)
+      || !dense(OUTPUT_SPARSITY_IN(OUTPUT_IN_P), a->nP, 1)
+      || !dense(OUTPUT_SPARSITY_OUT(OUTPUT_OUT_y), a->nY, 1))
     return 0;
   const casadi_int* spF = STEP_SPARSITY_OUT(STEP_OUT_F);
   if (!spF || spF[0] != a->nC || spF[1] != 1) return 0;

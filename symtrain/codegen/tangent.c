@@ -30,13 +30,6 @@ typedef struct {
   int64_t k, c;         /* step and coupler of the max */
 } peak;
 
-/* CasADi's generated sparsity: (rows, cols, 1) for a dense matrix, else the column offsets
- * (the first is 0) and the row indices */
-static int dense(const casadi_int* sp, int64_t rows, int64_t cols)
-{
-  return sp != 0 && sp[0] == rows && sp[1] == cols && (sp[2] == 1 || sp[2 + cols] == rows * cols);
-}
-
 /* one coupler force f = s F and its derivatives df[j * stride] into the peak p */
 static void add(peak* p, double f, const double* df, int64_t stride, double s, int64_t nd, double sc,
                 int64_t k, int64_t c)

@@ -8,8 +8,6 @@ direction.  The number of directions is part of the generated code.
 """
 from __future__ import annotations
 
-import ctypes
-import time
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -47,7 +45,7 @@ def tangent_header(prefix: str, functions: dict) -> str:
              "#ifndef SYMTRAIN_TANGENT_H", "#define SYMTRAIN_TANGENT_H", "#include <stdint.h>",
              entry.c_status(), entry.c_flush_denormals(), entry.c_tick(),
              entry.c_struct(entry.TAN_STRUCT, entry.TAN_ARGS)]
-    lines += function_macros(prefix, functions, ("step_jvp",))
+    lines += function_macros(prefix, functions, ("step_jvp",)) + [entry.c_dense()]
     lines += [f"#define TANGENT {prefix}tangent", f"int TANGENT(const {entry.TAN_STRUCT}* a);", "#endif", ""]
     return "\n".join(lines)
 
@@ -98,16 +96,11 @@ class TangentSweep:
         dS0, dP = (np.ascontiguousarray(np.broadcast_to(x, (nd, m)), float) for x, m in ((dS0, nS), (dP, nP)))
         buf = {"S_out": np.zeros(nS), "dS_out": np.zeros((nd, nS)), "peaks": np.zeros(len(PEAKS)),
                "d_peaks": np.zeros((len(PEAKS), nd)), "where": np.zeros(4, np.int64)}
-        w0 = time.perf_counter()
-        with entry.interruptible() as interrupted:      # Ctrl-C stops the sweep within PROGRESS_EVERY steps
-            tick = entry.stop_on_interrupt(interrupted)
-            args = entry.fill(dict(nS=nS, nP=nP, nC=f.size1_out("F"), nd=nd, S0=np.ascontiguousarray(S0, float),
-                                   P0=np.ascontiguousarray(P, float), dS0=dS0, dP=dP, t0=t0, h=h, nsteps=nsteps,
-                                   delay=delay, rho=rho, F_ref=F_ref, progress=tick,
-                                   progress_every=PROGRESS_EVERY, **buf),
-                              entry.TanArgs, entry.TAN_ARGS)
-            st = Status(self._f(ctypes.byref(args)))
-        wall = time.perf_counter() - w0
+        st, wall = entry.call(self._f, dict(nS=nS, nP=nP, nC=f.size1_out("F"), nd=nd,
+                                            S0=np.ascontiguousarray(S0, float), P0=np.ascontiguousarray(P, float),
+                                            dS0=dS0, dP=dP, t0=t0, h=h, nsteps=nsteps, delay=delay, rho=rho,
+                                            F_ref=F_ref, **buf),
+                              entry.TanArgs, entry.TAN_ARGS, PROGRESS_EVERY)   # Ctrl-C stops the sweep
         if st is not Status.OK:
             raise RuntimeError(f"tangent sweep returned {st.name}")
         wh = buf["where"]

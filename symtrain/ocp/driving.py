@@ -408,17 +408,18 @@ def rim_energy(dt, F_dem, v_l, recovery: float = 1.0) -> dict:
     sample), ``F_dem`` and ``v_l`` (samples x locomotives) [N, m/s].  ``traction`` [J] (the
     positive power), ``braking`` [J] (the ED brake's, as a positive number) and ``energy`` =
     traction - ``recovery`` x braking."""
-    P = np.asarray(F_dem, dtype=float) * np.asarray(v_l, dtype=float)
-    dt = np.asarray(dt, dtype=float).reshape(-1, *([1] * (P.ndim - 1))) if np.ndim(dt) else float(dt)
+    P = np.asarray(F_dem, dtype=float) * np.asarray(v_l, dtype=float)      # (samples, locomotives)
+    dt = np.asarray(dt, dtype=float)
+    dt = dt[:, None] if dt.ndim else dt
     trac, brk = float(np.sum(np.maximum(P, 0.0) * dt)), float(np.sum(np.maximum(-P, 0.0) * dt))
     return {"traction": trac, "braking": brk, "energy": trac - recovery * brk}
 
 
-def play_commands(train, catalogue, step: float, ul) -> dict:
+def play_commands(train, catalogue, step: float, ul, recovery: float = 1.0) -> dict:
     """Locomotive commands ``ul`` (locomotives x (steps + 1): one column per step, then the
     end) through the compiled stepping library, no radio delay: per step the coupler
     forces [N], the lead's position [m] and speed [m/s]; the energy at the rims [J]
-    (:func:`rim_energy`: ``energy`` with all the ED brake's energy returned,
+    (:func:`rim_energy`: ``energy`` with ``recovery`` of the ED brake's energy returned,
     ``energy_traction``, ``energy_braking``)."""
     from symtrain.codegen.stepper import Stepper
     from symtrain.simulation.simulator import stepper_of
@@ -439,7 +440,8 @@ def play_commands(train, catalogue, step: float, ul) -> dict:
     nC = ob["F"].size
     F, x, v = Y[:, :nC], Y[:, nC], Y[:, nC + 1]
     v_l, F_dem = Y[:, nC + 2:nC + 2 + len(locos)], Y[:, nC + 2 + len(locos):]
-    E = rim_energy(step, F_dem[:-1], v_l[:-1]) if model.nL else {"traction": 0.0, "braking": 0.0, "energy": 0.0}
+    E = (rim_energy(step, F_dem[:-1], v_l[:-1], recovery) if model.nL
+         else {"traction": 0.0, "braking": 0.0, "energy": 0.0})
     return {"F": F, "x_lead": x, "v_lead": v, "energy": E["energy"], "energy_traction": E["traction"],
             "energy_braking": E["braking"]}
 

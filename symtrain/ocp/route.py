@@ -713,8 +713,7 @@ def playback_route(prob: RouteProblem, t_knots, U, G, air=None) -> dict:
         train = route_train(prob, t_knots[:-1], np.asarray(air) * prob.catalogue.brake["full_service_reduction"])
     else:
         train = route_train(prob)
-    out = play_commands(train, prob.catalogue, prob.step, G @ Ut)
-    out["energy"] = out["energy_traction"] - prob.recovery * out["energy_braking"]
+    out = play_commands(train, prob.catalogue, prob.step, G @ Ut, prob.recovery)
     return dict(out, t=t, u=Ut)
 
 

@@ -181,36 +181,40 @@ class Tangents:
     wall: float                # seconds of the sweep
     setup: float = 0.0         # seconds: building (or loading) the compiled sweep
 
-    def units(self) -> dict:
-        return {k: TANGENT_OUTPUTS[k][0] for k in self.values}
 
-
-def _direction(name: str, model, train, catalogue, names: list, P) -> np.ndarray:
-    """The parameter direction of ``name`` (a row of dP): a unit runtime entry, or the
+def _directions(wrt, model, train, catalogue, names: list, P) -> np.ndarray:
+    """The parameter directions of ``wrt`` (rows of dP): a unit runtime entry, or the
     packing code's derivative with respect to a vehicle's payload [per kg]."""
     import difflib
     vehicles = [v.name for v in train.vehicles]
-    if name.startswith("payload:"):
-        veh = name.split(":", 1)[1]
-        if veh not in vehicles:
-            close = difflib.get_close_matches(veh, vehicles, 3)
-            raise ValueError(f"parameter {name!r}: no vehicle {veh!r}" + (f"; did you mean {', '.join(close)}?" if close
-                                                                    else f" (vehicles: {vehicles[0]} ... {vehicles[-1]})"))
-        i = vehicles.index(veh)
-        if train.vehicles[i].is_loco:
-            raise ValueError(f"parameter {name!r}: {veh} is a locomotive, it carries no payload")
-        pay = ca.SX.sym("pay", model.N)
-        col = ca.Function("col", [pay], [ca.jacobian(payload_map(train, catalogue, model)(pay, P), pay)[:, i]])
-        return np.array(col([v.payload for v in train.vehicles])).ravel()
     labels = [f"{b}.{e}[{k}]" for b, e, k in names]
-    if name not in labels:
-        close = difflib.get_close_matches(name, labels, 3)
-        raise ValueError(f"parameter {name!r}: not a runtime parameter"
-                         + (f"; did you mean {', '.join(close)}?" if close else
-                            " (payload:<vehicle> or <block>.<entry>[<instance>], e.g. " + labels[0] + ")"))
-    d = np.zeros(model.params.size)
-    d[labels.index(name)] = 1.0
-    return d
+    dP = np.zeros((len(wrt), model.params.size))
+    payload_rows = {}
+    for j, name in enumerate(wrt):
+        if name.startswith("payload:"):
+            veh = name.split(":", 1)[1]
+            if veh not in vehicles:
+                close = difflib.get_close_matches(veh, vehicles, 3)
+                raise ValueError(f"parameter {name!r}: no vehicle {veh!r}" + (
+                    f"; did you mean {', '.join(close)}?" if close else f" (vehicles: {vehicles[0]} ... {vehicles[-1]})"))
+            i = vehicles.index(veh)
+            if train.vehicles[i].is_loco:
+                raise ValueError(f"parameter {name!r}: {veh} is a locomotive, it carries no payload")
+            payload_rows[j] = i
+        elif name in labels:
+            dP[j, labels.index(name)] = 1.0
+        else:
+            close = difflib.get_close_matches(name, labels, 3)
+            raise ValueError(f"parameter {name!r}: not a runtime parameter"
+                             + (f"; did you mean {', '.join(close)}?" if close else
+                                " (payload:<vehicle> or <block>.<entry>[<instance>], e.g. " + labels[0] + ")"))
+    if payload_rows:        # dP/dpayload of the packing code, once for all the payloads named
+        pay = ca.SX.sym("pay", model.N)
+        jac = ca.Function("dP_dpay", [pay], [ca.jacobian(payload_map(train, catalogue, model)(pay, P), pay)])
+        J = np.array(jac([v.payload for v in train.vehicles]))
+        for j, i in payload_rows.items():
+            dP[j] = J[:, i]
+    return dP
 
 
 def tangents(train, catalogue, wrt, rho: float = 200.0, F_ref: float = 1e5,
@@ -232,7 +236,7 @@ def tangents(train, catalogue, wrt, rho: float = 200.0, F_ref: float = 1e5,
     t_setup = time.perf_counter()
     tr, model, S0, P, h, n, delay = _setup(train, catalogue, duration)
     names = parameter_names(model, tr)
-    dP = np.array([_direction(w, model, tr, catalogue, names, P) for w in wrt])
+    dP = _directions(wrt, model, tr, catalogue, names, P)
     sweep = TangentSweep(TangentSpec(model.step, len(wrt), link=model.links))
     setup = time.perf_counter() - t_setup
     r = sweep.run(S0, P, 0.0, dP, 0.0, h, n, delay, rho, F_ref)
