@@ -213,71 +213,129 @@ def cmd_export(args) -> int:
     return 0
 
 
-def _sensitivity_forward(args, train, cat) -> int:
-    """``sensitivity --wrt``: every run output and its derivatives with respect to the named
-    parameters, by forward mode."""
-    import json
+def _sensitivity_method(args):
+    """The method and intervals of ``symtrain sensitivity``, checked before anything runs."""
+    import math
 
-    from symtrain.ocp.sensitivity import TANGENT_OUTPUTS, tangents
+    from symtrain.input.units import UnitError, parse_quantity
+    from symtrain.ocp.sensitivity import Method
     try:
-        tg = tangents(train, cat, args.wrt, rho=args.rho)
+        scale = parse_quantity(args.scale, "mass")
+    except UnitError as err:
+        raise InputError("--scale", "", f"{err} (e.g. \"100 kg\")") from None
+    if not (math.isfinite(scale) and scale > 0):
+        raise InputError("--scale", "", f"need a payload interval > 0 kg, got {args.scale!r}")
+    if not (math.isfinite(args.rel_scale) and 0 < args.rel_scale < 1):
+        raise InputError("--rel-scale", "", f"need a share of the value in (0, 1), got {args.rel_scale!r}")
+    if args.rho is not None and not (math.isfinite(args.rho) and args.rho > 0):
+        raise InputError("--rho", "", f"need a finite sharpness > 0, got {args.rho!r}")
+    if args.out:
+        from symtrain.core.files import check_replaceable
+        check_replaceable(args.out)
+    return Method(args.method), scale
+
+
+def _sensitivity_forward(args, train, cat, method, scale) -> int:
+    """``sensitivity --wrt``: every run output and its derivatives with respect to the named
+    parameters."""
+    from symtrain.ocp.sensitivity import TANGENT_OUTPUTS, Method, Response, tangents
+    try:
+        tg = tangents(train, cat, args.wrt, method, scale=scale, rel_scale=args.rel_scale, rho=args.rho)
     except ValueError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
-    payload = {w: w.startswith("payload:") for w in tg.wrt}
-    per = {w: "kg" if payload[w] else "unit of the runtime entry (SI)" for w in tg.wrt}
-    lines = [f"{train.name}: run outputs (smooth model) and their derivatives, forward mode over {len(tg.wrt)} "
-             f"parameter(s): {tg.wall:.2f} s (+ {tg.setup:.2f} s set-up)"]
+        raise InputError(train.source, "--wrt", str(err)) from None
+    data = tg.summary()
+    payload, per = {w: w.startswith("payload:") for w in tg.wrt}, data["per"]
+    what = {Method.SCALE: "the simulator's response averaged over each interval (runs of the exact laws)",
+            Method.LOCAL: "the exact map at the point (forward mode)",
+            Method.SMOOTH: "the SMOOTH model (forward mode; not the simulator's values)"}[tg.method]
+    lines = [f"{train.name}: run outputs and their derivatives, {tg.method.value}: {what}; "
+             f"{tg.wall:.2f} s (+ {tg.setup:.2f} s set-up)"]
     for j, w in enumerate(tg.wrt):
-        lines.append(f"  d / d {w}  (per {per[w]})")
+        iv = ""
+        if tg.method is Method.SCALE:
+            lo, hi = tg.intervals[j]
+            iv = f", over -{lo:.4g} .. +{hi:.4g}"
+        lines.append(f"  d / d {w}  (per {per[w]}{iv})")
         for k, val in tg.values.items():
             unit = TANGENT_OUTPUTS[k][0]
-            lines.append(f"    {k:<24}{val:>14.6g} {unit:<4} {tg.derivatives[k][j]:>+14.6g} {unit} per "
-                         f"{'kg' if payload[w] else 'unit'}")
+            row = f"    {k:<24}{val:>14.6g} {unit:<4} {tg.derivatives[k][j]:>+14.6g} {unit} per {'kg' if payload[w] else 'unit'}"
+            if tg.method is Method.SCALE:
+                r = tg.response[k][j]
+                m, p = tg.one_sided[k][j]
+                row += f"  {r.value}" + (f" (one-sided {m:+.4g} / {p:+.4g})" if r is not Response.ONE_SIDED else "")
+                row += f"  local {tg.local[k][j]:+.4g}"
+            lines.append(row)
     for k, (t, c) in tg.where.items():
         lines.append(f"  {k.replace('_', ' ')} at t = {t:.3f} s, coupler {c}")
     lines.append("  the train stands at the end: distance = stopping distance" if tg.at_rest
                  else "  the train is still moving at the end: distance is not a stopping distance")
-    data = {"train": train.name, "wrt": tg.wrt, "per": per, "at_rest": tg.at_rest,
-            "outputs": {k: {"value": tg.values[k], "unit": TANGENT_OUTPUTS[k][0], "doc": TANGENT_OUTPUTS[k][1],
-                            "derivatives": [float(x) for x in tg.derivatives[k]]} for k in tg.values},
-            "where": {k: {"t_s": t, "coupler": c} for k, (t, c) in tg.where.items()}}
     if args.out:
-        out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "tangents.json").write_text(json.dumps(data, indent=1))
-        lines.append(f"  values in {out / 'tangents.json'}")
+        tg.save(args.out)
+        lines.append(f"  values in {Path(args.out) / 'tangents.json'}")
     _emit(args, "\n".join(lines), data)
     return 0
 
 
 def cmd_sensitivity(args) -> int:
-    lines = []
     import numpy as np
 
     from symtrain.input.config import DEFAULT_TRAIN, load
-    from symtrain.ocp.sensitivity import sensitivity
+    from symtrain.model import model_for, pack
+    from symtrain.ocp.sensitivity import RUGGED, Method, Response, sensitivity, smooth_train
+    method, scale = _sensitivity_method(args)
     train, cat = load(Path(args.train) if args.train else DEFAULT_TRAIN)
     if args.wrt:
-        return _sensitivity_forward(args, train, cat)
+        return _sensitivity_forward(args, train, cat, method, scale)
+    bar = None
+    if sys.stderr.isatty() and not args.json and method is Method.SCALE:
+        from tqdm import tqdm
+        bar = tqdm(desc=f"{train.name}: probes", unit="run", leave=False)
+
+    def progress(done, total):
+        bar.total = total
+        bar.update(done - bar.n)
     try:
-        s = sensitivity(train, cat, args.quantity, rho=args.rho)
+        s = sensitivity(train, cat, args.quantity, method, scale=scale, rho=args.rho,
+                        progress=progress if bar is not None else None)
     except ValueError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
+        raise InputError(train.source, "", str(err)) from None
+    finally:
+        if bar is not None:
+            bar.close()
     q = args.quantity.replace("_", " ")
-    lines.append(f"{train.name}: smooth {q} {s.value / 1e3:.2f} kN (exact {s.exact / 1e3:.2f} kN, smooth - exact "
-          f"<= {s.gap_bound / 1e3:.2f} kN), smooth model; adjoint {s.wall:.2f} s (+ {s.setup:.2f} s set-up)")
+    if method is Method.SMOOTH:
+        lines = [f"{train.name}: SMOOTH model (for optimisation; not the simulator's values): smooth {q} "
+                 f"{s.value / 1e3:.2f} kN (its exact max {s.exact / 1e3:.2f} kN, smooth - exact <= "
+                 f"{s.gap_bound / 1e3:.2f} kN); adjoint {s.wall:.2f} s (+ {s.setup:.2f} s set-up)"]
+    elif method is Method.LOCAL:
+        lines = [f"{train.name}: {q} {s.value / 1e3:.2f} kN (the simulator's); derivatives of the exact map at the "
+                 f"point (adjoint, {s.wall:.2f} s + {s.setup:.2f} s set-up): rugged at the scale of a few kg, "
+                 f"see --method scale"]
+    else:
+        lines = [f"{train.name}: {q} {s.value / 1e3:.2f} kN (the simulator's); d/d(payload) over +-{s.scale:g} kg: "
+                 f"the response averaged over the interval, {s.simulations:.0f} runs of the exact laws "
+                 f"({s.wall:.1f} s + {s.setup:.1f} s set-up)"]
     wag = [i for i, v in enumerate(train.vehicles) if not v.is_loco]
     order = sorted(wag, key=lambda i: -abs(s.dJ_dpayload[i]))[:args.top]
     lines.append(f"  largest d({q})/d(payload), kN per tonne:")
     for i in order:
-        lines.append(f"    {s.vehicles[i]:<12} {s.dJ_dpayload[i]:+10.4f}")   # N/kg == kN/t
-    lines.append("  largest runtime parameters by relative effect d J / d ln(p) [kN]:")
-    from symtrain.model import model_for, pack
-    from symtrain.ocp.sensitivity import smooth_train
-    st = smooth_train(train)
+        row = f"    {s.vehicles[i]:<12} {s.dJ_dpayload[i]:+10.4f}"     # N/kg == kN/t
+        if method is Method.SCALE:
+            m, p = s.one_sided[i]
+            row += f"  {s.response[i].value:<9} one-sided {m:+.4f} / {p:+.4f}  local {s.local_dpayload[i]:+.4f}"
+        lines.append(row)
+    if method is Method.SCALE:
+        rugged = [s.vehicles[i] for i in wag if s.response[i] is Response.RUGGED]
+        one = [s.vehicles[i] for i in wag if s.response[i] is Response.ONE_SIDED]
+        lines.append(f"  rugged at +-{s.scale:g} kg (one-sided differences disagree by more than {2 * RUGGED:.0%}; the "
+                     f"value is "
+                     f"the interval's mean slope, not a local one): " + (", ".join(rugged) if rugged else "none"))
+        if one:
+            lines.append("  one-sided (empty or full wagon): " + ", ".join(one))
+    st = smooth_train(train) if method is Method.SMOOTH else train
     P = pack(model_for(st.structure()), st, cat)[1]
+    lines.append("  largest runtime parameters by relative effect d J / d ln(p) [kN] ("
+                 + ("smooth model" if method is Method.SMOOTH else "local: the exact map at the point") + "):")
     # component parameters only (geometry, placement and tables are not physical knobs here)
     comp = np.array([b in ("veh", "loco", "driver") or b.startswith("cp_") for b, _, _ in s.names])
     rel = np.where(comp, s.dJ_dP * P, 0.0)
@@ -285,27 +343,9 @@ def cmd_sensitivity(args) -> int:
         b, e, inst = s.names[j]
         lines.append(f"    {b}.{e} [{inst}]".ljust(44) + f"{rel[j] / 1e3:+10.3f}")
     if args.out:
-        out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
-        import json
-
-        from symtrain.simulation.plots import _pyplot
-        plt = _pyplot()
-        fig, ax = plt.subplots(figsize=(9, 3.5))
-        ax.bar(range(len(s.vehicles)), s.dJ_dpayload, color=["0.6" if v.is_loco else "C0" for v in train.vehicles])
-        ax.set_xlabel("vehicle (head = 0)")
-        ax.set_ylabel(f"d {q} / d payload [N/kg]")
-        ax.grid(alpha=0.3)
-        fig.tight_layout()
-        fig.savefig(out / f"sensitivity_{args.quantity}.png", dpi=120)
-        plt.close(fig)
-        (out / f"sensitivity_{args.quantity}.json").write_text(json.dumps({
-            "quantity": args.quantity, "smooth_N": s.value, "exact_N": s.exact, "gap_bound_N": s.gap_bound,
-            "vehicles": s.vehicles, "dJ_dpayload_N_per_kg": s.dJ_dpayload.tolist()}, indent=1))
-        lines.append(f"  plot and values in {out}")
-    _emit(args, "\n".join(lines), {"train": train.name, "quantity": args.quantity, "smooth_N": s.value, "exact_N": s.exact,
-                      "gap_bound_N": s.gap_bound, "vehicles": s.vehicles,
-                      "dJ_dpayload_N_per_kg": [float(x) for x in s.dJ_dpayload]})
+        s.save(args.out)
+        lines.append(f"  plot and values in {args.out}")
+    _emit(args, "\n".join(lines), s.summary())
     return 0
 
 
@@ -720,11 +760,19 @@ def main(argv=None) -> int:
                     help="run: whole-manoeuvre C bundle; lib: stepping library (real-time/HiL) with an "
                          "example host; fmu: FMI 2.0 co-simulation FMU")
     ex.set_defaults(fn=cmd_export)
-    se = sub.add_parser("sensitivity", help="gradients of the peak coupler force (adjoint, smooth model); "
-                                             "--wrt: of every run output (forward mode)")
+    se = sub.add_parser("sensitivity", help="derivatives of the peak coupler force with respect to every payload "
+                                             "(of the simulator's response over +- --scale); --wrt: of every run "
+                                             "output with respect to a few parameters")
     se.add_argument("train", nargs="?", help="YAML train file (default: the reference train)")
     se.add_argument("--quantity", choices=("max_tension", "max_compression"), default="max_tension")
-    se.add_argument("--rho", type=float, default=200.0, help="log-sum-exp sharpness (on F / 100 kN)")
+    se.add_argument("--method", choices=("scale", "local", "smooth"), default="scale",
+                    help="scale (default): the simulator's response averaged over +- --scale (2 runs per "
+                         "parameter); local: the exact map at the point (adjoint / forward mode; rugged); "
+                         "smooth: the smooth model (optimisation)")
+    se.add_argument("--scale", default="100 kg", help="payload interval half-width for --method scale")
+    se.add_argument("--rel-scale", type=float, default=0.01,
+                    help="the same for a runtime entry named in --wrt, as a share of its value")
+    se.add_argument("--rho", type=float, default=None, help="smooth: log-sum-exp sharpness (on F / 100 kN; 200)")
     se.add_argument("--top", type=_positive, default=8)
     se.add_argument("--out", help="folder for the plot and the values (JSON)")
     se.add_argument("--wrt", nargs="+", metavar="NAME",

@@ -1,12 +1,15 @@
-"""Sensitivities by the compiled adjoint: against central differences on the smooth model,
-for payloads (through the packing code) and raw runtime parameters."""
+"""Sensitivities: the default (scale) derivative against runs of the simulator; the local
+derivative of the exact map (adjoint and forward mode) against each other and, where the
+exact laws are smooth, against the scale derivative as the scale shrinks; the smooth
+model's adjoint against central differences of the smooth model, for payloads (through
+the packing code) and raw runtime parameters."""
 import numpy as np
 import pytest
 
 from symtrain import Simulator
 from symtrain.codegen.adjoint import Adjoint, AdjointSpec
 from symtrain.model import model_for, pack
-from symtrain.ocp.sensitivity import sensitivity, smooth_peak, smooth_train
+from symtrain.ocp.sensitivity import Method, Response, sensitivity, smooth_peak, smooth_train
 
 from conftest import requires_cc
 from factories import build, train_dict
@@ -24,10 +27,107 @@ def train(manoeuvre=None, duration="8 s"):
     return build(d)
 
 
+def peaks(res):
+    return {"max_tension": res.max_tension.max(), "max_compression": res.max_compression.max()}
+
+
+@pytest.mark.parametrize("quantity", ["max_tension", "max_compression"])
+def test_the_default_derivative_is_the_simulators_response_over_the_scale(quantity):
+    """The default answer: the peak is the simulator's (exact laws), and each payload's
+    derivative is the simulator's response averaged over +- 100 kg, i.e. (f(p + h) -
+    f(p - h)) / 2h of independent runs, with the one-sided differences beside it."""
+    tr, cat = train()
+    s = sensitivity(tr, cat, quantity)
+    assert s.method is Method.SCALE and s.scale == 100.0
+    sim = Simulator(tr, cat)
+    f0 = peaks(sim.run())[quantity]
+    assert s.value == f0
+    pay = np.array([v.payload for v in tr.vehicles])
+    for k in (1, 5, 8):
+        f = {}
+        for d in (-100.0, 100.0):
+            p = pay.copy()
+            p[k] += d
+            f[d] = peaks(sim.run(train=tr.with_payloads(p)))[quantity]
+        assert s.dJ_dpayload[k] == pytest.approx((f[100.0] - f[-100.0]) / 200.0, rel=1e-9, abs=1e-12)
+        assert s.one_sided[k] == pytest.approx([(f0 - f[-100.0]) / 100.0, (f[100.0] - f0) / 100.0], rel=1e-9)
+        spread = abs(s.one_sided[k][1] - s.one_sided[k][0])
+        assert (s.response[k] is Response.RUGGED) == (spread > 0.2 * abs(s.dJ_dpayload[k]))
+    assert all(s.dJ_dpayload[i] == 0 and s.response[i] is None for i in tr.locos)
+    assert s.simulations == 1 + 2 * 8
+
+
+def linear_train():
+    """Linear couplings without slack, a moving start: the exact laws are smooth along the
+    run, so the simulator's response is smooth in the payloads."""
+    d = train_dict([{"type": "E402B", "role": "lead"}, {"type": "Sgmmns", "payload": "70 %", "count": 3},
+                    {"type": "Sgmmns", "payload": "20 %", "count": 3}],
+                   manoeuvre={"kind": "custom", "initial_speed": "10 m/s", "profile": [
+                       {"t": "0 s", "command": 0}, {"t": "1 s", "command": 0.8}, {"t": "4 s", "command": 0.8},
+                       {"t": "5 s", "command": -0.5}]},
+                   simulation={"step": "5 ms", "duration": "8 s", "output_step": "5 ms"}, coupler="lin",
+                   coupler_types={"lin": {"base": "linear", "params": {
+                       "stiffness": "20 MN/m", "damping": "100 kN.s/m", "slack": "0 mm", "breaking_load": "1 MN"}}})
+    return build(d)
+
+
+def test_scale_derivative_converges_to_the_exact_maps_derivative_where_the_response_is_smooth():
+    """Where the exact laws are smooth along the run the three answers agree: the scale
+    derivative tends to the local one (adjoint of the exact map) as the interval shrinks,
+    forward mode gives the same local derivative, and nothing is flagged."""
+    from symtrain.ocp.sensitivity import tangents
+    tr, cat = linear_train()
+    for q in ("max_tension", "max_compression"):
+        loc = sensitivity(tr, cat, q, Method.LOCAL)
+        big, small = sensitivity(tr, cat, q, scale=300.0), sensitivity(tr, cat, q, scale=10.0)
+        assert big.value == small.value == loc.value
+        wag = [i for i, v in enumerate(tr.vehicles) if not v.is_loco]
+        ref = np.max(np.abs(loc.dJ_dpayload))
+        err = lambda s: np.max(np.abs(s.dJ_dpayload[wag] - loc.dJ_dpayload[wag])) / ref   # noqa: E731
+        assert err(small) < 1e-3 and err(small) < err(big)
+        assert all(small.response[i] is Response.SMOOTH for i in wag)
+        assert small.local_dpayload == pytest.approx(loc.dJ_dpayload, rel=1e-12)
+    tg = tangents(tr, cat, ["payload:wagon002", "payload:wagon005"], Method.LOCAL)
+    loc = sensitivity(tr, cat, "max_tension", Method.LOCAL)
+    assert tg.derivatives["max_tension"] == pytest.approx(loc.dJ_dpayload[[2, 5]], rel=1e-6)
+
+
+def test_a_jump_in_the_response_is_flagged_not_reported_as_a_slope():
+    """The verdict on the one-sided differences: a response with a jump inside the
+    interval is rugged (its central difference is the interval's mean slope), a straight
+    one is smooth, an empty wagon's interval is one-sided."""
+    from symtrain.ocp.sensitivity import Probe, _differences
+    pr = Probe("payload:w", 1000.0, 100.0, 100.0, vehicle=1)
+    line = lambda p: {"max_tension": 0.13 * p}                          # noqa: E731
+    jump = lambda p: {"max_tension": 0.13 * p - (5.0 if p > 1040 else 0.0)}   # noqa: E731
+    d = _differences(line(1000), line(900), line(1100), pr)
+    assert d.response("max_tension") is Response.SMOOTH and d.central["max_tension"] == pytest.approx(0.13)
+    d = _differences(jump(1000), jump(900), jump(1100), pr)
+    assert d.response("max_tension") is Response.RUGGED and d.central["max_tension"] == pytest.approx(0.105)
+    empty = Probe("payload:w", 0.0, 0.0, 100.0, vehicle=1)
+    d = _differences(line(0), None, line(100), empty)
+    assert d.response("max_tension") is Response.ONE_SIDED and d.central["max_tension"] == pytest.approx(0.13)
+
+
+@pytest.mark.parametrize("manoeuvre", [None, {"kind": "start", "acceleration": "0.1 m/s2"}])
+def test_payload_map_packs_what_pack_packs(manoeuvre):
+    """The packing code traced with a symbolic payload (gradients, FMU parameters) gives the
+    runtime vector :func:`pack` gives for the same payloads, with a command profile (its
+    column is the command, not scaled with the mass) and with the PID driver."""
+    from symtrain.model.pack import payload_map
+    tr, cat = train(manoeuvre)
+    model = model_for(tr.structure())
+    P0 = pack(model, tr, cat)[1]
+    pay = np.array([v.payload for v in tr.vehicles])
+    pay[[2, 6]] += (900.0, -4000.0)
+    want = pack(model, tr.with_payloads(pay), cat)[1]
+    assert np.array(payload_map(tr, cat, model)(pay, P0)).ravel() == pytest.approx(want, rel=1e-12, abs=1e-12)
+
+
 @pytest.mark.parametrize("quantity", ["max_tension", "max_compression"])
 def test_payload_gradient_matches_central_differences(quantity):
     tr, cat = train()
-    s = sensitivity(tr, cat, quantity)
+    s = sensitivity(tr, cat, quantity, Method.SMOOTH)
     # the smooth max sits between the exact max and its bound, and the exact max is the
     # simulator's (smooth model, every step)
     res = Simulator(smooth_train(tr), cat).run()
@@ -52,7 +152,7 @@ def test_raw_parameter_gradient_matches_central_differences():
     vector (steps chosen where the differences are neither truncation- nor
     round-off-dominated)."""
     tr, cat = train()
-    s = sensitivity(tr, cat)
+    s = sensitivity(tr, cat, method=Method.SMOOTH)
     st = smooth_train(tr)
     model = model_for(st.structure())
     S0, P = pack(model, st, cat)
@@ -74,7 +174,7 @@ def test_raw_parameter_gradient_matches_central_differences():
 def test_gradient_through_the_pid_driver():
     """With the PID start manoeuvre the driver's saturation switch is smooth too."""
     tr, cat = train({"kind": "start", "acceleration": "0.1 m/s2"}, duration="6 s")
-    s = sensitivity(tr, cat)
+    s = sensitivity(tr, cat, method=Method.SMOOTH)
     pay = np.array([v.payload for v in tr.vehicles])
     k = 3
     d = 0.1      # kg: the smooth switches are narrow, so the difference step is small
@@ -179,7 +279,7 @@ def test_forward_mode_matches_central_differences_and_the_adjoint():
     from symtrain.ocp.sensitivity import TANGENT_OUTPUTS, tangents
     tr, cat = braking_train()
     k_s = "cp_uic_screw.k_s[wagon002-wagon003]"
-    tg = tangents(tr, cat, ["payload:wagon003", k_s])
+    tg = tangents(tr, cat, ["payload:wagon003", k_s], Method.SMOOTH)
     assert set(tg.values) == set(TANGENT_OUTPUTS) and tg.at_rest
     assert tg.values["distance"] > 50 and abs(tg.values["final_speed"]) < 1e-6
     pay = np.array([v.payload for v in tr.vehicles])
@@ -187,8 +287,8 @@ def test_forward_mode_matches_central_differences_and_the_adjoint():
     up, down = pay.copy(), pay.copy()
     up[3] += d
     down[3] -= d
-    a = tangents(tr.with_payloads(up), cat, ["payload:wagon003"]).values
-    b = tangents(tr.with_payloads(down), cat, ["payload:wagon003"]).values
+    a = tangents(tr.with_payloads(up), cat, ["payload:wagon003"], Method.SMOOTH).values
+    b = tangents(tr.with_payloads(down), cat, ["payload:wagon003"], Method.SMOOTH).values
     for k in ("max_tension", "max_compression", "smooth_max_tension", "smooth_max_compression", "distance"):
         fd = (a[k] - b[k]) / (2 * d)
         assert tg.derivatives[k][0] == pytest.approx(fd, rel=1e-3), k
@@ -196,7 +296,7 @@ def test_forward_mode_matches_central_differences_and_the_adjoint():
     # the raw stiffness: central differences through the same sweep
     from symtrain.codegen.tangent import TangentSpec, TangentSweep
     from symtrain.ocp.sensitivity import _setup, parameter_names
-    st, model, S0, P, h, n, delay = _setup(tr, cat, None)
+    st, model, S0, P, h, n, delay = _setup(tr, cat, None, method=Method.SMOOTH)
     j = [f"{b_}.{e}[{i}]" for b_, e, i in parameter_names(model, st)].index(k_s)
     sweep = TangentSweep(TangentSpec(model.step, 1, link=model.links))
     eps = 1e-5 * P[j]          # truncation and round-off balance here (1e-4: 2e-3 off, 1e-6: 7e-3)
@@ -208,7 +308,7 @@ def test_forward_mode_matches_central_differences_and_the_adjoint():
         assert tg.derivatives[k][1] == pytest.approx((rp.peaks[k] - rm.peaks[k]) / (2 * eps), rel=2e-3), k
     # the smooth peaks are the adjoint's J: the same derivatives by the other mode
     for q in ("max_tension", "max_compression"):
-        s = sensitivity(tr, cat, q)
+        s = sensitivity(tr, cat, q, Method.SMOOTH)
         assert tg.values[f"smooth_{q}"] == pytest.approx(s.value, rel=1e-12)
         assert tg.derivatives[f"smooth_{q}"][0] == pytest.approx(s.dJ_dpayload[3], rel=1e-7)
         assert tg.derivatives[f"smooth_{q}"][1] == pytest.approx(s.dJ_dP[j], rel=1e-7)
@@ -243,12 +343,24 @@ def test_sensitivity_wrt_command(tmp_path):
     assert p.returncode == 0, p.stderr
     rep = json.loads(p.stdout)
     assert rep["wrt"] == ["payload:wagon002", "cp_uic_screw.k_s[wagon002-wagon003]"] and rep["at_rest"]
+    assert rep["method"] == "scale" and rep["intervals"][0] == [100.0, 100.0]
+    assert all(r in ("smooth", "rugged", "one-sided") for o in rep["outputs"].values() for r in o["response"])
     assert rep["outputs"]["distance"]["unit"] == "m" and rep["outputs"]["max_tension"]["unit"] == "N"
     assert all(len(o["derivatives"]) == 2 for o in rep["outputs"].values())
     assert rep["outputs"]["distance"]["derivatives"][0] > 0          # a heavier wagon stops later
     assert json.loads((tmp_path / "o" / "tangents.json").read_text()) == rep
     p = subprocess.run(cmd + ["--wrt", "payload:wagon02"], capture_output=True, text=True)
     assert p.returncode == 2 and p.stderr.count("\n") == 1 and "did you mean wagon002" in p.stderr
+    # a folder symtrain did not write is refused before anything runs, and left alone
+    (tmp_path / "mine").mkdir()
+    (tmp_path / "mine" / "tangents.json").write_text("my notes")
+    for extra in (["--wrt", "payload:wagon002"], []):
+        p = subprocess.run(cmd + extra + ["--out", str(tmp_path / "mine")], capture_output=True, text=True)
+        assert p.returncode == 2 and "not written by symtrain" in p.stderr, p.stderr
+    assert (tmp_path / "mine" / "tangents.json").read_text() == "my notes"
+    for bad in (["--scale", "-1 kg"], ["--scale", "3 m"], ["--rho", "nan"], ["--rel-scale", "2"]):
+        p = subprocess.run(cmd + bad, capture_output=True, text=True)
+        assert p.returncode == 2 and p.stderr.count("\n") == 1 and bad[0] in p.stderr, (bad, p.stderr)
 
 
 def test_ctrl_c_stops_a_long_sweep():

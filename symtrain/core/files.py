@@ -17,16 +17,23 @@ class NotOurs(FileExistsError):
     """The target exists and was not written by symtrain: it is left alone."""
 
 
+def check_replaceable(folder) -> Path:
+    """``folder`` as a Path if symtrain may write it (absent, or written by symtrain);
+    else :class:`NotOurs` (checked before a long computation as well as at the write)."""
+    folder = Path(folder)
+    if folder.exists() and not (folder.is_dir() and (folder / MARKER).is_file()):
+        raise NotOurs(f"{folder} exists and was not written by symtrain; not replacing it "
+                      "(choose another output folder or remove it yourself)")
+    return folder
+
+
 @contextmanager
 def replaced_folder(folder):
     """Yield a private temporary folder beside ``folder``; when the block succeeds it
     replaces ``folder`` in one rename (an old ``folder`` is moved aside first and then
     removed).  On failure the temporary folder is removed and ``folder`` is untouched.
     An existing ``folder`` without symtrain's marker (or a file) raises :class:`NotOurs`."""
-    folder = Path(folder)
-    if folder.exists() and not (folder.is_dir() and (folder / MARKER).is_file()):
-        raise NotOurs(f"{folder} exists and was not written by symtrain; not replacing it "
-                      "(choose another output folder or remove it yourself)")
+    folder = check_replaceable(folder)
     folder.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.tmp-", dir=folder.parent))
     try:

@@ -195,8 +195,9 @@ def payload_map(train: Train, cat: Catalogue, model: Model):
 
     The payload-dependent entries are recomputed by the same packing code as :func:`pack`
     (:meth:`Vehicle.pack` and, with the coupled brake, :meth:`Distributor.pack`, traced
-    with a symbolic payload), plus the driver's mass scaling (its gain ``scale`` and the
-    feed-forward column of the profile, both proportional to the train's equivalent mass).
+    with a symbolic payload), plus the driver's mass scaling (its gain ``scale`` and, in
+    speed-tracking mode, the feed-forward column of the profile, both proportional to the
+    train's equivalent mass; with a command profile that column is the command, unscaled).
     Used for FMU parameters and for gradients with respect to the payloads.  Locomotive
     entries do not depend on the payload.
     """
@@ -233,7 +234,7 @@ def payload_map(train: Train, cat: Catalogue, model: Model):
     scale = ca.sum1(ca.vertcat(*m_eq)) / F_max
     entries[i_sc] = scale
     cap = model.structure.tables.profile
-    for j in range(cap):
+    for j in range(cap if train.manoeuvre.pid else 0):   # else the column is the command itself (profile_table)
         i = blk["profile"].offset + 2 * cap + j
         entries[i] = ca.if_else(scale_base != 0, Pb[i] * scale / scale_base, Pb[i])
     return ca.Function("params", [pay, Pb], [ca.vertcat(*entries)], ["payload", "P_base"], ["P"])

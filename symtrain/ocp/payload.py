@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from symtrain.ocp.sensitivity import PayloadGradient
+from symtrain.ocp.sensitivity import Method, PayloadGradient
 
 
 @dataclass
@@ -38,7 +38,7 @@ def optimise_payloads(train, catalogue, quantity: str = "max_tension", rho: floa
 
     from symtrain.simulation.simulator import Simulator
     t0 = time.perf_counter()
-    grad = PayloadGradient(train, catalogue, quantity, rho, F_ref)
+    grad = PayloadGradient(train, catalogue, quantity, rho, F_ref, method=Method.SMOOTH)
     N = grad.model.N
     wag = np.array([not v.is_loco for v in grad.train.vehicles])
     cap = np.array([0.0 if v.is_loco else v.type.params["capacity"] for v in grad.train.vehicles])

@@ -1,25 +1,48 @@
-"""Sensitivities of a run's in-train force peaks, by the adjoint of the compiled step.
+"""Sensitivities of a run's outputs (coupler-force peaks, final speed, distance) to its
+parameters: of **the simulator the user runs**, at a stated scale.
 
-The quantity is a smooth maximum (log-sum-exp) of the coupler forces over all couplers
-and all steps of the train file's manoeuvre,
+Three methods (:class:`Method`), each answering a stated question:
 
-.. math:: J = F_{max} + \\frac{F_{ref}}{\\rho} \\log \\sum_k \\sum_c e^{\\rho (s F_{kc} - F_{max}) / F_{ref}}
+* ``scale`` (the default) - the derivative of the simulator's response averaged over the
+  parameter interval :math:`[p - h_-, p + h_+]` (``scale``: 100 kg for payloads):
 
-(s = +1 for tension, -1 for compression), which lies between the exact maximum and the
-exact maximum plus :math:`F_{ref} \\log(n) / \\rho`; both are reported.  Its gradient with
-respect to **every** runtime parameter (masses, resistances, brake data, coupler
-stiffnesses and damping, tables, ...) and to the initial state comes from one forward run
-and one reverse sweep in C (:mod:`symtrain.codegen.adjoint`), whatever their number; the
-gradient with respect to each vehicle's payload follows by the chain rule through the
-packing code (:func:`symtrain.model.pack.payload_map`).
+  .. math:: D = \\frac{d}{dp} \\frac{1}{h_- + h_+} \\int_{p-h_-}^{p+h_+} f = \\frac{f(p + h_+) - f(p - h_-)}{h_- + h_+}
 
-Gradients need the smooth model: the train is rebuilt with every law smooth
-(``simulation.smoothing``), as in optimal control.  The radio delay (a whole number of
-steps) and the locomotive positions (a 0/1 selection) are not differentiable here.
+  exactly, whatever ``f`` does inside (jumps included), computed from runs of the same
+  compiled simulator with the exact laws (:class:`~symtrain.simulation.simulator.Simulator`,
+  what ``symtrain run`` runs): two runs per parameter.  The one-sided differences
+  :math:`D_- = (f(p) - f(p-h_-))/h_-` and :math:`D_+ = (f(p+h_+) - f(p))/h_+` come with it;
+  where they differ by more than ``2 RUGGED |D|`` the response is *rugged at that scale*
+  (:class:`Response`) and the report says so instead of printing a confident number.
+* ``local`` - the derivative of the exact discrete map at the point (the compiled adjoint or
+  tangent sweep over the exact laws; CasADi differentiates the non-smooth laws almost
+  everywhere), the peak seeded at its argmax.  Cheap (the adjoint: every runtime parameter
+  in about 4 simulations) but it misses the response's jumps: the exact laws' Heaviside
+  switches (draw-gear friction, contact) make the peak a piecewise-smooth function of the
+  parameters with small jumps where an event moves by a time step (on the reference train
+  about 1 N every few kg of payload), so it is rugged at the scale of a few kg and off by up
+  to ~25 % against the simulator's response at 100 kg (``benchmarks/bench_sensitivity.py``).
+* ``smooth`` - the derivative of the smooth variant of every law
+  (``simulation.smoothing``) with the log-sum-exp maximum
+
+  .. math:: J = F_{max} + \\frac{F_{ref}}{\\rho} \\log \\sum_k \\sum_c e^{\\rho (s F_{kc} - F_{max}) / F_{ref}}
+
+  (s = +1 tension, -1 compression; :math:`F_{max} \\le J \\le F_{max} + F_{ref} \\log(n) / \\rho`):
+  a *different model*, smooth for optimisation (:mod:`symtrain.ocp.payload`); its peak and its
+  derivatives are not the simulator's (30-50 % off on some wagons of the reference train).
+
+The adjoint (:mod:`symtrain.codegen.adjoint`) gives the ``local``/``smooth`` gradient with
+respect to **every** runtime parameter (masses, resistances, brake data, coupler stiffnesses
+and damping, tables, ...) in one forward run and one reverse sweep; the gradient with
+respect to each vehicle's payload follows by the chain rule through the packing code
+(:func:`symtrain.model.pack.payload_map`).  The radio delay (a whole number of steps) and
+the locomotive positions (a 0/1 selection) are not differentiable here.
 """
 from __future__ import annotations
 
 import dataclasses
+import enum
+import time
 from dataclasses import dataclass
 
 import casadi as ca
@@ -36,25 +59,26 @@ from symtrain.model.pack import payload_map
 QUANTITIES = {"max_tension": 1.0, "max_compression": -1.0}
 
 
-@dataclass
-class Sensitivity:
-    """A smooth force peak and its gradients (SI: N, and N per unit of each parameter)."""
+class Method(str, enum.Enum):
+    """Which derivative (module docstring)."""
+    SCALE = "scale"     # of the simulator's response averaged over +- the scale (runs of the exact laws)
+    LOCAL = "local"     # of the exact discrete map at the point (adjoint / tangent of the exact laws)
+    SMOOTH = "smooth"   # of the smooth variant of every law (optimisation)
 
-    quantity: str
-    value: float                 # the smooth maximum J [N]
-    exact: float                 # the exact maximum over the same steps [N]
-    gap_bound: float             # J - exact <= gap_bound [N]
-    dJ_dpayload: np.ndarray      # [N/kg] per vehicle (0 for locomotives)
-    dJ_dP: np.ndarray            # [N per unit] per runtime parameter
-    names: list                  # (block, entry, instance) per runtime parameter
-    vehicles: list
-    wall: float                  # seconds: forward run + reverse sweep + chain rule
-    setup: float = 0.0           # seconds: building (or loading) the compiled sweep, the maps
 
-    def largest(self, n: int = 10) -> list[tuple[str, float]]:
-        """The ``n`` runtime parameters with the largest |dJ/dP * P| (relative effect)."""
-        rows = [(f"{b}.{e}[{i}]", g) for (b, e, i), g in zip(self.names, self.dJ_dP) if g != 0.0]
-        return sorted(rows, key=lambda r: -abs(r[1]))[:n]
+class Response(str, enum.Enum):
+    """How the simulator's response looks at the scale of a ``scale`` derivative."""
+    SMOOTH = "smooth"         # the one-sided differences agree within 2 RUGGED |D|
+    RUGGED = "rugged"         # they do not: the derivative at this scale is not a local slope
+    ONE_SIDED = "one-sided"   # the parameter sits at a bound (an empty or full wagon): one side only
+
+
+DEFAULT_SCALE = 100.0    # [kg] half-width of the payload interval of a scale derivative
+DEFAULT_REL_SCALE = 0.01  # the same for a runtime entry, relative to its value
+RUGGED = 0.1             # |D+ - D-| / 2 beyond this share of |D|: rugged at that scale
+PEAK_RHO = 1e9           # log-sum-exp sharpness of the local (exact) peak: the argmax alone
+                         # (weights exp(-1e4 per N) below the maximum)
+SMOOTH_RHO = 200.0       # of the smooth maximum (on F / F_ref)
 
 
 def smooth_train(train):
@@ -85,12 +109,12 @@ def parameter_names(model, train) -> list:
     return out
 
 
-def _setup(train, catalogue, duration, payload=None):
-    """The smooth train, its model, (S0, P) (with ``payload`` if given), step, steps and the
-    radio delay in steps — shared by the gradient and the plain peak."""
+def _setup(train, catalogue, duration, payload=None, method: Method = Method.LOCAL):
+    """The train (smooth for :attr:`Method.SMOOTH`), its model, (S0, P) (with ``payload``
+    if given), step, steps and the radio delay in steps."""
     if train.brake.model.fed:
         raise ValueError("sensitivities need the brake inside the step: use brake.model empirical or coupled")
-    tr = smooth_train(train)
+    tr = smooth_train(train) if Method(method) is Method.SMOOTH else train
     model = model_for(tr.structure())
     S0, P = pack(model, tr, catalogue)
     if payload is not None:
@@ -100,18 +124,27 @@ def _setup(train, catalogue, duration, payload=None):
     return tr, model, S0, P, h, n, delay_steps(tr, h)
 
 
-class PayloadGradient:
-    """The smooth peak ``quantity`` of ``train``'s manoeuvre and its gradients, for any
-    payloads: one compiled adjoint and one packing map, set up once (the smooth model)."""
+def _rho(method: Method, rho: float | None) -> float:
+    return rho if rho is not None else (SMOOTH_RHO if Method(method) is Method.SMOOTH else PEAK_RHO)
 
-    def __init__(self, train, catalogue, quantity: str = "max_tension", rho: float = 200.0,
-                 F_ref: float = 1e5, duration: float | None = None):
+
+class PayloadGradient:
+    """The peak ``quantity`` of ``train``'s manoeuvre and its gradients for any payloads,
+    by the adjoint: one compiled sweep and one packing map, set up once.  ``method``:
+    :attr:`Method.LOCAL` (the exact laws, the peak at its argmax) or :attr:`Method.SMOOTH`
+    (the smooth laws and the log-sum-exp maximum with ``rho``, for optimisation)."""
+
+    def __init__(self, train, catalogue, quantity: str = "max_tension", rho: float | None = None,
+                 F_ref: float = 1e5, duration: float | None = None, method: Method = Method.LOCAL):
         if quantity not in QUANTITIES:
             raise ValueError(f"quantity must be one of {', '.join(QUANTITIES)}")
+        if Method(method) is Method.SCALE:
+            raise ValueError("the adjoint gives the local or the smooth gradient; the scale derivative is sensitivity()")
         if not train.couplers:
             raise ValueError(f"{train.source}: a train of one vehicle has no coupler force to differentiate")
-        self.quantity, self.rho, self.F_ref = quantity, rho, F_ref
-        self.train, self.model, self.S0, self.P0, self.h, self.n, self.delay = _setup(train, catalogue, duration)
+        self.method, self.quantity, self.rho, self.F_ref = Method(method), quantity, _rho(method, rho), F_ref
+        self.train, self.model, self.S0, self.P0, self.h, self.n, self.delay = _setup(
+            train, catalogue, duration, method=self.method)
         self.adj = Adjoint(AdjointSpec(self.model.step, link=self.model.links))
         self.pmap = payload_map(self.train, catalogue, self.model)
         pay, Pb, v = (ca.SX.sym("pay", self.model.N), ca.SX.sym("Pb", self.model.params.size),
@@ -133,30 +166,244 @@ class PayloadGradient:
         return g, dP, np.array(self.vjp(payload, P, dP)).ravel()
 
 
-def sensitivity(train, catalogue, quantity: str = "max_tension", rho: float = 200.0, F_ref: float = 1e5,
-                duration: float | None = None) -> Sensitivity:
-    """Gradient of the smooth max tension (or compression) of ``train``'s manoeuvre."""
-    import time
+# ---------------------------------------------------------------------------------------
+# scale derivatives: runs of the simulator the user runs
+
+# the outputs of a run that are differentiated: name -> (unit, what)
+RUN_OUTPUTS = {
+    "max_tension": ("N", "largest coupler tension over couplers and steps"),
+    "max_compression": ("N", "largest coupler compression, as a magnitude"),
+    "final_speed": ("m/s", "speed of the head at the end of the run"),
+    "distance": ("m", "distance run by the head; the stopping distance when the train stands at the end"),
+}
+
+
+def run_outputs(res) -> dict:
+    """:data:`RUN_OUTPUTS` of a simulator :class:`~symtrain.simulation.results.Result` [SI]."""
+    x, v = res["x"], res["v"]
+    return {"max_tension": float(res.max_tension.max()), "max_compression": float(res.max_compression.max()),
+            "final_speed": float(v[-1, 0]), "distance": float(x[-1, 0] - x[0, 0])}
+
+
+@dataclass(frozen=True)
+class Probe:
+    """One parameter's interval ``[value - lo, value + hi]`` for a scale derivative: the
+    vehicle index of a payload (``vehicle``) or the index of a runtime entry (``entry``)."""
+    name: str
+    value: float
+    lo: float
+    hi: float
+    vehicle: int | None = None
+    entry: int | None = None
+
+
+@dataclass
+class ScaleDerivative:
+    """The scale derivative of every run output along one parameter (SI per the
+    parameter's unit), with the one-sided differences and the verdict per output."""
+    probe: Probe
+    central: dict          # output -> (f(p + hi) - f(p - lo)) / (lo + hi)
+    minus: dict            # output -> (f(p) - f(p - lo)) / lo   (nan when lo = 0)
+    plus: dict             # output -> (f(p + hi) - f(p)) / hi   (nan when hi = 0)
+
+    def response(self, output: str) -> Response:
+        lo, hi = self.minus[output], self.plus[output]
+        if not (np.isfinite(lo) and np.isfinite(hi)):
+            return Response.ONE_SIDED
+        return Response.RUGGED if abs(hi - lo) > 2 * RUGGED * abs(self.central[output]) else Response.SMOOTH
+
+    def spread(self, output: str) -> float:
+        """Half the difference of the one-sided derivatives (an error estimate; nan one-sided)."""
+        return 0.5 * abs(self.plus[output] - self.minus[output])
+
+
+def _differences(f0: dict, fm: dict | None, fp: dict | None, pr: Probe) -> ScaleDerivative:
+    lo, hi = (fm if pr.lo > 0 else f0), (fp if pr.hi > 0 else f0)
+    cen = {k: (hi[k] - lo[k]) / (pr.lo + pr.hi) for k in f0}
+    minus = {k: (f0[k] - fm[k]) / pr.lo if pr.lo > 0 else np.nan for k in f0}
+    plus = {k: (fp[k] - f0[k]) / pr.hi if pr.hi > 0 else np.nan for k in f0}
+    return ScaleDerivative(pr, cen, minus, plus)
+
+
+def scale_derivatives(train, catalogue, probes, simulator=None, progress=None) -> tuple[dict, list]:
+    """The run outputs of ``train`` (the simulator's: exact laws) and their scale
+    derivatives along each :class:`Probe`: two runs of the same compiled kernel per probe
+    (one where the interval is one-sided).  ``progress(done, total)`` after each run."""
+    from symtrain.simulation.simulator import Simulator
+    sim = simulator or Simulator(train, catalogue)
+    pay0 = [v.payload for v in train.vehicles]
+    total, done = 1 + sum((p.lo > 0) + (p.hi > 0) for p in probes), [0]
+
+    def outputs(pr=None, d=0.0):
+        if pr is None:
+            res = sim.run(train=train)
+        elif pr.vehicle is not None:
+            pay = list(pay0)
+            pay[pr.vehicle] = pr.value + d
+            res = sim.run(train=train.with_payloads(pay))
+        else:
+            dP = np.zeros(sim.model.params.size)
+            dP[pr.entry] = d
+            res = sim.run(train=train, dP=dP)
+        done[0] += 1
+        if progress:
+            progress(done[0], total)
+        return run_outputs(res)
+
+    f0 = outputs()
+    out = [_differences(f0, outputs(pr, -pr.lo) if pr.lo > 0 else None, outputs(pr, pr.hi) if pr.hi > 0 else None, pr)
+           for pr in probes]
+    return f0, out
+
+
+def payload_probe(train, i: int, scale: float) -> Probe:
+    """Vehicle ``i``'s payload interval: +- ``scale`` [kg] within 0 .. capacity."""
+    v = train.vehicles[i]
+    cap = v.type.params["capacity"]
+    return Probe(f"payload:{v.name}", v.payload, min(scale, v.payload), min(scale, max(cap - v.payload, 0.0)), vehicle=i)
+
+
+@dataclass
+class Sensitivity:
+    """A force peak of ``train``'s manoeuvre and its derivative with respect to every
+    vehicle's payload by ``method`` (SI: N, N/kg), and the local derivative with respect to
+    every runtime parameter (``dJ_dP``; the smooth model's for :attr:`Method.SMOOTH`)."""
+
+    quantity: str
+    method: Method
+    value: float                 # the peak [N]: the simulator's (scale, local) or the smooth maximum J (smooth)
+    dJ_dpayload: np.ndarray      # [N/kg] per vehicle (0 for locomotives), by ``method``
+    dJ_dP: np.ndarray            # [N per unit] per runtime parameter, by the adjoint (local or smooth)
+    names: list                  # (block, entry, instance) per runtime parameter
+    vehicles: list
+    wall: float                  # seconds: the runs and the sweep
+    setup: float = 0.0           # seconds: building (or loading) the compiled kernels, the maps
+    scale: float = 0.0           # [kg] half-width of the payload intervals (scale)
+    one_sided: np.ndarray | None = None     # (vehicles, 2): D-, D+ [N/kg] (scale; nan at a bound)
+    response: list | None = None            # per vehicle: Response (scale; None for locomotives)
+    local_dpayload: np.ndarray | None = None  # [N/kg] the exact map's derivative at the point (scale, local)
+    exact: float = float("nan")  # smooth: the exact max over the smooth run [N]
+    gap_bound: float = 0.0       # smooth: J - exact <= gap_bound [N]
+    simulations: float = 0.0     # cost in simulations of the same run (scale: runs; + the sweep)
+    train: str = ""              # the train's name
+
+    def largest(self, n: int = 10) -> list[tuple[str, float]]:
+        """The ``n`` runtime parameters with the largest |dJ/dP| (local or smooth)."""
+        rows = [(f"{b}.{e}[{i}]", g) for (b, e, i), g in zip(self.names, self.dJ_dP) if g != 0.0]
+        return sorted(rows, key=lambda r: -abs(r[1]))[:n]
+
+    def summary(self) -> dict:
+        """JSON-ready: the peak, the method and scale, every vehicle's derivative [N/kg] with
+        its one-sided differences and verdict."""
+        rows = []
+        for i, name in enumerate(self.vehicles):
+            r = {"vehicle": name, "dJ_dpayload_N_per_kg": float(self.dJ_dpayload[i])}
+            if self.one_sided is not None:
+                r["one_sided_N_per_kg"] = [None if not np.isfinite(x) else float(x) for x in self.one_sided[i]]
+                r["response"] = None if self.response[i] is None else self.response[i].value
+            if self.local_dpayload is not None:
+                r["local_N_per_kg"] = float(self.local_dpayload[i])
+            rows.append(r)
+        d = {"train": self.train, "quantity": self.quantity, "method": self.method.value, "value_N": self.value,
+             "scale_kg": self.scale, "simulations": self.simulations, "vehicles": rows}
+        if self.method is Method.SMOOTH:
+            d.update(exact_N=self.exact, gap_bound_N=self.gap_bound)
+        return d
+
+    def plot(self, path, is_loco=None):
+        """Bar chart of the derivative per vehicle (head = 0) [N/kg]: with the scale method
+        the one-sided differences as a range, rugged vehicles hatched, the local derivative
+        as dots."""
+        from symtrain.simulation.plots import _pyplot
+        plt = _pyplot()
+        n = len(self.vehicles)
+        fig, ax = plt.subplots(figsize=(9, 3.8))
+        rugged = [r is Response.RUGGED for r in (self.response or [None] * n)]
+        ax.bar(range(n), self.dJ_dpayload, color=["C3" if r else "C0" for r in rugged],
+               label=f"{self.method.value}" + (f" (+-{self.scale:g} kg)" if self.method is Method.SCALE else ""))
+        if self.one_sided is not None:
+            lo, hi = np.nanmin(self.one_sided, axis=1), np.nanmax(self.one_sided, axis=1)
+            ok = np.isfinite(lo)
+            ax.vlines(np.arange(n)[ok], lo[ok], hi[ok], color="k", lw=1, label="one-sided differences")
+        if self.local_dpayload is not None and self.method is Method.SCALE:
+            ax.plot(range(n), self.local_dpayload, "k.", ms=3, label="local (exact map at the point)")
+        ax.set_xlabel("vehicle (head = 0); red: rugged at this scale")
+        ax.set_ylabel(f"d {self.quantity.replace('_', ' ')} / d payload [N/kg]")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        fig.savefig(path, dpi=120)
+        plt.close(fig)
+
+    def save(self, folder, plots: bool = True):
+        """``sensitivity_<quantity>.json`` (:meth:`summary`) and the plot, written as a whole
+        into ``folder`` (:func:`symtrain.core.files.replaced_folder`); returns the folder."""
+        import json
+        from pathlib import Path
+
+        from symtrain.core.files import replaced_folder
+        with replaced_folder(folder) as tmp:
+            (tmp / f"sensitivity_{self.quantity}.json").write_text(json.dumps(self.summary(), indent=1))
+            if plots:
+                self.plot(tmp / f"sensitivity_{self.quantity}.png")
+        return Path(folder)
+
+
+def sensitivity(train, catalogue, quantity: str = "max_tension", method: Method = Method.SCALE,
+                scale: float = DEFAULT_SCALE, rho: float | None = None, F_ref: float = 1e5,
+                duration: float | None = None, progress=None) -> Sensitivity:
+    """The peak ``quantity`` of ``train``'s manoeuvre and its derivative with respect to
+    every payload by ``method`` (module docstring); ``scale`` [kg]: the payload intervals'
+    half-width for :attr:`Method.SCALE`.  Every method also gives the adjoint's gradient
+    with respect to every runtime parameter (the exact map's, or the smooth model's)."""
+    method = Method(method)
+    if quantity not in QUANTITIES:
+        raise ValueError(f"quantity must be one of {', '.join(QUANTITIES)}")
+    if method is Method.SCALE and not (np.isfinite(scale) and scale > 0):
+        raise ValueError(f"scale: need a payload interval > 0 kg, got {scale!r}")
+    if duration is not None and duration != train.simulation.duration and method is Method.SCALE:
+        train = dataclasses.replace(train, simulation=dataclasses.replace(train.simulation, duration=duration))
     t_setup = time.perf_counter()
-    pg = PayloadGradient(train, catalogue, quantity, rho, F_ref, duration)
+    pg = PayloadGradient(train, catalogue, quantity, rho, F_ref, duration,
+                         Method.SMOOTH if method is Method.SMOOTH else Method.LOCAL)
     setup = time.perf_counter() - t_setup
     w0 = time.perf_counter()
     g, dP, dpay = pg()
     wall = time.perf_counter() - w0
-    tr, model = pg.train, pg.model
-    return Sensitivity(quantity, g.J, g.max, F_ref * np.log(pg.n * model.nC) / rho, dpay, dP,
-                       parameter_names(model, tr), [veh.name for veh in tr.vehicles], wall, setup)
+    names, vehicles = parameter_names(pg.model, pg.train), [veh.name for veh in pg.train.vehicles]
+    if method is Method.SMOOTH:
+        return Sensitivity(quantity, method, g.J, dpay, dP, names, vehicles, wall, setup, exact=g.max,
+                           gap_bound=F_ref * np.log(pg.n * pg.model.nC) / pg.rho, train=train.name)
+    if method is Method.LOCAL:
+        return Sensitivity(quantity, method, g.max, dpay, dP, names, vehicles, wall, setup, local_dpayload=dpay,
+                           train=train.name)
+    from symtrain.simulation.simulator import Simulator
+    t1 = time.perf_counter()
+    sim = Simulator(train, catalogue)
+    setup += time.perf_counter() - t1
+    wag = [i for i, v in enumerate(train.vehicles) if not v.is_loco]
+    w1 = time.perf_counter()
+    f0, ders = scale_derivatives(train, catalogue, [payload_probe(train, i, scale) for i in wag], sim, progress)
+    wall += time.perf_counter() - w1
+    D, one = np.zeros(len(vehicles)), np.full((len(vehicles), 2), np.nan)
+    resp = [None] * len(vehicles)
+    for i, d in zip(wag, ders):
+        D[i], one[i] = d.central[quantity], (d.minus[quantity], d.plus[quantity])
+        resp[i] = d.response(quantity)
+    runs = 1 + sum((d.probe.lo > 0) + (d.probe.hi > 0) for d in ders)
+    return Sensitivity(quantity, method, f0[quantity], D, dP, names, vehicles, wall, setup, scale, one, resp, dpay,
+                       simulations=runs, train=train.name)
 
 
-def smooth_peak(train, catalogue, quantity: str = "max_tension", rho: float = 200.0, F_ref: float = 1e5,
+def smooth_peak(train, catalogue, quantity: str = "max_tension", rho: float = SMOOTH_RHO, F_ref: float = 1e5,
                 payload=None, duration: float | None = None) -> float:
-    """The same smooth maximum J for given payloads (for finite-difference checks)."""
-    tr, model, S0, P, h, n, delay = _setup(train, catalogue, duration, payload)
+    """The smooth model's smooth maximum J for given payloads (finite-difference checks)."""
+    tr, model, S0, P, h, n, delay = _setup(train, catalogue, duration, payload, Method.SMOOTH)
     return Adjoint(AdjointSpec(model.step, link=model.links)).gradient(
         S0, P, 0.0, h, n, delay, QUANTITIES[quantity], rho, F_ref, backward=False).J
 
 
-# the outputs of the tangent sweep: name -> (unit, what)
+# the outputs of the tangent sweep: name -> (unit, what); the smooth maxima only for Method.SMOOTH
 TANGENT_OUTPUTS = {
     "max_tension": ("N", "largest coupler tension over couplers and steps (derivative at the argmax)"),
     "max_compression": ("N", "largest coupler compression, as a magnitude (derivative at the argmax)"),
@@ -169,17 +416,53 @@ TANGENT_OUTPUTS = {
 
 @dataclass
 class Tangents:
-    """Run outputs of the smooth model and their derivatives with respect to a few
-    parameters, by forward mode (:mod:`symtrain.codegen.tangent`)."""
+    """Run outputs and their derivatives with respect to a few parameters by ``method``:
+    the scale derivative from runs of the simulator, or forward mode
+    (:mod:`symtrain.codegen.tangent`) of the exact (local) or the smooth laws."""
 
     wrt: list                  # the parameters, as named ("payload:<vehicle>" or "<block>.<entry>[<instance>]")
-    values: dict               # output -> value [SI, TANGENT_OUTPUTS]
-    derivatives: dict          # output -> [d output / d parameter for each of wrt]; per kg for payloads,
-                               # per SI unit of the runtime entry otherwise
+    values: dict               # output -> value [SI, TANGENT_OUTPUTS]: the simulator's (scale, local)
+    derivatives: dict          # output -> [d output / d parameter for each of wrt] by ``method``; per kg for
+                               # payloads, per SI unit of the runtime entry otherwise
     at_rest: bool              # every vehicle below STANDSTILL at the end ("distance" is the stopping distance)
     where: dict                # output -> (time [s], coupler name) of the exact peaks
-    wall: float                # seconds of the sweep
-    setup: float = 0.0         # seconds: building (or loading) the compiled sweep
+    wall: float                # seconds: the runs and the sweep
+    setup: float = 0.0         # seconds: building (or loading) the compiled kernels
+    method: Method = Method.LOCAL
+    intervals: list = None     # scale: (lo, hi) per parameter: the derivative over [p - lo, p + hi]
+    one_sided: dict = None     # scale: output -> [(D-, D+) per parameter] (nan at a bound)
+    response: dict = None      # scale: output -> [Response per parameter]
+    local: dict = None         # scale: output -> the exact map's derivatives at the point (forward mode)
+    train: str = ""            # the train's name
+
+    def summary(self) -> dict:
+        """JSON-ready, with every output's unit."""
+        outs = {}
+        for k, val in self.values.items():
+            o = {"value": val, "unit": TANGENT_OUTPUTS[k][0], "doc": TANGENT_OUTPUTS[k][1],
+                 "derivatives": [float(x) for x in self.derivatives[k]]}
+            if self.method is Method.SCALE:
+                o["one_sided"] = [[None if not np.isfinite(x) else float(x) for x in pair] for pair in self.one_sided[k]]
+                o["response"] = [r.value for r in self.response[k]]
+                o["local"] = [float(x) for x in self.local[k]]
+            outs[k] = o
+        per = {w: "kg" if w.startswith("payload:") else "unit of the runtime entry (SI)" for w in self.wrt}
+        d = {"train": self.train, "wrt": self.wrt, "per": per, "method": self.method.value, "at_rest": self.at_rest,
+             "outputs": outs,
+             "where": {k: {"t_s": t, "coupler": c} for k, (t, c) in self.where.items()}}
+        if self.method is Method.SCALE:
+            d["intervals"] = [list(map(float, iv)) for iv in self.intervals]
+        return d
+
+    def save(self, folder):
+        """``tangents.json`` (:meth:`summary`) written as a whole into ``folder``."""
+        import json
+        from pathlib import Path
+
+        from symtrain.core.files import replaced_folder
+        with replaced_folder(folder) as tmp:
+            (tmp / "tangents.json").write_text(json.dumps(self.summary(), indent=1))
+        return Path(folder)
 
 
 def _directions(wrt, model, train, catalogue, names: list, P) -> np.ndarray:
@@ -217,37 +500,84 @@ def _directions(wrt, model, train, catalogue, names: list, P) -> np.ndarray:
     return dP
 
 
-def tangents(train, catalogue, wrt, rho: float = 200.0, F_ref: float = 1e5,
-             duration: float | None = None) -> Tangents:
-    """Every output of :data:`TANGENT_OUTPUTS` of ``train``'s manoeuvre (smooth model) and
-    its derivatives with respect to each parameter of ``wrt``, in one forward-mode run
-    (its cost grows with the number of parameters; for many, the adjoint)."""
-    import time
-    wrt = list(wrt)
-    if not wrt:
-        raise ValueError("name at least one parameter to differentiate with respect to")
-    if len(wrt) > limits.MAX_TANGENT_DIRECTIONS:
-        raise ValueError(f"{len(wrt)} parameters: forward mode takes at most {limits.MAX_TANGENT_DIRECTIONS} "
-                         f"at once (its code grows with them); for many parameters of one output, the adjoint")
-    if len(set(wrt)) != len(wrt):
-        raise ValueError("a parameter is named twice")
-    if not train.couplers:
-        raise ValueError(f"{train.source}: a train of one vehicle has no coupler force to differentiate")
+def _forward(train, catalogue, wrt, method: Method, rho, F_ref, duration):
+    """Forward mode over the exact (LOCAL) or smooth laws: (values, derivatives, at_rest,
+    where, wall, setup, P, names) with :data:`TANGENT_OUTPUTS`."""
     t_setup = time.perf_counter()
-    tr, model, S0, P, h, n, delay = _setup(train, catalogue, duration)
+    tr, model, S0, P, h, n, delay = _setup(train, catalogue, duration, method=method)
     names = parameter_names(model, tr)
     dP = _directions(wrt, model, tr, catalogue, names, P)
     sweep = TangentSweep(TangentSpec(model.step, len(wrt), link=model.links))
     setup = time.perf_counter() - t_setup
-    r = sweep.run(S0, P, 0.0, dP, 0.0, h, n, delay, rho, F_ref)
+    r = sweep.run(S0, P, 0.0, dP, 0.0, h, n, delay, _rho(method, rho), F_ref)
     x, v = model.states.blocks["x"].slice(), model.states.blocks["v"].slice()
     values = {k: float(r.peaks[k]) for k in r.peaks}
     deriv = {k: np.array(r.d_peaks[k]) for k in r.peaks}
     values["final_speed"], deriv["final_speed"] = float(r.S[v][0]), r.dS[:, v][:, 0].copy()
     values["distance"], deriv["distance"] = float(r.S[x][0] - S0[x][0]), r.dS[:, x][:, 0].copy()
     where = {k: (step * h, tr.coupler_names[c]) for k, (step, c) in r.where.items()}   # F of step k: at its start
-    return Tangents(wrt, values, deriv, bool(np.all(np.abs(r.S[v]) < STANDSTILL)), where, r.wall, setup)
+    if method is not Method.SMOOTH:          # the seeds are the argmax: the "smooth" maxima are the peaks
+        for k in ("smooth_max_tension", "smooth_max_compression"):
+            values.pop(k), deriv.pop(k)
+    return values, deriv, bool(np.all(np.abs(r.S[v]) < STANDSTILL)), where, r.wall, setup, P, names
 
 
-__all__ = ["Sensitivity", "PayloadGradient", "Tangents", "sensitivity", "smooth_peak", "tangents", "QUANTITIES",
-           "TANGENT_OUTPUTS"]
+def tangents(train, catalogue, wrt, method: Method = Method.SCALE, scale: float = DEFAULT_SCALE,
+             rel_scale: float = DEFAULT_REL_SCALE, rho: float | None = None, F_ref: float = 1e5,
+             duration: float | None = None) -> Tangents:
+    """Every run output and its derivatives with respect to each parameter of ``wrt``
+    (``payload:<vehicle>`` or a runtime entry ``<block>.<entry>[<instance>]``) by
+    ``method``: :attr:`Method.SCALE` (default) over +- ``scale`` kg of payload or +-
+    ``rel_scale`` of a runtime entry's value, from runs of the simulator, with the exact
+    map's forward-mode derivatives beside it; :attr:`Method.LOCAL` / :attr:`Method.SMOOTH`
+    forward mode alone (one run whose cost grows with the number of parameters)."""
+    method = Method(method)
+    wrt = list(wrt)
+    if not wrt:
+        raise ValueError("name at least one parameter to differentiate with respect to")
+    if len(wrt) > limits.MAX_TANGENT_DIRECTIONS:
+        raise ValueError(f"{len(wrt)} parameters: at most {limits.MAX_TANGENT_DIRECTIONS} at once (forward "
+                         f"mode's code grows with them); for many parameters of one output, the adjoint")
+    if len(set(wrt)) != len(wrt):
+        raise ValueError("a parameter is named twice")
+    if not train.couplers:
+        raise ValueError(f"{train.source}: a train of one vehicle has no coupler force to differentiate")
+    if method is Method.SCALE:
+        for what, x in (("scale", scale), ("rel_scale", rel_scale)):
+            if not (np.isfinite(x) and x > 0):
+                raise ValueError(f"{what}: need an interval > 0, got {x!r}")
+    values, deriv, at_rest, where, wall, setup, P, names = _forward(
+        train, catalogue, wrt, Method.SMOOTH if method is Method.SMOOTH else Method.LOCAL, rho, F_ref, duration)
+    if method is not Method.SCALE:
+        return Tangents(wrt, values, deriv, at_rest, where, wall, setup, method, train=train.name)
+    if duration is not None and duration != train.simulation.duration:
+        train = dataclasses.replace(train, simulation=dataclasses.replace(train.simulation, duration=duration))
+    labels = [f"{b}.{e}[{k}]" for b, e, k in names]
+    vehicles = [v.name for v in train.vehicles]
+    probes = []
+    for name in wrt:
+        if name.startswith("payload:"):
+            probes.append(payload_probe(train, vehicles.index(name.split(":", 1)[1]), scale))
+        else:
+            j = labels.index(name)
+            if P[j] == 0.0:
+                raise ValueError(f"parameter {name!r} is 0: a relative interval is empty (method local "
+                                 "differentiates it at the point)")
+            d = rel_scale * abs(P[j])
+            probes.append(Probe(name, float(P[j]), d, d, entry=j))
+    from symtrain.simulation.simulator import Simulator
+    t1 = time.perf_counter()
+    sim = Simulator(train, catalogue)
+    setup += time.perf_counter() - t1
+    w1 = time.perf_counter()
+    f0, ders = scale_derivatives(train, catalogue, probes, sim)
+    wall += time.perf_counter() - w1
+    keys = list(RUN_OUTPUTS)
+    return Tangents(wrt, f0, {k: np.array([d.central[k] for d in ders]) for k in keys}, at_rest, where, wall, setup,
+                    method, [(p.lo, p.hi) for p in probes],
+                    {k: [(d.minus[k], d.plus[k]) for d in ders] for k in keys},
+                    {k: [d.response(k) for d in ders] for k in keys}, {k: deriv[k] for k in keys}, train.name)
+
+
+__all__ = ["Method", "Response", "Probe", "ScaleDerivative", "Sensitivity", "PayloadGradient", "Tangents",
+           "scale_derivatives", "sensitivity", "smooth_peak", "tangents", "QUANTITIES", "RUN_OUTPUTS", "TANGENT_OUTPUTS"]

@@ -74,14 +74,15 @@ class Simulator:
 
     def run(self, duration: float | None = None, step: float | None = None,
             output_step: float | None = None, train: Train | None = None, progress=None,
-            bound=None) -> Result:
+            bound=None, dP=None) -> Result:
         """Run the manoeuvre.  ``train``: another train of the same structure (other
         payloads, stiffnesses, locomotive positions, tables: :meth:`Train.with_payloads`,
         ...) run on this simulator's compiled kernel, without recompiling.  ``progress``:
         optional ``progress(steps_done)`` called during the loop (a progress bar).
         ``bound``: ``(w_t, w_c, T0, C0, J)``, stop once ``w_t max(T0, max tension) + w_c
         max(C0, max compression) >= J`` [N] (:meth:`Kernel.run`): the result then covers
-        the run up to that step and ``meta["bound_reached"]`` is True."""
+        the run up to that step and ``meta["bound_reached"]`` is True.  ``dP``: a change
+        added to the packed runtime vector (a sensitivity probe of one runtime entry)."""
         if train is not None:
             if train.structure() != self.model.structure:
                 raise ValueError("that train has another structure (vehicle or locomotive count, coupler "
@@ -94,8 +95,10 @@ class Simulator:
         nsteps = int(round(T / h))
         delay = delay_steps(tr, h)
         S0, P = pack(self.model, tr, self.catalogue)
+        if dP is not None:
+            P = P + np.asarray(dP, float)
         if tr.manoeuvre.settle > 0:
-            S0 = self.steady_state(h, delay)
+            S0 = self.steady_state(h, delay, dP)
         v_stop = STANDSTILL if sim.stop_when_stopped else 0.0
         series, pneu_wall = offline_series(tr, self.catalogue, T, self.kernel.backend is Backend.COMPILED)
         out = self.kernel.run(S0, P, 0.0, h, nsteps, stride, delay, v_stop=v_stop, series=series,
@@ -110,7 +113,7 @@ class Simulator:
             res.meta["pneumatic_solve_s"] = pneu_wall
         return res
 
-    def steady_state(self, h: float, delay: int) -> np.ndarray:
+    def steady_state(self, h: float, delay: int, dP=None) -> np.ndarray:
         """The state of the train after running ``manoeuvre.settle`` seconds at its initial
         speed under the PID driver, no brakes (couplers stretched by the running
         resistance as a train arrives at a brake application), moved back so that the
@@ -121,6 +124,8 @@ class Simulator:
                                             emergency=False, electro_pneumatic=False, settle=0.0),
                       brake=replace(tr.brake, model=BrakeModel.EMPIRICAL) if tr.brake.model.fed else tr.brake)
         S0, P = pack(self.model, run, self.catalogue)
+        if dP is not None:
+            P = P + np.asarray(dP, float)
         n = int(round(m.settle / h))
         out = self.kernel.run(S0, P, 0.0, h, n, max(1, n), delay)
         if out.status is not Status.OK:
