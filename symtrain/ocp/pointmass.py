@@ -144,9 +144,36 @@ class Curve:
         vs = np.array(vs)
         return cls(vs, np.minimum(F0, P / np.maximum(vs, 1e-9)))
 
+    @classmethod
+    def sampled(cls, speeds, forces, tol: float = 50.0) -> "Curve":
+        """The fewest of the samples whose linear interpolation stays within ``tol`` [N]
+        of every sample (Douglas-Peucker on the force)."""
+        v, f = np.asarray(speeds, dtype=float), np.asarray(forces, dtype=float)
+        keep, stack = {0, v.size - 1}, [(0, v.size - 1)]
+        while stack:
+            i, j = stack.pop()
+            if j - i < 2:
+                continue
+            mid = np.arange(i + 1, j)
+            err = np.abs(f[mid] - (f[i] + (f[j] - f[i]) * (v[mid] - v[i]) / (v[j] - v[i])))
+            k = int(np.argmax(err))
+            if err[k] > tol:
+                keep.add(int(mid[k]))
+                stack += [(i, int(mid[k])), (int(mid[k]), j)]
+        idx = sorted(keep)
+        return cls(v[idx], f[idx])
+
     @property
     def peak(self) -> float:
         return float(np.max(self.F))
+
+    def upto(self, v_top: float) -> "Curve":
+        """The same curve on ``[0, v_top]`` (its value at ``v_top`` held beyond): fewer
+        knots in the NLP where the speed is bounded."""
+        if not np.isfinite(v_top) or v_top >= self.v[-1]:
+            return self
+        keep = self.v < v_top
+        return Curve(np.append(self.v[keep], v_top), np.append(self.F[keep], self(v_top)))
 
     def __call__(self, v):
         if isinstance(v, (ca.SX, ca.MX, ca.DM)):
@@ -233,7 +260,9 @@ class PointMassProblem:
     :class:`Curve` or ``((v, F), ...)``); ``recovery``: eta in [0, 1]; ``free_brake``: bound
     of the mechanical brake [N] (inf: unbounded; 0: none); ``grade``: ((s, G [N]), ...)
     piecewise linear, + uphill (:func:`steps` for a piecewise-constant one; empty: level);
-    ``speed_limit``: ((s_from, v_max [m/s]), ...), the first also before its start."""
+    ``speed_limit``: ((s_from, v_max [m/s]), ...), the first also before its start;
+    ``start_resistance``: (R0 [N], v_s [m/s]), an extra ``R0 (1 - v/v_s)^+`` in ``R`` (off by
+    default: the model of the module docstring is Davis alone)."""
 
     mass: float
     distance: float
@@ -245,6 +274,7 @@ class PointMassProblem:
     free_brake: float = math.inf
     grade: tuple = ()
     speed_limit: tuple = ()
+    start_resistance: tuple = (0.0, 1.0)
 
     def __post_init__(self):
         if not (self.mass > 0 and self.distance > 0 and self.time > 0):
@@ -260,8 +290,13 @@ class PointMassProblem:
         object.__setattr__(self, "speed_limit", tuple(tuple(map(float, p)) for p in self.speed_limit))
 
     def resistance(self, v):
+        """``R(v)`` [N]: Davis, plus the starting resistance if one is given."""
         a, b, c = self.davis
-        return a + b * v + c * v * v
+        R0, vs = self.start_resistance
+        if R0 == 0.0:
+            return a + b * v + c * v * v
+        ramp = ca.fmax if isinstance(v, (ca.SX, ca.MX, ca.DM)) else np.maximum
+        return a + b * v + c * v * v + R0 * ramp(1.0 - v / vs, 0.0)
 
 
 @dataclass
@@ -360,7 +395,7 @@ def grid(D: float, n: int, h_min: float = 1e-3, ratio: float = 1.1) -> np.ndarra
 
 def solve(problem: PointMassProblem, n: int = 1500, eps: float = 1e-6, tol: float = 1e-9,
           max_iter: int = 3000, print_level: int = 0, guess=None, h_min: float = 1e-3,
-          mu_strategy: str = "monotone") -> PointMassSolution:
+          mu_strategy: str = "adaptive") -> PointMassSolution:
     """The direct transcription of the module docstring on ``n`` intervals (:func:`grid`:
     refined towards both ends down to ``h_min`` m), IPOPT.  ``guess``: a speed profile
     ``v(s)`` (a callable of the node positions [m] -> [m/s]); default a trapezoid."""
@@ -373,6 +408,12 @@ def solve(problem: PointMassProblem, n: int = 1500, eps: float = 1e-6, tol: floa
     lim_int = _interval_limits(p.speed_limit, s)
     lim_node = np.minimum(np.concatenate([[np.inf], lim_int]), np.concatenate([lim_int, [np.inf]]))
     Fs = max(p.traction.peak, p.ed_brake.peak, 0.05 * m, 1.0)      # [N] force scale
+    # no speed above what the largest traction could give over the whole distance (v^2 / 2 <=
+    # F_peak D / m): a bound that never binds, and the curves are needed only up to it
+    v_top = min(float(np.max(lim_node[np.isfinite(lim_node)], initial=0.0)) or np.inf,
+                math.sqrt(2 * p.traction.peak * D / m))
+    lim_node = np.minimum(lim_node, v_top)
+    trac_c, ed_c = p.traction.upto(v_top), p.ed_brake.upto(v_top)
     Vs = max(2 * D / T, 1.0)                                       # [m/s] speed scale
     V = ca.SX.sym("v", n + 1)
     Tn = ca.SX.sym("t", n + 1)           # time at the nodes, per T
@@ -380,7 +421,7 @@ def solve(problem: PointMassProblem, n: int = 1500, eps: float = 1e-6, tol: floa
     v = Vs * V
     ftr, fed, ffb = Fs * U[0, :].T, Fs * U[1, :].T, Fs * U[2, :].T
     R = p.resistance(v)
-    Fmax_n, Bmax_n = p.traction(v), p.ed_brake(v)
+    Fmax_n, Bmax_n = trac_c(v), ed_c(v)
     va, vb = v[:-1], v[1:]
     hd = ca.DM(h)
     dyn = (0.5 * m * (vb * vb - va * va) - hd * (ftr - fed - ffb - 0.5 * (R[:-1] + R[1:]) - ca.DM(Gbar))) / (
@@ -531,9 +572,15 @@ def closed_form_level(m: float, a: float, b: float, F: float, B: float, D: float
                 "energy": F * s1 + (a + b * V) * Lh}
 
     def W_for(V1):                            # the braking speed that makes the distance
-        t1, s1 = seg(F, 0.0, V1)
-        return brentq(lambda W: s1 + seg(0.0, V1, W)[1] + seg(-B, W, 0.0)[1] - D, 0.0, V1, xtol=1e-13,
-                      rtol=1e-14)
+        s1 = seg(F, 0.0, V1)[1]
+
+        def excess(W):
+            return s1 + seg(0.0, V1, W)[1] + seg(-B, W, 0.0)[1] - D
+        if excess(V1) >= 0:                   # (rounding at V1 = V_mamb)
+            return V1
+        if excess(0.0) <= 0:
+            return 0.0
+        return brentq(excess, 0.0, V1, xtol=1e-13, rtol=1e-14)
 
     def T_nohold(V1):
         W = W_for(V1)
@@ -573,12 +620,16 @@ class FittedTrain:
     length: float
     vehicles: tuple
     diagnostics: dict
+    start_resistance: tuple = (0.0, 1.0)
 
     def problem(self, distance: float, time: float, recovery: float = 0.0, free_brake: float = math.inf,
-                grade=(), speed_limit=()) -> PointMassProblem:
+                grade=(), speed_limit=(), start_resistance: bool = False) -> PointMassProblem:
+        """The point-mass problem of this train; ``start_resistance``: with the fitted
+        starting resistance in ``R`` (off: Davis alone)."""
         return PointMassProblem(mass=self.mass, distance=distance, time=time, davis=self.davis,
                                 traction=self.traction, ed_brake=self.ed_brake, recovery=recovery,
-                                free_brake=free_brake, grade=grade, speed_limit=speed_limit)
+                                free_brake=free_brake, grade=grade, speed_limit=speed_limit,
+                                start_resistance=self.start_resistance if start_resistance else (0.0, 1.0))
 
 
 def _level(train, speed: float, command: float, duration: float, output_step: float):
@@ -609,7 +660,9 @@ def fit_from_train(train, catalogue, v_low: float = 2.0, v_high: float = 30.0, s
 
     give ``m`` (the effective mass: the coast-down alone gives only ``R/m``), ``a``, ``b``,
     ``c``.  ``v_low`` keeps out the starting resistance (it vanishes at 1.5 m/s on the
-    catalogue's vehicles) and the ED brake's fade.  The force curves are sampled from the
+    catalogue's vehicles) and the ED brake's fade; below ``v_low`` the coast-down's excess
+    over the fit, ``-m dv/dt - R(v)``, is fitted by a line ``R0 (1 - v/v_s)`` where it is
+    positive (``start_resistance``, used only on request).  The force curves are sampled from the
     locomotive component: :meth:`Locomotive.demand` at ``u = +1`` and ``-1`` with the exact
     laws, and the adhesion limit as the peak over the slip of four
     :meth:`Locomotive.axle_force` (Polach, the train's adhesion set), each summed over the
@@ -663,23 +716,40 @@ def fit_from_train(train, catalogue, v_low: float = 2.0, v_high: float = 30.0, s
     wsym = ca.SX.sym("w")
     axle = ca.Function("axle", [wsym, vsym, q], [N_AXLES * Locomotive.axle_force(law, wsym, vsym, qd)])
     L = loco_vector(train, catalogue)             # (runtime, locomotives)
-    speeds = np.concatenate([np.arange(0.0, 3.0, 0.25), np.arange(3.0, 41.0, 1.0)])
+    speeds = np.linspace(0.0, 40.0, 1601)            # 25 mm/s apart
+    coarse = np.linspace(0.0, 40.0, 81)              # the adhesion peak (smooth) 0.5 m/s apart
     slips = np.geomspace(1e-4, 5.0, 400)
-    trac, edb, adh = np.zeros_like(speeds), np.zeros_like(speeds), np.zeros_like(speeds)
+    trac, edb, adh_c = np.zeros_like(speeds), np.zeros_like(speeds), np.zeros_like(coarse)
     dem_map = dem.map(speeds.size)
-    W, Vg = np.meshgrid(slips, speeds)
+    W, Vg = np.meshgrid(slips, coarse)
     axle_map = axle.map(W.size)
     for l in range(L.shape[1]):
         ql = np.tile(L[:, l:l + 1], (1, speeds.size))
         trac += np.array(dem_map(np.ones(speeds.size), speeds, ql)).ravel()
         edb += -np.array(dem_map(-np.ones(speeds.size), speeds, ql)).ravel()
         Fa = np.array(axle_map(W.ravel(), Vg.ravel(), np.tile(L[:, l:l + 1], (1, W.size)))).reshape(W.shape)
-        adh += Fa.max(axis=1)
-    traction = Curve(speeds, np.minimum(trac, adh))
+        adh_c += Fa.max(axis=1)
+    adh = np.interp(speeds, coarse, adh_c)
+    traction = Curve.sampled(speeds, np.minimum(trac, adh))
+    ed_curve = Curve.sampled(speeds, np.minimum(edb, adh))
     tt, vt, at, Ft = mv["traction"]
-    check_tr = float(np.max(np.abs(Ft - Curve(speeds, trac)(vt)))) if vt.size else float("nan")
+    check_tr = float(np.max(np.abs(Ft - traction(vt)))) if vt.size else float("nan")
     te, ve, ae, Fe = mv["ed_brake"]
-    check_ed = float(np.max(np.abs(-Fe - Curve(speeds, edb)(ve)))) if ve.size else float("nan")
+    check_ed = float(np.max(np.abs(-Fe - ed_curve(ve)))) if ve.size else float("nan")
+    # below v_low (not fitted): the coast-down's resistance beyond the fit, the starting
+    # resistance of the catalogue's vehicles, with the fitted mass
+    cr = runs["coast"]
+    v_c = cr["v"].mean(axis=1)
+    a_c = np.gradient(v_c, cr.t)
+    low = (v_c > 0.05) & (v_c < v_low) & (cr.t >= settle)
+    extra = -(m * a_c[low]) - (a + b * v_c[low] + c * v_c[low] ** 2)
+    low_speed = {"speeds": v_c[low], "extra_resistance_N": extra}
+    sig = extra > 0.02 * max(float(extra.max(initial=0.0)), 1.0)
+    if sig.sum() >= 3:          # R0 (1 - v / v_s): a line through the records where it acts
+        k, R0 = np.polyfit(v_c[low][sig], extra[sig], 1)
+        start = (float(R0), float(-R0 / k)) if k < 0 and R0 > 0 else (0.0, 1.0)
+    else:
+        start = (0.0, 1.0)
     # the effective mass from the train data, for comparison (m (1 + lambda), and a locomotive's
     # four wheelsets with their motors through the gear: 4 (J_ws + i_g^2 J_rotor) / r^2)
     m_data = 0.0
@@ -703,10 +773,12 @@ def fit_from_train(train, catalogue, v_low: float = 2.0, v_high: float = 30.0, s
             "coast_only_davis_at_fitted_mass": tuple(float(m * x) for x in per_m),
             "mass_from_train_data": m_data, "static_mass": float(train.mass),
             "traction_run_vs_curve_max_N": check_tr, "ed_run_vs_curve_max_N": check_ed,
-            "adhesion_limits_traction_below": float(speeds[np.argmax(trac <= adh)]) if np.any(trac > adh) else 0.0,
+            "adhesion_binds_traction_at": (float(speeds[trac > adh].min()), float(speeds[trac > adh].max()))
+            if np.any(trac > adh) else None,
             "measured": mv, "wall_s": time.perf_counter() - t_wall}
-    return FittedTrain(m, (a, b, c), traction, Curve(speeds, edb), Curve(speeds, trac), Curve(speeds, adh),
-                       float(train.length), vehicles, diag)
+    diag["low_speed"] = low_speed
+    return FittedTrain(m, (a, b, c), traction, ed_curve, Curve.sampled(speeds, trac), Curve(coarse, adh_c),
+                       float(train.length), vehicles, diag, start)
 
 
 def curve_resistance(radius: float, law: str = "rockl") -> float:
