@@ -18,7 +18,7 @@ import time
 from symtrain.input.config import DEFAULT_TRAIN, load
 from symtrain.input.reader import read_yaml
 from symtrain.ocp.payload import optimise_payloads
-from symtrain.ocp.sensitivity import PayloadGradient
+from symtrain.ocp.sensitivity import Method, PayloadGradient
 from symtrain.simulation.simulator import Simulator
 from symtrain.studies.optimise import Composition
 
@@ -40,7 +40,7 @@ def main():
     g = prob.run(size=20, iterations=100, tol=1e-4, patience=5, workers=args.workers)
     t_gna = time.perf_counter() - t0
     p = optimise_payloads(tr, cat, max_iterations=args.iterations)
-    grad = PayloadGradient(tr, cat)
+    grad = PayloadGradient(tr, cat, method=Method.SMOOTH)   # what optimise_payloads sweeps
     grad()                                   # warm: compiled and loaded
     t0 = time.perf_counter()
     grad()

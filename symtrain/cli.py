@@ -322,14 +322,15 @@ def cmd_sensitivity(args) -> int:
         row = f"    {s.vehicles[i]:<12} {s.dJ_dpayload[i]:+10.4f}"     # N/kg == kN/t
         if method is Method.SCALE:
             m, p = s.one_sided[i]
-            row += f"  {s.response[i].value:<9} one-sided {m:+.4f} / {p:+.4f}  local {s.local_dpayload[i]:+.4f}"
+            row += (f" +- {s.spread[i]:.4f}  {s.response[i].value:<9} one-sided {m:+.4f} / {p:+.4f}  "
+                    f"local {s.local_dpayload[i]:+.4f}")
         lines.append(row)
     if method is Method.SCALE:
         rugged = [s.vehicles[i] for i in wag if s.response[i] is Response.RUGGED]
         one = [s.vehicles[i] for i in wag if s.response[i] is Response.ONE_SIDED]
-        lines.append(f"  rugged at +-{s.scale:g} kg (one-sided differences disagree by more than {2 * RUGGED:.0%}; the "
-                     f"value is "
-                     f"the interval's mean slope, not a local one): " + (", ".join(rugged) if rugged else "none"))
+        lines.append(f"  rugged at +-{s.scale:g} kg (a half-interval slope departs from the interval's by more than "
+                     f"{2 * RUGGED:.0%}: the value is the interval's mean slope, not a local one): "
+                     + (", ".join(rugged) if rugged else "none"))
         if one:
             lines.append("  one-sided (empty or full wagon): " + ", ".join(one))
     st = smooth_train(train) if method is Method.SMOOTH else train

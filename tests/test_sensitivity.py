@@ -44,17 +44,20 @@ def test_the_default_derivative_is_the_simulators_response_over_the_scale(quanti
     assert s.value == f0
     pay = np.array([v.payload for v in tr.vehicles])
     for k in (1, 5, 8):
-        f = {}
-        for d in (-100.0, 100.0):
+        f = {0.0: f0}
+        for d in (-100.0, -50.0, 50.0, 100.0):
             p = pay.copy()
             p[k] += d
             f[d] = peaks(sim.run(train=tr.with_payloads(p)))[quantity]
-        assert s.dJ_dpayload[k] == pytest.approx((f[100.0] - f[-100.0]) / 200.0, rel=1e-9, abs=1e-12)
+        D = (f[100.0] - f[-100.0]) / 200.0
+        assert s.dJ_dpayload[k] == pytest.approx(D, rel=1e-9, abs=1e-12)
         assert s.one_sided[k] == pytest.approx([(f0 - f[-100.0]) / 100.0, (f[100.0] - f0) / 100.0], rel=1e-9)
-        spread = abs(s.one_sided[k][1] - s.one_sided[k][0])
-        assert (s.response[k] is Response.RUGGED) == (spread > 0.2 * abs(s.dJ_dpayload[k]))
+        x = sorted(f)
+        spread = max(abs((f[b] - f[a]) / (b - a) - D) for a, b in zip(x, x[1:]))
+        assert s.spread[k] == pytest.approx(spread, rel=1e-9)
+        assert (s.response[k] is Response.RUGGED) == (spread > 0.2 * abs(D))
     assert all(s.dJ_dpayload[i] == 0 and s.response[i] is None for i in tr.locos)
-    assert s.simulations == 1 + 2 * 8
+    assert s.simulations == 1 + 4 * 8
 
 
 def linear_train():
@@ -93,20 +96,23 @@ def test_scale_derivative_converges_to_the_exact_maps_derivative_where_the_respo
 
 
 def test_a_jump_in_the_response_is_flagged_not_reported_as_a_slope():
-    """The verdict on the one-sided differences: a response with a jump inside the
-    interval is rugged (its central difference is the interval's mean slope), a straight
-    one is smooth, an empty wagon's interval is one-sided."""
-    from symtrain.ocp.sensitivity import Probe, _differences
-    pr = Probe("payload:w", 1000.0, 100.0, 100.0, vehicle=1)
-    line = lambda p: {"max_tension": 0.13 * p}                          # noqa: E731
-    jump = lambda p: {"max_tension": 0.13 * p - (5.0 if p > 1040 else 0.0)}   # noqa: E731
-    d = _differences(line(1000), line(900), line(1100), pr)
+    """The verdict on the half-interval slopes: a response with a jump inside the interval
+    is rugged (its central difference is the interval's mean slope), a straight one is
+    smooth, an empty wagon's interval is one-sided."""
+    from symtrain.ocp.sensitivity import Probe, ScaleDerivative
+    pr, empty = Probe("payload:w", 1000.0, 100.0, 100.0, vehicle=1), Probe("payload:w", 0.0, 0.0, 100.0, vehicle=1)
+
+    def derivative(f, probe, offsets):
+        return ScaleDerivative(probe, offsets, {"max_tension": np.array([f(probe.value + d) for d in offsets])})
+    full = (-100.0, -50.0, 0.0, 50.0, 100.0)
+    d = derivative(lambda p: 0.13 * p, pr, full)
     assert d.response("max_tension") is Response.SMOOTH and d.central["max_tension"] == pytest.approx(0.13)
-    d = _differences(jump(1000), jump(900), jump(1100), pr)
-    assert d.response("max_tension") is Response.RUGGED and d.central["max_tension"] == pytest.approx(0.105)
-    empty = Probe("payload:w", 0.0, 0.0, 100.0, vehicle=1)
-    d = _differences(line(0), None, line(100), empty)
+    assert d.minus["max_tension"] == pytest.approx(0.13) and d.spread("max_tension") < 1e-12
+    d = derivative(lambda p: 0.13 * p - (3.0 if p > 1070 else 0.0), pr, full)   # a jump between +50 and +100
+    assert d.response("max_tension") is Response.RUGGED and d.central["max_tension"] == pytest.approx(0.115)
+    d = derivative(lambda p: 0.13 * p, empty, (0.0, 50.0, 100.0))
     assert d.response("max_tension") is Response.ONE_SIDED and d.central["max_tension"] == pytest.approx(0.13)
+    assert np.isnan(d.minus["max_tension"])
 
 
 @pytest.mark.parametrize("manoeuvre", [None, {"kind": "start", "acceleration": "0.1 m/s2"}])

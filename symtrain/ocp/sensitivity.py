@@ -11,9 +11,10 @@ Three methods (:class:`Method`), each answering a stated question:
   exactly, whatever ``f`` does inside (jumps included), computed from runs of the same
   compiled simulator with the exact laws (:class:`~symtrain.simulation.simulator.Simulator`,
   what ``symtrain run`` runs): two runs per parameter.  The one-sided differences
-  :math:`D_- = (f(p) - f(p-h_-))/h_-` and :math:`D_+ = (f(p+h_+) - f(p))/h_+` come with it;
-  where they differ by more than ``2 RUGGED |D|`` the response is *rugged at that scale*
-  (:class:`Response`) and the report says so instead of printing a confident number.
+  :math:`D_- = (f(p) - f(p-h_-))/h_-` and :math:`D_+ = (f(p+h_+) - f(p))/h_+` come with it,
+  and runs at :math:`p \\pm h/2` too: where a half-interval slope departs from D by more
+  than ``2 RUGGED |D|`` the response is *rugged at that scale* (:class:`Response`) and the
+  report says so instead of printing a confident number (4 runs per parameter).
 * ``local`` - the derivative of the exact discrete map at the point (the compiled adjoint or
   tangent sweep over the exact laws; CasADi differentiates the non-smooth laws almost
   everywhere), the peak seeded at its argmax.  Cheap (the adjoint: every runtime parameter
@@ -197,42 +198,65 @@ class Probe:
     entry: int | None = None
 
 
+# a scale derivative's runs, as fractions of the interval's half-widths: the central
+# difference uses the ends, the verdict every consecutive pair (four half-interval slopes)
+PROBE_FRACTIONS = (-1.0, -0.5, 0.5, 1.0)
+
+
 @dataclass
 class ScaleDerivative:
     """The scale derivative of every run output along one parameter (SI per the
-    parameter's unit), with the one-sided differences and the verdict per output."""
+    parameter's unit), the runs it came from and the verdict per output."""
     probe: Probe
-    central: dict          # output -> (f(p + hi) - f(p - lo)) / (lo + hi)
-    minus: dict            # output -> (f(p) - f(p - lo)) / lo   (nan when lo = 0)
-    plus: dict             # output -> (f(p + hi) - f(p)) / hi   (nan when hi = 0)
+    offsets: tuple         # the parameter changes run, including 0 (sorted)
+    values: dict           # output -> the outputs of those runs
+
+    @property
+    def central(self) -> dict:
+        """output -> (f(p + hi) - f(p - lo)) / (lo + hi): the derivative of the response
+        averaged over the interval."""
+        d = self.offsets[-1] - self.offsets[0]
+        return {k: (v[-1] - v[0]) / d for k, v in self.values.items()}
+
+    def slopes(self, output: str) -> np.ndarray:
+        """The secants between consecutive runs (half-interval slopes)."""
+        return np.diff(self.values[output]) / np.diff(self.offsets)
 
     def response(self, output: str) -> Response:
-        lo, hi = self.minus[output], self.plus[output]
-        if not (np.isfinite(lo) and np.isfinite(hi)):
+        if self.probe.lo == 0 or self.probe.hi == 0:
             return Response.ONE_SIDED
-        return Response.RUGGED if abs(hi - lo) > 2 * RUGGED * abs(self.central[output]) else Response.SMOOTH
+        D = self.central[output]
+        return Response.RUGGED if np.max(np.abs(self.slopes(output) - D)) > 2 * RUGGED * abs(D) else Response.SMOOTH
 
     def spread(self, output: str) -> float:
-        """Half the difference of the one-sided derivatives (an error estimate; nan one-sided)."""
-        return 0.5 * abs(self.plus[output] - self.minus[output])
+        """The largest departure of a half-interval slope from the central difference: an
+        error estimate of the derivative as a local slope."""
+        return float(np.max(np.abs(self.slopes(output) - self.central[output])))
 
+    @property
+    def minus(self) -> dict:
+        """output -> (f(p) - f(p - lo)) / lo (nan when lo = 0)."""
+        i = self.offsets.index(0.0)
+        return {k: (v[i] - v[0]) / -self.offsets[0] if i > 0 else np.nan for k, v in self.values.items()}
 
-def _differences(f0: dict, fm: dict | None, fp: dict | None, pr: Probe) -> ScaleDerivative:
-    lo, hi = (fm if pr.lo > 0 else f0), (fp if pr.hi > 0 else f0)
-    cen = {k: (hi[k] - lo[k]) / (pr.lo + pr.hi) for k in f0}
-    minus = {k: (f0[k] - fm[k]) / pr.lo if pr.lo > 0 else np.nan for k in f0}
-    plus = {k: (fp[k] - f0[k]) / pr.hi if pr.hi > 0 else np.nan for k in f0}
-    return ScaleDerivative(pr, cen, minus, plus)
+    @property
+    def plus(self) -> dict:
+        """output -> (f(p + hi) - f(p)) / hi (nan when hi = 0)."""
+        i = self.offsets.index(0.0)
+        return {k: (v[-1] - v[i]) / self.offsets[-1] if i < len(self.offsets) - 1 else np.nan
+                for k, v in self.values.items()}
 
 
 def scale_derivatives(train, catalogue, probes, simulator=None, progress=None) -> tuple[dict, list]:
     """The run outputs of ``train`` (the simulator's: exact laws) and their scale
-    derivatives along each :class:`Probe`: two runs of the same compiled kernel per probe
-    (one where the interval is one-sided).  ``progress(done, total)`` after each run."""
+    derivatives along each :class:`Probe`: runs of the same compiled kernel at
+    :data:`PROBE_FRACTIONS` of each side of the interval (a side of width 0 is left out).
+    ``progress(done, total)`` after each run."""
     from symtrain.simulation.simulator import Simulator
     sim = simulator or Simulator(train, catalogue)
     pay0 = [v.payload for v in train.vehicles]
-    total, done = 1 + sum((p.lo > 0) + (p.hi > 0) for p in probes), [0]
+    plans = [sorted({0.0} | {f * (pr.hi if f > 0 else pr.lo) for f in PROBE_FRACTIONS}) for pr in probes]
+    total, done = 1 + sum(len(o) - 1 for o in plans), [0]
 
     def outputs(pr=None, d=0.0):
         if pr is None:
@@ -251,8 +275,10 @@ def scale_derivatives(train, catalogue, probes, simulator=None, progress=None) -
         return run_outputs(res)
 
     f0 = outputs()
-    out = [_differences(f0, outputs(pr, -pr.lo) if pr.lo > 0 else None, outputs(pr, pr.hi) if pr.hi > 0 else None, pr)
-           for pr in probes]
+    out = []
+    for pr, offs in zip(probes, plans):
+        runs = [f0 if d == 0.0 else outputs(pr, d) for d in offs]
+        out.append(ScaleDerivative(pr, tuple(offs), {k: np.array([r[k] for r in runs]) for k in f0}))
     return f0, out
 
 
@@ -286,6 +312,7 @@ class Sensitivity:
     gap_bound: float = 0.0       # smooth: J - exact <= gap_bound [N]
     simulations: float = 0.0     # cost in simulations of the same run (scale: runs; + the sweep)
     train: str = ""              # the train's name
+    spread: np.ndarray | None = None        # [N/kg] scale: largest departure of a half-interval slope from D
 
     def largest(self, n: int = 10) -> list[tuple[str, float]]:
         """The ``n`` runtime parameters with the largest |dJ/dP| (local or smooth)."""
@@ -301,6 +328,7 @@ class Sensitivity:
             if self.one_sided is not None:
                 r["one_sided_N_per_kg"] = [None if not np.isfinite(x) else float(x) for x in self.one_sided[i]]
                 r["response"] = None if self.response[i] is None else self.response[i].value
+                r["spread_N_per_kg"] = None if not np.isfinite(self.spread[i]) else float(self.spread[i])
             if self.local_dpayload is not None:
                 r["local_N_per_kg"] = float(self.local_dpayload[i])
             rows.append(r)
@@ -385,14 +413,14 @@ def sensitivity(train, catalogue, quantity: str = "max_tension", method: Method 
     w1 = time.perf_counter()
     f0, ders = scale_derivatives(train, catalogue, [payload_probe(train, i, scale) for i in wag], sim, progress)
     wall += time.perf_counter() - w1
-    D, one = np.zeros(len(vehicles)), np.full((len(vehicles), 2), np.nan)
+    D, one, spread = np.zeros(len(vehicles)), np.full((len(vehicles), 2), np.nan), np.full(len(vehicles), np.nan)
     resp = [None] * len(vehicles)
     for i, d in zip(wag, ders):
-        D[i], one[i] = d.central[quantity], (d.minus[quantity], d.plus[quantity])
+        D[i], one[i], spread[i] = d.central[quantity], (d.minus[quantity], d.plus[quantity]), d.spread(quantity)
         resp[i] = d.response(quantity)
-    runs = 1 + sum((d.probe.lo > 0) + (d.probe.hi > 0) for d in ders)
+    runs = 1 + sum(len(d.offsets) - 1 for d in ders)
     return Sensitivity(quantity, method, f0[quantity], D, dP, names, vehicles, wall, setup, scale, one, resp, dpay,
-                       simulations=runs, train=train.name)
+                       simulations=runs, train=train.name, spread=spread)
 
 
 def smooth_peak(train, catalogue, quantity: str = "max_tension", rho: float = SMOOTH_RHO, F_ref: float = 1e5,
