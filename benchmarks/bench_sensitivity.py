@@ -34,8 +34,8 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from symtrain import DEFAULT_TRAIN, Simulator, parse  # noqa: E402
-from symtrain.ocp.sensitivity import (Method, PayloadGradient, Response, sensitivity,  # noqa: E402
-                                      tangents)
+from symtrain.ocp.sensitivity import (PROBE_FRACTIONS, Method, PayloadGradient, Response,  # noqa: E402
+                                      sensitivity, tangents)
 
 AGREE = 0.10     # the target: within 10 %
 
@@ -127,7 +127,8 @@ def main():
             pg()
             w.append(time.perf_counter() - t0)
         print(f"   adjoint to all {len(wag)} payloads, {name:<20} {min(w):7.3f} s = {min(w) / t_sim:5.2f} simulations")
-    print(f"   scale derivative to all {len(wag)} payloads: {2 * len(wag) + 1} simulations (2 per wagon)")
+    print(f"   scale derivative to all {len(wag)} payloads: {s.simulations:.0f} simulations "
+          f"({len(PROBE_FRACTIONS)} per wagon and the nominal run)")
     for nd in (1, 4):
         wrt = [f"payload:{tr.vehicles[i].name}" for i in wag[:nd]]
         t = min(tangents(tr, cat, wrt, Method.LOCAL).wall for _ in range(3))

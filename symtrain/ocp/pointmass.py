@@ -417,29 +417,34 @@ def solve(problem: PointMassProblem, n: int = 1500, eps: float = 1e-6, tol: floa
     Vs = max(2 * D / T, 1.0)                                       # [m/s] speed scale
     V = ca.SX.sym("v", n + 1)
     Tn = ca.SX.sym("t", n + 1)           # time at the nodes, per T
-    U = ca.SX.sym("u", 3, n)             # traction, ED, free brake per interval, per Fs
+    # per interval, per Fs: the locomotives' net rim force u (traction > 0, ED brake < 0),
+    # w >= max(0, -u) (the ED brake's force, the epigraph of u^-) and the free brake
+    U = ca.SX.sym("u", 3, n)
     v = Vs * V
-    ftr, fed, ffb = Fs * U[0, :].T, Fs * U[1, :].T, Fs * U[2, :].T
+    fm, fw, ffb = Fs * U[0, :].T, Fs * U[1, :].T, Fs * U[2, :].T
     R = p.resistance(v)
     Fmax_n, Bmax_n = trac_c(v), ed_c(v)
     va, vb = v[:-1], v[1:]
     hd = ca.DM(h)
-    dyn = (0.5 * m * (vb * vb - va * va) - hd * (ftr - fed - ffb - 0.5 * (R[:-1] + R[1:]) - ca.DM(Gbar))) / (
+    dyn = (0.5 * m * (vb * vb - va * va) - hd * (fm - ffb - 0.5 * (R[:-1] + R[1:]) - ca.DM(Gbar))) / (
         ca.DM(np.maximum(h, D / n)) * Fs)
     # the time of each interval, written without a division (v = 0 at both ends)
     clock = (T * (Tn[1:] - Tn[:-1]) * (va + vb) - 2 * hd) / (2 * hd)
-    g_tr = (ftr - 0.5 * (Fmax_n[:-1] + Fmax_n[1:])) / Fs
-    g_ed = (fed - 0.5 * (Bmax_n[:-1] + Bmax_n[1:])) / Fs
-    f = ca.sum1(hd * (ftr - eta * fed + eps * (ftr + fed + 2 * ffb))) / (Fs * D)
+    g_tr = (fm - 0.5 * (Fmax_n[:-1] + Fmax_n[1:])) / Fs
+    g_ed = (-fm - 0.5 * (Bmax_n[:-1] + Bmax_n[1:])) / Fs
+    g_w = (-fm - fw) / Fs
+    # u^+ - eta u^- = u + (1 - eta) u^-: one force variable, so traction and ED brake at once
+    # is not a flat direction of the objective at eta = 1
+    f = ca.sum1(hd * (fm + (1 - eta) * fw + eps * (fw + 2 * ffb))) / (Fs * D)
     x = ca.vertcat(V, Tn, ca.vec(U))
-    g = ca.vertcat(dyn, clock, g_tr, g_ed)
-    lbg = np.concatenate([np.zeros(2 * n), np.full(2 * n, -np.inf)])
-    ubg = np.zeros(4 * n)
+    g = ca.vertcat(dyn, clock, g_tr, g_ed, g_w)
+    lbg = np.concatenate([np.zeros(2 * n), np.full(3 * n, -np.inf)])
+    ubg = np.zeros(5 * n)
     v_lo = np.full(n + 1, 1e-4)
     v_hi = np.where(np.isfinite(lim_node), lim_node, 1e3) / Vs
     v_lo[0] = v_lo[-1] = v_hi[0] = v_hi[-1] = 0.0
     fb_hi = p.free_brake / Fs if math.isfinite(p.free_brake) else np.inf
-    u_lo = np.zeros((3, n))
+    u_lo = np.vstack([np.full(n, -np.inf), np.zeros(n), np.zeros(n)])
     u_hi = np.vstack([np.full(n, np.inf), np.full(n, np.inf), np.full(n, fb_hi)])
     t_lo, t_hi = np.zeros(n + 1), np.ones(n + 1)
     t_hi[0] = 0.0
@@ -450,7 +455,7 @@ def solve(problem: PointMassProblem, n: int = 1500, eps: float = 1e-6, tol: floa
     vg = _guess(p, s, lim_node) if guess is None else np.minimum(np.maximum(guess(s), 0.0), lim_node)
     vg[0] = vg[-1] = 0.0
     net = 0.5 * m * (vg[1:] ** 2 - vg[:-1] ** 2) / h + 0.5 * (p.resistance(vg[:-1]) + p.resistance(vg[1:])) + Gbar
-    ug = np.vstack([np.maximum(net, 0.0), np.zeros(n), np.maximum(-net, 0.0)]) / Fs
+    ug = np.vstack([np.maximum(net, 0.0), np.full(n, 1e-3 * Fs), np.maximum(-net, 0.0)]) / Fs
     dtg = 2 * h / np.maximum(vg[:-1] + vg[1:], 1e-3)
     tg = np.concatenate([[0.0], np.cumsum(dtg)])
     x0 = np.concatenate([vg / Vs, tg / tg[-1], ug.ravel(order="F")])
@@ -465,7 +470,8 @@ def solve(problem: PointMassProblem, n: int = 1500, eps: float = 1e-6, tol: floa
     st = solver.stats()
     xo = np.array(r["x"]).ravel()
     vo = Vs * xo[:n + 1]
-    uo = Fs * np.maximum(xo[2 * n + 2:].reshape(3, n, order="F"), 0.0)
+    uo = Fs * xo[2 * n + 2:].reshape(3, n, order="F")
+    uo = np.vstack([np.maximum(uo[0], 0.0), np.maximum(-uo[0], 0.0), np.maximum(uo[2], 0.0)])
     vo = np.maximum(vo, 0.0)
     vo[0] = vo[-1] = 0.0
     dt = 2 * h / np.maximum(vo[:-1] + vo[1:], 1e-12)

@@ -111,7 +111,7 @@ AIR_WEIGHT = 1e-3   # objective per air-brake level [x full service] held over a
                     # needed (below the return springs a small level brakes nothing: IPOPT stalled there)
 AIR_ROUND = 5e3     # [Pa] the plan's rounding of the distributor cap and the return-spring threshold
 AIR_SPLIT = 1e-3    # [x full service] smoothing of the split of a level change into application and release
-POWER_EPS = 1e3     # [W] the plan's rounding of a locomotive's traction power at zero (recovery < 1)
+P_SCALE = 1e6       # [W] the NLP's traction-power decisions (recovery < 1) are per this
 
 
 @dataclass(frozen=True)
@@ -378,9 +378,8 @@ def _air_response_function(model, air: int) -> ca.Function:
 
 def _node_function(model, tr, G, air: bool = False) -> ca.Function:
     """``qs(s, v, U_g, dT, dC, lim, data[, reduction]) -> (a, F[nC], g_T, g_C, power,
-    traction_power, v_lim, adh[nL], F_air)`` of the quasi-static train (``power``: at the
-    rims, < 0 in ED braking; ``traction_power``: its positive part, rounded over
-    :data:`POWER_EPS` per locomotive); ``data`` (:func:`data_layout`) holds every
+    loco_power[nL], v_lim, adh[nL], F_air)`` of the quasi-static train (``power``: at the
+    rims, < 0 in ED braking; ``loco_power``: each locomotive's); ``data`` (:func:`data_layout`) holds every
     number of the train and the track (the transcription folds them in: :func:`folded`).
     ``g_T``, ``g_C``: the log-sum-exp over the couplers of the corrected forces against the
     limits ``lim = (T_max, C_max, rho)`` (<= 0).  With ``air``, the brake-pipe reduction
@@ -439,10 +438,9 @@ def _node_function(model, tr, G, air: bool = False) -> ca.Function:
     gT = _ks((F + dT) / lim[0] - 1, lim[2])
     gC = _ks((dC - F) / lim[1] - 1, lim[2])
     return ca.Function("route_node", [s, v, Ug, dT, dC, lim, data] + extra_in,
-                       [a, F, gT, gC, ca.sum1(P_l), ca.sum1(0.5 * (P_l + ca.sqrt(P_l * P_l + POWER_EPS ** 2))),
-                        v_lim, margin, ca.sum2(sl["F_B"])],
+                       [a, F, gT, gC, ca.sum1(P_l), P_l, v_lim, margin, ca.sum2(sl["F_B"])],
                        ["s", "v", "U", "dT", "dC", "lim", "data"] + (["reduction"] if air else []),
-                       ["a", "F", "g_T", "g_C", "power", "traction_power", "v_lim", "adh_margin", "F_air"])
+                       ["a", "F", "g_T", "g_C", "power", "loco_power", "v_lim", "adh_margin", "F_air"])
 
 
 def _subset(f: ca.Function, names) -> ca.Function:
@@ -540,17 +538,24 @@ class _Transcription:
         self.window = _air_window(prob, model, data, M) if nA else 0
         # the decision vector (one definition): commands at the knots, air-brake levels,
         # scaled positions and speeds at the nodes, run time / arrival
-        self.x_layout = Layout([("U", nG, M), ("A", nA, 1), ("s", 1, K + 1), ("v", 1, K + 1), ("T", 1, 1)])
+        # and, when the ED brake returns less than all its energy, each locomotive's traction
+        # power at each node (>= 0 and >= its power: its positive part at the optimum, exact
+        # where a rounded max(P, 0) made the NLP stiff)
+        split = prob.recovery < 1             # the traction power counts apart from the ED brake's
+        nL = model.nL if split else 0
+        self.x_layout = Layout([("U", nG, M), ("A", nA, 1), ("s", 1, K + 1), ("v", 1, K + 1), ("T", 1, 1),
+                                ("Pp", nL, K + 1)])
         fn = folded(_node_function(model, tr, G, bool(nA)), "data", data)
         # what the NLP needs of each node, and what only the report needs (the coupler forces
         # one by one, the brake force), so the oracle and its derivatives carry only the former
-        outs = ("a", "g_T", "g_C", "power", "v_lim", "adh_margin") + (("traction_power",) if prob.recovery < 1 else ())
+        outs = ("a", "g_T", "g_C", "power", "v_lim", "adh_margin") + (("loco_power",) if split else ())
         node = mapped(_subset(fn, outs), "route_nodes", K + 1, ("lim",))
         node_report = mapped(_subset(fn, ("F", "F_air")), "route_report", K + 1, ("lim",))
         U = ca.MX.sym("U", nG, M)
         A = ca.MX.sym("A", nA)
         sn, vn = ca.MX.sym("s", 1, K + 1), ca.MX.sym("v", 1, K + 1)      # scaled decisions
         Tn = ca.MX.sym("T")                                              # run time / arrival
+        Pp = ca.MX.sym("Pp", nL, K + 1)                                  # traction power / P_SCALE
         T = prob.arrival * Tn
         s, v = S_SCALE * sn, V_SCALE * vn
         dT, dC = ca.MX.sym("dT", nC, K + 1), ca.MX.sym("dC", nC, K + 1)
@@ -582,8 +587,8 @@ class _Transcription:
         a, gT, gC, pw, vl, adh, *pos = node(*args)
         F, F_air = node_report(*args)
         h = T / K
-        if pos:     # traction + recovery x ED brake = recovery x power + (1 - recovery) x traction
-            pw = prob.recovery * pw + (1.0 - prob.recovery) * pos[0]
+        if split:   # traction - recovery x ED brake = recovery x power + (1 - recovery) x traction
+            pw = prob.recovery * pw + (1.0 - prob.recovery) * P_SCALE * ca.sum1(Pp)
         defect = ca.vertcat(s[1:] - s[:-1] - 0.5 * h * (v[1:] + v[:-1]),
                             v[1:] - v[:-1] - 0.5 * h * (a[1:] + a[:-1]))
         E = 0.5 * h * (ca.sum2(pw[:-1]) + ca.sum2(pw[1:]))
@@ -595,17 +600,18 @@ class _Transcription:
         g = [ca.vec(defect[0, :]) / 10.0, ca.vec(defect[1, :]),
              ca.vec(gT), ca.vec(gC),
              ca.vec(v + dv - vl), ca.vec(adh) / 1e5, ca.vec(dU) / (prob.rate_max * T / (M - 1)),
-             (s[0, -1] + ds - s0 - prob.distance) / 100.0, ca.vec(stop * v)]
+             (s[0, -1] + ds - s0 - prob.distance) / 100.0, ca.vec(stop * v),
+             ca.vec(Pp - pos[0] / P_SCALE) if split else ca.MX(0, 1)]
         inf = np.inf
         self.lbg = np.concatenate([np.zeros(2 * K), np.full(2 * (K + 1), -inf),
                                    np.full(K + 1, -inf), np.zeros(model.nL * (K + 1)),
-                                   np.full(nG * (M - 1), -1.0), [0.0], np.full(K + 1, -inf)])
+                                   np.full(nG * (M - 1), -1.0), [0.0], np.full(K + 1, -inf), np.zeros(nL * (K + 1))])
         self.ubg = np.concatenate([np.zeros(2 * K), np.zeros(2 * (K + 1)),
                                    np.zeros(K + 1), np.full(model.nL * (K + 1), inf),
-                                   np.full(nG * (M - 1), 1.0), [0.0], np.full(K + 1, STOP_SPEED)])
-        ng = [K, K, K + 1, K + 1, K + 1, model.nL * (K + 1), nG * (M - 1), 1, K + 1]
+                                   np.full(nG * (M - 1), 1.0), [0.0], np.full(K + 1, STOP_SPEED), np.full(nL * (K + 1), inf)])
+        ng = [K, K, K + 1, K + 1, K + 1, model.nL * (K + 1), nG * (M - 1), 1, K + 1, nL * (K + 1)]
         assert sum(ng) == len(self.lbg)
-        x = self.x_layout.stack({"U": U, "A": A, "s": sn, "v": vn, "T": Tn})
+        x = self.x_layout.stack({"U": U, "A": A, "s": sn, "v": vn, "T": Tn, "Pp": Pp})
         # the parameters (one definition): the modifiers, the start position, the limits
         # (tension, compression, log-sum-exp sharpness), the stop mask and, with the air brake
         # and a fixed run time, the vehicles' brake responses (:func:`air_responses`)
@@ -638,15 +644,18 @@ class _Transcription:
         v_lo, v_hi = np.zeros(sh["K"] + 1), np.full(sh["K"] + 1, np.inf)
         s_lo[0] = s_hi[0] = s0 / S_SCALE
         v_lo[0] = v_hi[0] = v0 / V_SCALE
-        lbx = lay.pack({"U": U_lo, "A": np.zeros(nA), "s": s_lo, "v": v_lo, "T": T_MIN_FRACTION if free else 1.0})
-        ubx = lay.pack({"U": U_hi, "A": np.ones(nA), "s": s_hi, "v": v_hi, "T": 1.0})
+        nP = lay.blocks["Pp"].size
+        lbx = lay.pack({"U": U_lo, "A": np.zeros(nA), "s": s_lo, "v": v_lo, "T": T_MIN_FRACTION if free else 1.0,
+                        "Pp": np.zeros(nP)})
+        ubx = lay.pack({"U": U_hi, "A": np.ones(nA), "s": s_hi, "v": v_hi, "T": 1.0, "Pp": np.full(nP, np.inf)})
         return lbx, ubx
 
     def guess(self, U, s, v) -> np.ndarray:
         """The decision vector of commands ``U`` (groups x knots), node positions and speeds
         [m, m/s], no air brake, the run time at the arrival."""
         return self.x_layout.pack({"U": U, "A": np.zeros(self.x_layout.blocks["A"].size),
-                                   "s": s / S_SCALE, "v": v / V_SCALE, "T": 1.0})
+                                   "s": s / S_SCALE, "v": v / V_SCALE, "T": 1.0,
+                                   "Pp": np.zeros(self.x_layout.blocks["Pp"].size)})
 
     def unpack(self, x):
         """(commands (groups x knots), air-brake levels [x full service], node positions [m],
