@@ -112,6 +112,14 @@ AIR_WEIGHT = 1e-3   # objective per air-brake level [x full service] held over a
 AIR_ROUND = 5e3     # [Pa] the plan's rounding of the distributor cap and the return-spring threshold
 AIR_SPLIT = 1e-3    # [x full service] smoothing of the split of a level change into application and release
 P_SCALE = 1e6       # [W] the NLP's traction-power decisions (recovery < 1) are per this
+# the command's resolution: a knot every KNOT_SPACING s places the switches of the
+# energy-optimal run (full effort, coast, brake) within a few seconds; with the command rate
+# bound (0.05 /s: 20 s from 0 to full) finer knots change the energy by < 0.1 %
+# (benchmarks/bench_eco.py)
+KNOT_SPACING = 10.0  # [s]
+MIN_KNOTS = 24
+NODES_PER_KNOT = 4
+MIN_NODES = 240
 
 
 @dataclass(frozen=True)
@@ -141,10 +149,10 @@ class RouteProblem:
     tension_max: float = 400e3
     compression_max: float = 400e3
     groups: str = "distributed"
-    knots: int = 24
-    nodes: int = 240
+    knots: int | None = None          # default: one every KNOT_SPACING seconds (at least MIN_KNOTS)
+    nodes: int | None = None          # default: NODES_PER_KNOT per knot interval (at least MIN_NODES)
     rate_max: float = 0.05
-    w_du: float = 1.0
+    w_du: float = 1e-3
     step: float = 5e-3
     corrections: int = 6
     tolerance: float = 0.02
@@ -156,6 +164,10 @@ class RouteProblem:
 
     def __post_init__(self):
         tr = self.train
+        if self.knots is None and self.arrival > 0:
+            object.__setattr__(self, "knots", max(MIN_KNOTS, int(np.ceil(self.arrival / KNOT_SPACING)) + 1))
+        if self.nodes is None and self.knots is not None:
+            object.__setattr__(self, "nodes", max(MIN_NODES, NODES_PER_KNOT * (self.knots - 1)))
         if not tr.couplers or not tr.locos:
             raise ValueError(f"{tr.source}: a route problem needs a locomotive and at least one coupler")
         if self.distance <= 0 or self.arrival <= 0:
