@@ -32,37 +32,54 @@ ED brake's energy that counts as returned,
 
 (linear in the controls: in distance the power integral is a force integral).
 
-**Transcription** (:func:`solve`): ``n`` equal intervals ``h = D / n``; the speed ``v_k``
-at the nodes, the three forces constant on each interval (bang-bang switches then fall
-between nodes as one interval with an intermediate value).  Per interval, the kinetic
+**Transcription** (:func:`solve`): ``n`` intervals in distance (:func:`grid`: equal in the
+middle, refined geometrically by 1.1 per interval towards both ends down to ``h_min`` = 1 mm);
+the speed ``v_k`` and the time ``t_k`` at the nodes; per interval, constant forces (a
+bang-bang switch then falls between nodes as one interval with an intermediate value): the
+locomotives' net rim force ``u_k`` (traction ``u^+``, ED brake ``u^-``), the epigraph
+``w_k >= max(0, -u_k)`` of the ED brake, and the free brake ``F_fb,k``.  The kinetic
 energy per unit mass ``e = v^2/2`` changes by the trapezoidal rule,
 
 .. math::
 
-    m \\frac{v_{k+1}^2 - v_k^2}{2} = h \\Big(F_{tr,k} - F_{ed,k} - F_{fb,k}
+    m \\frac{v_{k+1}^2 - v_k^2}{2} = h_k \\Big(u_k - F_{fb,k}
         - \\frac{R(v_k) + R(v_{k+1})}{2} - \\bar G_k\\Big)
 
 (:math:`\\bar G_k`: the exact mean of the grade table over the interval), and the time by
-the exact time of a constant-acceleration interval (``e`` linear in ``s``):
+the exact time of a constant-acceleration interval (``e`` linear in ``s``), written without
+a division:
 
-.. math:: \\Delta t_k = \\int_{s_k}^{s_{k+1}} \\frac{ds}{\\sqrt{2 e(s)}} = \\frac{2h}{v_k + v_{k+1}}
+.. math:: (t_{k+1} - t_k)\\,(v_k + v_{k+1}) = 2 h_k
+          \\qquad \\Big(= \\int_{s_k}^{s_{k+1}} \\frac{ds}{\\sqrt{2 e(s)}}\\,(v_k + v_{k+1})\\Big),
+          \\qquad t_0 = 0,\\; t_n = T.
+
+The objective :math:`\\sum_k h_k (u_k + (1 - \\eta) w_k)` is the energy
+(:math:`u^+ - \\eta u^- = u + (1 - \\eta) u^-`): one force variable for traction and ED
+brake, so the two at once is no flat direction of the objective at :math:`\\eta = 1` (with
+separate traction and ED variables IPOPT cycled there).  ``-B_max <= u_k <= F_max`` with
+each curve's mean over the interval's two nodes, ``v_k <=`` the least speed limit on the
+intervals next to node ``k`` (``v`` is monotone within a constant-acceleration interval, so
+its maximum is at a node).  In the NLP the curves' corners (the power limit, the ED fade,
+the starting resistance) are rounded over at most 0.01 m/s (a node on a corner made IPOPT
+cycle); results are evaluated on the exact curves.
 
 **The singular ends.**  ``dt/ds = 1/v`` is infinite at ``v = 0``.  The speed ``v`` (not
-``e``) is the decision variable, ``e = v^2/2`` only appears squared out, and the interval
-time above is finite and smooth as long as ``v_k + v_{k+1} > 0``: the first and the last
-interval (``v_0 = 0`` resp. ``v_n = 0``) get ``2h / v_1`` resp. ``2h / v_{n-1}``, which is
-*exact* for constant acceleration from (to) rest, ``v = sqrt(2 a s)``; there is no speed
-offset and no analytic end segment.  The scheme is second order in ``h`` for smooth arcs
-and first order (with an intermediate-control interval) at a switch; against the closed
-form below the energy is within ~0.1 % at ``n = 1000`` (``tests/test_pointmass.py``).
-Limits are imposed at the nodes: ``F_tr,k <= (F_max(v_k) + F_max(v_{k+1}))/2`` (likewise
-the ED brake), ``v_k <=`` the least speed limit on the intervals next to node ``k``
-(``v`` is monotone within a constant-acceleration interval, so its maximum is at a node).
+``e``) is the decision variable and the clock constraint above has no division: the first
+and the last interval (``v_0 = 0`` resp. ``v_n = 0``) take ``2 h / v_1`` resp.
+``2 h / v_{n-1}``, which is *exact* for constant acceleration from (to) rest,
+``v = sqrt(2 a s)`` — no speed offset, no analytic end segment.  What is not exact is a
+switch inside an end interval: with equal 5 m intervals the closed form's braking at
+0.16 m/s in its last 7 cm (a hold case of ``tests/test_pointmass.py``) took 805.6 s on the
+grid instead of 800 s (an error ~ sqrt(h): the time per metre near rest) and the optimum
+came out 0.017 % high with a different structure; the refined ends (1 mm) remove that:
+against the closed form the energy is within 0.001 % at ``n = 1000``
+(``tests/test_pointmass.py``), and n = 750 / 1500 / 3000 agree to 1e-5 on the fitted trains.
+Elsewhere the scheme is second order in ``h`` on smooth arcs and first order at a switch.
 
-Solved by IPOPT with the exact Hessian (CasADi SX).  A small price ``eps`` per newton-metre
-of every force (the free brake twice that) settles the ties of the linear objective
-(traction against ED brake at ``eta = 1``, ED against free brake at ``eta = 0``); the
-reported energies leave it out.
+Solved by IPOPT with the exact Hessian (CasADi SX, adaptive barrier).  A small price
+``eps`` (1e-6 of the objective's scale) per newton-metre of ED brake ``w`` and twice that
+of free brake breaks the remaining tie (ED against free brake at ``eta = 0``); the reported
+energies leave it out.
 
 **Closed form** (:func:`closed_form_level`, the check of the solver): level track,
 ``R = a + b v``, constant ``F_max = F`` and brake ``B``, ``eta = 0``, no speed limit.  The
@@ -106,10 +123,18 @@ REGIMES = ("max_traction", "cruise", "coast", "ed_brake", "free_brake")
 
 
 # ------------------------------------------------------------------------------ tables
+def _soft_ramp(x, d):
+    """max(x, 0) rounded over ``d``: 0.5 (x + sqrt(x^2 + d^2)), d/2 at x = 0, within
+    d^2 / (4 |x|) of max(x, 0) away from it."""
+    return 0.5 * (x + ca.sqrt(x * x + d * d))
+
+
 class Curve:
     """A force curve of speed, ``F(v)`` [N] for ``v`` [m/s]: linear between the knots
     ``(speeds[i], forces[i])`` (increasing speeds), held beyond the first and the last.
     Called with numbers (numpy) or a CasADi expression alike."""
+
+    ROUND = 0.25      # the corners' rounding in the NLP, per the least knot spacing
 
     def __init__(self, speeds, forces):
         v = np.asarray(speeds, dtype=float).ravel()
@@ -134,7 +159,7 @@ class Curve:
     @classmethod
     def power_limited(cls, F0: float, P: float, v_top: float = 40.0, ratio: float = 1.03) -> "Curve":
         """``min(F0, P/v)``, the hyperbola tabulated at speeds a factor ``ratio`` apart
-        (relative interpolation error <= (ratio - 1)^2 / 8) up to ``v_top``."""
+        (relative interpolation error about (ratio - 1)^2 / 4) up to ``v_top``."""
         vc = P / F0
         if vc >= v_top:
             return cls.constant(F0)
@@ -176,11 +201,18 @@ class Curve:
         return Curve(np.append(self.v[keep], v_top), np.append(self.F[keep], self(v_top)))
 
     def __call__(self, v):
+        """``F(v)``; for a CasADi ``v`` with every corner rounded over :attr:`ROUND` of the
+        knot spacing (at most 0.01 m/s), so that IPOPT sees a smooth constraint (a node
+        sitting on a corner made it cycle)."""
         if isinstance(v, (ca.SX, ca.MX, ca.DM)):
             out = 0 * v + self.F[0]
+            if self.v.size < 2:
+                return out
+            dv = np.diff(self.v)
+            d = min(0.01, self.ROUND * float(dv.min()))
             for i in range(self.v.size - 1):
-                dv = self.v[i + 1] - self.v[i]
-                out = out + (self.F[i + 1] - self.F[i]) / dv * ca.fmin(ca.fmax(v - self.v[i], 0), dv)
+                clip = _soft_ramp(v - self.v[i], d) - _soft_ramp(v - self.v[i + 1], d)
+                out = out + (self.F[i + 1] - self.F[i]) / dv[i] * clip
             return out
         return np.interp(v, self.v, self.F)
 
@@ -295,8 +327,9 @@ class PointMassProblem:
         R0, vs = self.start_resistance
         if R0 == 0.0:
             return a + b * v + c * v * v
-        ramp = ca.fmax if isinstance(v, (ca.SX, ca.MX, ca.DM)) else np.maximum
-        return a + b * v + c * v * v + R0 * ramp(1.0 - v / vs, 0.0)
+        if isinstance(v, (ca.SX, ca.MX, ca.DM)):       # its corner rounded over 0.01 m/s
+            return a + b * v + c * v * v + R0 / vs * _soft_ramp(vs - v, 0.01)
+        return a + b * v + c * v * v + R0 * np.maximum(1.0 - v / vs, 0.0)
 
 
 @dataclass
