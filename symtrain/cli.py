@@ -453,7 +453,7 @@ def _drive_route(args, train, cat) -> int:
     lines.append(f"  commands, trajectory, rounds and plot in {out}")
     _emit(args, "\n".join(lines), {
         "train": train.name, "status": sol.status, "success": bool(sol.success), "rounds": len(sol.history),
-        "iterations": sol.iterations, "setup_s": sol.setup_seconds, "solve_s": sol.solve_seconds,
+        "knots": len(sol.t_knots), "iterations": sol.iterations, "setup_s": sol.setup_seconds, "solve_s": sol.solve_seconds,
         "playback_s": sol.playback_seconds, "plan_max_tension_N": last["plan_tension_N"],
         "plan_max_compression_N": -last["plan_compression_N"], "exact_max_tension_N": last["exact_tension_N"],
         "exact_max_compression_N": -last["exact_compression_N"], "exact_distance_m": last["exact_distance_m"],

@@ -192,7 +192,7 @@ def test_drive_route_command_writes_the_air_brake_plan(tmp_path):
     assert rep["success"] and rep["exact_max_compression_N"] <= 1.02 * 60e3
     assert rep["exact_distance_m"] == pytest.approx(1500.0, rel=0.02) and rep["agreement"]["speed"] <= 0.02
     rows = list(csv.reader(open(tmp_path / "o" / "commands.csv")))
-    assert rows[0][-1] == "air_brake_bar" and len(rows) == 25
+    assert rows[0][-1] == "air_brake_bar" and len(rows) == 1 + rep["knots"]
     air = np.array([float(r[-1]) for r in rows[1:]])
     assert air.min() >= -1e-6 and air.max() > 0.1
     assert air.max() == pytest.approx(rep["air_brake_max_reduction_Pa"] / 1e5, abs=1e-3)

@@ -25,7 +25,8 @@ fixed at the arrival time :math:`T_{arr}`; :math:`w_T > 0`: a weighted mix of en
 time, :math:`T` free in :math:`[0.3, 1]\\, T_{arr}`, the arrival then being the latest;
 :math:`w_A` = :data:`AIR_WEIGHT`: the air brake dissipates what the ED brake would return
 and wears the blocks, so the plan applies it where the ED brake cannot do the job within
-the limits)
+the limits; a correction round adds :math:`w_{prox} \\sum_k |U_k - U_k^{prev}|^2`,
+:data:`W_PROX`, to stay near the previous round's commands while the modifiers follow)
 
 subject to: the head ``distance`` on and at rest at ``T``; for every coupler and every
 collocation node ``-C_max <= F_c <= T_max``; ``v <= v_lim`` at the head and at the rear
@@ -117,6 +118,9 @@ P_SCALE = 1e6       # [W] the NLP's traction-power decisions (recovery < 1) are 
 # bound (0.05 /s: 20 s from 0 to full) finer knots change the energy by < 0.1 %
 # (benchmarks/bench_eco.py)
 KNOT_SPACING = 10.0  # [s]
+W_PROX = 0.01        # weight of a correction round's distance from the previous round's commands
+AIR_STEP_WEIGHT = 1.0  # weight of the air-brake level's steps (x full service, squared): graduated
+                       # applications; free steps excite the couplers more than the modifiers follow
 MIN_KNOTS = 24
 NODES_PER_KNOT = 4
 MIN_NODES = 240
@@ -126,8 +130,12 @@ MIN_NODES = 240
 class RouteProblem:
     """Least-energy run to a stop ``distance`` [m] on at ``arrival`` [s] (module docstring).
 
-    ``knots``: command knots (piecewise-linear commands); ``nodes``: collocation segments;
-    ``rate_max`` [1/s]; ``w_du``: weight of the command changes; ``step``: the playback
+    ``knots``: command knots (piecewise-linear commands; default one every
+    :data:`KNOT_SPACING` s); ``nodes``: collocation segments (default :data:`NODES_PER_KNOT`
+    per knot interval); ``rate_max`` [1/s]; ``w_du``: weight of the command changes (per
+    unit squared, against the energy per :data:`E_REF`: 1e-3 makes a full-scale change worth
+    0.1 MJ, so it never shapes a least-energy run; 1, the earlier default, held a level run at
+    40 % effort, 19 % above the optimum); ``step``: the playback
     step of the exact model [s]; ``corrections``: at most this many playback/modifier
     rounds; ``tolerance``: relative agreement of plan and playback that ends them; ``rho``: sharpness
     of the log-sum-exp over the couplers (on F / limit); ``hessian``: IPOPT's
@@ -606,7 +614,12 @@ class _Transcription:
         E = 0.5 * h * (ca.sum2(pw[:-1]) + ca.sum2(pw[1:]))
         dU = U[:, 1:] - U[:, :-1]
         dA = ca.sumsqr(A[1:] - A[:-1]) if nA > 1 else 0.0
-        f = E / E_REF + prob.w_du * (ca.sumsqr(dU) + dA) + prob.time_weight * Tn + AIR_WEIGHT * ca.sum1(A)
+        # a correction round stays near the previous round's commands (a proximal term,
+        # W_PROX; 0 in the first round): with a flat energy (most of the braking energy
+        # returned) the plan otherwise moves between rounds faster than the modifiers follow
+        U_prev, w_prox = ca.MX.sym("U_prev", nG, M), ca.MX.sym("w_prox")
+        f = (E / E_REF + prob.w_du * ca.sumsqr(dU) + AIR_STEP_WEIGHT * dA + w_prox * ca.sumsqr(U - U_prev)
+             + prob.time_weight * Tn + AIR_WEIGHT * ca.sum1(A))
         # every coupler at every node, aggregated per node by a log-sum-exp over the couplers
         # (conservative: >= the largest, by at most log(nC)/rho of the limit)
         g = [ca.vec(defect[0, :]) / 10.0, ca.vec(defect[1, :]),
@@ -627,15 +640,16 @@ class _Transcription:
         # the parameters (one definition): the modifiers, the start position, the limits
         # (tension, compression, log-sum-exp sharpness), the stop mask and, with the air brake
         # and a fixed run time, the vehicles' brake responses (:func:`air_responses`)
-        self.p_layout = Layout([("dT", nC, K + 1), ("dC", nC, K + 1), ("dv", 1, K + 1), ("ds", 1, 1),
+        self.p_layout = Layout([("U_prev", nG, M), ("w_prox", 1, 1), ("dT", nC, K + 1), ("dC", nC, K + 1), ("dv", 1, K + 1), ("ds", 1, 1),
                                 ("s0", 1, 1), ("lim", 3, 1), ("stop", 1, K + 1),
                                 ("phi_fill",) + nphi, ("phi_release",) + nphi])
-        p = self.p_layout.stack({"dT": dT, "dC": dC, "dv": dv, "ds": ds, "s0": s0, "lim": lim, "stop": stop,
+        p = self.p_layout.stack({"U_prev": U_prev, "w_prox": w_prox, "dT": dT, "dC": dC, "dv": dv, "ds": ds, "s0": s0, "lim": lim,
+                                 "stop": stop,
                                  "phi_fill": phi_f if not free else ca.MX(*nphi),
                                  "phi_release": phi_r if not free else ca.MX(*nphi)})
         self.shapes = dict(nG=nG, M=M, K=K, nC=nC, N=N)
         ipopt = {"print_level": 0, "sb": "yes", "max_iter": MAX_ITER, "tol": 1e-6, "mu_strategy": "adaptive",
-                 "linear_solver": "mumps", "hessian_approximation": prob.hessian}
+                 "linear_solver": "mumps", "hessian_approximation": prob.hessian, "limited_memory_max_history": 30}
         # the correction rounds start from the previous round's primal-dual solution: a warm
         # start keeps IPOPT near it instead of pushing it back into the interior
         warm = dict(ipopt, warm_start_init_point="yes", warm_start_bound_push=1e-6,
@@ -842,8 +856,10 @@ def quasi_static(prob: RouteProblem, log=None) -> RouteSolution:
     for rnd in range(prob.corrections + 1):
         stop = np.zeros(K1)
         stop[K1 - n_stop:] = 1.0
-        p = tp.p_layout.pack(dict(mods, s0=x0[lead], lim=[prob.tension_max, prob.compression_max, prob.rho],
-                                  stop=stop, phi_fill=tp.phi[0], phi_release=tp.phi[1]))
+        pd = dict(mods, s0=x0[lead], lim=[prob.tension_max, prob.compression_max, prob.rho],
+                  stop=stop, phi_fill=tp.phi[0], phi_release=tp.phi[1])
+        U_prev = tp.unpack(xg)[0]
+        p = tp.p_layout.pack(dict(pd, U_prev=U_prev, w_prox=W_PROX if lam else 0.0))
         t0 = time.perf_counter()
         solver = tp.warm_solver if lam else tp.solver
         r = solver(x0=xg, p=p, lbx=lbx, ubx=ubx, lbg=tp.lbg, ubg=tp.ubg, **lam)
@@ -851,7 +867,8 @@ def quasi_static(prob: RouteProblem, log=None) -> RouteSolution:
         st = solver.stats()
         if log:
             log({k: round(v, 3) for k, v in st.items() if k.startswith("t_wall")})
-        iters += int(st.get("iter_count", 0))
+        it = int(st.get("iter_count", 0))
+        iters += it
         xg = np.array(r["x"]).ravel()
         lam = {"lam_x0": r["lam_x"], "lam_g0": r["lam_g"]}
         U, A, s, v, T = tp.unpack(xg)
@@ -862,7 +879,7 @@ def quasi_static(prob: RouteProblem, log=None) -> RouteSolution:
         pb = playback_route(prob, t_knots, U, tp.G, air=A)
         t_play += time.perf_counter() - t0
         Fmax, Fmin, vmax = _window_extremes(pb, t_nodes, s)
-        row = {"round": rnd, "status": str(st.get("return_status")), "iterations": int(st.get("iter_count", 0)),
+        row = {"round": rnd, "status": str(st.get("return_status")), "iterations": it,
                "plan_tension_N": float(F_tens.max()), "plan_compression_N": float(F_comp.min()),
                "exact_tension_N": float(pb["F"].max()), "exact_compression_N": float(pb["F"].min()),
                "plan_distance_m": float(s[-1] - s[0] + mods["ds"]),
