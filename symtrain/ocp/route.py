@@ -118,6 +118,10 @@ P_SCALE = 1e6       # [W] the NLP's traction-power decisions (recovery < 1) are 
 # bound (0.05 /s: 20 s from 0 to full) finer knots change the energy by < 0.1 %
 # (benchmarks/bench_eco.py)
 KNOT_SPACING = 10.0  # [s]
+W_DU = 1e-3          # the command-change weight (RouteProblem.w_du)
+W_DU_AIR = 1.0       # ... with the air brake as a decision: its steps and the commands together excite
+                     # the couplers more than the modifiers follow (the descent tests did not converge in
+                     # 6 rounds with 1e-3); the earlier default
 W_PROX = 0.01        # weight of a correction round's distance from the previous round's commands
 AIR_STEP_WEIGHT = 1.0  # weight of the air-brake level's steps (x full service, squared): graduated
                        # applications; free steps excite the couplers more than the modifiers follow
@@ -160,7 +164,7 @@ class RouteProblem:
     knots: int | None = None          # default: one every KNOT_SPACING seconds (at least MIN_KNOTS)
     nodes: int | None = None          # default: NODES_PER_KNOT per knot interval (at least MIN_NODES)
     rate_max: float = 0.05
-    w_du: float = 1e-3
+    w_du: float | None = None         # default W_DU, or W_DU_AIR with the air brake as a decision
     step: float = 5e-3
     corrections: int = 6
     tolerance: float = 0.02
@@ -174,6 +178,8 @@ class RouteProblem:
         tr = self.train
         if self.knots is None and self.arrival > 0:
             object.__setattr__(self, "knots", max(MIN_KNOTS, int(np.ceil(self.arrival / KNOT_SPACING)) + 1))
+        if self.w_du is None:
+            object.__setattr__(self, "w_du", W_DU_AIR if self.air_brake else W_DU)
         if self.nodes is None and self.knots is not None:
             object.__setattr__(self, "nodes", max(MIN_NODES, NODES_PER_KNOT * (self.knots - 1)))
         if not tr.couplers or not tr.locos:
