@@ -12,18 +12,17 @@ level track (60 km/h) and on examples/route_5km.yaml's track, recovery 0 / 0.7 /
 from __future__ import annotations
 
 import argparse
-import copy
 import math
 import sys
 import time
 from pathlib import Path
 
-import yaml
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from symtrain import parse  # noqa: E402
+sys.path.insert(0, str(ROOT / "benchmarks"))
+from bench_route import train_of  # noqa: E402
 from symtrain.ocp.pointmass import REGIMES, fit_from_train, solve, track_tables  # noqa: E402
 
 ROUTE = ROOT / "examples" / "route_5km.yaml"
@@ -31,11 +30,7 @@ SHORT = {"max_traction": "MA", "cruise": "cruise", "coast": "coast", "ed_brake":
 
 
 def train_10():
-    d = yaml.safe_load(ROUTE.read_text())
-    d["name"] = "loco_9_wagons"
-    d["train"] = {"consist": [{"type": "E402B", "role": "lead"},
-                              {"type": "Sgmmns", "payload": "80 %", "count": 9}], "coupler": "uic_screw"}
-    return parse(copy.deepcopy(d), str(ROUTE))
+    return train_of(10, ROUTE)         # a lead E.402B and nine Sgmmns at 80 % (bench_route's trains)
 
 
 def row(name, sol):

@@ -244,7 +244,7 @@ def _sensitivity_forward(args, train, cat, method, scale) -> int:
     except ValueError as err:
         raise InputError(train.source, "--wrt", str(err)) from None
     data = tg.summary()
-    payload, per = {w: w.startswith("payload:") for w in tg.wrt}, data["per"]
+    per = data["per"]
     what = {Method.SCALE: "the simulator's response averaged over each interval (runs of the exact laws)",
             Method.LOCAL: "the exact map at the point (forward mode)",
             Method.SMOOTH: "the SMOOTH model (forward mode; not the simulator's values)"}[tg.method]
@@ -258,7 +258,7 @@ def _sensitivity_forward(args, train, cat, method, scale) -> int:
         lines.append(f"  d / d {w}  (per {per[w]}{iv})")
         for k, val in tg.values.items():
             unit = TANGENT_OUTPUTS[k][0]
-            row = f"    {k:<24}{val:>14.6g} {unit:<4} {tg.derivatives[k][j]:>+14.6g} {unit} per {'kg' if payload[w] else 'unit'}"
+            row = f"    {k:<24}{val:>14.6g} {unit:<4} {tg.derivatives[k][j]:>+14.6g} {unit} per {'kg' if per[w] == 'kg' else 'unit'}"
             if tg.method is Method.SCALE:
                 r = tg.response[k][j]
                 m, p = tg.one_sided[k][j]

@@ -282,11 +282,40 @@ def scale_derivatives(train, catalogue, probes, simulator=None, progress=None) -
     return f0, out
 
 
+PAYLOAD = "payload:"     # a parameter named payload:<vehicle>, per kg
+
+
+def payload_vehicle(name: str) -> str | None:
+    """The vehicle of a parameter named ``payload:<vehicle>``; None for a runtime entry."""
+    return name[len(PAYLOAD):] if name.startswith(PAYLOAD) else None
+
+
+def _finite_or_none(x) -> float | None:
+    return float(x) if np.isfinite(x) else None
+
+
+def _with_duration(train, duration: float | None):
+    """``train`` run for ``duration`` seconds (None: its own)."""
+    if duration is None or duration == train.simulation.duration:
+        return train
+    return dataclasses.replace(train, simulation=dataclasses.replace(train.simulation, duration=duration))
+
+
+def _timed_scale_derivatives(train, catalogue, probes, progress=None):
+    """:func:`scale_derivatives` on a new simulator: (outputs, derivatives, set-up s, run s)."""
+    from symtrain.simulation.simulator import Simulator
+    t0 = time.perf_counter()
+    sim = Simulator(train, catalogue)
+    t1 = time.perf_counter()
+    f0, ders = scale_derivatives(train, catalogue, probes, sim, progress)
+    return f0, ders, t1 - t0, time.perf_counter() - t1
+
+
 def payload_probe(train, i: int, scale: float) -> Probe:
     """Vehicle ``i``'s payload interval: +- ``scale`` [kg] within 0 .. capacity."""
     v = train.vehicles[i]
     cap = v.type.params["capacity"]
-    return Probe(f"payload:{v.name}", v.payload, min(scale, v.payload), min(scale, max(cap - v.payload, 0.0)), vehicle=i)
+    return Probe(f"{PAYLOAD}{v.name}", v.payload, min(scale, v.payload), min(scale, max(cap - v.payload, 0.0)), vehicle=i)
 
 
 @dataclass
@@ -326,9 +355,9 @@ class Sensitivity:
         for i, name in enumerate(self.vehicles):
             r = {"vehicle": name, "dJ_dpayload_N_per_kg": float(self.dJ_dpayload[i])}
             if self.one_sided is not None:
-                r["one_sided_N_per_kg"] = [None if not np.isfinite(x) else float(x) for x in self.one_sided[i]]
+                r["one_sided_N_per_kg"] = [_finite_or_none(x) for x in self.one_sided[i]]
                 r["response"] = None if self.response[i] is None else self.response[i].value
-                r["spread_N_per_kg"] = None if not np.isfinite(self.spread[i]) else float(self.spread[i])
+                r["spread_N_per_kg"] = _finite_or_none(self.spread[i])
             if self.local_dpayload is not None:
                 r["local_N_per_kg"] = float(self.local_dpayload[i])
             rows.append(r)
@@ -389,8 +418,8 @@ def sensitivity(train, catalogue, quantity: str = "max_tension", method: Method 
         raise ValueError(f"quantity must be one of {', '.join(QUANTITIES)}")
     if method is Method.SCALE and not (np.isfinite(scale) and scale > 0):
         raise ValueError(f"scale: need a payload interval > 0 kg, got {scale!r}")
-    if duration is not None and duration != train.simulation.duration and method is Method.SCALE:
-        train = dataclasses.replace(train, simulation=dataclasses.replace(train.simulation, duration=duration))
+    if method is Method.SCALE:
+        train = _with_duration(train, duration)
     t_setup = time.perf_counter()
     pg = PayloadGradient(train, catalogue, quantity, rho, F_ref, duration,
                          Method.SMOOTH if method is Method.SMOOTH else Method.LOCAL)
@@ -405,14 +434,10 @@ def sensitivity(train, catalogue, quantity: str = "max_tension", method: Method 
     if method is Method.LOCAL:
         return Sensitivity(quantity, method, g.max, dpay, dP, names, vehicles, wall, setup, local_dpayload=dpay,
                            train=train.name)
-    from symtrain.simulation.simulator import Simulator
-    t1 = time.perf_counter()
-    sim = Simulator(train, catalogue)
-    setup += time.perf_counter() - t1
     wag = [i for i, v in enumerate(train.vehicles) if not v.is_loco]
-    w1 = time.perf_counter()
-    f0, ders = scale_derivatives(train, catalogue, [payload_probe(train, i, scale) for i in wag], sim, progress)
-    wall += time.perf_counter() - w1
+    f0, ders, t_set, t_run = _timed_scale_derivatives(train, catalogue, [payload_probe(train, i, scale) for i in wag],
+                                                      progress)
+    setup, wall = setup + t_set, wall + t_run
     D, one, spread = np.zeros(len(vehicles)), np.full((len(vehicles), 2), np.nan), np.full(len(vehicles), np.nan)
     resp = [None] * len(vehicles)
     for i, d in zip(wag, ders):
@@ -470,11 +495,11 @@ class Tangents:
             o = {"value": val, "unit": TANGENT_OUTPUTS[k][0], "doc": TANGENT_OUTPUTS[k][1],
                  "derivatives": [float(x) for x in self.derivatives[k]]}
             if self.method is Method.SCALE:
-                o["one_sided"] = [[None if not np.isfinite(x) else float(x) for x in pair] for pair in self.one_sided[k]]
+                o["one_sided"] = [[_finite_or_none(x) for x in pair] for pair in self.one_sided[k]]
                 o["response"] = [r.value for r in self.response[k]]
                 o["local"] = [float(x) for x in self.local[k]]
             outs[k] = o
-        per = {w: "kg" if w.startswith("payload:") else "unit of the runtime entry (SI)" for w in self.wrt}
+        per = {w: "kg" if payload_vehicle(w) is not None else "unit of the runtime entry (SI)" for w in self.wrt}
         d = {"train": self.train, "wrt": self.wrt, "per": per, "method": self.method.value, "at_rest": self.at_rest,
              "outputs": outs,
              "where": {k: {"t_s": t, "coupler": c} for k, (t, c) in self.where.items()}}
@@ -502,8 +527,8 @@ def _directions(wrt, model, train, catalogue, names: list, P) -> np.ndarray:
     dP = np.zeros((len(wrt), model.params.size))
     payload_rows = {}
     for j, name in enumerate(wrt):
-        if name.startswith("payload:"):
-            veh = name.split(":", 1)[1]
+        veh = payload_vehicle(name)
+        if veh is not None:
             if veh not in vehicles:
                 close = difflib.get_close_matches(veh, vehicles, 3)
                 raise ValueError(f"parameter {name!r}: no vehicle {veh!r}" + (
@@ -578,14 +603,14 @@ def tangents(train, catalogue, wrt, method: Method = Method.SCALE, scale: float 
         train, catalogue, wrt, Method.SMOOTH if method is Method.SMOOTH else Method.LOCAL, rho, F_ref, duration)
     if method is not Method.SCALE:
         return Tangents(wrt, values, deriv, at_rest, where, wall, setup, method, train=train.name)
-    if duration is not None and duration != train.simulation.duration:
-        train = dataclasses.replace(train, simulation=dataclasses.replace(train.simulation, duration=duration))
+    train = _with_duration(train, duration)
     labels = [f"{b}.{e}[{k}]" for b, e, k in names]
     vehicles = [v.name for v in train.vehicles]
     probes = []
     for name in wrt:
-        if name.startswith("payload:"):
-            probes.append(payload_probe(train, vehicles.index(name.split(":", 1)[1]), scale))
+        veh = payload_vehicle(name)
+        if veh is not None:
+            probes.append(payload_probe(train, vehicles.index(veh), scale))
         else:
             j = labels.index(name)
             if P[j] == 0.0:
@@ -593,13 +618,8 @@ def tangents(train, catalogue, wrt, method: Method = Method.SCALE, scale: float 
                                  "differentiates it at the point)")
             d = rel_scale * abs(P[j])
             probes.append(Probe(name, float(P[j]), d, d, entry=j))
-    from symtrain.simulation.simulator import Simulator
-    t1 = time.perf_counter()
-    sim = Simulator(train, catalogue)
-    setup += time.perf_counter() - t1
-    w1 = time.perf_counter()
-    f0, ders = scale_derivatives(train, catalogue, probes, sim)
-    wall += time.perf_counter() - w1
+    f0, ders, t_set, t_run = _timed_scale_derivatives(train, catalogue, probes)
+    setup, wall = setup + t_set, wall + t_run
     keys = list(RUN_OUTPUTS)
     return Tangents(wrt, f0, {k: np.array([d.central[k] for d in ders]) for k in keys}, at_rest, where, wall, setup,
                     method, [(p.lo, p.hi) for p in probes],
@@ -607,5 +627,5 @@ def tangents(train, catalogue, wrt, method: Method = Method.SCALE, scale: float 
                     {k: [d.response(k) for d in ders] for k in keys}, {k: deriv[k] for k in keys}, train.name)
 
 
-__all__ = ["Method", "Response", "Probe", "ScaleDerivative", "Sensitivity", "PayloadGradient", "Tangents",
+__all__ = ["PAYLOAD", "payload_vehicle", "Method", "Response", "Probe", "ScaleDerivative", "Sensitivity", "PayloadGradient", "Tangents",
            "scale_derivatives", "sensitivity", "smooth_peak", "tangents", "QUANTITIES", "RUN_OUTPUTS", "TANGENT_OUTPUTS"]
