@@ -52,3 +52,60 @@ def test_twenty_vehicle_start_from_standstill_with_binding_tension_limit():
     assert exact["v_lead"][-1] == pytest.approx(sol.v_lead[-1], rel=0.02)
     moved = exact["x_lead"][-1] - exact["x_lead"][0]
     assert moved == pytest.approx(sol.x_lead[-1] - sol.x_lead[0], rel=0.02) and moved > 5.0
+
+
+def _three_vehicle_horizon():
+    from symtrain.model import model_for, pack
+    vt = {"Free": {"base": "Sgmmns", "params": dict(NO_RESISTANCE)},
+          "FreeLoco": {"base": "E402B", "params": dict(NO_RESISTANCE)}}
+    d = train_dict([{"type": "FreeLoco", "role": "lead"}, {"type": "Free", "payload": "50 %", "count": 2}],
+                   vehicle_types=vt,
+                   manoeuvre={"kind": "custom", "initial_speed": "3 m/s", "profile": [{"t": "0 s", "command": 0}]})
+    train, cat = build(d)
+    prob = DrivingProblem(train, cat, horizon=4.0, intervals=8, steps=40, tension_max=60e3, compression_max=200e3)
+    tr = prob.smooth_train()
+    model = model_for(tr.structure())
+    S0, P = pack(model, tr, cat)
+    G, _ = prob.group_matrix()
+    return prob, model, G, P, S0
+
+
+def test_compiled_shooting_sweep_equals_the_casadi_horizon_and_finite_differences():
+    """The C sweep (values; the Jacobian in two blocks of 4 command directions, the second
+    starting at interval 4, in two threads and in one) against the same pieces as CasADi
+    mapaccum Functions (the VM), and the Jacobian against central differences of the sweep."""
+    from symtrain.ocp.driving import Horizon, _VMHorizon
+    prob, model, G, P, S0 = _three_vehicle_horizon()
+    hz, vm = Horizon(prob, model, G, P, S0), _VMHorizon(prob, model, G, P, S0)
+    assert hz.sweep.spec.directions == 4
+    U = np.linspace(0.2, 0.6, prob.intervals)[None, :]
+    for a, b in zip(hz.values(U), vm.values(U)):
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-9)
+    ja = hz.jacobian(U)
+    hz.sweep.workers = 1
+    hz._jac = (None, None)
+    for a, b, c in zip(ja, hz.jacobian(U), vm.jacobian(U)):
+        np.testing.assert_array_equal(a, b)                      # threads change nothing
+        np.testing.assert_allclose(a, c, rtol=1e-10, atol=1e-9 * np.abs(c).max())
+    eps = 1e-6
+    for j in (0, 5):
+        Up, Um = U.copy(), U.copy()
+        Up[0, j] += eps
+        Um[0, j] -= eps
+        fd = (hz.values(Up)[0] - hz.values(Um)[0]).T.ravel() / (2 * eps)
+        np.testing.assert_allclose(ja[0][:, j], fd, rtol=1e-4, atol=1e-5 * np.abs(fd).max())
+        assert np.all(ja[0][:3 * j, j] == 0.0)       # a command acts from its interval on
+
+
+def test_new_force_limits_reuse_the_compiled_sweep():
+    """The limits are runtime data of the sweep: another tension limit, same library."""
+    from dataclasses import replace
+    from symtrain.ocp.driving import Horizon
+    prob, model, G, P, S0 = _three_vehicle_horizon()
+    a = Horizon(prob, model, G, P, S0)
+    b = Horizon(replace(prob, tension_max=30e3), model, G, P, S0)
+    assert a.sweep.library.key == b.sweep.library.key
+    U = np.full((1, prob.intervals), 0.5)
+    ga, gb = a.values(U)[0], b.values(U)[0]
+    assert np.all(gb[0] > ga[0])          # the tension constraint tighter with the lower limit
+    np.testing.assert_array_equal(ga[1], gb[1])

@@ -135,6 +135,29 @@ TAN_ARGS: tuple[Field, ...] = (
     *PROGRESS_FIELDS,
 )
 
+# the shooting sweep of a horizon of piecewise-constant commands: codegen/shooting.c
+SHOT_ARGS: tuple[Field, ...] = (
+    Field("nX", "int", "augmented state size (checked against the step function)"),
+    Field("nU", "int", "commands per interval (checked)"),
+    Field("nP", "int", "parameter size (checked)"),
+    Field("nY", "int", "node outputs (checked against the node function)"),
+    Field("nd", "int", "directions of the block (checked against the tangent step)"),
+    Field("N", "int", "intervals"),
+    Field("M", "int", "steps per interval"),
+    Field("h", "real", "step [s]"),
+    Field("X0", "in", "initial augmented state [nX]"),
+    Field("U", "in", "commands [N x nU], one row per interval"),
+    Field("P0", "in", "parameters [nP]"),
+    Field("tangents", "int", "1: the tangents too, 0: the primal only"),
+    Field("first", "int", "first interval with a nonzero seed (the tangents are zero before it)"),
+    Field("seed", "in", "command directions [nd x N x nU] (not read or written without tangents)"),
+    Field("Xn", "out", "augmented state at each interval's end [N x nX]"),
+    Field("Yn", "out", "node outputs [N x nY]"),
+    Field("dXn", "out", "their tangents [N x nd x nX] (not read or written without tangents)"),
+    Field("dYn", "out", "[N x nd x nY] (not read or written without tangents)"),
+    *PROGRESS_FIELDS,
+)
+
 INFO_SIZE = 4
 EXT_COLUMNS = 4
 PEAKS = ("max_tension", "max_compression", "smooth_max_tension", "smooth_max_compression")
@@ -150,6 +173,7 @@ STRUCT = "symtrain_run_args"
 
 ADJ_STRUCT = "symtrain_adj_args"
 TAN_STRUCT = "symtrain_tan_args"
+SHOT_STRUCT = "symtrain_shot_args"
 
 
 def c_struct(name: str = STRUCT, fields: tuple[Field, ...] = RUN_ARGS) -> str:
@@ -212,6 +236,10 @@ class AdjArgs(ctypes.Structure):
 
 class TanArgs(ctypes.Structure):
     _fields_ = [(f.name, _CTYPES[f.kind]) for f in TAN_ARGS]
+
+
+class ShotArgs(ctypes.Structure):
+    _fields_ = [(f.name, _CTYPES[f.kind]) for f in SHOT_ARGS]
 
 
 @contextlib.contextmanager
@@ -294,7 +322,8 @@ def fill(values: dict, cls=RunArgs, fields: tuple[Field, ...] = RUN_ARGS):
     return a
 
 
-__all__ = ["Status", "PROGRESS", "RUN_ARGS", "RunArgs", "ADJ_ARGS", "AdjArgs", "TAN_ARGS", "TanArgs", "fill", "struct_entry", "interruptible",
+__all__ = ["Status", "PROGRESS", "RUN_ARGS", "RunArgs", "ADJ_ARGS", "AdjArgs", "TAN_ARGS", "TanArgs", "SHOT_ARGS", "ShotArgs",
+           "fill", "struct_entry", "interruptible",
            "stop_on_interrupt", "call", "PROGRESS_FIELDS",
-           "c_struct", "c_status", "c_tick", "c_dense", "STRUCT", "ADJ_STRUCT", "TAN_STRUCT", "INFO_SIZE", "EXT_COLUMNS", "PEAKS",
+           "c_struct", "c_status", "c_tick", "c_dense", "STRUCT", "ADJ_STRUCT", "TAN_STRUCT", "SHOT_STRUCT", "INFO_SIZE", "EXT_COLUMNS", "PEAKS",
            "BOUND_SIZE"]

@@ -305,16 +305,19 @@ class Model:
                            ["S", "P", "t", "h", "u_del"], ["S_next", "u", "F"])
 
     @cached_property
-    def step_commanded(self) -> ca.Function:
-        """``step_commanded(S, P, t, h, u) -> (S_next, F)``: every locomotive takes the command
-        ``u`` in [-1, 1] directly (no driver, no radio delay): the step of optimal control."""
+    def step_plan(self) -> ca.Function:
+        """``step_plan(S, P, t, h, u) -> (S_next, F, F_dem)``: the step of optimal control:
+        each locomotive takes its command ``u`` (n_locos, in [-1, 1]) directly (no driver, no
+        radio delay, no external force); ``F`` the coupler forces and ``F_dem`` the
+        locomotives' demanded rim forces [N] at the step start (what :attr:`output_io`
+        reports as ``F_dem``, without evaluating the other outputs)."""
         t, S, P = self._syms()
-        h, u = ca.MX.sym("h"), ca.MX.sym("u")
+        h, u = ca.MX.sym("h"), ca.MX.sym("u", self.nL)
         pb = self._blocks(P)
-        ul = ca.MX.ones(1, self.nL) * u if self.nL else None
-        S_next, F = self._advance(t, S, pb, h, ul, self._driver_held(S))
-        return ca.Function("step_commanded", [S, P, t, h, u], [S_next, F],
-                           ["S", "P", "t", "h", "u"], ["S_next", "F"])
+        ul = self._loco_command(pb, u.T, u.T) if self.nL else None
+        S_next, F, F_dem = self._advance(t, S, pb, h, ul, self._driver_held(S), demand=True)
+        return ca.Function("step_plan", [S, P, t, h, u], [S_next, F, F_dem],
+                           ["S", "P", "t", "h", "u"], ["S_next", "F", "F_dem"])
 
     @cached_property
     def step_io(self) -> ca.Function:
@@ -345,9 +348,10 @@ class Model:
         return ca.Function("output_io", [S, P, t, u, u_del, F_x], [y],
                            ["S", "P", "t", "u", "u_del", "F_ext"], ["y"])
 
-    def _advance(self, t, S, pb, h, u_locos, driver_next: dict, F_add=None):
+    def _advance(self, t, S, pb, h, u_locos, driver_next: dict, F_add=None, demand: bool = False):
         """One step of the splitting (see the module docstring) for given loco commands;
-        ``F_add``: external forces per vehicle (N), None for none."""
+        ``F_add``: external forces per vehicle (N), None for none.  Returns (S_next, F) and,
+        with ``demand``, the locomotives' demanded rim forces at the step start."""
         st = self.states
         v = st.sym(S, "v")
         slow = self._slow(t, h, S, pb)
@@ -359,8 +363,10 @@ class Model:
         if F_add is not None:
             F_ext0 = F_ext0 + F_add
         r0 = self._vehicle(S, pb, F_ext0, slow, h)
+        F_dem = ca.MX(0, 1)
         if self.nL:
-            w = self._slip(S, pb, v, r0["F_rest"], u_locos, h)["w_next"]
+            sl = self._slip(S, pb, v, r0["F_rest"], u_locos, h)
+            w, F_dem = sl["w_next"], sl["F_dem"].T
         mech = S[:self.n_mech]
         F_ext1, _ = self._creep(w, pb, v)
         if F_add is not None:
@@ -382,7 +388,7 @@ class Model:
         if self.pneu is not None:
             Sp = st.sym(S, "pneu")
             parts["pneu"] = self.pneu.step(Sp, self.pneu.blocks(pb["pneu"]), t, h)
-        return st.stack(parts), r0["F"]
+        return (st.stack(parts), r0["F"], F_dem) if demand else (st.stack(parts), r0["F"])
 
     @cached_property
     def output(self) -> ca.Function:

@@ -28,10 +28,16 @@ by a log-sum-exp (Kreisselmeier–Steinhauser) over all steps and couplers,
 
 which is *conservative*: :math:`g_k \\ge \\max_{j,c} F_{jc}/T_{max} - 1`, so ``g_k <= 0``
 guarantees the limit at every step (the margin is at most :math:`\\log(n_k)/\\rho`).  The
-horizon function (all intervals, steps looped with ``mapaccum``, never unrolled) and its
-Jacobian are generated C, compiled through the same cache as the simulator, and given to
-IPOPT (limited-memory Hessian).  The initial guess comes from a simulation of the PID
-driver of the train file's manoeuvre.
+horizon runs in C (:mod:`symtrain.codegen.shooting`: the step of the train, the energy and
+the KS sums as one generated step of an augmented state, looped over steps and intervals
+by ``shooting.c``); its Jacobian with respect to the commands is one forward (tangent)
+sweep per block of command directions, the blocks in two threads, and a block whose
+commands start late runs the plain step until then.  Structure only is compiled: the
+horizon, the intervals and the steps are arguments of the sweep.  IPOPT gets the values
+and the Jacobian (limited-memory Hessian); without a C compiler the same pieces run as
+CasADi ``mapaccum`` Functions (:func:`horizon_function`, also the tests' reference).  The
+force limits are data too (appended to the parameters: a new limit reuses the kernel).  The
+initial guess comes from a simulation of the PID driver of the train file's manoeuvre.
 
 **Playback** (:func:`playback`): the optimal commands through the compiled stepping
 library with the *exact* laws, giving the forces, energy and arrival the plan promises.
@@ -41,13 +47,15 @@ sent its radio delay earlier.
 """
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import dataclass, replace
 
 import casadi as ca
 import numpy as np
 
-from symtrain.codegen.cache import Bundle, CompilerMissing, compile_bundle
+from symtrain.codegen.cache import CompilerMissing
+from symtrain.codegen.shooting import BLOCK
 from symtrain.components.locomotive import MAX_STABLE_STEP
 from symtrain.model import model_for, pack
 from symtrain.ocp.sensitivity import smooth_train
@@ -156,91 +164,158 @@ class DrivingProblem:
         return single_shooting(self, ipopt, guess)
 
 
-def _horizon_function(prob: DrivingProblem, model, G):
-    """``H(U[nG x N], P, S0) -> (g[3 x N], S_end, E)``: the whole horizon, two nested
-    ``mapaccum`` loops (steps within an interval, intervals), KS path sums per interval."""
-    nS, nG, N, M, h = model.states.size, G.shape[1], prob.intervals, prob.steps, prob.step
-    rho = prob.rho
-    X = ca.MX.sym("X", nS + 2)                   # state, time, energy
-    Uk, P = ca.MX.sym("U", nG), ca.MX.sym("P", model.params.size)
-    Sg = ca.MX.sym("sums", 6)                     # (shift, sum) of each KS sum of the interval
-    S, t, E = X[:nS], X[nS], X[nS + 1]
+KS_START = -1e3     # the log-sum-exp running shift at an interval's start (any value below the terms)
+KS_SUMS = 3         # path constraints aggregated per interval: tension, compression, line speed
+LIMIT_DATA = ("tension_max", "compression_max")     # runtime data of the horizon's step, after P
+
+
+def horizon_functions(prob: DrivingProblem, model, G) -> tuple[ca.Function, ca.Function]:
+    """The horizon's two pieces, written once (the compiled sweep and the VM reference
+    :func:`horizon_function` both use them), over the augmented state
+    ``X = (S, t, E, (m_i, s_i) for the KS sums)``:
+
+    * ``step(X, U, P, h) -> X_next``: one fixed step of the train under the group commands
+      ``U`` (the locomotives take ``G U``), the time, the energy ``E += h sum_l F_dem,l v_l``
+      and the log-sum-exp sums of the path constraints accumulated with a running shift
+      ``(m, s)`` (no exp overflows whatever the violation: ``m + log s`` does not depend on
+      the shift);
+    * ``node(X) -> (X_start, y)``: at an interval's end, ``y = (m_i + log s_i) / rho``
+      (``<= 0`` guarantees the limit at every step of the interval) and the next start with
+      the sums reset."""
+    nS, nG, rho = model.states.size, G.shape[1], prob.rho
+    nX = nS + 2 + 2 * KS_SUMS
+    X, Uk, h = ca.MX.sym("X", nX), ca.MX.sym("U", nG), ca.MX.sym("h")
+    Pa = ca.MX.sym("P", model.params.size + len(LIMIT_DATA))      # the model's parameters, then the limits
+    P, T_max, C_max = Pa[:model.params.size], Pa[model.params.size], Pa[model.params.size + 1]
+    S, t, E, Sg = X[:nS], X[nS], X[nS + 1], X[nS + 2:]
     u = ca.mtimes(ca.DM(G), Uk) if model.nL else ca.MX(0, 1)
-    zero_F = ca.MX.zeros(model.N)
-    r = model.step_io(S=S, P=P, t=t, h=h, u=u, u_del=u, F_ext=zero_F)
-    y = model.output_io(S=S, P=P, t=t, u=u, u_del=u, F_ext=zero_F)["y"]
-    ob = model.outputs
+    r = model.step_plan(S=S, P=P, t=t, h=h, u=u)
     F = r["F"]
-    v = ob.sym(y, "v")
+    v, x = model.states.sym(S, "v"), model.states.sym(S, "x")
     pb = {n: model.params.sym(P, n) for n in ("selT", "lead", "limits")}
     v_l = ca.mtimes(pb["selT"], v) if model.nL else ca.MX(0, 1)
-    power = ca.dot(ob.sym(y, "F_dem"), v_l) if model.nL else 0
-    x_lead, v_lead = ca.dot(pb["lead"], ob.sym(y, "x")), ca.dot(pb["lead"], v)
+    power = ca.dot(r["F_dem"], v_l) if model.nL else 0
+    x_lead, v_lead = ca.dot(pb["lead"], x), ca.dot(pb["lead"], v)
     cap = model.structure.tables.limits
     lim = pb["limits"]
     v_lim = ca.dot(lim[cap:], ca.if_else(x_lead - lim[:cap] > 0, 1, 0))   # exact: data steps
-    # log-sum-exp accumulated with a running shift (m, s) per constraint, so no exp overflows
-    # whatever the violation: LSE = m + log(s) does not depend on the shift
-    terms = [rho * (F / prob.tension_max - 1), rho * (-F / prob.compression_max - 1),
+    terms = [rho * (F / T_max - 1), rho * (-F / C_max - 1),
              rho * (v_lead / v_lim - 1)]
     new = []
     for j, x in enumerate(terms):
         m, sm = Sg[2 * j], Sg[2 * j + 1]
         m2 = ca.fmax(m, ca.mmax(x)) if x.numel() else m
         new += [m2, sm * ca.exp(m - m2) + (ca.sum1(ca.exp(x - m2)) if x.numel() else 0)]
-    inner = ca.Function("ocp_step", [ca.vertcat(X, Sg), Uk, P],
-                        [ca.vertcat(r["S_next"], t + h, E + h * power, *new)])
-    inner_acc = inner.mapaccum("ocp_interval_steps", M)
-    Xo = ca.MX.sym("Xo", nS + 2)
-    end = inner_acc(ca.vertcat(Xo, ca.DM([-1e3, 0, -1e3, 0, -1e3, 0])), Uk, P)[:, -1]
-    tail = end[nS + 2:]
-    g = ca.vertcat(*[(tail[2 * j] + ca.log(tail[2 * j + 1])) / rho for j in range(3)])   # <= 0 at every step
-    outer = ca.Function("ocp_interval", [Xo, Uk, P], [end[:nS + 2], g])
-    outer_acc = outer.mapaccum("ocp_horizon", N)
+    step = ca.Function("ocp_step", [X, Uk, Pa, h], [ca.vertcat(r["S_next"], t + h, E + h * power, *new)],
+                       ["X", "U", "P", "h"], ["X_next"])
+    Xe = ca.MX.sym("X", nX)
+    g = ca.vertcat(*[(Xe[nS + 2 + 2 * j] + ca.log(Xe[nS + 3 + 2 * j])) / rho for j in range(KS_SUMS)])
+    node = ca.Function("ocp_node", [Xe], [ca.vertcat(Xe[:nS + 2], ca.DM(ks_start())), g], ["X"], ["X_start", "y"])
+    return step, node
+
+
+def horizon_data(prob: DrivingProblem, P) -> np.ndarray:
+    """The parameters of :func:`horizon_functions`' step: the model's ``P``, then the limits."""
+    return np.concatenate([np.ravel(np.asarray(P, float)), [getattr(prob, n) for n in LIMIT_DATA]])
+
+
+def ks_start() -> np.ndarray:
+    """The KS sums' (shift, sum) at an interval's start."""
+    return np.array([KS_START, 0.0] * KS_SUMS)
+
+
+def horizon_function(prob: DrivingProblem, model, G) -> ca.Function:
+    """``H(U[nG x N], P, S0) -> (g[3 x N], S_end, E, X_nodes)`` (``P``: :func:`horizon_data`): the whole horizon in
+    CasADi (two nested ``mapaccum`` loops over :func:`horizon_functions`' pieces): the
+    reference the compiled sweep is tested against, and the path without a compiler."""
+    step, node = horizon_functions(prob, model, G)
+    nS, nG, N, M = model.states.size, G.shape[1], prob.intervals, prob.steps
+    Xo, Uk, P = ca.MX.sym("Xo", step.size1_in("X")), ca.MX.sym("U", nG), ca.MX.sym("P", step.size1_in("P"))
+    hh = ca.MX(prob.step)
+    inner = ca.Function("ocp_step_h", [Xo, Uk, P], [step(Xo, Uk, P, hh)])
+    end = inner.mapaccum("ocp_interval_steps", M)(Xo, Uk, P)[:, -1]
+    nx = node(end)
+    outer = ca.Function("ocp_interval", [Xo, Uk, P], [nx[0], nx[1], end])
+    outer_acc = outer.mapaccum("ocp_horizon", N, [0], [0])
     U, S0 = ca.MX.sym("U", nG, N), ca.MX.sym("S0", nS)
-    Xs, gs = outer_acc(ca.vertcat(S0, 0, 0), U, P)
+    _, gs, Xs = outer_acc(ca.vertcat(S0, 0, 0, ca.DM(ks_start())), U, P)
     Xe = Xs[:, -1]
-    return ca.Function("ocp_H", [U, P, S0], [gs, Xe[:nS], Xe[nS + 1], Xs],
+    return ca.Function("ocp_H", [U, P, S0], [gs, Xe[:nS], Xe[nS + 1], Xs[:nS + 2, :]],
                        ["U", "P", "S0"], ["g", "S_end", "E", "X_nodes"])
 
 
-def _compiled(H: ca.Function):
-    """H and its Jacobian with respect to the commands U, as generated C through the cache
-    (the CasADi VM Functions when there is no compiler).  Only d/dU is generated: the data
-    (P, S0) are constants of the NLP, and their derivatives would multiply the code."""
-    U, P, S0 = (ca.MX.sym(n, H.sparsity_in(i)) for i, n in enumerate(H.name_in()))
-    out = H(U, P, S0)
-    # forward mode, one direction per command (2.4x cheaper here than ca.jacobian's choice);
-    # P and S0 get structurally zero seeds, so nothing is propagated for them
-    nU = H.numel_in(0)
-    # the directions in two halves, one per core (the machine has two)
-    half = (nU + 1) // 2
-    fwd = H.forward(half)
-    E = ca.MX.sym("E", nU, half)                      # seeds of one half (columns: directions)
-    seeds = [ca.reshape(E, H.size1_in(0), H.size2_in(0) * half), ca.MX(H.size1_in(1), half),
-             ca.MX(H.size1_in(2), half)]
-    d = fwd(U, P, S0, *out, *seeds)
-    part = ca.Function("ocp_dH_half", [U, P, S0, E], [ca.reshape(d[i], H.numel_out(i), half) for i in range(3)])
-    both = part.map(2, "thread", 2)
-    eye = np.zeros((nU, 2 * half))
-    eye[:, :nU] = np.eye(nU)
-    r = both(U, P, S0, ca.DM(eye))
-    dH = ca.Function("ocp_dH", [U, P, S0], [r[i][:, :nU] for i in range(3)], ["U", "P", "S0"], ["dg", "dS_end", "dE"])
-    try:
-        lib = compile_bundle(Bundle("driving problem", (("H", H), ("dH", dH))))
-    except CompilerMissing:
-        return H, dH
-    return lib.external("H"), lib.external("dH")
+class Horizon:
+    """The horizon of ``prob`` evaluated by the compiled shooting sweep (values, and the
+    Jacobian with respect to the commands in one tangent sweep per block of directions);
+    the last point is remembered, so IPOPT's objective, constraints, gradient and Jacobian
+    at one point cost one primal and one tangent sweep."""
+
+    def __init__(self, prob: DrivingProblem, model, G, P, S0):
+        from symtrain.codegen.shooting import ShootingSpec, ShootingSweep
+        step, node = horizon_functions(prob, model, G)
+        nU, workers = G.shape[1] * prob.intervals, min(2, os.cpu_count() or 1)
+        # blocks of directions for the worker threads (the nominal step is recomputed per block)
+        width = min(BLOCK, -(-nU // workers))
+        self.sweep = ShootingSweep(ShootingSpec(step, node, directions=width, link=model.links), workers=workers)
+        self.nS, self.nG, self.N, self.M, self.h = model.states.size, G.shape[1], prob.intervals, prob.steps, prob.step
+        self.P = horizon_data(prob, P)
+        self.X0 = np.concatenate([np.ravel(np.asarray(S0, float)), [0.0, 0.0], ks_start()])
+        nU = self.nG * self.N
+        seeds = np.zeros((nU, self.N, self.nG))      # direction k nG + g: command g of interval k
+        for k in range(self.N):
+            for g in range(self.nG):
+                seeds[k * self.nG + g, k, g] = 1.0
+        self.seeds = seeds
+        self._val = (None, None)
+        self._jac = (None, None)
+        self.sweeps = {"primal": 0, "tangent": 0, "seconds": 0.0}
+        self.interrupted = False
+
+    def _commands(self, U) -> np.ndarray:
+        return np.asarray(U, float).reshape(self.nG, self.N, order="F").T     # (N, nG)
+
+    def values(self, U) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
+        """(g[3 x N], S_end, E, X_nodes[nS + 2 x N]) at the commands U (nG x N)."""
+        key = np.ravel(np.asarray(U, float), order="F")
+        if self._val[0] is None or not np.array_equal(self._val[0], key):
+            hit = self._jac[0] is not None and np.array_equal(self._jac[0], key)
+            shot = self._jac[1] if hit else self._run(U, None)
+            self._val = (key.copy(), shot)
+        shot = self._val[1]
+        return shot.Y.T, shot.X[-1, :self.nS], float(shot.X[-1, self.nS + 1]), shot.X[:, :self.nS + 2].T
+
+    def jacobian(self, U) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """d vec(g), d S_end, d E with respect to vec(U) (column-major, like CasADi's)."""
+        key = np.ravel(np.asarray(U, float), order="F")
+        if self._jac[0] is None or not np.array_equal(self._jac[0], key):
+            self._jac = (key.copy(), self._run(U, self.seeds))
+        sh = self._jac[1]
+        dg = sh.dY.transpose(0, 2, 1).reshape(KS_SUMS * self.N, -1)
+        return dg, sh.dX[-1, :, :self.nS].T, sh.dX[-1, :, self.nS + 1][None, :]
+
+    def _run(self, U, seeds):
+        if self.interrupted:          # IPOPT goes on after a failed evaluation: fail them all
+            raise KeyboardInterrupt
+        try:
+            shot = self.sweep.run(self.X0, self._commands(U), self.P, self.h, self.M, seeds)
+        except KeyboardInterrupt:
+            self.interrupted = True   # CasADi turns it into a failed evaluation: re-raised after the solve
+            raise
+        self.sweeps["primal" if seeds is None else "tangent"] += 1
+        self.sweeps["seconds"] += shot.wall
+        return shot
 
 
 class _Shooting(ca.Callback):
-    """The NLP's view of the horizon: U -> (g, S_end, E), with the compiled Jacobian."""
+    """The NLP's view of the horizon: U -> (g, S_end, E), with the Jacobian (compiled
+    sweep, :class:`Horizon`; or the CasADi Functions without a compiler)."""
 
-    def __init__(self, H, dH, P, S0):
+    def __init__(self, horizon):
         ca.Callback.__init__(self)
-        self.H, self.dH, self.P, self.S0 = H, dH, ca.DM(P), ca.DM(S0)
-        self.shapes_in = [H.sparsity_in(0)]
-        self.shapes_out = [H.sparsity_out(i) for i in range(3)]
+        self.horizon = horizon
+        nG, N, nS = horizon.nG, horizon.N, horizon.nS
+        self.shapes_in = [ca.Sparsity.dense(nG, N)]
+        self.shapes_out = [ca.Sparsity.dense(KS_SUMS, N), ca.Sparsity.dense(nS, 1), ca.Sparsity.dense(1, 1)]
         self._keep = []
         self.construct("shooting", {})
 
@@ -257,8 +332,8 @@ class _Shooting(ca.Callback):
         return self.shapes_out[i]
 
     def eval(self, arg):
-        r = self.H(arg[0], self.P, self.S0)
-        return [r[0], r[1], r[2]]
+        g, S_end, E, _ = self.horizon.values(np.array(arg[0]))
+        return [ca.DM(g), ca.DM(S_end), ca.DM(E)]
 
     def has_jacobian(self):
         return True
@@ -270,14 +345,12 @@ class _Shooting(ca.Callback):
 
 
 class _ShootingJacobian(ca.Callback):
-    """dH/dU of :class:`_Shooting`, remembering the last point: IPOPT asks for the
-    objective gradient and the constraint Jacobian at the same commands, and one
-    evaluation of the compiled forward derivatives serves both."""
+    """dH/dU of :class:`_Shooting` (the horizon remembers its last point: IPOPT asks for
+    the objective gradient and the constraint Jacobian at the same commands)."""
 
     def __init__(self, name, parent, inames, onames, opts):
         ca.Callback.__init__(self)
         self.parent, self.inames, self.onames = parent, inames, onames
-        self._last = (None, None)
         self.construct(name, opts)
 
     def get_n_in(self):
@@ -300,12 +373,27 @@ class _ShootingJacobian(ca.Callback):
         return ca.Sparsity.dense(self.parent.shapes_out[i].numel(), nU)
 
     def eval(self, arg):
-        U = np.array(arg[0])
-        key, val = self._last
-        if key is None or not np.array_equal(key, U):
-            val = list(self.parent.dH(arg[0], self.parent.P, self.parent.S0))
-            self._last = (U.copy(), val)
-        return val
+        return [ca.DM(m) for m in self.parent.horizon.jacobian(np.array(arg[0]))]
+
+
+class _VMHorizon:
+    """:class:`Horizon`'s interface over the CasADi Functions (no C compiler)."""
+
+    def __init__(self, prob, model, G, P, S0):
+        self.H = horizon_function(prob, model, G)
+        self.dH = self.H.jacobian()
+        self.P, self.S0 = ca.DM(horizon_data(prob, P)), ca.DM(S0)
+        self.nS, self.nG, self.N = model.states.size, G.shape[1], prob.intervals
+
+    def values(self, U):
+        r = self.H(U, self.P, self.S0)
+        return r[0].full(), r[1].full().ravel(), float(r[2]), r[3].full()
+
+    def jacobian(self, U):
+        ins = {"U": U, "P": self.P, "S0": self.S0}
+        out = self.H.call(ins)
+        d = self.dH.call(dict(ins, **{f"out_{k}": v for k, v in out.items()}))
+        return [d[f"jac_{k}_U"].full() for k in ("g", "S_end", "E")]
 
 
 def _guess(prob: DrivingProblem, tr, cat, nG) -> np.ndarray:
@@ -336,8 +424,11 @@ def single_shooting(prob: DrivingProblem, ipopt: dict | None = None, guess=None)
     S0, P0 = pack(model, tr, prob.catalogue)
     G, names = prob.group_matrix()
     nG, N, nS = G.shape[1], prob.intervals, model.states.size
-    Hc, dHc = _compiled(_horizon_function(prob, model, G))
-    shooting = _Shooting(Hc, dHc, P0, S0)
+    try:
+        horizon = Horizon(prob, model, G, P0, S0)
+    except CompilerMissing:
+        horizon = _VMHorizon(prob, model, G, P0, S0)
+    shooting = _Shooting(horizon)
     U = ca.MX.sym("U", nG, N)
     g_path, S_end, E = shooting(U)
     lead = int(tr.lead)
@@ -371,11 +462,13 @@ def single_shooting(prob: DrivingProblem, ipopt: dict | None = None, guess=None)
     setup = time.perf_counter() - t_setup
     t0 = time.perf_counter()
     r = solver(x0=np.ravel(U0, order="F"), lbx=-1, ubx=1, lbg=lbg, ubg=ubg)
+    if getattr(horizon, "interrupted", False):
+        raise KeyboardInterrupt
     wall = time.perf_counter() - t0
     st = solver.stats()
     Uv = np.array(r["x"]).reshape(nG, N, order="F")
     # the plan at the nodes and its force envelope per interval (smooth model, every step)
-    Xn = np.array(Hc(Uv, P0, S0)[3])
+    Xn = horizon.values(Uv)[3]
     env = _envelope(prob, model, tr, Uv, G, P0, S0)
     return DrivingSolution(np.linspace(0, prob.horizon, N + 1), Uv.T, names,
                            np.concatenate([[S0[vo]], Xn[vo, :]]), np.concatenate([[S0[xo]], Xn[xo, :]]),
