@@ -104,6 +104,15 @@ ARRIVED_SPEED = 0.2  # [m/s] the exact playback has arrived if its final speed i
 STOP_DECEL = 0.05    # [m/s^2] least deceleration assumed when the exact run is still moving at the end
 STOP_WINDOW = 0.25   # the plan's stop may move forward by at most this fraction of the run
 MAX_ITER = 1000      # IPOPT iterations per round (about 0.02 s each on 54 vehicles in C)
+# IPOPT's "acceptable" stop, for a flat energy: with most of the braking energy returned the
+# energy hardly depends on when the train brakes, the limited-memory duals never settle to
+# 1e-6 and IPOPT wandered along the flat directions (54 vehicles, route_5km, recovery 1: the
+# objective within 0.05 % after 50 iterations, 3112 in all, 265 s).  It stops once 10
+# iterates in a row are feasible to 1e-4 (the scaled defects and limits) with complementarity
+# 1e-4 and the objective changing by < 1e-5 relative: 98 iterations, the same energy
+# (benchmarks/bench_eco.py).  The exact playback and the correction rounds judge the plan.
+FLAT_STOP = {"acceptable_tol": 0.1, "acceptable_constr_viol_tol": 1e-4, "acceptable_compl_inf_tol": 1e-4,
+             "acceptable_obj_change_tol": 1e-5, "acceptable_iter": 10}
 T_MIN_FRACTION = 0.3  # with a time weight the run time is free down to this fraction of the arrival
 S_SCALE, V_SCALE = 1e3, 10.0    # [m], [m/s]: the NLP's position and speed decisions are per these
 AIR_SETTLED = 7.0   # the plan's air brake: a step has settled after this many of the largest time constants
@@ -656,6 +665,7 @@ class _Transcription:
         self.shapes = dict(nG=nG, M=M, K=K, nC=nC, N=N)
         ipopt = {"print_level": 0, "sb": "yes", "max_iter": MAX_ITER, "tol": 1e-6, "mu_strategy": "adaptive",
                  "linear_solver": "mumps", "hessian_approximation": prob.hessian, "limited_memory_max_history": 30}
+        ipopt.update(FLAT_STOP)
         # the correction rounds start from the previous round's primal-dual solution: a warm
         # start keeps IPOPT near it instead of pushing it back into the interior
         warm = dict(ipopt, warm_start_init_point="yes", warm_start_bound_push=1e-6,
