@@ -47,6 +47,7 @@ sent its radio delay earlier.
 """
 from __future__ import annotations
 
+import contextlib
 import os
 import time
 from dataclasses import dataclass, replace
@@ -293,14 +294,21 @@ class Horizon:
         dg = sh.dY.transpose(0, 2, 1).reshape(KS_SUMS * self.N, -1)
         return dg, sh.dX[-1, :, :self.nS].T, sh.dX[-1, :, self.nS + 1][None, :]
 
-    def _run(self, U, seeds):
-        if self.interrupted:          # IPOPT goes on after a failed evaluation: fail them all
+    @contextlib.contextmanager
+    def guard(self):
+        """Around every evaluation IPOPT asks for: Ctrl-C (during a sweep or between them)
+        is remembered, since CasADi turns it into a failed evaluation and IPOPT goes on;
+        every later evaluation fails at once and :func:`single_shooting` re-raises it."""
+        if self.interrupted:
             raise KeyboardInterrupt
         try:
-            shot = self.sweep.run(self.X0, self._commands(U), self.P, self.h, self.M, seeds)
+            yield
         except KeyboardInterrupt:
-            self.interrupted = True   # CasADi turns it into a failed evaluation: re-raised after the solve
+            self.interrupted = True
             raise
+
+    def _run(self, U, seeds):
+        shot = self.sweep.run(self.X0, self._commands(U), self.P, self.h, self.M, seeds)
         self.sweeps["primal" if seeds is None else "tangent"] += 1
         self.sweeps["seconds"] += shot.wall
         return shot
@@ -332,7 +340,8 @@ class _Shooting(ca.Callback):
         return self.shapes_out[i]
 
     def eval(self, arg):
-        g, S_end, E, _ = self.horizon.values(np.array(arg[0]))
+        with self.horizon.guard():
+            g, S_end, E, _ = self.horizon.values(np.array(arg[0]))
         return [ca.DM(g), ca.DM(S_end), ca.DM(E)]
 
     def has_jacobian(self):
@@ -373,7 +382,8 @@ class _ShootingJacobian(ca.Callback):
         return ca.Sparsity.dense(self.parent.shapes_out[i].numel(), nU)
 
     def eval(self, arg):
-        return [ca.DM(m) for m in self.parent.horizon.jacobian(np.array(arg[0]))]
+        with self.parent.horizon.guard():
+            return [ca.DM(m) for m in self.parent.horizon.jacobian(np.array(arg[0]))]
 
 
 class _VMHorizon:
@@ -384,6 +394,9 @@ class _VMHorizon:
         self.dH = self.H.jacobian()
         self.P, self.S0 = ca.DM(horizon_data(prob, P)), ca.DM(S0)
         self.nS, self.nG, self.N = model.states.size, G.shape[1], prob.intervals
+        self.interrupted = False
+
+    guard = Horizon.guard
 
     def values(self, U):
         r = self.H(U, self.P, self.S0)
@@ -462,7 +475,7 @@ def single_shooting(prob: DrivingProblem, ipopt: dict | None = None, guess=None)
     setup = time.perf_counter() - t_setup
     t0 = time.perf_counter()
     r = solver(x0=np.ravel(U0, order="F"), lbx=-1, ubx=1, lbg=lbg, ubg=ubg)
-    if getattr(horizon, "interrupted", False):
+    if horizon.interrupted:
         raise KeyboardInterrupt
     wall = time.perf_counter() - t0
     st = solver.stats()
