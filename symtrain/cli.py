@@ -500,6 +500,10 @@ def cmd_drive(args) -> int:
     except ValueError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
+    from symtrain.core.files import check_replaceable
+    from symtrain.simulation.export import slug
+    # checked before the solve: a folder symtrain did not write is refused at once
+    out = check_replaceable(Path(args.out) if args.out else Path("symtrain-out") / f"{slug(train.name)}-drive")
     try:
         sol = prob.solve()
     except ValueError as err:
@@ -518,8 +522,6 @@ def cmd_drive(args) -> int:
         print("warning: the solver's command leaves the train where it was (a stationary point of the "
               "smooth model at rest, not a useful driving strategy); see docs/optimal-control.md",
               file=sys.stderr)
-    from symtrain.simulation.export import slug
-    out = Path(args.out) if args.out else Path("symtrain-out") / f"{slug(train.name)}-drive"
     from symtrain.core.files import replaced_folder
     with replaced_folder(out) as tmp:
         with open(tmp / "commands.csv", "w", newline="") as fh:

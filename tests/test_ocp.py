@@ -109,3 +109,18 @@ def test_new_force_limits_reuse_the_compiled_sweep():
     ga, gb = a.values(U)[0], b.values(U)[0]
     assert np.all(gb[0] > ga[0])          # the tension constraint tighter with the lower limit
     np.testing.assert_array_equal(ga[1], gb[1])
+
+
+@pytest.mark.parametrize("field, value", [("horizon", 0.0), ("horizon", float("nan")), ("horizon", 1e9),
+                                          ("tension_max", -5e3), ("compression_max", float("inf")),
+                                          ("intervals", 0), ("w_du", -1.0), ("distance", -10.0)])
+def test_driving_problem_refuses_nonsense_before_building(field, value):
+    """Bounded and finite before anything is built or allocated (1e9 s: 6.7e10 steps)."""
+    d = train_dict([{"type": "E402B", "role": "lead"}, {"type": "Sgmmns", "payload": "50 %", "count": 2}])
+    train, cat = build(d)
+    kw = dict(horizon=10.0, intervals=2, steps=100)
+    kw[field] = value
+    if value == 1e9:
+        kw["steps"] = 5 * 10 ** 10                      # at 10 ms
+    with pytest.raises(ValueError, match=field):
+        DrivingProblem(train, cat, **kw)

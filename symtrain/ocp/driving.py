@@ -58,6 +58,7 @@ import numpy as np
 from symtrain.codegen.cache import CompilerMissing
 from symtrain.codegen.shooting import BLOCK
 from symtrain.components.locomotive import MAX_STABLE_STEP
+from symtrain.core import limits
 from symtrain.model import model_for, pack
 from symtrain.ocp.sensitivity import smooth_train
 
@@ -160,6 +161,27 @@ class DrivingProblem:
         if not self.train.couplers or not self.train.locos:
             raise ValueError(f"{self.train.source}: a driving problem needs a locomotive and at least one "
                              "coupler (in-train forces to limit)")
+        for name, low in (("horizon", 0.0), ("tension_max", 0.0), ("compression_max", 0.0), ("rho", 0.0)):
+            x = getattr(self, name)
+            if not (np.isfinite(x) and x > low):
+                raise ValueError(f"{name} {x!r}: expected a finite number > 0")
+        for name in ("w_energy", "w_speed", "w_u", "w_du"):
+            if not (np.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
+                raise ValueError(f"{name} {getattr(self, name)!r}: expected a finite number >= 0")
+        if self.distance is not None and not (np.isfinite(self.distance) and self.distance >= 0):
+            raise ValueError(f"distance {self.distance!r}: expected a finite length >= 0")
+        if self.rate_max is not None and not (np.isfinite(self.rate_max) and self.rate_max > 0):
+            raise ValueError(f"rate_max {self.rate_max!r}: expected a finite rate > 0")
+        if int(self.intervals) != self.intervals or int(self.steps) != self.steps or self.intervals < 1 or self.steps < 1:
+            raise ValueError(f"intervals {self.intervals!r}, steps {self.steps!r}: expected whole numbers >= 1")
+        if self.step > MAX_STABLE_STEP:
+            raise ValueError(f"step {self.step * 1e3:.1f} ms: with locomotives the slip splitting needs "
+                             f"<= {MAX_STABLE_STEP * 1e3:.0f} ms; raise `steps` or lower `intervals`")
+        n = self.intervals * self.steps
+        if n > limits.MAX_STEPS or n * len(self.train.couplers) * 8 > limits.MAX_RECORD_BYTES:
+            raise ValueError(f"horizon {self.horizon:g} s: {n:.3g} steps of {self.step * 1e3:.3g} ms, "
+                             f"{n * len(self.train.couplers) * 8 / 2 ** 30:.3g} GiB of coupler forces to play back; "
+                             f"at most {limits.MAX_RECORD_BYTES / 2 ** 30:g} GiB")
 
     def solve(self, ipopt: dict | None = None, guess=None) -> DrivingSolution:
         return single_shooting(self, ipopt, guess)
@@ -409,6 +431,14 @@ class _VMHorizon:
         return [d[f"jac_{k}_U"].full() for k in ("g", "S_end", "E")]
 
 
+def _check_guess_size(prob: DrivingProblem, model) -> None:
+    """The PID guess records every output at every step: refused before it allocates."""
+    n = prob.intervals * prob.steps + 2
+    if n * model.outputs.size * 8 > limits.MAX_RECORD_BYTES:
+        raise ValueError(f"horizon {prob.horizon:g} s: the guess's run would record "
+                         f"{n * model.outputs.size * 8 / 2 ** 30:.3g} GiB; at most {limits.MAX_RECORD_BYTES / 2 ** 30:g} GiB")
+
+
 def _guess(prob: DrivingProblem, tr, cat, nG) -> np.ndarray:
     """Per-interval mean of the PID driver's command of the train file's manoeuvre, scaled
     down if that run breaks the force limits (a moving, roughly feasible start: from a
@@ -430,10 +460,9 @@ def _guess(prob: DrivingProblem, tr, cat, nG) -> np.ndarray:
 def single_shooting(prob: DrivingProblem, ipopt: dict | None = None, guess=None) -> DrivingSolution:
     t_setup = time.perf_counter()
     tr = prob.smooth_train()
-    if tr.locos and prob.step > MAX_STABLE_STEP:
-        raise ValueError(f"step {prob.step * 1e3:.1f} ms: with locomotives the slip splitting needs "
-                         f"<= {MAX_STABLE_STEP * 1e3:.0f} ms; raise `steps` or lower `intervals`")
     model = model_for(tr.structure())
+    if guess is None:
+        _check_guess_size(prob, model)
     S0, P0 = pack(model, tr, prob.catalogue)
     G, names = prob.group_matrix()
     nG, N, nS = G.shape[1], prob.intervals, model.states.size
