@@ -368,9 +368,11 @@ def _drive_route(args, train, cat) -> int:
         L = parse_quantity(args.distance, "length")
         lim_t = parse_quantity(args.tension_max, "force")
         lim_c = parse_quantity(args.compression_max, "force")
+        windows = tuple((parse_quantity(x, "length"), parse_quantity(a, "time"), parse_quantity(b, "time"))
+                        for x, a, b in (args.window or ()))
         prob = RouteProblem(train, cat, distance=L, arrival=T, tension_max=lim_t, compression_max=lim_c,
                             groups=args.groups, time_weight=args.time_weight, air_brake=args.air_brake,
-                            recovery=args.recovery)
+                            recovery=args.recovery, windows=windows)
     except (UnitError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
@@ -396,6 +398,8 @@ def _drive_route(args, train, cat) -> int:
              f"  agreement: tension {100 * ag['tension']:.2f} %, compression {100 * ag['compression']:.2f} % "
              f"(of the limits), arrival {100 * ag['arrival']:.3f} %; at rest at {sol.t[-1]:.1f} s",
              f"  line speed along the whole train: at most {100 * (1 + ag['speed']):.1f} % of the limit in force"]
+    for (x, lo, hi), t_pass in zip(prob.windows, last["exact_window_pass_s"]):
+        lines.append(f"  window: {x:.0f} m between {lo:.1f} and {hi:.1f} s, passed at {t_pass:.1f} s (exact)")
     full_service = cat.brake["full_service_reduction"]
     # the air-brake level at every knot (the last interval's level also at the end)
     air_knots = None if sol.air is None else np.append(sol.air, sol.air[-1])
@@ -461,6 +465,8 @@ def _drive_route(args, train, cat) -> int:
         "traction_energy_J": float(pb["energy_traction"]), "ed_brake_energy_J": float(pb["energy_braking"]),
         "recovery": prob.recovery,
         "plan_energy_J": float(sol.energy_plan), "agreement": ag, "results": str(out),
+        "windows": [{"position_m": x, "earliest_s": lo, "latest_s": hi, "exact_pass_s": t_pass}
+                    for (x, lo, hi), t_pass in zip(prob.windows, last["exact_window_pass_s"])],
         "air_brake_max_reduction_Pa": None if sol.air is None else float(sol.air.max() * full_service)})
     return 0 if sol.success else 3
 
@@ -479,7 +485,7 @@ def cmd_drive(args) -> int:
     if args.arrival is not None:
         return _drive_route(args, train, cat)
     route_only = [flag for flag, on in (("--air-brake", args.air_brake), ("--time-weight", args.time_weight != 0.0),
-                                        ("--recovery", args.recovery != 1.0)) if on]
+                                        ("--recovery", args.recovery != 1.0), ("--window", bool(args.window))) if on]
     if route_only:
         print(f"error: {', '.join(route_only)}: route mode only (give --arrival and --distance)", file=sys.stderr)
         return 2
@@ -801,6 +807,9 @@ def main(argv=None) -> int:
     dr.add_argument("--recovery", type=float, default=1.0,
                     help="route mode: share of the ED brake's energy at the rims counted as returned (0 .. 1, "
                          "default 1); the energy is traction minus this x ED braking")
+    dr.add_argument("--window", nargs=3, action="append", metavar=("POSITION", "EARLIEST", "LATEST"),
+                    help="route mode: a timetable point, the head passes POSITION (from its start) between "
+                         "EARLIEST and LATEST (e.g. --window '2 km' '150 s' '200 s'); repeatable")
     dr.add_argument("--stop", action="store_true", help="at rest at the horizon")
     dr.add_argument("--groups", choices=("single", "distributed"), default="single")
     dr.add_argument("--objective", choices=("speed", "energy"), default="speed")

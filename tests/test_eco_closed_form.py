@@ -137,3 +137,34 @@ def test_the_route_plan_reaches_the_closed_form_optimum():
     assert u[-1] < -0.5                                                # ... and braking there
     assert pb["v_lead"].max() == pytest.approx(V, rel=0.03)           # measured -1.8 %
     assert pb["v_lead"][-1] < 0.2 and pb["x_lead"][-1] - pb["x_lead"][0] == pytest.approx(D, rel=2e-3)
+
+
+def test_a_timetable_window_against_the_point_mass_optimum_with_the_same_window():
+    """The head may pass 1000 m no earlier than 150 s (a departure time; the unconstrained
+    optimum passes it at 129 s): the planner with that window against the point-mass optimum
+    with the same window (its own code: a grid node at 1000 m, its time bounded), both with
+    the planner's braking.  Measured: point mass 19.87 MJ (+2.9 % on the free run), planner
+    19.91 MJ (+0.2 %), the exact run passing at 150.4 s."""
+    from symtrain.ocp.route import passing_times
+    train, cat = linear_train()
+    m, a, b, F, B, (v1, v2), _ = planner_point_mass(train, cat)
+    ed = Curve([0.0, v1, v2], [0.0, 0.0, B])
+    window = (1000.0, 150.0, T)
+    base = dict(mass=m, distance=D, time=T, davis=(a, b, 0.0), traction=F, ed_brake=ed, free_brake=0.0)
+    free, pm = solve(PointMassProblem(**base), n=1000), solve(PointMassProblem(**base, windows=(window,)), n=1000)
+    assert free.success and pm.success, (free.status, pm.status)
+    assert np.interp(1000.0, free.s, free.t) < 135.0           # the window binds ...
+    assert np.interp(1000.0, pm.s, pm.t) == pytest.approx(150.0, abs=1e-3)
+    assert pm.energy > 1.01 * free.energy                      # ... and costs energy
+    prob = RouteProblem(train, cat, distance=D, arrival=T, tension_max=2e6, compression_max=2e6, recovery=0.0,
+                        step=10e-3, windows=(window,))
+    sol = quasi_static(prob)
+    assert sol.success, sol.history
+    pb = sol.playback
+    plan_pass = passing_times(sol.t, sol.s - sol.s[0], [1000.0])[0]
+    exact_pass = passing_times(pb["t"], pb["x_lead"] - pb["x_lead"][0], [1000.0])[0]
+    assert plan_pass >= 150.0 - 1e-3
+    assert exact_pass >= 150.0 - prob.tolerance * T            # the playback keeps it within the tolerance
+    assert sol.history[-1]["exact_window_pass_s"] == [exact_pass]
+    E = pb["energy"]
+    assert pm.energy * (1 - 2e-3) <= E <= 1.03 * pm.energy, (E, pm.energy)

@@ -294,7 +294,9 @@ class PointMassProblem:
     piecewise linear, + uphill (:func:`steps` for a piecewise-constant one; empty: level);
     ``speed_limit``: ((s_from, v_max [m/s]), ...), the first also before its start;
     ``start_resistance``: (R0 [N], v_s [m/s]), an extra ``R0 (1 - v/v_s)^+`` in ``R`` (off by
-    default: the model of the module docstring is Davis alone)."""
+    default: the model of the module docstring is Davis alone); ``windows``: ((s [m], t_earliest
+    [s], t_latest [s]), ...): the train passes ``s`` between the two times (a node of the grid
+    is put at ``s`` and its time bounded)."""
 
     mass: float
     distance: float
@@ -307,6 +309,7 @@ class PointMassProblem:
     grade: tuple = ()
     speed_limit: tuple = ()
     start_resistance: tuple = (0.0, 1.0)
+    windows: tuple = ()
 
     def __post_init__(self):
         if not (self.mass > 0 and self.distance > 0 and self.time > 0):
@@ -320,6 +323,10 @@ class PointMassProblem:
         object.__setattr__(self, "davis", tuple(float(x) for x in self.davis))
         object.__setattr__(self, "grade", tuple(tuple(map(float, p)) for p in self.grade))
         object.__setattr__(self, "speed_limit", tuple(tuple(map(float, p)) for p in self.speed_limit))
+        object.__setattr__(self, "windows", tuple(tuple(map(float, w)) for w in self.windows))
+        for x, lo, hi in self.windows:
+            if not (0 < x < self.distance and 0 <= lo <= hi <= self.time):
+                raise ValueError("a window needs 0 < position < distance and 0 <= earliest <= latest <= time")
 
     def resistance(self, v):
         """``R(v)`` [N]: Davis, plus the starting resistance if one is given."""
@@ -436,6 +443,12 @@ def solve(problem: PointMassProblem, n: int = 1500, eps: float = 1e-6, tol: floa
     p = problem
     D, T, m, eta = p.distance, p.time, p.mass, p.recovery
     s = grid(D, n, h_min)
+    if p.windows:       # a node at each window's position (neighbours closer than 1 m dropped)
+        at = np.array([w[0] for w in p.windows])
+        keep = np.min(np.abs(s[:, None] - at[None, :]), axis=1) >= 1.0
+        keep[0] = keep[-1] = True
+        s = np.union1d(s[keep], at)
+        n = len(s) - 1
     h = np.diff(s)
     Gbar = _interval_means(p.grade, s)
     lim_int = _interval_limits(p.speed_limit, s)
@@ -482,6 +495,9 @@ def solve(problem: PointMassProblem, n: int = 1500, eps: float = 1e-6, tol: floa
     t_lo, t_hi = np.zeros(n + 1), np.ones(n + 1)
     t_hi[0] = 0.0
     t_lo[-1] = 1.0
+    for x_w, lo, hi in p.windows:
+        k = int(np.argmin(np.abs(s - x_w)))
+        t_lo[k], t_hi[k] = lo / T, hi / T
     lbx = np.concatenate([v_lo, t_lo, u_lo.ravel(order="F")])
     ubx = np.concatenate([v_hi, t_hi, u_hi.ravel(order="F")])
     # the guess: a trapezoid (or the given profile), the forces that make it
@@ -662,13 +678,14 @@ class FittedTrain:
     start_resistance: tuple = (0.0, 1.0)
 
     def problem(self, distance: float, time: float, recovery: float = 0.0, free_brake: float = math.inf,
-                grade=(), speed_limit=(), start_resistance: bool = False) -> PointMassProblem:
+                grade=(), speed_limit=(), start_resistance: bool = False, windows=()) -> PointMassProblem:
         """The point-mass problem of this train; ``start_resistance``: with the fitted
         starting resistance in ``R`` (off: Davis alone)."""
         return PointMassProblem(mass=self.mass, distance=distance, time=time, davis=self.davis,
                                 traction=self.traction, ed_brake=self.ed_brake, recovery=recovery,
                                 free_brake=free_brake, grade=grade, speed_limit=speed_limit,
-                                start_resistance=self.start_resistance if start_resistance else (0.0, 1.0))
+                                start_resistance=self.start_resistance if start_resistance else (0.0, 1.0),
+                                windows=windows)
 
 
 def _level(train, speed: float, command: float, duration: float, output_step: float):

@@ -134,6 +134,7 @@ W_DU_AIR = 1.0       # ... with the air brake as a decision: its steps and the c
 W_PROX = 0.01        # weight of a correction round's distance from the previous round's commands
 AIR_STEP_WEIGHT = 1.0  # weight of the air-brake level's steps (x full service, squared): graduated
                        # applications; free steps excite the couplers more than the modifiers follow
+MAX_WINDOWS = 64     # timetable windows of one route plan
 MIN_KNOTS = 24
 NODES_PER_KNOT = 4
 MIN_NODES = 240
@@ -161,6 +162,11 @@ class RouteProblem:
     of the ED brake's energy at the rims that counts as returned (1: all of it, the
     default; motor, converter and line losses and a line that cannot take it make it less):
     the energy is the traction energy minus ``recovery`` x the ED-brake energy.
+    ``windows``: timetable points, ``((position [m], earliest [s], latest [s]), ...)``: the
+    head passes ``position`` (from its start) between the two times (a point: earliest =
+    latest); the plan's head position at the nodes, interpolated in time, is constrained,
+    and the exact playback's passing times are reported and checked within ``tolerance`` x
+    the arrival time.
     """
 
     train: object
@@ -182,9 +188,11 @@ class RouteProblem:
     time_weight: float = 0.0
     air_brake: bool = False
     recovery: float = 1.0
+    windows: tuple = ()
 
     def __post_init__(self):
         tr = self.train
+        object.__setattr__(self, "windows", tuple(tuple(float(x) for x in w) for w in self.windows))
         if self.knots is None and self.arrival > 0:
             object.__setattr__(self, "knots", max(MIN_KNOTS, int(np.ceil(self.arrival / KNOT_SPACING)) + 1))
         if self.w_du is None:
@@ -208,6 +216,17 @@ class RouteProblem:
             raise ValueError("need knots >= 2 and nodes >= knots")
         if self.distance / self.arrival * 3.6 > 300:
             raise ValueError(f"{self.distance:g} m in {self.arrival:g} s is not a train run")
+        if len(self.windows) > MAX_WINDOWS:
+            raise ValueError(f"{len(self.windows)} timetable windows; at most {MAX_WINDOWS}")
+        for j, w in enumerate(self.windows):
+            if len(w) != 3 or not all(np.isfinite(w)):
+                raise ValueError(f"window {j + 1}: expected (position [m], earliest [s], latest [s]), finite")
+            x, lo, hi = w
+            if not (0 < x < self.distance and 0 <= lo <= hi <= self.arrival):
+                raise ValueError(f"window {j + 1}: need 0 < position {x:g} m < distance {self.distance:g} m and "
+                                 f"0 <= earliest {lo:g} s <= latest {hi:g} s <= arrival {self.arrival:g} s")
+        if self.windows and self.time_weight > 0:
+            raise ValueError("timetable windows need a fixed run time (time_weight 0)")
         steps = self.arrival / self.step
         record = steps * len(tr.couplers) * 8           # the playback keeps every step's forces
         if steps > limits.MAX_STEPS or record > limits.MAX_RECORD_BYTES:
@@ -597,6 +616,10 @@ class _Transcription:
         dv, ds = ca.MX.sym("dv", 1, K + 1), ca.MX.sym("ds")
         stop = ca.MX.sym("stop", 1, K + 1)            # 1 at the nodes where the plan is at rest
         s0 = ca.MX.sym("s0")
+        # timetable windows: each position [m from the start] and the interpolation of the node
+        # positions at its earliest and latest time (data: the structure is their number)
+        nw = len(prob.windows)
+        win_x, win_lo, win_hi = ca.MX.sym("win_x", nw), ca.MX.sym("win_lo", nw, K + 1), ca.MX.sym("win_hi", nw, K + 1)
         Un = ca.mtimes(U, ca.sparsify(ca.DM(W.T)))          # (nG, K+1); two knots per node
         lim = ca.MX.sym("lim", 3)
         args = [s, v, Un, dT, dC, lim]
@@ -641,15 +664,19 @@ class _Transcription:
              ca.vec(gT), ca.vec(gC),
              ca.vec(v + dv - vl), ca.vec(adh) / 1e5, ca.vec(dU) / (prob.rate_max * T / (M - 1)),
              (s[0, -1] + ds - s0 - prob.distance) / 100.0, ca.vec(stop * v),
-             ca.vec(Pp - pos[0] / P_SCALE) if split else ca.MX(0, 1)]
+             ca.vec(Pp - pos[0] / P_SCALE) if split else ca.MX(0, 1),
+             (ca.mtimes(win_lo, s.T) - s0 - win_x) / 100.0, (ca.mtimes(win_hi, s.T) - s0 - win_x) / 100.0]
         inf = np.inf
+        nw = len(prob.windows)
         self.lbg = np.concatenate([np.zeros(2 * K), np.full(2 * (K + 1), -inf),
                                    np.full(K + 1, -inf), np.zeros(model.nL * (K + 1)),
-                                   np.full(nG * (M - 1), -1.0), [0.0], np.full(K + 1, -inf), np.zeros(nL * (K + 1))])
+                                   np.full(nG * (M - 1), -1.0), [0.0], np.full(K + 1, -inf), np.zeros(nL * (K + 1)),
+                                   np.full(nw, -inf), np.zeros(nw)])
         self.ubg = np.concatenate([np.zeros(2 * K), np.zeros(2 * (K + 1)),
                                    np.zeros(K + 1), np.full(model.nL * (K + 1), inf),
-                                   np.full(nG * (M - 1), 1.0), [0.0], np.full(K + 1, STOP_SPEED), np.full(nL * (K + 1), inf)])
-        ng = [K, K, K + 1, K + 1, K + 1, model.nL * (K + 1), nG * (M - 1), 1, K + 1, nL * (K + 1)]
+                                   np.full(nG * (M - 1), 1.0), [0.0], np.full(K + 1, STOP_SPEED), np.full(nL * (K + 1), inf),
+                                   np.zeros(nw), np.full(nw, inf)])
+        ng = [K, K, K + 1, K + 1, K + 1, model.nL * (K + 1), nG * (M - 1), 1, K + 1, nL * (K + 1), nw, nw]
         assert sum(ng) == len(self.lbg)
         x = self.x_layout.stack({"U": U, "A": A, "s": sn, "v": vn, "T": Tn, "Pp": Pp})
         # the parameters (one definition): the modifiers, the start position, the limits
@@ -657,11 +684,13 @@ class _Transcription:
         # and a fixed run time, the vehicles' brake responses (:func:`air_responses`)
         self.p_layout = Layout([("U_prev", nG, M), ("w_prox", 1, 1), ("dT", nC, K + 1), ("dC", nC, K + 1), ("dv", 1, K + 1), ("ds", 1, 1),
                                 ("s0", 1, 1), ("lim", 3, 1), ("stop", 1, K + 1),
-                                ("phi_fill",) + nphi, ("phi_release",) + nphi])
+                                ("phi_fill",) + nphi, ("phi_release",) + nphi,
+                                ("win_x", nw, 1), ("win_lo", nw, K + 1), ("win_hi", nw, K + 1)])
         p = self.p_layout.stack({"U_prev": U_prev, "w_prox": w_prox, "dT": dT, "dC": dC, "dv": dv, "ds": ds, "s0": s0, "lim": lim,
                                  "stop": stop,
                                  "phi_fill": phi_f if not free else ca.MX(*nphi),
-                                 "phi_release": phi_r if not free else ca.MX(*nphi)})
+                                 "phi_release": phi_r if not free else ca.MX(*nphi),
+                                 "win_x": win_x, "win_lo": win_lo, "win_hi": win_hi})
         self.shapes = dict(nG=nG, M=M, K=K, nC=nC, N=N)
         ipopt = {"print_level": 0, "sb": "yes", "max_iter": MAX_ITER, "tol": 1e-6, "mu_strategy": "adaptive",
                  "linear_solver": "mumps", "hessian_approximation": prob.hessian, "limited_memory_max_history": 30}
@@ -699,6 +728,16 @@ class _Transcription:
                                    "s": s / S_SCALE, "v": v / V_SCALE, "T": 1.0,
                                    "Pp": np.zeros(self.x_layout.blocks["Pp"].size)})
 
+    def window_data(self) -> dict:
+        """The timetable windows as NLP parameters: positions, and the rows interpolating the
+        node positions linearly in time at each earliest and latest time."""
+        K1, T = len(self.tn), self.prob.arrival
+        rows = {"win_lo": np.zeros((len(self.prob.windows), K1)), "win_hi": np.zeros((len(self.prob.windows), K1))}
+        for j, (_, lo, hi) in enumerate(self.prob.windows):
+            for key, t in (("win_lo", lo), ("win_hi", hi)):
+                rows[key][j] = _interpolation_row(T * self.tn, t)
+        return dict(rows, win_x=np.array([w[0] for w in self.prob.windows]))
+
     def unpack(self, x):
         """(commands (groups x knots), air-brake levels [x full service], node positions [m],
         node speeds [m/s], run time [s]) of the decision vector ``x``."""
@@ -707,6 +746,28 @@ class _Transcription:
         # the air-brake levels clipped to their bounds (IPOPT relaxes them by ~1e-8)
         return (U, np.clip(lay.unpack(x, "A"), 0.0, 1.0), S_SCALE * lay.unpack(x, "s"), V_SCALE * lay.unpack(x, "v"),
                 self.prob.arrival * float(lay.unpack(x, "T")[0]))
+
+
+def _interpolation_row(t_nodes, t: float) -> np.ndarray:
+    """Weights of the nodes (times ``t_nodes``) that interpolate a node quantity linearly at ``t``."""
+    w = np.zeros(len(t_nodes))
+    j = min(max(int(np.searchsorted(t_nodes, t, side="right")) - 1, 0), len(t_nodes) - 2)
+    a = (t - t_nodes[j]) / (t_nodes[j + 1] - t_nodes[j])
+    w[j], w[j + 1] = 1.0 - a, a
+    return w
+
+
+def passing_times(t, x, positions) -> np.ndarray:
+    """When a run (times ``t`` [s], head positions ``x`` [m] from its start) first reaches each
+    position [m] (linear between samples; nan if it never does)."""
+    t, x = np.asarray(t, float), np.asarray(x, float)
+    out = np.full(len(positions), np.nan)
+    for j, p in enumerate(positions):
+        k = np.flatnonzero(x >= p)
+        if k.size:
+            k = int(k[0])
+            out[j] = t[0] if k == 0 else t[k - 1] + (p - x[k - 1]) / (x[k] - x[k - 1]) * (t[k] - t[k - 1])
+    return out
 
 
 def _air_window(prob: RouteProblem, model, data, M: int) -> int:
@@ -836,6 +897,13 @@ def pid_reference(prob: RouteProblem, accel: float = 0.1, decel: float = 0.1, ex
                      prob.catalogue).run()
 
 
+def _windows_kept(prob: RouteProblem, passed) -> bool:
+    """Whether the exact run passed every window's position within its times, give or take
+    ``tolerance`` x the arrival time."""
+    slack = prob.tolerance * prob.arrival
+    return all(np.isfinite(t) and lo - slack <= t <= hi + slack for t, (_, lo, hi) in zip(passed, prob.windows))
+
+
 def quasi_static(prob: RouteProblem, log=None) -> RouteSolution:
     t_setup = time.perf_counter()
     # the plan's data from the train as the route runs it (its brake signal delays and time
@@ -873,7 +941,7 @@ def quasi_static(prob: RouteProblem, log=None) -> RouteSolution:
         stop = np.zeros(K1)
         stop[K1 - n_stop:] = 1.0
         pd = dict(mods, s0=x0[lead], lim=[prob.tension_max, prob.compression_max, prob.rho],
-                  stop=stop, phi_fill=tp.phi[0], phi_release=tp.phi[1])
+                  stop=stop, phi_fill=tp.phi[0], phi_release=tp.phi[1], **tp.window_data())
         U_prev = tp.unpack(xg)[0]
         p = tp.p_layout.pack(dict(pd, U_prev=U_prev, w_prox=W_PROX if lam else 0.0))
         t0 = time.perf_counter()
@@ -902,7 +970,9 @@ def quasi_static(prob: RouteProblem, log=None) -> RouteSolution:
                "exact_distance_m": float(pb["x_lead"][-1] - pb["x_lead"][0]),
                "exact_final_speed": float(pb["v_lead"][-1]), "plan_energy_J": E, "exact_energy_J": pb["energy"],
                "arrival_s": float(T), "max_air_brake": float(A.max()) if A.size else 0.0,
-               "exact_speed_excess": speed_excess(prob.train.track, pb["x_lead"], pb["v_lead"], off)}
+               "exact_speed_excess": speed_excess(prob.train.track, pb["x_lead"], pb["v_lead"], off),
+               "exact_window_pass_s": passing_times(pb["t"], pb["x_lead"] - pb["x_lead"][0],
+                                                    [w[0] for w in prob.windows]).tolist()}
         hist.append(row)
         if log:
             log(row)
@@ -912,7 +982,8 @@ def quasi_static(prob: RouteProblem, log=None) -> RouteSolution:
                  and abs(row["exact_compression_N"] - row["plan_compression_N"]) <= prob.tolerance * prob.compression_max
                  and abs(row["exact_distance_m"] - prob.distance) <= prob.tolerance * prob.distance
                  and row["exact_final_speed"] <= ARRIVED_SPEED
-                 and row["exact_speed_excess"] <= prob.tolerance)
+                 and row["exact_speed_excess"] <= prob.tolerance
+                 and _windows_kept(prob, row["exact_window_pass_s"]))
         done = bool(ok and agree)
         if done and rnd > 0:
             break
@@ -937,6 +1008,6 @@ def quasi_static(prob: RouteProblem, log=None) -> RouteSolution:
                          (prob.tension_max, prob.compression_max), A if prob.air_brake else None)
 
 
-__all__ = ["RouteProblem", "RouteSolution", "quasi_static", "playback_route", "pid_reference", "held_until_rear",
+__all__ = ["RouteProblem", "RouteSolution", "quasi_static", "passing_times", "playback_route", "pid_reference", "held_until_rear",
            "quasi_static_forces",
            "route_train"]
