@@ -497,6 +497,13 @@ def cmd_drive(args) -> int:
     except UnitError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
+    import math
+    for flag, value, what in (("--horizon", T, "a time > 0"), ("--tension-max", lim_t, "a force > 0"),
+                              ("--compression-max", lim_c, "a force > 0")):
+        if not (math.isfinite(value) and value > 0):
+            raise InputError("<command line>", flag, f"need {what}, got {getattr(args, flag[2:].replace('-', '_'))!r}")
+    if dist is not None and not (math.isfinite(dist) and dist >= 0):
+        raise InputError("<command line>", "--distance", f"need a length >= 0, got {args.distance!r}")
     steps = max(1, int(np.ceil(T / (args.intervals * 0.015))))
     try:
         prob = DrivingProblem(train, cat, horizon=T, intervals=args.intervals, steps=steps, tension_max=lim_t,

@@ -124,3 +124,14 @@ def test_driving_problem_refuses_nonsense_before_building(field, value):
         kw["steps"] = 5 * 10 ** 10                      # at 10 ms
     with pytest.raises(ValueError, match=field):
         DrivingProblem(train, cat, **kw)
+
+
+@pytest.mark.parametrize("argv, flag", [(["--horizon", "0 s"], "--horizon"), (["--tension-max=-5 kN"], "--tension-max"),
+                                        (["--distance=-3 m"], "--distance"), (["--horizon", "1e9 s"], "horizon")])
+def test_drive_refuses_nonsense_with_the_flag_named(argv, flag, capsys, tmp_path):
+    """One line naming the flag, exit 2, nothing written: before any build."""
+    from symtrain.cli import main
+    assert main(["drive", *argv, "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and flag in err[0] and "Traceback" not in err[0]
+    assert not (tmp_path / "out").exists()
