@@ -376,6 +376,9 @@ def _drive_route(args, train, cat) -> int:
     except (UnitError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
+    from symtrain.core.files import check_replaceable
+    # checked before the solve: a folder symtrain did not write is refused at once
+    out = check_replaceable(Path(args.out) if args.out else Path("symtrain-out") / f"{slug(train.name)}-route")
 
     def log(row):
         if not getattr(args, "json", False) and sys.stderr.isatty():
@@ -406,7 +409,6 @@ def _drive_route(args, train, cat) -> int:
     if sol.air is not None:
         lines.append(f"  air brake: up to {sol.air.max() * full_service / 1e5:.2f} bar brake-pipe reduction "
                      f"({100 * sol.air.max():.0f} % of a full-service application)")
-    out = Path(args.out) if args.out else Path("symtrain-out") / f"{slug(train.name)}-route"
     with replaced_folder(out) as tmp:
         with open(tmp / "commands.csv", "w", newline="") as fh:
             w = csv.writer(fh)

@@ -28,27 +28,13 @@ from symtrain.codegen import entry
 from symtrain.codegen.cache import Bundle, compile_bundle
 from symtrain.codegen.entry import Status
 from symtrain.codegen.kernel import PROGRESS_EVERY, function_macros
+from symtrain.codegen.tangent import forward
 from symtrain.core.options import CompileOptions
 
 SHOOTING = Path(__file__).with_name("shooting.c")
 STEP_IO = (("X", "U", "P", "h"), ("X_next",))
 NODE_IO = (("X",), ("X_start", "y"))
 BLOCK = 8            # directions per compiled tangent block (measured: the tangents cost ~0.55 steps each)
-
-
-def jvp(f: ca.Function, wrt: tuple[str, ...], nd: int, name: str) -> ca.Function:
-    """``name(<f's inputs>, d<w> for w in wrt) -> (<f's outputs>, d<out> ...)``: ``f`` and its
-    Jacobian applied to ``nd`` directions (columns of each ``d<w>``; the other inputs are
-    not varied).  The nominal values are shared with the tangents (``f`` is inlined)."""
-    ins = [ca.MX.sym(n, f.sparsity_in(i)) for i, n in enumerate(f.name_in())]
-    dirs = {n: ca.MX.sym(f"d{n}", f.size1_in(n), nd) for n in wrt}
-    outs = f.call(ins, True)
-    seeds = [[dirs[n][:, j] if n in dirs else ca.MX.zeros(f.sparsity_in(n)) for n in f.name_in()] for j in range(nd)]
-    fwd = ca.forward(outs, ins, seeds)
-    d = [ca.horzcat(*[fwd[j][i] for j in range(nd)]) for i in range(len(outs))]
-    return ca.Function(name, ins + [dirs[n] for n in wrt], [ca.densify(o) for o in outs + d],
-                       list(f.name_in()) + [f"d{n}" for n in wrt],
-                       list(f.name_out()) + [f"d{n}" for n in f.name_out()])
 
 
 def shooting_header(prefix: str, functions: dict) -> str:
@@ -82,8 +68,8 @@ class ShootingSpec:
     @cached_property
     def bundle(self) -> Bundle:
         nd = self.directions
-        fns = (("step", self.step), ("step_jvp", jvp(self.step, ("X", "U"), nd, "step_jvp")),
-               ("node", self.node), ("node_jvp", jvp(self.node, ("X",), nd, "node_jvp")))
+        fns = (("step", self.step), ("step_jvp", forward(self.step, ("X", "U"), nd, "step_jvp")),
+               ("node", self.node), ("node_jvp", forward(self.node, ("X",), nd, "node_jvp")))
         return Bundle("shooting sweep", fns, sources=(SHOOTING,), header=shooting_header,
                       header_name="symtrain_shooting.h", exports=("shoot",), link=tuple(self.link))
 
@@ -179,4 +165,4 @@ class ShootingSweep:
         return Shot(X, Y, dX, dY, time.perf_counter() - w0)
 
 
-__all__ = ["ShootingSpec", "ShootingSweep", "Shot", "jvp", "BLOCK"]
+__all__ = ["ShootingSpec", "ShootingSweep", "Shot", "BLOCK"]

@@ -24,20 +24,26 @@ from symtrain.core.options import CompileOptions
 TANGENT = Path(__file__).with_name("tangent.c")
 
 
+def forward(f: ca.Function, wrt: tuple[str, ...], nd: int, name: str) -> ca.Function:
+    """``name(<f's inputs>, d<w> for w in wrt) -> (<f's outputs>, d<out> ...)``: ``f`` and its
+    Jacobian applied to ``nd`` directions (columns of each ``d<w>``; the other inputs are
+    not varied).  The nominal values are shared with the tangents (``f`` is inlined)."""
+    ins = [ca.MX.sym(n, f.sparsity_in(i)) for i, n in enumerate(f.name_in())]
+    dirs = {n: ca.MX.sym(f"d{n}", f.size1_in(n), nd) for n in wrt}
+    outs = f.call(ins, True)
+    seeds = [[dirs[n][:, j] if n in dirs else ca.MX.zeros(f.sparsity_in(n)) for n in f.name_in()] for j in range(nd)]
+    fwd = ca.forward(outs, ins, seeds)
+    d = [ca.horzcat(*[fwd[j][i] for j in range(nd)]) for i in range(len(outs))]
+    return ca.Function(name, ins + [dirs[n] for n in wrt], [ca.densify(o) for o in outs + d],
+                       list(f.name_in()) + [f"d{n}" for n in wrt],
+                       list(f.name_out()) + [f"d{n}" for n in f.name_out()])
+
+
 def jvp(step: ca.Function, nd: int) -> ca.Function:
     """``step_jvp(S, P, t, h, u_del, dS, dP, du_del) -> (S_next, u, F, dS_next, du, dF)``:
     the step and its Jacobian applied to ``nd`` directions (columns of ``dS``, ``dP`` and
     ``du_del``; ``t`` and ``h`` are not varied)."""
-    ins = [ca.MX.sym(n, step.sparsity_in(i)) for i, n in enumerate(step.name_in())]
-    dirs = {n: ca.MX.sym(f"d{n}", step.size1_in(n), nd) for n in ("S", "P", "u_del")}
-    outs = step.call(ins, True)     # inlined: the nominal values are shared with the tangents
-    seeds = [[dirs[n][:, j] if n in dirs else ca.MX.zeros(step.sparsity_in(n)) for n in step.name_in()]
-             for j in range(nd)]
-    fwd = ca.forward(outs, ins, seeds)
-    d = [ca.horzcat(*[fwd[j][i] for j in range(nd)]) for i in range(len(outs))]
-    return ca.Function("step_jvp", ins + [dirs["S"], dirs["P"], dirs["u_del"]], [ca.densify(o) for o in outs + d],
-                       list(step.name_in()) + ["dS", "dP", "du_del"],
-                       list(step.name_out()) + ["dS_next", "du", "dF"])
+    return forward(step, ("S", "P", "u_del"), nd, "step_jvp")
 
 
 def tangent_header(prefix: str, functions: dict) -> str:
@@ -108,4 +114,4 @@ class TangentSweep:
                        {"max_tension": (int(wh[0]), int(wh[1])), "max_compression": (int(wh[2]), int(wh[3]))}, wall)
 
 
-__all__ = ["Tangent", "TangentSpec", "TangentSweep", "jvp"]
+__all__ = ["Tangent", "TangentSpec", "TangentSweep", "forward", "jvp"]

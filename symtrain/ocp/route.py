@@ -579,11 +579,7 @@ class _Transcription:
         # decision in [T_MIN_FRACTION, 1] x arrival with a time weight): the interpolation
         # weights do not depend on T
         tn, tkn = np.linspace(0, 1, K + 1), np.linspace(0, 1, M)
-        W = np.zeros((K + 1, M))
-        for k, tt in enumerate(tn):
-            j = min(int(np.searchsorted(tkn, tt, side="right")) - 1, M - 2)
-            w = (tt - tkn[j]) / (tkn[j + 1] - tkn[j])
-            W[k, j], W[k, j + 1] = 1 - w, w
+        W = np.array([_interpolation_row(tkn, tt) for tt in tn])
         self.tn, self.tkn = tn, tkn
         self.W = W
         # the air-brake levels, one per knot interval, and the window of knots whose steps
@@ -749,7 +745,8 @@ class _Transcription:
 
 
 def _interpolation_row(t_nodes, t: float) -> np.ndarray:
-    """Weights of the nodes (times ``t_nodes``) that interpolate a node quantity linearly at ``t``."""
+    """Weights of the nodes (times ``t_nodes``) that interpolate a node quantity linearly at ``t``
+    (the knots' commands at the nodes, the node positions at a window's times)."""
     w = np.zeros(len(t_nodes))
     j = min(max(int(np.searchsorted(t_nodes, t, side="right")) - 1, 0), len(t_nodes) - 2)
     a = (t - t_nodes[j]) / (t_nodes[j + 1] - t_nodes[j])
