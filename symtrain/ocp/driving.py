@@ -37,7 +37,13 @@ horizon, the intervals and the steps are arguments of the sweep.  IPOPT gets the
 and the Jacobian (limited-memory Hessian); without a C compiler the same pieces run as
 CasADi ``mapaccum`` Functions (:func:`horizon_function`, also the tests' reference).  The
 force limits are data too (appended to the parameters: a new limit reuses the kernel).  The
-initial guess comes from a simulation of the PID driver of the train file's manoeuvre.
+initial guess is the largest constant command whose plan keeps every path constraint
+within 90 % of its limit (bisection on the sweep; with ``stop``, the PID driver's run of the
+train file's manoeuvre).  The plan's laws are smoothed over :data:`PLAN_SMOOTHING` (1 mm for
+a gap), wider than the sensitivities' 0.1 mm: a contact then opens and closes over more than
+one step's travel, so the sampled map is smooth at the optimiser's scale (its derivatives
+equal differences of the sweep at 1e-3 ... 1e-6 of the command) and the plan's forces stay
+within ~0.1 % of the exact laws' on the reference start.
 
 **Playback** (:func:`playback`): the optimal commands through the compiled stepping
 library with the *exact* laws, giving the forces, energy and arrival the plan promises.
@@ -64,6 +70,14 @@ from symtrain.ocp.sensitivity import smooth_train
 
 E_REF = 1e8     # [J] energy scale of the objective (~28 kWh)
 V_REF = 10.0    # [m/s]
+# [m for gaps] the plan's smoothing: a contact must open or close over more than one step's
+# travel (closing speeds of ~0.07 m/s x 15 ms), or the sampled map is smooth only below
+# the optimiser's scale (with 1e-4 the start's derivatives are off by -70 ... +30 % from
+# differences at 1e-4 ... 1e-6 of the command; see docs/optimal-control.md)
+PLAN_SMOOTHING = 1e-3
+MAX_PLAN_SMOOTHING = 1e-2
+GUESS_MARGIN = 0.9      # the initial guess keeps every path constraint within this share of its limit
+GUESS_BISECTIONS = 8
 
 
 def group_matrix(tr, groups: str) -> tuple[np.ndarray, list]:
@@ -128,6 +142,9 @@ class DrivingProblem:
         Command rate limit [1/s].
     rho : float
         Log-sum-exp sharpness of the path constraints.
+    smoothing : float
+        Transition width of the plan's smooth laws (:class:`~symtrain.core.options.Smoothing`,
+        metres for a gap; default :data:`PLAN_SMOOTHING`).
     """
 
     train: object
@@ -146,13 +163,14 @@ class DrivingProblem:
     w_du: float = 1e-2
     rate_max: float | None = None
     rho: float = 400.0
+    smoothing: float = PLAN_SMOOTHING
 
     @property
     def step(self) -> float:
         return self.horizon / (self.intervals * self.steps)
 
     def smooth_train(self):
-        return smooth_train(self.train)
+        return smooth_train(self.train, self.smoothing)
 
     def group_matrix(self) -> tuple[np.ndarray, list]:
         return group_matrix(self.train, self.groups)
@@ -168,6 +186,8 @@ class DrivingProblem:
         for name in ("w_energy", "w_speed", "w_u", "w_du"):
             if not (np.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
                 raise ValueError(f"{name} {getattr(self, name)!r}: expected a finite number >= 0")
+        if not (np.isfinite(self.smoothing) and 0 < self.smoothing <= MAX_PLAN_SMOOTHING):
+            raise ValueError(f"smoothing {self.smoothing!r}: expected a width in (0, {MAX_PLAN_SMOOTHING:g}] m")
         if self.distance is not None and not (np.isfinite(self.distance) and self.distance >= 0):
             raise ValueError(f"distance {self.distance!r}: expected a finite length >= 0")
         if self.rate_max is not None and not (np.isfinite(self.rate_max) and self.rate_max > 0):
@@ -457,11 +477,27 @@ def _guess(prob: DrivingProblem, tr, cat, nG) -> np.ndarray:
     return np.tile(per, (nG, 1))
 
 
+def _constant_guess(horizon, nG: int, N: int) -> np.ndarray:
+    """The largest constant command (every group, every interval) whose plan keeps every
+    path constraint within :data:`GUESS_MARGIN` of its limit, by bisection on the plan's own
+    sweep: a moving start that meets the limits (from a standstill the smooth stiction
+    gives little gradient at small efforts, and the PID driver's scaled run may not move)."""
+    def ok(c):
+        return float(np.max(horizon.values(np.full((nG, N), c))[0])) <= GUESS_MARGIN - 1.0
+    if ok(1.0):
+        return np.ones((nG, N))
+    lo, hi = 0.0, 1.0
+    for _ in range(GUESS_BISECTIONS):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if ok(mid) else (lo, mid)
+    return np.full((nG, N), lo)
+
+
 def single_shooting(prob: DrivingProblem, ipopt: dict | None = None, guess=None) -> DrivingSolution:
     t_setup = time.perf_counter()
     tr = prob.smooth_train()
     model = model_for(tr.structure())
-    if guess is None:
+    if guess is None and prob.stop:
         _check_guess_size(prob, model)
     S0, P0 = pack(model, tr, prob.catalogue)
     G, names = prob.group_matrix()
@@ -500,7 +536,12 @@ def single_shooting(prob: DrivingProblem, ipopt: dict | None = None, guess=None)
             "ipopt.acceptable_tol": 1e-4, "ipopt.acceptable_constr_viol_tol": 1e-4, "ipopt.acceptable_iter": 5}
     opts.update(ipopt or {})
     solver = ca.nlpsol("driving", "ipopt", nlp, opts)
-    U0 = _guess(prob, tr, prob.catalogue, nG) if guess is None else np.broadcast_to(guess, (nG, N))
+    if guess is not None:
+        U0 = np.broadcast_to(guess, (nG, N))
+    elif prob.stop:             # to rest at the horizon: the PID driver's run of the manoeuvre
+        U0 = _guess(prob, tr, prob.catalogue, nG)
+    else:
+        U0 = _constant_guess(horizon, nG, N)
     setup = time.perf_counter() - t_setup
     t0 = time.perf_counter()
     r = solver(x0=np.ravel(U0, order="F"), lbx=-1, ubx=1, lbg=lbg, ubg=ubg)

@@ -82,9 +82,13 @@ PEAK_RHO = 1e9           # log-sum-exp sharpness of the local (exact) peak: the 
 SMOOTH_RHO = 200.0       # of the smooth maximum (on F / F_ref)
 
 
-def smooth_train(train):
-    """``train`` with every law in its smooth variant (gradients: sensitivities and OCP)."""
-    sim = dataclasses.replace(train.simulation, smoothing=Smoothing(enabled=True, width=1e-4))
+SMOOTH_WIDTH = 1e-4    # [m for gaps] the smooth variant of the sensitivities (outputs within 0.1 % of the exact)
+
+
+def smooth_train(train, width: float = SMOOTH_WIDTH):
+    """``train`` with every law in its smooth variant of transition ``width`` (the laws'
+    own units: metres for a gap; see :class:`symtrain.core.options.Smoothing`)."""
+    sim = dataclasses.replace(train.simulation, smoothing=Smoothing(enabled=True, width=width))
     return dataclasses.replace(train, simulation=sim)
 
 
