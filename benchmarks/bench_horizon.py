@@ -1,7 +1,7 @@
 """The full-model horizon problem (``symtrain drive --horizon``), this checkout against
 another revision, side by side in one run.
 
-    python benchmarks/bench_horizon.py [REV] [--quick]     # default REV: 1f3eab3 (before the C sweep)
+    python benchmarks/bench_horizon.py [REV] [--quick]     # default REV: 59e3476 (before the 1 mm plan smoothing); 1f3eab3 before the C sweep
 
 Cases: a locomotive and 19 wagons (20 vehicles) and the bundled reference train (54, three
 locomotives, one command), from standstill, the fastest start (final speed) under the
@@ -10,7 +10,9 @@ a 10 s horizon with 3 intervals and a 60 s horizon with 5 intervals (the ``drive
 Each case runs in a fresh process per tree, alternately, each tree with its own kernel
 cache (the set-up column includes the compilation where it happened); ``solve s`` is
 IPOPT with the compiled functions loaded.  The commands found are played back with the
-exact laws (``exact Fmax``, final speed).  ``--quick``: the 10 s cases only.
+exact laws (``exact Fmax``, final speed).  ``--quick``: the 10 s cases only.  For this tree an independent reference is printed
+beside it: interval by interval, the largest command whose exact-law playback keeps both
+limits up to that interval's end (derivative-free; a feasible plan on the simulator's laws).
 """
 from __future__ import annotations
 
@@ -44,20 +46,37 @@ prob = DrivingProblem(train, cat, horizon=T, intervals=N, steps=steps, tension_m
 sol = prob.solve()
 total = time.perf_counter() - t0
 ex = playback(prob, sol.u.T)
-print(json.dumps(dict(status=sol.status, iterations=sol.iterations, setup=sol.setup_seconds, solve=sol.solve_seconds,
-                      total=total, F_exact=float(ex["F"].max()), v_end=float(ex["v_lead"][-1]),
-                      objective=float(sol.objective))))
+out = dict(status=sol.status, iterations=sol.iterations, setup=sol.setup_seconds, solve=sol.solve_seconds,
+           total=total, F_exact=float(ex["F"].max()), v_end=float(ex["v_lead"][-1]), objective=float(sol.objective))
+if {reference}:
+    # the independent reference: interval by interval, the largest command (bisection, 1e-3)
+    # whose exact-law playback keeps both limits up to that interval's end, later intervals
+    # holding it (derivative-free, on the simulator's laws; a feasible plan the optimum
+    # must not fall below)
+    U = np.zeros((1, N))
+    for k in range(N):
+        lo, hi = 0.0, 1.0
+        while hi - lo > 1e-3:
+            mid = 0.5 * (lo + hi)
+            U[0, k:] = mid
+            o = playback(prob, U)
+            F = o["F"][:(k + 1) * steps + 1]
+            lo, hi = (mid, hi) if F.max() <= prob.tension_max and -F.min() <= prob.compression_max else (lo, mid)
+        U[0, k:] = lo
+    o = playback(prob, U)
+    out.update(ref_v_end=float(o["v_lead"][-1]), ref_F=float(o["F"].max()), ref_u=U.ravel().tolist())
+print(json.dumps(out))
 """
 
 CASES = ((20, 10.0, 3), (54, 10.0, 3), (20, 60.0, 5), (54, 60.0, 5))
 TIMEOUT = 1200
 
 
-def measure(tree: Path, cache: Path, case) -> dict:
+def measure(tree: Path, cache: Path, case, reference: bool = False) -> dict:
     env = dict(os.environ, PYTHONPATH=str(tree), SYMTRAIN_CACHE=str(cache), OMP_NUM_THREADS="1")
     n, T, N = case
     try:
-        p = subprocess.run([sys.executable, "-c", _RUN.format(n=n, T=T, N=N)], cwd=tree, env=env,
+        p = subprocess.run([sys.executable, "-c", _RUN.format(n=n, T=T, N=N, reference=reference)], cwd=tree, env=env,
                            capture_output=True, text=True, timeout=TIMEOUT)
     except subprocess.TimeoutExpired:
         return {"status": f"> {TIMEOUT} s"}
@@ -76,7 +95,7 @@ def row(label, case, r):
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("rev", nargs="?", default="1f3eab3")
+    ap.add_argument("rev", nargs="?", default="59e3476")
     ap.add_argument("--quick", action="store_true")
     args = ap.parse_args()
     cases = CASES[:2] if args.quick else CASES
@@ -86,11 +105,15 @@ def main():
     with other_revision(args.rev, "symtrain-bench-horizon-") as (tmp, tree):
         results = []
         for case in cases:
-            new = measure(ROOT, tmp / "cache-new", case)
+            new = measure(ROOT, tmp / "cache-new", case, reference=True)
             old = measure(tree, tmp / "cache-old", case)
             results.append((case, new, old))
             print(row("this", case, new))
             print(row(args.rev[:7], case, old))
+            if "ref_v_end" in new:
+                print(f"{'':<8}reference (interval by interval, the largest command the exact laws allow): "
+                      f"{new['ref_v_end'] * 3.6:.2f} km/h, peak {new['ref_F'] / 1e3:.1f} kN, commands "
+                      + " ".join(f"{u:.3f}" for u in new["ref_u"]))
             if "solve" in new and "solve" in old:
                 print(f"{'':<8}solve time ratio (old / this): {old['solve'] / new['solve']:.1f}x, per iteration "
                       f"{(old['solve'] / max(old['iterations'], 1)) / (new['solve'] / max(new['iterations'], 1)):.1f}x")

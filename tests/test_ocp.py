@@ -97,6 +97,70 @@ def test_compiled_shooting_sweep_equals_the_casadi_horizon_and_finite_difference
         assert np.all(ja[0][:3 * j, j] == 0.0)       # a command acts from its interval on
 
 
+def _start_from_standstill(n_wagons=7, horizon=10.0, intervals=3):
+    """A locomotive and loaded wagons on UIC screw couplings (buffers, slack), at rest."""
+    from symtrain.model import model_for, pack
+    d = train_dict([{"type": "E402B", "role": "lead"}, {"type": "Sgmmns", "payload": "100 %", "count": n_wagons}],
+                   manoeuvre={"kind": "start", "acceleration": "0.1 m/s2"})
+    train, cat = build(d)
+    steps = int(np.ceil(horizon / (intervals * 0.015)))
+    prob = DrivingProblem(train, cat, horizon=horizon, intervals=intervals, steps=steps,
+                          tension_max=60e3, compression_max=200e3)
+    tr = prob.smooth_train()
+    model = model_for(tr.structure())
+    S0, P = pack(model, tr, cat)
+    return prob, model, prob.group_matrix()[0], P, S0, int(tr.lead)
+
+
+def test_the_plan_is_smooth_at_the_optimisers_scale_on_the_reference_start():
+    """The reference train (54 vehicles, a remote locomotive at the rear) from standstill,
+    24 s in 2 intervals: the slack closes and buffers touch at step scale.  With the plan's
+    smoothing (PLAN_SMOOTHING, 1 mm) the sampled map is smooth at every scale an optimiser
+    steps: the Jacobian of the path constraints and of the final speed equals central
+    differences of the sweep at 1e-3, 1e-4 and 1e-5 of the command.  (With the
+    sensitivities' 0.1 mm the same differences are off by 100 % and more, the final speed's
+    by up to x15: measured, docs/optimal-control.md.)"""
+    import copy
+    import yaml
+    from symtrain import DEFAULT_TRAIN, parse
+    from symtrain.model import model_for, pack
+    from symtrain.ocp.driving import PLAN_SMOOTHING, Horizon
+    train, cat = parse(copy.deepcopy(yaml.safe_load(DEFAULT_TRAIN.read_text())))
+    prob = DrivingProblem(train, cat, horizon=24.0, intervals=2, steps=800, tension_max=150e3, compression_max=300e3)
+    assert prob.smoothing == PLAN_SMOOTHING
+    tr = prob.smooth_train()
+    model = model_for(tr.structure())
+    S0, P = pack(model, tr, cat)
+    hz = Horizon(prob, model, prob.group_matrix()[0], P, S0)
+    vo = model.states.blocks["v"].offset + int(tr.lead)
+    U = np.full((1, 2), 0.24)
+    dg, dS, _ = hz.jacobian(U)
+    assert hz.values(U)[1][vo] > 0.3                       # the train moves
+    for eps in (1e-3, 1e-4, 1e-5):
+        for j in range(2):
+            Up, Um = U.copy(), U.copy()
+            Up[0, j] += eps
+            Um[0, j] -= eps
+            a, b = hz.values(Up), hz.values(Um)
+            fd_g = (a[0] - b[0]).T.ravel() / (2 * eps)
+            np.testing.assert_allclose(dg[:, j], fd_g, rtol=0, atol=0.05 * np.abs(dg).max())
+            assert dS[vo, j] == pytest.approx((a[1][vo] - b[1][vo]) / (2 * eps), rel=0.05)
+
+
+def test_the_guess_is_the_largest_constant_command_within_the_limits():
+    """The guess moves the train and keeps every path constraint within GUESS_MARGIN of
+    its limit; a command one bisection step higher does not."""
+    from symtrain.ocp.driving import GUESS_BISECTIONS, GUESS_MARGIN, Horizon, _constant_guess
+    prob, model, G, P, S0, lead = _start_from_standstill()
+    hz = Horizon(prob, model, G, P, S0)
+    U0 = _constant_guess(hz, 1, prob.intervals)
+    c = U0[0, 0]
+    assert np.all(U0 == c) and 0 < c < 1
+    assert np.max(hz.values(U0)[0]) <= GUESS_MARGIN - 1
+    assert np.max(hz.values(U0 + 2.0 ** -GUESS_BISECTIONS)[0]) > GUESS_MARGIN - 1
+    assert hz.values(U0)[1][model.states.blocks["v"].offset + lead] > 0.05
+
+
 def test_new_force_limits_reuse_the_compiled_sweep():
     """The limits are runtime data of the sweep: another tension limit, same library."""
     from dataclasses import replace

@@ -7,10 +7,15 @@ and its wired multiple units — and each radio-remote locomotive separately), a
 
 .. math::
 
-    \\min_U \\; w_E \\frac{E}{E_{ref}} - w_v \\frac{v_{lead}(T)}{v_{ref}}
+    \\min_U \\; w_E \\frac{E}{E_{ref}} - w_v \\frac{\\bar v(T)}{v_{ref}}
           + w_u \\sum_k |U_k|^2 + w_{du} \\sum_k |U_k - U_{k-1}|^2
 
     E = \\int_0^T \\sum_l F_{dem,l}\\, v_l \\, dt \\quad \\text{(traction energy at the rims minus what the ED brake recovers)}
+
+with :math:`\\bar v = \\sum_i m_i v_i / \\sum_i m_i` the train's speed (the lead's own speed at one
+instant carries its oscillation against the train: over a 10 s start of the reference train
+that objective found a plan 9 % slower than an interval-by-interval search, in 67
+iterations against 11)
 
 subject to, at **every integration step** (not only at the interval boundaries):
 ``-C_max <= F_c(t) <= T_max`` for every coupler, ``v_lead <= v_lim(x_lead)`` (the track's
@@ -64,6 +69,7 @@ import numpy as np
 from symtrain.codegen.cache import CompilerMissing
 from symtrain.codegen.shooting import BLOCK
 from symtrain.components.locomotive import MAX_STABLE_STEP
+from symtrain.components.vehicle import Vehicle
 from symtrain.core import limits
 from symtrain.model import model_for, pack
 from symtrain.ocp.sensitivity import smooth_train
@@ -136,8 +142,8 @@ class DrivingProblem:
         The lead locomotive must be at rest at the horizon.
     groups : "single" or "distributed"
     w_energy, w_speed, w_u, w_du : float
-        Weights of the energy (per E_REF), of the final lead speed (per 10 m/s; a reward),
-        of the commands and of their changes.
+        Weights of the energy (per E_REF), of the train's final speed (its vehicles' mean
+        speed weighted by mass, per 10 m/s; a reward), of the commands and of their changes.
     rate_max : float or None
         Command rate limit [1/s].
     rho : float
@@ -512,7 +518,11 @@ def single_shooting(prob: DrivingProblem, ipopt: dict | None = None, guess=None)
     lead = int(tr.lead)
     xo, vo = model.states.blocks["x"].offset + lead, model.states.blocks["v"].offset + lead
     dU = U[:, 1:] - U[:, :-1]
-    f = (prob.w_energy * E / E_REF - prob.w_speed * S_end[vo] / V_REF
+    vb = model.states.blocks["v"]
+    pv = model.params.blocks["veh"]
+    m = model.params.unpack(np.ravel(P0), "veh").reshape(pv.rows, pv.cols, order="F")[Vehicle.RUNTIME.index("m")]
+    v_train = ca.dot(ca.DM(m / m.sum()), S_end[vb.offset:vb.offset + vb.size])   # the train's mean speed
+    f = (prob.w_energy * E / E_REF - prob.w_speed * v_train / V_REF
          + prob.w_u * ca.sumsqr(U) + prob.w_du * ca.sumsqr(dU))
     g, lbg, ubg = [ca.vec(g_path)], [-np.inf] * (3 * N), [0.0] * (3 * N)
     if prob.distance is not None:
