@@ -370,9 +370,11 @@ def _drive_route(args, train, cat) -> int:
         lim_c = parse_quantity(args.compression_max, "force")
         windows = tuple((parse_quantity(x, "length"), parse_quantity(a, "time"), parse_quantity(b, "time"))
                         for x, a, b in (args.window or ()))
+        stops = tuple((parse_quantity(x, "length"), parse_quantity(a, "time"), parse_quantity(b, "time"))
+                      for x, a, b in (args.stop_at or ()))
         prob = RouteProblem(train, cat, distance=L, arrival=T, tension_max=lim_t, compression_max=lim_c,
                             groups=args.groups, time_weight=args.time_weight, air_brake=args.air_brake,
-                            recovery=args.recovery, windows=windows)
+                            recovery=args.recovery, windows=windows, stops=stops)
     except (UnitError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
@@ -381,8 +383,10 @@ def _drive_route(args, train, cat) -> int:
     out = check_replaceable(Path(args.out) if args.out else Path("symtrain-out") / f"{slug(train.name)}-route")
 
     def log(row):
-        if not getattr(args, "json", False) and sys.stderr.isatty():
-            print(f"  round {row['round']}: {row['status']}, plan max tension {row['plan_tension_N'] / 1e3:.1f} kN, "
+        # the rounds' rows (the planner also logs IPOPT's timings, not shown)
+        if not getattr(args, "json", False) and sys.stderr.isatty() and "round" in row:
+            leg = f"leg {row['leg']}, " if "leg" in row else ""
+            print(f"  {leg}round {row['round']}: {row['status']}, plan max tension {row['plan_tension_N'] / 1e3:.1f} kN, "
                   f"exact {row['exact_tension_N'] / 1e3:.1f} kN", file=sys.stderr)
     try:
         sol = quasi_static(prob, log=log)
@@ -403,6 +407,9 @@ def _drive_route(args, train, cat) -> int:
              f"  line speed along the whole train: at most {100 * (1 + ag['speed']):.1f} % of the limit in force"]
     for (x, lo, hi), t_pass in zip(prob.windows, last["exact_window_pass_s"]):
         lines.append(f"  window: {x:.0f} m between {lo:.1f} and {hi:.1f} s, passed at {t_pass:.1f} s (exact)")
+    for (x, ta, td), xs, vs in zip(prob.stops, last.get("exact_stop_m", ()), last.get("exact_stop_departure_speed", ())):
+        lines.append(f"  stop: {x:.0f} m from {ta:.1f} to {td:.1f} s; the exact head at {xs:.1f} m, "
+                     f"{vs * 3.6:.2f} km/h at the departure")
     full_service = cat.brake["full_service_reduction"]
     # the air-brake level at every knot (the last interval's level also at the end)
     air_knots = None if sol.air is None else np.append(sol.air, sol.air[-1])
@@ -469,6 +476,10 @@ def _drive_route(args, train, cat) -> int:
         "plan_energy_J": float(sol.energy_plan), "agreement": ag, "results": str(out),
         "windows": [{"position_m": x, "earliest_s": lo, "latest_s": hi, "exact_pass_s": t_pass}
                     for (x, lo, hi), t_pass in zip(prob.windows, last["exact_window_pass_s"])],
+        "stops": [{"position_m": x, "arrival_s": ta, "departure_s": td, "exact_position_m": xs,
+                   "exact_departure_speed_m_s": vs}
+                  for (x, ta, td), xs, vs in zip(prob.stops, last.get("exact_stop_m", ()),
+                                                 last.get("exact_stop_departure_speed", ()))],
         "air_brake_max_reduction_Pa": None if sol.air is None else float(sol.air.max() * full_service)})
     return 0 if sol.success else 3
 
@@ -487,7 +498,8 @@ def cmd_drive(args) -> int:
     if args.arrival is not None:
         return _drive_route(args, train, cat)
     route_only = [flag for flag, on in (("--air-brake", args.air_brake), ("--time-weight", args.time_weight != 0.0),
-                                        ("--recovery", args.recovery != 1.0), ("--window", bool(args.window))) if on]
+                                        ("--recovery", args.recovery != 1.0), ("--window", bool(args.window)),
+                                        ("--stop-at", bool(args.stop_at))) if on]
     if route_only:
         print(f"error: {', '.join(route_only)}: route mode only (give --arrival and --distance)", file=sys.stderr)
         return 2
@@ -819,6 +831,9 @@ def main(argv=None) -> int:
     dr.add_argument("--window", nargs=3, action="append", metavar=("POSITION", "EARLIEST", "LATEST"),
                     help="route mode: a timetable point, the head passes POSITION (from its start) between "
                          "EARLIEST and LATEST (e.g. --window '2 km' '150 s' '200 s'); repeatable")
+    dr.add_argument("--stop-at", nargs=3, action="append", metavar=("POSITION", "ARRIVAL", "DEPARTURE"),
+                    help="route mode: an intermediate stop, the head stands at POSITION (from its start) from "
+                         "ARRIVAL to DEPARTURE (e.g. --stop-at '2.5 km' '300 s' '360 s'); repeatable, in order")
     dr.add_argument("--stop", action="store_true", help="at rest at the horizon")
     dr.add_argument("--groups", choices=("single", "distributed"), default="single")
     dr.add_argument("--objective", choices=("speed", "energy"), default="speed")

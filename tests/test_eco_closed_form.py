@@ -168,3 +168,51 @@ def test_a_timetable_window_against_the_point_mass_optimum_with_the_same_window(
     assert sol.history[-1]["exact_window_pass_s"] == [exact_pass]
     E = pb["energy"]
     assert pm.energy * (1 - 2e-3) <= E <= 1.03 * pm.energy, (E, pm.energy)
+
+
+def test_an_intermediate_stop_against_the_point_mass_optimum_of_its_legs():
+    """3 km with a stop at 1500 m: arrive there at 260 s, depart at 290 s, arrive at the end
+    at 550 s.  At rest at the stop nothing but the couplers' rest state links the legs, so
+    the optimum is the two legs' (1500 m in 260 s each) point-mass optima added; the planner
+    (leg by leg, one exact playback of the whole timetable) against that sum, and the exact
+    run standing at the stop through the dwell."""
+    train, cat = linear_train()
+    m, a, b, F, B, (v1, v2), _ = planner_point_mass(train, cat)
+    ed = Curve([0.0, v1, v2], [0.0, 0.0, B])
+    pm = solve(PointMassProblem(mass=m, distance=D / 2, time=260.0, davis=(a, b, 0.0), traction=F, ed_brake=ed,
+                                free_brake=0.0), n=1000)
+    assert pm.success, pm.status
+    # the command rate 1 /s (the default 0.05 /s, 20 s from coasting to full effort, costs a
+    # 260 s leg +5.9 % against this point mass, which has no rate limit: measured)
+    prob = RouteProblem(train, cat, distance=D, arrival=550.0, tension_max=2e6, compression_max=2e6, recovery=0.0,
+                        step=10e-3, rate_max=1.0, stops=((D / 2, 260.0, 290.0),))
+    legs = prob.legs()
+    assert [(leg.distance, leg.arrival, t0, x0) for leg, t0, x0 in legs] == [(1500.0, 260.0, 0.0, 0.0),
+                                                                             (1500.0, 260.0, 290.0, 1500.0)]
+    sol = quasi_static(prob)
+    assert sol.success, sol.history[-1]
+    pb, last = sol.playback, sol.history[-1]
+    E = pb["energy"]
+    assert 2 * pm.energy * (1 - 2e-3) <= E <= 1.03 * 2 * pm.energy, (E, 2 * pm.energy)
+    # the whole run's energy is the legs' (their own playbacks) within 0.5 %
+    assert E == pytest.approx(sum(last["leg_exact_energy_J"]), rel=5e-3)
+    x = pb["x_lead"] - pb["x_lead"][0]
+    dwell = (pb["t"] >= 260.0 + 15.0) & (pb["t"] <= 290.0)
+    assert np.all(np.abs(x[dwell] - D / 2) <= 5.0), (x[dwell].min(), x[dwell].max())
+    assert np.all(np.abs(pb["v_lead"][dwell]) <= 0.05)
+    assert np.all(pb["u"][:, dwell] == 0.0)                    # the controller at zero at the stop
+    assert last["exact_stop_m"][0] == pytest.approx(D / 2, abs=5.0)
+    assert x[-1] == pytest.approx(D, rel=2e-3) and pb["v_lead"][-1] < 0.2
+    assert sol.t_knots[-1] == pytest.approx(550.0)
+    assert np.all(np.diff(sol.t_knots) > 0)
+
+
+@pytest.mark.parametrize("stops, field", [(((4000.0, 100.0, 120.0),), "position"),
+                                          (((1000.0, 120.0, 100.0),), "departure"),
+                                          (((1000.0, 100.0, 120.0), (900.0, 200.0, 220.0)), "stop 2"),
+                                          (((1000.0, 10.0, 20.0),), "leg 1"),
+                                          (((1000.0, float("nan"), 20.0),), "finite")])
+def test_stops_refused_with_the_stop_named(stops, field):
+    train, cat = linear_train()
+    with pytest.raises(ValueError, match=field):
+        RouteProblem(train, cat, distance=D, arrival=T, stops=stops)

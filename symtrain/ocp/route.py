@@ -135,6 +135,7 @@ W_PROX = 0.01        # weight of a correction round's distance from the previous
 AIR_STEP_WEIGHT = 1.0  # weight of the air-brake level's steps (x full service, squared): graduated
                        # applications; free steps excite the couplers more than the modifiers follow
 MAX_WINDOWS = 64     # timetable windows of one route plan
+MAX_STOPS = 16       # intermediate stops of one route plan
 MIN_KNOTS = 24
 NODES_PER_KNOT = 4
 MIN_NODES = 240
@@ -167,6 +168,14 @@ class RouteProblem:
     latest); the plan's head position at the nodes, interpolated in time, is constrained,
     and the exact playback's passing times are reported and checked within ``tolerance`` x
     the arrival time.
+    ``stops``: intermediate stops of the timetable, ``((position [m], arrival [s], departure
+    [s]), ...)``: the head stands at ``position`` (from its start) from ``arrival`` to
+    ``departure``.  With the train at rest at a stop nothing but the couplers' rest state
+    links one leg to the next, so the run is planned **leg by leg** (:meth:`legs`: each leg a
+    rest-to-rest problem with these settings, its track the same from the stop on; the leg's
+    knots and nodes by the defaults) and played back as **one** exact run (the commands of
+    each leg, at the stop ramped to zero at ``rate_max`` and held there), whose peaks,
+    stopping positions and speeds at each departure are checked (:func:`quasi_static`).
     """
 
     train: object
@@ -189,10 +198,12 @@ class RouteProblem:
     air_brake: bool = False
     recovery: float = 1.0
     windows: tuple = ()
+    stops: tuple = ()
 
     def __post_init__(self):
         tr = self.train
         object.__setattr__(self, "windows", tuple(tuple(float(x) for x in w) for w in self.windows))
+        object.__setattr__(self, "stops", tuple(tuple(float(x) for x in w) for w in self.stops))
         if self.knots is None and self.arrival > 0:
             object.__setattr__(self, "knots", max(MIN_KNOTS, int(np.ceil(self.arrival / KNOT_SPACING)) + 1))
         if self.w_du is None:
@@ -227,6 +238,7 @@ class RouteProblem:
                                  f"0 <= earliest {lo:g} s <= latest {hi:g} s <= arrival {self.arrival:g} s")
         if self.windows and self.time_weight > 0:
             raise ValueError("timetable windows need a fixed run time (time_weight 0)")
+        self._check_stops()
         steps = self.arrival / self.step
         record = steps * len(tr.couplers) * 8           # the playback keeps every step's forces
         if steps > limits.MAX_STEPS or record > limits.MAX_RECORD_BYTES:
@@ -235,6 +247,55 @@ class RouteProblem:
 
     def group_matrix(self):
         return group_matrix(self.train, self.groups)
+
+    def _check_stops(self):
+        if len(self.stops) > MAX_STOPS:
+            raise ValueError(f"{len(self.stops)} intermediate stops; at most {MAX_STOPS}")
+        x_prev, t_prev = 0.0, 0.0
+        for j, st in enumerate(self.stops):
+            if len(st) != 3 or not all(np.isfinite(st)):
+                raise ValueError(f"stop {j + 1}: expected (position [m], arrival [s], departure [s]), finite")
+            x, ta, td = st
+            if not (x_prev < x < self.distance and t_prev < ta <= td < self.arrival):
+                raise ValueError(f"stop {j + 1}: need {x_prev:g} m < position {x:g} m < distance {self.distance:g} m "
+                                 f"and {t_prev:g} s < arrival {ta:g} s <= departure {td:g} s < the final arrival "
+                                 f"{self.arrival:g} s (stops in order along the route)")
+            x_prev, t_prev = x, td
+        if self.stops and (self.time_weight > 0 or self.air_brake):
+            raise ValueError("intermediate stops need a fixed run time (time_weight 0) and no air-brake decisions "
+                             "(not planned across a stop)")
+        for k, w in enumerate(self.windows):
+            if any(w[0] == st[0] for st in self.stops):
+                raise ValueError(f"window {k + 1} at {w[0]:g} m is a stop's position: the stop's times are its window")
+        if self.stops:
+            self.legs()             # every leg checked now, before anything is built
+
+    def legs(self) -> tuple:
+        """The rest-to-rest legs between the stops: ``(problem, departure [s], start [m])``
+        per leg, each problem the train standing at the leg's start (its track's head
+        position moved on), with this problem's settings and the windows that fall on it
+        (their times from the leg's departure, clipped to the leg)."""
+        bounds = [(0.0, 0.0)] + [(x, td) for x, _, td in self.stops]
+        ends = [(x, ta) for x, ta, _ in self.stops] + [(self.distance, self.arrival)]
+        out = []
+        for i, ((x0, t0), (x1, t1)) in enumerate(zip(bounds, ends)):
+            wins = []
+            for k, (x, lo, hi) in enumerate(self.windows):
+                if x0 < x < x1:
+                    lo, hi = max(lo, t0), min(hi, t1)
+                    if lo > hi:
+                        raise ValueError(f"window {k + 1} at {x:g} m: its times are outside leg {i + 1} "
+                                         f"({t0:g} to {t1:g} s)")
+                    wins.append((x - x0, lo - t0, hi - t0))
+            train = dataclasses.replace(self.train, track=dataclasses.replace(
+                self.train.track, head_position=self.train.track.head_position + x0))
+            try:
+                leg = dataclasses.replace(self, train=train, distance=x1 - x0, arrival=t1 - t0, knots=None,
+                                          nodes=None, windows=tuple(wins), stops=())
+            except ValueError as err:
+                raise ValueError(f"leg {i + 1} ({x0:g} to {x1:g} m, {t0:g} to {t1:g} s): {err}") from None
+            out.append((leg, t0, x0))
+        return tuple(out)
 
 
 @dataclass
@@ -901,7 +962,87 @@ def _windows_kept(prob: RouteProblem, passed) -> bool:
     return all(np.isfinite(t) and lo - slack <= t <= hi + slack for t, (_, lo, hi) in zip(passed, prob.windows))
 
 
+def _stops_kept(prob: RouteProblem, legs, x_stop, v_stop) -> bool:
+    """Each stop reached within ``tolerance`` x its leg's distance and at rest at its departure."""
+    return all(abs(x - st[0]) <= prob.tolerance * leg.distance and v <= ARRIVED_SPEED
+               for st, (leg, _, _), x, v in zip(prob.stops, legs, x_stop, v_stop))
+
+
+def _timetable(prob: RouteProblem, log=None) -> RouteSolution:
+    """The route with intermediate stops: each leg planned by :func:`quasi_static`, then the
+    whole timetable as one exact run (at each stop the command ramped to zero at
+    ``rate_max`` and held), checked like one leg plus each stop's position and rest."""
+    t_setup = time.perf_counter()
+    legs = prob.legs()
+    sols = []
+    for i, (leg, _, _) in enumerate(legs):
+        try:
+            sols.append(quasi_static(leg, log=None if log is None else (lambda row, i=i: log(dict(row, leg=i + 1)))))
+        except ValueError as err:
+            raise ValueError(f"leg {i + 1}: {err}") from None
+    tk, U = [], []
+    for i, ((leg, t0, _), sol) in enumerate(zip(legs, sols)):
+        tk.append(sol.t_knots + t0)
+        U.append(sol.u.T)
+        if i + 1 < len(legs):                   # at the stop: to zero at the rate limit, held until the departure
+            t_arr, t_dep, u_end = t0 + sol.t_knots[-1], legs[i + 1][1], sol.u[-1]
+            ramp = min(float(np.max(np.abs(u_end))) / prob.rate_max, 0.5 * (t_dep - t_arr))
+            if ramp > 0:
+                tk.append(np.array([t_arr + ramp]))
+                U.append(np.zeros((U[-1].shape[0], 1)))
+    t_knots, Uall = np.concatenate(tk), np.hstack(U)
+    G = prob.group_matrix()[0]
+    t0 = time.perf_counter()
+    pb = playback_route(prob, t_knots, Uall, G)
+    t_play = time.perf_counter() - t0
+    trs = smooth_train(route_train(prob))
+    model = model_for(trs.structure())
+    S0, _ = pack(model, trs, prob.catalogue)
+    x0 = np.asarray(S0[model.states.blocks["x"].slice()]).ravel()
+    off = x0[int(trs.lead)] - x0
+    x = pb["x_lead"] - pb["x_lead"][0]
+    dep = [int(round(t / prob.step)) for t in (legs[i + 1][1] for i in range(len(prob.stops)))]
+    x_stop, v_stop = [float(x[k]) for k in dep], [float(abs(pb["v_lead"][k])) for k in dep]
+    lasts = [sol.history[-1] for sol in sols]
+    row = {"round": "timetable", "status": "; ".join(sorted({sol.status for sol in sols})),
+           "iterations": sum(sol.iterations for sol in sols),
+           "plan_tension_N": max(r["plan_tension_N"] for r in lasts),
+           "plan_compression_N": min(r["plan_compression_N"] for r in lasts),
+           "exact_tension_N": float(pb["F"].max()), "exact_compression_N": float(pb["F"].min()),
+           "plan_distance_m": float(sum(r["plan_distance_m"] for r in lasts)), "exact_distance_m": float(x[-1]),
+           "exact_final_speed": float(pb["v_lead"][-1]),
+           "plan_energy_J": float(sum(sol.energy_plan for sol in sols)), "exact_energy_J": pb["energy"],
+           "leg_exact_energy_J": [float(sol.playback["energy"]) for sol in sols],
+           "arrival_s": float(t_knots[-1]), "max_air_brake": 0.0,
+           "exact_speed_excess": speed_excess(prob.train.track, pb["x_lead"], pb["v_lead"], off),
+           "exact_window_pass_s": passing_times(pb["t"], x, [w[0] for w in prob.windows]).tolist(),
+           "exact_stop_m": x_stop, "exact_stop_departure_speed": v_stop}
+    if log:
+        log(row)
+    agree = (abs(row["exact_tension_N"] - row["plan_tension_N"]) <= prob.tolerance * prob.tension_max
+             and abs(row["exact_compression_N"] - row["plan_compression_N"]) <= prob.tolerance * prob.compression_max
+             and abs(row["exact_distance_m"] - prob.distance) <= prob.tolerance * prob.distance
+             and row["exact_final_speed"] <= ARRIVED_SPEED and row["exact_speed_excess"] <= prob.tolerance
+             and _windows_kept(prob, row["exact_window_pass_s"]) and _stops_kept(prob, legs, x_stop, v_stop))
+    done = all(sol.success for sol in sols) and agree
+    status = row["status"] if done else (
+        "; ".join(f"leg {i + 1}: {sol.status}" for i, sol in enumerate(sols) if not sol.success)
+        or f"the whole timetable's exact run differs from the legs' plans by more than {100 * prob.tolerance:g} %")
+    hist = [dict(r, leg=i + 1) for i, sol in enumerate(sols) for r in sol.history] + [row]
+    cat = (lambda name: np.concatenate([getattr(sol, name) + (t0 if name == "t" else 0.0)
+                                        for (_, t0, _), sol in zip(legs, sols)]))
+    return RouteSolution(t_knots, Uall.T, sols[0].groups, cat("t"), cat("s"), cat("v"),
+                         np.vstack([sol.F_plan for sol in sols]), np.vstack([sol.Fc_plan for sol in sols]),
+                         row["plan_energy_J"], pb, hist, done, status, row["iterations"],
+                         sum(sol.solve_seconds for sol in sols), t_play + sum(sol.playback_seconds for sol in sols),
+                         time.perf_counter() - t_setup - t_play - sum(sol.solve_seconds + sol.playback_seconds
+                                                                      for sol in sols),
+                         (prob.tension_max, prob.compression_max), None)
+
+
 def quasi_static(prob: RouteProblem, log=None) -> RouteSolution:
+    if prob.stops:
+        return _timetable(prob, log)
     t_setup = time.perf_counter()
     # the plan's data from the train as the route runs it (its brake signal delays and time
     # constants those of a service application; the event levels do not enter the plan)
