@@ -368,10 +368,15 @@ def _drive_route(args, train, cat) -> int:
         L = parse_quantity(args.distance, "length")
         lim_t = parse_quantity(args.tension_max, "force")
         lim_c = parse_quantity(args.compression_max, "force")
-        windows = tuple((parse_quantity(x, "length"), parse_quantity(a, "time"), parse_quantity(b, "time"))
-                        for x, a, b in (args.window or ()))
-        stops = tuple((parse_quantity(x, "length"), parse_quantity(a, "time"), parse_quantity(b, "time"))
-                      for x, a, b in (args.stop_at or ()))
+        def points(flag, given):
+            out = []
+            for j, (x, a, b) in enumerate(given or (), 1):
+                try:
+                    out.append((parse_quantity(x, "length"), parse_quantity(a, "time"), parse_quantity(b, "time")))
+                except UnitError as err:
+                    raise UnitError(f"{flag} (the {j}. one): {err}") from None
+            return tuple(out)
+        windows, stops = points("--window", args.window), points("--stop-at", args.stop_at)
         prob = RouteProblem(train, cat, distance=L, arrival=T, tension_max=lim_t, compression_max=lim_c,
                             groups=args.groups, time_weight=args.time_weight, air_brake=args.air_brake,
                             recovery=args.recovery, windows=windows, stops=stops)

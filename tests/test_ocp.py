@@ -177,7 +177,8 @@ def test_new_force_limits_reuse_the_compiled_sweep():
 
 @pytest.mark.parametrize("field, value", [("horizon", 0.0), ("horizon", float("nan")), ("horizon", 1e9),
                                           ("tension_max", -5e3), ("compression_max", float("inf")),
-                                          ("intervals", 0), ("w_du", -1.0), ("distance", -10.0)])
+                                          ("intervals", 0), ("w_du", -1.0), ("distance", -10.0),
+                                          ("smoothing", 0.0), ("smoothing", 1.0)])
 def test_driving_problem_refuses_nonsense_before_building(field, value):
     """Bounded and finite before anything is built or allocated (1e9 s: 6.7e10 steps)."""
     d = train_dict([{"type": "E402B", "role": "lead"}, {"type": "Sgmmns", "payload": "50 %", "count": 2}])
@@ -190,8 +191,18 @@ def test_driving_problem_refuses_nonsense_before_building(field, value):
         DrivingProblem(train, cat, **kw)
 
 
+ROUTE = ["--arrival", "600 s", "--distance", "5 km"]
+
+
 @pytest.mark.parametrize("argv, flag", [(["--horizon", "0 s"], "--horizon"), (["--tension-max=-5 kN"], "--tension-max"),
-                                        (["--distance=-3 m"], "--distance"), (["--horizon", "1e9 s"], "horizon")])
+                                        (["--distance=-3 m"], "--distance"), (["--horizon", "1e9 s"], "horizon"),
+                                        (["--stop-at", "1 km", "100 s", "120 s"], "--stop-at"),
+                                        ([*ROUTE, "--stop-at", "6 km", "100 s", "120 s"], "stop 1"),
+                                        ([*ROUTE, "--stop-at", "1 km", "1 m", "120 s"], "--stop-at"),
+                                        ([*ROUTE, "--window", "1 km", "1 kN", "120 s"], "--window"),
+                                        ([*ROUTE, "--stop-at", "1 km", "300 s", "320 s", "--stop-at", "2 km", "310 s",
+                                          "400 s"], "stop 2"),
+                                        ([*ROUTE, "--stop-at", "1 km", "10 s", "20 s"], "leg 1")])
 def test_drive_refuses_nonsense_with_the_flag_named(argv, flag, capsys, tmp_path):
     """One line naming the flag, exit 2, nothing written: before any build."""
     from symtrain.cli import main
