@@ -350,6 +350,20 @@ def cmd_sensitivity(args) -> int:
     return 0
 
 
+def _flag_quantity(flag: str, text, dimension: str) -> float:
+    """``text`` read as a quantity of ``dimension``, finite; a mistake names the flag."""
+    import math
+
+    from symtrain.input.units import UnitError, parse_quantity
+    try:
+        x = parse_quantity(text, dimension)
+    except UnitError as err:
+        raise UnitError(f"{flag}: {err}") from None
+    if not math.isfinite(x):
+        raise UnitError(f"{flag} {text!r}: expected a finite {dimension}")
+    return x
+
+
 def _drive_route(args, train, cat) -> int:
     """``drive --arrival``: the least-energy run to a stop ``--distance`` on at the arrival
     time over the train file's track (symtrain.ocp.route), checked by exact playback."""
@@ -362,12 +376,22 @@ def _drive_route(args, train, cat) -> int:
     from symtrain.ocp.route import RouteProblem, quasi_static
     from symtrain.simulation.export import slug
     try:
-        T = parse_quantity(args.arrival, "time")
+        T = _flag_quantity("--arrival", args.arrival, "time")
         if args.distance is None:
             raise UnitError("--distance: the route's stop (e.g. '5 km') is needed with --arrival")
-        L = parse_quantity(args.distance, "length")
-        lim_t = parse_quantity(args.tension_max, "force")
-        lim_c = parse_quantity(args.compression_max, "force")
+        L = _flag_quantity("--distance", args.distance, "length")
+        lim_t = _flag_quantity("--tension-max", args.tension_max, "force")
+        lim_c = _flag_quantity("--compression-max", args.compression_max, "force")
+        for flag, value, ok, what in (("--arrival", args.arrival, T > 0, "a time > 0"),
+                                      ("--distance", args.distance, L > 0, "a length > 0"),
+                                      ("--tension-max", args.tension_max, lim_t > 0, "a force > 0"),
+                                      ("--compression-max", args.compression_max, lim_c > 0, "a force > 0"),
+                                      ("--time-weight", args.time_weight, 0 <= args.time_weight <= 1e3,
+                                       "a number from 0 to 1000"),
+                                      ("--recovery", args.recovery, 0 <= args.recovery <= 1, "a share from 0 to 1")):
+            if not ok:
+                raise UnitError(f"{flag} {value!r}: expected {what}")
+
         def points(flag, given):
             out = []
             for j, (x, a, b) in enumerate(given or (), 1):
@@ -496,7 +520,7 @@ def cmd_drive(args) -> int:
     import numpy as np
 
     from symtrain.input.config import DEFAULT_TRAIN, load
-    from symtrain.input.units import UnitError, parse_quantity
+    from symtrain.input.units import UnitError
     from symtrain.ocp import DrivingProblem
     from symtrain.ocp.driving import playback
     train, cat = load(Path(args.train) if args.train else DEFAULT_TRAIN)
@@ -509,10 +533,10 @@ def cmd_drive(args) -> int:
         print(f"error: {', '.join(route_only)}: route mode only (give --arrival and --distance)", file=sys.stderr)
         return 2
     try:
-        T = parse_quantity(args.horizon, "time")
-        lim_t = parse_quantity(args.tension_max, "force")
-        lim_c = parse_quantity(args.compression_max, "force")
-        dist = parse_quantity(args.distance, "length") if args.distance else None
+        T = _flag_quantity("--horizon", args.horizon, "time")
+        lim_t = _flag_quantity("--tension-max", args.tension_max, "force")
+        lim_c = _flag_quantity("--compression-max", args.compression_max, "force")
+        dist = _flag_quantity("--distance", args.distance, "length") if args.distance else None
     except UnitError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
@@ -607,8 +631,12 @@ def cmd_rig(args) -> int:
               file=sys.stderr)
         return 2
     entry = cat.couplers[args.coupler]
+    from symtrain.core.files import check_replaceable
+    # checked before the run: a folder symtrain did not write is refused at once
+    out = check_replaceable(Path(args.out) if args.out else
+                            Path("symtrain-out") / f"rig-{slug(args.coupler)}{'-fit' if args.fit else ''}")
     if args.fit:
-        return _rig_fit(args, entry)
+        return _rig_fit(args, entry, out)
     try:
         step = parse_quantity(args.step, "time") if args.step else None
         if args.impact:
@@ -632,11 +660,13 @@ def cmd_rig(args) -> int:
                 top = np.max(np.abs(np.diff(hist[1]) / np.diff(hist[0])))
                 step = min(1e-3, 1e-4 / max(top, 1e-9))
             res = rig.drive(entry, hist, step=step, exact=not args.smooth)
+            if not res.input_energy > 0:
+                raise ValueError(f"--amplitude {args.amplitude} from --start {args.start}: the coupling carries no "
+                                 "force over this history (inside its slack): nothing to measure")
     except (UnitError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     summ = res.summary()
-    out = Path(args.out) if args.out else Path("symtrain-out") / f"rig-{slug(args.coupler)}"
     with replaced_folder(out) as tmp:
         with open(tmp / "history.csv", "w", newline="") as fh:
             w = csv.writer(fh)
@@ -657,7 +687,7 @@ def cmd_rig(args) -> int:
                 f"input {summ['input_J'] / 1e3:.3f} kJ, returned {summ['returned_J'] / 1e3:.3f} kJ, dissipated "
                 f"{summ['dissipated_J'] / 1e3:.3f} kJ ({100 * summ['ratio']:.1f} %)")
         sp = summ.get("specified")
-        if sp:
+        if sp and sp["input_J"] > 0:
             text += (f"\n  catalogue loop (beta {sp['beta']:.3f}): input {sp['input_J'] / 1e3:.3f} kJ, dissipated "
                      f"{sp['dissipated_J'] / 1e3:.3f} kJ; rig / catalogue: input {summ['input_J'] / sp['input_J']:.3f}, "
                      f"dissipated {summ['dissipated_J'] / sp['dissipated_J']:.3f}")
@@ -666,13 +696,12 @@ def cmd_rig(args) -> int:
     return 0
 
 
-def _rig_fit(args, entry) -> int:
+def _rig_fit(args, entry, out) -> int:
     """``rig --fit loop.csv``: the coupler type's parameters fitted to a measured loop."""
     import yaml
 
     from symtrain.core.files import replaced_folder
     from symtrain.simulation import rig
-    from symtrain.simulation.export import slug
     names = [n.strip() for n in args.params.split(",")] if args.params else None
     try:
         t, d, F = rig.read_loop(args.fit)
@@ -684,7 +713,6 @@ def _rig_fit(args, entry) -> int:
         print(f"error: {err}", file=sys.stderr)
         return 2
     summ = res.summary()
-    out = Path(args.out) if args.out else Path("symtrain-out") / f"rig-{slug(args.coupler)}-fit"
     from symtrain.components.base import COUPLERS
     from symtrain.input.units import in_unit
     dims = {p.name: p.dimension for p in COUPLERS[entry.kind].PARAMS}
@@ -842,7 +870,7 @@ def main(argv=None) -> int:
     dr.add_argument("--stop", action="store_true", help="at rest at the horizon")
     dr.add_argument("--groups", choices=("single", "distributed"), default="single")
     dr.add_argument("--objective", choices=("speed", "energy"), default="speed")
-    dr.add_argument("--out", help="result folder (default symtrain-out/<name>-drive)")
+    dr.add_argument("--out", help="result folder (default symtrain-out/<name>-drive; route mode <name>-route)")
     dr.set_defaults(fn=cmd_drive)
     c = sub.add_parser("check", help="validate a train file without simulating")
     c.add_argument("train")

@@ -328,3 +328,28 @@ def test_progress_calls_and_ctrl_c_during_one_long_run(tmp_path):
     assert time.monotonic() - t0 < 5
     assert proc.returncode == 130 and "Traceback" not in err, err
     assert not (tmp_path / "out").exists()
+
+
+def test_ctrl_c_swallowed_by_a_solver_still_ends_the_block():
+    """IPOPT through CasADi turns Ctrl-C into a failed evaluation and goes on (the route plan
+    then started its next round, exit 0): remembered_interrupt raises at the block's end."""
+    from symtrain.codegen.entry import remembered_interrupt
+    with pytest.raises(KeyboardInterrupt):
+        with remembered_interrupt() as interrupted:
+            try:                                  # the solver's evaluation, interrupted ...
+                os.kill(os.getpid(), signal.SIGINT)
+                time.sleep(1.0)
+            except KeyboardInterrupt:
+                pass                              # ... and the solver going on
+            assert interrupted()
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+def test_an_output_folder_below_a_file_or_with_an_impossible_name_is_refused_first(tmp_path):
+    from symtrain.core.files import NotOurs, check_replaceable
+    (tmp_path / "afile").write_text("mine")
+    with pytest.raises(NotOurs, match="is a file, not a folder"):
+        check_replaceable(tmp_path / "afile" / "sub")
+    with pytest.raises(NotOurs, match="not a usable output folder"):
+        check_replaceable(tmp_path / ("x" * 300))
+    assert (tmp_path / "afile").read_text() == "mine"

@@ -202,7 +202,11 @@ ROUTE = ["--arrival", "600 s", "--distance", "5 km"]
                                         ([*ROUTE, "--window", "1 km", "1 kN", "120 s"], "--window"),
                                         ([*ROUTE, "--stop-at", "1 km", "300 s", "320 s", "--stop-at", "2 km", "310 s",
                                           "400 s"], "stop 2"),
-                                        ([*ROUTE, "--stop-at", "1 km", "10 s", "20 s"], "leg 1")])
+                                        ([*ROUTE, "--stop-at", "1 km", "10 s", "20 s"], "leg 1"),
+                                        (["--horizon", "nan s"], "--horizon"), (["--tension-max", "150 km"], "--tension-max"),
+                                        (["--arrival", "-1 s", "--distance", "5 km"], "--arrival"),
+                                        ([*ROUTE, "--recovery", "2"], "--recovery"),
+                                        ([*ROUTE, "--time-weight", "nan"], "--time-weight")])
 def test_drive_refuses_nonsense_with_the_flag_named(argv, flag, capsys, tmp_path):
     """One line naming the flag, exit 2, nothing written: before any build."""
     from symtrain.cli import main

@@ -95,3 +95,61 @@ def test_fit_recovers_the_parameters_of_a_measured_loop(name, true, tmp_path):
     assert r.rms_start > 0.05 * r.peak and r.rms < 0.005 * r.peak
     for k, v in true.items():
         assert r.values[k] == pytest.approx(v, rel=0.03), k
+
+
+@pytest.mark.parametrize("argv, says", [
+    (["--amplitude", "2 mm"], "no force"),                              # inside the slack: nothing to measure
+    (["--history", "sine", "--cycles", "10000000"], "cycles"),          # refused before 30 GiB are allocated
+    (["--rate", "1e300 m/s"], "rate"),
+    (["--amplitude", "5 m"], "amplitude"),
+    (["--impact", "--duration", "20 ms"], "still in contact"),          # a cut-off impact is no result
+    (["--fit", "/dev/zero"], "not a regular file"),                     # read until the OOM killer, before
+])
+def test_rig_refuses_nonsense_in_one_line_before_writing(argv, says, capsys, tmp_path):
+    from symtrain.cli import main
+    assert main(["rig", "--coupler", "uic_screw", *argv, "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and says in err[0] and "Traceback" not in err[0], err
+    assert not (tmp_path / "out").exists()
+
+
+def test_rig_fit_refuses_malformed_loops_and_a_users_folder(capsys, tmp_path):
+    from symtrain.cli import main
+    big, dup = tmp_path / "big.csv", tmp_path / "dup.csv"
+    big.write_text("deflection_m,force_N\n" + "1" * 200_000 + ",2\n1,2\n")         # a 200 kB field
+    dup.write_text("deflection_m,force_N,force_N\n0,1,2\n0.001,2,3\n0.002,3,4\n")  # which force_N?
+    for path, says in ((big, "not a CSV table"), (dup, "more than once")):
+        assert main(["rig", "--coupler", "uic_screw", "--fit", str(path), "--out", str(tmp_path / "o")]) == 2
+        assert says in capsys.readouterr().err
+    user = tmp_path / "mine"
+    user.mkdir()
+    (user / "notes.txt").write_text("keep")
+    assert main(["rig", "--coupler", "uic_screw", "--out", str(user)]) == 2      # refused before the run
+    assert "not written by symtrain" in capsys.readouterr().err
+    assert [p.name for p in user.iterdir()] == ["notes.txt"]
+
+
+def test_a_hysteresis_above_one_is_refused():
+    """beta > 1 makes the draw gear's unloading branch push: refused like any out-of-range value."""
+    from symtrain.components.coupler import BufferScrewCoupler
+    beta = next(p for p in BufferScrewCoupler.PARAMS if p.name == "drawgear_hysteresis")
+    assert beta.check(0.6) is None and beta.check(1.0) is None
+    assert "must be <=" in beta.check(207.96)
+
+
+def test_ctrl_c_stops_the_rig_at_once(tmp_path):
+    """SIGINT during a long loop (8 million steps; ~0.5 s to stop, measured): exit 130, nothing
+    written (before, the run went on to its end, wrote its results and exited 0)."""
+    import signal
+    import subprocess
+    import sys
+    import time
+    run = "import sys; from symtrain.cli import main; sys.exit(main(sys.argv[1:]))"
+    proc = subprocess.Popen([sys.executable, "-c", run, "rig", "--coupler", "uic_screw", "--cycles", "60",
+                             "--out", str(tmp_path / "out")], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, start_new_session=True)
+    time.sleep(4.0)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and "Traceback" not in err, err
+    assert not (tmp_path / "out").exists()

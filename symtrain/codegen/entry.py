@@ -262,6 +262,31 @@ def interruptible():
         raise KeyboardInterrupt
 
 
+@contextlib.contextmanager
+def remembered_interrupt():
+    """Around a solver that turns Ctrl-C into a failed evaluation and goes on (IPOPT through
+    CasADi reports ``NonIpopt_Exception_Thrown`` and the caller would start its next round):
+    Ctrl-C still raises at once (so the evaluation stops), and is remembered, so that the
+    block ends in KeyboardInterrupt whatever the solver did with it; the yielded function
+    tells whether it came.  Only in the main thread and only over Python's default handler."""
+    hit = []
+
+    def handler(*_):
+        hit.append(True)
+        raise KeyboardInterrupt
+    swap = (threading.current_thread() is threading.main_thread()
+            and signal.getsignal(signal.SIGINT) is signal.default_int_handler)
+    if swap:
+        signal.signal(signal.SIGINT, handler)
+    try:
+        yield lambda: bool(hit)
+    finally:
+        if swap:
+            signal.signal(signal.SIGINT, signal.default_int_handler)
+    if hit:
+        raise KeyboardInterrupt
+
+
 def stop_on_interrupt(interrupted):
     """A :data:`PROGRESS` callback that asks the loop to stop once ``interrupted()``."""
     return PROGRESS(lambda done: 1 if interrupted() else 0)
@@ -323,7 +348,7 @@ def fill(values: dict, cls=RunArgs, fields: tuple[Field, ...] = RUN_ARGS):
 
 
 __all__ = ["Status", "PROGRESS", "RUN_ARGS", "RunArgs", "ADJ_ARGS", "AdjArgs", "TAN_ARGS", "TanArgs", "SHOT_ARGS", "ShotArgs",
-           "fill", "struct_entry", "interruptible",
+           "fill", "struct_entry", "interruptible", "remembered_interrupt",
            "stop_on_interrupt", "call", "PROGRESS_FIELDS",
            "c_struct", "c_status", "c_tick", "c_dense", "STRUCT", "ADJ_STRUCT", "TAN_STRUCT", "SHOT_STRUCT", "INFO_SIZE", "EXT_COLUMNS", "PEAKS",
            "BOUND_SIZE"]

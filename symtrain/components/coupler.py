@@ -91,7 +91,8 @@ _DRAW = (
     positive("drawgear_end_stiffness", "stiffness", "k_dg,end: draw gear solid"),
     positive("screw_stiffness", "stiffness", "k_sc: screw coupling and links"),
     Param("drawgear_hysteresis", "ratio", "beta: friction limit per unit of the mean curve F_el of the other "
-          "draw-gear values: loading (1 + beta) F_el, unloading (1 - beta) F_el, sticking in between"),
+          "draw-gear values: loading (1 + beta) F_el, unloading (1 - beta) F_el, sticking in between "
+          "(at most 1: above it the unloading branch would push)", maximum=1.0),
     positive("drawgear_lock_stiffness", "stiffness", "k_t: stick stiffness of the friction element (exact "
              "variant): the friction force reverses over 2 beta F / k_t"),
     Param("drawgear_damping", "damping", "c_v: small viscous damping of the draw path"),

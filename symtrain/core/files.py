@@ -21,7 +21,15 @@ def check_replaceable(folder) -> Path:
     """``folder`` as a Path if symtrain may write it (absent, or written by symtrain);
     else :class:`NotOurs` (checked before a long computation as well as at the write)."""
     folder = Path(folder)
-    if folder.exists() and not (folder.is_dir() and (folder / MARKER).is_file()):
+    try:
+        exists = folder.exists()
+        above = next((q for q in folder.parents if q.exists()), None)
+    except OSError as err:                   # e.g. a name longer than the file system allows
+        raise NotOurs(f"{str(folder)[:80]}{'...' if len(str(folder)) > 80 else ''}: not a usable output "
+                      f"folder ({err.strerror})") from None
+    if above is not None and not above.is_dir():
+        raise NotOurs(f"{folder}: {above} is a file, not a folder; choose another output folder")
+    if exists and not (folder.is_dir() and (folder / MARKER).is_file()):
         raise NotOurs(f"{folder} exists and was not written by symtrain; not replacing it "
                       "(choose another output folder or remove it yourself)")
     return folder

@@ -968,7 +968,7 @@ def _stops_kept(prob: RouteProblem, legs, x_stop, v_stop) -> bool:
                for st, (leg, _, _), x, v in zip(prob.stops, legs, x_stop, v_stop))
 
 
-def _timetable(prob: RouteProblem, log=None) -> RouteSolution:
+def _timetable(prob: RouteProblem, log=None, interrupted=lambda: False) -> RouteSolution:
     """The route with intermediate stops: each leg planned by :func:`quasi_static`, then the
     whole timetable as one exact run (at each stop the command ramped to zero at
     ``rate_max`` and held), checked like one leg plus each stop's position and rest."""
@@ -977,7 +977,7 @@ def _timetable(prob: RouteProblem, log=None) -> RouteSolution:
     sols = []
     for i, (leg, _, _) in enumerate(legs):
         try:
-            sols.append(quasi_static(leg, log=None if log is None else (lambda row, i=i: log(dict(row, leg=i + 1)))))
+            sols.append(_plan(leg, None if log is None else (lambda row, i=i: log(dict(row, leg=i + 1))), interrupted))
         except ValueError as err:
             raise ValueError(f"leg {i + 1}: {err}") from None
     tk, U = [], []
@@ -1041,8 +1041,15 @@ def _timetable(prob: RouteProblem, log=None) -> RouteSolution:
 
 
 def quasi_static(prob: RouteProblem, log=None) -> RouteSolution:
-    if prob.stops:
-        return _timetable(prob, log)
+    """The plan of ``prob`` (module docstring; with stops leg by leg, :func:`_timetable`).
+    Ctrl-C ends it in KeyboardInterrupt, also when it comes during an IPOPT solve (which
+    CasADi would turn into a failed round and go on)."""
+    from symtrain.codegen.entry import remembered_interrupt
+    with remembered_interrupt() as interrupted:
+        return _timetable(prob, log, interrupted) if prob.stops else _plan(prob, log, interrupted)
+
+
+def _plan(prob: RouteProblem, log=None, interrupted=lambda: False) -> RouteSolution:
     t_setup = time.perf_counter()
     # the plan's data from the train as the route runs it (its brake signal delays and time
     # constants those of a service application; the event levels do not enter the plan)
@@ -1085,6 +1092,8 @@ def quasi_static(prob: RouteProblem, log=None) -> RouteSolution:
         t0 = time.perf_counter()
         solver = tp.warm_solver if lam else tp.solver
         r = solver(x0=xg, p=p, lbx=lbx, ubx=ubx, lbg=tp.lbg, ubg=tp.ubg, **lam)
+        if interrupted():
+            raise KeyboardInterrupt
         t_solve += time.perf_counter() - t0
         st = solver.stats()
         if log:

@@ -34,6 +34,12 @@ from symtrain.core.options import Smoothing
 from symtrain.simulation.plots import _pyplot
 
 MAX_RIG_STEPS = 20_000_000    # one rig run (memory: a few doubles per step)
+MAX_RIG_CYCLES = 100_000      # cycles of one prescribed history
+MAX_RIG_DEFLECTION = 1.0      # [m] |amplitude|, |start|: far beyond any coupler's travel
+MAX_RIG_RATE = 100.0          # [m/s] deflection rate (impacts are below 10 m/s)
+MAX_RIG_FREQUENCY = 1e3       # [Hz]
+MAX_LOOP_BYTES = 256 * 2 ** 20  # a measured loop file (CSV text)
+CHUNK = 50_000                # rig steps per call of the compiled loop: Ctrl-C is seen between calls
 RK4 = schemes.get("rk4")      # the coupler states and the impact's relative motion
 
 
@@ -41,11 +47,26 @@ def _law(exact: bool) -> Law:
     return Law(Smoothing(enabled=not exact))
 
 
+def _check_history(amplitude, start, cycles, rate=None, frequency=None):
+    """Every number of a prescribed history finite and in range, before anything is allocated."""
+    if not (np.isfinite(amplitude) and 0 < abs(amplitude) <= MAX_RIG_DEFLECTION):
+        raise ValueError(f"amplitude {amplitude!r} m: expected a finite deflection, not 0, at most "
+                         f"{MAX_RIG_DEFLECTION:g} m in size")
+    if not (np.isfinite(start) and abs(start) <= MAX_RIG_DEFLECTION):
+        raise ValueError(f"start {start!r} m: expected a finite deflection of at most {MAX_RIG_DEFLECTION:g} m")
+    if not (isinstance(cycles, (int, np.integer)) and 1 <= cycles <= MAX_RIG_CYCLES):
+        raise ValueError(f"cycles {cycles!r}: expected a whole number from 1 to {MAX_RIG_CYCLES}")
+    if rate is not None and not (np.isfinite(rate) and 0 < rate <= MAX_RIG_RATE):
+        raise ValueError(f"rate {rate!r} m/s: expected a finite rate > 0, at most {MAX_RIG_RATE:g} m/s")
+    if frequency is not None and not (np.isfinite(frequency) and 0 < frequency <= MAX_RIG_FREQUENCY):
+        raise ValueError(f"frequency {frequency!r} Hz: expected a finite frequency > 0, at most "
+                         f"{MAX_RIG_FREQUENCY:g} Hz")
+
+
 def cycle(amplitude: float, rate: float, cycles: int = 1, start: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """Quasi-static triangle: ``start -> start + amplitude -> start``, ``cycles`` times, at
     ``rate`` [m/s].  Returns (t [s], delta [m]) knots."""
-    if rate <= 0 or amplitude == 0 or cycles < 1:
-        raise ValueError("cycle: need rate > 0, amplitude != 0, cycles >= 1")
+    _check_history(amplitude, start, cycles, rate=rate)
     T = abs(amplitude) / rate
     t = np.arange(2 * cycles + 1) * T
     d = start + amplitude * (np.arange(2 * cycles + 1) % 2)
@@ -55,16 +76,17 @@ def cycle(amplitude: float, rate: float, cycles: int = 1, start: float = 0.0) ->
 def sine(amplitude: float, frequency: float, cycles: int = 1, start: float = 0.0,
          points_per_cycle: int = 400) -> tuple[np.ndarray, np.ndarray]:
     """``start + amplitude sin(2 pi f t)`` over ``cycles`` periods, as knots."""
-    if frequency <= 0 or amplitude == 0 or cycles < 1:
-        raise ValueError("sine: need frequency > 0, amplitude != 0, cycles >= 1")
+    _check_history(amplitude, start, cycles, frequency=frequency)
+    if cycles * points_per_cycle > MAX_RIG_STEPS:
+        raise ValueError(f"cycles {cycles}: {cycles * points_per_cycle:.3g} knots; at most {MAX_RIG_STEPS} "
+                         f"({MAX_RIG_STEPS // points_per_cycle} cycles)")
     t = np.linspace(0.0, cycles / frequency, cycles * points_per_cycle + 1)
     return t, start + amplitude * np.sin(2 * np.pi * frequency * t)
 
 
 def ramp(to: float, rate: float, start: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """``start -> to`` at ``rate`` [m/s]."""
-    if rate <= 0 or to == start:
-        raise ValueError("ramp: need rate > 0 and to != start")
+    _check_history(to - start, start, 1, rate=rate)
     return np.array([0.0, abs(to - start) / rate]), np.array([start, to])
 
 
@@ -124,8 +146,27 @@ def _coupler(entry):
     return cls, np.asarray(cls.pack(dict(entry.params)), dtype=float)
 
 
-def _drive_function(cls, law: Law, n: int) -> ca.Function:
-    """RK4 of the coupler states over one step with delta linear in time; mapaccum'd."""
+def run_chunks(step: ca.Function, x0, n: int, per_step=(), fixed=()) -> np.ndarray:
+    """``step(x, *columns, *fixed) -> x_next`` accumulated over ``n`` steps (the columns of
+    each ``per_step`` array (rows, n) one per step), in calls of :data:`CHUNK` steps: the
+    states after every step, (rows of x, n).  Ctrl-C stops it between two calls."""
+    from symtrain.codegen.entry import interruptible
+    loops, out, x = {}, [], np.asarray(x0, dtype=float)
+    with interruptible() as interrupted:
+        for a in range(0, n, CHUNK):
+            k = min(CHUNK, n - a)
+            if k not in loops:
+                loops[k] = step.mapaccum(f"{step.name()}_{k}", k)
+            y = np.array(loops[k](x, *[np.asarray(c)[:, a:a + k] for c in per_step], *fixed))
+            out.append(y)
+            x = y[:, -1]
+            if interrupted():
+                break
+    return np.hstack(out) if out else np.zeros((len(x), 0))
+
+
+def _step_function(cls, law: Law) -> ca.Function:
+    """RK4 of the coupler states over one step with delta linear in time."""
     f = cls.function(law)
     ns = len(cls.STATES)
     X, d0, dd, h = ca.SX.sym("X", ns + 1), ca.SX.sym("d0"), ca.SX.sym("dd"), ca.SX.sym("h")
@@ -139,8 +180,12 @@ def _drive_function(cls, law: Law, n: int) -> ca.Function:
     if proj is not None:        # per-step state updates, as in the train model
         s1 = proj(d0 + dd * h, s1, p)
     F1 = f(d0 + dd * h, dd, s1, p)[0]
-    step = ca.Function("rig_step", [X, d0, dd, h, p], [ca.vertcat(s1, F1)])
-    return step.mapaccum("rig", n)
+    return ca.Function("rig_step", [X, d0, dd, h, p], [ca.vertcat(s1, F1)])
+
+
+def _drive_function(cls, law: Law, n: int) -> ca.Function:
+    """:func:`_step_function` mapaccum'd over ``n`` steps (the fit differentiates it whole)."""
+    return _step_function(cls, law).mapaccum("rig", n)
 
 
 def drive(entry, history, step: float = 1e-3, exact: bool = True) -> RigResult:
@@ -161,10 +206,10 @@ def drive(entry, history, step: float = 1e-3, exact: bool = True) -> RigResult:
     dd = np.diff(d) / h
     cls, p = _coupler(entry)
     law = _law(exact)
-    run = _drive_function(cls, law, n)
+    step_fn = _step_function(cls, law)
     ns = len(cls.STATES)
     s0 = np.array(cls.initial_states(dict(entry.params), float(d[0])), dtype=float)
-    out = np.array(run(np.concatenate([s0, [0.0]]), d[:-1][None, :], dd[None, :], h[None, :], p))
+    out = run_chunks(step_fn, np.concatenate([s0, [0.0]]), n, (d[:-1][None, :], dd[None, :], h[None, :]), (p,))
     f = cls.function(law)
     F0 = float(f(d[0], dd[0], s0, p)[0])
     F = np.concatenate([[F0], out[ns, :]])
@@ -277,15 +322,19 @@ def impact(entry, mass: float, speed: float, other_mass: float | None = None, st
     if proj is not None and ns:
         x1 = ca.vertcat(x1[:2], proj(x1[0], x1[2:2 + ns], P))
     _, F1 = rhs(x1)
-    run = ca.Function("rig_impact_step", [X, h, P], [ca.vertcat(x1, F1)]).mapaccum("rig_impact", n)
+    step_fn = ca.Function("rig_impact_step", [X, h, P], [ca.vertcat(x1, F1)])
     s0 = np.array(cls.initial_states(dict(entry.params), 0.0), dtype=float)
     x0 = np.concatenate([[0.0, -speed], s0, [0.0]])
-    out = np.array(run(x0, step, p))
+    out = run_chunks(step_fn, x0, n, (), (step, p))
     t = np.arange(n + 1) * step
     d = np.concatenate([[0.0], out[0]])
     dd = np.concatenate([[-speed], out[1]])
     F = np.concatenate([[float(f(0.0, -speed, s0, p)[0])], out[2 + ns]])
-    return ImpactResult(entry.name, mass, other_mass, speed, t, d, dd, F)
+    res = ImpactResult(entry.name, mass, other_mass, speed, t, d, dd, F)
+    if F[res._contact()[1]] < 0:
+        raise ValueError(f"impact: the buffers are still in contact at the end of the {duration:g} s simulated "
+                         "(duration): the restitution and the energy absorbed are not known yet; raise the duration")
+    return res
 
 
 def plot_loop(res: RigResult, path) -> None:
@@ -342,11 +391,32 @@ def read_loop(path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     (header required; the rig's own ``history.csv`` qualifies).  Without times the points
     are taken 1 mm/s apart (quasi-static)."""
     import csv
-    with open(path, newline="") as fh:
-        rows = list(csv.reader(fh))
+    import os
+    import stat
+    try:
+        st = os.stat(path)
+    except OSError as err:
+        raise ValueError(f"{path}: {err.strerror}") from None
+    if not stat.S_ISREG(st.st_mode):
+        raise ValueError(f"{path}: not a regular file")
+    if st.st_size > MAX_LOOP_BYTES:
+        raise ValueError(f"{path}: {st.st_size / 2 ** 20:.1f} MiB; a measured loop is at most "
+                         f"{MAX_LOOP_BYTES / 2 ** 20:g} MiB of CSV")
+    try:
+        with open(path, newline="") as fh:
+            rows = []
+            for r in csv.reader(fh):
+                rows.append(r)
+                if len(rows) > MAX_RIG_STEPS + 1:
+                    raise ValueError(f"{path}: more than {MAX_RIG_STEPS} samples")
+    except (csv.Error, UnicodeDecodeError) as err:
+        raise ValueError(f"{path}: not a CSV table of numbers ({err})") from None
     if len(rows) < 3:
         raise ValueError(f"{path}: expected a header and at least two rows")
     head = [h.strip() for h in rows[0]]
+    dup = sorted({h for h in head if head.count(h) > 1})
+    if dup:
+        raise ValueError(f"{path}: column {', '.join(map(repr, dup))} given more than once")
     for col in ("deflection_m", "force_N"):
         if col not in head:
             raise ValueError(f"{path}: no column {col!r} (header: {', '.join(head)})")
@@ -433,7 +503,16 @@ def fit(entry, t, delta, F_meas, names=None, exact: bool = False) -> FitResult:
     lo_n = np.array([spec[k].minimum for k in names]) / scale
     hi_n = np.array([spec[k].maximum for k in names]) / scale
     r0 = residual(np.ones(len(names)))
-    sol = least_squares(residual, np.ones(len(names)), jac=jacobian, bounds=(lo_n, hi_n), x_scale="jac")
+    from symtrain.codegen.entry import interruptible
+    with interruptible() as interrupted:
+        def checked(f):
+            def g(x):
+                if interrupted():
+                    raise KeyboardInterrupt
+                return f(x)
+            return g
+        sol = least_squares(checked(residual), np.ones(len(names)), jac=checked(jacobian), bounds=(lo_n, hi_n),
+                            x_scale="jac")
     values = {k: float(v) for k, v in zip(names, sol.x * scale)}
     fitted = replace(entry, params=MappingProxyType({**base, **values}))
     rms = float(np.sqrt(np.mean((sol.fun * peak) ** 2)))
