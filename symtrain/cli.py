@@ -142,8 +142,11 @@ def cmd_optimise(args) -> int:
     from symtrain.input.config import DEFAULT_TRAIN
     from symtrain.input.reader import read_yaml
     from symtrain.studies.optimise import Composition, consist_of
+    from symtrain.core.files import check_replaceable_file, write_replaced_file
     path = Path(args.train) if args.train else DEFAULT_TRAIN
     raw = read_yaml(path)
+    if args.out:
+        check_replaceable_file(args.out)        # before the optimisation: a user's file is never replaced
     try:
         prob = Composition(raw, str(path), objective=args.objective, fix_rear=args.fix_rear,
                            manoeuvres=tuple(args.manoeuvres) if args.manoeuvres else None)
@@ -183,7 +186,7 @@ def cmd_optimise(args) -> int:
         out = dict(raw)
         tr = {k: v for k, v in (raw.get("train") or {}).items() if k not in ("generate", "consist")}
         out["train"] = {"consist": consist, **tr}
-        Path(args.out).write_text(yaml.safe_dump(out, sort_keys=False, allow_unicode=True))
+        write_replaced_file(args.out, yaml.safe_dump(out, sort_keys=False, allow_unicode=True))
         if not args.json:
             print(f"optimised train written to {args.out}")
     return 0

@@ -353,3 +353,25 @@ def test_an_output_folder_below_a_file_or_with_an_impossible_name_is_refused_fir
     with pytest.raises(NotOurs, match="not a usable output folder"):
         check_replaceable(tmp_path / ("x" * 300))
     assert (tmp_path / "afile").read_text() == "mine"
+
+
+def test_single_output_files_and_archives_are_replaced_only_if_symtrain_wrote_them(tmp_path):
+    """optimise --out FILE and the FMU: a user's file of that name is never overwritten."""
+    import zipfile
+    from symtrain.core.files import (ARCHIVE_MARKER, NotOurs, check_replaceable_archive, write_replaced_file)
+    mine = tmp_path / "notes.txt"
+    mine.write_text("mine")
+    with pytest.raises(NotOurs):
+        write_replaced_file(mine, "name: x\n")
+    assert mine.read_text() == "mine"
+    ours = write_replaced_file(tmp_path / "best.yaml", "name: x\n")
+    write_replaced_file(ours, "name: y\n")                        # ours: replaced
+    assert yaml.safe_load(ours.read_text()) == {"name": "y"}
+    fmu = tmp_path / "a.fmu"
+    with zipfile.ZipFile(fmu, "w") as z:
+        z.writestr("x", "user's")
+    with pytest.raises(NotOurs):
+        check_replaceable_archive(fmu)
+    with zipfile.ZipFile(fmu, "w") as z:
+        z.comment = ARCHIVE_MARKER
+    assert check_replaceable_archive(fmu) == fmu

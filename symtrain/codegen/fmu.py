@@ -103,7 +103,8 @@ def build_fmu(bundle: Bundle, path: Path, identifier: str, description_xml: str,
     headers = fmi_headers()
     key = bundle.key(options)
     files = {**bundle.files(prefix_of(key)), "fmu2.c": FMU2.read_text(), "symtrain_fmu.h": data_header}
-    path = Path(path)
+    from symtrain.core.files import ARCHIVE_MARKER, check_replaceable_archive
+    path = check_replaceable_archive(path)          # a user's file of that name is never replaced
     path.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix=".fmu-", dir=path.parent) as tmp:
         tmp = Path(tmp)
@@ -128,6 +129,7 @@ def build_fmu(bundle: Bundle, path: Path, identifier: str, description_xml: str,
         (tmp / "modelDescription.xml").write_text(description_xml)
         part = tmp / "out.fmu"
         with zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as z:
+            z.comment = ARCHIVE_MARKER
             for f in sorted(p for p in tmp.rglob("*") if p.is_file() and p != part):
                 z.write(f, f.relative_to(tmp).as_posix())
         os.replace(part, path)

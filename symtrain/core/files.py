@@ -3,6 +3,7 @@ folder symtrain did not write is never replaced (every folder it writes carries
 :data:`MARKER`)."""
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
 import tempfile
@@ -17,22 +18,89 @@ class NotOurs(FileExistsError):
     """The target exists and was not written by symtrain: it is left alone."""
 
 
+def _usable(path: Path, what: str) -> bool:
+    """Whether ``path`` exists; :class:`NotOurs` if it cannot be one (below a file, a name the
+    file system refuses)."""
+    try:
+        exists = path.exists() or path.is_symlink()
+        above = next((q for q in path.parents if q.exists()), None)
+    except OSError as err:                   # e.g. a name longer than the file system allows
+        raise NotOurs(f"{str(path)[:80]}{'...' if len(str(path)) > 80 else ''}: not a usable output "
+                      f"{what} ({err.strerror})") from None
+    if above is not None and not above.is_dir():
+        raise NotOurs(f"{path}: {above} is a file, not a folder; choose another output {what}")
+    return exists
+
+
 def check_replaceable(folder) -> Path:
     """``folder`` as a Path if symtrain may write it (absent, or written by symtrain);
     else :class:`NotOurs` (checked before a long computation as well as at the write)."""
     folder = Path(folder)
-    try:
-        exists = folder.exists()
-        above = next((q for q in folder.parents if q.exists()), None)
-    except OSError as err:                   # e.g. a name longer than the file system allows
-        raise NotOurs(f"{str(folder)[:80]}{'...' if len(str(folder)) > 80 else ''}: not a usable output "
-                      f"folder ({err.strerror})") from None
-    if above is not None and not above.is_dir():
-        raise NotOurs(f"{folder}: {above} is a file, not a folder; choose another output folder")
+    exists = _usable(folder, "folder")
     if exists and not (folder.is_dir() and (folder / MARKER).is_file()):
         raise NotOurs(f"{folder} exists and was not written by symtrain; not replacing it "
                       "(choose another output folder or remove it yourself)")
     return folder
+
+
+FILE_MARKER = "# written by symtrain; replaced by its next run"    # the first line of a single file it writes
+
+
+def check_replaceable_file(path) -> Path:
+    """``path`` as a Path if symtrain may write that single file (absent, or written by
+    symtrain: its first line is :data:`FILE_MARKER`); else :class:`NotOurs`."""
+    path = Path(path)
+    exists = _usable(path, "file")
+    try:
+        ours = path.is_file() and not path.is_symlink() and _first_line(path) == FILE_MARKER
+    except OSError as err:
+        raise NotOurs(f"{str(path)[:80]}: not a usable output file ({err.strerror})") from None
+    if exists and not ours:
+        raise NotOurs(f"{path} exists and was not written by symtrain; not replacing it "
+                      "(choose another output file or remove it yourself)")
+    return path
+
+
+def _first_line(path: Path) -> str:
+    with open(path, "rb") as fh:
+        return fh.readline(len(FILE_MARKER) + 2).decode("utf-8", "replace").rstrip("\r\n")
+
+
+ARCHIVE_MARKER = b"written by symtrain; replaced by its next run"     # the zip comment of an archive it writes
+
+
+def check_replaceable_archive(path) -> Path:
+    """``path`` as a Path if symtrain may write that zip archive (e.g. an FMU): absent, or
+    a zip whose comment is :data:`ARCHIVE_MARKER`; else :class:`NotOurs`."""
+    import zipfile
+    path = Path(path)
+    if _usable(path, "file"):
+        try:
+            with zipfile.ZipFile(path) as z:
+                ours = z.comment == ARCHIVE_MARKER and not path.is_symlink()
+        except (OSError, zipfile.BadZipFile):
+            ours = False
+        if not ours:
+            raise NotOurs(f"{path} exists and was not written by symtrain; not replacing it "
+                          "(choose another output folder or remove it yourself)")
+    return path
+
+
+def write_replaced_file(path, text: str) -> Path:
+    """Write ``text`` to ``path`` as a whole (a temporary file beside it, then one rename),
+    :data:`FILE_MARKER` first; a file symtrain did not write is refused (:class:`NotOurs`)."""
+    path = check_replaceable_file(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.tmp-", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w") as fh:
+            fh.write(FILE_MARKER + "\n" + text)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+    return path
 
 
 @contextmanager
