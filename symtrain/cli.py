@@ -39,7 +39,7 @@ def _emit(args, text: str, data: dict) -> None:
     if getattr(args, "json", False):
         print(json.dumps(data, indent=1, default=str))
     else:
-        print(text)
+        print(_printable(text))
 
 
 LONG_RUN_STEPS = 200_000   # a run this long (a few seconds or more) shows a progress bar on a terminal
@@ -781,6 +781,14 @@ def _one_line_warning(message, category, filename, lineno, file=None, line=None)
     print(f"warning: {message}", file=sys.stderr if file is None else file)
 
 
+def _printable(msg) -> str:
+    """``msg`` with control characters escaped (a file name can carry a terminal's escape
+    sequences); line breaks kept."""
+    import unicodedata
+    return "".join(c if c in "\n\t" or unicodedata.category(c) not in ("Cc", "Cs") else ascii(c)[1:-1]
+                   for c in str(msg))
+
+
 def main(argv=None) -> int:
     from symtrain import __version__
     ap = argparse.ArgumentParser(prog="symtrain", description="Longitudinal dynamics of freight trains")
@@ -914,13 +922,13 @@ def main(argv=None) -> int:
         os.dup2(devnull, sys.stdout.fileno())
         return 0
     except InputError as err:
-        print(f"error: {err}", file=sys.stderr)
+        print(f"error: {_printable(err)}", file=sys.stderr)
         return 2
     except SimulationError as err:
-        print(f"error: {err}", file=sys.stderr)
+        print(f"error: {_printable(err)}", file=sys.stderr)
         return 3
     except NotOurs as err:
-        print(f"error: {err}", file=sys.stderr)
+        print(f"error: {_printable(err)}", file=sys.stderr)
         return 2
 
 

@@ -5,6 +5,7 @@ hang or a write outside the output folder.  The whole corpus runs in
 corpus, and generated input (hypothesis)."""
 from __future__ import annotations
 
+import copy
 import json
 import math
 import os
@@ -375,3 +376,17 @@ def test_single_output_files_and_archives_are_replaced_only_if_symtrain_wrote_th
     with zipfile.ZipFile(fmu, "w") as z:
         z.comment = ARCHIVE_MARKER
     assert check_replaceable_archive(fmu) == fmu
+
+
+@pytest.mark.parametrize("name", ["bad\x1b[2Jname", "nul\x00name", "x" * 300])
+def test_names_with_control_characters_or_unbounded_are_refused(name, tmp_path, capsys):
+    """A name is printed and written into generated files (the FMU's XML): control
+    characters (a terminal obeys them; NUL breaks the XML) and 300 characters are refused."""
+    from symtrain.cli import main
+    d = copy.deepcopy(hostile.BASE)
+    d["name"] = name
+    f = tmp_path / "t.yaml"
+    f.write_text(yaml.safe_dump(d, allow_unicode=True))
+    assert main(["check", str(f)]) == 2
+    err = capsys.readouterr().err
+    assert "name" in err and "\x1b" not in err and "\x00" not in err

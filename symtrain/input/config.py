@@ -28,6 +28,21 @@ from symtrain.input.units import UnitError, example as parse_example, in_unit, p
 DEFAULT_TRAIN = Path(__file__).resolve().parent.parent / "data" / "trains" / "reference.yaml"
 
 
+MAX_LABEL = 256     # characters of a name (a label, printed and written into generated files)
+
+
+def label_problem(text: str) -> str | None:
+    """What makes ``text`` unfit as a name, or None: control characters (a terminal would
+    obey them; NUL breaks the FMU's XML) and unbounded length."""
+    import unicodedata
+    if len(text) > MAX_LABEL:
+        return f"a name of {len(text)} characters; at most {MAX_LABEL}"
+    bad = next((c for c in text if unicodedata.category(c) in ("Cc", "Cs") or c in "\u2028\u2029"), None)
+    if bad is not None:
+        return f"control character {bad!r} in a name (expected printable text)"
+    return None
+
+
 class _Node:
     """A mapping being read: remembers its path and refuses keys nobody asked for."""
 
@@ -91,6 +106,9 @@ class _Node:
         val = self.get(key, default, required=required)
         if not isinstance(val, str) or not val.strip():
             raise InputError(self.file, self.where(key), f"expected a name (text), got {val!r}")
+        bad = label_problem(val)
+        if bad:
+            raise InputError(self.file, self.where(key), bad)
         return val
 
     def integer(self, key, default, *, minimum=None, maximum=None):
@@ -170,12 +188,17 @@ def parse(raw, file="<input>") -> tuple[Train, Catalogue]:
     for field_, table, derive in (("vehicle_types", cat.vehicles, cat.derive_vehicle),
                                   ("coupler_types", cat.couplers, cat.derive_coupler)):
         for name, item in top.mapping(field_).items():
+            bad = label_problem(name) if isinstance(name, str) else f"expected a name (text), got {name!r}"
+            if bad:
+                raise InputError(file, f"{field_}.{ascii(name)[1:-1] if isinstance(name, str) else name}", bad)
             n = _Node(file, f"{field_}.{name}", item, ("base", "params"))
             table[name] = derive(n.string("base", required=True), name, n.mapping("params"),
                                  file, n.path)
     tr = _Node(file, "train", top.get("train", required=True),
                ("consist", "generate", "coupler", "couplers", "brake_mode", "initial_gaps"))
     name = top.string("name", Path(str(file)).stem) if top.has("name") else Path(str(file)).stem
+    if label_problem(name):
+        raise InputError(file, "name", f"the file's name is no label ({label_problem(name)}): give the train a name")
     brake_mode = tr.choice("brake_mode", ("G", "P"), "G")
     if tr.has("consist") == tr.has("generate"):
         raise InputError(file, "train", "give exactly one of 'consist' (a list) or 'generate' (rules)")
