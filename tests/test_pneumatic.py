@@ -248,3 +248,31 @@ def test_external_series_errors(tmp_path):
         d["brake"] = {"model": "series", "file": name}
         with pytest.raises(InputError, match=msg):
             build(d, file=str(tmp_path / "train.yaml"))
+
+
+def test_hostile_series_files_are_refused_before_they_are_read(tmp_path):
+    """A duplicated column (which one counts?), a 200 kB field, an npz whose header promises
+    125e6 x 4 samples (a few MiB on disk, 4 GB unpacked), a structured array, a truncated
+    archive and an .npy renamed .npz: one error each naming the file, no traceback."""
+    import io
+    import zipfile
+    d = train_dict([{"type": "E402B", "role": "lead"}, {"type": "Sgmmns"}],
+                   manoeuvre={"kind": "emergency_brake"}, simulation={"duration": "5 s"})
+    (tmp_path / "dup.csv").write_text("t [s],p_bc.loco1 [bar],p_bc.wagon001 [bar],p_bc.wagon001 [bar]\n"
+                                      "0,0,0,0\n10,1,1,2\n")
+    (tmp_path / "field.csv").write_text("t [s],p_bc.loco1 [bar],p_bc.wagon001 [bar]\n0,0," + "1" * 200_000 + "\n")
+    buf = io.BytesIO()
+    np.lib.format.write_array_header_1_0(buf, {"descr": "<f8", "fortran_order": False, "shape": (125_000_000, 4)})
+    with zipfile.ZipFile(tmp_path / "bomb.npz", "w") as z:       # a header and no data
+        z.writestr("p_bc.npy", buf.getvalue())
+    np.savez(tmp_path / "struct.npz", t=np.zeros(3, dtype=[("a", "f8"), ("b", "f8")]), p_bc=np.zeros((3, 2)))
+    np.savez(tmp_path / "good.npz", t=np.linspace(0, 10, 11), p_bc=np.zeros((11, 2)))
+    (tmp_path / "cut.npz").write_bytes((tmp_path / "good.npz").read_bytes()[:300])
+    np.save(tmp_path / "plain.npy", np.zeros(4))
+    (tmp_path / "plain.npy").rename(tmp_path / "plain.npz")
+    for name, msg in (("dup.csv", "given twice"), ("field.csv", "cannot read it"), ("bomb.npz", "larger than a series"),
+                      ("struct.npz", "expected numbers"), ("cut.npz", "not a readable npz"),
+                      ("plain.npz", "not a readable npz")):
+        d["brake"] = {"model": "series", "file": name}
+        with pytest.raises(InputError, match=msg):
+            build(d, file=str(tmp_path / "train.yaml"))

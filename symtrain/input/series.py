@@ -84,11 +84,36 @@ def read_series(path: Path, vehicles: list[str], file, where: str) -> PressureSe
     return PressureSeries(float(t[0]), dt, np.ascontiguousarray(vals, dtype=float), str(path))
 
 
+def _npz_headers(path, N, file, where) -> None:
+    """Every member's shape and dtype from its .npy header, before any array is read: numeric
+    (no structured, object or string arrays) and at most the samples a series may have (an
+    npz is compressed: its size on disk says nothing about what it unpacks to)."""
+    import zipfile
+    budget = MAX_SERIES_SAMPLES * max(N, 1)
+    try:
+        with zipfile.ZipFile(path) as z:
+            for info in z.infolist():
+                with z.open(info) as fh:
+                    version = np.lib.format.read_magic(fh)
+                    shape, _, dtype = (np.lib.format.read_array_header_1_0(fh) if version == (1, 0)
+                                       else np.lib.format.read_array_header_2_0(fh))
+                if dtype.fields is not None or dtype.kind not in "fiu":
+                    raise InputError(file, where, f"{path.name}: array {info.filename!r} holds {dtype}; expected numbers")
+                if int(np.prod(shape, dtype=float)) > budget:
+                    raise InputError(file, where, f"{path.name}: array {info.filename!r} of shape {shape} is larger "
+                                                  f"than a series ({MAX_SERIES_SAMPLES} samples x {N} vehicles)")
+    except InputError:
+        raise
+    except (zipfile.BadZipFile, OSError, ValueError, EOFError, KeyError) as err:
+        raise InputError(file, where, f"{path.name}: not a readable npz archive ({err})") from None
+
+
 def _npz(path, N, file, where):
+    _npz_headers(path, N, file, where)
     try:
         with np.load(path, allow_pickle=False) as z:
             arrays = {k: np.asarray(z[k], dtype=float) for k in z.files}
-    except (OSError, ValueError) as err:
+    except (OSError, ValueError, EOFError, AttributeError, TypeError) as err:
         raise InputError(file, where, f"{path.name}: not a readable npz file ({err})") from None
     if "t" not in arrays or "p_bc" not in arrays:
         raise InputError(file, where, f"{path.name}: expected arrays t and p_bc (and optionally p_bp)")
@@ -104,8 +129,12 @@ def _npz(path, N, file, where):
 def _csv(path, vehicles, file, where):
     try:
         with open(path, newline="", encoding="utf-8") as fh:
-            rows = list(csv.reader(fh))
-    except (OSError, UnicodeDecodeError) as err:
+            rows = []
+            for r in csv.reader(fh):
+                rows.append(r)
+                if len(rows) > MAX_SERIES_SAMPLES + 1:
+                    raise InputError(file, where, f"{path.name}: more than {MAX_SERIES_SAMPLES} samples")
+    except (OSError, UnicodeDecodeError, csv.Error) as err:
         raise InputError(file, where, f"{path.name}: cannot read it as UTF-8 CSV ({err})") from None
     if not rows:
         raise InputError(file, where, f"{path.name}: empty")
@@ -114,6 +143,9 @@ def _csv(path, vehicles, file, where):
         m = _HEAD.match(h)
         if not m:
             raise InputError(file, where, f"{path.name}: column {j + 1} header {h!r}: expected 'name [unit]'")
+        if m.group(1) in cols:
+            raise InputError(file, where, f"{path.name}: column {m.group(1)!r} given twice (columns "
+                                          f"{cols[m.group(1)][0] + 1} and {j + 1})")
         cols[m.group(1)] = (j, m.group(2))
     if "t" not in cols:
         raise InputError(file, where, f"{path.name}: no 't [s]' column")
