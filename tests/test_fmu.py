@@ -106,3 +106,34 @@ def test_payload_as_fmu_parameter_changes_the_result_like_the_simulator(fmu):
     F = drive(path, changed, res, payload={train.vehicles[k].name: heavy})
     assert np.max(np.abs(F - res["F"])) <= 1e-9 * np.max(np.abs(res["F"]))
     assert os.stat(path).st_mtime_ns == mtime                            # no rebuild
+
+
+def test_a_brake_input_beyond_the_event_table_and_a_nan_time_are_refused_with_a_reason(fmu, capsys):
+    """A brake reduction ramped step by step (what fmpy's interpolated inputs do) changes
+    more often than the brake's event table holds; the FMU says so in its log (it said
+    "bad input value").  doStep at a NaN time is an error (it returned OK)."""
+    train, cat, path = fmu
+    md = fmpy.read_model_description(str(path))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    h = train.simulation.step
+    unzipped = fmpy.extract(str(path))
+    try:
+        for case in ("ramp", "nan"):
+            f = FMU2Slave(guid=md.guid, unzipDirectory=unzipped, modelIdentifier=md.coSimulation.modelIdentifier,
+                          instanceName=case)
+            f.instantiate()
+            f.setupExperiment(startTime=0.0)
+            f.enterInitializationMode()
+            f.exitInitializationMode()
+            with pytest.raises(Exception):
+                if case == "ramp":
+                    for k in range(200):
+                        f.setReal([vr["brake_reduction"]], [1e3 * (k + 1)])
+                        f.doStep(currentCommunicationPoint=k * h, communicationStepSize=h)
+                else:
+                    f.doStep(currentCommunicationPoint=float("nan"), communicationStepSize=h)
+            f.freeInstance()
+    finally:
+        shutil.rmtree(unzipped, ignore_errors=True)
+    out = capsys.readouterr().out
+    assert "event table" in out and "must be finite" in out, out[-500:]

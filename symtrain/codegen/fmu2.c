@@ -52,6 +52,19 @@ static fmi2Status fail(instance_t* c, const char* msg)
   return fmi2Error;
 }
 
+/* an input the stepping library refused (apply_inputs), said in the log */
+static fmi2Status input_failed(instance_t* c, int st, const char* where)
+{
+  char msg[512];
+  if (st == ST_TABLE_FULL)
+    snprintf(msg, sizeof msg, "%s: the brake input changed more often than its event table holds "
+             "(%d changes whose responses have not settled, i.e. within %.3g s): hold the brake input "
+             "longer, or change it in fewer, larger steps", where, (int)SYMTRAIN_BRAKE_CAP, (double)FMU_HOLD);
+  else
+    snprintf(msg, sizeof msg, "%s: input refused by the stepping library (status %d)", where, st);
+  return fail(c, msg);
+}
+
 static void defaults(instance_t* c)
 {
   memset(c->u, 0, sizeof(c->u));
@@ -153,7 +166,8 @@ FMI2_Export fmi2Status fmi2ExitInitializationMode(fmi2Component comp)
   int64_t delay = (int64_t)floor(c->delay_s / FMU_H + 0.5);
   if (SYMTRAIN_INIT(&c->mem, FMU_S0, c->P, c->t_start, FMU_H, delay, FMU_HOLD) != ST_OK)
     return fail(c, "initialisation of the stepping library failed");
-  if (apply_inputs(c)) return fail(c, "bad input values");
+  int st_in = apply_inputs(c);
+  if (st_in) return input_failed(c, st_in, "fmi2ExitInitializationMode");
   c->phase = PH_STEP;
   return fmi2OK;
 }
@@ -220,7 +234,10 @@ FMI2_Export fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference 
     else if (v == FMU_VR_DELAY && params_ok) c->delay_s = x;
     else return fail(c, "fmi2SetReal: not an input, or a parameter after initialisation");
   }
-  if (c->phase == PH_STEP && apply_inputs(c)) return fail(c, "fmi2SetReal: bad input value");
+  if (c->phase == PH_STEP) {
+    int st = apply_inputs(c);
+    if (st) return input_failed(c, st, "fmi2SetReal");
+  }
   return fmi2OK;
 }
 
@@ -240,6 +257,7 @@ FMI2_Export fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real t, fmi2Real H, fm
   (void)no_prior;
   instance_t* c = (instance_t*)comp;
   if (!c || c->phase != PH_STEP) return fail(c, "fmi2DoStep: not initialised");
+  if (!isfinite(t) || !isfinite(H)) return fail(c, "fmi2DoStep: the time and the communication step must be finite");
   double n_real = H / FMU_H;
   long long n = (long long)floor(n_real + 0.5);
   if (n < 1 || fabs(n_real - (double)n) > 1e-6) return fail(c, "fmi2DoStep: the communication step must be a multiple of the model step");
