@@ -390,3 +390,41 @@ def test_names_with_control_characters_or_unbounded_are_refused(name, tmp_path, 
     assert main(["check", str(f)]) == 2
     err = capsys.readouterr().err
     assert "name" in err and "\x1b" not in err and "\x00" not in err
+
+
+def _save_into(target, tag):
+    from symtrain.core.files import replaced_folder
+    for _ in range(30):
+        with replaced_folder(target) as tmp:
+            (tmp / "who.txt").write_text(tag)
+
+
+def test_concurrent_writers_of_one_folder_take_turns_and_leave_nothing_behind(tmp_path):
+    """Three processes saving into one result folder at once (it gave 'Directory not empty',
+    a false 'not ours' and .old-* copies left behind): each succeeds in turn, the folder
+    holds one complete result, nothing else is left beside it."""
+    import multiprocessing
+    target = tmp_path / "out"
+    ctx = multiprocessing.get_context("fork")
+    procs = [ctx.Process(target=_save_into, args=(target, f"p{k}")) for k in range(3)]   # 30 saves each
+    for p in procs:
+        p.start()
+    for p in procs:
+        p.join(30)
+    assert [p.exitcode for p in procs] == [0, 0, 0]
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["out"]
+    assert sorted(x.name for x in target.iterdir()) == [".symtrain", "who.txt"]
+
+
+def test_a_killed_writers_temporary_folders_are_swept_and_nothing_else(tmp_path):
+    from symtrain.core.files import replaced_folder
+    dead = subprocess.Popen(["true"])
+    dead.wait()                                           # a pid that is gone
+    left = [tmp_path / f".out.tmp-{dead.pid}-abc", tmp_path / f".out.old-{dead.pid}-def"]
+    kept = [tmp_path / f".out.tmp-{os.getppid()}-ghi",    # a live writer's
+            tmp_path / ".out.tmp-mine", tmp_path / ".other.tmp-1-x"]   # not ours by name
+    for p in left + kept:
+        p.mkdir()
+    with replaced_folder(tmp_path / "out") as tmp:
+        (tmp / "x").write_text("1")
+    assert not any(p.exists() for p in left) and all(p.exists() for p in kept)

@@ -111,16 +111,56 @@ def replaced_folder(folder):
     An existing ``folder`` without symtrain's marker (or a file) raises :class:`NotOurs`."""
     folder = check_replaceable(folder)
     folder.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.tmp-", dir=folder.parent))
+    _sweep_leftovers(folder)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.tmp-{os.getpid()}-", dir=folder.parent))
     try:
         yield tmp
         (tmp / MARKER).write_text("written by symtrain; replaced by its next run\n")
-        if folder.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".{folder.name}.old-", dir=folder.parent))
-            os.replace(folder, old / "previous")
-            os.replace(tmp, folder)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(tmp, folder)
+        with _locked(folder.parent):          # writers of one folder swap in turn (the last one wins)
+            check_replaceable(folder)
+            if folder.exists():
+                old = Path(tempfile.mkdtemp(prefix=f".{folder.name}.old-{os.getpid()}-", dir=folder.parent))
+                os.replace(folder, old / "previous")
+                os.replace(tmp, folder)
+                shutil.rmtree(old, ignore_errors=True)
+            else:
+                os.replace(tmp, folder)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
+
+
+@contextmanager
+def _locked(directory: Path):
+    """An exclusive advisory lock on ``directory`` (flock on its descriptor: nothing is written)."""
+    import fcntl
+    fd = os.open(directory, os.O_RDONLY)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _sweep_leftovers(folder: Path) -> None:
+    """Remove what a symtrain process killed while writing ``folder`` left beside it: its
+    ``.<name>.tmp-<pid>-*`` and ``.<name>.old-<pid>-*`` folders whose process is gone."""
+    import re
+    pattern = re.compile(rf"^\.{re.escape(folder.name)}\.(tmp|old)-(\d+)-")
+    try:
+        entries = list(folder.parent.iterdir())
+    except OSError:
+        return
+    for p in entries:
+        m = pattern.match(p.name)
+        if m and int(m.group(2)) != os.getpid() and p.is_dir() and not p.is_symlink() and not _alive(int(m.group(2))):
+            shutil.rmtree(p, ignore_errors=True)
