@@ -712,8 +712,9 @@ def _rig_fit(args, entry, out) -> int:
     except OSError as err:
         print(f"error: {args.fit}: {err.strerror}", file=sys.stderr)
         return 2
-    except ValueError as err:
-        print(f"error: {err}", file=sys.stderr)
+    except ValueError as err:       # the file's own (they name it) or the fit's (e.g. scipy's)
+        msg = str(err)
+        print(f"error: {msg if msg.startswith(str(args.fit)) else f'--fit {args.fit}: {msg}'}", file=sys.stderr)
         return 2
     summ = res.summary()
     from symtrain.components.base import COUPLERS
