@@ -243,21 +243,28 @@ class ShotArgs(ctypes.Structure):
 
 
 @contextlib.contextmanager
-def interruptible():
-    """While the C loop runs: Ctrl-C sets a flag (which the loop's progress call reads)
-    instead of raising at once, where Python would only see it after the whole run.  Only
-    in the main thread and only over Python's own default handler (a caller's handler,
-    e.g. a study's, is left alone)."""
-    hit = []
+def _sigint(handler):
+    """``handler`` for SIGINT while the block runs; only in the main thread and only over
+    Python's own default handler (a caller's handler, e.g. a study's, is left alone)."""
     swap = (threading.current_thread() is threading.main_thread()
             and signal.getsignal(signal.SIGINT) is signal.default_int_handler)
     if swap:
-        signal.signal(signal.SIGINT, lambda *_: hit.append(True))
+        signal.signal(signal.SIGINT, handler)
     try:
-        yield lambda: bool(hit)
+        yield
     finally:
         if swap:
             signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
+@contextlib.contextmanager
+def interruptible():
+    """While the C loop runs: Ctrl-C sets a flag (which the loop's progress call reads)
+    instead of raising at once, where Python would only see it after the whole run; the
+    block then ends in KeyboardInterrupt."""
+    hit = []
+    with _sigint(lambda *_: hit.append(True)):
+        yield lambda: bool(hit)
     if hit:
         raise KeyboardInterrupt
 
@@ -268,21 +275,14 @@ def remembered_interrupt():
     CasADi reports ``NonIpopt_Exception_Thrown`` and the caller would start its next round):
     Ctrl-C still raises at once (so the evaluation stops), and is remembered, so that the
     block ends in KeyboardInterrupt whatever the solver did with it; the yielded function
-    tells whether it came.  Only in the main thread and only over Python's default handler."""
+    tells whether it came."""
     hit = []
 
     def handler(*_):
         hit.append(True)
         raise KeyboardInterrupt
-    swap = (threading.current_thread() is threading.main_thread()
-            and signal.getsignal(signal.SIGINT) is signal.default_int_handler)
-    if swap:
-        signal.signal(signal.SIGINT, handler)
-    try:
+    with _sigint(handler):
         yield lambda: bool(hit)
-    finally:
-        if swap:
-            signal.signal(signal.SIGINT, signal.default_int_handler)
     if hit:
         raise KeyboardInterrupt
 
