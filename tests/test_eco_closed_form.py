@@ -194,15 +194,16 @@ def test_an_intermediate_stop_against_the_point_mass_optimum_of_its_legs():
     pb, last = sol.playback, sol.history[-1]
     E = pb["energy"]
     assert 2 * pm.energy * (1 - 2e-3) <= E <= 1.03 * 2 * pm.energy, (E, 2 * pm.energy)
-    # the whole run's energy is the legs' (their own playbacks) within 0.5 %
-    assert E == pytest.approx(sum(last["leg_exact_energy_J"]), rel=5e-3)
+    # each leg is planned from the state the exact run leaves at its start (the stop, the
+    # dwell): the whole run is the legs' own playbacks end to end
+    assert E == pytest.approx(sum(last["leg_exact_energy_J"]), rel=1e-6)
     x = pb["x_lead"] - pb["x_lead"][0]
     dwell = (pb["t"] >= 260.0 + 15.0) & (pb["t"] <= 290.0)
     assert np.all(np.abs(x[dwell] - D / 2) <= 5.0), (x[dwell].min(), x[dwell].max())
     assert np.all(np.abs(pb["v_lead"][dwell]) <= 0.05)
     assert np.all(pb["u"][:, dwell] == 0.0)                    # the controller at zero at the stop
     assert last["exact_stop_m"][0] == pytest.approx(D / 2, abs=5.0)
-    assert x[-1] == pytest.approx(D, rel=2e-3) and pb["v_lead"][-1] < 0.2
+    assert abs(x[-1] - D) < 1.0 and pb["v_lead"][-1] < 0.2
     assert sol.t_knots[-1] == pytest.approx(550.0)
     assert np.all(np.diff(sol.t_knots) > 0)
 

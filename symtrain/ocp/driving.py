@@ -601,18 +601,19 @@ def rim_energy(dt, F_dem, v_l, recovery: float = 1.0) -> dict:
     return {"traction": trac, "braking": brk, "energy": trac - recovery * brk}
 
 
-def play_commands(train, catalogue, step: float, ul, recovery: float = 1.0) -> dict:
+def play_commands(train, catalogue, step: float, ul, recovery: float = 1.0, S0=None) -> dict:
     """Locomotive commands ``ul`` (locomotives x (steps + 1): one column per step, then the
     end) through the compiled stepping library, no radio delay: per step the coupler
     forces [N], the lead's position [m] and speed [m/s]; the energy at the rims [J]
     (:func:`rim_energy`: ``energy`` with ``recovery`` of the ED brake's energy returned,
-    ``energy_traction``, ``energy_braking``)."""
+    ``energy_traction``, ``energy_braking``); from the state ``S0`` if given (else the
+    train's packed initial state); ``S_end``, the state after the last step."""
     from symtrain.codegen.stepper import Stepper
     from symtrain.simulation.simulator import stepper_of
     model = model_for(train.structure())
     st = Stepper(stepper_of(model))
-    S0, P = pack(model, train, catalogue)
-    st.init(S0, P, 0.0, step, 0)
+    S_packed, P = pack(model, train, catalogue)
+    st.init(S_packed if S0 is None else np.asarray(S0, dtype=float), P, 0.0, step, 0)
     ob = model.outputs.blocks
     lead, locos = int(train.lead), list(train.locos)
     ul = np.asarray(ul, dtype=float).reshape(model.nL, -1)
@@ -629,7 +630,7 @@ def play_commands(train, catalogue, step: float, ul, recovery: float = 1.0) -> d
     E = (rim_energy(step, F_dem[:-1], v_l[:-1], recovery) if model.nL
          else {"traction": 0.0, "braking": 0.0, "energy": 0.0})
     return {"F": F, "x_lead": x, "v_lead": v, "energy": E["energy"], "energy_traction": E["traction"],
-            "energy_braking": E["braking"]}
+            "energy_braking": E["braking"], "S_end": st.state()}
 
 
 __all__ = ["DrivingProblem", "DrivingSolution", "single_shooting", "playback", "play_commands", "group_matrix",

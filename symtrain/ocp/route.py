@@ -173,9 +173,11 @@ class RouteProblem:
     ``departure``.  With the train at rest at a stop nothing but the couplers' rest state
     links one leg to the next, so the run is planned **leg by leg** (:meth:`legs`: each leg a
     rest-to-rest problem with these settings, its track the same from the stop on; the leg's
-    knots and nodes by the defaults) and played back as **one** exact run (the commands of
-    each leg, at the stop ramped to zero at ``rate_max`` and held there), whose peaks,
-    stopping positions and speeds at each departure are checked (:func:`quasi_static`).
+    knots and nodes by the defaults), in order, each leg's exact playbacks starting from the
+    state the previous one left (its stop, then standing through the dwell: ``start_state``),
+    and played back as **one** exact run (the commands of each leg, at the stop ramped to
+    zero at ``rate_max`` and held there), whose peaks, stopping positions and speeds at each
+    departure are checked (:func:`quasi_static`).
     """
 
     train: object
@@ -199,6 +201,9 @@ class RouteProblem:
     recovery: float = 1.0
     windows: tuple = ()
     stops: tuple = ()
+    # the train's state at the start (a leg after a stop: as the exact run left it; None: the
+    # train file's settled start); set by the timetable, not a setting
+    start_state: object = dataclasses.field(default=None, compare=False, repr=False)
 
     def __post_init__(self):
         tr = self.train
@@ -870,7 +875,7 @@ def route_train(prob: RouteProblem, t_events=(), levels=()):
     return dataclasses.replace(tr, manoeuvre=man, tables=table_capacity(tr.track, man))
 
 
-def playback_route(prob: RouteProblem, t_knots, U, G, air=None) -> dict:
+def playback_route(prob: RouteProblem, t_knots, U, G, air=None, S0=None) -> dict:
     """Commands linear between the knots (groups x knots) and, with ``air`` (one level per
     knot interval [x full service]), the air-brake steps at the knots, through the compiled
     stepping library with the exact laws (:func:`symtrain.ocp.driving.play_commands`) until
@@ -883,7 +888,8 @@ def playback_route(prob: RouteProblem, t_knots, U, G, air=None) -> dict:
         train = route_train(prob, t_knots[:-1], np.asarray(air) * prob.catalogue.brake["full_service_reduction"])
     else:
         train = route_train(prob)
-    out = play_commands(train, prob.catalogue, prob.step, G @ Ut, prob.recovery)
+    out = play_commands(train, prob.catalogue, prob.step, G @ Ut, prob.recovery,
+                        prob.start_state if S0 is None else S0)
     return dict(out, t=t, u=Ut)
 
 
@@ -968,14 +974,27 @@ def _stops_kept(prob: RouteProblem, legs, x_stop, v_stop) -> bool:
                for st, (leg, _, _), x, v in zip(prob.stops, legs, x_stop, v_stop))
 
 
+def _stop_ramp(prob: RouteProblem, u_end, dwell: float) -> float:
+    """[s] the command's way to zero at a stop: at the rate limit, within half the dwell."""
+    return min(float(np.max(np.abs(u_end))) / prob.rate_max, 0.5 * dwell)
+
+
 def _timetable(prob: RouteProblem, log=None, interrupted=lambda: False) -> RouteSolution:
     """The route with intermediate stops: each leg planned by :func:`quasi_static`, then the
     whole timetable as one exact run (at each stop the command ramped to zero at
     ``rate_max`` and held), checked like one leg plus each stop's position and rest."""
     t_setup = time.perf_counter()
-    legs = prob.legs()
-    sols = []
-    for i, (leg, _, _) in enumerate(legs):
+    legs = list(prob.legs())
+    sols, G = [], prob.group_matrix()[0]
+    for i, (leg, t0, x0) in enumerate(legs):
+        if i:   # the leg starts as the exact run left the train: its last leg, then standing at the stop
+            prev, dwell = sols[-1], t0 - (legs[i - 1][1] + sols[-1].t_knots[-1])
+            ramp = _stop_ramp(prob, prev.u[-1], dwell)
+            tk = np.array([0.0, ramp, dwell]) if ramp > 0 else np.array([0.0, dwell])
+            Us = np.column_stack([prev.u[-1]] + [np.zeros(len(prev.u[-1]))] * (len(tk) - 1))
+            stand = playback_route(leg, tk, Us, G, S0=prev.playback["S_end"])
+            leg = dataclasses.replace(leg, start_state=stand["S_end"])
+            legs[i] = (leg, t0, x0)
         try:
             sols.append(_plan(leg, None if log is None else (lambda row, i=i: log(dict(row, leg=i + 1))), interrupted))
         except ValueError as err:
@@ -986,12 +1005,11 @@ def _timetable(prob: RouteProblem, log=None, interrupted=lambda: False) -> Route
         U.append(sol.u.T)
         if i + 1 < len(legs):                   # at the stop: to zero at the rate limit, held until the departure
             t_arr, t_dep, u_end = t0 + sol.t_knots[-1], legs[i + 1][1], sol.u[-1]
-            ramp = min(float(np.max(np.abs(u_end))) / prob.rate_max, 0.5 * (t_dep - t_arr))
+            ramp = _stop_ramp(prob, u_end, t_dep - t_arr)
             if ramp > 0:
                 tk.append(np.array([t_arr + ramp]))
                 U.append(np.zeros((U[-1].shape[0], 1)))
     t_knots, Uall = np.concatenate(tk), np.hstack(U)
-    G = prob.group_matrix()[0]
     t0 = time.perf_counter()
     pb = playback_route(prob, t_knots, Uall, G)
     t_play = time.perf_counter() - t0
