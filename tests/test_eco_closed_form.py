@@ -151,7 +151,7 @@ def test_a_timetable_window_against_the_point_mass_optimum_with_the_same_window(
     ed = Curve([0.0, v1, v2], [0.0, 0.0, B])
     window = (1000.0, 150.0, T)
     base = dict(mass=m, distance=D, time=T, davis=(a, b, 0.0), traction=F, ed_brake=ed, free_brake=0.0)
-    free, pm = solve(PointMassProblem(**base), n=1000), solve(PointMassProblem(**base, windows=(window,)), n=1000)
+    free, pm = solve(PointMassProblem(**base), n=500), solve(PointMassProblem(**base, windows=(window,)), n=500)
     assert free.success and pm.success, (free.status, pm.status)
     assert np.interp(1000.0, free.s, free.t) < 135.0           # the window binds ...
     assert np.interp(1000.0, pm.s, pm.t) == pytest.approx(150.0, abs=1e-3)

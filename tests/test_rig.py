@@ -51,7 +51,9 @@ def test_quasi_static_loop_is_the_catalogue_loop_at_every_rate(name, amplitude, 
     gears (DAC) dissipate the specified loop area and take the specified input energy within
     1 %, at 1 mm/s as at 100 mm/s (the regularised sign they replace gave 2 % (UIC) and 10 %
     (DAC) of the loop at 1 mm/s)."""
-    r = rig.drive(CAT.couplers[name], rig.cycle(amplitude, rate), step=min(1e-3, 1e-4 / rate))
+    # 0.01 mm per step at 1 mm/s: the exact element's energies are the same at 1 ms and 10 ms
+    # steps (measured: -0.26 % / -0.75 % of the loop either way), at a tenth of the cost
+    r = rig.drive(CAT.couplers[name], rig.cycle(amplitude, rate), step=1e-2 if rate < 1e-2 else 1e-3)
     sp = r.specified
     assert r.input_energy == pytest.approx(sp["input_J"], rel=0.01)
     assert r.dissipated == pytest.approx(sp["dissipated_J"], rel=0.01)
