@@ -353,8 +353,9 @@ def cmd_sensitivity(args) -> int:
     return 0
 
 
-def _flag_quantity(flag: str, text, dimension: str) -> float:
-    """``text`` read as a quantity of ``dimension``, finite; a mistake names the flag."""
+def _flag_quantity(flag: str, text, dimension: str, above: float | None = 0.0, strict: bool = True) -> float:
+    """``text`` read as a finite quantity of ``dimension``, ``> above`` (``>=`` unless
+    ``strict``; ``above`` None: any); a mistake names the flag."""
     import math
 
     from symtrain.input.units import UnitError, parse_quantity
@@ -362,8 +363,9 @@ def _flag_quantity(flag: str, text, dimension: str) -> float:
         x = parse_quantity(text, dimension)
     except UnitError as err:
         raise UnitError(f"{flag}: {err}") from None
-    if not math.isfinite(x):
-        raise UnitError(f"{flag} {text!r}: expected a finite {dimension}")
+    if not math.isfinite(x) or (above is not None and (x <= above if strict else x < above)):
+        bound = "" if above is None else f" {'>' if strict else '>='} {above:g}"
+        raise UnitError(f"{flag} {text!r}: expected a finite {dimension}{bound}")
     return x
 
 
@@ -385,11 +387,7 @@ def _drive_route(args, train, cat) -> int:
         L = _flag_quantity("--distance", args.distance, "length")
         lim_t = _flag_quantity("--tension-max", args.tension_max, "force")
         lim_c = _flag_quantity("--compression-max", args.compression_max, "force")
-        for flag, value, ok, what in (("--arrival", args.arrival, T > 0, "a time > 0"),
-                                      ("--distance", args.distance, L > 0, "a length > 0"),
-                                      ("--tension-max", args.tension_max, lim_t > 0, "a force > 0"),
-                                      ("--compression-max", args.compression_max, lim_c > 0, "a force > 0"),
-                                      ("--time-weight", args.time_weight, 0 <= args.time_weight <= 1e3,
+        for flag, value, ok, what in (("--time-weight", args.time_weight, 0 <= args.time_weight <= 1e3,
                                        "a number from 0 to 1000"),
                                       ("--recovery", args.recovery, 0 <= args.recovery <= 1, "a share from 0 to 1")):
             if not ok:
@@ -539,17 +537,10 @@ def cmd_drive(args) -> int:
         T = _flag_quantity("--horizon", args.horizon, "time")
         lim_t = _flag_quantity("--tension-max", args.tension_max, "force")
         lim_c = _flag_quantity("--compression-max", args.compression_max, "force")
-        dist = _flag_quantity("--distance", args.distance, "length") if args.distance else None
+        dist = _flag_quantity("--distance", args.distance, "length", strict=False) if args.distance else None
     except UnitError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    import math
-    for flag, value, what in (("--horizon", T, "a time > 0"), ("--tension-max", lim_t, "a force > 0"),
-                              ("--compression-max", lim_c, "a force > 0")):
-        if not (math.isfinite(value) and value > 0):
-            raise InputError("<command line>", flag, f"need {what}, got {getattr(args, flag[2:].replace('-', '_'))!r}")
-    if dist is not None and not (math.isfinite(dist) and dist >= 0):
-        raise InputError("<command line>", "--distance", f"need a length >= 0, got {args.distance!r}")
     steps = max(1, int(np.ceil(T / (args.intervals * 0.015))))
     try:
         prob = DrivingProblem(train, cat, horizon=T, intervals=args.intervals, steps=steps, tension_max=lim_t,

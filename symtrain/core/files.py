@@ -43,6 +43,23 @@ def check_replaceable(folder) -> Path:
     return folder
 
 
+def csv_rows(path, max_rows: int) -> list:
+    """The rows of a CSV text file, at most ``max_rows`` (counted while read, so a huge file
+    is refused without being held); ValueError for more, for a field over the csv module's
+    limit, or for text that is not UTF-8."""
+    import csv
+    rows = []
+    try:
+        with open(path, newline="", encoding="utf-8") as fh:
+            for r in csv.reader(fh):
+                rows.append(r)
+                if len(rows) > max_rows:
+                    raise ValueError(f"more than {max_rows} rows")
+    except (csv.Error, UnicodeDecodeError) as err:
+        raise ValueError(f"not a CSV table of UTF-8 text ({err})") from None
+    return rows
+
+
 FILE_MARKER = "# written by symtrain; replaced by its next run"    # the first line of a single file it writes
 
 

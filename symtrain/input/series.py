@@ -17,7 +17,6 @@ zero gauge (it does not act on the train).
 """
 from __future__ import annotations
 
-import csv
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -127,15 +126,13 @@ def _npz(path, N, file, where):
 
 
 def _csv(path, vehicles, file, where):
+    from symtrain.core.files import csv_rows
     try:
-        with open(path, newline="", encoding="utf-8") as fh:
-            rows = []
-            for r in csv.reader(fh):
-                rows.append(r)
-                if len(rows) > MAX_SERIES_SAMPLES + 1:
-                    raise InputError(file, where, f"{path.name}: more than {MAX_SERIES_SAMPLES} samples")
-    except (OSError, UnicodeDecodeError, csv.Error) as err:
+        rows = csv_rows(path, MAX_SERIES_SAMPLES + 1)
+    except OSError as err:
         raise InputError(file, where, f"{path.name}: cannot read it as UTF-8 CSV ({err})") from None
+    except ValueError as err:
+        raise InputError(file, where, f"{path.name}: cannot read it as UTF-8 CSV: {err}") from None
     if not rows:
         raise InputError(file, where, f"{path.name}: empty")
     cols = {}

@@ -390,7 +390,6 @@ def read_loop(path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A measured loop from CSV: columns ``t_s`` (optional), ``deflection_m``, ``force_N``
     (header required; the rig's own ``history.csv`` qualifies).  Without times the points
     are taken 1 mm/s apart (quasi-static)."""
-    import csv
     import os
     import stat
     try:
@@ -402,15 +401,11 @@ def read_loop(path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     if st.st_size > MAX_LOOP_BYTES:
         raise ValueError(f"{path}: {st.st_size / 2 ** 20:.1f} MiB; a measured loop is at most "
                          f"{MAX_LOOP_BYTES / 2 ** 20:g} MiB of CSV")
+    from symtrain.core.files import csv_rows
     try:
-        with open(path, newline="") as fh:
-            rows = []
-            for r in csv.reader(fh):
-                rows.append(r)
-                if len(rows) > MAX_RIG_STEPS + 1:
-                    raise ValueError(f"{path}: more than {MAX_RIG_STEPS} samples")
-    except (csv.Error, UnicodeDecodeError) as err:
-        raise ValueError(f"{path}: not a CSV table of numbers ({err})") from None
+        rows = csv_rows(path, MAX_RIG_STEPS + 1)
+    except ValueError as err:
+        raise ValueError(f"{path}: not a CSV table of numbers: {err}") from None
     if len(rows) < 3:
         raise ValueError(f"{path}: expected a header and at least two rows")
     head = [h.strip() for h in rows[0]]
