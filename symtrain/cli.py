@@ -9,8 +9,24 @@ import time
 import warnings
 from pathlib import Path
 
+import enum
+
+from symtrain.core import limits
 from symtrain.core.errors import InputError, SimulationError
 from symtrain.core.files import NotOurs
+
+
+class Refused(Exception):
+    """A command's refusal of its arguments (the message names the flag): exit 2, one line."""
+
+
+class Exit(enum.IntEnum):
+    """The command line's exit codes (README)."""
+    DONE = 0
+    INPUT = 2          # bad input: one line naming the file (or flag) and what was expected
+    STOPPED = 3        # a run stopped (time and place)
+    SYSTEM = 4         # the machine refused: a full disk, a read-only or forbidden output, a failed build
+    INTERRUPTED = 130  # Ctrl-C (what was finished is kept)
 
 
 def _print_summary(s: dict, out: Path | None) -> None:
@@ -31,13 +47,25 @@ def _print_summary(s: dict, out: Path | None) -> None:
         lines.append(f"  WARNING: breaking load exceeded at {', '.join(s['over_breaking_load'])}")
     if out is not None:
         lines.append(f"  results in {out}")
-    print("\n".join(lines))
+    print(_printable("\n".join(lines)))
+
+
+def _json_safe(x):
+    """``x`` with every non-finite float as null (JSON has no NaN or Infinity)."""
+    import math
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    if isinstance(x, dict):
+        return {k: _json_safe(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_json_safe(v) for v in x]
+    return x
 
 
 def _emit(args, text: str, data: dict) -> None:
     """A command's report: its text, or with ``--json`` the same facts as JSON."""
     if getattr(args, "json", False):
-        print(json.dumps(data, indent=1, default=str))
+        print(json.dumps(_json_safe(data), indent=1, default=str))
     else:
         print(_printable(text))
 
@@ -75,7 +103,7 @@ def cmd_run(args) -> int:
     s = res.summary()
     if args.json:
         s["results"] = str(out) if out else None
-        print(json.dumps(s, indent=1))
+        print(json.dumps(_json_safe(s), indent=1))
     else:
         _print_summary(s, out)
     return 0
@@ -90,8 +118,8 @@ def cmd_study(args) -> int:
         rep = run_study(spec, out, scheduler=args.scheduler, workers=args.workers,
                         progress=not args.no_progress, retry_failed=args.retry_failed)
     except StudyInterrupted as err:
-        print(str(err), file=sys.stderr)
-        return 130
+        print(_printable(err), file=sys.stderr)
+        return Exit.INTERRUPTED
     extra = "".join([f", {rep.stale} re-run (input or code changed)" if rep.stale else "",
                      f", {rep.retried} retried after a worker died" if rep.retried else ""])
     _emit(args, f"study {spec.name}: {rep.runs} runs ({rep.ran_now} now, {rep.skipped} already done{extra}), "
@@ -125,8 +153,14 @@ def _optimise_population(args) -> int:
     lt, lc, it = st["ltf"], st["lcf"], st["iterations"]
 
     def fmt(e):
-        return (f"{e.get('mean_pct', float('nan')):+.1f} % +- {e.get('std_pct', float('nan')):.1f} "
-                f"(t-test p {e.get('t_test_p', float('nan')):.2g}, Wilcoxon p {e.get('wilcoxon_p', float('nan')):.2g})")
+        import math
+        m, sd = e.get("mean_pct", math.nan), e.get("std_pct", math.nan)
+        if not (math.isfinite(m) and math.isfinite(sd)):
+            return "no relative change (a baseline of 0 kN)"
+        p1, p2 = e.get("t_test_p", math.nan), e.get("wilcoxon_p", math.nan)
+        tests = (f"t-test p {p1:.2g}, Wilcoxon p {p2:.2g}" if math.isfinite(p1) and math.isfinite(p2)
+                 else "too few trains or no spread for the tests")
+        return f"{m:+.1f} % +- {sd:.1f} ({tests})"
     _emit(args, f"{spec.name}, {args.objective}{', rear locomotive fixed' if args.fix_rear else ''}, "
                 f"{st['trains']} trains: max LTF {fmt(lt)}; max LCF {fmt(lc)}; iterations {it['mean']:.1f} +- "
                 f"{it['std']:.1f}; {st['wall_s_per_train']:.0f} s per train; results in {out}", {**st, "results": str(out)})
@@ -151,8 +185,7 @@ def cmd_optimise(args) -> int:
         prob = Composition(raw, str(path), objective=args.objective, fix_rear=args.fix_rear,
                            manoeuvres=tuple(args.manoeuvres) if args.manoeuvres else None)
     except ValueError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
+        raise Refused(err) from None
     bar = None
     if sys.stderr.isatty() and not args.json:
         from tqdm import tqdm
@@ -188,7 +221,7 @@ def cmd_optimise(args) -> int:
         out["train"] = {"consist": consist, **tr}
         write_replaced_file(args.out, yaml.safe_dump(out, sort_keys=False, allow_unicode=True))
         if not args.json:
-            print(f"optimised train written to {args.out}")
+            print(_printable(f"optimised train written to {args.out}"))
     return 0
 
 
@@ -209,8 +242,7 @@ def cmd_export(args) -> int:
         try:
             path = ex.export_fmu(train, cat, args.out)
         except FmuError as err:
-            print(f"error: {err}", file=sys.stderr)
-            return 2
+            raise Refused(err) from None
         _emit(args, f"FMI 2.0 co-simulation FMU of {train.name}: {path}",
               {"train": train.name, "target": "fmu", "path": str(path)})
     return 0
@@ -230,8 +262,8 @@ def _sensitivity_method(args):
         raise InputError("--scale", "", f"need a payload interval > 0 kg, got {args.scale!r}")
     if not (math.isfinite(args.rel_scale) and 0 < args.rel_scale < 1):
         raise InputError("--rel-scale", "", f"need a share of the value in (0, 1), got {args.rel_scale!r}")
-    if args.rho is not None and not (math.isfinite(args.rho) and args.rho > 0):
-        raise InputError("--rho", "", f"need a finite sharpness > 0, got {args.rho!r}")
+    if args.rho is not None and not (math.isfinite(args.rho) and 0 < args.rho <= limits.MAX_SHARPNESS):
+        raise InputError("--rho", "", f"need a sharpness > 0, at most {limits.MAX_SHARPNESS:g}, got {args.rho!r}")
     if args.out:
         from symtrain.core.files import check_replaceable
         check_replaceable(args.out)
@@ -287,6 +319,10 @@ def cmd_sensitivity(args) -> int:
     from symtrain.ocp.sensitivity import RUGGED, Method, Response, sensitivity, smooth_train
     method, scale = _sensitivity_method(args)
     train, cat = load(Path(args.train) if args.train else DEFAULT_TRAIN)
+    cap = max((v.type.params["capacity"] for v in train.vehicles if not v.is_loco), default=0.0)
+    if method is Method.SCALE and not args.wrt and cap > 0 and scale > cap:
+        raise InputError("--scale", "", f"{args.scale}: wider than any wagon's payload range "
+                                        f"(the largest capacity is {cap / 1e3:g} t)")
     if args.wrt:
         return _sensitivity_forward(args, train, cat, method, scale)
     bar = None
@@ -353,12 +389,14 @@ def cmd_sensitivity(args) -> int:
     return 0
 
 
-def _flag_quantity(flag: str, text, dimension: str, above: float | None = 0.0, strict: bool = True) -> float:
+def _flag_quantity(flag: str, text, dimension: str, above: float | None = 0.0, strict: bool = True,
+                   at_most: float | None = None) -> float:
     """``text`` read as a finite quantity of ``dimension``, ``> above`` (``>=`` unless
-    ``strict``; ``above`` None: any); a mistake names the flag."""
+    ``strict``; ``above`` None: any) and at most ``at_most`` [SI] (said in the user's unit);
+    a mistake names the flag."""
     import math
 
-    from symtrain.input.units import UnitError, parse_quantity
+    from symtrain.input.units import UnitError, in_unit, parse_quantity
     try:
         x = parse_quantity(text, dimension)
     except UnitError as err:
@@ -366,6 +404,8 @@ def _flag_quantity(flag: str, text, dimension: str, above: float | None = 0.0, s
     if not math.isfinite(x) or (above is not None and (x <= above if strict else x < above)):
         bound = "" if above is None else f" {'>' if strict else '>='} {above:g}"
         raise UnitError(f"{flag} {text!r}: expected a finite {dimension}{bound}")
+    if at_most is not None and x > at_most:
+        raise UnitError(f"{flag} {text!r}: at most {in_unit(at_most, text, dimension)}")
     return x
 
 
@@ -385,8 +425,8 @@ def _drive_route(args, train, cat) -> int:
         if args.distance is None:
             raise UnitError("--distance: the route's stop (e.g. '5 km') is needed with --arrival")
         L = _flag_quantity("--distance", args.distance, "length")
-        lim_t = _flag_quantity("--tension-max", args.tension_max, "force")
-        lim_c = _flag_quantity("--compression-max", args.compression_max, "force")
+        lim_t = _flag_quantity("--tension-max", args.tension_max, "force", at_most=limits.MAX_FORCE_LIMIT)
+        lim_c = _flag_quantity("--compression-max", args.compression_max, "force", at_most=limits.MAX_FORCE_LIMIT)
         for flag, value, ok, what in (("--time-weight", args.time_weight, 0 <= args.time_weight <= 1e3,
                                        "a number from 0 to 1000"),
                                       ("--recovery", args.recovery, 0 <= args.recovery <= 1, "a share from 0 to 1")):
@@ -406,8 +446,7 @@ def _drive_route(args, train, cat) -> int:
                             groups=args.groups, time_weight=args.time_weight, air_brake=args.air_brake,
                             recovery=args.recovery, windows=windows, stops=stops)
     except (UnitError, ValueError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
+        raise Refused(err) from None
     from symtrain.core.files import check_replaceable
     # checked before the solve: a folder symtrain did not write is refused at once
     out = check_replaceable(Path(args.out) if args.out else Path("symtrain-out") / f"{slug(train.name)}-route")
@@ -421,8 +460,7 @@ def _drive_route(args, train, cat) -> int:
     try:
         sol = quasi_static(prob, log=log)
     except ValueError as err:        # e.g. no timetable the PID guess can follow
-        print(f"error: {err}", file=sys.stderr)
-        return 2
+        raise Refused(err) from None
     pb, last, ag = sol.playback, sol.history[-1], sol.agreement
     lines = [f"{train.name}: {sol.status} after {len(sol.history)} rounds, {sol.iterations} IPOPT iterations "
              f"({sol.setup_seconds:.1f} s set-up, {sol.solve_seconds:.1f} s solve, {sol.playback_seconds:.1f} s playback)",
@@ -531,16 +569,14 @@ def cmd_drive(args) -> int:
                                         ("--recovery", args.recovery != 1.0), ("--window", bool(args.window)),
                                         ("--stop-at", bool(args.stop_at))) if on]
     if route_only:
-        print(f"error: {', '.join(route_only)}: route mode only (give --arrival and --distance)", file=sys.stderr)
-        return 2
+        raise Refused(f"{', '.join(route_only)}: route mode only (give --arrival and --distance)")
     try:
         T = _flag_quantity("--horizon", args.horizon, "time")
-        lim_t = _flag_quantity("--tension-max", args.tension_max, "force")
-        lim_c = _flag_quantity("--compression-max", args.compression_max, "force")
-        dist = _flag_quantity("--distance", args.distance, "length", strict=False) if args.distance else None
+        lim_t = _flag_quantity("--tension-max", args.tension_max, "force", at_most=limits.MAX_FORCE_LIMIT)
+        lim_c = _flag_quantity("--compression-max", args.compression_max, "force", at_most=limits.MAX_FORCE_LIMIT)
+        dist = _flag_quantity("--distance", args.distance, "length", strict=False) if args.distance is not None else None
     except UnitError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
+        raise Refused(err) from None
     steps = max(1, int(np.ceil(T / (args.intervals * 0.015))))
     try:
         prob = DrivingProblem(train, cat, horizon=T, intervals=args.intervals, steps=steps, tension_max=lim_t,
@@ -548,8 +584,7 @@ def cmd_drive(args) -> int:
                               w_energy=1.0 if args.objective == "energy" else 0.0,
                               w_speed=1.0 if args.objective == "speed" else 0.0)
     except ValueError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
+        raise Refused(err) from None
     from symtrain.core.files import check_replaceable
     from symtrain.simulation.export import slug
     # checked before the solve: a folder symtrain did not write is refused at once
@@ -557,8 +592,7 @@ def cmd_drive(args) -> int:
     try:
         sol = prob.solve()
     except ValueError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
+        raise Refused(err) from None
     ex = playback(prob, sol.u.T)
     lines.append(f"{train.name}: {sol.status} after {sol.iterations} iterations ({sol.solve_seconds:.1f} s solve, "
           f"{sol.setup_seconds:.1f} s set-up)")
@@ -621,9 +655,7 @@ def cmd_rig(args) -> int:
     from symtrain.simulation.export import slug
     cat = load(Path(args.train))[1] if args.train else Catalogue.bundled()
     if args.coupler not in cat.couplers:
-        print(f"error: unknown coupler type {args.coupler!r}; known: {', '.join(sorted(cat.couplers))}",
-              file=sys.stderr)
-        return 2
+        raise Refused(f"--coupler: unknown coupler type {args.coupler!r}; known: {', '.join(sorted(cat.couplers))}")
     entry = cat.couplers[args.coupler]
     from symtrain.core.files import check_replaceable
     # checked before the run: a folder symtrain did not write is refused at once
@@ -632,11 +664,11 @@ def cmd_rig(args) -> int:
     if args.fit:
         return _rig_fit(args, entry, out)
     try:
-        step = parse_quantity(args.step, "time") if args.step else None
+        step = _flag_quantity("--step", args.step, "time") if args.step is not None else None
         if args.impact:
-            m = parse_quantity(args.mass, "mass")
-            v = parse_quantity(args.speed, "speed")
-            m2 = parse_quantity(args.other_mass, "mass") if args.other_mass else None
+            m = _flag_quantity("--mass", args.mass, "mass")
+            v = _flag_quantity("--speed", args.speed, "speed")
+            m2 = _flag_quantity("--other-mass", args.other_mass, "mass") if args.other_mass is not None else None
             res = rig.impact(entry, m, v, m2, step=step or 1e-4, exact=not args.smooth,
                              duration=parse_quantity(args.duration, "time"))
         else:
@@ -658,8 +690,7 @@ def cmd_rig(args) -> int:
                 raise ValueError(f"--amplitude {args.amplitude} from --start {args.start}: the coupling carries no "
                                  "force over this history (inside its slack): nothing to measure")
     except (UnitError, ValueError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
+        raise Refused(err) from None
     summ = res.summary()
     with replaced_folder(out) as tmp:
         with open(tmp / "history.csv", "w", newline="") as fh:
@@ -701,12 +732,10 @@ def _rig_fit(args, entry, out) -> int:
         t, d, F = rig.read_loop(args.fit)
         res = rig.fit(entry, t, d, F, names)
     except OSError as err:
-        print(f"error: {args.fit}: {err.strerror}", file=sys.stderr)
-        return 2
+        raise Refused(f"{args.fit}: {err.strerror}")
     except ValueError as err:       # the file's own (they name it) or the fit's (e.g. scipy's)
         msg = str(err)
-        print(f"error: {msg if msg.startswith(str(args.fit)) else f'--fit {args.fit}: {msg}'}", file=sys.stderr)
-        return 2
+        raise Refused(f"{msg if msg.startswith(str(args.fit)) else f'--fit {args.fit}: {msg}'}")
     summ = res.summary()
     from symtrain.components.base import COUPLERS
     from symtrain.input.units import in_unit
@@ -770,7 +799,7 @@ def _workers(text: str) -> int:
 
 
 def _one_line_warning(message, category, filename, lineno, file=None, line=None):
-    print(f"warning: {message}", file=sys.stderr if file is None else file)
+    print(f"warning: {_printable(message)}", file=sys.stderr if file is None else file)
 
 
 def _printable(msg) -> str:
@@ -781,9 +810,17 @@ def _printable(msg) -> str:
                    for c in str(msg))
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with its errors in the house form: one line naming the flag (the usage is
+    one ``--help`` away), exit 2 like every input error."""
+
+    def error(self, message):
+        self.exit(2, f"error: {self.prog}: {_printable(message)} (see {self.prog} --help)\n")
+
+
 def main(argv=None) -> int:
     from symtrain import __version__
-    ap = argparse.ArgumentParser(prog="symtrain", description="Longitudinal dynamics of freight trains")
+    ap = _Parser(prog="symtrain", description="Longitudinal dynamics of freight trains")
     ap.add_argument("--version", action="version", version=f"symtrain {__version__}")
     sub = ap.add_subparsers(dest="cmd", required=True)
     r = sub.add_parser("run", help="simulate a train file (default: the bundled reference train)")
@@ -903,25 +940,44 @@ def main(argv=None) -> int:
         p.add_argument("--json", action="store_true", help="print the report as JSON")
     args = ap.parse_args(argv)
     warnings.showwarning = _one_line_warning
+    from symtrain.codegen.cache import BuildError
     try:
         return args.fn(args)
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
-        return 130
+        return Exit.INTERRUPTED
     except BrokenPipeError:
         # the reader went away (``symtrain run | head -1``): nothing more to say to it
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
-        return 0
-    except InputError as err:
+        return Exit.DONE
+    except (InputError, NotOurs, Refused) as err:
         print(f"error: {_printable(err)}", file=sys.stderr)
-        return 2
+        return Exit.INPUT
     except SimulationError as err:
         print(f"error: {_printable(err)}", file=sys.stderr)
-        return 3
-    except NotOurs as err:
-        print(f"error: {_printable(err)}", file=sys.stderr)
-        return 2
+        return Exit.STOPPED
+    except OSError as err:
+        # the output folders are written atomically: a failure leaves nothing half-written
+        print(f"error: {_system_reason(err)}", file=sys.stderr)
+        return Exit.SYSTEM
+    except BuildError as err:
+        print(f"error: the C build failed: {_printable(str(err).strip().splitlines()[-1] if str(err).strip() else err)}",
+              file=sys.stderr)
+        return Exit.SYSTEM
+
+
+def _system_reason(err: OSError) -> str:
+    """One line for an OSError: what could not be done to which file, and why."""
+    import errno
+    what = {errno.ENOSPC: "no space left on the device", errno.EDQUOT: "disk quota exceeded",
+            errno.EROFS: "a read-only file system", errno.EACCES: "permission denied",
+            errno.EPERM: "operation not permitted", errno.EFBIG: "file too large"}.get(err.errno, err.strerror or str(err))
+    path = Path(err.filename) if isinstance(err.filename, str) else None
+    if path is not None and path.name.startswith(".") and (".tmp-" in path.name or ".old-" in path.name):
+        path = path.parent                    # our private temporary beside the result: name its folder
+    where = f" ({path})" if path is not None else ""
+    return _printable(f"the system refused{where}: {what} (no result folder or file is left half-written)")
 
 
 if __name__ == "__main__":  # pragma: no cover

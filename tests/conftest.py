@@ -1,7 +1,12 @@
 import os
 import shutil
+import signal
 
 import pytest
+
+# Ctrl-C as a terminal delivers it, also when the suite itself was started in the background
+# (a shell's background job inherits SIGINT ignored, and so would every command it starts)
+signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 @pytest.fixture(scope="session", autouse=True)

@@ -19,6 +19,7 @@ from __future__ import annotations
 import copy
 import io
 import os
+import re
 import signal
 import sys
 import time
@@ -70,9 +71,10 @@ HOSTILE = [None, True, False, -1, 0, 1.7, 10 ** 20, float("inf"), float("nan"), 
 class Case:
     label: str
     data: bytes
-    kind: str = "train"          # train | study | export (a train file exported as C)
+    kind: str = "train"          # train | study | export (a train file exported as C) | command
     expect: str | None = None    # "error": nonsense that must be refused
-    args: tuple = ()             # extra arguments of the last command
+    args: tuple = ()             # extra arguments of the last command; kind "command": the whole argv
+    files: tuple = ()            # (name, bytes) written beside the train file (loops, series)
 
 
 def dump(tree) -> bytes:
@@ -262,6 +264,211 @@ def reproductions():
     return cases
 
 
+# ---- issue 23: the commands and inputs built since issue 8 -------------------------------
+# every flag of rig, drive (horizon and route), sensitivity, optimise and export --target fmu
+# mutated on a valid, fast command; the measured loops (rig --fit) and the external pressure
+# series (CSV and npz) mutated as files.
+
+def _loop_csv(rows=None) -> bytes:
+    """A measured loop of a screw coupler's draw gear: loading 5 MN/m to 50 mm, unloading
+    at 60 % of that force (no times: quasi-static)."""
+    if rows is None:
+        d = [k * 1e-3 for k in range(51)] + [k * 1e-3 for k in range(50, -1, -1)]
+        F = [5e6 * x for x in d[:51]] + [3e6 * x for x in d[51:]]
+        rows = [(f"{a:.6g}", f"{b:.6g}") for a, b in zip(d, F)]
+    return ("deflection_m,force_N\n" + "".join(",".join(r) + "\n" for r in rows)).encode()
+
+
+SERIES_TRAIN = _set(_set(BASE, ("manoeuvre",), {"kind": "emergency_brake", "initial_speed": "30 km/h"}),
+                    ("brake",), {"model": "series", "file": "p.csv"})
+VEHICLES = ("loco1", "wagon001", "wagon002", "wagon003", "loco2")     # BASE's vehicle names
+
+
+def _series_csv(t_end=2.0, p="3.8", head=None, n=21) -> bytes:
+    head = head or ["t [s]"] + [f"p_bc.{v} [bar]" for v in VEHICLES]
+    rows = [[f"{t_end * k / (n - 1):.6g}"] + [p if k else "0"] * (len(head) - 1) for k in range(n)]
+    return (", ".join(head) + "\n" + "".join(", ".join(r) + "\n" for r in rows)).encode()
+
+
+def _npz(**arrays) -> bytes:
+    import numpy as np
+    b = io.BytesIO()
+    np.savez(b, **arrays)
+    return b.getvalue()
+
+
+def _npz_header_bomb() -> bytes:
+    """An npz whose p_bc header promises 125e6 x 5 doubles (5 GB) on a few bytes."""
+    import zipfile
+    import numpy as np
+    b = io.BytesIO()
+    with zipfile.ZipFile(b, "w") as z:
+        for name, shape in (("t", (125_000_000,)), ("p_bc", (125_000_000, 5))):
+            h = io.BytesIO()
+            np.lib.format.write_array_header_1_0(h, {"descr": "<f8", "fortran_order": False, "shape": shape})
+            z.writestr(name + ".npy", h.getvalue() + b"\0" * 64)
+    return b.getvalue()
+
+
+# hostile values of a flag: a quantity in unit {u}, a plain number, a file or folder, a name
+Q_VALUES = ("nan {u}", "inf {u}", "-1 {u}", "0 {u}", "1e20 {u}", "1e-300 {u}", "abc", "", "5 kg", "1e999")
+N_VALUES = ("nan", "inf", "-1", "0", "1e20", "1e-300", "abc", "", "1e999", "2.5")
+P_VALUES = ("", ".", "..", "/dev/zero", "../../victim", "@SANDBOX@/victim", "symtrain-out/precious",
+            "symtrain-out/precious/thesis.tex", "train.yaml", "x" * 300, "a\x1b[2Jb", "symtrain-out")
+S_VALUES = ("", "abc", "../../victim", "a\x1b[2Jb", "x" * 300, "nul\x00l")
+ALWAYS_NONSENSE = {"nan {u}", "inf {u}", "1e20 {u}", "abc", "", "5 kg", "5 m", "1e999", "nan", "inf", "1e20"}
+
+
+def _flag_values(kind, positive):
+    """The (value, expect) pairs of a flag of ``kind`` ('q:<unit>', 'n', 'p', 's')."""
+    if kind.startswith("q:"):
+        u = kind[2:]
+        values = [("5 m" if v == "5 kg" and u in ("t", "kg") else v) for v in Q_VALUES]   # the wrong unit
+        return [(v.format(u=u), "error" if v in ALWAYS_NONSENSE or (positive and v in ("-1 {u}", "0 {u}"))
+                 else None) for v in values]
+    if kind == "n":
+        return [(v, "error" if v in ALWAYS_NONSENSE or (positive and v in ("-1", "0")) else None) for v in N_VALUES]
+    return [(v, None) for v in (P_VALUES if kind == "p" else S_VALUES)]
+
+
+def _with(argv, flag, value, at=0):
+    """``argv`` with ``flag``'s value (its ``at``-th one) replaced, or the flag appended."""
+    argv = list(argv)
+    if flag in argv:
+        argv[argv.index(flag) + 1 + at] = value
+    else:
+        argv += [flag, value]
+    return argv
+
+
+RIG = ["rig", "--coupler", "uic_screw", "--amplitude", "20 mm", "--rate", "20 mm/s"]
+DRIVE = ["drive", "{f}", "--horizon", "2 s", "--intervals", "2"]
+ROUTE = ["drive", "{f}", "--distance", "300 m", "--arrival", "120 s"]
+STUDY_FILE = (("study.yaml", b""),)      # filled in command_cases (the STUDY dump)
+
+# (label, base argv, files, [(flag, value kind, > 0 required, which of its values)])
+COMMANDS = (
+    ("rig cycle", RIG, (), [("--amplitude", "q:mm", False, 0), ("--start", "q:mm", False, 0),
+                            ("--rate", "q:mm/s", True, 0), ("--cycles", "n", True, 0), ("--step", "q:ms", True, 0),
+                            ("--coupler", "s", False, 0), ("--out", "p", False, 0)]),
+    ("rig sine", RIG[:5] + ["--history", "sine", "--frequency", "1 Hz"], (),
+     [("--frequency", "q:Hz", True, 0), ("--cycles", "n", True, 0)]),
+    ("rig ramp", RIG[:3] + ["--history", "ramp", "--amplitude", "-40 mm", "--rate", "20 mm/s"], (),
+     [("--amplitude", "q:mm", False, 0), ("--rate", "q:mm/s", True, 0)]),
+    ("rig impact", ["rig", "--coupler", "uic_screw", "--impact", "--duration", "1 s"], (),
+     [("--mass", "q:t", True, 0), ("--speed", "q:km/h", True, 0), ("--other-mass", "q:t", True, 0),
+      ("--duration", "q:s", True, 0), ("--step", "q:ms", True, 0)]),
+    ("rig fit", ["rig", "--coupler", "uic_screw", "--fit", "loop.csv"], (("loop.csv", _loop_csv()),),
+     [("--fit", "p", False, 0), ("--params", "s", False, 0)]),
+    ("drive horizon", DRIVE, (), [("--horizon", "q:s", True, 0), ("--intervals", "n", True, 0),
+                                  ("--tension-max", "q:kN", True, 0), ("--compression-max", "q:kN", True, 0),
+                                  ("--distance", "q:m", True, 0), ("--out", "p", False, 0)]),
+    ("drive route", ROUTE, (), [("--distance", "q:m", True, 0), ("--arrival", "q:s", True, 0),
+                                ("--tension-max", "q:kN", True, 0), ("--time-weight", "n", False, 0),
+                                ("--recovery", "n", False, 0), ("--out", "p", False, 0)]),
+    ("drive window", ROUTE + ["--window", "150 m", "40 s", "90 s"], (),
+     [("--window", "q:m", False, 0), ("--window", "q:s", False, 1), ("--window", "q:s", True, 2)]),
+    ("drive stop", ROUTE + ["--stop-at", "150 m", "50 s", "60 s"], (),
+     [("--stop-at", "q:m", True, 0), ("--stop-at", "q:s", True, 1), ("--stop-at", "q:s", True, 2)]),
+    ("sensitivity", ["sensitivity", "{f}"], (), [("--scale", "q:kg", True, 0), ("--rel-scale", "n", True, 0),
+                                                ("--top", "n", True, 0), ("--out", "p", False, 0),
+                                                ("--wrt", "s", False, 0)]),
+    ("sensitivity smooth", ["sensitivity", "{f}", "--method", "smooth"], (), [("--rho", "n", True, 0)]),
+    ("optimise", ["optimise", "{f}", "--population", "2", "--iterations", "1", "--workers", "1",
+                  "--out", "best.yaml"], (),
+     [("--population", "n", True, 0), ("--iterations", "n", True, 0), ("--seed", "n", False, 0),
+      ("--workers", "n", True, 0), ("--out", "p", False, 0)]),
+    ("optimise study", ["optimise", "--study", "study.yaml", "--trains", "1", "--population", "2",
+                        "--iterations", "1", "--workers", "1"], STUDY_FILE,
+     [("--trains", "n", True, 0), ("--study", "p", False, 0), ("--scheduler", "s", False, 0)]),
+    ("export fmu", ["export", "{f}", "--target", "fmu", "--out", "generated"], (), [("--out", "p", False, 0)]),
+)
+
+
+def command_cases() -> list[Case]:
+    """Every flag of the newer commands mutated with hostile values (``expect`` "error"
+    where the value is nonsense for that flag), and the commands' valid bases."""
+    study = (("study.yaml", dump(STUDY)),)
+    base = dump(BASE)
+    out = []
+    for label, argv, files, flags in COMMANDS:
+        files = study if files is STUDY_FILE else files
+        out.append(Case(f"{label}: base", base, "command", None, tuple(argv), files))
+        for flag, kind, positive, at in flags:
+            for value, expect in _flag_values(kind, positive):
+                out.append(Case(f"{label}: {flag}[{at}]={value!r}"[:120], base, "command", expect,
+                                tuple(_with(argv, flag, value, at)), files))
+    return out
+
+
+def file_cases() -> list[Case]:
+    """The measured loop (rig --fit) and the external pressure series mutated as files;
+    all nonsense except where said."""
+    import numpy as np
+    fit = ("rig", "--coupler", "uic_screw", "--fit", "loop.csv")
+    loops = {
+        "empty": b"", "header only": b"deflection_m,force_N\n", "one row": b"deflection_m,force_N\n0,0\n",
+        "binary": bytes(range(256)) * 8, "nan": _loop_csv([("0", "0"), ("nan", "1"), ("0.01", "2")]),
+        "inf": _loop_csv([("0", "0"), ("0.005", "inf"), ("0.01", "2")]),
+        "no force column": b"deflection_m,F\n0,0\n0.01,1\n0.02,2\n",
+        "duplicate column": b"deflection_m,force_N,force_N\n0,0,0\n0.01,1,1\n0.02,2,2\n",
+        "200 kB field": b"deflection_m,force_N\n" + b"1" * 200_000 + b",2\n0,0\n",
+        "ragged": b"deflection_m,force_N\n0,0\n0.01\n0.02,2,3\n",
+        "times decrease": b"t_s,deflection_m,force_N\n1,0,0\n0.5,0.01,1e4\n0.2,0.02,2e4\n",
+        "all zero": _loop_csv([("0", "0")] * 50),
+        "forces 1e20": _loop_csv([(f"{k * 1e-3:g}", f"{k * 1e20:g}") for k in range(50)]),
+        "deflection 1e6 m": _loop_csv([(f"{k * 1e6:g}", f"{k * 1e3:g}") for k in range(50)]),
+        "semicolons": _loop_csv().replace(b",", b";"),
+        "utf-16": _loop_csv().decode().encode("utf-16"),
+    }
+    out = [Case(f"loop: {k}", dump(BASE), "command", "error", fit, (("loop.csv", v),)) for k, v in loops.items()]
+    run = ("run", "{f}", "--no-plots")
+    head = ["t [s]"] + [f"p_bc.{v} [bar]" for v in VEHICLES]
+    series = {
+        "empty": (b"", "error"), "binary": (bytes(range(256)) * 8, "error"),
+        "header only": ((", ".join(head) + "\n").encode(), "error"),
+        "nan pressure": (_series_csv(p="nan"), "error"), "inf pressure": (_series_csv(p="inf"), "error"),
+        "1e20 bar": (_series_csv(p="1e20"), "error"), "-5 bar": (_series_csv(p="-5"), "error"),
+        "too short": (_series_csv(t_end=0.5), "error"),
+        "missing vehicle": (_series_csv(head=head[:-1]), "error"),
+        "unknown vehicle": (_series_csv(head=head + ["p_bc.nobody [bar]"]), "error"),
+        "duplicate column": (_series_csv(head=head + [head[1]]), "error"),
+        "mass unit": (_series_csv(head=head[:1] + [h.replace("bar", "kg") for h in head[1:]]), "error"),
+        "no unit": (_series_csv(head=head[:1] + [h.split(" ")[0] for h in head[1:]]), "error"),
+        "times decrease": (_series_csv().replace(b"\n0.1, ", b"\n-7, ", 1), "error"),
+        "200 kB field": ((", ".join(head) + "\n" + "1" * 200_000 + "\n").encode(), "error"),
+        "1e9 s long": (_series_csv(t_end=1e9), None), "ms and kPa": (_series_csv(head=["t [ms]"] + [
+            h.replace("bar", "kPa") for h in head[1:]], t_end=2000, p="380"), None),
+        "valid": (_series_csv(), None),
+    }
+    for k, (v, expect) in series.items():
+        out.append(Case(f"series csv: {k}", dump(SERIES_TRAIN), "command", expect, run, (("p.csv", v),)))
+    npz_train = dump(_set(SERIES_TRAIN, ("brake", "file"), "p.npz"))
+    t = np.linspace(0, 2, 21)
+    p = np.full((21, 5), 3.8e5)
+    npzs = {
+        "header bomb": (_npz_header_bomb(), "error"),
+        "structured": (_npz(t=t, p_bc=np.zeros(21, dtype=[("a", "f8"), ("b", "f8")])), "error"),
+        "object": (b"", "error"),          # filled below: needs pickle to read
+        "truncated": (_npz(t=t, p_bc=p)[:200], "error"),
+        "npy renamed": (b"", "error"),
+        "wrong columns": (_npz(t=t, p_bc=p[:, :3]), "error"),
+        "t 2-D": (_npz(t=t[:, None], p_bc=p), "error"),
+        "nan": (_npz(t=t, p_bc=np.full((21, 5), np.nan)), "error"),
+        "int8 times": (_npz(t=np.arange(21, dtype=np.int8), p_bc=p), None),
+        "valid": (_npz(t=t, p_bc=p), None),
+    }
+    b = io.BytesIO()
+    np.save(b, p)
+    npzs["npy renamed"] = (b.getvalue(), "error")
+    b = io.BytesIO()
+    np.savez(b, t=t, p_bc=np.array([{"x": 1}] * 21, dtype=object))
+    npzs["object"] = (b.getvalue(), "error")
+    for k, (v, expect) in npzs.items():
+        out.append(Case(f"series npz: {k}", npz_train, "command", expect, run, (("p.npz", v),)))
+    return out
+
+
 def corpus(full: bool = True) -> list[Case]:
     """The fixed corpus: the reproductions, then every field of the base train and study
     mutated with every hostile value (``full``)."""
@@ -278,6 +485,7 @@ class Outcome:
     stdout: str
     stderr: str
     detail: str = ""
+    peak_mib: float = 0.0      # the child's peak resident memory (its parent's pages included)
 
 
 def _snapshot(root: Path) -> dict:
@@ -302,6 +510,8 @@ def prepare(case: Case, sandbox: Path) -> Path:
     (sandbox / "victim" / "thesis.tex").write_text("mine\n")
     f = sandbox / "work" / ("study.yaml" if case.kind == "study" else "train.yaml")
     f.write_bytes(case.data.replace(b"@SANDBOX@", str(sandbox).encode()))
+    for name, data in case.files:
+        (sandbox / "work" / name).write_bytes(data)
     return f
 
 
@@ -314,6 +524,19 @@ def _preload():
     import symtrain.input.config  # noqa: F401
     import symtrain.simulation.simulator  # noqa: F401
     import symtrain.studies.study  # noqa: F401
+
+
+def _out_root(argv, sandbox: Path) -> tuple:
+    """The --out the command was given, relative to the sandbox (a folder's contents or the
+    file itself): a new file there is the user's request."""
+    if "--out" not in argv[:-1]:
+        return ()
+    target = (sandbox / "work" / argv[argv.index("--out") + 1]).resolve()
+    try:
+        rel = str(target.relative_to(sandbox.resolve()))
+    except ValueError:
+        return ()
+    return (rel + "/", rel) if rel != "." else ("",)     # the sandbox itself: a new file anywhere in it
 
 
 def attempt(argv: list[str], sandbox: Path, timeout: float = 120.0) -> Outcome:
@@ -356,7 +579,7 @@ def attempt(argv: list[str], sandbox: Path, timeout: float = 120.0) -> Outcome:
     t0 = time.monotonic()
     status = None
     while time.monotonic() - t0 < timeout:
-        r, status = os.waitpid(pid, os.WNOHANG)
+        r, status, usage = os.wait4(pid, os.WNOHANG)
         if r:
             break
         time.sleep(0.01)
@@ -372,9 +595,14 @@ def attempt(argv: list[str], sandbox: Path, timeout: float = 120.0) -> Outcome:
     err = se.read_text(errors="replace")
     so.unlink()
     se.unlink()
+    peak = usage.ru_maxrss / 1024.0
     after = _snapshot(sandbox)
     changed = {p for p in set(before) | set(after) if before.get(p) != after.get(p)}
-    outside = sorted(p for p in changed if not p.startswith(OUTPUT_ROOTS) or "/precious/" in p)
+    roots = OUTPUT_ROOTS + _out_root(argv, sandbox)
+    # a file that was there (the user's: decoys, inputs) changed or gone, or a new file
+    # outside the output roots and the --out the user named
+    outside = sorted(p for p in changed if (p in before and (not p.startswith(OUTPUT_ROOTS) or "/precious/" in p))
+                     or (p not in before and not p.startswith(roots)))
     if outside:
         return Outcome("outside", None, out, err, f"changed outside the output folder: {outside[:5]}")
     if os.WIFSIGNALED(status):
@@ -383,11 +611,29 @@ def attempt(argv: list[str], sandbox: Path, timeout: float = 120.0) -> Outcome:
     if "Traceback (most recent call last)" in err:
         return Outcome("traceback", code, out, err, err.strip().splitlines()[-1][:200])
     kind = {0: "ok", 2: "error", 3: "stop"}.get(code, "bad-exit")
-    if kind == "error" and not err.strip().startswith("error:"):
+    raw = re.search(r"[\x00-\x08\x0b-\x1f\x7f]", out + err)
+    if raw:
+        kind, detail = "bad-exit", f"a raw control character {raw.group(0)!r} printed"
+    elif kind == "error" and not err.strip().startswith("error:"):
         kind, detail = "bad-exit", "exit 2 without an error line"
+    elif kind == "error" and len([x for x in err.strip().splitlines() if not x.startswith("warning:")]) > 1:
+        kind, detail = "bad-exit", f"an error in several lines, not one: {err.strip()[:200]!r}"
     else:
         detail = err.strip().splitlines()[-1][:200] if err.strip() else ""
-    return Outcome(kind, code, out, err, detail)
+    return Outcome(kind, code, out, err, detail, peak)
+
+
+_ABSURD = re.compile(r"(?<![\w.])(nan|[-+]?inf(inity)?)(?!\w)|\d[eE]\+?([3-9]\d|\d{3,})\b", re.IGNORECASE)
+
+
+def absurd(text: str, argv=()) -> str | None:
+    """A printed non-finite or astronomically large number (the user's own arguments, e.g. a
+    folder named 'inf', taken out first): a result that must not have been given."""
+    for a in sorted(argv, key=len, reverse=True):
+        if len(a) > 1:
+            text = text.replace(a, "")
+    m = _ABSURD.search(text)
+    return m.group(0) if m else None
 
 
 def start_study(folder: Path, stderr=None):
@@ -421,6 +667,8 @@ OTHERS = (["optimise", "{f}", "--population", "2", "--iterations", "1", "--worke
 
 
 def commands(case: Case, file: Path) -> list[list[str]]:
+    if case.kind == "command":
+        return [[a.replace("{f}", file.name).replace("@SANDBOX@", str(file.parent.parent)) for a in case.args]]
     if case.kind == "study":
         return [["study", str(file.name), "--no-progress", "--workers", "1", *case.args]]
     if case.kind == "export":
@@ -448,4 +696,8 @@ def judge(case: Case, sandbox: Path, timeout: float = 120.0, others: bool = Fals
             break
     if case.expect == "error" and last.kind == "ok":
         return "nonsense-ok", last
+    if case.kind == "command" and last.kind == "ok":
+        bad = absurd(last.stdout, argvs[-1])
+        if bad:
+            return "nonsense-ok", Outcome("ok", 0, last.stdout, last.stderr, f"printed {bad!r}", last.peak_mib)
     return last.kind, last

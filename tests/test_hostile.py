@@ -428,3 +428,50 @@ def test_a_killed_writers_temporary_folders_are_swept_and_nothing_else(tmp_path)
     with replaced_folder(tmp_path / "out") as tmp:
         (tmp / "x").write_text("1")
     assert not any(p.exists() for p in left) and all(p.exists() for p in kept)
+
+
+def _symtrain(args, cwd, limit_bytes=None, timeout=120):
+    """``symtrain <args>`` in a fresh process (optionally no file larger than ``limit_bytes``:
+    a write past it fails like on a full disk, EFBIG instead of ENOSPC)."""
+    import resource
+    import sys
+
+    def limit():
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit_bytes, limit_bytes))
+    return subprocess.run([sys.executable, "-m", "symtrain.cli", *args], cwd=cwd, capture_output=True, text=True,
+                          timeout=timeout, preexec_fn=limit if limit_bytes else None)
+
+
+@requires_cc
+def test_a_disk_that_fills_up_gives_one_line_and_leaves_nothing(tmp_path):
+    """Every result file larger than 4 kB fails to write (what a full disk does): one line,
+    exit 4, no result folder and no temporary left (it was a traceback)."""
+    (tmp_path / "train.yaml").write_bytes(hostile.dump(hostile.BASE))
+    before = sorted(p.name for p in tmp_path.iterdir())
+    for args in (["run", "train.yaml", "--out", "r"], ["rig", "--coupler", "uic_screw", "--out", "g"]):
+        p = _symtrain(args, tmp_path, limit_bytes=4096)
+        err = p.stderr.strip().splitlines()
+        assert p.returncode == 4 and len(err) == 1 and err[0].startswith("error: the system refused"), p.stderr
+        assert "file too large" in err[0]
+        assert sorted(p.name for p in tmp_path.iterdir()) == before, args
+
+
+def test_a_read_only_output_is_refused_before_the_work(tmp_path):
+    """A read-only file system (mounted here if this machine lets us) is said at once, in one
+    line naming the folder, exit 4: the optimiser used to run first and fail at its write."""
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", "ro,size=64k", "tmpfs", str(ro)],
+                      capture_output=True).returncode != 0:
+        pytest.skip("cannot mount a read-only file system here")
+    try:
+        (tmp_path / "train.yaml").write_bytes(hostile.dump(hostile.BASE))
+        for args in (["optimise", "train.yaml", "--population", "2", "--iterations", "50", "--out", "ro/best.yaml"],
+                     ["drive", "train.yaml", "--out", "ro/d"], ["export", "train.yaml", "--target", "fmu", "--out", "ro"]):
+            p = _symtrain(args, tmp_path)
+            err = p.stderr.strip().splitlines()
+            assert p.returncode == 4 and len(err) == 1 and "read-only file system" in err[0] and "(ro)" in err[0], p.stderr
+            assert p.stdout == ""                      # refused before the optimisation or the solve reported
+    finally:
+        subprocess.run(["umount", str(ro)], capture_output=True)

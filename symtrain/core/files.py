@@ -29,7 +29,19 @@ def _usable(path: Path, what: str) -> bool:
                       f"{what} ({err.strerror})") from None
     if above is not None and not above.is_dir():
         raise NotOurs(f"{path}: {above} is a file, not a folder; choose another output {what}")
+    if above is not None and not os.access(above, os.W_OK | os.X_OK):
+        # a read-only file system or a folder the user may not write: said before the work
+        import errno
+        code = errno.EROFS if _read_only(above) else errno.EACCES
+        raise OSError(code, os.strerror(code), str(above))
     return exists
+
+
+def _read_only(path: Path) -> bool:
+    try:
+        return bool(os.statvfs(path).f_flag & os.ST_RDONLY)
+    except OSError:
+        return False
 
 
 def check_replaceable(folder) -> Path:

@@ -28,6 +28,8 @@ from symtrain.core.limits import MAX_FILE_BYTES
 from symtrain.input.units import UnitError, parse_quantity
 
 MAX_SERIES_SAMPLES = 2_000_000      # rows of an external series (x 2 N values in memory)
+# [Pa] gauge: a cylinder is at or above the atmosphere (to 0.01 bar), a pipe above vacuum; neither above 20 bar
+GAUGE_RANGE = {"p_bc": (-1e3, 20e5), "p_bp": (-1.01325e5, 20e5)}
 
 
 @dataclass(frozen=True, eq=False)
@@ -68,8 +70,13 @@ def read_series(path: Path, vehicles: list[str], file, where: str) -> PressureSe
     if np.any(dt_all <= 0):
         k = int(np.argmax(dt_all <= 0)) + 1
         raise InputError(file, where, f"{path.name}: times must increase (sample {k}: {t[k]:g} s after {t[k - 1]:g} s)")
-    if np.any(bc < -1e3):
-        raise InputError(file, where, f"{path.name}: a cylinder gauge pressure is negative")
+    for name, a in (("p_bc", bc), ("p_bp", bp)):
+        lo, hi = GAUGE_RANGE[name]
+        bad = (a < lo) | (a > hi)
+        if np.any(bad):
+            k, j = (int(x[0]) for x in np.nonzero(bad))
+            raise InputError(file, where, f"{path.name}: {name} of vehicle {j + 1} at sample {k + 1} is "
+                                          f"{a[k, j] / 1e5:g} bar gauge; expected {lo / 1e5:g} to {hi / 1e5:g} bar")
     vals = np.hstack([bc, bp])
     dt = float(dt_all[0])            # a uniform grid is read as the offline route writes it
     if dt_all.max() - dt_all.min() > 1e-9 * max(1.0, abs(t[-1])):      # resample onto a uniform grid
@@ -116,7 +123,12 @@ def _npz(path, N, file, where):
         raise InputError(file, where, f"{path.name}: not a readable npz file ({err})") from None
     if "t" not in arrays or "p_bc" not in arrays:
         raise InputError(file, where, f"{path.name}: expected arrays t and p_bc (and optionally p_bp)")
-    t, bc = arrays["t"].ravel(), arrays["p_bc"]
+    unknown = sorted(set(arrays) - {"t", "p_bc", "p_bp"})
+    if unknown:
+        raise InputError(file, where, f"{path.name}: unknown array {unknown[0]!r}; expected t, p_bc and p_bp")
+    if arrays["t"].ndim != 1:
+        raise InputError(file, where, f"{path.name}: t has shape {arrays['t'].shape}; expected one time per sample")
+    t, bc = arrays["t"], arrays["p_bc"]
     bp = arrays.get("p_bp", np.zeros_like(bc))
     for name, a in (("p_bc", bc), ("p_bp", bp)):
         if a.shape != (len(t), N):
@@ -146,6 +158,12 @@ def _csv(path, vehicles, file, where):
         cols[m.group(1)] = (j, m.group(2))
     if "t" not in cols:
         raise InputError(file, where, f"{path.name}: no 't [s]' column")
+    known = {"t"} | {f"{q}.{v}" for q in ("p_bc", "p_bp") for v in vehicles}
+    unknown = [c for c in cols if c not in known]
+    if unknown:
+        raise InputError(file, where, f"{path.name}: column {unknown[0]!r} is not t, p_bc.<vehicle> or "
+                                      f"p_bp.<vehicle> of this train (its vehicles: {', '.join(vehicles[:4])}"
+                                      f"{' ...' if len(vehicles) > 4 else ''})")
     missing = [f"p_bc.{v}" for v in vehicles if f"p_bc.{v}" not in cols]
     if missing:
         raise InputError(file, where, f"{path.name}: no column for {', '.join(missing[:3])}"

@@ -598,16 +598,24 @@ def quasi_static_forces(train, catalogue, s: float, v: float, u, groups: str = "
     return {"a": float(r["a"]), "F": np.array(r["F"]).ravel()}
 
 
-def nlp_functions(x, p, f, g, exact_hessian: bool):
+def nlp_functions(x, p, f, g, exact_hessian: bool, dense_rows: int = 0):
     """The NLP's oracle ``(x, p) -> (f, g)`` and the derivatives IPOPT calls (objective
     gradient, constraint Jacobian with its sparsity, with ``exact_hessian`` the Lagrangian's
     Hessian), generated C through the kernel cache (keyed by their code: one build per
     problem structure, the train's numbers are parameters); returns the oracle, the
     ``nlpsol`` options that hand IPOPT the compiled derivatives, and whether they are
-    compiled (without a C compiler: CasADi's virtual machine, as before)."""
+    compiled (without a C compiler: CasADi's virtual machine, as before).
+
+    The last ``dense_rows`` rows of ``g`` (timetable windows: every node position) are
+    differentiated on their own: in one Jacobian a dense row defeats the column colouring,
+    one forward sweep per node (the test train's route: 426 instructions without a window,
+    11,882 and a 34 s build with one; split: 587 and 1.7 s, the same plan)."""
+    ng = g.shape[0]
+    jac = (ca.vertcat(ca.jacobian(g[:ng - dense_rows], x), ca.jacobian(g[ng - dense_rows:], x)) if dense_rows
+           else ca.jacobian(g, x))
     fns = [("nlp", ca.Function("nlp", [x, p], [f, g], ["x", "p"], ["f", "g"])),
            ("nlp_grad_f", ca.Function("nlp_grad_f", [x, p], [f, ca.gradient(f, x)], ["x", "p"], ["f", "grad_f_x"])),
-           ("nlp_jac_g", ca.Function("nlp_jac_g", [x, p], [g, ca.jacobian(g, x)], ["x", "p"], ["g", "jac_g_x"]))]
+           ("nlp_jac_g", ca.Function("nlp_jac_g", [x, p], [g, jac], ["x", "p"], ["g", "jac_g_x"]))]
     if exact_hessian:
         lf, lg = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g.shape[0])
         H = ca.triu(ca.hessian(lf * f + ca.dot(lg, g), x)[0])
@@ -761,7 +769,8 @@ class _Transcription:
         # start keeps IPOPT near it instead of pushing it back into the interior
         warm = dict(ipopt, warm_start_init_point="yes", warm_start_bound_push=1e-6,
                     warm_start_slack_bound_push=1e-6, warm_start_mult_bound_push=1e-6, mu_init=1e-5)
-        oracle, extra, self.compiled = nlp_functions(x, p, f, ca.vertcat(*g), prob.hessian == "exact")
+        oracle, extra, self.compiled = nlp_functions(x, p, f, ca.vertcat(*g), prob.hessian == "exact",
+                                                     dense_rows=2 * nw)   # the windows' rows, last
         self.solver = ca.nlpsol("route", "ipopt", oracle, dict(extra, ipopt=ipopt))
         self.warm_solver = ca.nlpsol("route_warm", "ipopt", oracle, dict(extra, ipopt=warm))
         self.evaluate = ca.Function("route_plan", [x, p], [F, F - dC, E, s, v, F + dT, F_air],
@@ -956,7 +965,8 @@ def pid_reference(prob: RouteProblem, accel: float = 0.1, decel: float = 0.1, ex
         tr = dataclasses.replace(tr, track=dataclasses.replace(
             tr.track, speed_limits=held_until_rear(tr.track.speed_limits, length)))
     man = dataclasses.replace(tr.manoeuvre, pid=True, profile=prof, name="timetable")
-    sim = dataclasses.replace(tr.simulation, duration=T + extra, step=prob.step, output_step=max(prob.step, 0.05))
+    sim = dataclasses.replace(tr.simulation, duration=T + extra, step=prob.step, output_step=max(prob.step, 0.05),
+                              outputs=("x", "v", "u"))   # what the plan reads, whatever the file records
     return Simulator(dataclasses.replace(tr, manoeuvre=man, simulation=sim, tables=table_capacity(tr.track, man)),
                      prob.catalogue).run()
 

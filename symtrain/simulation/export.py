@@ -211,8 +211,8 @@ target_link_libraries(replay symtrain m)
 def _replay(train, catalogue):
     """The manoeuvre as the simulator's driver commands it, one command per step."""
     import dataclasses
-    tr = dataclasses.replace(train, simulation=dataclasses.replace(train.simulation,
-                                                                   output_step=train.simulation.step))
+    tr = dataclasses.replace(train, simulation=dataclasses.replace(train.simulation, output_step=train.simulation.step,
+                                                                   outputs=("u",)))   # whatever the file records
     res = Simulator(tr, catalogue).run()
     return res
 

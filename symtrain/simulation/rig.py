@@ -38,6 +38,8 @@ MAX_RIG_CYCLES = 100_000      # cycles of one prescribed history
 MAX_RIG_DEFLECTION = 1.0      # [m] |amplitude|, |start|: far beyond any coupler's travel
 MAX_RIG_RATE = 100.0          # [m/s] deflection rate (impacts are below 10 m/s)
 MAX_RIG_FREQUENCY = 1e3       # [Hz]
+MAX_IMPACT_SPEED = 10.0       # [m/s] 36 km/h: shunting impacts are below 15 km/h
+RIG_MASS_RANGE = (1e3, 1e6)   # [kg] 1 t .. 1000 t: a striking or struck wagon (or a rake)
 MAX_LOOP_BYTES = 256 * 2 ** 20  # a measured loop file (CSV text)
 CHUNK = 50_000                # rig steps per call of the compiled loop: Ctrl-C is seen between calls
 RK4 = schemes.get("rk4")      # the coupler states and the impact's relative motion
@@ -146,12 +148,15 @@ def _coupler(entry):
     return cls, np.asarray(cls.pack(dict(entry.params)), dtype=float)
 
 
-def run_chunks(step: ca.Function, x0, n: int, per_step=(), fixed=()) -> np.ndarray:
+def run_chunks(step: ca.Function, x0, n: int, per_step=(), fixed=(), loops: dict | None = None) -> np.ndarray:
     """``step(x, *columns, *fixed) -> x_next`` accumulated over ``n`` steps (the columns of
     each ``per_step`` array (rows, n) one per step), in calls of :data:`CHUNK` steps: the
-    states after every step, (rows of x, n).  Ctrl-C stops it between two calls."""
+    states after every step, (rows of x, n).  Ctrl-C stops it between two calls.  ``loops``
+    keeps the accumulated Functions (by length) for the next call with the same ``step``
+    (building one takes longer than running it)."""
     from symtrain.codegen.entry import interruptible
-    loops, out, x = {}, [], np.asarray(x0, dtype=float)
+    loops = {} if loops is None else loops
+    out, x = [], np.asarray(x0, dtype=float)
     with interruptible() as interrupted:
         for a in range(0, n, CHUNK):
             k = min(CHUNK, n - a)
@@ -183,9 +188,18 @@ def _step_function(cls, law: Law) -> ca.Function:
     return ca.Function("rig_step", [X, d0, dd, h, p], [ca.vertcat(s1, F1)])
 
 
-def _drive_function(cls, law: Law, n: int) -> ca.Function:
-    """:func:`_step_function` mapaccum'd over ``n`` steps (the fit differentiates it whole)."""
-    return _step_function(cls, law).mapaccum("rig", n)
+def _tangent_step(cls, law: Law, k: int) -> ca.Function:
+    """:func:`_step_function` with the forward tangents of its states and force along ``k``
+    directions of the runtime vector: ``(Z, d0, dd, h, p, dP) -> Z_next`` with
+    ``Z = [X; vec(dX/ds)]`` and ``dP`` the directions (nP x k, flattened by column)."""
+    step = _step_function(cls, law)
+    n1, nP = len(cls.STATES) + 1, len(cls.RUNTIME)
+    Z, d0, dd, h = ca.SX.sym("Z", n1 * (1 + k)), ca.SX.sym("d0"), ca.SX.sym("dd"), ca.SX.sym("h")
+    p, dP = ca.SX.sym("p", nP), ca.SX.sym("dP", nP * k)
+    X, dX = Z[:n1], ca.reshape(Z[n1:], n1, k)
+    Xn = step(X, d0, dd, h, p)
+    dXn = ca.jacobian(Xn, X) @ dX + ca.jacobian(Xn, p) @ ca.reshape(dP, nP, k)
+    return ca.Function("rig_tangent", [Z, d0, dd, h, p, dP], [ca.vertcat(Xn, ca.vec(dXn))])
 
 
 def drive(entry, history, step: float = 1e-3, exact: bool = True) -> RigResult:
@@ -300,10 +314,16 @@ def impact(entry, mass: float, speed: float, other_mass: float | None = None, st
            duration: float = 2.0, exact: bool = True) -> ImpactResult:
     """A wagon of ``mass`` [kg] at ``speed`` [m/s] strikes a wall (``other_mass=None``) or a
     free wagon at rest through coupler type ``entry``; buffers touching at t = 0."""
-    if not (mass > 0 and speed > 0 and (other_mass is None or other_mass > 0)):
-        raise ValueError("impact: masses and speed must be positive")
+    lo, hi = RIG_MASS_RANGE
+    for flag, m in (("--mass", mass), ("--other-mass", other_mass)):
+        if m is not None and not (np.isfinite(m) and lo <= m <= hi):
+            raise ValueError(f"{flag} {m / 1e3:g} t: expected a wagon's mass from {lo / 1e3:g} t to {hi / 1e3:g} t")
+    if not (np.isfinite(speed) and 0 < speed <= MAX_IMPACT_SPEED):
+        raise ValueError(f"--speed {speed * 3.6:g} km/h: expected an approach speed > 0, at most "
+                         f"{MAX_IMPACT_SPEED * 3.6:g} km/h")
     if not (0 < step <= 1e-2) or not (0 < duration <= 600):
-        raise ValueError("impact: step in (0, 10 ms], duration in (0, 600 s]")
+        raise ValueError(f"impact: --step {step * 1e3:g} ms, --duration {duration:g} s: expected a step in "
+                         "(0, 10 ms] and a duration in (0, 600 s]")
     n = int(np.ceil(duration / step))
     if n > MAX_RIG_STEPS:
         raise ValueError(f"{n} steps; at most {MAX_RIG_STEPS}")
@@ -456,44 +476,48 @@ def fit(entry, t, delta, F_meas, names=None, exact: bool = False) -> FitResult:
     h = np.diff(t)
     dd = np.diff(delta) / h
     law = _law(exact)
-    run = _drive_function(cls, law, n)
-    ns = len(cls.STATES)
+    ns, k = len(cls.STATES), len(names)
+    step, tangent = _step_function(cls, law), _tangent_step(cls, law, k)
+    loops, tangent_loops = {}, {}
+    columns = (delta[:-1][None, :], dd[None, :], h[None, :])
     base = dict(entry.params)
     x0 = np.array([float(base[k]) for k in names])
     scale = np.where(np.abs(x0) > 0, np.abs(x0), 1.0)
-    P = ca.MX.sym("p", len(cls.RUNTIME))
-    S0 = ca.MX.sym("s0", ns + 1)
-    out = run(S0, ca.DM(delta[:-1]).T, ca.DM(dd).T, ca.DM(h).T, P)
-    Fm = out[ns, :].T
-    model = ca.Function("rig_fit", [S0, P], [Fm, ca.jacobian(Fm, P)])
 
     def phys(x):
         return {**base, **{k: float(v) for k, v in zip(names, x * scale)}}
 
-    def evaluate(x):
+    def packed(x):
+        """The runtime vector and the initial states (with the rig's force slot) at ``x``."""
         ph = phys(x)
-        p = np.asarray(cls.pack(ph), dtype=float)
-        s0 = np.concatenate([np.asarray(cls.initial_states(ph, float(delta[0])), dtype=float), [0.0]])
-        F, J = model(s0, p)
-        return ph, p, np.array(F).ravel(), np.array(J)
+        return (np.asarray(cls.pack(ph), dtype=float),
+                np.concatenate([np.asarray(cls.initial_states(ph, float(delta[0])), dtype=float), [0.0]]))
     count = [0]
 
     def residual(x):
         count[0] += 1
-        return (evaluate(x)[2] - F_meas[1:]) / peak
+        p, s0 = packed(x)
+        return (run_chunks(step, s0, n, columns, (p,), loops)[ns] - F_meas[1:]) / peak
 
     def jacobian(x):
-        ph, p, _, J = evaluate(x)
-        cols = []
-        for j in range(len(names)):         # d runtime / d (scaled) parameter, by the packing code
+        # the packing's (and the initial states') derivative by central differences, the
+        # law's by forward tangents along those k directions only, in Ctrl-C-able chunks
+        p, s0 = packed(x)
+        dP, dS = np.zeros((len(p), k)), np.zeros((len(s0), k))
+        for j in range(k):
             e = 1e-6 * max(abs(x[j]), 1.0)
             xp, xm = x.copy(), x.copy()
             xp[j] += e
             xm[j] -= e
-            dp = (np.asarray(cls.pack(phys(xp)), dtype=float) - np.asarray(cls.pack(phys(xm)), dtype=float)) / (2 * e)
-            cols.append(J @ dp)
-        return np.column_stack(cols) / peak
-    peak = float(np.max(np.abs(F_meas))) or 1.0
+            (pp, sp), (pm, sm) = packed(xp), packed(xm)
+            dP[:, j], dS[:, j] = (pp - pm) / (2 * e), (sp - sm) / (2 * e)
+        z = run_chunks(tangent, np.concatenate([s0, dS.ravel(order="F")]), n, columns,
+                       (p, dP.ravel(order="F")), tangent_loops)
+        n1 = ns + 1
+        return np.column_stack([z[n1 * (1 + j) + ns] for j in range(k)]) / peak
+    peak = float(np.max(np.abs(F_meas)))
+    if not (peak > 0 and np.ptp(delta) > 0):
+        raise ValueError("the loop has no force or no deflection: nothing to fit")
     spec = {p.name: p for p in cls.PARAMS}
     lo_n = np.array([spec[k].minimum for k in names]) / scale
     hi_n = np.array([spec[k].maximum for k in names]) / scale
