@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import copy
 import io
+import math
 import os
 import re
 import signal
@@ -701,3 +702,109 @@ def judge(case: Case, sandbox: Path, timeout: float = 120.0, others: bool = Fals
         if bad:
             return "nonsense-ok", Outcome("ok", 0, last.stdout, last.stderr, f"printed {bad!r}", last.peak_mib)
     return last.kind, last
+
+
+# ---- the FMU driven with a fuzzed input sequence through fmpy (issue 23) -----------------
+
+def _fuzz_fmu_child(path: str, seed: int, steps: int, conn) -> None:
+    """In a forked child (a crash is seen as its exit status): instances of the FMU at
+    ``path`` stepped with random inputs, hostile ones among them; sends the counts back."""
+    import contextlib
+    import random
+
+    import fmpy
+    from fmpy.fmi2 import FMU2Slave
+    rng = random.Random(seed)
+    md = fmpy.read_model_description(path)
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    by = {c: [v.valueReference for v in md.modelVariables if v.causality == c] for c in ("input", "output", "parameter")}
+    h = float(md.defaultExperiment.stepSize) if md.defaultExperiment and md.defaultExperiment.stepSize else 0.01
+    unzipped = fmpy.extract(path)
+    log = io.StringIO()
+    stats = {"calls": 0, "ok": 0, "errors": 0, "errors_without_reason": 0, "nonfinite_after_ok": 0,
+             "instances": 0, "steps_ok": 0, "reasons": {}}
+
+    def hostile(x):
+        return rng.choice([float("nan"), float("inf"), -float("inf"), -1e30, 1e30, -x, 1e9 * x]) if rng.random() < 0.03 else x
+
+    def call(fn, *a):
+        stats["calls"] += 1
+        mark = log.tell()
+        try:
+            out = fn(*a)
+            stats["ok"] += 1
+            return True, out
+        except Exception:                 # fmpy raises on fmi2Error / fmi2Fatal
+            stats["errors"] += 1
+            said = [x for x in log.getvalue()[mark:].splitlines() if x.startswith(("[ERROR]", "[FATAL]"))]
+            if not said:
+                stats["errors_without_reason"] += 1
+            for x in said:
+                key = re.sub(r"[-+]?\d[\d.e+-]*", "#", x)[:90]
+                stats["reasons"][key] = stats["reasons"].get(key, 0) + 1
+            return False, None
+    try:
+        with contextlib.redirect_stdout(log):
+            k = 0
+            while k < steps:
+                f = FMU2Slave(guid=md.guid, unzipDirectory=unzipped, modelIdentifier=md.coSimulation.modelIdentifier,
+                              instanceName=f"fuzz{stats['instances']}")
+                stats["instances"] += 1
+                f.instantiate(loggingOn=True)
+                k += 1                           # an instance that fails at once counts as a step too
+                alive = call(lambda: f.setupExperiment(startTime=0.0))[0] and call(f.enterInitializationMode)[0]
+                if alive and by["parameter"] and rng.random() < 0.5:
+                    ps = rng.sample(by["parameter"], min(3, len(by["parameter"])))
+                    names = {v.valueReference: v.name for v in md.modelVariables}
+                    alive = call(f.setReal, ps, [hostile(rng.uniform(0.0, 3.0) if names[r] == "radio_delay"
+                                                         else rng.uniform(0.0, 6e4)) for r in ps])[0]
+                alive = alive and call(f.exitInitializationMode)[0]
+                t, brake = 0.0, 0.0
+                while alive and k < steps:
+                    ins = [r for r in by["input"] if rng.random() < 0.5]
+                    vals = []
+                    for r in ins:
+                        if r == vr.get("brake_reduction"):
+                            brake = min(max(brake + rng.uniform(-2e3, 2e3), 0.0), 1.5e5)   # changes every step
+                            vals.append(hostile(brake))
+                        elif r == vr.get("emergency"):
+                            vals.append(hostile(rng.choice([0.0, 0.0, 0.0, 1.0, 0.5])))
+                        elif md.modelVariables[[v.valueReference for v in md.modelVariables].index(r)].name.startswith("u."):
+                            vals.append(hostile(rng.uniform(-1.2, 1.2)))
+                        else:
+                            vals.append(hostile(rng.uniform(-5e4, 5e4)))
+                    if ins and not call(f.setReal, ins, vals)[0]:
+                        break
+                    dt = hostile(h) if rng.random() < 0.97 else rng.choice([0.0, -h, 3 * h])
+                    ok, _ = call(f.doStep, t, dt)
+                    k += 1
+                    if not ok:
+                        break
+                    t += dt
+                    stats["steps_ok"] += 1
+                    got, y = call(f.getReal, by["output"])
+                    if got and not all(map(math.isfinite, y)):
+                        stats["nonfinite_after_ok"] += 1
+                with contextlib.suppress(Exception):
+                    f.terminate()
+                f.freeInstance()
+    finally:
+        import shutil
+        shutil.rmtree(unzipped, ignore_errors=True)
+    conn.send(stats)
+    conn.close()
+
+
+def fuzz_fmu(path, seed: int = 0, steps: int = 3000, timeout: float = 300.0) -> dict:
+    """Drive the FMU at ``path`` with a fuzzed input sequence in a forked child: counts of
+    calls, OK, errors (and errors the log gave no reason for), finite outputs, and the
+    child's exit (``crash``: a signal, None when it ended cleanly)."""
+    import multiprocessing
+    ctx = multiprocessing.get_context("fork")
+    a, b = ctx.Pipe(duplex=False)
+    p = ctx.Process(target=_fuzz_fmu_child, args=(str(path), seed, steps, b))
+    p.start()
+    stats = a.recv() if a.poll(timeout) else {}
+    p.join(10)
+    stats["crash"] = None if p.exitcode == 0 else p.exitcode
+    return stats

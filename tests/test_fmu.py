@@ -137,3 +137,17 @@ def test_a_brake_input_beyond_the_event_table_and_a_nan_time_are_refused_with_a_
         shutil.rmtree(unzipped, ignore_errors=True)
     out = capsys.readouterr().out
     assert "event table" in out and "must be finite" in out, out[-500:]
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_a_fuzzed_input_sequence_never_crashes_and_every_refusal_says_why(fmu, seed):
+    """3000 steps of random inputs through fmpy (commands beyond [-1, 1], a brake reduction
+    changing every step, external forces, payloads and delays at initialisation; 3 % of the
+    values NaN, infinite, negated or 1e9 times larger; odd communication steps): the FMU
+    never crashes (the child's exit), every error comes with its reason in the log, every
+    output after an OK step is finite, and most steps run."""
+    import hostile
+    r = hostile.fuzz_fmu(fmu[2], seed=seed, steps=3000)
+    assert r["crash"] is None, r
+    assert r["errors_without_reason"] == 0 and r["nonfinite_after_ok"] == 0, r
+    assert r["errors"] > 0 and r["steps_ok"] > 1000, r          # hostile values met, and refused

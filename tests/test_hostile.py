@@ -26,6 +26,8 @@ from conftest import requires_cc
 
 REPRO = hostile.reproductions()
 SAMPLE = hostile.corpus(full=True)[len(REPRO)::23]
+# issue 23: a fixed sample of the newer commands' flag mutations and of the mutated files
+COMMANDS = hostile.command_cases()[::29] + hostile.file_cases()[::3]
 
 
 def _judge(case, tmp_path):
@@ -50,6 +52,15 @@ def test_reproductions_are_clean(case, tmp_path):
 @pytest.mark.parametrize("case", SAMPLE, ids=[c.label for c in SAMPLE])
 def test_mutation_sample_is_clean(case, tmp_path):
     _judge(case, tmp_path)
+
+
+@requires_cc
+@pytest.mark.parametrize("case", COMMANDS, ids=[c.label for c in COMMANDS])
+def test_command_sample_is_clean(case, tmp_path):
+    """No traceback, signal, hang, write outside, multi-line error or nonsense result (the
+    whole 568 cases: benchmarks/hostile_corpus.py --commands)."""
+    kind, o = hostile.judge(case, tmp_path, timeout=120)
+    assert kind in hostile.CLEAN, f"{case.label}: {kind}: {o.detail}\n{o.stderr[-2000:]}"
 
 
 def test_messages_name_the_field_and_the_unit(tmp_path):

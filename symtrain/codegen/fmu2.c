@@ -18,6 +18,13 @@
 #include <stdio.h>
 #include <string.h>
 
+/* model steps of one fmi2DoStep at most (a day at 10 ms): a longer communication step is
+ * refused with its reason instead of computing for hours (or overflowing the count) */
+#define FMU_MAX_SUBSTEPS 10000000LL
+/* inputs beyond these are refused with their reason (they would end the run as non-finite) */
+#define FMU_MAX_FORCE 1e8       /* [N] |F_ext| of a vehicle: 100 MN, ~3x the weight of a 3000 t train */
+#define FMU_MAX_PAYLOAD 1e6     /* [kg] a wagon's payload: 1000 t */
+
 #include "fmi2Functions.h"
 #include "symtrain_stepper.h"
 #include "symtrain_fmu.h"
@@ -154,7 +161,11 @@ FMI2_Export fmi2Status fmi2ExitInitializationMode(fmi2Component comp)
   /* P from the parameters by the generated packing function */
   casadi_real payload[SYMTRAIN_NV], Pb[SYMTRAIN_NP], P[SYMTRAIN_NP];
   for (int i = 0; i < SYMTRAIN_NV; ++i) {
-    if (!isfinite(c->payload[i]) || c->payload[i] < 0) return fail(c, "payload must be finite and >= 0");
+    if (!(c->payload[i] >= 0 && c->payload[i] <= FMU_MAX_PAYLOAD)) {
+      char msg[160];
+      snprintf(msg, sizeof msg, "payload of vehicle %d: %g kg; expected 0 to %g kg", i + 1, c->payload[i], FMU_MAX_PAYLOAD);
+      return fail(c, msg);
+    }
     payload[i] = (casadi_real)c->payload[i];
   }
   for (int i = 0; i < SYMTRAIN_NP; ++i) Pb[i] = (casadi_real)FMU_P0[i];
@@ -162,7 +173,11 @@ FMI2_Export fmi2Status fmi2ExitInitializationMode(fmi2Component comp)
   c->pres[FMU_PARAMS_OUT_P] = P;
   if (FMU_PARAMS(c->parg, c->pres, c->piw, c->pw, 0)) return fail(c, "parameter evaluation failed");
   for (int i = 0; i < SYMTRAIN_NP; ++i) c->P[i] = (double)P[i];
-  if (!(c->delay_s >= 0) || c->delay_s > FMU_H * SYMTRAIN_MAX_DELAY) return fail(c, "radio_delay out of range");
+  if (!(c->delay_s >= 0) || c->delay_s > FMU_H * SYMTRAIN_MAX_DELAY) {
+    char msg[160];
+    snprintf(msg, sizeof msg, "radio_delay %g s: expected 0 to %g s", c->delay_s, FMU_H * SYMTRAIN_MAX_DELAY);
+    return fail(c, msg);
+  }
   int64_t delay = (int64_t)floor(c->delay_s / FMU_H + 0.5);
   if (SYMTRAIN_INIT(&c->mem, FMU_S0, c->P, c->t_start, FMU_H, delay, FMU_HOLD) != ST_OK)
     return fail(c, "initialisation of the stepping library failed");
@@ -225,11 +240,28 @@ FMI2_Export fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference 
   for (size_t k = 0; k < n; ++k) {
     fmi2ValueReference v = vr[k];
     double x = value[k];
-    if (!isfinite(x)) return fail(c, "fmi2SetReal: not a finite value");
-    if (in_range(v, FMU_VR_U, SYMTRAIN_NL)) c->u[v - FMU_VR_U] = x;
-    else if (v == FMU_VR_BRAKE) c->brake = x;
+    char msg[256];
+    if (!isfinite(x)) {
+      snprintf(msg, sizeof msg, "fmi2SetReal: value reference %u: %g is not a finite value", (unsigned)v, x);
+      return fail(c, msg);
+    }
+    if (in_range(v, FMU_VR_U, SYMTRAIN_NL)) c->u[v - FMU_VR_U] = x;      /* clipped to [-1, 1] */
+    else if (v == FMU_VR_BRAKE) {
+      if (x < 0) {
+        snprintf(msg, sizeof msg, "fmi2SetReal: brake_reduction %g Pa: a reduction of the pipe pressure is >= 0", x);
+        return fail(c, msg);
+      }
+      c->brake = x;
+    }
     else if (v == FMU_VR_EMERGENCY) c->emergency = x;
-    else if (in_range(v, FMU_VR_FEXT, SYMTRAIN_NV)) c->F_ext[v - FMU_VR_FEXT] = x;
+    else if (in_range(v, FMU_VR_FEXT, SYMTRAIN_NV)) {
+      if (fabs(x) > FMU_MAX_FORCE) {
+        snprintf(msg, sizeof msg, "fmi2SetReal: F_ext of vehicle %u: %g N; at most %g N either way",
+                 (unsigned)(v - FMU_VR_FEXT + 1), x, FMU_MAX_FORCE);
+        return fail(c, msg);
+      }
+      c->F_ext[v - FMU_VR_FEXT] = x;
+    }
     else if (in_range(v, FMU_VR_PAYLOAD, SYMTRAIN_NV) && params_ok) c->payload[v - FMU_VR_PAYLOAD] = x;
     else if (v == FMU_VR_DELAY && params_ok) c->delay_s = x;
     else return fail(c, "fmi2SetReal: not an input, or a parameter after initialisation");
@@ -259,12 +291,24 @@ FMI2_Export fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real t, fmi2Real H, fm
   if (!c || c->phase != PH_STEP) return fail(c, "fmi2DoStep: not initialised");
   if (!isfinite(t) || !isfinite(H)) return fail(c, "fmi2DoStep: the time and the communication step must be finite");
   double n_real = H / FMU_H;
+  if (n_real > (double)FMU_MAX_SUBSTEPS) {
+    char msg[256];
+    snprintf(msg, sizeof msg, "fmi2DoStep: a communication step of %g s is more than %lld model steps of %g s; "
+             "step in shorter communication steps", (double)H, (long long)FMU_MAX_SUBSTEPS, (double)FMU_H);
+    return fail(c, msg);
+  }
   long long n = (long long)floor(n_real + 0.5);
   if (n < 1 || fabs(n_real - (double)n) > 1e-6) return fail(c, "fmi2DoStep: the communication step must be a multiple of the model step");
   if (fabs(t - SYMTRAIN_TIME(&c->mem)) > 1e-9 * (1.0 + fabs(t))) return fail(c, "fmi2DoStep: time does not match the FMU's");
   for (long long k = 0; k < n; ++k) {
     int st = SYMTRAIN_STEP(&c->mem);
-    if (st) { c->status = st; return fail(c, "the train simulation stopped (non-finite state or evaluation error)"); }
+    if (st) {
+      char msg[200];
+      c->status = st;
+      snprintf(msg, sizeof msg, "the train simulation stopped at t = %g s (status %d: %s)", SYMTRAIN_TIME(&c->mem), st,
+               st == ST_NONFINITE ? "a state became non-finite" : st == ST_EVAL ? "an evaluation failed" : "refused");
+      return fail(c, msg);
+    }
   }
   c->y_valid = 0;
   return fmi2OK;

@@ -374,7 +374,13 @@ def export_fmu(train, catalogue, out_dir) -> Path:
                   for k, v in enumerate(train.vehicles) if not v.is_loco]
     variables.append(Variable("radio_delay", vr_delay, "parameter", "s", radio, "radio delay of the remote locomotives"))
     ident = "symtrain_" + slug(train.name).replace("-", "_")
-    guid = "{" + key[:8] + "-" + key[8:12] + "-" + key[12:16] + "-" + key[16:20] + "-" + key[20:32] + "}"
+    # the FMU's identity (GUID, file name): what it is built from, the wrapper and its
+    # variables included (the kernel's key alone missed a change of fmu2.c)
+    import hashlib
+
+    from symtrain.codegen.fmu import FMU2
+    fkey = hashlib.sha256("\0".join([key, FMU2.read_text(), FMU_H, repr(variables)]).encode()).hexdigest()
+    guid = "{" + fkey[:8] + "-" + fkey[8:12] + "-" + fkey[12:16] + "-" + fkey[16:20] + "-" + fkey[20:32] + "}"
     prefix = prefix_of(key)
     generated = renamed(params, prefix + "params")   # the work sizes of the Function as generated
     pz = {f"FMU_PARAMS_{k}_SZ": getattr(generated, f"sz_{k.lower()}")() for k in ("ARG", "RES", "IW", "W")}
@@ -390,7 +396,7 @@ def export_fmu(train, catalogue, out_dir) -> Path:
                           payload=arr([v.payload for v in train.vehicles]))
     xml = model_description(train.name, ident, guid, variables, h, float(train.simulation.duration),
                             f"symtrain train kernel: {N} vehicles, {nL} locomotives")
-    return build_fmu(bundle, Path(out_dir) / f"{slug(train.name)}_{key[:8]}.fmu", ident, xml, header, opts)
+    return build_fmu(bundle, Path(out_dir) / f"{slug(train.name)}_{fkey[:8]}.fmu", ident, xml, header, opts)
 
 
 __all__ = ["export", "export_library", "export_fmu", "slug"]
