@@ -21,9 +21,9 @@ from pathlib import Path
 # (name, argv, seconds before Ctrl-C)
 CASES = (
     ("rig cycle (16 M steps)", ["rig", "--coupler", "uic_screw", "--cycles", "1000", "--rate", "10 mm/s"], 4.0),
-    ("rig fit (20 k samples)", ["rig", "--coupler", "uic_screw", "--fit", "loop.csv"], 4.0),
+    ("rig fit (80 k samples)", ["rig", "--coupler", "uic_screw", "--fit", "loop.csv"], 4.0),
     ("drive horizon (reference train)", ["drive"], 10.0),
-    ("drive route (reference train, 5 km)", ["drive", "--distance", "5 km", "--arrival", "420 s"], 10.0),
+    ("drive route (reference train, 5 km)", ["drive", "--distance", "5 km", "--arrival", "600 s"], 10.0),
     ("sensitivity (reference train)", ["sensitivity"], 8.0),
     ("optimise (reference train)", ["optimise", "--iterations", "100", "--out", "best.yaml"], 8.0),
     ("export fmu (reference train)", ["export", "--target", "fmu", "--out", "gen"], 3.0),
@@ -31,8 +31,8 @@ CASES = (
 
 
 def _loop(folder: Path) -> None:
-    """A 20 000-sample measured loop: the catalogue screw coupling's own rig history."""
-    subprocess.run([sys.executable, "-m", "symtrain.cli", "rig", "--coupler", "uic_screw", "--out", "src"],
+    """An 80 000-sample measured loop: the catalogue screw coupling's own rig history (4 cycles)."""
+    subprocess.run([sys.executable, "-m", "symtrain.cli", "rig", "--coupler", "uic_screw", "--cycles", "4", "--out", "src"],
                    cwd=folder, check=True, capture_output=True)
     (folder / "loop.csv").write_bytes((folder / "src" / "history.csv").read_bytes())
 

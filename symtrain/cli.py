@@ -940,31 +940,56 @@ def main(argv=None) -> int:
         p.add_argument("--json", action="store_true", help="print the report as JSON")
     args = ap.parse_args(argv)
     warnings.showwarning = _one_line_warning
-    from symtrain.codegen.cache import BuildError
+    import signal
+
+    from symtrain.codegen.entry import INTERRUPTED, record_and_raise
+    INTERRUPTED.clear()
+    before = signal.getsignal(signal.SIGINT)
+    if before is signal.default_int_handler:
+        signal.signal(signal.SIGINT, record_and_raise)      # Ctrl-C as ever, and remembered
     try:
-        return args.fn(args)
+        code = args.fn(args)
+    except Exception as err:                 # not SystemExit
+        return _failed(err, INTERRUPTED.is_set())
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return Exit.INTERRUPTED
-    except BrokenPipeError:
+    finally:
+        if before is signal.default_int_handler:
+            signal.signal(signal.SIGINT, before)
+    if INTERRUPTED.is_set():                  # a layer below swallowed it and finished the work
+        print("interrupted (the results were complete and are kept)", file=sys.stderr)
+        return Exit.INTERRUPTED
+    return code
+
+
+def _failed(err: Exception, interrupted: bool) -> int:
+    """The exit code and the one line for a command's failure ``err``; an unknown kind is
+    re-raised (a bug: its traceback is wanted)."""
+    from symtrain.codegen.cache import BuildError
+    if interrupted:                           # what a Ctrl-C became on its way up
+        print("interrupted", file=sys.stderr)
+        return Exit.INTERRUPTED
+    if isinstance(err, BrokenPipeError):
         # the reader went away (``symtrain run | head -1``): nothing more to say to it
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
         return Exit.DONE
-    except (InputError, NotOurs, Refused) as err:
+    if isinstance(err, (InputError, NotOurs, Refused)):
         print(f"error: {_printable(err)}", file=sys.stderr)
         return Exit.INPUT
-    except SimulationError as err:
+    if isinstance(err, SimulationError):
         print(f"error: {_printable(err)}", file=sys.stderr)
         return Exit.STOPPED
-    except OSError as err:
+    if isinstance(err, OSError):
         # the output folders are written atomically: a failure leaves nothing half-written
         print(f"error: {_system_reason(err)}", file=sys.stderr)
         return Exit.SYSTEM
-    except BuildError as err:
-        print(f"error: the C build failed: {_printable(str(err).strip().splitlines()[-1] if str(err).strip() else err)}",
-              file=sys.stderr)
+    if isinstance(err, BuildError):
+        last = str(err).strip().splitlines()[-1] if str(err).strip() else repr(err)
+        print(f"error: the C build failed: {_printable(last)}", file=sys.stderr)
         return Exit.SYSTEM
+    raise err
 
 
 def _system_reason(err: OSError) -> str:

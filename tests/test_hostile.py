@@ -486,3 +486,33 @@ def test_a_read_only_output_is_refused_before_the_work(tmp_path):
             assert p.stdout == ""                      # refused before the optimisation or the solve reported
     finally:
         subprocess.run(["umount", str(ro)], capture_output=True)
+
+
+def test_whatever_a_ctrl_c_becomes_on_its_way_up_ends_in_130(monkeypatch, tmp_path, capsys):
+    """CasADi turns a Ctrl-C during code generation into RuntimeError('KeyboardInterrupt'),
+    a compiler killed with the process group into a failed build, the C loop into an
+    INTERRUPTED stop: each was a traceback or exit 1/3; the command line maps them to 130."""
+    import symtrain.cli as cli
+    from symtrain.codegen.cache import BuildError
+    from symtrain.core.errors import SimulationError
+
+    for err in (RuntimeError("KeyboardInterrupt"), BuildError("cc: killed"), SimulationError("INTERRUPTED (status 8)")):
+        def fake(args, err=err):
+            from symtrain.codegen.entry import INTERRUPTED
+            INTERRUPTED.set()                      # what symtrain's handlers record
+            raise err
+        monkeypatch.setattr(cli, "cmd_check", fake)
+        assert cli.main(["check", "x.yaml"]) == 130
+        assert capsys.readouterr().err.strip() == "interrupted"
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler      # restored
+
+
+def test_an_interrupted_write_leaves_no_folder_it_made(tmp_path):
+    """The output's parent folders made for a write are removed again when the write fails
+    (bench_ctrl_c: an interrupted FMU export left its empty 'gen/')."""
+    from symtrain.core.files import replaced_folder
+    (tmp_path / "keep").mkdir()
+    with pytest.raises(KeyboardInterrupt):
+        with replaced_folder(tmp_path / "keep" / "a" / "b" / "out"):
+            raise KeyboardInterrupt
+    assert [p.name for p in tmp_path.iterdir()] == ["keep"] and list((tmp_path / "keep").iterdir()) == []

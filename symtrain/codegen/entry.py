@@ -242,19 +242,49 @@ class ShotArgs(ctypes.Structure):
     _fields_ = [(f.name, _CTYPES[f.kind]) for f in SHOT_ARGS]
 
 
+# Set by every SIGINT handler of symtrain's: the command line maps whatever a Ctrl-C became
+# on its way up (a KeyboardInterrupt, CasADi's RuntimeError, a compiler killed with the
+# process group, a loop's INTERRUPTED status) to exit 130.
+INTERRUPTED = threading.Event()
+_OURS: set = set()
+
+
+def _ours(handler):
+    """``handler`` recorded as symtrain's (a nested block may replace it) and noting the
+    interrupt in :data:`INTERRUPTED` before it acts."""
+    def h(signum, frame):
+        INTERRUPTED.set()
+        return handler(signum, frame)
+    _OURS.add(h)
+    return h
+
+
+def record_and_raise(signum, frame):
+    """The command line's SIGINT handler: Python's default (KeyboardInterrupt), recorded."""
+    INTERRUPTED.set()
+    raise KeyboardInterrupt
+
+
+_OURS.add(record_and_raise)
+
+
 @contextlib.contextmanager
 def _sigint(handler):
-    """``handler`` for SIGINT while the block runs; only in the main thread and only over
-    Python's own default handler (a caller's handler, e.g. a study's, is left alone)."""
+    """``handler`` for SIGINT while the block runs, then the one before again; only in the
+    main thread and only over Python's default handler or one of symtrain's (a caller's
+    handler, e.g. a study's, is left alone)."""
+    before = signal.getsignal(signal.SIGINT)
     swap = (threading.current_thread() is threading.main_thread()
-            and signal.getsignal(signal.SIGINT) is signal.default_int_handler)
+            and (before is signal.default_int_handler or before in _OURS))
+    h = _ours(handler) if swap else None
     if swap:
-        signal.signal(signal.SIGINT, handler)
+        signal.signal(signal.SIGINT, h)
     try:
         yield
     finally:
         if swap:
-            signal.signal(signal.SIGINT, signal.default_int_handler)
+            signal.signal(signal.SIGINT, before)
+            _OURS.discard(h)
 
 
 @contextlib.contextmanager
@@ -285,6 +315,41 @@ def remembered_interrupt():
         yield lambda: bool(hit)
     if hit:
         raise KeyboardInterrupt
+
+
+@contextlib.contextmanager
+def without_interrupt_report():
+    """While the block runs, the process's standard error passes through a pipe that drops
+    CasADi's own report of a Ctrl-C it caught in a solver (a ``WARNING("KeyboardInterrupt
+    Exception")`` line): the command line says "interrupted" once.  Every other line goes
+    on at once, unchanged."""
+    import os
+    import sys
+    try:
+        fd = sys.stderr.fileno()
+    except (AttributeError, OSError, ValueError):      # no real file behind sys.stderr
+        yield
+        return
+    sys.stderr.flush()
+    saved = os.dup(fd)
+    r, w = os.pipe()
+    os.dup2(w, fd)
+    os.close(w)
+
+    def forward():
+        with os.fdopen(r, "rb") as src:
+            for line in src:
+                if b"KeyboardInterrupt" not in line:
+                    os.write(saved, line)
+    t = threading.Thread(target=forward, daemon=True)
+    t.start()
+    try:
+        yield
+    finally:
+        sys.stderr.flush()
+        os.dup2(saved, fd)          # the pipe's last writer closed: the thread reads to its end
+        t.join(5.0)
+        os.close(saved)
 
 
 def stop_on_interrupt(interrupted):
@@ -348,7 +413,8 @@ def fill(values: dict, cls=RunArgs, fields: tuple[Field, ...] = RUN_ARGS):
 
 
 __all__ = ["Status", "PROGRESS", "RUN_ARGS", "RunArgs", "ADJ_ARGS", "AdjArgs", "TAN_ARGS", "TanArgs", "SHOT_ARGS", "ShotArgs",
-           "fill", "struct_entry", "interruptible", "remembered_interrupt",
+           "fill", "struct_entry", "interruptible", "remembered_interrupt", "without_interrupt_report",
+           "INTERRUPTED", "record_and_raise",
            "stop_on_interrupt", "call", "PROGRESS_FIELDS",
            "c_struct", "c_status", "c_tick", "c_dense", "STRUCT", "ADJ_STRUCT", "TAN_STRUCT", "SHOT_STRUCT", "INFO_SIZE", "EXT_COLUMNS", "PEAKS",
            "BOUND_SIZE"]

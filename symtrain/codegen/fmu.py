@@ -103,10 +103,9 @@ def build_fmu(bundle: Bundle, path: Path, identifier: str, description_xml: str,
     headers = fmi_headers()
     key = bundle.key(options)
     files = {**bundle.files(prefix_of(key)), "fmu2.c": FMU2.read_text(), "symtrain_fmu.h": data_header}
-    from symtrain.core.files import ARCHIVE_MARKER, check_replaceable_archive
+    from symtrain.core.files import ARCHIVE_MARKER, check_replaceable_archive, parent_made
     path = check_replaceable_archive(path)          # a user's file of that name is never replaced
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(prefix=".fmu-", dir=path.parent) as tmp:
+    with parent_made(path), tempfile.TemporaryDirectory(prefix=".fmu-", dir=path.parent) as tmp:
         tmp = Path(tmp)
         src, bindir = tmp / "sources", tmp / "binaries" / "linux64"
         src.mkdir()

@@ -115,20 +115,35 @@ def check_replaceable_archive(path) -> Path:
     return path
 
 
+@contextmanager
+def parent_made(path: Path):
+    """``path``'s missing parent folders made for the block; if the block fails, the ones
+    made here are removed again where still empty (an interrupted run leaves no trace)."""
+    missing = [q for q in reversed(path.parents) if not q.exists()]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        yield
+    except BaseException:
+        for q in reversed(missing):
+            with contextlib.suppress(OSError):
+                q.rmdir()                       # only an empty folder goes
+        raise
+
+
 def write_replaced_file(path, text: str) -> Path:
     """Write ``text`` to ``path`` as a whole (a temporary file beside it, then one rename),
     :data:`FILE_MARKER` first; a file symtrain did not write is refused (:class:`NotOurs`)."""
     path = check_replaceable_file(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.tmp-", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(FILE_MARKER + "\n" + text)
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
+    with parent_made(path):
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.tmp-", dir=path.parent)
+        try:
+            with os.fdopen(fd, "w") as fh:
+                fh.write(FILE_MARKER + "\n" + text)
+            os.replace(tmp, path)
+        except BaseException:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+            raise
     return path
 
 
@@ -139,23 +154,23 @@ def replaced_folder(folder):
     removed).  On failure the temporary folder is removed and ``folder`` is untouched.
     An existing ``folder`` without symtrain's marker (or a file) raises :class:`NotOurs`."""
     folder = check_replaceable(folder)
-    folder.parent.mkdir(parents=True, exist_ok=True)
-    _sweep_leftovers(folder)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.tmp-{os.getpid()}-", dir=folder.parent))
-    try:
-        yield tmp
-        (tmp / MARKER).write_text("written by symtrain; replaced by its next run\n")
-        with _locked(folder.parent):          # writers of one folder swap in turn (the last one wins)
-            check_replaceable(folder)
-            if folder.exists():
-                old = Path(tempfile.mkdtemp(prefix=f".{folder.name}.old-{os.getpid()}-", dir=folder.parent))
-                os.replace(folder, old / "previous")
-                os.replace(tmp, folder)
-                shutil.rmtree(old, ignore_errors=True)
-            else:
-                os.replace(tmp, folder)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+    with parent_made(folder):
+        _sweep_leftovers(folder)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.tmp-{os.getpid()}-", dir=folder.parent))
+        try:
+            yield tmp
+            (tmp / MARKER).write_text("written by symtrain; replaced by its next run\n")
+            with _locked(folder.parent):          # writers of one folder swap in turn (the last one wins)
+                check_replaceable(folder)
+                if folder.exists():
+                    old = Path(tempfile.mkdtemp(prefix=f".{folder.name}.old-{os.getpid()}-", dir=folder.parent))
+                    os.replace(folder, old / "previous")
+                    os.replace(tmp, folder)
+                    shutil.rmtree(old, ignore_errors=True)
+                else:
+                    os.replace(tmp, folder)
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
 
 
 @contextmanager

@@ -27,3 +27,15 @@ def die_with_parent(sig: int = signal.SIGKILL) -> None:
         return
     if os.getppid() == 1:      # the parent died before the request took effect
         os.kill(os.getpid(), sig)
+
+
+def _quiet_exit(signum, frame):
+    os._exit(128 + signum)
+
+
+def quiet_worker() -> None:
+    """A pool worker's initialiser: it dies with its parent, and a Ctrl-C (which a terminal
+    sends to the whole process group) ends it without a traceback of its own: the parent
+    says "interrupted" once."""
+    die_with_parent()
+    signal.signal(signal.SIGINT, _quiet_exit)

@@ -554,7 +554,9 @@ def single_shooting(prob: DrivingProblem, ipopt: dict | None = None, guess=None)
         U0 = _constant_guess(horizon, nG, N)
     setup = time.perf_counter() - t_setup
     t0 = time.perf_counter()
-    r = solver(x0=np.ravel(U0, order="F"), lbx=-1, ubx=1, lbg=lbg, ubg=ubg)
+    from symtrain.codegen.entry import without_interrupt_report
+    with without_interrupt_report():
+        r = solver(x0=np.ravel(U0, order="F"), lbx=-1, ubx=1, lbg=lbg, ubg=ubg)
     if horizon.interrupted:
         raise KeyboardInterrupt
     wall = time.perf_counter() - t0

@@ -361,7 +361,9 @@ def speed_excess(track, x_lead, v_lead, off) -> float:
     max (v - v_lim) / v_lim (<= 0: kept), vehicle ``j`` at ``x_lead - off[j]`` [m]: a
     restriction holds while any vehicle is in it, also one shorter than the train."""
     lim = np.min(line_speed(track, np.subtract.outer(np.asarray(x_lead), np.asarray(off))), axis=1)
-    return float(np.max((np.asarray(v_lead) - lim) / lim))
+    v = np.asarray(v_lead, dtype=float)
+    ratio = np.divide(v - lim, lim, out=np.full_like(v, -1.0), where=np.isfinite(lim) & (lim > 0))   # no limit: kept
+    return float(np.max(ratio))
 
 
 def _ks(x, rho):
@@ -1072,8 +1074,8 @@ def quasi_static(prob: RouteProblem, log=None) -> RouteSolution:
     """The plan of ``prob`` (module docstring; with stops leg by leg, :func:`_timetable`).
     Ctrl-C ends it in KeyboardInterrupt, also when it comes during an IPOPT solve (which
     CasADi would turn into a failed round and go on)."""
-    from symtrain.codegen.entry import remembered_interrupt
-    with remembered_interrupt() as interrupted:
+    from symtrain.codegen.entry import remembered_interrupt, without_interrupt_report
+    with without_interrupt_report(), remembered_interrupt() as interrupted:
         return _timetable(prob, log, interrupted) if prob.stops else _plan(prob, log, interrupted)
 
 

@@ -283,7 +283,9 @@ class Composition:
         workers = workers or os.cpu_count() or 1
         memo: dict = {}          # order -> fitness (of a dropped candidate: a lower bound)
         forces: dict = {}        # order -> (max tension, max compression) [N], complete or not
-        with (ProcessPoolExecutor(max_workers=workers) if workers > 1 else contextlib.nullcontext(_Serial())) as pool:
+        from symtrain.core.process import quiet_worker
+        with (ProcessPoolExecutor(max_workers=workers, initializer=quiet_worker) if workers > 1
+              else contextlib.nullcontext(_Serial())) as pool:
             base = tuple(range(self.n))
             parts = _per_manoeuvre(self.job(base))
             ltf0, lcf0 = max(p[0] for p in parts), max(p[1] for p in parts)
