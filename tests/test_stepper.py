@@ -151,15 +151,19 @@ def test_exported_library_replay_is_sanitizer_clean_and_allocation_free(tmp_path
     subprocess.run(["make", "-s", "replay"], cwd=folder, check=True, capture_output=True, timeout=600)
 
 
-def test_play_equals_the_host_driven_steps():
+def test_play_equals_the_host_driven_steps(monkeypatch):
     """``play`` (the loop in C) gives exactly what set_command / get_outputs / step called
-    from the host give, radio delay included; a bad output index is refused."""
+    from the host give, radio delay included, also across its calls of PLAY_CHUNK steps
+    (here 3 of them); a bad output index is refused."""
+    import symtrain.codegen.stepper as stepper
     tr, cat = reference(duration="3 s")
     model = model_for(tr.structure())
     S0, P = pack(model, tr, cat)
     h = tr.simulation.step
     d = delay_steps(tr, h)
     n = 400
+    monkeypatch.setattr(stepper, "PLAY_CHUNK", 150)     # read at each call
+
     u = np.clip(np.sin(np.linspace(0, 6, n + 1))[:, None] * np.linspace(0.5, 1.0, model.nL)[None, :], -1, 1)
     idx = np.arange(model.outputs.size)
     a, b = Stepper(stepper_of(model)), Stepper(stepper_of(model))

@@ -33,6 +33,9 @@ API = ("mem_size", "init", "set_command", "set_brake", "set_forces", "step", "ge
 MAX_DELAY = 4096   # steps of radio delay the ring buffer holds (20 s at 5 ms)
 
 
+PLAY_CHUNK = 4096     # steps of one playback call (a few ms on the reference train): Ctrl-C between calls
+
+
 @dataclass(frozen=True, eq=False)
 class StepperSpec:
     """What the stepping library needs of a model.
@@ -182,17 +185,23 @@ class Stepper:
     def play(self, u, idx) -> np.ndarray:
         """Open-loop playback in C: ``u`` (rows k = 0..n, one command per locomotive) is
         set before row k's outputs ``idx`` are recorded and (but the last) a step made;
-        returns the (n + 1, len(idx)) records.  Raises on a failing step, saying where."""
+        returns the (n + 1, len(idx)) records.  Raises on a failing step, saying where.
+        Played in calls of :data:`PLAY_CHUNK` steps (each call's first row is the last
+        one's end again), so that Python sees a Ctrl-C between two of them."""
         nL = max(self.sizes["NL"], 1)
         u = np.ascontiguousarray(np.asarray(u, dtype=float).reshape(-1, nL))
         idx = np.ascontiguousarray(idx, dtype=np.int64)
         Y = np.zeros((u.shape[0], idx.size))
         done = ctypes.c_int64(0)
-        st = Status(self._f["play"](self._mem, u.shape[0] - 1, self._ptr(u), idx.size,
-                                    idx.ctypes.data_as(ctypes.POINTER(ctypes.c_int64)), self._ptr(Y),
-                                    ctypes.byref(done)))
-        if st is not Status.OK:
-            raise RuntimeError(f"stepping library: play returned {st.name} at row {done.value} of {u.shape[0]}")
+        n = u.shape[0] - 1
+        for a in range(0, max(n, 1), PLAY_CHUNK):
+            b = min(a + PLAY_CHUNK, n)
+            st = Status(self._f["play"](self._mem, b - a, self._ptr(u[a:b + 1]), idx.size,
+                                        idx.ctypes.data_as(ctypes.POINTER(ctypes.c_int64)), self._ptr(Y[a:b + 1]),
+                                        ctypes.byref(done)))
+            if st is not Status.OK:
+                raise RuntimeError(f"stepping library: play returned {st.name} at row {a + done.value} of "
+                                   f"{u.shape[0]}")
         return Y
 
     @property
