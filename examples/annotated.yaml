@@ -33,7 +33,7 @@ train:
   # instead of consist, 'generate' draws one by the paper's rule, e.g.
   # generate: {seed: 1, max_mass: 3200 t, max_length: 1500 m, head_locomotives: 2,
   #            rear_locomotives: 1, payload_min: 0 %, payload_max: 100 %}
-  coupler: uic_screw               # default for every interface: uic_screw | simple | dac | yours
+  coupler: uic_screw               # default for every interface: uic_screw | uic_static | uic_static_buffers | uic_elastomer_hook | dac | linear | yours
   couplers: {2: tight_screw, 3: dac}   # per-interface overrides (0 = between vehicles 0 and 1)
   brake_mode: G                    # default distributor setting, G or P
 

@@ -27,6 +27,7 @@ def test_arrays_by_name_and_extremes():
     s = res.summary()
     assert s["max_tension"]["force_kN"] == pytest.approx(res.max_tension.max() / 1e3)
     assert len(s["couplers"]) == 4 and s["real_time_factor"] > 0
+    assert "\n" not in repr(res) and len(repr(res)) < 300 and "5 vehicles" in repr(res)   # not every array
 
 
 def test_save_is_atomic_and_loads_back(tmp_path):

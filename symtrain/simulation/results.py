@@ -43,7 +43,7 @@ from symtrain.simulation import plots as _plots
 
 
 
-@dataclass
+@dataclass(repr=False)
 class Result:
     train_name: str
     vehicles: list
@@ -62,6 +62,12 @@ class Result:
     vehicle_position_m: np.ndarray = None    # (n,) centre of each vehicle behind the head [m]
     coupler_position_m: np.ndarray = None    # (n-1,) each coupling behind the head [m]
     locomotives: list = field(default_factory=list)
+
+    def __repr__(self) -> str:
+        """One line (the arrays are many megabytes of text): what, how long, which outputs."""
+        return (f"Result({self.train_name!r}: {len(self.vehicles)} vehicles, {self.sim_time:g} s in {self.steps} "
+                f"steps of {self.step:g} s, {len(self.t)} records of {', '.join(self.data)}"
+                f"{', stopped early' if self.stopped_early else ''})")
 
     @classmethod
     def from_run(cls, tr, model, out, h, kernel, P):
