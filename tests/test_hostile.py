@@ -516,3 +516,21 @@ def test_an_interrupted_write_leaves_no_folder_it_made(tmp_path):
         with replaced_folder(tmp_path / "keep" / "a" / "b" / "out"):
             raise KeyboardInterrupt
     assert [p.name for p in tmp_path.iterdir()] == ["keep"] and list((tmp_path / "keep").iterdir()) == []
+
+
+@requires_cc
+def test_a_study_on_a_disk_that_fills_up_keeps_its_rows_and_resumes(tmp_path):
+    """The study's figure cannot be written (every file over 4 kB fails, as on a full disk):
+    one line, exit 4, no temporary or half file left; the rows already written are kept
+    and the next run only finishes the summary (no run again)."""
+    (tmp_path / "study.yaml").write_bytes(hostile.dump(hostile.STUDY))
+    args = ["study", "study.yaml", "--workers", "1", "--no-progress", "--out", "st"]
+    assert _symtrain(args[:-1] + ["warm"], tmp_path).returncode == 0      # its kernels in the cache
+    p = _symtrain(args, tmp_path, limit_bytes=4096)
+    err = p.stderr.strip().splitlines()
+    assert p.returncode == 4 and len(err) == 1 and "file too large" in err[0], p.stderr
+    names = sorted(q.name for q in (tmp_path / "st").iterdir())
+    assert not any(n.startswith(".") and n != ".symtrain" for n in names), names
+    assert "fig8_box.png" not in names and len(list((tmp_path / "st" / "rows").glob("*.json"))) == 2
+    p = _symtrain(args, tmp_path)
+    assert p.returncode == 0 and "0 now, 2 already done" in p.stdout, p.stdout + p.stderr

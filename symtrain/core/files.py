@@ -130,6 +130,26 @@ def parent_made(path: Path):
         raise
 
 
+@contextmanager
+def atomic_file(path, mode: str = "w", **kw):
+    """A file handle whose content becomes ``path`` in one rename when the block succeeds;
+    on failure (a full disk, Ctrl-C) the temporary beside it is removed and ``path`` is as
+    it was (a reader never sees half a file)."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.tmp-", dir=path.parent)
+    try:
+        mask = os.umask(0)
+        os.umask(mask)
+        os.fchmod(fd, 0o666 & ~mask)          # as an open() would have made it, not mkstemp's 0600
+        with os.fdopen(fd, mode, **kw) as fh:
+            yield fh
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
 def write_replaced_file(path, text: str) -> Path:
     """Write ``text`` to ``path`` as a whole (a temporary file beside it, then one rename),
     :data:`FILE_MARKER` first; a file symtrain did not write is refused (:class:`NotOurs`)."""

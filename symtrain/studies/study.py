@@ -27,7 +27,6 @@ import json
 import os
 import signal
 import sys
-import tempfile
 import time
 import traceback
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -225,10 +224,9 @@ def run_one(task) -> dict:
 
 def write_json(folder: Path, name: str, data: dict) -> None:
     """``folder/name`` as JSON, atomically (a reader never sees half a file)."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{name}-", dir=folder)
-    with os.fdopen(fd, "w") as fh:
+    from symtrain.core.files import atomic_file
+    with atomic_file(folder / name) as fh:
         json.dump(data, fh, indent=1)
-    os.replace(tmp, folder / name)
 
 
 def _write_row(folder: Path, row: dict) -> None:
@@ -478,7 +476,7 @@ def run_study(spec: StudySpec, out, *, scheduler: str | None = None, workers: in
         write_table(out)
         if spec.compare and any(r["status"] == "ok" for r in rows):
             comparison = compare(out, *spec.compare)
-            (out / "comparison.json").write_text(json.dumps(comparison, indent=1))
+            write_json(out, "comparison.json", comparison)
             plot_comparison(out, *spec.compare)
     return StudyReport(out, len(tasks), len(todo), already, failed, compilations, wall, stale, retried)
 
@@ -506,13 +504,12 @@ def write_table(out) -> Path:
     """``results.csv``: one row per run, sorted by run id (atomic)."""
     out = Path(out)
     rows = read_rows(out)
-    fd, tmp = tempfile.mkstemp(prefix=".results-", dir=out)
-    with os.fdopen(fd, "w", newline="") as fh:
+    from symtrain.core.files import atomic_file
+    with atomic_file(out / "results.csv", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=ROW_FIELDS, extrasaction="ignore")
         w.writeheader()
         for r in rows:
             w.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in ROW_FIELDS})
-    os.replace(tmp, out / "results.csv")
     return out / "results.csv"
 
 
@@ -547,6 +544,7 @@ def compare(out, a: str, b: str) -> dict:
 
 def plot_comparison(out, a: str, b: str) -> None:
     """Fig. 7 (scatter of max LTF/LCF, a against b) and Fig. 8 (box plots of the differences)."""
+    from symtrain.core.files import atomic_file
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -570,7 +568,8 @@ def plot_comparison(out, a: str, b: str) -> None:
         ax.legend()
         ax.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(out / "fig7_scatter.png", dpi=110)
+    with atomic_file(out / "fig7_scatter.png", "wb") as fh:
+        fig.savefig(fh, dpi=110, format="png")
     plt.close(fig)
     fig, ax = plt.subplots(figsize=(2.2 * len(labels) + 2, 4.5))
     ax.boxplot(diffs)
@@ -579,5 +578,6 @@ def plot_comparison(out, a: str, b: str) -> None:
     ax.set_ylabel(f"({a} - {b}) / {b} [%]")
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(out / "fig8_box.png", dpi=110)
+    with atomic_file(out / "fig8_box.png", "wb") as fh:
+        fig.savefig(fh, dpi=110, format="png")
     plt.close(fig)
