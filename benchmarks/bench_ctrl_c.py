@@ -18,15 +18,15 @@ import tempfile
 import time
 from pathlib import Path
 
-# (name, argv, seconds before Ctrl-C)
+# (name, argv, seconds before Ctrl-C: each a run of its own)
 CASES = (
-    ("rig cycle (16 M steps)", ["rig", "--coupler", "uic_screw", "--cycles", "1000", "--rate", "10 mm/s"], 4.0),
-    ("rig fit (80 k samples)", ["rig", "--coupler", "uic_screw", "--fit", "loop.csv"], 4.0),
-    ("drive horizon (reference train)", ["drive"], 10.0),
-    ("drive route (reference train, 5 km)", ["drive", "--distance", "5 km", "--arrival", "600 s"], 10.0),
-    ("sensitivity (reference train)", ["sensitivity"], 8.0),
-    ("optimise (reference train)", ["optimise", "--iterations", "100", "--out", "best.yaml"], 8.0),
-    ("export fmu (reference train)", ["export", "--target", "fmu", "--out", "gen"], 3.0),
+    ("rig cycle (16 M steps)", ["rig", "--coupler", "uic_screw", "--cycles", "1000", "--rate", "10 mm/s"], (2, 4, 6)),
+    ("rig fit (80 k samples)", ["rig", "--coupler", "uic_screw", "--fit", "loop.csv"], (1, 2, 3)),
+    ("drive horizon (reference train)", ["drive"], (5, 10, 15)),
+    ("drive route (reference train, 5 km)", ["drive", "--distance", "5 km", "--arrival", "600 s"], (4, 6, 8, 12)),
+    ("sensitivity (reference train)", ["sensitivity"], (4, 8)),
+    ("optimise (reference train)", ["optimise", "--iterations", "100", "--out", "best.yaml"], (4, 8)),
+    ("export fmu (reference train)", ["export", "--target", "fmu", "--out", "gen"], (1, 3)),
 )
 
 
@@ -58,20 +58,22 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--only", nargs="*", help="substrings of the case names")
     args = ap.parse_args()
-    print(f"{'command':38s} {'after':>7s} {'exit':>5s}  left in the folder / says")
-    for name, argv, delay in CASES:
+    print(f"{'command':38s} {'signal':>6s} {'after':>7s} {'exit':>5s}  left in the folder / says")
+    for name, argv, delays in CASES:
         if args.only and not any(o in name for o in args.only):
             continue
-        with tempfile.TemporaryDirectory() as d:
-            folder = Path(d)
-            if "--fit" in argv:
-                _loop(folder)
-            before = {p.name for p in folder.iterdir()}
-            dt, code, says = measure(argv, delay, folder)
-            left = sorted(str(p.relative_to(folder)) for p in folder.rglob("*")
-                          if p.relative_to(folder).parts[0] not in before)
-            shown = "-" if dt is None else f"{dt:.2f} s"
-            print(f"{name:38s} {shown:>7s} {str(code):>5s}  {left[:4] or 'nothing'}; {says[:110]}", flush=True)
+        for delay in delays:
+            with tempfile.TemporaryDirectory() as d:
+                folder = Path(d)
+                if "--fit" in argv:
+                    _loop(folder)
+                before = {p.name for p in folder.iterdir()}
+                dt, code, says = measure(argv, delay, folder)
+                left = sorted(str(p.relative_to(folder)) for p in folder.rglob("*")
+                              if p.relative_to(folder).parts[0] not in before)
+                shown = "-" if dt is None else f"{dt:.2f} s"
+                print(f"{name:38s} {delay:5g}s {shown:>7s} {str(code):>5s}  {left[:2] or 'nothing'}; {says[:90]}",
+                      flush=True)
 
 
 if __name__ == "__main__":
