@@ -12,7 +12,7 @@ from pathlib import Path
 import enum
 
 from symtrain.core import limits
-from symtrain.core.errors import InputError, SimulationError
+from symtrain.core.errors import ComponentError, InputError, SimulationError
 from symtrain.core.files import NotOurs
 
 
@@ -940,6 +940,12 @@ def main(argv=None) -> int:
         p.add_argument("--json", action="store_true", help="print the report as JSON")
     args = ap.parse_args(argv)
     warnings.showwarning = _one_line_warning
+    from symtrain.components.base import load_plugins
+    try:
+        load_plugins()                 # installed packages' components (entry points), before any file is read
+    except ComponentError as err:
+        print(f"error: {_printable(err)}", file=sys.stderr)
+        return Exit.INPUT
     import signal
 
     from symtrain.codegen.entry import INTERRUPTED, record_and_raise
@@ -975,7 +981,7 @@ def _failed(err: Exception, interrupted: bool) -> int:
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
         return Exit.DONE
-    if isinstance(err, (InputError, NotOurs, Refused)):
+    if isinstance(err, (InputError, NotOurs, Refused, ComponentError)):
         print(f"error: {_printable(err)}", file=sys.stderr)
         return Exit.INPUT
     if isinstance(err, SimulationError):

@@ -1,6 +1,7 @@
 """The house rules: stage imports flow one way, kernel identity is what is compiled, a bad
 cache entry is rebuilt, and a new coupler kind is added from outside the package."""
 import ast
+import json
 import math
 import pathlib
 import shutil
@@ -264,3 +265,66 @@ def test_add_a_coupler_kind_from_outside(tmp_path, monkeypatch):
     assert res.ext[0, 1] == pytest.approx(0.5 * math.pi * math.sqrt(mu / k), abs=2e-3)
     # the coupler's force is its law at the recorded deflections
     assert np.allclose(res["F"][:, 0], k * res["delta"][:, 0], rtol=1e-9, atol=1e-3)
+
+
+_PLUGIN = '''
+import casadi as ca
+from symtrain.components.base import Coupler, Param, positive, register_coupler, vector
+
+
+@register_coupler
+class PluginSpring(Coupler):
+    """F = k delta (both ways, no play)."""
+    KIND = "plugin_spring"
+    PARAMS = (positive("stiffness", "stiffness", "k"),)
+    RUNTIME = ("k",)
+    STATES = ()
+
+    @classmethod
+    def pack(cls, phys):
+        return vector(cls.RUNTIME, {"k": phys["stiffness"]})
+
+    @classmethod
+    def function(cls, law):
+        d, dd, s, p = ca.SX.sym("delta"), ca.SX.sym("ddelta"), ca.SX.sym("s", 0), ca.SX.sym("p", 1)
+        return ca.Function(cls.KIND, [d, dd, s, p], [p[0] * d, ca.SX(0, 1)], ["delta", "ddelta", "s", "p"],
+                           [OUT, "s_dot"])
+'''
+
+
+@requires_cc
+@pytest.mark.parametrize("out_name", ["F", "force"])
+def test_a_plugins_coupler_reaches_the_command_line(out_name, tmp_path):
+    """An installed package's entry point (group symtrain.plugins) registers a coupler kind:
+    `symtrain check` and `run` accept a train file using it (they refused the kind); a law
+    whose output is misnamed is refused in one line naming the class and the expected names
+    (it was a bare KeyError 'F')."""
+    import subprocess
+    import sys
+    site = tmp_path / "site"
+    (site / "myplug-0.1.dist-info").mkdir(parents=True)
+    (site / "myplug.py").write_text(_PLUGIN.replace("OUT", repr(out_name)))
+    (site / "myplug-0.1.dist-info" / "METADATA").write_text("Metadata-Version: 2.1\nName: myplug\nVersion: 0.1\n")
+    (site / "myplug-0.1.dist-info" / "entry_points.txt").write_text("[symtrain.plugins]\nmyplug = myplug\n")
+    (tmp_path / "cat").mkdir()
+    (tmp_path / "cat" / "couplers.yaml").write_text(yaml.safe_dump({"pspring": {"kind": "plugin_spring", "params": {
+        "stiffness": {"value": "10 MN/m", "source": "test"}}}}))
+    d = train_dict([{"type": "Free", "payload": "50 %", "speed": "1 m/s"}, {"type": "Free", "payload": "50 %"}],
+                   vehicle_types={"Free": {"base": "Sgmmns", "params": dict(NO_RESISTANCE)}}, coupler="pspring",
+                   simulation={"step": "1 ms", "duration": "0.5 s", "output_step": "1 ms"})
+    d["catalogue"] = ["cat"]
+    (tmp_path / "train.yaml").write_text(yaml.safe_dump(d))
+    env = {**__import__("os").environ, "PYTHONPATH": str(site)}
+
+    def cli(*args):
+        return subprocess.run([sys.executable, "-m", "symtrain.cli", *args], cwd=tmp_path, env=env,
+                              capture_output=True, text=True)
+    assert cli("check", "train.yaml").returncode == 0
+    p = cli("run", "train.yaml", "--no-plots", "--json")
+    if out_name == "F":
+        assert p.returncode == 0, p.stderr
+        assert json.loads(p.stdout)["max_tension"]["force_kN"] > 0
+    else:
+        err = p.stderr.strip().splitlines()
+        assert p.returncode == 2 and len(err) == 1, p.stderr
+        assert "myplug.PluginSpring.function" in err[0] and "['F', 's_dot']" in err[0], err

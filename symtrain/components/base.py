@@ -25,6 +25,8 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from symtrain.core.errors import ComponentError
+
 
 @dataclass(frozen=True)
 class Param:
@@ -135,6 +137,50 @@ class Coupler(Component):
 
 
 COUPLERS: dict[str, type[Coupler]] = {}
+
+
+COUPLER_IO = (("delta", "ddelta", "s", "p"), ("F", "s_dot"))   # a coupler law's inputs and outputs, by name
+
+
+def coupler_function(cls: type[Coupler], law) -> ca.Function:
+    """``cls.function(law)``, checked: an SX Function with the inputs and outputs of
+    :data:`COUPLER_IO` in that order and the sizes the class declares (a user's class that
+    misnames one fails here, naming it, not later as a bare ``KeyError``)."""
+    f = cls.function(law)
+    where = f"{cls.__module__}.{cls.__name__}.function"
+    if not isinstance(f, ca.Function):
+        raise ComponentError(f"{where} must return a casadi.Function, got {type(f).__name__}")
+    if (tuple(f.name_in()), tuple(f.name_out())) != COUPLER_IO:
+        raise ComponentError(f"{where}: inputs {f.name_in()} and outputs {f.name_out()}; expected "
+                        f"inputs {list(COUPLER_IO[0])} and outputs {list(COUPLER_IO[1])}")
+    ns, npar = len(cls.STATES), len(cls.RUNTIME)
+    sizes = {"delta": 1, "ddelta": 1, "s": ns, "p": npar}
+    bad = [n for n, k in sizes.items() if f.numel_in(n) != k] + \
+          [n for n, k in (("F", 1), ("s_dot", ns)) if f.numel_out(n) != k]
+    if bad:
+        raise ComponentError(f"{where}: {', '.join(bad)} of the wrong size (delta, ddelta, F: 1; s, s_dot: "
+                        f"{ns} = len(STATES); p: {npar} = len(RUNTIME))")
+    return f
+
+
+PLUGIN_GROUP = "symtrain.plugins"     # entry points: modules that register components on import
+
+
+def load_plugins() -> list[str]:
+    """Import every module an installed package declares under the entry-point group
+    :data:`PLUGIN_GROUP` (e.g. ``[project.entry-points."symtrain.plugins"] mine =
+    "mypackage.couplers"``), so that the components it registers reach the command line;
+    the names loaded.  Only installed packages are read: a train file never names code."""
+    from importlib.metadata import entry_points
+    loaded = []
+    for ep in sorted(entry_points(group=PLUGIN_GROUP), key=lambda e: e.name):
+        try:
+            ep.load()
+        except Exception as err:
+            raise ComponentError(f"plugin {ep.name!r} ({ep.value}, entry point {PLUGIN_GROUP}) failed to load: "
+                              f"{type(err).__name__}: {err}") from err
+        loaded.append(ep.name)
+    return loaded
 
 
 def register_coupler(cls: type[Coupler]) -> type[Coupler]:

@@ -12,3 +12,8 @@ class InputError(ValueError):
 
 class SimulationError(RuntimeError):
     """A run stopped: names the time, the vehicle or coupler and the quantity."""
+
+
+class ComponentError(TypeError):
+    """A component class (a user's or a plugin's) that does not follow the interface: names
+    the class and what it should provide."""

@@ -39,6 +39,7 @@ from functools import cached_property
 import casadi as ca
 
 from symtrain.components import COUPLERS
+from symtrain.components.base import coupler_function
 from symtrain.components._law import Law
 from symtrain.components.locomotive import Driver, Locomotive
 from symtrain.components.pneumatic import P_ATM
@@ -143,7 +144,7 @@ class Model:
             m["slip"] = mapped(Locomotive.slip_function(loco), "locos_slip", nL, ("h",))
         for k in self.kinds:
             n = len(self.groups[k])
-            m[k] = trim(k, COUPLERS[k].function(laws["coupler"]), f"cp_{k}").map(n, "serial")
+            m[k] = trim(k, coupler_function(COUPLERS[k], laws["coupler"]), f"cp_{k}").map(n, "serial")
             proj = COUPLERS[k].projection(laws["coupler"])
             if proj is not None:
                 m[f"project_{k}"] = trim(f"project_{k}", proj, f"cp_{k}").map(n, "serial")
