@@ -75,13 +75,59 @@ RUN_ARGS: tuple[Field, ...] = (
     Field("S_out", "out", "final state [nS]"),
     Field("Y", "out", "records [n_rec x nY]"),
     Field("T", "out", "record times [n_rec]"),
-    Field("ext", "out", "per coupler (max, t_max, min, t_min) [nC x 4]"),
-    Field("info", "out_int", "steps done, records written, bad index, bad step [4]"),
+    Field("ext", "out", "per coupler, the columns of Ext (max, t_max, min, t_min) [nC x EXT_SIZE]"),
+    Field("info", "out_int", "the entries of Info (steps done, records written, bad index, bad step) [INFO_SIZE]"),
     *PROGRESS_FIELDS,
-    Field("bound", "in", "(w_t, w_c, T0, C0, J) [5]: stop with ST_BOUND once w_t max(T0, max tension) + "
-          "w_c max(C0, max compression) >= J, forces [N] over every coupler and step so far; NULL: never"),
+    Field("bound", "in", "the entries of Bound (w_t, w_c, T0, C0, J) [BOUND_SIZE]: stop with ST_BOUND once "
+          "w_t max(T0, max tension) + w_c max(C0, max compression) >= J, forces [N] over every coupler and step "
+          "so far; NULL: never"),
 )
-BOUND_SIZE = 5
+
+
+class Info(enum.IntEnum):
+    """The loop's ``info`` array (int64), by entry: its C names are ``INFO_<NAME>``."""
+    STEPS = 0        # steps done
+    RECORDS = 1      # records written
+    BAD_INDEX = 2    # index of the bad quantity (a state index, or nS + coupler); -1: none
+    BAD_STEP = 3     # step of the failure; -1: none
+
+
+class Ext(enum.IntEnum):
+    """The columns of the loop's per-coupler ``ext`` array [nC x EXT_SIZE]: ``EXT_<NAME>``."""
+    F_MAX = 0        # largest force [N] (+ tension)
+    T_MAX = 1        # its time [s]
+    F_MIN = 2        # smallest force [N]
+    T_MIN = 3        # its time [s]
+
+
+class Bound(enum.IntEnum):
+    """The entries of the loop's ``bound`` input: ``BOUND_<NAME>`` (ST_BOUND once
+    W_TENSION max(T_FLOOR, max tension) + W_COMPRESSION max(C_FLOOR, max compression) >= J)."""
+    W_TENSION = 0
+    W_COMPRESSION = 1
+    T_FLOOR = 2      # [N]
+    C_FLOOR = 3      # [N]
+    J = 4
+
+
+INFO_SIZE, EXT_SIZE, BOUND_SIZE = len(Info), len(Ext), len(Bound)
+
+
+def bound_of(**entries: float) -> tuple:
+    """A ``bound`` for the loop from its entries by name (``w_tension=..., ..., j=...``),
+    in :class:`Bound` order; every entry must be given."""
+    missing = [b.name.lower() for b in Bound if b.name.lower() not in entries]
+    extra = sorted(set(entries) - {b.name.lower() for b in Bound})
+    if missing or extra:
+        raise TypeError(f"bound_of: missing {missing}, unknown {extra}")
+    return tuple(float(entries[b.name.lower()]) for b in Bound)
+
+
+def c_indices() -> str:
+    """The ``#define`` s of :class:`Info`, :class:`Ext` and :class:`Bound` (and their sizes)."""
+    lines = [f"#define {cls.__name__.upper()}_{e.name} {int(e)}" for cls in (Info, Ext, Bound) for e in cls]
+    lines += [f"#define INFO_SIZE {INFO_SIZE}", f"#define EXT_SIZE {EXT_SIZE}", f"#define BOUND_SIZE {BOUND_SIZE}"]
+    return "\n".join(lines)
 
 # the adjoint (reverse) sweep of a smooth max of the coupler forces: codegen/adjoint.c
 ADJ_ARGS: tuple[Field, ...] = (
@@ -158,8 +204,6 @@ SHOT_ARGS: tuple[Field, ...] = (
     *PROGRESS_FIELDS,
 )
 
-INFO_SIZE = 4
-EXT_COLUMNS = 4
 PEAKS = ("max_tension", "max_compression", "smooth_max_tension", "smooth_max_compression")
 
 PROGRESS = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_int64)   # int (*)(int64_t steps_done)
@@ -416,5 +460,5 @@ __all__ = ["Status", "PROGRESS", "RUN_ARGS", "RunArgs", "ADJ_ARGS", "AdjArgs", "
            "fill", "struct_entry", "interruptible", "remembered_interrupt", "without_interrupt_report",
            "INTERRUPTED", "record_and_raise",
            "stop_on_interrupt", "call", "PROGRESS_FIELDS",
-           "c_struct", "c_status", "c_tick", "c_dense", "STRUCT", "ADJ_STRUCT", "TAN_STRUCT", "SHOT_STRUCT", "INFO_SIZE", "EXT_COLUMNS", "PEAKS",
-           "BOUND_SIZE"]
+           "c_struct", "c_status", "c_tick", "c_dense", "STRUCT", "ADJ_STRUCT", "TAN_STRUCT", "SHOT_STRUCT", "PEAKS",
+           "BOUND_SIZE", "Info", "Ext", "Bound", "INFO_SIZE", "EXT_SIZE", "c_indices", "bound_of"]

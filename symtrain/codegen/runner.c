@@ -62,9 +62,8 @@ static void series_at(double t, const double* series, int64_t n_series, int64_t 
   for (int64_t j = 0; j < n_series; ++j) dst[j] = a[j] + f * (b[j] - a[j]);
 }
 
-/* info[0]: steps done, info[1]: records written, info[2]: index of the bad quantity
-   (state index, or nS + coupler), info[3]: step of failure.  ext: per coupler
-   (max, t_max, min, t_min). */
+/* info[INFO_*] and ext[EXT_SIZE c + EXT_*] (per coupler: max, t_max, min, t_min) and
+   bound[BOUND_*]: their entries are defined once (codegen/entry.py: Info, Ext, Bound). */
 __attribute__((visibility("default")))
 int RUN(const symtrain_run_args* a)
 {
@@ -94,9 +93,12 @@ int RUN(const symtrain_run_args* a)
   memcpy(S, a->S0, sizeof(double) * nS);
   memcpy(P, a->P0, sizeof(double) * nP);
   for (int64_t k = 0; k < nbuf; ++k) ring[k] = 0.0;   /* remotes see no command before t0 */
-  for (int64_t c = 0; c < nC; ++c) { ext[4*c] = -INFINITY; ext[4*c+1] = a->t0; ext[4*c+2] = INFINITY; ext[4*c+3] = a->t0; }
+  for (int64_t c = 0; c < nC; ++c) {
+    double* e = ext + EXT_SIZE * c;
+    e[EXT_F_MAX] = -INFINITY; e[EXT_T_MAX] = a->t0; e[EXT_F_MIN] = INFINITY; e[EXT_T_MIN] = a->t0;
+  }
   int64_t nrec = 0;
-  info[0] = 0; info[2] = -1; info[3] = -1;
+  info[INFO_STEPS] = 0; info[INFO_BAD_INDEX] = -1; info[INFO_BAD_STEP] = -1;
   double t = a->t0, u = 0.0, udel = 0.0;
   double Tmax = -INFINITY, Cmax = -INFINITY;      /* over every coupler and step so far (for a->bound) */
   for (int64_t k = 0; k <= a->nsteps; ++k) {
@@ -124,24 +126,29 @@ int RUN(const symtrain_run_args* a)
     if (delay > 0) ring[k % nbuf] = u;  /* read back `delay` steps later */
     for (int64_t c = 0; c < nC; ++c) {
       double f = F[c];
-      if (!(fabs(f) <= a->F_runaway)) { status = isfinite(f) ? ST_RUNAWAY : ST_NONFINITE; info[2] = nS + c; break; }
-      if (f > ext[4*c]) { ext[4*c] = f; ext[4*c+1] = t; }
-      if (f < ext[4*c+2]) { ext[4*c+2] = f; ext[4*c+3] = t; }
+      double* e = ext + EXT_SIZE * c;
+      if (!(fabs(f) <= a->F_runaway)) { status = isfinite(f) ? ST_RUNAWAY : ST_NONFINITE; info[INFO_BAD_INDEX] = nS + c; break; }
+      if (f > e[EXT_F_MAX]) { e[EXT_F_MAX] = f; e[EXT_T_MAX] = t; }
+      if (f < e[EXT_F_MIN]) { e[EXT_F_MIN] = f; e[EXT_T_MIN] = t; }
       if (f > Tmax) Tmax = f;
       if (-f > Cmax) Cmax = -f;
     }
-    if (status) { info[3] = k; break; }
+    if (status) { info[INFO_BAD_STEP] = k; break; }
     if (a->bound) {
       const double* b = a->bound;
-      double J = b[0] * (Tmax > b[2] ? Tmax : b[2]) + b[1] * (Cmax > b[3] ? Cmax : b[3]);
-      if (J >= b[4]) { status = ST_BOUND; info[3] = k; memcpy(S, Sn, sizeof(double) * nS); info[0] = k + 1; break; }
+      double J = b[BOUND_W_TENSION] * (Tmax > b[BOUND_T_FLOOR] ? Tmax : b[BOUND_T_FLOOR])
+               + b[BOUND_W_COMPRESSION] * (Cmax > b[BOUND_C_FLOOR] ? Cmax : b[BOUND_C_FLOOR]);
+      if (J >= b[BOUND_J]) {
+        status = ST_BOUND; info[INFO_BAD_STEP] = k; memcpy(S, Sn, sizeof(double) * nS); info[INFO_STEPS] = k + 1;
+        break;
+      }
     }
     for (int64_t i = 0; i < nS; ++i) {
-      if (!isfinite(Sn[i])) { status = ST_NONFINITE; info[2] = i; info[3] = k; break; }
+      if (!isfinite(Sn[i])) { status = ST_NONFINITE; info[INFO_BAD_INDEX] = i; info[INFO_BAD_STEP] = k; break; }
     }
     if (status) break;
     memcpy(S, Sn, sizeof(double) * nS);
-    info[0] = k + 1;
+    info[INFO_STEPS] = k + 1;
     if (a->progress && a->progress_every > 0 && (k + 1) % a->progress_every == 0) {
       FTZ_PAUSE
       int stop = a->progress(k + 1);
@@ -149,7 +156,7 @@ int RUN(const symtrain_run_args* a)
       if (stop) { status = ST_INTERRUPTED; break; }
     }
   }
-  info[1] = nrec;
+  info[INFO_RECORDS] = nrec;
   memcpy(a->S_out, S, sizeof(double) * nS);
 done:
   FTZ_OFF

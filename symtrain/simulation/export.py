@@ -81,8 +81,8 @@ int main(int argc, char** argv) {
   double* P = load("P.bin", SYMTRAIN_NP);
   double zero = 0.0;
   double* series = SYMTRAIN_SERIES_N > 0 ? load("series.bin", (long)SYMTRAIN_SERIES_K * SYMTRAIN_SERIES_N) : &zero;
-  double Y[SYMTRAIN_NY * 3], TT[3], ext[4 * (SYMTRAIN_NC + 1)], S[SYMTRAIN_NS];
-  int64_t info[4] = {0, 0, -1, -1};
+  double Y[SYMTRAIN_NY * 3], TT[3], ext[EXT_SIZE * (SYMTRAIN_NC + 1)], S[SYMTRAIN_NS];
+  int64_t info[INFO_SIZE] = {0};
   symtrain_run_args a = {0};
   a.nS = SYMTRAIN_NS; a.nP = SYMTRAIN_NP; a.nC = SYMTRAIN_NC; a.nY = SYMTRAIN_NY;
   a.v_off = SYMTRAIN_NV_OFF; a.nv = SYMTRAIN_NV; a.S0 = S0; a.P0 = P; a.t0 = 0.0; a.h = h;
@@ -93,11 +93,12 @@ int main(int argc, char** argv) {
   int st = RUN(&a);
   double tmax = 0, cmax = 0; int it = -1, ic = -1;
   for (int c = 0; c < SYMTRAIN_NC; ++c) {
-    if (ext[4*c] > tmax) { tmax = ext[4*c]; it = c; }
-    if (-ext[4*c+2] > cmax) { cmax = -ext[4*c+2]; ic = c; }
+    const double* e = ext + EXT_SIZE * c;
+    if (e[EXT_F_MAX] > tmax) { tmax = e[EXT_F_MAX]; it = c; }
+    if (-e[EXT_F_MIN] > cmax) { cmax = -e[EXT_F_MIN]; ic = c; }
   }
   printf("status %d steps %lld\nmax_tension_N %.9e coupler %d\nmax_compression_N %.9e coupler %d\n",
-         st, (long long)info[0], tmax, it, cmax, ic);
+         st, (long long)info[INFO_STEPS], tmax, it, cmax, ic);
   free(S0); free(P);
   if (series != &zero) free(series);
   return st == ST_OK ? 0 : 1;

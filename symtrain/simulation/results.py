@@ -37,6 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from symtrain.codegen.entry import Status
+from symtrain.codegen.entry import Ext
 from symtrain.core.files import replaced_folder
 from symtrain.core.outputs import ALWAYS_KEPT, PER, STANDSTILL, UNITS
 from symtrain.simulation import plots as _plots
@@ -107,12 +108,12 @@ class Result:
 
     @property
     def max_tension(self) -> np.ndarray:
-        return np.maximum(self.ext[:, 0], 0.0)
+        return np.maximum(self.ext[:, Ext.F_MAX], 0.0)
 
     @property
     def max_compression(self) -> np.ndarray:
         """Largest compressive force per coupler, as a positive number [N]."""
-        return np.maximum(-self.ext[:, 2], 0.0)
+        return np.maximum(-self.ext[:, Ext.F_MIN], 0.0)
 
     @property
     def real_time_factor(self) -> float:
@@ -133,8 +134,8 @@ class Result:
         s = {
             "train": self.train_name,
             "vehicles": len(self.vehicles),
-            "max_tension": self._peak(self.max_tension, 1),
-            "max_compression": self._peak(self.max_compression, 3),
+            "max_tension": self._peak(self.max_tension, Ext.T_MAX),
+            "max_compression": self._peak(self.max_compression, Ext.T_MIN),
             "final_speed_kmh": float(lead_v[-1] * 3.6),
             "max_speed_kmh": float(np.max(v) * 3.6),
             "distance_m": float(x[-1, 0] - x[0, 0]),
@@ -145,9 +146,9 @@ class Result:
                                    if self.max_tension[i] > self.breaking[i]],
             "couplers": [{"name": self.couplers[i],
                           "max_tension_kN": float(self.max_tension[i] / 1e3),
-                          "t_max_tension_s": float(self.ext[i, 1]),
+                          "t_max_tension_s": float(self.ext[i, Ext.T_MAX]),
                           "max_compression_kN": float(self.max_compression[i] / 1e3),
-                          "t_max_compression_s": float(self.ext[i, 3])}
+                          "t_max_compression_s": float(self.ext[i, Ext.T_MIN])}
                          for i in range(len(self.couplers))],
             **self.meta,
         }
@@ -234,9 +235,9 @@ class Result:
         folder = Path(folder)
         with replaced_folder(folder) as tmp:
             nC = len(self.couplers)
-            np.savez_compressed(tmp / "results.npz", t=self.t, coupler_F_max=self.ext[:nC, 0],
-                                coupler_t_max=self.ext[:nC, 1], coupler_F_min=self.ext[:nC, 2],
-                                coupler_t_min=self.ext[:nC, 3], vehicles=np.array(self.vehicles),
+            np.savez_compressed(tmp / "results.npz", t=self.t, coupler_F_max=self.ext[:nC, Ext.F_MAX],
+                                coupler_t_max=self.ext[:nC, Ext.T_MAX], coupler_F_min=self.ext[:nC, Ext.F_MIN],
+                                coupler_t_min=self.ext[:nC, Ext.T_MIN], vehicles=np.array(self.vehicles),
                                 couplers=np.array(self.couplers, dtype=str),
                                 vehicle_position_m=self.vehicle_position_m,
                                 coupler_position_m=self.coupler_position_m,

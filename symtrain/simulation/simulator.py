@@ -167,6 +167,8 @@ def state_name(m: Model, tr: Train, i: int) -> str:
     if b.per == "locomotive":
         return f"{tr.vehicles[tr.locos[col]].name}, wheelset {row + 1} {b.name}"
     if b.per.startswith("coupler:"):
-        c = m.groups[b.per.split(":", 1)[1]][col]
-        return f"coupler {c} ({tr.vehicles[c].name}-{tr.vehicles[c + 1].name}), {b.doc.split(', ')[row]}"
+        from symtrain.components import COUPLERS
+        kind = b.per.split(":", 1)[1]
+        c = m.groups[kind][col]
+        return f"coupler {c} ({tr.vehicles[c].name}-{tr.vehicles[c + 1].name}), {COUPLERS[kind].STATES[row].name}"
     return b.name

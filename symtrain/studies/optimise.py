@@ -177,7 +177,9 @@ def _in_manoeuvre(raw, file, order, fix_rear, manoeuvre, duration, bound=None) -
 def _bound(objective: str, base: tuple, ltf: float, lcf: float, worse_than: float) -> tuple:
     """The run bound (:meth:`Simulator.run`) at which a candidate with forces ``ltf``,
     ``lcf`` so far reaches fitness ``worse_than``."""
-    return (*fitness_weights(objective, base), ltf, lcf, worse_than)
+    from symtrain.codegen.entry import bound_of
+    w_t, w_c = fitness_weights(objective, base)
+    return bound_of(w_tension=w_t, w_compression=w_c, t_floor=ltf, c_floor=lcf, j=worse_than)
 
 
 def _per_manoeuvre(args) -> list:
