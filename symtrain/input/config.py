@@ -446,7 +446,8 @@ def _manoeuvre(file, raw, cat):
                              f"({v0 * 3.6:g} km/h) for a start")
         t_end = (vmax - v0) / acc
         prof = ((0.0, v0, 0.0), (t_end, vmax, 0.0))
-        return Manoeuvre(v0, True, kp, ki, prof, (), False, "start", **gains)
+        return Manoeuvre(initial_speed=v0, pid=True, kp=kp, ki=ki, profile=prof, brake_events=(), emergency=False,
+                         name="start", **gains)
     if kind in ("emergency_brake", "service_brake"):
         v0 = m.qty("initial_speed", "speed", "30 km/h", minimum=0.0, strict_min=True,
                    what=" (a brake manoeuvre starts from a running speed)")
@@ -455,8 +456,9 @@ def _manoeuvre(file, raw, cat):
         if m.has("settle") and state != "steady":
             raise InputError(file, m.where("settle"), "only with initial_state: steady")
         settle = m.qty("settle", "time", "60 s", minimum=1.0, maximum=3600.0) if state == "steady" else 0.0
-        return Manoeuvre(v0, False, kp, ki, ((0.0, v0, 0.0),), ((0.0, red),), kind == "emergency_brake", kind,
-                         settle=settle, **gains)
+        return Manoeuvre(initial_speed=v0, pid=False, kp=kp, ki=ki, profile=((0.0, v0, 0.0),),
+                         brake_events=((0.0, red),), emergency=kind == "emergency_brake", name=kind, settle=settle,
+                         **gains)
     for key in ("profile", "brake"):
         _table_size(m, key, limits.MAX_PROFILE_POINTS)
     if m.has("profile") and not m.listof("profile"):
@@ -486,7 +488,8 @@ def _manoeuvre(file, raw, cat):
             emergency = emergency or app == "emergency"
         events.append((t, red))
     _increasing(m, "brake", [e[0] for e in events], "t")
-    return Manoeuvre(v0, pid, kp, ki, tuple(prof), tuple(events), emergency, "custom", **gains)
+    return Manoeuvre(initial_speed=v0, pid=pid, kp=kp, ki=ki, profile=tuple(prof), brake_events=tuple(events),
+                     emergency=emergency, name="custom", **gains)
 
 
 def _brake(file, raw, sim, vehicles):

@@ -78,7 +78,7 @@ class Track:
     speed_limits: tuple = ()
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)      # eleven fields: built by name, never by position
 class Manoeuvre:
     """What the driver and the brake do.
 
