@@ -14,6 +14,7 @@ import enum
 from symtrain.core import limits
 from symtrain.core.errors import ComponentError, InputError, SimulationError
 from symtrain.core.files import NotOurs
+from symtrain.core.options import Backend
 
 
 class Refused(Exception):
@@ -75,7 +76,6 @@ LONG_RUN_STEPS = 200_000   # a run this long (a few seconds or more) shows a pro
 
 def cmd_run(args) -> int:
     from symtrain.input.config import DEFAULT_TRAIN, load
-    from symtrain.core.options import Backend
     from symtrain.simulation.simulator import Simulator
 
     path = Path(args.train) if args.train else DEFAULT_TRAIN
@@ -829,7 +829,7 @@ def main(argv=None) -> int:
     r.add_argument("--out", help="result folder (default symtrain-out/<train name>)")
     r.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
     r.add_argument("--no-save", action="store_true", help="print the summary only")
-    r.add_argument("--backend", choices=("compiled", "vm"), help="override the file's backend")
+    r.add_argument("--backend", choices=tuple(b.value for b in Backend), help="override the file's backend")
     r.set_defaults(fn=cmd_run)
     st = sub.add_parser("study", help="run (or resume) a population study")
     st.add_argument("study", help="YAML study file")

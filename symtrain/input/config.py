@@ -17,7 +17,7 @@ from symtrain.core import limits
 from symtrain.core.outputs import NAMES as OUTPUT_NAMES, OUTPUTS
 from symtrain.input.catalogue import ADHESION_SETS, Catalogue
 from symtrain.core.errors import InputError
-from symtrain.core.options import COMPONENT_KINDS, BrakeModel, PneumaticOptions, Smoothing, TableCapacity
+from symtrain.core.options import COMPONENT_KINDS, Backend, BrakeModel, PneumaticOptions, Smoothing, TableCapacity
 from symtrain.core.schemes import SCHEMES
 from symtrain.input.train import ROLES, BrakeSettings, Manoeuvre, Simulation, Track, Train, VehicleSpec
 from symtrain.input.generate import generate_consist, room_problem
@@ -563,7 +563,7 @@ def _simulation(file, raw, vehicles, remote_delays):
     times = s.qtys("pressure_plot_times", "time", ["1 s", "2 s", "5 s", "10 s", "20 s"], minimum=0.0)
     return Simulation(scheme=s.choice("scheme", tuple(SCHEMES), "rk4"), step=step,
                       duration=duration, output_step=out, smoothing=_smoothing(s),
-                      backend=s.choice("backend", ("compiled", "vm"), "compiled"),
+                      backend=Backend(s.choice("backend", tuple(b.value for b in Backend), Backend.COMPILED.value)),
                       stop_when_stopped=s.boolean("stop_when_stopped", False),
                       outputs=outputs, pressure_plot_times=times)
 

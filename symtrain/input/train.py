@@ -12,7 +12,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from symtrain.input.catalogue import Entry
-from symtrain.core.options import BrakeModel, PneumaticOptions, Smoothing, Structure, TableCapacity
+from symtrain.core.options import Backend, BrakeModel, PneumaticOptions, Smoothing, Structure, TableCapacity
 
 ROLES = ("lead", "multiple", "remote")
 
@@ -124,7 +124,7 @@ class Simulation:
     duration: float = 60.0              # data [s]
     output_step: float = 0.1            # data [s]
     smoothing: Smoothing = field(default_factory=Smoothing)  # structure
-    backend: str = "compiled"
+    backend: Backend = Backend.COMPILED
     stop_when_stopped: bool = False     # end the run once the whole train stands still
     outputs: tuple = ()                 # recorded quantities to keep (empty: all)
     pressure_plot_times: tuple = (1.0, 2.0, 5.0, 10.0, 20.0)   # [s] pressure-along-train plot

@@ -39,6 +39,7 @@ import numpy as np
 from symtrain.codegen.entry import Status
 from symtrain.codegen.entry import Ext
 from symtrain.core.files import replaced_folder
+from symtrain.core.options import Backend
 from symtrain.core.outputs import ALWAYS_KEPT, PER, STANDSTILL, UNITS
 from symtrain.simulation import plots as _plots
 
@@ -80,7 +81,7 @@ class Result:
         L = np.array([v.length for v in tr.vehicles])
         return cls(tr.name, names, coup, out.T, data, out.ext, brk, out.wall,
                    out.steps * h, out.steps, h, out.status is Status.STOPPED,
-                   kernel.backend.value == "compiled",
+                   kernel.backend is Backend.COMPILED,
                    {"kernel": kernel.key[:16], "compiled_now": kernel.compiled_now,
                     "source": tr.source, "scheme": tr.simulation.scheme,
                     "braking": bool(tr.manoeuvre.brake_events), "pid": bool(tr.manoeuvre.pid),

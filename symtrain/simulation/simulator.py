@@ -66,7 +66,7 @@ class Simulator:
     def __init__(self, train: Train, catalogue: Catalogue, backend: Backend | None = None,
                  options: CompileOptions = CompileOptions()):
         self.train, self.catalogue = train, catalogue
-        backend = backend or Backend(train.simulation.backend)
+        backend = backend or train.simulation.backend
         t0 = time.perf_counter()
         self.model = model_for(train.structure())
         self.kernel = Kernel(loop_of(self.model), backend, options)
