@@ -138,3 +138,20 @@ def test_every_command_speaks_json_and_has_a_version(tmp_path):
     assert chk.returncode == 0 and json.loads(chk.stdout)["vehicles"] == 5
     exp = run_cli("export", "t.yaml", "--json", "--out", "gen")
     assert exp.returncode == 0 and (tmp_path / json.loads(exp.stdout)["path"]).is_dir()
+
+
+def test_dataframe_and_xarray_hold_the_same_numbers_with_units_and_coordinates():
+    """``to_dataframe`` (long table) and ``to_xarray`` (labelled arrays) carry exactly the
+    recorded arrays, each with its unit and its vehicles / couplers (the [frames] extra)."""
+    pytest.importorskip("pandas")
+    pytest.importorskip("xarray")
+    res = run(D)
+    df = res.to_dataframe()
+    F = df[df.quantity == "F"]
+    assert set(F.unit) == {"N"} and list(F.item.unique()) == res.couplers
+    got = F.pivot(index="t_s", columns="item", values="value")[res.couplers].to_numpy()
+    assert np.array_equal(got, res["F"])
+    ds = res.to_xarray()
+    assert ds["v"].attrs["units"] == "m/s" and list(ds["v"].dims) == ["t", "vehicle"]
+    assert np.array_equal(ds["v"].values, res["v"]) and list(ds["vehicle"].values) == res.vehicles
+    assert np.array_equal(ds["coupler_position"].values, res.coupler_position_m)
