@@ -34,6 +34,7 @@ from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass, field
 from functools import lru_cache
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -193,7 +194,18 @@ def train_dict(row, manoeuvre: str, variant: dict, simulation: dict) -> dict:
     return run_dict(row.consist(), manoeuvre, variant, simulation, name=f"train{row.train_id:05d}")
 
 
-def run_one(task) -> dict:
+class Task(NamedTuple):
+    """One run of a study (what a worker receives; a tuple, so it pickles to any pool)."""
+    run_id: str
+    row: object              # the population's train (PopulationRow)
+    manoeuvre: str
+    variant: str             # its name
+    settings: dict           # the variant's settings
+    simulation: dict         # the study's simulation settings
+    key: str                 # the run's input + code identity (run_key)
+
+
+def run_one(task: Task) -> dict:
     """Simulate one run; never raises (a failure is a row with its error)."""
     from symtrain.codegen.cache import builds
     from symtrain.simulation.simulator import Simulator
@@ -336,10 +348,9 @@ def _worker_init() -> None:
     die_with_parent()
 
 
-def _died(task, attempts: int) -> dict:
-    rid, row, manoeuvre, vname, _, _, key = task
-    return {"run_id": rid, "key": key, "train_id": row.train_id, "manoeuvre": manoeuvre, "variant": vname,
-            "n_vehicles": row.n_vehicles, "status": "error", "run_time_s": 0.0,
+def _died(task: Task, attempts: int) -> dict:
+    return {"run_id": task.run_id, "key": task.key, "train_id": task.row.train_id, "manoeuvre": task.manoeuvre,
+            "variant": task.variant, "n_vehicles": task.row.n_vehicles, "status": "error", "run_time_s": 0.0,
             "error": f"the worker process died while running it ({attempts} attempts)"}
 
 
@@ -357,9 +368,9 @@ def _run_local(todo, workers, take) -> int:
             for fut in as_completed(futures):
                 task = futures[fut]
                 if isinstance(fut.exception(), BrokenProcessPool):
-                    attempts[task[0]] = attempts.get(task[0], 0) + 1
-                    if attempts[task[0]] >= MAX_ATTEMPTS:
-                        take(_died(task, attempts[task[0]]))
+                    attempts[task.run_id] = attempts.get(task.run_id, 0) + 1
+                    if attempts[task.run_id] >= MAX_ATTEMPTS:
+                        take(_died(task, attempts[task.run_id]))
                     else:
                         pending.append(task)
                         retried += 1
@@ -423,20 +434,20 @@ def run_study(spec: StudySpec, out, *, scheduler: str | None = None, workers: in
     for r in population:
         for m in spec.manoeuvres:
             for v in spec.variants:
-                tasks.append((run_id(r.train_id, m, v), r, m, v, spec.variants[v], spec.simulation,
-                              run_key(train_dict(r, m, spec.variants[v], spec.simulation))))
-    keys = {t[0]: t[6] for t in tasks}
+                tasks.append(Task(run_id(r.train_id, m, v), r, m, v, spec.variants[v], spec.simulation,
+                                  run_key(train_dict(r, m, spec.variants[v], spec.simulation))))
+    keys = {t.run_id: t.key for t in tasks}
     write_json(out, "study.json", {"name": spec.name, "source": spec.source, "size": spec.size, "seed": spec.seed,
                                    "population": population_digest(spec), "manoeuvres": spec.manoeuvres,
                                    "variants": spec.variants, "simulation": spec.simulation,
                                    "code": code_identity(), "runs": keys})
     done = _current(rows_dir, keys, retry_failed)
     present = {p.stem for p in rows_dir.glob("*.json")}
-    todo = [t for t in tasks if t[0] not in done]
+    todo = [t for t in tasks if t.run_id not in done]
     already = len(tasks) - len(todo)
-    stale = sum(t[0] in present for t in todo)
+    stale = sum(t.run_id in present for t in todo)
     # similar structures next to each other: a worker then reuses its in-memory kernel
-    todo.sort(key=lambda t: (t[1].n_vehicles, t[4].get("coupler", ""), t[2], t[0]))
+    todo.sort(key=lambda t: (t.row.n_vehicles, t.settings.get("coupler", ""), t.manoeuvre, t.run_id))
     if max_runs is not None:
         todo = todo[:max_runs]
     t0 = time.perf_counter()
