@@ -1134,8 +1134,9 @@ def _plan(prob: RouteProblem, log=None, interrupted=lambda: False) -> RouteSolut
         lam = {"lam_x0": r["lam_x"], "lam_g0": r["lam_g"]}
         U, A, s, v, T = tp.unpack(xg)
         t_nodes, t_knots = T * tp.tn, T * tp.tkn
-        ev = tp.evaluate(xg, p)
-        F_qs, F_comp, E, F_tens = np.array(ev[0]), np.array(ev[1]), float(ev[2]), np.array(ev[5])
+        ev = tp.evaluate(x=xg, p=p)
+        F_qs, F_comp, E, F_tens = (np.array(ev["F_qs"]), np.array(ev["F_comp"]), float(ev["E"]),
+                                   np.array(ev["F_tens"]))
         t0 = time.perf_counter()
         pb = playback_route(prob, t_knots, U, tp.G, air=A)
         t_play += time.perf_counter() - t0
