@@ -59,6 +59,7 @@ sent its radio delay earlier.
 from __future__ import annotations
 
 import contextlib
+import enum
 import os
 import time
 from dataclasses import dataclass, replace
@@ -86,18 +87,32 @@ GUESS_MARGIN = 0.9      # the initial guess keeps every path constraint within t
 GUESS_BISECTIONS = 8
 
 
-def group_matrix(tr, groups: str) -> tuple[np.ndarray, list]:
-    """(n_locos x n_groups) 0/1 matrix and the locomotive names of each group: ``"single"``
-    (every locomotive) or ``"distributed"`` (the lead group — the lead and its wired
-    multiple units — and each radio-remote locomotive separately)."""
+class Groups(str, enum.Enum):
+    """Which locomotives share one command of a plan."""
+    SINGLE = "single"              # every locomotive
+    DISTRIBUTED = "distributed"    # the lead group (the lead and its wired multiple units), each radio remote
+
+    def __str__(self) -> str:
+        return self.value
+
+
+def groups_of(value) -> Groups:
+    """``value`` (a :class:`Groups` or its text) as Groups; ValueError naming the choices."""
+    try:
+        return Groups(value)
+    except ValueError:
+        raise ValueError(f"groups must be one of {', '.join(g.value for g in Groups)}, got {value!r}") from None
+
+
+def group_matrix(tr, groups) -> tuple[np.ndarray, list]:
+    """(n_locos x n_groups) 0/1 matrix and the locomotive names of each group
+    (:class:`Groups`)."""
     locos = tr.locos
-    if groups == "single":
+    if groups_of(groups) is Groups.SINGLE:
         sets = [list(range(len(locos)))]
-    elif groups == "distributed":
+    else:
         lead = [j for j, i in enumerate(locos) if tr.vehicles[i].role != "remote"]
         sets = [lead] + [[j] for j, i in enumerate(locos) if tr.vehicles[i].role == "remote"]
-    else:
-        raise ValueError("groups must be 'single' or 'distributed'")
     G = np.zeros((len(locos), len(sets)))
     for g, js in enumerate(sets):
         G[js, g] = 1.0
@@ -162,7 +177,7 @@ class DrivingProblem:
     compression_max: float = 400e3
     distance: float | None = None
     stop: bool = False
-    groups: str = "single"
+    groups: Groups = Groups.SINGLE
     w_energy: float = 0.0
     w_speed: float = 1.0
     w_u: float = 1e-3
@@ -182,6 +197,7 @@ class DrivingProblem:
         return group_matrix(self.train, self.groups)
 
     def __post_init__(self):
+        object.__setattr__(self, "groups", groups_of(self.groups))
         if not self.train.couplers or not self.train.locos:
             raise ValueError(f"{self.train.source}: a driving problem needs a locomotive and at least one "
                              "coupler (in-train forces to limit)")

@@ -73,6 +73,7 @@ compared with the PID driver following a timetable speed profile on the same rou
 from __future__ import annotations
 
 import dataclasses
+import enum
 import time
 from dataclasses import dataclass
 
@@ -90,7 +91,7 @@ from symtrain.components.locomotive import MAX_STABLE_STEP, N_AXLES, Locomotive,
 from symtrain.components.vehicle import Vehicle
 from symtrain.model import model_for, pack
 from symtrain.model.tables import mapped
-from symtrain.ocp.driving import group_matrix, play_commands
+from symtrain.ocp.driving import Groups, group_matrix, groups_of, play_commands
 from symtrain.ocp.sensitivity import smooth_train
 
 E_REF = 1e8          # [J] energy scale of the objective (~28 kWh)
@@ -141,6 +142,15 @@ NODES_PER_KNOT = 4
 MIN_NODES = 240
 
 
+class Hessian(str, enum.Enum):
+    """IPOPT's Hessian of the route NLP's Lagrangian."""
+    LIMITED_MEMORY = "limited-memory"   # L-BFGS (default)
+    EXACT = "exact"                      # compiled like the other derivatives
+
+    def __str__(self) -> str:
+        return self.value
+
+
 @dataclass(frozen=True)
 class RouteProblem:
     """Least-energy run to a stop ``distance`` [m] on at ``arrival`` [s] (module docstring).
@@ -186,7 +196,7 @@ class RouteProblem:
     arrival: float
     tension_max: float = 400e3
     compression_max: float = 400e3
-    groups: str = "distributed"
+    groups: Groups = Groups.DISTRIBUTED
     knots: int | None = None          # default: one every KNOT_SPACING seconds (at least MIN_KNOTS)
     nodes: int | None = None          # default: NODES_PER_KNOT per knot interval (at least MIN_NODES)
     rate_max: float = 0.05
@@ -195,7 +205,7 @@ class RouteProblem:
     corrections: int = 6
     tolerance: float = 0.02
     rho: float = 400.0
-    hessian: str = "limited-memory"
+    hessian: Hessian = Hessian.LIMITED_MEMORY
     time_weight: float = 0.0
     air_brake: bool = False
     recovery: float = 1.0
@@ -226,8 +236,12 @@ class RouteProblem:
         if not 0.0 <= self.recovery <= 1.0:
             raise ValueError("recovery (the share of the ED brake's energy that counts as returned) must be "
                              "between 0 and 1")
-        if self.hessian not in ("limited-memory", "exact"):
-            raise ValueError("hessian must be 'limited-memory' or 'exact'")
+        object.__setattr__(self, "groups", groups_of(self.groups))
+        try:
+            object.__setattr__(self, "hessian", Hessian(self.hessian))
+        except ValueError:
+            raise ValueError(f"hessian must be one of {', '.join(h.value for h in Hessian)}, "
+                             f"got {self.hessian!r}") from None
         if self.knots < 2 or self.nodes < self.knots:
             raise ValueError("need knots >= 2 and nodes >= knots")
         if self.distance / self.arrival * 3.6 > 300:
@@ -765,13 +779,13 @@ class _Transcription:
                                  "win_x": win_x, "win_lo": win_lo, "win_hi": win_hi})
         self.shapes = dict(nG=nG, M=M, K=K, nC=nC, N=N)
         ipopt = {"print_level": 0, "sb": "yes", "max_iter": MAX_ITER, "tol": 1e-6, "mu_strategy": "adaptive",
-                 "linear_solver": "mumps", "hessian_approximation": prob.hessian, "limited_memory_max_history": 30}
+                 "linear_solver": "mumps", "hessian_approximation": prob.hessian.value, "limited_memory_max_history": 30}
         ipopt.update(FLAT_STOP)
         # the correction rounds start from the previous round's primal-dual solution: a warm
         # start keeps IPOPT near it instead of pushing it back into the interior
         warm = dict(ipopt, warm_start_init_point="yes", warm_start_bound_push=1e-6,
                     warm_start_slack_bound_push=1e-6, warm_start_mult_bound_push=1e-6, mu_init=1e-5)
-        oracle, extra, self.compiled = nlp_functions(x, p, f, ca.vertcat(*g), prob.hessian == "exact",
+        oracle, extra, self.compiled = nlp_functions(x, p, f, ca.vertcat(*g), prob.hessian is Hessian.EXACT,
                                                      dense_rows=2 * nw)   # the windows' rows, last
         self.solver = ca.nlpsol("route", "ipopt", oracle, dict(extra, ipopt=ipopt))
         self.warm_solver = ca.nlpsol("route_warm", "ipopt", oracle, dict(extra, ipopt=warm))
