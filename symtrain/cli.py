@@ -412,11 +412,6 @@ def _flag_quantity(flag: str, text, dimension: str, above: float | None = 0.0, s
 def _drive_route(args, train, cat) -> int:
     """``drive --arrival``: the least-energy run to a stop ``--distance`` on at the arrival
     time over the train file's track (symtrain.ocp.route), checked by exact playback."""
-    import csv
-
-    import numpy as np
-
-    from symtrain.core.files import replaced_folder
     from symtrain.input.units import UnitError, parse_quantity
     from symtrain.ocp.route import RouteProblem, quasi_static
     from symtrain.simulation.export import slug
@@ -461,94 +456,9 @@ def _drive_route(args, train, cat) -> int:
         sol = quasi_static(prob, log=log)
     except ValueError as err:        # e.g. no timetable the PID guess can follow
         raise Refused(err) from None
-    pb, last, ag = sol.playback, sol.history[-1], sol.agreement
-    lines = [f"{train.name}: {sol.status} after {len(sol.history)} rounds, {sol.iterations} IPOPT iterations "
-             f"({sol.setup_seconds:.1f} s set-up, {sol.solve_seconds:.1f} s solve, {sol.playback_seconds:.1f} s playback)",
-             f"  plan:  max tension {last['plan_tension_N'] / 1e3:.1f} kN, max compression "
-             f"{-last['plan_compression_N'] / 1e3:.1f} kN, energy {sol.energy_plan / 1e6:.1f} MJ",
-             f"  exact: max tension {last['exact_tension_N'] / 1e3:.1f} kN, max compression "
-             f"{-last['exact_compression_N'] / 1e3:.1f} kN, energy {pb['energy'] / 1e6:.1f} MJ (traction "
-             f"{pb['energy_traction'] / 1e6:.1f}, ED brake {pb['energy_braking'] / 1e6:.1f} MJ), distance "
-             f"{last['exact_distance_m']:.1f} m, final speed {pb['v_lead'][-1] * 3.6:.2f} km/h",
-             f"  agreement: tension {100 * ag['tension']:.2f} %, compression {100 * ag['compression']:.2f} % "
-             f"(of the limits), arrival {100 * ag['arrival']:.3f} %; at rest at {sol.t[-1]:.1f} s",
-             f"  line speed along the whole train: at most {100 * (1 + ag['speed']):.1f} % of the limit in force"]
-    for (x, lo, hi), t_pass in zip(prob.windows, last["exact_window_pass_s"]):
-        lines.append(f"  window: {x:.0f} m between {lo:.1f} and {hi:.1f} s, passed at {t_pass:.1f} s (exact)")
-    for (x, ta, td), xs, vs in zip(prob.stops, last.get("exact_stop_m", ()), last.get("exact_stop_departure_speed", ())):
-        lines.append(f"  stop: {x:.0f} m from {ta:.1f} to {td:.1f} s; the exact head at {xs:.1f} m, "
-                     f"{vs * 3.6:.2f} km/h at the departure")
-    full_service = cat.brake["full_service_reduction"]
-    # the air-brake level at every knot (the last interval's level also at the end)
-    air_knots = None if sol.air is None else np.append(sol.air, sol.air[-1])
-    if sol.air is not None:
-        lines.append(f"  air brake: up to {sol.air.max() * full_service / 1e5:.2f} bar brake-pipe reduction "
-                     f"({100 * sol.air.max():.0f} % of a full-service application)")
-    with replaced_folder(out) as tmp:
-        with open(tmp / "commands.csv", "w", newline="") as fh:
-            w = csv.writer(fh)
-            # traction/ED command per group (linear between the knots); with the air brake, the
-            # brake-pipe reduction held from each knot to the next [bar]
-            air = None if sol.air is None else air_knots * full_service / 1e5
-            w.writerow(["t_s"] + ["+".join(g) for g in sol.groups] + ([] if air is None else ["air_brake_bar"]))
-            for k, t in enumerate(sol.t_knots):
-                w.writerow([f"{t:.6g}"] + [f"{u:.6f}" for u in sol.u[k]] + ([] if air is None else [f"{air[k]:.4f}"]))
-        np.savez_compressed(tmp / "trajectory.npz", t=pb["t"], F=pb["F"], x_lead=pb["x_lead"], v_lead=pb["v_lead"],
-                            u=pb["u"].T, plan_t=sol.t, plan_s=sol.s, plan_v=sol.v, plan_F_max=sol.F_plan,
-                            plan_F_min=sol.Fc_plan)
-        (tmp / "rounds.json").write_text(json.dumps(sol.history, indent=1))
-        from symtrain.simulation.plots import _pyplot
-        plt = _pyplot()
-        fig, ax = plt.subplots(3, 1, figsize=(9, 8))
-        t = pb["t"]
-        ax[0].fill_between(t, pb["F"].min(axis=1) / 1e3, pb["F"].max(axis=1) / 1e3, alpha=0.4,
-                           label="in-train force envelope (exact)")
-        ax[0].plot(sol.t, sol.F_plan.max(axis=1) / 1e3, "k--", lw=0.8, label="plan (corrected)")
-        ax[0].plot(sol.t, sol.Fc_plan.min(axis=1) / 1e3, "k--", lw=0.8)
-        ax[0].axhline(lim_t / 1e3, color="r", lw=0.8, label="limits")
-        ax[0].axhline(-lim_c / 1e3, color="r", lw=0.8)
-        ax[0].set_xlabel("time [s]")
-        ax[0].set_ylabel("coupler force [kN]")
-        ax[0].legend(fontsize=8)
-        x = pb["x_lead"] - pb["x_lead"][0]
-        ax[1].plot(x / 1e3, pb["v_lead"] * 3.6, label="speed (exact)")
-        sl = sorted(train.track.speed_limits)
-        if sl:
-            xs = [max(a, 0.0) for a, _ in sl] + [L]
-            ax[1].step(np.array(xs) / 1e3, [v * 3.6 for _, v in sl] + [sl[-1][1] * 3.6], where="post",
-                       color="r", lw=0.8, label="line speed")
-        ax[1].set_xlabel("distance [km]")
-        ax[1].set_ylabel("speed [km/h]")
-        ax[1].legend(fontsize=8)
-        for g, name in enumerate(sol.groups):
-            ax[2].plot(t, pb["u"][g], label="+".join(name))
-        if sol.air is not None:
-            ax[2].step(sol.t_knots, -air_knots, where="post", color="k", lw=0.9,
-                       label="air brake (- x full service)")
-        ax[2].set_xlabel("time [s]")
-        ax[2].set_ylabel("command [-]")
-        ax[2].legend(fontsize=8)
-        fig.tight_layout()
-        fig.savefig(tmp / "route.png", dpi=110)
-        plt.close(fig)
-    lines.append(f"  commands, trajectory, rounds and plot in {out}")
-    _emit(args, "\n".join(lines), {
-        "train": train.name, "status": sol.status, "success": bool(sol.success), "rounds": len(sol.history),
-        "knots": len(sol.t_knots), "iterations": sol.iterations, "setup_s": sol.setup_seconds, "solve_s": sol.solve_seconds,
-        "playback_s": sol.playback_seconds, "plan_max_tension_N": last["plan_tension_N"],
-        "plan_max_compression_N": -last["plan_compression_N"], "exact_max_tension_N": last["exact_tension_N"],
-        "exact_max_compression_N": -last["exact_compression_N"], "exact_distance_m": last["exact_distance_m"],
-        "exact_final_speed_m_s": float(pb["v_lead"][-1]), "energy_J": float(pb["energy"]),
-        "traction_energy_J": float(pb["energy_traction"]), "ed_brake_energy_J": float(pb["energy_braking"]),
-        "recovery": prob.recovery,
-        "plan_energy_J": float(sol.energy_plan), "agreement": ag, "results": str(out),
-        "windows": [{"position_m": x, "earliest_s": lo, "latest_s": hi, "exact_pass_s": t_pass}
-                    for (x, lo, hi), t_pass in zip(prob.windows, last["exact_window_pass_s"])],
-        "stops": [{"position_m": x, "arrival_s": ta, "departure_s": td, "exact_position_m": xs,
-                   "exact_departure_speed_m_s": vs}
-                  for (x, ta, td), xs, vs in zip(prob.stops, last.get("exact_stop_m", ()),
-                                                 last.get("exact_stop_departure_speed", ()))],
-        "air_brake_max_reduction_Pa": None if sol.air is None else float(sol.air.max() * full_service)})
+    sol.save(out)
+    _emit(args, sol.report() + f"\n  commands, trajectory, rounds and plot in {out}",
+          {**sol.summary(), "results": str(out)})
     return 0 if sol.success else 3
 
 

@@ -8,6 +8,7 @@ import pytest
 from symtrain.ocp.route import RouteProblem, pid_reference, quasi_static, quasi_static_forces
 from symtrain.simulation.simulator import Simulator
 
+from conftest import requires_cc
 from factories import build, train_dict
 
 TRACK = {"gradient": [{"from": "-1 km", "value": "0 ‰"}, {"from": "600 m", "value": "6 ‰"}],
@@ -255,3 +256,25 @@ def test_a_lower_ed_recovery_makes_the_plan_brake_less():
     assert none.playback["energy_traction"] <= 1.01 * full.playback["energy_traction"]
     with pytest.raises(ValueError, match="recovery"):
         RouteProblem(train, cat, recovery=1.5, **kw)
+
+
+@requires_cc
+def test_a_route_result_saves_plots_and_loads_back(tmp_path):
+    """problem -> method -> result: the solution says its summary and report, saves its
+    folder (commands, trajectory, rounds, summary, plot) and loads back with the same
+    arrays, summary and report; the command line writes exactly that folder."""
+    import hostile
+    train, cat = build(hostile.BASE)
+    prob = RouteProblem(train, cat, distance=300.0, arrival=120.0)
+    sol = quasi_static(prob)
+    assert sol.problem["train"] == "hostile" and sol.problem["distance_m"] == 300.0
+    folder = sol.save(tmp_path / "route")
+    assert sorted(p.name for p in folder.iterdir()) == [".symtrain", "commands.csv", "rounds.json", "route.png",
+                                                        "summary.json", "trajectory.npz"]
+    back = type(sol).load(folder)
+    for name in ("t_knots", "u", "t", "s", "v", "F_plan", "Fc_plan"):
+        assert np.array_equal(getattr(back, name), getattr(sol, name)), name
+    for k, v in sol.playback.items():
+        assert np.array_equal(back.playback[k], v), k
+    assert back.summary() == sol.summary() and back.report() == sol.report()
+    assert back.history == sol.history and back.groups == sol.groups

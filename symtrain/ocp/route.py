@@ -92,6 +92,7 @@ from symtrain.components.vehicle import Vehicle
 from symtrain.model import model_for, pack
 from symtrain.model.tables import mapped
 from symtrain.ocp.driving import Groups, group_matrix, groups_of, play_commands
+from symtrain.ocp.route_result import RouteSolution
 from symtrain.ocp.sensitivity import smooth_train
 
 E_REF = 1e8          # [J] energy scale of the objective (~28 kWh)
@@ -315,40 +316,6 @@ class RouteProblem:
                 raise ValueError(f"leg {i + 1} ({x0:g} to {x1:g} m, {t0:g} to {t1:g} s): {err}") from None
             out.append((leg, t0, x0))
         return tuple(out)
-
-
-@dataclass
-class RouteSolution:
-    t_knots: np.ndarray        # [s]
-    u: np.ndarray              # (knots, groups) commands at the knots (linear between)
-    groups: list
-    t: np.ndarray              # [s] collocation nodes
-    s: np.ndarray              # [m] head position (plan)
-    v: np.ndarray              # [m/s] speed (plan)
-    F_plan: np.ndarray         # (nodes, couplers) [N] quasi-static + modifier, tension side
-    Fc_plan: np.ndarray        # (nodes, couplers) [N] compression side (negative)
-    energy_plan: float         # [J]
-    playback: dict             # the exact model's run (see playback_route)
-    history: list              # per round: plan peaks, playback peaks, IPOPT status, seconds
-    success: bool
-    status: str
-    iterations: int            # IPOPT iterations, all rounds
-    solve_seconds: float       # IPOPT, all rounds
-    playback_seconds: float    # exact playbacks, all rounds
-    setup_seconds: float       # NLP build + PID guess
-    limits: tuple = (1.0, 1.0)  # (tension, compression) limits [N]
-    air: np.ndarray | None = None  # (knots - 1,) air-brake level from each knot on [x full service], if planned
-
-    @property
-    def agreement(self) -> dict:
-        """Relative differences of the exact playback from the plan: tension and compression
-        peaks (per limit) and the distance run (per distance); and the exact run's largest
-        excess over the line speed anywhere along the train (per limit, <= 0: kept)."""
-        pb, last = self.playback, self.history[-1]
-        return {"tension": abs(pb["F"].max() - self.F_plan.max()) / self.limits[0],
-                "compression": abs(pb["F"].min() - self.Fc_plan.min()) / self.limits[1],
-                "arrival": abs(last["exact_distance_m"] - last["plan_distance_m"]) / last["plan_distance_m"],
-                "speed": last["exact_speed_excess"]}
 
 
 def _speed_limit(law: Law, s, table, cap):
@@ -1090,7 +1057,20 @@ def quasi_static(prob: RouteProblem, log=None) -> RouteSolution:
     CasADi would turn into a failed round and go on)."""
     from symtrain.codegen.entry import remembered_interrupt, without_interrupt_report
     with without_interrupt_report(), remembered_interrupt() as interrupted:
-        return _timetable(prob, log, interrupted) if prob.stops else _plan(prob, log, interrupted)
+        sol = _timetable(prob, log, interrupted) if prob.stops else _plan(prob, log, interrupted)
+    return dataclasses.replace(sol, problem=problem_record(prob))
+
+
+def problem_record(prob: RouteProblem) -> dict:
+    """The problem's figures a result keeps (plain data, SI): what its report, plot and
+    saved folder say about the route without the train or catalogue objects."""
+    return {"train": prob.train.name, "distance_m": float(prob.distance), "arrival_s": float(prob.arrival),
+            "tension_max_N": float(prob.tension_max), "compression_max_N": float(prob.compression_max),
+            "recovery": float(prob.recovery), "time_weight": float(prob.time_weight),
+            "groups": prob.groups.value, "air_brake": bool(prob.air_brake),
+            "windows": [list(w) for w in prob.windows], "stops": [list(w) for w in prob.stops],
+            "full_service_reduction_Pa": float(prob.catalogue.brake["full_service_reduction"]),
+            "speed_limits": [[float(a), float(v)] for a, v in sorted(prob.train.track.speed_limits)]}
 
 
 def _plan(prob: RouteProblem, log=None, interrupted=lambda: False) -> RouteSolution:
