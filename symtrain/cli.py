@@ -13,7 +13,7 @@ import enum
 
 from symtrain.core import limits
 from symtrain.core.errors import ComponentError, InputError, SimulationError
-from symtrain.core.files import NotOurs
+from symtrain.core.files import NotOurs, plain
 from symtrain.core.options import Backend
 
 
@@ -51,22 +51,10 @@ def _print_summary(s: dict, out: Path | None) -> None:
     print(_printable("\n".join(lines)))
 
 
-def _json_safe(x):
-    """``x`` with every non-finite float as null (JSON has no NaN or Infinity)."""
-    import math
-    if isinstance(x, float):
-        return x if math.isfinite(x) else None
-    if isinstance(x, dict):
-        return {k: _json_safe(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_json_safe(v) for v in x]
-    return x
-
-
 def _emit(args, text: str, data: dict) -> None:
     """A command's report: its text, or with ``--json`` the same facts as JSON."""
     if getattr(args, "json", False):
-        print(json.dumps(_json_safe(data), indent=1, default=str))
+        print(json.dumps(plain(data, finite_only=True), indent=1, default=str))
     else:
         print(_printable(text))
 
@@ -103,7 +91,7 @@ def cmd_run(args) -> int:
     s = res.summary()
     if args.json:
         s["results"] = str(out) if out else None
-        print(json.dumps(_json_safe(s), indent=1))
+        print(json.dumps(plain(s, finite_only=True), indent=1))
     else:
         _print_summary(s, out)
     return 0
@@ -463,15 +451,11 @@ def _drive_route(args, train, cat) -> int:
 
 
 def cmd_drive(args) -> int:
-    lines = []
-    import csv
-
     import numpy as np
 
     from symtrain.input.config import DEFAULT_TRAIN, load
     from symtrain.input.units import UnitError
     from symtrain.ocp import DrivingProblem
-    from symtrain.ocp.driving import playback
     train, cat = load(Path(args.train) if args.train else DEFAULT_TRAIN)
     if args.arrival is not None:
         return _drive_route(args, train, cat)
@@ -503,51 +487,12 @@ def cmd_drive(args) -> int:
         sol = prob.solve()
     except ValueError as err:
         raise Refused(err) from None
-    ex = playback(prob, sol.u.T)
-    lines.append(f"{train.name}: {sol.status} after {sol.iterations} iterations ({sol.solve_seconds:.1f} s solve, "
-          f"{sol.setup_seconds:.1f} s set-up)")
-    lines.append(f"  plan:  max tension {sol.F_max.max() / 1e3:.1f} kN, max compression {-sol.F_min.min() / 1e3:.1f} kN, "
-          f"energy {sol.energy / 1e6:.2f} MJ")
-    lines.append(f"  exact: max tension {ex['F'].max() / 1e3:.1f} kN, max compression {-ex['F'].min() / 1e3:.1f} kN, "
-          f"energy {ex['energy'] / 1e6:.2f} MJ, distance {ex['x_lead'][-1] - ex['x_lead'][0]:.1f} m, "
-          f"final speed {ex['v_lead'][-1] * 3.6:.1f} km/h")
-    moved = abs(ex["x_lead"][-1] - ex["x_lead"][0]) > 0.01 or abs(ex["v_lead"][-1] - ex["v_lead"][0]) > 0.01
-    if not moved:       # IPOPT may stop at the smooth model's stationary point at rest
+    if not sol.moved:       # IPOPT may stop at the smooth model's stationary point at rest
         print("warning: the solver's command leaves the train where it was (a stationary point of the "
               "smooth model at rest, not a useful driving strategy); see docs/optimal-control.md",
               file=sys.stderr)
-    from symtrain.core.files import replaced_folder
-    with replaced_folder(out) as tmp:
-        with open(tmp / "commands.csv", "w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(["t_from_s", "t_to_s"] + ["+".join(g) for g in sol.groups])
-            for k in range(prob.intervals):
-                w.writerow([f"{sol.t[k]:.6g}", f"{sol.t[k + 1]:.6g}"] + [f"{u:.6f}" for u in sol.u[k]])
-        t = np.arange(len(ex["x_lead"])) * prob.step
-        np.savez_compressed(tmp / "trajectory.npz", t=t, F=ex["F"], x_lead=ex["x_lead"], v_lead=ex["v_lead"])
-        from symtrain.simulation.plots import _pyplot
-        plt = _pyplot()
-        fig, ax = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
-        ax[0].fill_between(t, ex["F"].min(axis=1) / 1e3, ex["F"].max(axis=1) / 1e3, alpha=0.4, label="envelope (exact)")
-        ax[0].axhline(lim_t / 1e3, color="r", lw=0.8, label="limits")
-        ax[0].axhline(-lim_c / 1e3, color="r", lw=0.8)
-        ax[0].set_ylabel("coupler force [kN]")
-        ax[0].legend()
-        for g, name in enumerate(sol.groups):
-            ax[1].step(sol.t, np.append(sol.u[:, g], sol.u[-1, g]), where="post", label="+".join(name))
-        ax[1].set_ylabel("command")
-        ax[1].set_xlabel("time [s]")
-        ax[1].legend()
-        fig.tight_layout()
-        fig.savefig(tmp / "drive.png", dpi=110)
-        plt.close(fig)
-    lines.append(f"  commands, trajectory and plot in {out}")
-    _emit(args, "\n".join(lines), {"train": train.name, "status": sol.status, "success": bool(sol.success),
-                      "moved": bool(moved),
-                      "iterations": sol.iterations, "solve_s": sol.solve_seconds,
-                      "plan_max_tension_N": float(sol.F_max.max()), "exact_max_tension_N": float(ex["F"].max()),
-                      "exact_max_compression_N": float(-ex["F"].min()), "energy_J": float(ex["energy"]),
-                      "results": str(out)})
+    sol.save(out)
+    _emit(args, sol.report() + f"\n  commands, trajectory and plot in {out}", {**sol.summary(), "results": str(out)})
     return 0 if sol.success else 3
 
 

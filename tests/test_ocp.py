@@ -5,6 +5,7 @@ import pytest
 
 from symtrain.ocp import DrivingProblem
 
+from conftest import requires_cc
 from factories import NO_RESISTANCE, build, train_dict
 
 
@@ -214,3 +215,25 @@ def test_drive_refuses_nonsense_with_the_flag_named(argv, flag, capsys, tmp_path
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and flag in err[0] and "Traceback" not in err[0]
     assert not (tmp_path / "out").exists()
+
+
+@requires_cc
+def test_a_horizon_result_saves_plots_and_loads_back(tmp_path):
+    """problem -> method -> result: ``solve`` returns the plan with its exact playback and
+    the problem's figures; the folder it saves (commands, trajectory, summary, plot) loads
+    back with the same arrays, summary and report."""
+    import hostile
+    from symtrain.ocp.driving_result import DrivingSolution
+    train, cat = build(hostile.BASE)
+    sol = DrivingProblem(train, cat, horizon=2.0, intervals=2, steps=67, tension_max=150e3,
+                         compression_max=300e3).solve()
+    assert sol.exact["F"].shape[0] == 2 * 67 + 1 and sol.problem["tension_max_N"] == 150e3
+    folder = sol.save(tmp_path / "drive")
+    assert sorted(p.name for p in folder.iterdir()) == [".symtrain", "commands.csv", "drive.png", "summary.json",
+                                                        "trajectory.npz"]
+    back = DrivingSolution.load(folder)
+    for name in ("t", "u", "v_lead", "x_lead", "F_max", "F_min"):
+        assert np.array_equal(getattr(back, name), getattr(sol, name)), name
+    for k, v in sol.exact.items():
+        assert np.array_equal(back.exact[k], v), k
+    assert back.summary() == sol.summary() and back.report() == sol.report() and back.groups == sol.groups

@@ -228,3 +228,24 @@ def _sweep_leftovers(folder: Path) -> None:
         m = pattern.match(p.name)
         if m and int(m.group(2)) != os.getpid() and p.is_dir() and not p.is_symlink() and not _alive(int(m.group(2))):
             shutil.rmtree(p, ignore_errors=True)
+
+
+def plain(x, finite_only: bool = False):
+    """``x`` for JSON: numpy scalars and arrays as Python numbers and lists, recursively;
+    with ``finite_only`` every non-finite float as None (JSON has no NaN or Infinity: a
+    report for other programs), else kept (a result file Python reads back)."""
+    import math
+
+    import numpy as np
+    if isinstance(x, dict):
+        return {k: plain(v, finite_only) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [plain(v, finite_only) for v in x]
+    if isinstance(x, np.ndarray):
+        return plain(x.tolist(), finite_only)
+    if isinstance(x, np.generic):
+        x = x.item()
+    if finite_only and isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
+

@@ -68,6 +68,7 @@ import casadi as ca
 import numpy as np
 
 from symtrain.codegen.cache import CompilerMissing
+from symtrain.ocp.driving_result import DrivingSolution
 from symtrain.codegen.shooting import BLOCK
 from symtrain.components.locomotive import MAX_STABLE_STEP
 from symtrain.components.vehicle import Vehicle
@@ -117,24 +118,6 @@ def group_matrix(tr, groups) -> tuple[np.ndarray, list]:
     for g, js in enumerate(sets):
         G[js, g] = 1.0
     return G, [[tr.vehicles[locos[j]].name for j in js] for js in sets]
-
-
-@dataclass
-class DrivingSolution:
-    t: np.ndarray            # interval boundaries [s]
-    u: np.ndarray            # (intervals, groups) command per interval
-    groups: list             # locomotive names per group
-    v_lead: np.ndarray       # lead speed at the boundaries [m/s] (plan, smooth model)
-    x_lead: np.ndarray       # lead position at the boundaries [m]
-    F_max: np.ndarray        # largest tension within each interval [N] (plan)
-    F_min: np.ndarray        # largest compression (negative) within each interval [N]
-    energy: float            # [J] traction at the rims minus ED brake recovery (plan)
-    success: bool
-    status: str
-    objective: float
-    iterations: int
-    solve_seconds: float     # IPOPT, compiled functions loaded
-    setup_seconds: float     # building + compiling (or loading) the NLP functions, the guess
 
 
 @dataclass
@@ -226,7 +209,17 @@ class DrivingProblem:
                              f"at most {limits.MAX_RECORD_BYTES / 2 ** 30:g} GiB")
 
     def solve(self, ipopt: dict | None = None, guess=None) -> DrivingSolution:
-        return single_shooting(self, ipopt, guess)
+        """The plan (:func:`single_shooting`) with its exact playback and the problem's figures."""
+        sol = single_shooting(self, ipopt, guess)
+        return replace(sol, exact=playback(self, sol.u.T), problem=self.record())
+
+    def record(self) -> dict:
+        """The problem's figures a result keeps (plain data, SI)."""
+        return {"train": self.train.name, "horizon_s": float(self.horizon), "intervals": int(self.intervals),
+                "steps": int(self.steps), "step_s": float(self.step), "tension_max_N": float(self.tension_max),
+                "compression_max_N": float(self.compression_max),
+                "distance_m": None if self.distance is None else float(self.distance), "stop": bool(self.stop),
+                "groups": self.groups.value, "w_energy": float(self.w_energy), "w_speed": float(self.w_speed)}
 
 
 KS_START = -1e3     # the log-sum-exp running shift at an interval's start (any value below the terms)

@@ -12,18 +12,20 @@ from __future__ import annotations
 
 import csv
 import json
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-# the arrays of a solution kept in trajectory.npz, by name (playback arrays as playback_<key>)
-_ARRAYS = ("t_knots", "u", "t", "s", "v", "F_plan", "Fc_plan")
-_SCALARS = ("energy_plan", "success", "status", "iterations", "solve_seconds", "playback_seconds", "setup_seconds")
+from symtrain.ocp.result import SavedResult, finish_figure, run_arrays
+
 
 
 @dataclass
-class RouteSolution:
+class RouteSolution(SavedResult):
+    FIGURE = "route.png"
+    SCALARS = ("energy_plan", "success", "status", "iterations", "solve_seconds", "playback_seconds", "setup_seconds")
+
     t_knots: np.ndarray        # [s]
     u: np.ndarray              # (knots, groups) commands at the knots (linear between)
     groups: list
@@ -143,69 +145,36 @@ class RouteSolution:
         ax[2].set_xlabel("time [s]")
         ax[2].set_ylabel("command [-]")
         ax[2].legend(fontsize=8)
-        fig.tight_layout()
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        return Path(path)
+        return finish_figure(plt, fig, path)
 
-    def save(self, folder) -> Path:
-        """Write the result folder (module docstring), atomically; a folder symtrain did not
-        write is refused (:class:`~symtrain.core.files.NotOurs`)."""
-        from symtrain.core.files import replaced_folder
-        folder = Path(folder)
-        with replaced_folder(folder) as tmp:
-            with open(tmp / "commands.csv", "w", newline="") as fh:
-                w = csv.writer(fh)
-                air_knots = self._air_knots()
-                air = None if air_knots is None else air_knots * self.problem["full_service_reduction_Pa"] / 1e5
-                w.writerow(["t_s"] + ["+".join(g) for g in self.groups] + ([] if air is None else ["air_brake_bar"]))
-                for k, t in enumerate(self.t_knots):
-                    w.writerow([f"{t:.6g}"] + [f"{u:.6f}" for u in self.u[k]] + ([] if air is None else [f"{air[k]:.4f}"]))
-            pb = self.playback
-            arrays = {"t": pb["t"], "F": pb["F"], "x_lead": pb["x_lead"], "v_lead": pb["v_lead"], "u": pb["u"].T,
-                      "plan_t": self.t, "plan_s": self.s, "plan_v": self.v, "plan_F_max": self.F_plan,
-                      "plan_F_min": self.Fc_plan, "t_knots": self.t_knots, "u_knots": self.u}
-            arrays.update({f"playback_{k}": np.asarray(v) for k, v in pb.items()})
-            if self.air is not None:
-                arrays["air"] = self.air
-            np.savez_compressed(tmp / "trajectory.npz", **arrays)
-            (tmp / "rounds.json").write_text(json.dumps(self.history, indent=1))
-            record = {k: getattr(self, k) for k in _SCALARS}
-            record.update(groups=[list(g) for g in self.groups], limits=list(self.limits), problem=self.problem,
-                          summary=self.summary())
-            (tmp / "summary.json").write_text(json.dumps(_plain(record), indent=1))
-            self.plot(tmp / "route.png")
-        return folder
+    def _files(self, tmp: Path) -> None:
+        with open(tmp / "commands.csv", "w", newline="") as fh:
+            w = csv.writer(fh)
+            air_knots = self._air_knots()
+            air = None if air_knots is None else air_knots * self.problem["full_service_reduction_Pa"] / 1e5
+            w.writerow(["t_s"] + ["+".join(g) for g in self.groups] + ([] if air is None else ["air_brake_bar"]))
+            for k, t in enumerate(self.t_knots):
+                w.writerow([f"{t:.6g}"] + [f"{u:.6f}" for u in self.u[k]] + ([] if air is None else [f"{air[k]:.4f}"]))
+        pb = self.playback
+        arrays = {"t": pb["t"], "F": pb["F"], "x_lead": pb["x_lead"], "v_lead": pb["v_lead"], "u": pb["u"].T,
+                  "plan_t": self.t, "plan_s": self.s, "plan_v": self.v, "plan_F_max": self.F_plan,
+                  "plan_F_min": self.Fc_plan, "t_knots": self.t_knots, "u_knots": self.u}
+        arrays.update({f"playback_{k}": np.asarray(v) for k, v in pb.items()})
+        if self.air is not None:
+            arrays["air"] = self.air
+        np.savez_compressed(tmp / "trajectory.npz", **arrays)
+        (tmp / "rounds.json").write_text(json.dumps(self.history, indent=1))
+
+    def _record(self) -> dict:
+        return {**super()._record(), "limits": list(self.limits)}
 
     @classmethod
-    def load(cls, folder) -> "RouteSolution":
-        """A solution written by :meth:`save`, back."""
-        folder = Path(folder)
-        rec = json.loads((folder / "summary.json").read_text())
-        with np.load(folder / "trajectory.npz", allow_pickle=False) as z:
-            pb = {k[len("playback_"):]: z[k] for k in z.files if k.startswith("playback_")}
-            for k in ("energy", "energy_traction", "energy_braking"):
-                pb[k] = float(pb[k])
-            kw = dict(t_knots=z["t_knots"], u=z["u_knots"], t=z["plan_t"], s=z["plan_s"], v=z["plan_v"],
-                      F_plan=z["plan_F_max"], Fc_plan=z["plan_F_min"], air=z["air"] if "air" in z.files else None)
-        history = json.loads((folder / "rounds.json").read_text())
-        names = {f.name for f in fields(cls)}
-        kw.update({k: rec[k] for k in _SCALARS if k in names})
-        return cls(groups=[list(g) for g in rec["groups"]], playback=pb, history=history,
-                   limits=tuple(rec["limits"]), problem=rec["problem"], **kw)
-
-
-def _plain(x):
-    """``x`` with numpy scalars and arrays as Python numbers and lists (for JSON)."""
-    if isinstance(x, dict):
-        return {k: _plain(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_plain(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    if isinstance(x, np.generic):
-        return x.item()
-    return x
+    def _from_saved(cls, folder: Path, rec: dict, a: dict) -> "RouteSolution":
+        return cls(t_knots=a["t_knots"], u=a["u_knots"], t=a["plan_t"], s=a["plan_s"], v=a["plan_v"],
+                   F_plan=a["plan_F_max"], Fc_plan=a["plan_F_min"], air=a.get("air"),
+                   groups=[list(g) for g in rec["groups"]], playback=run_arrays(a, "playback_"),
+                   history=json.loads((folder / "rounds.json").read_text()), limits=tuple(rec["limits"]),
+                   problem=rec["problem"], **{k: rec[k] for k in cls.SCALARS})
 
 
 __all__ = ["RouteSolution"]

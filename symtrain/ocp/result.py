@@ -1,0 +1,73 @@
+"""The house pattern of a result past simulation (route plan, horizon problem): a result
+says its ``summary()`` (SI, JSON-ready) and ``report()`` (text), draws itself
+(``plot(path)``), ``save(folder)`` s atomically and loads back (``load(folder)``).  The
+folder always holds ``summary.json`` (the result's scalars, the problem's figures and the
+summary) and the figure; each result adds its own files (:meth:`SavedResult._files`)."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+
+class SavedResult:
+    FIGURE = "result.png"
+    SCALARS: tuple = ()        # the result's scalar fields, kept in summary.json
+
+    def _files(self, tmp: Path) -> None:          # pragma: no cover - interface
+        """Write the result's own files into the temporary folder ``tmp``."""
+        raise NotImplementedError
+
+    def _record(self) -> dict:
+        """What summary.json keeps beside the summary (with the arrays, enough for ``load``)."""
+        return {**{k: getattr(self, k) for k in self.SCALARS}, "groups": [list(g) for g in self.groups],
+                "problem": self.problem}
+
+    def save(self, folder) -> Path:
+        """Write the result folder atomically; a folder symtrain did not write is refused
+        (:class:`~symtrain.core.files.NotOurs`)."""
+        from symtrain.core.files import plain, replaced_folder
+        folder = Path(folder)
+        with replaced_folder(folder) as tmp:
+            self._files(tmp)
+            (tmp / "summary.json").write_text(json.dumps(plain({**self._record(), "summary": self.summary()}),
+                                                         indent=1))
+            self.plot(tmp / self.FIGURE)
+        return folder
+
+    @classmethod
+    def load(cls, folder):
+        """A result written by :meth:`save`, back (:meth:`_from_saved` per class)."""
+        import numpy as np
+        folder = Path(folder)
+        rec = json.loads((folder / "summary.json").read_text())
+        with np.load(folder / "trajectory.npz", allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+        return cls._from_saved(folder, rec, arrays)
+
+    @classmethod
+    def _from_saved(cls, folder: Path, rec: dict, arrays: dict):   # pragma: no cover - interface
+        """The result from its summary.json record and trajectory.npz arrays."""
+        raise NotImplementedError
+
+
+ENERGIES = ("energy", "energy_traction", "energy_braking")   # a playback's scalars
+
+
+def run_arrays(arrays: dict, prefix: str) -> dict:
+    """A playback saved as ``<prefix><key>`` arrays, its energies as floats."""
+    out = {k[len(prefix):]: v for k, v in arrays.items() if k.startswith(prefix)}
+    for k in ENERGIES:
+        if k in out:
+            out[k] = float(out[k])
+    return out
+
+
+def finish_figure(plt, fig, path) -> Path:
+    """Lay out, write (110 dpi) and close ``fig``."""
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)
+
+
+__all__ = ["SavedResult", "finish_figure", "run_arrays"]
