@@ -498,11 +498,8 @@ def cmd_drive(args) -> int:
 
 def cmd_rig(args) -> int:
     """One coupling on the test rig: a prescribed deflection (cycle, sine, ramp) or an impact."""
-    import csv
-
     import numpy as np
 
-    from symtrain.core.files import replaced_folder
     from symtrain.input.catalogue import Catalogue
     from symtrain.input.config import load
     from symtrain.input.units import UnitError, parse_quantity
@@ -546,33 +543,8 @@ def cmd_rig(args) -> int:
                                  "force over this history (inside its slack): nothing to measure")
     except (UnitError, ValueError) as err:
         raise Refused(err) from None
-    summ = res.summary()
-    with replaced_folder(out) as tmp:
-        with open(tmp / "history.csv", "w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(["t_s", "deflection_m", "rate_m_s", "force_N"])
-            stride = max(1, len(res.t) // 20000)
-            for k in range(0, len(res.t), stride):
-                w.writerow([f"{res.t[k]:.9g}", f"{res.delta[k]:.9g}", f"{res.ddelta[k]:.9g}", f"{res.F[k]:.9g}"])
-        (tmp / "summary.json").write_text(json.dumps(summ, indent=1, default=float))
-        if not args.impact:
-            rig.plot_loop(res, tmp / "loop.png")
-    if args.impact:
-        other = "a wall" if summ["other_mass_kg"] is None else f"{summ['other_mass_kg'] / 1e3:g} t at rest"
-        text = (f"{args.coupler}: impact of {summ['mass_kg'] / 1e3:g} t at {summ['speed_m_s'] * 3.6:.2f} km/h on {other}: "
-                f"peak {summ['peak_force_N'] / 1e3:.1f} kN, contact {summ['contact_time_s'] * 1e3:.1f} ms, "
-                f"restitution {summ['restitution']:.3f}, absorbed {summ['absorbed_J'] / 1e3:.2f} kJ")
-    else:
-        text = (f"{args.coupler} ({'exact' if not args.smooth else 'smooth'} law), {summ['steps']} steps: "
-                f"input {summ['input_J'] / 1e3:.3f} kJ, returned {summ['returned_J'] / 1e3:.3f} kJ, dissipated "
-                f"{summ['dissipated_J'] / 1e3:.3f} kJ ({100 * summ['ratio']:.1f} %)")
-        sp = summ.get("specified")
-        if sp and sp["input_J"] > 0:
-            text += (f"\n  catalogue loop (beta {sp['beta']:.3f}): input {sp['input_J'] / 1e3:.3f} kJ, dissipated "
-                     f"{sp['dissipated_J'] / 1e3:.3f} kJ; rig / catalogue: input {summ['input_J'] / sp['input_J']:.3f}, "
-                     f"dissipated {summ['dissipated_J'] / sp['dissipated_J']:.3f}")
-    text += f"\n  history, summary and plot in {out}"
-    _emit(args, text, dict(summ, results=str(out)))
+    res.save(out)
+    _emit(args, res.report() + f"\n  history, summary and plot in {out}", dict(res.summary(), results=str(out)))
     return 0
 
 

@@ -155,3 +155,18 @@ def test_ctrl_c_stops_the_rig_at_once(tmp_path):
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130 and "Traceback" not in err, err
     assert not (tmp_path / "out").exists()
+
+
+def test_rig_results_save_plot_and_load_back(tmp_path):
+    """A loop and an impact save their folders (history, trajectory, summary, figure) and
+    load back with the same arrays, summary and report (the house pattern of core/saved.py)."""
+    loop = rig.drive(CAT.couplers["uic_screw"], rig.cycle(0.02, 0.02), step=1e-3)
+    hit = rig.impact(CAT.couplers["uic_screw"], 80e3, 5 / 3.6, duration=1.0)
+    for res, fig in ((loop, "loop.png"), (hit, "impact.png")):
+        folder = res.save(tmp_path / fig)
+        assert sorted(p.name for p in folder.iterdir()) == [".symtrain", "history.csv", fig, "summary.json",
+                                                            "trajectory.npz"]
+        back = type(res).load(folder)
+        for name in ("t", "delta", "ddelta", "F"):
+            assert np.array_equal(getattr(back, name), getattr(res, name)), name
+        assert back.summary() == res.summary() and back.report() == res.report()

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from symtrain.ocp.result import SavedResult, finish_figure, run_arrays
+from symtrain.core.saved import SavedResult, finish_figure, run_arrays
 
 _PLAN = ("t", "u", "v_lead", "x_lead", "F_max", "F_min")
 
@@ -101,6 +101,9 @@ class DrivingSolution(SavedResult):
         arrays.update({f"exact_{k}": np.asarray(v) for k, v in ex.items()})
         arrays.update({f"plan_{k}": getattr(self, k) for k in _PLAN})
         np.savez_compressed(tmp / "trajectory.npz", **arrays)
+
+    def _record(self) -> dict:
+        return {**super()._record(), "groups": [list(g) for g in self.groups], "problem": self.problem}
 
     @classmethod
     def _from_saved(cls, folder: Path, rec: dict, arrays: dict) -> "DrivingSolution":

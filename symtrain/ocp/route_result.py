@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from symtrain.ocp.result import SavedResult, finish_figure, run_arrays
+from symtrain.core.saved import SavedResult, finish_figure, run_arrays
 
 
 
@@ -166,7 +166,8 @@ class RouteSolution(SavedResult):
         (tmp / "rounds.json").write_text(json.dumps(self.history, indent=1))
 
     def _record(self) -> dict:
-        return {**super()._record(), "limits": list(self.limits)}
+        return {**super()._record(), "groups": [list(g) for g in self.groups], "problem": self.problem,
+                "limits": list(self.limits)}
 
     @classmethod
     def _from_saved(cls, folder: Path, rec: dict, a: dict) -> "RouteSolution":

@@ -31,6 +31,7 @@ from symtrain.components._law import Law
 from symtrain.components.base import COUPLERS
 from symtrain.core import schemes
 from symtrain.core.options import Smoothing
+from symtrain.core.saved import SavedResult, finish_figure
 from symtrain.simulation.plots import _pyplot
 
 MAX_RIG_STEPS = 20_000_000    # one rig run (memory: a few doubles per step)
@@ -93,8 +94,13 @@ def ramp(to: float, rate: float, start: float = 0.0) -> tuple[np.ndarray, np.nda
 
 
 @dataclass(frozen=True)
-class RigResult:
-    """A rig run: time [s], deflection [m], deflection rate [m/s], force [N]."""
+class RigResult(SavedResult):
+    """A rig run: time [s], deflection [m], deflection rate [m/s], force [N].  Saved as
+    ``history.csv`` (at most 20 000 rows), ``trajectory.npz`` (every step), ``summary.json``
+    and ``loop.png``."""
+
+    FIGURE = "loop.png"
+    SCALARS = ("coupler", "kind", "exact", "specified")
 
     coupler: str
     kind: str
@@ -141,6 +147,29 @@ class RigResult:
         if self.specified:
             out["specified"] = self.specified
         return out
+
+    def report(self) -> str:
+        r = self.summary()
+        text = (f"{self.coupler} ({'exact' if self.exact else 'smooth'} law), {r['steps']} steps: "
+                f"input {r['input_J'] / 1e3:.3f} kJ, returned {r['returned_J'] / 1e3:.3f} kJ, dissipated "
+                f"{r['dissipated_J'] / 1e3:.3f} kJ ({100 * r['ratio']:.1f} %)")
+        sp = r.get("specified")
+        if sp and sp["input_J"] > 0:
+            text += (f"\n  catalogue loop (beta {sp['beta']:.3f}): input {sp['input_J'] / 1e3:.3f} kJ, dissipated "
+                     f"{sp['dissipated_J'] / 1e3:.3f} kJ; rig / catalogue: input {r['input_J'] / sp['input_J']:.3f}, "
+                     f"dissipated {r['dissipated_J'] / sp['dissipated_J']:.3f}")
+        return text
+
+    def plot(self, path):
+        return plot_loop(self, path)
+
+    def _files(self, tmp) -> None:
+        _history_files(self, tmp, {"mean": self.mean} if self.mean is not None else {})
+
+    @classmethod
+    def _from_saved(cls, folder, rec: dict, a: dict) -> "RigResult":
+        return cls(rec["coupler"], rec["kind"], rec["exact"], a["t"], a["delta"], a["ddelta"], a["F"],
+                   rec["specified"], a.get("mean"))
 
 
 def _coupler(entry):
@@ -259,7 +288,11 @@ def _specified(cls, phys: dict, p, t, d) -> tuple[dict | None, np.ndarray | None
 
 
 @dataclass(frozen=True)
-class ImpactResult:
+class ImpactResult(SavedResult):
+    """An impact on the rig; saved like :class:`RigResult` (the figure: ``impact.png``)."""
+
+    FIGURE = "impact.png"
+    SCALARS = ("coupler", "mass", "other_mass", "speed")
     coupler: str
     mass: float                 # [kg] striking wagon
     other_mass: float | None    # [kg] struck wagon (None: a fixed wall)
@@ -308,6 +341,53 @@ class ImpactResult:
         return {"coupler": self.coupler, "mass_kg": self.mass, "other_mass_kg": self.other_mass,
                 "speed_m_s": self.speed, "peak_force_N": self.peak_force, "contact_time_s": self.contact_time,
                 "restitution": self.restitution, "absorbed_J": self.absorbed}
+
+    def report(self) -> str:
+        other = "a wall" if self.other_mass is None else f"{self.other_mass / 1e3:g} t at rest"
+        return (f"{self.coupler}: impact of {self.mass / 1e3:g} t at {self.speed * 3.6:.2f} km/h on {other}: "
+                f"peak {self.peak_force / 1e3:.1f} kN, contact {self.contact_time * 1e3:.1f} ms, "
+                f"restitution {self.restitution:.3f}, absorbed {self.absorbed / 1e3:.2f} kJ")
+
+    def plot(self, path):
+        """Force against deflection and against time (the compression phase shaded)."""
+        plt = _pyplot()
+        fig, ax = plt.subplots(1, 2, figsize=(10, 4))
+        ax[0].plot(self.delta * 1e3, self.F / 1e3)
+        ax[0].set_xlabel("deflection [mm] (< 0: buffers compressed)")
+        ax[0].set_ylabel("coupler force [kN]")
+        i0, i1 = self._contact()
+        ax[1].plot(self.t * 1e3, self.F / 1e3)
+        ax[1].axvspan(self.t[i0] * 1e3, self.t[i1] * 1e3, alpha=0.15, label="contact")
+        ax[1].set_xlabel("time [ms]")
+        ax[1].legend(fontsize=8)
+        for a in ax:
+            a.grid(alpha=0.3)
+        fig.suptitle(self.report().split(": ", 1)[1], fontsize=9)
+        return finish_figure(plt, fig, path)
+
+    def _files(self, tmp) -> None:
+        _history_files(self, tmp, {})
+
+    @classmethod
+    def _from_saved(cls, folder, rec: dict, a: dict) -> "ImpactResult":
+        return cls(rec["coupler"], rec["mass"], rec["other_mass"], rec["speed"], a["t"], a["delta"], a["ddelta"],
+                   a["F"])
+
+
+HISTORY_ROWS = 20_000     # rows of a rig's history.csv at most (trajectory.npz keeps every step)
+
+
+def _history_files(res, tmp, extra: dict) -> None:
+    """A rig run's ``history.csv`` (every k-th step, at most :data:`HISTORY_ROWS` rows) and
+    ``trajectory.npz`` (every step, SI)."""
+    import csv
+    with open(tmp / "history.csv", "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["t_s", "deflection_m", "rate_m_s", "force_N"])
+        stride = max(1, len(res.t) // HISTORY_ROWS)
+        for k in range(0, len(res.t), stride):
+            w.writerow([f"{res.t[k]:.9g}", f"{res.delta[k]:.9g}", f"{res.ddelta[k]:.9g}", f"{res.F[k]:.9g}"])
+    np.savez_compressed(tmp / "trajectory.npz", t=res.t, delta=res.delta, ddelta=res.ddelta, F=res.F, **extra)
 
 
 def impact(entry, mass: float, speed: float, other_mass: float | None = None, step: float = 1e-4,
@@ -373,9 +453,7 @@ def plot_loop(res: RigResult, path) -> None:
                  f"({100 * r['ratio']:.1f} %)", fontsize=10)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    return finish_figure(plt, fig, path)
 
 
 @dataclass(frozen=True)

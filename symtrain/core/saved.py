@@ -1,4 +1,4 @@
-"""The house pattern of a result past simulation (route plan, horizon problem): a result
+"""The house pattern of a result past simulation (route plan, horizon problem, rig): a result
 says its ``summary()`` (SI, JSON-ready) and ``report()`` (text), draws itself
 (``plot(path)``), ``save(folder)`` s atomically and loads back (``load(folder)``).  The
 folder always holds ``summary.json`` (the result's scalars, the problem's figures and the
@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+
+from symtrain.core.files import plain, replaced_folder
 
 
 class SavedResult:
@@ -19,13 +21,11 @@ class SavedResult:
 
     def _record(self) -> dict:
         """What summary.json keeps beside the summary (with the arrays, enough for ``load``)."""
-        return {**{k: getattr(self, k) for k in self.SCALARS}, "groups": [list(g) for g in self.groups],
-                "problem": self.problem}
+        return {k: getattr(self, k) for k in self.SCALARS}
 
     def save(self, folder) -> Path:
         """Write the result folder atomically; a folder symtrain did not write is refused
         (:class:`~symtrain.core.files.NotOurs`)."""
-        from symtrain.core.files import plain, replaced_folder
         folder = Path(folder)
         with replaced_folder(folder) as tmp:
             self._files(tmp)
