@@ -94,7 +94,7 @@ def cmd_run(args) -> int:
         print(json.dumps(plain(s, finite_only=True), indent=1))
     else:
         _print_summary(s, out)
-    return 0
+    return Exit.DONE
 
 
 def cmd_study(args) -> int:
@@ -116,7 +116,7 @@ def cmd_study(args) -> int:
           {"study": spec.name, "runs": rep.runs, "ran_now": rep.ran_now, "skipped": rep.skipped,
            "stale": rep.stale, "retried": rep.retried, "failed": rep.failed,
            "compilations": rep.compilations, "wall_s": rep.wall, "results": str(out)})
-    return 0
+    return Exit.DONE
 
 
 def _optimise_population(args) -> int:
@@ -152,7 +152,7 @@ def _optimise_population(args) -> int:
     _emit(args, f"{spec.name}, {args.objective}{', rear locomotive fixed' if args.fix_rear else ''}, "
                 f"{st['trains']} trains: max LTF {fmt(lt)}; max LCF {fmt(lc)}; iterations {it['mean']:.1f} +- "
                 f"{it['std']:.1f}; {st['wall_s_per_train']:.0f} s per train; results in {out}", {**st, "results": str(out)})
-    return 0
+    return Exit.DONE
 
 
 def cmd_optimise(args) -> int:
@@ -210,7 +210,7 @@ def cmd_optimise(args) -> int:
         write_replaced_file(args.out, yaml.safe_dump(out, sort_keys=False, allow_unicode=True))
         if not args.json:
             print(_printable(f"optimised train written to {args.out}"))
-    return 0
+    return Exit.DONE
 
 
 def cmd_export(args) -> int:
@@ -233,7 +233,7 @@ def cmd_export(args) -> int:
             raise Refused(err) from None
         _emit(args, f"FMI 2.0 co-simulation FMU of {train.name}: {path}",
               {"train": train.name, "target": "fmu", "path": str(path)})
-    return 0
+    return Exit.DONE
 
 
 def _sensitivity_method(args):
@@ -296,7 +296,7 @@ def _sensitivity_forward(args, train, cat, method, scale) -> int:
         tg.save(args.out)
         lines.append(f"  values in {Path(args.out) / 'tangents.json'}")
     _emit(args, "\n".join(lines), data)
-    return 0
+    return Exit.DONE
 
 
 def cmd_sensitivity(args) -> int:
@@ -374,7 +374,7 @@ def cmd_sensitivity(args) -> int:
         s.save(args.out)
         lines.append(f"  plot and values in {args.out}")
     _emit(args, "\n".join(lines), s.summary())
-    return 0
+    return Exit.DONE
 
 
 def _flag_quantity(flag: str, text, dimension: str, above: float | None = 0.0, strict: bool = True,
@@ -447,7 +447,7 @@ def _drive_route(args, train, cat) -> int:
     sol.save(out)
     _emit(args, sol.report() + f"\n  commands, trajectory, rounds and plot in {out}",
           {**sol.summary(), "results": str(out)})
-    return 0 if sol.success else 3
+    return Exit.DONE if sol.success else Exit.STOPPED
 
 
 def cmd_drive(args) -> int:
@@ -493,7 +493,7 @@ def cmd_drive(args) -> int:
               file=sys.stderr)
     sol.save(out)
     _emit(args, sol.report() + f"\n  commands, trajectory and plot in {out}", {**sol.summary(), "results": str(out)})
-    return 0 if sol.success else 3
+    return Exit.DONE if sol.success else Exit.STOPPED
 
 
 def cmd_rig(args) -> int:
@@ -545,7 +545,7 @@ def cmd_rig(args) -> int:
         raise Refused(err) from None
     res.save(out)
     _emit(args, res.report() + f"\n  history, summary and plot in {out}", dict(res.summary(), results=str(out)))
-    return 0
+    return Exit.DONE
 
 
 def _rig_fit(args, entry, out) -> int:
@@ -582,7 +582,7 @@ def _rig_fit(args, entry, out) -> int:
     lines += [f"  {k}: {res.start[k]:.6g} -> {v:.6g}" for k, v in res.values.items()]
     lines.append(f"  coupler_types entry and summary in {out}")
     _emit(args, "\n".join(lines), dict(summ, results=str(out)))
-    return 0
+    return Exit.DONE
 
 
 def cmd_check(args) -> int:
@@ -593,7 +593,7 @@ def cmd_check(args) -> int:
                 f"{train.mass / 1e3:.0f} t, {train.length:.0f} m)",
           {"file": str(args.train), "ok": True, "vehicles": len(train.vehicles), "locomotives": st.n_locos,
            "mass_t": train.mass / 1e3, "length_m": train.length})
-    return 0
+    return Exit.DONE
 
 
 def _integer(text: str, minimum: int) -> int:

@@ -238,20 +238,25 @@ class LinearCoupler(Coupler):
                            ["delta", "ddelta", "s", "p"], ["F", "s_dot"])
 
 
+def _two_masses(folder, kind: str, params: dict, duration: str) -> None:
+    """``folder/train.yaml``: two free masses (the front one at 1 m/s) joined by a coupler
+    type ``spring`` of ``kind`` with ``params``, from a catalogue folder ``folder/cat``."""
+    (folder / "cat").mkdir()
+    (folder / "cat" / "couplers.yaml").write_text(yaml.safe_dump({"spring": {"kind": kind, "params": {
+        k: {"value": v, "source": "test"} for k, v in params.items()}}}))
+    d = train_dict([{"type": "Free", "payload": "50 %", "speed": "1 m/s"}, {"type": "Free", "payload": "50 %"}],
+                   vehicle_types={"Free": {"base": "Sgmmns", "params": dict(NO_RESISTANCE)}}, coupler="spring",
+                   simulation={"step": "1 ms", "duration": duration, "output_step": "1 ms"})
+    d["catalogue"] = ["cat"]
+    (folder / "train.yaml").write_text(yaml.safe_dump(d))
+
+
 @requires_cc
 def test_add_a_coupler_kind_from_outside(tmp_path, monkeypatch):
     """docs/developing.md, 'Adding a coupler': a class, register_coupler, catalogue data."""
     monkeypatch.setitem(COUPLERS, LinearCoupler.KIND, LinearCoupler)   # undone after the test
     register_coupler(LinearCoupler)
-    (tmp_path / "cat").mkdir()
-    (tmp_path / "cat" / "couplers.yaml").write_text(yaml.safe_dump({"spring": {"kind": "linear_test", "params": {
-        "stiffness": {"value": "10 MN/m", "source": "test"}, "damping": {"value": "0 kN.s/m", "source": "test"},
-        "slack": {"value": "0 mm", "source": "test"}}}}))
-    d = train_dict([{"type": "Free", "payload": "50 %", "speed": "1 m/s"}, {"type": "Free", "payload": "50 %"}],
-                   vehicle_types={"Free": {"base": "Sgmmns", "params": dict(NO_RESISTANCE)}}, coupler="spring",
-                   simulation={"step": "1 ms", "duration": "1 s", "output_step": "1 ms"})
-    d["catalogue"] = ["cat"]
-    (tmp_path / "train.yaml").write_text(yaml.safe_dump(d))
+    _two_masses(tmp_path, "linear_test", {"stiffness": "10 MN/m", "damping": "0 kN.s/m", "slack": "0 mm"}, "1 s")
     train, cat = symtrain.load(tmp_path / "train.yaml")
     assert train.couplers[0].kind == "linear_test"
     res = Simulator(train, cat).run()
@@ -306,14 +311,7 @@ def test_a_plugins_coupler_reaches_the_command_line(out_name, tmp_path):
     (site / "myplug.py").write_text(_PLUGIN.replace("OUT", repr(out_name)))
     (site / "myplug-0.1.dist-info" / "METADATA").write_text("Metadata-Version: 2.1\nName: myplug\nVersion: 0.1\n")
     (site / "myplug-0.1.dist-info" / "entry_points.txt").write_text("[symtrain.plugins]\nmyplug = myplug\n")
-    (tmp_path / "cat").mkdir()
-    (tmp_path / "cat" / "couplers.yaml").write_text(yaml.safe_dump({"pspring": {"kind": "plugin_spring", "params": {
-        "stiffness": {"value": "10 MN/m", "source": "test"}}}}))
-    d = train_dict([{"type": "Free", "payload": "50 %", "speed": "1 m/s"}, {"type": "Free", "payload": "50 %"}],
-                   vehicle_types={"Free": {"base": "Sgmmns", "params": dict(NO_RESISTANCE)}}, coupler="pspring",
-                   simulation={"step": "1 ms", "duration": "0.5 s", "output_step": "1 ms"})
-    d["catalogue"] = ["cat"]
-    (tmp_path / "train.yaml").write_text(yaml.safe_dump(d))
+    _two_masses(tmp_path, "plugin_spring", {"stiffness": "10 MN/m"}, "0.5 s")
     env = {**__import__("os").environ, "PYTHONPATH": str(site)}
 
     def cli(*args):

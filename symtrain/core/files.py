@@ -154,16 +154,8 @@ def write_replaced_file(path, text: str) -> Path:
     """Write ``text`` to ``path`` as a whole (a temporary file beside it, then one rename),
     :data:`FILE_MARKER` first; a file symtrain did not write is refused (:class:`NotOurs`)."""
     path = check_replaceable_file(path)
-    with parent_made(path):
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.tmp-", dir=path.parent)
-        try:
-            with os.fdopen(fd, "w") as fh:
-                fh.write(FILE_MARKER + "\n" + text)
-            os.replace(tmp, path)
-        except BaseException:
-            with contextlib.suppress(OSError):
-                os.unlink(tmp)
-            raise
+    with parent_made(path), atomic_file(path) as fh:
+        fh.write(FILE_MARKER + "\n" + text)
     return path
 
 
