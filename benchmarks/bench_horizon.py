@@ -45,7 +45,7 @@ t0 = time.perf_counter()
 prob = DrivingProblem(train, cat, horizon=T, intervals=N, steps=steps, tension_max=150e3, compression_max=300e3)
 sol = prob.solve()
 total = time.perf_counter() - t0
-ex = playback(prob, sol.u.T)
+ex = getattr(sol, "exact", None) or playback(prob, sol.u.T)   # solve() includes it since aa1c344 (older trees: not)
 out = dict(status=sol.status, iterations=sol.iterations, setup=sol.setup_seconds, solve=sol.solve_seconds,
            total=total, F_exact=float(ex["F"].max()), v_end=float(ex["v_lead"][-1]), objective=float(sol.objective))
 if {reference}:

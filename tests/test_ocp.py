@@ -36,7 +36,6 @@ def test_twenty_vehicle_start_from_standstill_with_binding_tension_limit():
     """Locomotive + 19 wagons from standstill, 20 s, 150 kN tension limit at every step:
     the limit binds, and the commands played back through the compiled stepping library
     with the exact laws give the plan's peak force, speed and distance within 2 %."""
-    from symtrain.ocp.driving import playback
     d = train_dict([{"type": "E402B", "role": "lead"}, {"type": "Sgmmns", "payload": "50 %", "count": 19}],
                    manoeuvre={"kind": "start", "acceleration": "0.1 m/s2"},
                    simulation={"step": "10 ms", "duration": "20 s", "output_step": "0.1 s"})
@@ -47,7 +46,7 @@ def test_twenty_vehicle_start_from_standstill_with_binding_tension_limit():
     sol = prob.solve()
     assert sol.success, sol.status
     assert sol.F_max.max() <= F_lim * 1.001 and sol.F_max.max() >= 0.97 * F_lim     # binding
-    exact = playback(prob, sol.u.T)
+    exact = sol.exact                          # the commands' playback with the exact laws
     assert exact["F"].max() == pytest.approx(sol.F_max.max(), rel=0.02)
     assert exact["F"].max() <= 1.02 * F_lim
     assert exact["v_lead"][-1] == pytest.approx(sol.v_lead[-1], rel=0.02)
