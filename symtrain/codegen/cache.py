@@ -102,6 +102,10 @@ class Bundle:
         Compiled libraries the generated code calls (black-box components: CasADi's
         external-function interface); linked, with their directory as run path, and their
         bytes are part of the key.
+    generated : callable, optional
+        ``generated(prefix) -> {file name: C}``: further generated translation units (the
+        lane version of a Function, :mod:`symtrain.codegen.lanes`), part of the key like
+        the rest.
     """
 
     label: str
@@ -111,6 +115,7 @@ class Bundle:
     header_name: str = "symtrain_loop.h"
     exports: tuple[str, ...] = ()
     link: tuple[Path, ...] = ()
+    generated: Callable[[str], dict[str, str]] | None = None
 
     def link_flags(self) -> list[str]:
         out = []
@@ -132,6 +137,8 @@ class Bundle:
             out[self.header_name] = self.header(prefix, named)
         for src in self.sources:
             out[Path(src).name] = Path(src).read_text()
+        if self.generated is not None:
+            out.update(self.generated(prefix))
         return out
 
     def key(self, options: CompileOptions) -> str:

@@ -204,12 +204,50 @@ SHOT_ARGS: tuple[Field, ...] = (
     *PROGRESS_FIELDS,
 )
 
+# many trains of one structure stepped in SIMD lanes (K at a time): codegen/batch.c
+BATCH_ARGS: tuple[Field, ...] = (
+    Field("lanes", "int", "the lane width K the library was compiled for (checked)"),
+    Field("nS", "int", "state size (checked against the step function)"),
+    Field("nP", "int", "parameter size (checked)"),
+    Field("nC", "int", "couplers (checked)"),
+    Field("nY", "int", "output size (checked against the output function)"),
+    Field("v_off", "int", "offset of the vehicle speeds in the state"),
+    Field("nv", "int", "vehicles (speeds from v_off)"),
+    Field("n_trains", "int", "trains (rows of S0, P0, ...)"),
+    Field("S0", "in", "initial states [n_trains x nS]"),
+    Field("P0", "in", "parameters [n_trains x nP]"),
+    Field("t0", "real", "start time [s]"),
+    Field("h", "real", "step [s]"),
+    Field("nsteps", "int", "steps to take"),
+    Field("stride", "int", "record every stride steps (>= 1)"),
+    Field("delay", "in_int", "radio delay of each train's remote command [steps] (>= 0) [n_trains]"),
+    Field("F_runaway", "real", "|coupler force| limit of a run [N]"),
+    Field("v_stop", "real", "stop when every |v| < v_stop, checked at records (0: never)"),
+    Field("series", "in", "each train's time series [n_trains x n_samp x n_series], row-major"),
+    Field("n_series", "int", "columns of the series (0: none)"),
+    Field("n_samp", "int", "samples of the series"),
+    Field("t0s", "real", "time of the first sample [s]"),
+    Field("dts", "real", "sample spacing [s] (> 0)"),
+    Field("p_off", "int", "where the series columns go in the parameter copy"),
+    Field("n_rec", "int", "capacity of Y and T per train in records (>= nsteps / stride + 2)"),
+    Field("S_out", "out", "final states [n_trains x nS]"),
+    Field("Y", "out", "records [n_trains x n_rec x nY]"),
+    Field("T", "out", "record times [n_trains x n_rec]"),
+    Field("ext", "out", "per train and coupler, the columns of Ext [n_trains x nC x EXT_SIZE]"),
+    Field("info", "out_int", "per train, the entries of Info [n_trains x INFO_SIZE]"),
+    Field("status", "out_int", "per train, its Status [n_trains]"),
+    Field("bound", "in", "per train, the entries of Bound [n_trains x BOUND_SIZE] (see RUN_ARGS); NULL: never"),
+    *PROGRESS_FIELDS,
+)
+
 PEAKS = ("max_tension", "max_compression", "smooth_max_tension", "smooth_max_compression")
 
 PROGRESS = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_int64)   # int (*)(int64_t steps_done)
 _C = {"int": "int64_t {}", "real": "double {}", "in": "const double* {}", "out": "double* {}",
+      "in_int": "const int64_t* {}",
       "out_int": "int64_t* {}", "callback": "int (*{})(int64_t)"}     # C declarations of a field
 _CTYPES = {"int": ctypes.c_int64, "real": ctypes.c_double, "in": ctypes.POINTER(ctypes.c_double),
+           "in_int": ctypes.POINTER(ctypes.c_int64),
            "out": ctypes.POINTER(ctypes.c_double), "out_int": ctypes.POINTER(ctypes.c_int64),
            "callback": PROGRESS}
 STRUCT = "symtrain_run_args"
@@ -218,6 +256,7 @@ STRUCT = "symtrain_run_args"
 ADJ_STRUCT = "symtrain_adj_args"
 TAN_STRUCT = "symtrain_tan_args"
 SHOT_STRUCT = "symtrain_shot_args"
+BATCH_STRUCT = "symtrain_batch_args"
 
 
 def c_struct(name: str = STRUCT, fields: tuple[Field, ...] = RUN_ARGS) -> str:
@@ -284,6 +323,10 @@ class TanArgs(ctypes.Structure):
 
 class ShotArgs(ctypes.Structure):
     _fields_ = [(f.name, _CTYPES[f.kind]) for f in SHOT_ARGS]
+
+
+class BatchArgs(ctypes.Structure):
+    _fields_ = [(f.name, _CTYPES[f.kind]) for f in BATCH_ARGS]
 
 
 # Set by every SIGINT handler of symtrain's: the command line maps whatever a Ctrl-C became
@@ -446,10 +489,10 @@ def fill(values: dict, cls=RunArgs, fields: tuple[Field, ...] = RUN_ARGS):
         elif f.kind == "callback":
             v = v if v is not None else PROGRESS()        # NULL: no calls
         else:
-            want = np.int64 if f.kind == "out_int" else np.float64
+            want = np.int64 if f.kind in ("out_int", "in_int") else np.float64
             if not (isinstance(v, np.ndarray) and v.dtype == want and v.flags.c_contiguous):
                 raise TypeError(f"run argument {f.name}: expected a C-contiguous {want.__name__} array")
-            if f.kind != "in" and not v.flags.writeable:
+            if f.kind not in ("in", "in_int") and not v.flags.writeable:
                 raise TypeError(f"run argument {f.name}: output array is read-only")
             v = v.ctypes.data_as(_CTYPES[f.kind])
         setattr(a, f.name, v)
@@ -457,6 +500,7 @@ def fill(values: dict, cls=RunArgs, fields: tuple[Field, ...] = RUN_ARGS):
 
 
 __all__ = ["Status", "PROGRESS", "RUN_ARGS", "RunArgs", "ADJ_ARGS", "AdjArgs", "TAN_ARGS", "TanArgs", "SHOT_ARGS", "ShotArgs",
+           "BATCH_ARGS", "BatchArgs", "BATCH_STRUCT",
            "fill", "struct_entry", "interruptible", "remembered_interrupt", "without_interrupt_report",
            "INTERRUPTED", "record_and_raise",
            "stop_on_interrupt", "call", "PROGRESS_FIELDS",

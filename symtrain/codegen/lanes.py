@@ -1,0 +1,427 @@
+"""Compile stage: a CasADi Function as C over ``K`` lanes (SIMD across trains).
+
+:func:`lane_source` writes C for a Function evaluated for ``K`` independent instances at
+once: every value is ``K`` doubles wide, lanes innermost (nonzero ``e`` of lane ``l`` of an
+argument at ``x[e*K + l]``), and every instruction of the Function's algorithm becomes a
+loop over the lanes that the compiler turns into vector instructions (``K`` = 4 doubles
+with AVX2, 8 with AVX-512).
+
+The algorithm is CasADi's own, walked instruction by instruction (``instruction_id``,
+``instruction_input``, ``instruction_output``): an MX Function's glue (inputs, nonzero
+selections, concatenations, products, calls) and the SX Functions it calls, directly or
+``map``-ped.  Each lane performs the operations of CasADi's scalar code in the same order
+(products summed in CasADi's order; ``fmin``/``fmax``/``sign`` as glibc and CasADi define
+them), and functions without a vector instruction (``exp``, ``tanh``, ``atan``) are
+called per lane, so with ``-ffp-contract=off`` a lane's results are the scalar kernel's
+bit for bit (the batch test checks it).  The code is emitted once per distinct Function
+and a ``map`` is a loop of calls, so its size does not grow with the train's length
+(except the index tables of the glue, like CasADi's own).
+
+An operation it does not know raises :class:`LanesUnsupported`; the caller then runs the
+trains one by one through the scalar kernel.
+"""
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+import numpy as np
+
+
+class LanesUnsupported(NotImplementedError):
+    """A Function uses an operation the lane emitter does not write (e.g. an external
+    black-box call)."""
+
+
+_OPS = {getattr(ca, n): n for n in dir(ca) if n.startswith("OP_")}
+
+# elementwise operations as C expressions of K-wide vectors (``vd``; {0}, {1}: the
+# operands), each computing per lane what CasADi's generated scalar code computes
+# (casadi_sq, casadi_sign, C99/glibc fmin and fmax, comparisons as 0/1); functions without a
+# vector instruction are called per lane (V1/V2)
+_EXPR = {
+    "OP_ADD": "({0}+{1})", "OP_SUB": "({0}-{1})", "OP_MUL": "({0}*{1})", "OP_DIV": "({0}/{1})",
+    "OP_NEG": "(-{0})", "OP_TWICE": "(SPLAT(2.)*{0})", "OP_INV": "(SPLAT(1.)/{0})", "OP_SQ": "({0}*{0})",
+    "OP_LT": "B2D({0}<{1})", "OP_LE": "B2D({0}<={1})", "OP_EQ": "B2D({0}=={1})", "OP_NE": "B2D({0}!={1})",
+    "OP_NOT": "B2D({0}==ZERO)", "OP_AND": "B2D(({0}!=ZERO)&({1}!=ZERO))", "OP_OR": "B2D(({0}!=ZERO)|({1}!=ZERO))",
+    "OP_IF_ELSE_ZERO": "((vd)(({0}!=ZERO)&(vl)({1})))",
+    "OP_FMIN": "SEL(({0}<{1})|({1}!={1}), {0}, {1})", "OP_FMAX": "SEL(({0}>{1})|({1}!={1}), {0}, {1})",
+    "OP_SIGN": "SEL({0}<ZERO, SPLAT(-1.), SEL({0}>ZERO, SPLAT(1.), {0}))",
+    "OP_FABS": "((vd)((vl)({0})&ABS_BITS))", "OP_COPYSIGN": "((vd)(((vl)({0})&ABS_BITS)|((vl)({1})&~ABS_BITS)))",
+}
+_CALL1 = {"OP_EXP": "exp", "OP_LOG": "log", "OP_SQRT": "sqrt", "OP_SIN": "sin", "OP_COS": "cos", "OP_TAN": "tan",
+          "OP_ASIN": "asin", "OP_ACOS": "acos", "OP_ATAN": "atan", "OP_SINH": "sinh", "OP_COSH": "cosh",
+          "OP_TANH": "tanh", "OP_ASINH": "asinh", "OP_ACOSH": "acosh", "OP_ATANH": "atanh", "OP_ERF": "erf",
+          "OP_LOG1P": "log1p", "OP_EXPM1": "expm1", "OP_FLOOR": "floor", "OP_CEIL": "ceil"}
+_CALL2 = {"OP_POW": "pow", "OP_CONSTPOW": "pow", "OP_ATAN2": "atan2", "OP_FMOD": "fmod", "OP_HYPOT": "hypot"}
+_EXPR.update({k: f"v_{c}({{0}})" for k, c in _CALL1.items()})
+_EXPR.update({k: f"v_{c}({{0}},{{1}})" for k, c in _CALL2.items()})
+EXPR = {getattr(ca, n): e for n, e in _EXPR.items() if hasattr(ca, n)}
+
+PRELUDE = "\n".join([
+    "#include <math.h>", "#include <string.h>",
+    "#ifndef LANES", '#error "LANES (the lane width) must be defined"', "#endif",
+    '#define VISIBLE __attribute__((visibility("default")))',
+    "#define LOOP for (int l = 0; l < LANES; ++l)",
+    "typedef double vd __attribute__((vector_size(8*LANES)));                /* K doubles */",
+    "typedef double vdu __attribute__((vector_size(8*LANES), aligned(8)));   /* unaligned */",
+    "typedef long long vl __attribute__((vector_size(8*LANES)));             /* masks */",
+    "#define LD(p) (*(const vdu*)(p))",
+    "#define ST(p, v) (*(vdu*)(p) = (v))",
+    "static inline vd SPLAT(double c) { vd r; LOOP r[l] = c; return r; }",
+    "#define ZERO SPLAT(0.)",
+    "#define VCOPY(dst, src, n) do { for (int e_ = 0; e_ < (n); ++e_) ST((dst) + e_*LANES, LD((src) + e_*LANES)); } while (0)",
+    "#define B2D(m) ((vd)((m)&(vl)SPLAT(1.)))                 /* a mask as 0/1 */",
+    "#define SEL(m, a, b) ((vd)(((m)&(vl)(a))|(~(m)&(vl)(b))))  /* m ? a : b per lane */",
+    "#define ABS_BITS (~(vl)SPLAT(-0.))",
+    *sorted({f"static inline vd v_{c}(vd x) {{ vd r; LOOP r[l] = {c}(x[l]); return r; }}" for c in _CALL1.values()}),
+    *sorted({f"static inline vd v_{c}(vd x, vd y) {{ vd r; LOOP r[l] = {c}(x[l], y[l]); return r; }}"
+             for c in _CALL2.values()}), ""])
+
+
+def _real(v: float) -> str:
+    if math.isnan(v):
+        return "NAN"
+    if math.isinf(v):
+        return "INFINITY" if v > 0 else "(-INFINITY)"
+    return f"({float(v)!r})"
+
+
+def _op_name(op) -> str:
+    return _OPS.get(op, str(op))
+
+
+def _ints(name: str, values) -> str:
+    body = ",".join(str(int(v)) for v in values) or "0"
+    return f"static const int {name}[{max(len(values), 1)}] = {{{body}}};"
+
+
+class LaneEmitter:
+    """Collects the C of the lane versions of Functions (each distinct Function once).
+
+    ``function(f)`` returns the C name of ``static void name(const double* const* arg,
+    double* const* res, double* w)``: every ``arg[i]`` (``res[i]``) points to
+    ``nnz_in(i) * K`` (``nnz_out(i) * K``) doubles, never NULL; ``w`` to
+    ``work(name)`` doubles of scratch.
+    """
+
+    def __init__(self, prefix: str):
+        self.prefix = prefix
+        self.defs: list[str] = []
+        self.names: dict[str, str] = {}
+        self.work: dict[str, int] = {}      # per lane (times K in C)
+
+    def function(self, f: ca.Function) -> str:
+        key = f.serialize()
+        if key in self.names:
+            return self.names[key]
+        name = f"{self.prefix}L{len(self.names)}_{''.join(c if c.isalnum() else '_' for c in f.name())[:40]}"
+        kind = f.class_name()
+        if kind == "SXFunction":
+            text, work = self._sx(f, name)
+        elif kind == "MXFunction":
+            text, work = self._mx(f, name)
+        elif kind == "Map":
+            text, work = self._map(f, name)
+        else:
+            raise LanesUnsupported(f"{f.name()}: a {kind} Function has no lane version")
+        self.names[key] = name
+        self.work[name] = work
+        self.defs.append(text)
+        return name
+
+    # -- an SX Function: one local of K doubles per work register -------------------------
+    def _sx(self, f: ca.Function, name: str):
+        nw = max(f.sz_w(), 1)
+        out = [f"static void {name}(const double* const* arg, double* const* res, double* w)", "{",
+               "  (void)w;", f"  vd {', '.join(f'a{j}' for j in range(nw))};"]
+        for k in range(f.n_instructions()):
+            op = f.instruction_id(k)
+            i, o = f.instruction_input(k), f.instruction_output(k)
+            if op == ca.OP_INPUT:
+                out.append(f"  a{o[0]} = LD(arg[{i[0]}] + {i[1]}*LANES);")
+            elif op == ca.OP_OUTPUT:
+                out.append(f"  ST(res[{o[0]}] + {o[1]}*LANES, a{i[0]});")
+            elif op == ca.OP_CONST:
+                out.append(f"  a{o[0]} = SPLAT({_real(f.instruction_constant(k))});")
+            elif op in EXPR:
+                out.append(f"  a{o[0]} = {EXPR[op].format(*(f'a{j}' for j in i))};")
+            else:
+                raise LanesUnsupported(f"{f.name()}: SX operation {_op_name(op)} has no lane version")
+        out.append("}")
+        return "\n".join(out), 0
+
+    # -- a map: the inner Function called once per instance -------------------------------
+    def _map(self, f: ca.Function, name: str):
+        info = f.info()
+        inner, n = info["f"], int(info["n"])
+        g = self.function(inner)
+        ni, no = inner.n_in(), inner.n_out()
+        for j in range(ni):
+            if f.nnz_in(j) != n * inner.nnz_in(j):
+                raise LanesUnsupported(f"{f.name()}: input {j} is not {n} stacked instances")
+        for j in range(no):
+            if f.nnz_out(j) != n * inner.nnz_out(j):
+                raise LanesUnsupported(f"{f.name()}: output {j} is not {n} stacked instances")
+        out = [f"static void {name}(const double* const* arg, double* const* res, double* w)", "{",
+               f"  const double* a[{max(ni, 1)}]; double* r[{max(no, 1)}];",
+               f"  for (int k = 0; k < {n}; ++k) {{"]
+        out += [f"    a[{j}] = arg[{j}] + (long)k*{inner.nnz_in(j)}*LANES;" for j in range(ni)]
+        out += [f"    r[{j}] = res[{j}] + (long)k*{inner.nnz_out(j)}*LANES;" for j in range(no)]
+        out += [f"    {g}(a, r, w);", "  }", "}"]
+        return "\n".join(out), self.work[g]
+
+    # -- an MX Function: its glue, with every work value K wide ----------------------------
+    def _mx(self, f: ca.Function, name: str):
+        n = f.n_instructions()
+        size: dict[int, int] = {}
+        seg: dict[int, list] = {}           # output -> [(segment, work)] in order
+
+        def grow(j, nnz):
+            if j >= 0:
+                size[j] = max(size.get(j, 0), nnz)
+        nodes = []
+        for k in range(n):
+            op = f.instruction_id(k)
+            x = f.instruction_MX(k)
+            i, o = list(f.instruction_input(k)), list(f.instruction_output(k))
+            if op == ca.OP_CALL:
+                g = x.which_function()
+                for j, w in enumerate(o):
+                    grow(w, g.nnz_out(j))
+            elif op == ca.OP_OUTPUT:
+                seg.setdefault(o[0], []).append(int(x.info()["offset"]))
+            else:
+                for w in o:
+                    grow(w, x.nnz())
+            nodes.append((op, x, i, o))
+        # work layout (per lane): each work value, a zero block and a sink for unused outputs
+        off, pos = {}, 0
+        for j in sorted(size):
+            off[j], pos = pos, pos + size[j]
+        big = max([size[j] for j in size] + [f.nnz_in(j) for j in range(f.n_in())] + [1])
+        callees = []
+        zero, sink = pos, pos + big
+        pos = sink + big
+        tables, body = [], []
+        tabn = [0]
+
+        def table(values):
+            t = f"{name}_t{tabn[0]}"
+            tabn[0] += 1
+            tables.append(_ints(t, values))
+            return t
+
+        def W(j):            # where an instruction writes work value j
+            return f"(w + {off[j]}*LANES)"
+        # where work value j is read: its own storage, or (no copy) the inputs it is a part of,
+        # which nothing writes during the call; tracked along the straight-line glue
+        loc: dict[int, str] = {}
+
+        def R(j):
+            return loc.get(j, W(j))
+        zero_used = [False]
+        for k, (op, x, i, o) in enumerate(nodes):
+            outs_before = [w_ for w_ in o if w_ >= 0] if op != ca.OP_OUTPUT else []
+            reads = {j: R(j) for j in i if j >= 0}
+            for w_ in outs_before:
+                loc.pop(w_, None)
+            if op == ca.OP_INPUT:
+                info = x.info()
+                loc[o[0]] = f"(arg[{info['ind']}] + {int(info['offset'])}*LANES)"
+            elif op == ca.OP_OUTPUT:      # now: the work value may be reused after it
+                at = int(x.info()["offset"])
+                ends = sorted(v for v in seg[o[0]] if v > at) + [f.nnz_out(o[0])]
+                body.append(f"  VCOPY(res[{o[0]}] + {at}*LANES, {reads[i[0]]}, {ends[0] - at});")
+            elif op == ca.OP_CONST:
+                v = np.array(ca.evalf(x).nonzeros() if x.nnz() else [], float)
+                if v.size != x.nnz():
+                    raise LanesUnsupported(f"{f.name()}: a constant without its nonzeros")
+                if v.size and np.all(v == v[0]) and not np.signbit(v[0]):
+                    body.append(f"  {{ double* o = {W(o[0])}; for (int e = 0; e < {v.size}*LANES; ++e) "
+                                f"o[e] = {_real(v[0])}; }}")
+                else:
+                    t = f"{name}_c{k}"
+                    tables.append(f"static const double {t}[{max(v.size, 1)}] = "
+                                  f"{{{','.join(_real(c) for c in v) or '0'}}};")
+                    body.append(f"  for (int e = 0; e < {v.size}; ++e) ST({W(o[0])} + e*LANES, SPLAT({t}[e]));")
+            elif op == ca.OP_RESHAPE:
+                if reads[i[0]] != W(i[0]):
+                    loc[o[0]] = reads[i[0]]
+                elif o[0] != i[0]:
+                    body.append(f"  VCOPY({W(o[0])}, {W(i[0])}, {x.nnz()});")
+            elif op in (ca.OP_GETNONZEROS, ca.OP_VERTCAT, ca.OP_HORZCAT, ca.OP_TRANSPOSE, ca.OP_HORZREPMAT):
+                src = _sources(x)          # per output nonzero: (dep, nonzero) or None
+                if o[0] in i:
+                    raise LanesUnsupported(f"{f.name()}: {_op_name(op)} in place")
+                d0 = src[0][0] if src and src[0] is not None else None
+                if (d0 is not None and i[d0] >= 0 and reads[i[d0]] != W(i[d0])
+                        and all(sv == (d0, src[0][1] + e) for e, sv in enumerate(src))):
+                    loc[o[0]] = f"({reads[i[d0]]} + {src[0][1]}*LANES)"       # a run of an input
+                else:
+                    body += self._gather(W(o[0]), [reads[j] if j >= 0 else None for j in i], src, table)
+            elif op == ca.OP_MTIMES:
+                body += self._mtimes(x, [reads[j] for j in i], W(o[0]), table)
+            elif op == ca.OP_DOT:
+                nn = x.dep(0).nnz()
+                if x.dep(1).sparsity() != x.dep(0).sparsity():
+                    raise LanesUnsupported(f"{f.name()}: dot of two sparsity patterns")
+                body.append(f"  {{ const double* a = {reads[i[0]]}; const double* b = {reads[i[1]]}; vd r = ZERO; "
+                            f"for (int e = 0; e < {nn}; ++e) r = r + LD(a + e*LANES)*LD(b + e*LANES); "
+                            f"ST({W(o[0])}, r); }}")
+            elif op == ca.OP_CALL:
+                g = x.which_function()
+                if set(o) & set(i) - {-1}:
+                    raise LanesUnsupported(f"{f.name()}: a call in place")
+                c = self.function(g)
+                callees.append(c)
+                ins = []
+                for j, w in enumerate(i):
+                    if w >= 0:
+                        ins.append(reads[w])
+                    else:
+                        zero_used[0] = True
+                        ins.append(f"(w + {zero}*LANES)")
+                outs = [W(w) if w >= 0 else f"(w + {sink}*LANES)" for w in o]
+                for j in range(g.n_out()):
+                    if o[j] < 0 and g.nnz_out(j) > big:
+                        raise LanesUnsupported(f"{f.name()}: an unused output larger than the sink")
+                for j in range(g.n_in()):
+                    if i[j] < 0 and g.nnz_in(j) > big:
+                        raise LanesUnsupported(f"{f.name()}: a missing input larger than the zero block")
+                body.append(f"  {{ const double* a[{max(len(ins), 1)}] = {{{', '.join(ins) or '0'}}}; "
+                            f"double* r[{max(len(outs), 1)}] = {{{', '.join(outs) or '0'}}}; "
+                            f"{c}(a, r, w + {pos}*LANES); }}")
+            elif op in EXPR:
+                nn = x.nnz()
+                ops_, hoist = [], []
+                for q, j in enumerate(i):
+                    d = x.dep(q)
+                    if d.nnz() == nn and (d.sparsity() == x.sparsity() or nn == 1):
+                        ops_.append(f"LD({reads[j]} + e*LANES)")
+                    elif d.nnz() == 1 and d.is_scalar():      # broadcast (read before any write)
+                        hoist.append(f"const vd q{q} = LD({reads[j]});")
+                        ops_.append(f"q{q}")
+                    else:
+                        raise LanesUnsupported(f"{f.name()}: {_op_name(op)} of mismatched sparsity patterns")
+                body.append(f"  {{ {' '.join(hoist)} for (int e = 0; e < {nn}; ++e) "
+                            f"ST({W(o[0])} + e*LANES, {EXPR[op].format(*ops_)}); }}")
+            else:
+                raise LanesUnsupported(f"{f.name()}: MX operation {_op_name(op)} has no lane version")
+        for ind in range(f.n_out()):        # every output written whole
+            if ind not in seg and f.nnz_out(ind):
+                body.append(f"  memset(res[{ind}], 0, sizeof(double)*{f.nnz_out(ind)}*LANES);")
+        pre = [f"  memset(w + {zero}*LANES, 0, sizeof(double)*{big}*LANES);"] if zero_used[0] else []
+        text = "\n".join(tables + [f"static void {name}(const double* const* arg, double* const* res, double* w)",
+                                   "{"] + pre + body + ["}"])
+        return text, pos + max([self.work[c] for c in callees] + [0])
+
+    @staticmethod
+    def _gather(dst, deps, src, table):
+        """dst[e] = dep[d][s] for src[e] = (d, s); zero for None."""
+        lines = []
+        by_dep: dict[int, tuple[list, list]] = {}
+        zeros = []
+        for e, s in enumerate(src):
+            if s is None:
+                zeros.append(e)
+            else:
+                by_dep.setdefault(s[0], ([], []))
+                by_dep[s[0]][0].append(e)
+                by_dep[s[0]][1].append(s[1])
+        for d, (es, ss) in by_dep.items():
+            if deps[d] is None:
+                zeros += es
+                continue
+            if es == list(range(es[0], es[0] + len(es))) and ss == list(range(ss[0], ss[0] + len(ss))):
+                lines.append(f"  VCOPY({dst} + {es[0]}*LANES, {deps[d]} + {ss[0]}*LANES, {len(es)});")
+            else:
+                te, ts = table(es), table(ss)
+                lines.append(f"  for (int e = 0; e < {len(es)}; ++e) ST({dst} + {te}[e]*LANES, "
+                             f"LD({deps[d]} + {ts}[e]*LANES));")
+        if zeros:
+            tz = table(zeros)
+            lines.append(f"  for (int e = 0; e < {len(zeros)}; ++e) ST({dst} + {tz}[e]*LANES, ZERO);")
+        return lines
+
+    @staticmethod
+    def _mtimes(x, deps, dst, table):
+        """z + x*y, each output a sum in CasADi's order (the rows of y's column)."""
+        spz, spx, spy = (x.dep(q).sparsity() for q in range(3))
+        if x.sparsity() != spz:
+            raise LanesUnsupported("mtimes with an output pattern other than its accumulator's")
+        zi = {(r, c): k for k, (r, c) in enumerate(zip(spz.row(), spz.get_col()))}
+        cx, rx = spx.colind(), spx.row()
+        cy, ry = spy.colind(), spy.row()
+        trip = []
+        for cc in range(spy.size2()):
+            for kk in range(cy[cc], cy[cc + 1]):
+                rr = ry[kk]
+                for k1 in range(cx[rr], cx[rr + 1]):
+                    key = (rx[k1], cc)
+                    if key in zi:
+                        trip.append((zi[key], k1, kk))
+        lines = []
+        if dst != deps[0]:
+            lines.append(f"  VCOPY({dst}, {deps[0]}, {spz.nnz()});")
+        if trip:
+            to, tx, ty = table([t[0] for t in trip]), table([t[1] for t in trip]), table([t[2] for t in trip])
+            lines.append(f"  for (int e = 0; e < {len(trip)}; ++e) ST({dst} + {to}[e]*LANES, LD({dst} + {to}[e]*LANES) "
+                         f"+ LD({deps[1]} + {tx}[e]*LANES)*LD({deps[2]} + {ty}[e]*LANES));")
+        return lines
+
+
+def _slice(d: dict) -> range:
+    return range(int(d["start"]), int(d["stop"]), int(d["step"]))
+
+
+def _sources(x: ca.MX) -> list:
+    """For a structural MX node (a selection of nonzeros, a concatenation, a transpose):
+    per output nonzero, (dependency, its nonzero) it is copied from, or None (zero).  A
+    selection says its nonzeros (``info()``); the others are found by applying the operation
+    to symbols of the dependencies' patterns and evaluating it on nonzeros numbered 1, 2, ..."""
+    op = x.op()
+    if op == ca.OP_GETNONZEROS:
+        info = x.info()
+        if "nz" in info:
+            nz = [int(v) for v in info["nz"]]
+        elif "slice" in info:
+            nz = list(_slice(info["slice"]))
+        else:
+            nz = [o + i for o in _slice(info["outer"]) for i in _slice(info["inner"])]
+        return [(0, k) if k >= 0 else None for k in nz]
+    deps = [x.dep(q) for q in range(x.n_dep())]
+    syms = [ca.MX.sym(f"s{q}", d.sparsity()) for q, d in enumerate(deps)]
+    rebuild = {ca.OP_VERTCAT: ca.vertcat, ca.OP_HORZCAT: ca.horzcat, ca.OP_TRANSPOSE: lambda s: s.T,
+               ca.OP_HORZREPMAT: lambda s: ca.repmat(s, 1, x.size2() // max(s.size2(), 1))}
+    y = rebuild[op](*syms)
+    if y.sparsity() != x.sparsity():
+        raise LanesUnsupported(f"{_op_name(op)}: could not rebuild the operation")
+    base, vals, at = [], [], 1
+    for d in deps:
+        base.append(at)
+        vals.append(ca.DM(d.sparsity(), np.arange(at, at + d.nnz(), dtype=float)))
+        at += d.nnz()
+    nz = np.array(ca.DM(ca.Function("tags", syms, [y])(*vals)).nonzeros(), float) if y.nnz() else []
+    res = []
+    for v in nz:
+        q = int(np.searchsorted(base, v, side="right") - 1)
+        res.append(None if v == 0 else (q, int(v) - base[q]))
+    return res
+
+
+def lane_source(functions: dict[str, ca.Function], prefix: str) -> str:
+    """C defining, for each ``role: Function``, ``void <prefix><role>_lanes(const double*
+    const* arg, double* const* res, double* w)`` and ``long <prefix><role>_lanes_work(void)``
+    (the doubles of ``w`` it needs, ``LANES`` times the per-lane size)."""
+    em = LaneEmitter(f"{prefix}_")
+    heads = []
+    for role, f in functions.items():
+        c = em.function(f)
+        heads.append(f"VISIBLE void {prefix}{role}_lanes(const double* const* arg, double* const* res, double* w) "
+                     f"{{ {c}(arg, res, w); }}")
+        heads.append(f"VISIBLE long {prefix}{role}_lanes_work(void) {{ return (long){max(em.work[c], 1)}*LANES; }}")
+    return "\n".join(["/* generated by symtrain (codegen/lanes.py): do not edit */", PRELUDE] + em.defs + heads) + "\n"
+
+
+__all__ = ["LaneEmitter", "LanesUnsupported", "lane_source", "EXPR"]
