@@ -106,6 +106,15 @@ def batch_header(step):
     return header
 
 
+def batch_bundle(spec: LoopSpec) -> Bundle:
+    """What the batched kernel compiles: the lane step, CasADi's scalar output function and
+    ``batch.c`` (the lanes' instruction set and width come with the compile options)."""
+    step = spec.step
+    return Bundle("batched train kernel", (("output", spec.output),), sources=(BATCH,),
+                  header=batch_header(step), header_name=HEADER, exports=("run_batch", "step_lanes"),
+                  generated=lambda prefix: {f"{prefix}lanes.c": lane_source({"step": step}, prefix)})
+
+
 class BatchKernel:
     """The batched time loop of one :class:`LoopSpec` (compiled; there is no VM variant:
     without a compiler callers run trains one by one on the scalar kernel's VM fallback).
@@ -121,8 +130,6 @@ class BatchKernel:
         if tuple(spec.step.name_in()) != STEP_IO[0] or tuple(spec.step.name_out()) != STEP_IO[1]:
             raise ValueError("the step Function's inputs and outputs are not the loop's")
         self.spec, self.lanes = spec, lanes or machine_lanes()
-        source = lane_source({"step": spec.step}, "symtrain_0000000000000000_")   # fails early if unsupported
-        del source
         self.options = batch_options(options, self.lanes)
         self.library = compile_bundle(self.bundle, self.options)
         self.key = self.library.key
@@ -131,10 +138,7 @@ class BatchKernel:
 
     @cached_property
     def bundle(self) -> Bundle:
-        step = self.spec.step
-        return Bundle("batched train kernel", (("output", self.spec.output),), sources=(BATCH,),
-                      header=batch_header(step), header_name=HEADER, exports=("run_batch", "step_lanes"),
-                      generated=lambda prefix: {f"{prefix}lanes.c": lane_source({"step": step}, prefix)})
+        return batch_bundle(self.spec)
 
     @property
     def width(self) -> int:
@@ -208,4 +212,4 @@ class BatchKernel:
         return out
 
 
-__all__ = ["BatchKernel", "Lanes", "AVX2", "SSE2", "PORTABLE", "machine_lanes", "batch_options", "LanesUnsupported"]
+__all__ = ["BatchKernel", "batch_bundle", "Lanes", "AVX2", "SSE2", "PORTABLE", "machine_lanes", "batch_options", "LanesUnsupported"]

@@ -6,7 +6,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from symtrain.codegen.kernel import Kernel, LoopSpec, Status
+from symtrain.codegen.kernel import NO_BOUND, Kernel, LoopSpec, Status
 from symtrain.codegen.stepper import StepperSpec
 from symtrain.core.errors import SimulationError
 from symtrain.core.options import Backend, BrakeModel, CompileOptions
@@ -112,6 +112,96 @@ class Simulator:
         if series is not None:
             res.meta["pneumatic_solve_s"] = pneu_wall
         return res
+
+    @property
+    def batch(self):
+        """The batched kernel of this structure (:class:`~symtrain.codegen.batch.BatchKernel`,
+        built on first use), or None where there is none (the VM backend, no compiler, a
+        black-box component): :meth:`run_many` then runs the trains one by one."""
+        if not hasattr(self, "_batch"):
+            self._batch = None
+            if self.kernel.backend is Backend.COMPILED:
+                from symtrain.codegen.batch import BatchKernel
+                from symtrain.codegen.cache import CompilerMissing
+                from symtrain.codegen.lanes import LanesUnsupported
+                try:
+                    self._batch = BatchKernel(self.kernel.spec, self.kernel.options)
+                except (LanesUnsupported, CompilerMissing):
+                    self._batch = None
+        return self._batch
+
+    def run_many(self, trains, duration: float | None = None, step: float | None = None,
+                 output_step: float | None = None, bounds=None, progress=None) -> list[Result]:
+        """:meth:`run` for several trains of this structure (``trains``: e.g. candidates of a
+        composition optimisation, members of a population), ``K`` at a time in the SIMD
+        lanes of :attr:`batch`.  ``bounds``: None, or one ``bound`` (see :meth:`run`) or None
+        per train.  Each result is, bit for bit, what ``run(train=...)`` returns for that
+        train (its ``wall`` is the batch's time shared by steps); the trains must share the
+        step, duration and output step.  Without a batched kernel the trains run one by one.
+        A failed train raises :class:`SimulationError` as :meth:`run` does, naming it."""
+        trains = list(trains)
+        bounds = [None] * len(trains) if bounds is None else list(bounds)
+        if len(bounds) != len(trains):
+            raise ValueError(f"{len(trains)} trains but {len(bounds)} bounds")
+        for tr in trains:
+            if tr.structure() != self.model.structure:
+                raise ValueError("a train of run_many has another structure: it needs its own Simulator")
+        if not trains:
+            return []
+        batch = self.batch if len(trains) > 1 else None
+        keyed = {(t.simulation.step, t.simulation.duration, t.simulation.output_step, t.simulation.stop_when_stopped)
+                 for t in trains}
+        if batch is None or len(keyed) > 1:
+            keep = self.train
+            try:
+                return [self.run(duration, step, output_step, train=t, progress=progress, bound=b)
+                        for t, b in zip(trains, bounds)]
+            finally:
+                self.train = keep
+        sim = trains[0].simulation
+        h = step or sim.step
+        T = duration or sim.duration
+        stride = max(1, int(round((output_step or sim.output_step) / h)))
+        nsteps = int(round(T / h))
+        v_stop = STANDSTILL if sim.stop_when_stopped else 0.0
+        S0s, Ps, delays, series, walls = [], [], [], [], []
+        for tr in trains:
+            delay = delay_steps(tr, h)
+            S0, P = pack(self.model, tr, self.catalogue)
+            if tr.manoeuvre.settle > 0:
+                keep = self.train
+                self.train = tr
+                try:
+                    S0 = self.steady_state(h, delay)
+                finally:
+                    self.train = keep
+            s, wall = offline_series(tr, self.catalogue, T, True)
+            S0s.append(S0), Ps.append(P), delays.append(delay), series.append(s), walls.append(wall)
+        grids = {None if s is None else (s[0], s[1], s[2].shape) for s in series}
+        if len(grids) > 1:
+            raise ValueError("run_many: the trains' brake-pressure series have different time grids")
+        ser = None if series[0] is None else (series[0][0], series[0][1], np.stack([s[2] for s in series]))
+        B = np.array([NO_BOUND if b is None else b for b in bounds], dtype=float)
+        outs = batch.run(np.array(S0s), np.array(Ps), 0.0, h, nsteps, stride, np.array(delays), v_stop=v_stop,
+                         series=ser, bound=B, progress=progress)
+        results = []
+        for tr, out, P, s, wall in zip(trains, outs, Ps, series, walls):
+            if out.status not in (Status.OK, Status.STOPPED, Status.BOUND):
+                keep = self.train
+                self.train = tr
+                try:
+                    raise SimulationError(self._describe_failure(out, h))
+                finally:
+                    self.train = keep
+            res = Result.from_run(tr, self.model, out, h, self.kernel, P)
+            res.meta["brake_model"] = tr.brake.model.value
+            res.meta["lanes"] = batch.width
+            if out.status is Status.BOUND:
+                res.meta["bound_reached"] = True
+            if s is not None:
+                res.meta["pneumatic_solve_s"] = wall
+            results.append(res)
+        return results
 
     def steady_state(self, h: float, delay: int, dP=None) -> np.ndarray:
         """The state of the train after running ``manoeuvre.settle`` seconds at its initial

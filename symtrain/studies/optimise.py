@@ -205,6 +205,43 @@ def _forces(args):
     return ltf, lcf, True
 
 
+def _forces_batch(args) -> list:
+    """:func:`_forces` of several arrangements (one worker's share of a GNA batch), the
+    candidates of each manoeuvre run together in the SIMD lanes of the batched kernel
+    (:meth:`~symtrain.simulation.simulator.Simulator.run_many`), each with its own bound;
+    the same values as :func:`_forces` of each, in order."""
+    raw, file, orders, fix_rear, manoeuvres, duration, drop = args
+    n = len(orders)
+    ltf, lcf = [0.0] * n, [0.0] * n
+    alive, whole = [True] * n, [True] * n
+    for m in manoeuvres:
+        idx = [i for i in range(n) if alive[i]]
+        if not idx:
+            break
+        train, _, sim = _train_of(raw, file, m, duration)
+        bounds = [_bound(drop[0], drop[1], ltf[i], lcf[i], drop[2]) if drop is not None else None for i in idx]
+        results = sim.run_many([arranged(train, orders[i], fix_rear) for i in idx], bounds=bounds)
+        for i, r in zip(idx, results):
+            ltf[i] = max(ltf[i], float(r.max_tension.max()))
+            lcf[i] = max(lcf[i], float(r.max_compression.max()))
+            if r.meta.get("bound_reached", False) or (
+                    drop is not None and fitness_of(drop[0], ltf[i], lcf[i], drop[1]) >= drop[2]):
+                alive[i] = whole[i] = False
+    return [(ltf[i], lcf[i], whole[i]) for i in range(n)]
+
+
+def _shares(items: list, parts: int) -> list[list]:
+    """``items`` in at most ``parts`` contiguous shares of nearly equal size."""
+    parts = max(1, min(parts, len(items)))
+    q, r = divmod(len(items), parts)
+    out, at = [], 0
+    for k in range(parts):
+        m = q + (k < r)
+        out.append(items[at:at + m])
+        at += m
+    return out
+
+
 class _Serial:
     """A process pool's ``map`` in this process."""
 
@@ -306,7 +343,11 @@ class Composition:
                 # repeated candidates are evaluated once
                 new = [o for o in dict.fromkeys(tuple(o) for o in orders) if o not in memo]
                 cut = (self.objective, (ltf0, lcf0), worse_than) if drop and worse_than is not None else None
-                for o, (ltf, lcf, whole) in zip(new, pool.map(_forces, [self.job(o, cut, mans) for o in new])):
+                shares = _shares(new, workers)
+                jobs = [(self.raw, self.file, [list(o) for o in share], self.fix_rear, mans, self.duration, cut)
+                        for share in shares]
+                got = [v for part in pool.map(_forces_batch, jobs) for v in part] if new else []
+                for o, (ltf, lcf, whole) in zip(new, got):
                     forces[o], memo[o] = (ltf, lcf), value((ltf, lcf))
                     if not whole:
                         dropped.add(o)

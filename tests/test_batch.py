@@ -1,0 +1,204 @@
+"""The batched (SIMD-lane) kernel: every lane is the scalar kernel, bit for bit.
+
+* the lane C of Functions using every operation the emitter writes equals CasADi's
+  evaluation of the same Functions, per lane, exactly;
+* many trains of one structure through the batched loop give, train for train, the scalar
+  loop's records, extremes, final state, steps and status (bound, standstill, runaway),
+  with more trains than lanes (refills), fewer, different radio delays;
+* the GNA's batched candidate evaluation returns what the one-by-one evaluation returns;
+* the instruction set and width are part of the compiled artefact's identity.
+"""
+from __future__ import annotations
+
+import ctypes
+import subprocess
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from conftest import requires_cc
+from factories import build, train_dict
+from symtrain.codegen.batch import AVX2, SSE2, BatchKernel, batch_bundle, batch_options, machine_lanes
+from symtrain.codegen.entry import Status, bound_of
+from symtrain.codegen.lanes import EXPR, LanesUnsupported, lane_source
+from symtrain.core.options import CompileOptions
+from symtrain.model import pack
+from symtrain.simulation.simulator import Simulator, loop_of
+
+pytestmark = requires_cc
+
+
+def _every_op_functions():
+    """An SX law with every elementwise operation of the emitter, mapped and called from an
+    MX glue with selections (slice, list, two-level), concatenations, a transpose, a
+    repmat, sparse and dense products, a dot, constants and a broadcast."""
+    x, y = ca.SX.sym("x", 2), ca.SX.sym("y")
+    a, b = x[0], x[1]
+    one = {"OP_NEG": -a, "OP_TWICE": 2 * a, "OP_INV": 1 / a, "OP_SQ": a ** 2, "OP_EXP": ca.exp(a / 4),
+           "OP_LOG": ca.log(ca.fabs(a) + 1), "OP_SQRT": ca.sqrt(ca.fabs(a)), "OP_SIN": ca.sin(a),
+           "OP_COS": ca.cos(a), "OP_TAN": ca.tan(a / 3), "OP_ASIN": ca.asin(ca.tanh(a)),
+           "OP_ACOS": ca.acos(ca.tanh(b)), "OP_ATAN": ca.atan(a), "OP_SINH": ca.sinh(a / 3),
+           "OP_COSH": ca.cosh(a / 3), "OP_TANH": ca.tanh(a), "OP_ASINH": ca.asinh(a),
+           "OP_ACOSH": ca.acosh(ca.fabs(a) + 1), "OP_ATANH": ca.atanh(ca.tanh(a) / 2), "OP_ERF": ca.erf(a),
+           "OP_LOG1P": ca.log1p(ca.fabs(a)), "OP_EXPM1": ca.expm1(a / 5), "OP_FLOOR": ca.floor(a),
+           "OP_CEIL": ca.ceil(a), "OP_FABS": ca.fabs(a), "OP_SIGN": ca.sign(a), "OP_NOT": ca.logic_not(a > 0)}
+    two = {"OP_ADD": a + b, "OP_SUB": a - b, "OP_MUL": a * b, "OP_DIV": a / b, "OP_POW": ca.fabs(a) ** b,
+           "OP_CONSTPOW": ca.fabs(a) ** 1.5, "OP_ATAN2": ca.atan2(a, b), "OP_HYPOT": ca.hypot(a, b),
+           "OP_LT": a < b, "OP_LE": a <= b, "OP_EQ": a == ca.floor(b), "OP_NE": a != b,
+           "OP_AND": ca.logic_and(a > 0, b > 0), "OP_OR": ca.logic_or(a > 0, b > 0),
+           "OP_FMOD": ca.fmod(a, b), "OP_FMIN": ca.fmin(a, b), "OP_FMAX": ca.fmax(a, b),
+           "OP_COPYSIGN": ca.copysign(a, b), "OP_IF_ELSE_ZERO": ca.if_else(a > b, a * y, 0)}
+    outs = [e * y + 0.5 for e in list(one.values()) + list(two.values())]
+    law = ca.Function("law", [x, y], [ca.vertcat(*outs)], ["x", "y"], ["z"])
+    n = 5
+    X, Y = ca.MX.sym("X", 2 * n), ca.MX.sym("Y", n)
+    M = ca.MX.sym("M", ca.Sparsity.banded(n, 1))
+    z = law.map(n, "serial")(ca.reshape(X, 2, n), ca.reshape(Y, 1, n))
+    sel = ca.vertcat(X[1:7], X[[0, 3, 3, 9]], ca.reshape(X, 5, 2)[1:3, :].T.reshape((-1, 1)))
+    prod = ca.mtimes(M, Y[::-1]) + ca.mtimes(ca.DM.rand(3, n), Y) [0] * Y
+    glue = ca.vertcat(ca.vec(z[3:40:4, :]), sel * 2.0, prod, ca.dot(X[:n], Y),
+                      ca.vec(ca.repmat(Y[:2], 1, 3)), ca.horzcat(Y[:2], X[:2]).T.reshape((-1, 1)), ca.DM([1.5, -0.0, 3]))
+    f = ca.Function("glue", [X, Y, M], [glue, z[:, 0]], ["X", "Y", "M"], ["g", "z0"])
+    return law, f, one.keys() | two.keys()
+
+
+def _lane_call(f, K, inputs, tmp_path, name):
+    src = lane_source({name: f}, "t_")
+    c, so = tmp_path / f"{name}.c", tmp_path / f"{name}.so"
+    c.write_text(src)
+    lanes = machine_lanes()
+    opts = batch_options(CompileOptions(), lanes)
+    subprocess.run(["cc", *opts.flags[:-1], f"-DLANES={K}", "-o", str(so), str(c), "-lm"], check=True)
+    lib = ctypes.CDLL(str(so))
+    getattr(lib, f"t_{name}_lanes_work").restype = ctypes.c_long
+    work = np.zeros(getattr(lib, f"t_{name}_lanes_work")() + 1)
+    argv = [np.ascontiguousarray(v.T).ravel() for v in inputs]        # lanes innermost
+    resv = [np.zeros(f.nnz_out(j) * K) for j in range(f.n_out())]
+    A = (ctypes.c_void_p * len(argv))(*[v.ctypes.data for v in argv])
+    R = (ctypes.c_void_p * len(resv))(*[v.ctypes.data for v in resv])
+    getattr(lib, f"t_{name}_lanes")(A, R, work.ctypes.data_as(ctypes.c_void_p))
+    return [r.reshape(-1, K) for r in resv]
+
+
+@pytest.mark.parametrize("K", [4, 2])
+def test_lanes_equal_casadi_bit_for_bit(tmp_path, K):
+    law, f, used = _every_op_functions()
+    assert {n for n in used if hasattr(ca, n)} <= {n for n in dir(ca) if n.startswith("OP_") and getattr(ca, n) in EXPR}
+    rng = np.random.default_rng(7)
+    ins = [rng.uniform(-3, 3, (K, f.nnz_in(j))) for j in range(f.n_in())]
+    ins[0][0, :4] = [0.0, -0.0, np.nan, np.inf]           # signed zero, NaN and inf through every law
+    got = _lane_call(f, K, ins, tmp_path, "glue")
+    for lane in range(K):
+        ref = f.call([ca.DM(f.sparsity_in(j), ins[j][lane]) for j in range(f.n_in())])
+        for j in range(f.n_out()):
+            want = np.array(ref[j].nonzeros())
+            same = (got[j][:, lane] == want) | (np.isnan(got[j][:, lane]) & np.isnan(want))
+            assert same.all(), (lane, f.name_out(j), np.nonzero(~same)[0][:5])
+
+
+def test_an_operation_without_a_lane_version_is_refused():
+    x = ca.MX.sym("x", 3)
+    f = ca.Function("f", [x], [ca.solve(ca.MX.eye(3) + ca.diag(x), x)])
+    with pytest.raises(LanesUnsupported):
+        lane_source({"f": f}, "t_")
+
+
+def _wagons_train(n=6, remote=True, duration="8 s"):
+    consist = [{"type": "E402B", "role": "lead"}, {"type": "Sgmmns", "payload": "60 %", "count": n}]
+    if remote:
+        consist.append({"type": "E402B", "role": "remote", "radio_delay": "0.5 s"})
+    d = train_dict(consist, manoeuvre={"kind": "start", "acceleration": "0.1 m/s2"},
+                   simulation={"step": "5 ms", "duration": duration, "output_step": "0.1 s"})
+    return build(d)
+
+
+def _assert_same(o, r):
+    assert o.status is r.status
+    assert (o.steps, o.bad_index, o.bad_step) == (r.steps, r.bad_index, r.bad_step)
+    for a, b in ((o.T, r.T), (o.Y, r.Y), (o.ext, r.ext), (o.S_final, r.S_final)):
+        assert a.shape == b.shape and np.array_equal(a, b, equal_nan=True)
+
+
+@pytest.mark.parametrize("n_trains", [1, 3, 11])
+def test_batched_runs_equal_scalar_runs_status_for_status(n_trains):
+    train, cat = _wagons_train()
+    sim = Simulator(train, cat)
+    bk = BatchKernel(loop_of(sim.model))
+    rng = np.random.default_rng(n_trains)
+    h, nsteps, stride = 0.005, 1600, 20
+    S0s, Ps, delays, bounds = [], [], [], []
+    for i in range(n_trains):
+        pay = [0.0 if v.is_loco else rng.uniform(0.1, 1.0) * v.type.params["capacity"] for v in train.vehicles]
+        tr = train.with_payloads(pay)
+        S0, P = pack(sim.model, tr, cat)
+        S0s.append(S0), Ps.append(P)
+        delays.append([0, 50, 100][i % 3])
+        j = np.inf if i % 2 == 0 else rng.uniform(5e3, 3e4)          # every other one stops at a bound
+        bounds.append(bound_of(w_tension=1.0, w_compression=0.5, t_floor=0.0, c_floor=0.0, j=j))
+    outs = bk.run(np.array(S0s), np.array(Ps), 0.0, h, nsteps, stride, np.array(delays), bound=np.array(bounds))
+    assert len(outs) == n_trains
+    statuses = set()
+    for i, o in enumerate(outs):
+        r = sim.kernel.run(S0s[i], Ps[i], 0.0, h, nsteps, stride, delays[i], bound=bounds[i])
+        _assert_same(o, r)
+        statuses.add(o.status)
+    if n_trains > 2:
+        assert statuses == {Status.OK, Status.BOUND}
+
+
+def test_batched_runaway_and_standstill_statuses_equal_scalar():
+    train, cat = _wagons_train(remote=False)
+    sim = Simulator(train, cat)
+    bk = BatchKernel(loop_of(sim.model))
+    S0, P = pack(sim.model, train, cat)
+    # standstill: nothing pulls and the train starts at rest; runaway: a low force limit
+    for kw in (dict(v_stop=0.05), dict(F_runaway=2e3)):
+        outs = bk.run(np.array([S0] * 5), np.array([P] * 5), 0.0, 0.005, 800, 10, 0, **kw)
+        ref = sim.kernel.run(S0, P, 0.0, 0.005, 800, 10, 0, **kw)
+        assert ref.status in (Status.STOPPED, Status.RUNAWAY)
+        for o in outs:
+            _assert_same(o, ref)
+
+
+def test_run_many_equals_run_and_keeps_the_simulators_train():
+    train, cat = _wagons_train()
+    sim = Simulator(train, cat)
+    rng = np.random.default_rng(3)
+    trains = [train.with_payloads([0.0 if v.is_loco else rng.uniform(0, 1) * v.type.params["capacity"]
+                                   for v in train.vehicles]) for _ in range(6)]
+    many = sim.run_many(trains, duration=3.0)
+    assert sim.train is train
+    for tr, res in zip(trains, many):
+        one = sim.run(duration=3.0, train=tr)
+        assert res.meta["lanes"] == machine_lanes().width
+        assert np.array_equal(res["F"], one["F"]) and np.array_equal(res.ext, one.ext)
+        assert np.array_equal(res.t, one.t) and res.steps == one.steps
+
+
+def test_batched_gna_evaluation_equals_one_by_one():
+    import yaml
+
+    from symtrain import DEFAULT_TRAIN
+    from symtrain.studies.optimise import Composition, _forces, _forces_batch, _shares
+    raw = yaml.safe_load(DEFAULT_TRAIN.read_text())
+    raw["simulation"] = dict(raw.get("simulation") or {}, duration="6 s")
+    comp = Composition(raw, "reference.yaml", objective="J2", manoeuvres=("start", "emergency_brake"),
+                       duration="6 s")
+    rng = np.random.default_rng(0)
+    orders = [list(range(comp.n))] + [list(rng.permutation(comp.n)) for _ in range(6)]
+    base = _forces(comp.job(orders[0]))[:2]
+    drop = ("J2", base, 1.0)              # the baseline's fitness: worse candidates are dropped
+    one = [_forces(comp.job(o, drop, comp._mans if comp.manoeuvres is None else comp.manoeuvres)) for o in orders]
+    job = (comp.raw, comp.file, orders, comp.fix_rear, tuple(comp.manoeuvres), comp.duration, drop)
+    assert _forces_batch(job) == one
+    assert any(not w for *_, w in one)                      # some were dropped at their bound
+    assert [len(s) for s in _shares(list(range(7)), 3)] == [3, 2, 2]
+
+
+def test_the_instruction_set_is_part_of_the_identity():
+    train, cat = _wagons_train(n=3, remote=False)
+    bundle = batch_bundle(loop_of(Simulator(train, cat).model))
+    keys = {lanes.name: bundle.key(batch_options(CompileOptions(), lanes)) for lanes in (AVX2, SSE2)}
+    assert keys["avx2"] != keys["sse2"]
+    assert "-DLANES=4" in batch_options(CompileOptions(), AVX2).flags
