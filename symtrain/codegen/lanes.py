@@ -111,8 +111,10 @@ class LaneEmitter:
         self.names: dict[str, str] = {}
         self.work: dict[str, int] = {}      # per lane (times K in C)
 
-    def function(self, f: ca.Function) -> str:
-        key = f.serialize()
+    def function(self, f: ca.Function, broadcast: tuple = ()) -> str:
+        """The lane function of ``f``; for a map, ``broadcast``: the inputs every instance
+        reads whole (one copy instead of a repmat: no per-instance offset)."""
+        key = f.serialize() + repr(broadcast)
         if key in self.names:
             return self.names[key]
         name = f"{self.prefix}L{len(self.names)}_{''.join(c if c.isalnum() else '_' for c in f.name())[:40]}"
@@ -122,7 +124,7 @@ class LaneEmitter:
         elif kind == "MXFunction":
             text, work = self._mx(f, name)
         elif kind == "Map":
-            text, work = self._map(f, name)
+            text, work = self._map(f, name, broadcast)
         else:
             raise LanesUnsupported(f"{f.name()}: a {kind} Function has no lane version")
         self.names[key] = name
@@ -152,7 +154,7 @@ class LaneEmitter:
         return "\n".join(out), 0
 
     # -- a map: the inner Function called once per instance -------------------------------
-    def _map(self, f: ca.Function, name: str):
+    def _map(self, f: ca.Function, name: str, broadcast: tuple = ()):
         info = f.info()
         inner, n = info["f"], int(info["n"])
         g = self.function(inner)
@@ -166,7 +168,8 @@ class LaneEmitter:
         out = [f"static void {name}(const double* const* arg, double* const* res, double* w)", "{",
                f"  const double* a[{max(ni, 1)}]; double* r[{max(no, 1)}];",
                f"  for (int k = 0; k < {n}; ++k) {{"]
-        out += [f"    a[{j}] = arg[{j}] + (long)k*{inner.nnz_in(j)}*LANES;" for j in range(ni)]
+        out += [f"    a[{j}] = arg[{j}];" if j in broadcast else f"    a[{j}] = arg[{j}] + (long)k*{inner.nnz_in(j)}*LANES;"
+                for j in range(ni)]
         out += [f"    r[{j}] = res[{j}] + (long)k*{inner.nnz_out(j)}*LANES;" for j in range(no)]
         out += [f"    {g}(a, r, w);", "  }", "}"]
         return "\n".join(out), self.work[g]
@@ -214,21 +217,61 @@ class LaneEmitter:
 
         def W(j):            # where an instruction writes work value j
             return f"(w + {off[j]}*LANES)"
-        # where work value j is read: its own storage, or (no copy) the inputs it is a part of,
-        # which nothing writes during the call; tracked along the straight-line glue
-        loc: dict[int, str] = {}
+        # Where work value j is read: its own storage, or, instead of a copy, a run inside the
+        # inputs (nothing writes them during the call) or inside another value's storage as
+        # long as nothing writes that storage before j's last read (CasADi reuses work values:
+        # found by looking ahead along the straight-line glue).  loc[j] = (C pointer, the work
+        # value whose storage it points into, or None for the inputs).
+        loc: dict[int, tuple] = {}
+        reads_of = [{j for j in i if j >= 0} for _, _, i, _ in nodes]
+        writes_of = [set() if op == ca.OP_OUTPUT else {j for j in o if j >= 0} for op, _, _, o in nodes]
 
         def R(j):
-            return loc.get(j, W(j))
+            return loc.get(j, (W(j), j))
+
+        def aliasable(j, k, base):
+            """May value j, defined at instruction k, live in base's storage (None: the inputs)?
+            Yes if nothing writes that storage from k + 1 to j's last read."""
+            if base is None:
+                return True
+            last = k
+            for q in range(k + 1, n):
+                if j in reads_of[q]:
+                    last = q
+                if j in writes_of[q]:
+                    break
+            return not any(base in writes_of[q] for q in range(k + 1, last + 1))
+        repeated: dict[int, int] = {}           # repmat values not materialised: their one copy's nnz
+
+        def broadcastable(j, k, x, base):
+            """Is the repmat j (at k) read only whole by maps of as many instances, each
+            instance reading one copy, while its source's storage stays as it is?"""
+            n_rep, inner = x.size2() // max(x.dep(0).size2(), 1), x.dep(0).nnz()
+            if x.nnz() != n_rep * inner:
+                return False
+            for q in range(k + 1, n):
+                if j in reads_of[q]:
+                    op_q, x_q, i_q, _ = nodes[q]
+                    if op_q != ca.OP_CALL or x_q.which_function().class_name() != "Map":
+                        return False
+                    g = x_q.which_function()
+                    if int(g.info()["n"]) != n_rep or any(
+                            g.info()["f"].nnz_in(jj) != inner for jj, w_ in enumerate(i_q) if w_ == j):
+                        return False
+                if j in writes_of[q]:
+                    break
+            return aliasable(j, k, base)
         zero_used = [False]
         for k, (op, x, i, o) in enumerate(nodes):
             outs_before = [w_ for w_ in o if w_ >= 0] if op != ca.OP_OUTPUT else []
-            reads = {j: R(j) for j in i if j >= 0}
+            where = {j: R(j) for j in i if j >= 0}
+            reads = {j: v[0] for j, v in where.items()}
             for w_ in outs_before:
                 loc.pop(w_, None)
+                repeated.pop(w_, None)
             if op == ca.OP_INPUT:
                 info = x.info()
-                loc[o[0]] = f"(arg[{info['ind']}] + {int(info['offset'])}*LANES)"
+                loc[o[0]] = (f"(arg[{info['ind']}] + {int(info['offset'])}*LANES)", None)
             elif op == ca.OP_OUTPUT:      # now: the work value may be reused after it
                 at = int(x.info()["offset"])
                 ends = sorted(v for v in seg[o[0]] if v > at) + [f.nnz_out(o[0])]
@@ -246,18 +289,23 @@ class LaneEmitter:
                                   f"{{{','.join(_real(c) for c in v) or '0'}}};")
                     body.append(f"  for (int e = 0; e < {v.size}; ++e) ST({W(o[0])} + e*LANES, SPLAT({t}[e]));")
             elif op == ca.OP_RESHAPE:
-                if reads[i[0]] != W(i[0]):
-                    loc[o[0]] = reads[i[0]]
-                elif o[0] != i[0]:
-                    body.append(f"  VCOPY({W(o[0])}, {W(i[0])}, {x.nnz()});")
+                if o[0] == i[0] and where[i[0]][1] == i[0]:
+                    pass                                              # in place: nothing moves
+                elif aliasable(o[0], k, where[i[0]][1]):
+                    loc[o[0]] = where[i[0]]
+                else:
+                    body.append(f"  VCOPY({W(o[0])}, {reads[i[0]]}, {x.nnz()});")
+            elif op == ca.OP_HORZREPMAT and broadcastable(o[0], k, x, where[i[0]][1]):
+                loc[o[0]] = where[i[0]]          # maps read the one copy (see the call below)
+                repeated[o[0]] = x.dep(0).nnz()
             elif op in (ca.OP_GETNONZEROS, ca.OP_VERTCAT, ca.OP_HORZCAT, ca.OP_TRANSPOSE, ca.OP_HORZREPMAT):
                 src = _sources(x)          # per output nonzero: (dep, nonzero) or None
                 if o[0] in i:
                     raise LanesUnsupported(f"{f.name()}: {_op_name(op)} in place")
                 d0 = src[0][0] if src and src[0] is not None else None
-                if (d0 is not None and i[d0] >= 0 and reads[i[d0]] != W(i[d0])
-                        and all(sv == (d0, src[0][1] + e) for e, sv in enumerate(src))):
-                    loc[o[0]] = f"({reads[i[d0]]} + {src[0][1]}*LANES)"       # a run of an input
+                if (d0 is not None and i[d0] >= 0 and all(sv == (d0, src[0][1] + e) for e, sv in enumerate(src))
+                        and aliasable(o[0], k, where[i[d0]][1])):             # a run of one value
+                    loc[o[0]] = (f"({reads[i[d0]]} + {src[0][1]}*LANES)", where[i[d0]][1])
                 else:
                     body += self._gather(W(o[0]), [reads[j] if j >= 0 else None for j in i], src, table)
             elif op == ca.OP_MTIMES:
@@ -273,7 +321,7 @@ class LaneEmitter:
                 g = x.which_function()
                 if set(o) & set(i) - {-1}:
                     raise LanesUnsupported(f"{f.name()}: a call in place")
-                c = self.function(g)
+                c = self.function(g, tuple(j for j, w_ in enumerate(i) if w_ in repeated and w_ >= 0))
                 callees.append(c)
                 ins = []
                 for j, w in enumerate(i):
