@@ -63,8 +63,8 @@ def _every_op_functions():
     return law, f, one.keys() | two.keys()
 
 
-def _lane_call(f, K, inputs, tmp_path, name):
-    src = lane_source({name: f}, "t_")
+def _lane_call(f, K, inputs, tmp_path, name, hoist=None):
+    src = lane_source({name: f}, "t_", hoist and {name: hoist})
     c, so = tmp_path / f"{name}.c", tmp_path / f"{name}.so"
     c.write_text(src)
     lanes = machine_lanes()
@@ -77,18 +77,23 @@ def _lane_call(f, K, inputs, tmp_path, name):
     resv = [np.zeros(f.nnz_out(j) * K) for j in range(f.n_out())]
     A = (ctypes.c_void_p * len(argv))(*[v.ctypes.data for v in argv])
     R = (ctypes.c_void_p * len(resv))(*[v.ctypes.data for v in resv])
-    getattr(lib, f"t_{name}_lanes")(A, R, work.ctypes.data_as(ctypes.c_void_p))
+    getattr(lib, f"t_{name}_lanes_static").restype = ctypes.c_long
+    st = np.zeros(getattr(lib, f"t_{name}_lanes_static")())
+    getattr(lib, f"t_{name}_lanes_prep")(A, st.ctypes.data_as(ctypes.c_void_p), work.ctypes.data_as(ctypes.c_void_p))
+    getattr(lib, f"t_{name}_lanes")(A, R, work.ctypes.data_as(ctypes.c_void_p), st.ctypes.data_as(ctypes.c_void_p))
     return [r.reshape(-1, K) for r in resv]
 
 
-@pytest.mark.parametrize("K", [4, 2])
-def test_lanes_equal_casadi_bit_for_bit(tmp_path, K):
+@pytest.mark.parametrize("K, hoist", [(4, None), (2, None), (4, {"X": (0, 2)}), (4, {"M": (0, 0)})])
+def test_lanes_equal_casadi_bit_for_bit(tmp_path, K, hoist):
+    """(with ``hoist``: what depends on X but its first two nonzeros, or on all of M, is
+    computed once by the prep function)"""
     law, f, used = _every_op_functions()
     assert {n for n in used if hasattr(ca, n)} <= {n for n in dir(ca) if n.startswith("OP_") and getattr(ca, n) in EXPR}
     rng = np.random.default_rng(7)
     ins = [rng.uniform(-3, 3, (K, f.nnz_in(j))) for j in range(f.n_in())]
     ins[0][0, :4] = [0.0, -0.0, np.nan, np.inf]           # signed zero, NaN and inf through every law
-    got = _lane_call(f, K, ins, tmp_path, "glue")
+    got = _lane_call(f, K, ins, tmp_path, "glue", hoist)
     for lane in range(K):
         ref = f.call([ca.DM(f.sparsity_in(j), ins[j][lane]) for j in range(f.n_in())])
         for j in range(f.n_out()):

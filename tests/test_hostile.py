@@ -180,12 +180,13 @@ def test_failed_rows_are_counted_and_retried_on_request(tmp_path):
     from symtrain.studies import study
     out = tmp_path / "s"
     spec = _spec()
-    real = study.run_one
+    real, real_group = study.run_one, study.run_group
     try:
         study.run_one = _failing          # the cause: a broken run (fork: workers see it)
+        study.run_group = lambda group: [_failing(t) for t in group]
         rep = study.run_study(spec, out, workers=1, progress=False)
     finally:
-        study.run_one = real
+        study.run_one, study.run_group = real, real_group
     assert rep.failed == 2 and not (out / "comparison.json").exists()
     again = study.run_study(spec, out, workers=1, progress=False)
     assert again.ran_now == 0 and again.failed == 2             # counted truthfully

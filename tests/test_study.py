@@ -75,6 +75,27 @@ def test_interrupted_study_resumes_to_the_same_table(tmp_path):
     assert _table(tmp_path / "part") == _table(tmp_path / "full")
 
 
+def test_runs_of_one_structure_together_give_the_rows_of_runs_alone(tmp_path):
+    from symtrain.studies.study import Task, folder_population, groups_of, run_group, run_key, run_one, train_dict
+    spec = parse_spec(dict(SPEC, population={"size": 6, "seed": 5, "max_mass": "900 t", "max_length": "400 m"}))
+    pop = folder_population(spec, tmp_path, tmp_path / "study.json")
+    v = spec.variants["detailed"]
+    tasks = [Task(f"r{r.train_id}", r, "emergency_brake", "detailed", v, spec.simulation,
+                  run_key(train_dict(r, "emergency_brake", v, spec.simulation))) for r in pop]
+    tasks.sort(key=lambda t: t.row.n_vehicles)
+    groups = groups_of(tasks)
+    assert any(len(g) > 1 for g in groups)                   # some runs share a structure
+    assert [t for g in groups for t in g] == tasks
+    fields = ("status", "max_tension_kN", "tension_coupler", "max_compression_kN", "compression_time_s",
+              "stopping_distance_m", "final_speed_kmh")
+    for g in groups:
+        together = run_group(g)
+        for t, row in zip(g, together):
+            alone = run_one(t)
+            assert row["run_id"] == t.run_id and row["status"] == "ok"
+            assert {k: row[k] for k in fields} == {k: alone[k] for k in fields}
+
+
 def test_failed_run_is_recorded_and_the_study_goes_on(tmp_path):
     spec = dict(SPEC, variants={"ok": {"coupler": "uic_screw"}}, compare=[], manoeuvres=["start"])
     spec["simulation"] = {"duration": "8 s", "step": "0.3 s", "output_step": "0.3 s"}   # blows up

@@ -11,6 +11,8 @@
  * ring, extremes, bound and records.  All lanes take their steps in one call of
  * STEP_LANES; a lane whose train has finished (all steps, standstill, bound, failure) is
  * refilled with the next train at once, so the lanes stay busy until the last trains.
+ * What the step computes from a train's parameters alone (selections of P outside the
+ * series block, constants: STEP_LANES_PREP) is computed when a lane takes a new train.
  * A lane without a train keeps the inputs of its last one (finite, never recorded).
  */
 #define _POSIX_C_SOURCE 200809L   /* posix_memalign */
@@ -92,6 +94,7 @@ int RUN_BATCH(const symtrain_batch_args* a)
   casadi_real* ow = malloc(sizeof(casadi_real) * (w2 + 1));
   long nlw = STEP_LANES_WORK();
   double* lw = amalloc(sizeof(double) * nlw);
+  double* st = amalloc(sizeof(double) * STEP_LANES_STATIC());   /* what the step computes once per train */
   double* S = amalloc(vec * nS);
   double* Sn = amalloc(vec * nS);
   double* Pv = amalloc(vec * nP);
@@ -104,7 +107,8 @@ int RUN_BATCH(const symtrain_batch_args* a)
   int status_all = ST_OK;
   int64_t next = 0, done_steps = 0, next_tick = a->progress_every;
   FTZ_ON
-  if (!oarg || !ores || !iw || !ow || !lw || !S || !Sn || !Pv || !F || !tv || !hv || !udv || !uv || !Sl || !store) {
+  int fresh = 1;    /* a lane took a new train: the hoisted part of the step is computed again */
+  if (!oarg || !ores || !iw || !ow || !lw || !st || !S || !Sn || !Pv || !F || !tv || !hv || !udv || !uv || !Sl || !store) {
     status_all = ST_NOMEM;
     goto done;
   }
@@ -124,7 +128,7 @@ int RUN_BATCH(const symtrain_batch_args* a)
       const double* s0 = a->S0 + i_ * nS; const double* p0 = a->P0 + i_ * nP; \
       for (int64_t j = 0; j < nS; ++j) S[j * LANES + (l)] = s0[j]; \
       for (int64_t j = 0; j < nP; ++j) { Pv[j * LANES + (l)] = p0[j]; L_->P[j] = p0[j]; } \
-      L_->train = i_; L_->k = 0; L_->nrec = 0; L_->delay = a->delay[i_]; \
+      L_->train = i_; L_->k = 0; fresh = 1; L_->nrec = 0; L_->delay = a->delay[i_]; \
       L_->Tmax = -INFINITY; L_->Cmax = -INFINITY; \
       for (int64_t j = 0; j < maxdelay; ++j) L_->ring[j] = 0.0; \
       double* e_ = a->ext + i_ * nC * EXT_SIZE; \
@@ -184,7 +188,8 @@ int RUN_BATCH(const symtrain_batch_args* a)
       double* sres[STEP_LANES_N_OUT];
       sarg[STEP_IN_S] = S; sarg[STEP_IN_P] = Pv; sarg[STEP_IN_t] = tv; sarg[STEP_IN_h] = hv; sarg[STEP_IN_u_del] = udv;
       sres[STEP_OUT_S_next] = Sn; sres[STEP_OUT_u] = uv; sres[STEP_OUT_F] = F;
-      STEP_LANES(sarg, sres, lw);
+      if (fresh) { STEP_LANES_PREP(sarg, st, lw); fresh = 0; }
+      STEP_LANES(sarg, sres, lw, st);
     }
     for (int l = 0; l < LANES; ++l) {
       lane_t* L = &lane[l];
@@ -235,7 +240,7 @@ int RUN_BATCH(const symtrain_batch_args* a)
   }
 done:
   FTZ_OFF
-  free(oarg); free(ores); free(iw); free(ow); free(lw); free(S); free(Sn); free(Pv); free(F);
+  free(oarg); free(ores); free(iw); free(ow); free(lw); free(st); free(S); free(Sn); free(Pv); free(F);
   free(tv); free(hv); free(udv); free(uv); free(Sl); free(store);
   return status_all;
 }

@@ -94,8 +94,11 @@ def batch_header(step):
                  entry.c_indices()]
         lines += function_macros(prefix, functions, ("output",)) + [entry.c_dense()]
         lines += [f"#define STEP_LANES {prefix}step_lanes", f"#define STEP_LANES_WORK {prefix}step_lanes_work",
-                  "void STEP_LANES(const double* const* arg, double* const* res, double* w);",
-                  "long STEP_LANES_WORK(void);",
+                  f"#define STEP_LANES_PREP {prefix}step_lanes_prep",
+                  f"#define STEP_LANES_STATIC {prefix}step_lanes_static",
+                  "void STEP_LANES(const double* const* arg, double* const* res, double* w, const double* st);",
+                  "void STEP_LANES_PREP(const double* const* arg, double* st, double* w);",
+                  "long STEP_LANES_WORK(void);", "long STEP_LANES_STATIC(void);",
                   f"#define STEP_LANES_N_IN {step.n_in()}", f"#define STEP_LANES_N_OUT {step.n_out()}"]
         for kind, names, nnz in (("IN", step.name_in(), step.nnz_in), ("OUT", step.name_out(), step.nnz_out)):
             for i, n in enumerate(names):
@@ -110,9 +113,12 @@ def batch_bundle(spec: LoopSpec) -> Bundle:
     """What the batched kernel compiles: the lane step, CasADi's scalar output function and
     ``batch.c`` (the lanes' instruction set and width come with the compile options)."""
     step = spec.step
+    # what changes from step to step in P: the series block (the loop writes it); the rest
+    # changes with the train only, so the step's work on it alone is done once per train
+    hoist = {"step": {"P": (spec.series_offset, spec.series_offset + spec.series_size)}}
     return Bundle("batched train kernel", (("output", spec.output),), sources=(BATCH,),
                   header=batch_header(step), header_name=HEADER, exports=("run_batch", "step_lanes"),
-                  generated=lambda prefix: {f"{prefix}lanes.c": lane_source({"step": step}, prefix)})
+                  generated=lambda prefix: {f"{prefix}lanes.c": lane_source({"step": step}, prefix, hoist)})
 
 
 class BatchKernel:

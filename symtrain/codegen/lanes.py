@@ -110,11 +110,14 @@ class LaneEmitter:
         self.defs: list[str] = []
         self.names: dict[str, str] = {}
         self.work: dict[str, int] = {}      # per lane (times K in C)
+        self.static: dict[str, int] = {}    # hoisted values per lane (functions with hoist)
 
-    def function(self, f: ca.Function, broadcast: tuple = ()) -> str:
+    def function(self, f: ca.Function, broadcast: tuple = (), hoist: dict | None = None) -> str:
         """The lane function of ``f``; for a map, ``broadcast``: the inputs every instance
-        reads whole (one copy instead of a repmat: no per-instance offset)."""
-        key = f.serialize() + repr(broadcast)
+        reads whole (one copy instead of a repmat: no per-instance offset).  ``hoist`` (an
+        MX Function): see :meth:`_mx`; the function then takes ``const double* st`` last,
+        filled by ``<name>_prep(arg, st, w)`` (``self.static[name]`` doubles per lane)."""
+        key = f.serialize() + repr(broadcast) + repr(hoist)
         if key in self.names:
             return self.names[key]
         name = f"{self.prefix}L{len(self.names)}_{''.join(c if c.isalnum() else '_' for c in f.name())[:40]}"
@@ -122,7 +125,7 @@ class LaneEmitter:
         if kind == "SXFunction":
             text, work = self._sx(f, name)
         elif kind == "MXFunction":
-            text, work = self._mx(f, name)
+            text, work = self._mx(f, name, hoist)
         elif kind == "Map":
             text, work = self._map(f, name, broadcast)
         else:
@@ -175,7 +178,7 @@ class LaneEmitter:
         return "\n".join(out), self.work[g]
 
     # -- an MX Function: its glue, with every work value K wide ----------------------------
-    def _mx(self, f: ca.Function, name: str):
+    def _mx(self, f: ca.Function, name: str, hoist: dict | None = None):
         n = f.n_instructions()
         size: dict[int, int] = {}
         seg: dict[int, list] = {}           # output -> [(segment, work)] in order
@@ -262,6 +265,46 @@ class LaneEmitter:
                     break
             return aliasable(j, k, base)
         zero_used = [False]
+        # Hoisting (``hoist``: {input name: (first, end) of its nonzeros that change from step
+        # to step}): an instruction whose values follow from constants and the other
+        # nonzeros of those inputs only (e.g. parameter selections) runs once per train, in
+        # the prep function, into its own storage (``st``), which the step reads as it reads
+        # its inputs.
+        stat: dict[int, bool] = {}
+        p_input: dict[int, tuple] = {}          # slot -> (dynamic run) of a hoisted input
+        cur, allocated, prep, spos = [False], {}, [], [0]
+
+        def static_here(k, op, x, i):
+            if hoist is None or op in (ca.OP_INPUT, ca.OP_OUTPUT):
+                return False
+            if op == ca.OP_CONST:
+                return True
+            if op in (ca.OP_GETNONZEROS, ca.OP_VERTCAT, ca.OP_HORZCAT, ca.OP_TRANSPOSE, ca.OP_HORZREPMAT):
+                src = _sources(x)
+                for q, j in enumerate(i):
+                    if j in p_input:
+                        lo, hi = p_input[j]
+                        if any(sv is not None and sv[0] == q and -lo <= sv[1] < -hi for sv in src):
+                            return False
+                    elif j >= 0 and not stat.get(j, False):
+                        return False
+                return True
+            return all(j < 0 or (stat.get(j, False) and j not in p_input) for j in i)
+
+        def D(j):
+            if not cur[0]:
+                return W(j)
+            if j not in allocated:
+                allocated[j] = f"(st + {spos[0]}*LANES)"
+                spos[0] += size[j]
+            return allocated[j]
+
+        def emit(line):
+            (prep if cur[0] else body).append(line)
+
+        def emit_all(lines):
+            for line in lines:
+                emit(line)
         for k, (op, x, i, o) in enumerate(nodes):
             outs_before = [w_ for w_ in o if w_ >= 0] if op != ca.OP_OUTPUT else []
             where = {j: R(j) for j in i if j >= 0}
@@ -269,32 +312,37 @@ class LaneEmitter:
             for w_ in outs_before:
                 loc.pop(w_, None)
                 repeated.pop(w_, None)
+            cur[0] = static_here(k, op, x, i)
+            allocated.clear()
             if op == ca.OP_INPUT:
                 info = x.info()
                 loc[o[0]] = (f"(arg[{info['ind']}] + {int(info['offset'])}*LANES)", None)
+                if hoist is not None and f.name_in(info["ind"]) in hoist:
+                    lo, hi = hoist[f.name_in(info["ind"])]
+                    p_input[o[0]] = (int(info["offset"]) - lo, int(info["offset"]) - hi)   # its dynamic run
             elif op == ca.OP_OUTPUT:      # now: the work value may be reused after it
                 at = int(x.info()["offset"])
                 ends = sorted(v for v in seg[o[0]] if v > at) + [f.nnz_out(o[0])]
-                body.append(f"  VCOPY(res[{o[0]}] + {at}*LANES, {reads[i[0]]}, {ends[0] - at});")
+                emit(f"  VCOPY(res[{o[0]}] + {at}*LANES, {reads[i[0]]}, {ends[0] - at});")
             elif op == ca.OP_CONST:
                 v = np.array(ca.evalf(x).nonzeros() if x.nnz() else [], float)
                 if v.size != x.nnz():
                     raise LanesUnsupported(f"{f.name()}: a constant without its nonzeros")
                 if v.size and np.all(v == v[0]) and not np.signbit(v[0]):
-                    body.append(f"  {{ double* o = {W(o[0])}; for (int e = 0; e < {v.size}*LANES; ++e) "
+                    emit(f"  {{ double* o = {D(o[0])}; for (int e = 0; e < {v.size}*LANES; ++e) "
                                 f"o[e] = {_real(v[0])}; }}")
                 else:
                     t = f"{name}_c{k}"
                     tables.append(f"static const double {t}[{max(v.size, 1)}] = "
                                   f"{{{','.join(_real(c) for c in v) or '0'}}};")
-                    body.append(f"  for (int e = 0; e < {v.size}; ++e) ST({W(o[0])} + e*LANES, SPLAT({t}[e]));")
+                    emit(f"  for (int e = 0; e < {v.size}; ++e) ST({D(o[0])} + e*LANES, SPLAT({t}[e]));")
             elif op == ca.OP_RESHAPE:
                 if o[0] == i[0] and where[i[0]][1] == i[0]:
                     pass                                              # in place: nothing moves
                 elif aliasable(o[0], k, where[i[0]][1]):
                     loc[o[0]] = where[i[0]]
                 else:
-                    body.append(f"  VCOPY({W(o[0])}, {reads[i[0]]}, {x.nnz()});")
+                    emit(f"  VCOPY({D(o[0])}, {reads[i[0]]}, {x.nnz()});")
             elif op == ca.OP_HORZREPMAT and broadcastable(o[0], k, x, where[i[0]][1]):
                 loc[o[0]] = where[i[0]]          # maps read the one copy (see the call below)
                 repeated[o[0]] = x.dep(0).nnz()
@@ -307,16 +355,16 @@ class LaneEmitter:
                         and aliasable(o[0], k, where[i[d0]][1])):             # a run of one value
                     loc[o[0]] = (f"({reads[i[d0]]} + {src[0][1]}*LANES)", where[i[d0]][1])
                 else:
-                    body += self._gather(W(o[0]), [reads[j] if j >= 0 else None for j in i], src, table)
+                    emit_all(self._gather(D(o[0]), [reads[j] if j >= 0 else None for j in i], src, table))
             elif op == ca.OP_MTIMES:
-                body += self._mtimes(x, [reads[j] for j in i], W(o[0]), table)
+                emit_all(self._mtimes(x, [reads[j] for j in i], D(o[0]), table))
             elif op == ca.OP_DOT:
                 nn = x.dep(0).nnz()
                 if x.dep(1).sparsity() != x.dep(0).sparsity():
                     raise LanesUnsupported(f"{f.name()}: dot of two sparsity patterns")
-                body.append(f"  {{ const double* a = {reads[i[0]]}; const double* b = {reads[i[1]]}; vd r = ZERO; "
+                emit(f"  {{ const double* a = {reads[i[0]]}; const double* b = {reads[i[1]]}; vd r = ZERO; "
                             f"for (int e = 0; e < {nn}; ++e) r = r + LD(a + e*LANES)*LD(b + e*LANES); "
-                            f"ST({W(o[0])}, r); }}")
+                            f"ST({D(o[0])}, r); }}")
             elif op == ca.OP_CALL:
                 g = x.which_function()
                 if set(o) & set(i) - {-1}:
@@ -330,37 +378,50 @@ class LaneEmitter:
                     else:
                         zero_used[0] = True
                         ins.append(f"(w + {zero}*LANES)")
-                outs = [W(w) if w >= 0 else f"(w + {sink}*LANES)" for w in o]
+                outs = [D(w) if w >= 0 else f"(w + {sink}*LANES)" for w in o]
                 for j in range(g.n_out()):
                     if o[j] < 0 and g.nnz_out(j) > big:
                         raise LanesUnsupported(f"{f.name()}: an unused output larger than the sink")
                 for j in range(g.n_in()):
                     if i[j] < 0 and g.nnz_in(j) > big:
                         raise LanesUnsupported(f"{f.name()}: a missing input larger than the zero block")
-                body.append(f"  {{ const double* a[{max(len(ins), 1)}] = {{{', '.join(ins) or '0'}}}; "
+                emit(f"  {{ const double* a[{max(len(ins), 1)}] = {{{', '.join(ins) or '0'}}}; "
                             f"double* r[{max(len(outs), 1)}] = {{{', '.join(outs) or '0'}}}; "
                             f"{c}(a, r, w + {pos}*LANES); }}")
             elif op in EXPR:
                 nn = x.nnz()
-                ops_, hoist = [], []
+                ops_, scal = [], []
                 for q, j in enumerate(i):
                     d = x.dep(q)
                     if d.nnz() == nn and (d.sparsity() == x.sparsity() or nn == 1):
                         ops_.append(f"LD({reads[j]} + e*LANES)")
                     elif d.nnz() == 1 and d.is_scalar():      # broadcast (read before any write)
-                        hoist.append(f"const vd q{q} = LD({reads[j]});")
+                        scal.append(f"const vd q{q} = LD({reads[j]});")
                         ops_.append(f"q{q}")
                     else:
                         raise LanesUnsupported(f"{f.name()}: {_op_name(op)} of mismatched sparsity patterns")
-                body.append(f"  {{ {' '.join(hoist)} for (int e = 0; e < {nn}; ++e) "
-                            f"ST({W(o[0])} + e*LANES, {EXPR[op].format(*ops_)}); }}")
+                emit(f"  {{ {' '.join(scal)} for (int e = 0; e < {nn}; ++e) "
+                     f"ST({D(o[0])} + e*LANES, {EXPR[op].format(*ops_)}); }}")
             else:
                 raise LanesUnsupported(f"{f.name()}: MX operation {_op_name(op)} has no lane version")
+            for w_ in outs_before:
+                stat[w_] = cur[0]
+                if w_ in allocated:
+                    loc[w_] = (allocated[w_], None)
+                if op != ca.OP_INPUT:
+                    p_input.pop(w_, None)
+
         for ind in range(f.n_out()):        # every output written whole
             if ind not in seg and f.nnz_out(ind):
                 body.append(f"  memset(res[{ind}], 0, sizeof(double)*{f.nnz_out(ind)}*LANES);")
         pre = [f"  memset(w + {zero}*LANES, 0, sizeof(double)*{big}*LANES);"] if zero_used[0] else []
-        text = "\n".join(tables + [f"static void {name}(const double* const* arg, double* const* res, double* w)",
+        sig = "const double* const* arg, double* const* res, double* w"
+        if hoist is not None:
+            sig += ", const double* st"
+            self.static[name] = spos[0]
+            tables += [f"static void {name}_prep(const double* const* arg, double* st, double* w)", "{",
+                       "  (void)arg; (void)st; (void)w;"] + pre + prep + ["}"]
+        text = "\n".join(tables + [f"static void {name}({sig})",
                                    "{"] + pre + body + ["}"])
         return text, pos + max([self.work[c] for c in callees] + [0])
 
@@ -412,6 +473,13 @@ class LaneEmitter:
         lines = []
         if dst != deps[0]:
             lines.append(f"  VCOPY({dst}, {deps[0]}, {spz.nnz()});")
+        if spx.is_dense() and spy.is_dense() and spz.is_dense():       # loops instead of tables
+            nr, nk, nc = spx.size1(), spx.size2(), spy.size2()
+            lines.append(f"  for (int i = 0; i < {nc}; ++i) for (int j = 0; j < {nr}; ++j) {{ "
+                         f"vd acc = LD({dst} + (j + i*{nr})*LANES); for (int k = 0; k < {nk}; ++k) "
+                         f"acc = acc + LD({deps[1]} + (j + k*{nr})*LANES)*LD({deps[2]} + (k + i*{nk})*LANES); "
+                         f"ST({dst} + (j + i*{nr})*LANES, acc); }}")
+            return lines
         if trip:
             to, tx, ty = table([t[0] for t in trip]), table([t[1] for t in trip]), table([t[2] for t in trip])
             lines.append(f"  for (int e = 0; e < {len(trip)}; ++e) ST({dst} + {to}[e]*LANES, LD({dst} + {to}[e]*LANES) "
@@ -458,17 +526,30 @@ def _sources(x: ca.MX) -> list:
     return res
 
 
-def lane_source(functions: dict[str, ca.Function], prefix: str) -> str:
-    """C defining, for each ``role: Function``, ``void <prefix><role>_lanes(const double*
-    const* arg, double* const* res, double* w)`` and ``long <prefix><role>_lanes_work(void)``
-    (the doubles of ``w`` it needs, ``LANES`` times the per-lane size)."""
+def lane_source(functions: dict[str, ca.Function], prefix: str, hoist: dict | None = None) -> str:
+    """C defining, for each ``role: Function``:
+
+    * ``void <prefix><role>_lanes(const double* const* arg, double* const* res, double* w,
+      const double* st)``: the Function over ``LANES`` lanes;
+    * ``void <prefix><role>_lanes_prep(const double* const* arg, double* st, double* w)``:
+      fills ``st`` with what ``hoist[role]`` lets it compute once (see
+      :meth:`LaneEmitter._mx`; nothing without it); call it whenever an input changes
+      outside the dynamic runs, before the Function;
+    * ``long <prefix><role>_lanes_work(void)`` and ``long <prefix><role>_lanes_static(void)``:
+      the doubles of ``w`` and ``st`` they need (``LANES`` times the per-lane sizes)."""
     em = LaneEmitter(f"{prefix}_")
     heads = []
     for role, f in functions.items():
-        c = em.function(f)
-        heads.append(f"VISIBLE void {prefix}{role}_lanes(const double* const* arg, double* const* res, double* w) "
-                     f"{{ {c}(arg, res, w); }}")
-        heads.append(f"VISIBLE long {prefix}{role}_lanes_work(void) {{ return (long){max(em.work[c], 1)}*LANES; }}")
+        h = (hoist or {}).get(role)
+        c = em.function(f, hoist=h) if f.class_name() == "MXFunction" else em.function(f)
+        hoisted = c in em.static
+        heads += [f"VISIBLE void {prefix}{role}_lanes(const double* const* arg, double* const* res, double* w, "
+                  f"const double* st) {{ (void)st; {c}(arg, res, w{', st' if hoisted else ''}); }}",
+                  f"VISIBLE void {prefix}{role}_lanes_prep(const double* const* arg, double* st, double* w) "
+                  f"{{ (void)arg; (void)st; (void)w; {f'{c}_prep(arg, st, w);' if hoisted else ''} }}",
+                  f"VISIBLE long {prefix}{role}_lanes_work(void) {{ return (long){max(em.work[c], 1)}*LANES; }}",
+                  f"VISIBLE long {prefix}{role}_lanes_static(void) "
+                  f"{{ return (long){max(em.static.get(c, 0), 1)}*LANES; }}"]
     return "\n".join(["/* generated by symtrain (codegen/lanes.py): do not edit */", PRELUDE] + em.defs + heads) + "\n"
 
 

@@ -216,15 +216,7 @@ def run_one(task: Task) -> dict:
     builds_before = builds()
     try:
         train, cat = parse(train_dict(row, manoeuvre, variant, simulation), f"<{rid}>")
-        res = Simulator(train, cat).run()
-        s = res.summary()
-        out.update(status="ok", max_tension_kN=s["max_tension"]["force_kN"],
-                   tension_coupler=s["max_tension"]["coupler"], tension_time_s=s["max_tension"]["time_s"],
-                   max_compression_kN=s["max_compression"]["force_kN"],
-                   compression_coupler=s["max_compression"]["coupler"],
-                   compression_time_s=s["max_compression"]["time_s"],
-                   stopping_distance_m=s.get("stopping_distance_m"), final_speed_kmh=s["final_speed_kmh"],
-                   error="")
+        out.update(_row(task, Simulator(train, cat).run()))
     except Exception as err:  # recorded, the study goes on
         out.update(status="error", error=f"{type(err).__name__}: {err}"[:2000],
                    traceback=traceback.format_exc()[-4000:])
@@ -343,6 +335,73 @@ def folder_population(spec: StudySpec, out: Path, meta_file: Path) -> list:
     return load_population(pop_file)
 
 
+GROUP_MAX = 16      # runs per batch of one structure (a few lane fills; workers share the rest)
+
+
+def _row(task: Task, res) -> dict:
+    """A study row from the result of its run."""
+    rid, row, manoeuvre, vname, _, _, key = task
+    s = res.summary()
+    return {"run_id": rid, "key": key, "train_id": row.train_id, "manoeuvre": manoeuvre, "variant": vname,
+            "n_vehicles": row.n_vehicles, "status": "ok", "max_tension_kN": s["max_tension"]["force_kN"],
+            "tension_coupler": s["max_tension"]["coupler"], "tension_time_s": s["max_tension"]["time_s"],
+            "max_compression_kN": s["max_compression"]["force_kN"],
+            "compression_coupler": s["max_compression"]["coupler"],
+            "compression_time_s": s["max_compression"]["time_s"],
+            "stopping_distance_m": s.get("stopping_distance_m"), "final_speed_kmh": s["final_speed_kmh"],
+            "error": ""}
+
+
+def run_group(tasks) -> list[dict]:
+    """Simulate runs of one structure together (the batched kernel's lanes:
+    :meth:`~symtrain.simulation.simulator.Simulator.run_many`); the rows are those of
+    :func:`run_one` (the same forces, bit for bit), each ``run_time_s`` the group's time
+    shared by simulated steps.  If any run of the group fails, or the trains turn out to be
+    of different structures, each run is done alone by :func:`run_one`, so every failure is
+    its own row.  Never raises."""
+    tasks = list(tasks)
+    if len(tasks) == 1:
+        return [run_one(tasks[0])]
+    from symtrain.codegen.cache import builds
+    from symtrain.simulation.simulator import Simulator
+    t0 = time.perf_counter()
+    builds_before = builds()
+    try:
+        parsed = [parse(train_dict(t.row, t.manoeuvre, t.settings, t.simulation), f"<{t.run_id}>") for t in tasks]
+        trains = [tr for tr, _ in parsed]
+        if len({tr.structure() for tr in trains}) != 1:
+            raise ValueError("different structures")
+        results = Simulator(*parsed[0]).run_many(trains)
+        rows = [_row(t, r) for t, r in zip(tasks, results)]
+    except Exception:           # each run alone: its own error row, or its result
+        return [run_one(t) for t in tasks]
+    wall = time.perf_counter() - t0
+    steps = [max(r.steps, 1) for r in results]
+    for row, n in zip(rows, steps):
+        row["run_time_s"] = wall * n / sum(steps)
+        row["compiled"] = 0
+        row["worker_pid"] = os.getpid()
+    rows[0]["compiled"] = builds() - builds_before
+    return rows
+
+
+def groups_of(todo: list, size: int = GROUP_MAX) -> list[tuple]:
+    """``todo`` (sorted so that runs of one structure are neighbours) in groups of runs that
+    share the vehicle count, manoeuvre and variant (hence, but for the study's own
+    settings, the structure: :func:`run_group` checks it), at most ``size`` each."""
+    out, cur, key = [], [], None
+    for t in todo:
+        k = (t.row.n_vehicles, t.manoeuvre, t.variant)
+        if cur and (k != key or len(cur) >= size):
+            out.append(tuple(cur))
+            cur = []
+        cur.append(t)
+        key = k
+    if cur:
+        out.append(tuple(cur))
+    return out
+
+
 def _worker_init() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)    # the parent stops the study, not a worker
     die_with_parent()
@@ -355,7 +414,8 @@ def _died(task: Task, attempts: int) -> dict:
 
 
 def _run_local(todo, workers, take) -> int:
-    """Run ``todo`` on a process pool; a run whose worker died is run again (up to
+    """Run ``todo`` (groups of tasks, :func:`groups_of`) on a process pool, ``take(row)``
+    for each row of a finished group; a group whose worker died is run again (up to
     ``MAX_ATTEMPTS``), on a new pool.  Returns how many runs were retried."""
     attempts: dict = {}
     retried = 0
@@ -363,19 +423,22 @@ def _run_local(todo, workers, take) -> int:
     while pending:
         pool = ProcessPoolExecutor(max_workers=min(workers, len(pending)), initializer=_worker_init)
         try:
-            futures = {pool.submit(run_one, t): t for t in pending}
+            futures = {pool.submit(run_group, g): g for g in pending}
             pending = []
             for fut in as_completed(futures):
-                task = futures[fut]
+                group = futures[fut]
                 if isinstance(fut.exception(), BrokenProcessPool):
-                    attempts[task.run_id] = attempts.get(task.run_id, 0) + 1
-                    if attempts[task.run_id] >= MAX_ATTEMPTS:
-                        take(_died(task, attempts[task.run_id]))
+                    key = group[0].run_id
+                    attempts[key] = attempts.get(key, 0) + 1
+                    if attempts[key] >= MAX_ATTEMPTS:
+                        for task in group:
+                            take(_died(task, attempts[key]))
                     else:
-                        pending.append(task)
-                        retried += 1
+                        pending.append(group)
+                        retried += len(group)
                     continue
-                take(fut.result())
+                for row in fut.result():
+                    take(row)
         except BaseException:
             for proc in list(getattr(pool, "_processes", {}).values()):
                 proc.kill()
@@ -470,10 +533,11 @@ def run_study(spec: StudySpec, out, *, scheduler: str | None = None, workers: in
             on_row(row)
 
     try:
+        groups = groups_of(todo, max(1, min(GROUP_MAX, -(-len(todo) // max(1, workers or os.cpu_count() or 1)))))
         if client is not None or scheduler is not None:
-            dask_map(run_one, todo, take, spec.source, scheduler, client)
+            dask_map(run_group, groups, lambda rows: [take(r) for r in rows], spec.source, scheduler, client)
         elif todo:
-            retried = _run_local(todo, workers or os.cpu_count() or 1, take)
+            retried = _run_local(groups, workers or os.cpu_count() or 1, take)
     except KeyboardInterrupt:
         raise StudyInterrupted(finished[0], len(tasks), out) from None
     finally:
