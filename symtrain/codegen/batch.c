@@ -16,6 +16,7 @@
  * A lane without a train keeps the inputs of its last one (finite, never recorded).
  */
 #define _POSIX_C_SOURCE 200809L   /* posix_memalign */
+#include <float.h>
 #include <math.h>
 #include <stdint.h>
 #include <stdlib.h>
@@ -191,45 +192,64 @@ int RUN_BATCH(const symtrain_batch_args* a)
       if (fresh) { STEP_LANES_PREP(sarg, st, lw); fresh = 0; }
       STEP_LANES(sarg, sres, lw, st);
     }
+    /* which lanes' new states are not all finite: one pass over Sn for every lane */
+    int bad[LANES], ends[LANES], from_new[LANES];
+    for (int l = 0; l < LANES; ++l) bad[l] = 0;
+    for (int64_t j = 0; j < nS; ++j)
+      for (int l = 0; l < LANES; ++l) bad[l] |= !(fabs(Sn[j * LANES + l]) <= DBL_MAX);
+    /* each lane's step checked as runner.c checks it; a lane that ends says with which state */
     for (int l = 0; l < LANES; ++l) {
       lane_t* L = &lane[l];
+      ends[l] = ST_OK; from_new[l] = 0;
       if (L->train < 0) continue;
       const int64_t k = L->k, i = L->train;
       const double t = a->t0 + (double)k * h;
       int64_t* info = a->info + i * INFO_SIZE;
       double* ext = a->ext + i * nC * EXT_SIZE;
-      int st = ST_OK;
+      int stl = ST_OK;
       if (L->delay > 0) L->ring[k % L->delay] = uv[l];
       for (int64_t c = 0; c < nC; ++c) {
         double f = F[c * LANES + l];
         double* e = ext + EXT_SIZE * c;
-        if (!(fabs(f) <= a->F_runaway)) { st = isfinite(f) ? ST_RUNAWAY : ST_NONFINITE; info[INFO_BAD_INDEX] = nS + c; break; }
+        if (!(fabs(f) <= a->F_runaway)) { stl = isfinite(f) ? ST_RUNAWAY : ST_NONFINITE; info[INFO_BAD_INDEX] = nS + c; break; }
         if (f > e[EXT_F_MAX]) { e[EXT_F_MAX] = f; e[EXT_T_MAX] = t; }
         if (f < e[EXT_F_MIN]) { e[EXT_F_MIN] = f; e[EXT_T_MIN] = t; }
         if (f > L->Tmax) L->Tmax = f;
         if (-f > L->Cmax) L->Cmax = -f;
       }
-      if (st) { info[INFO_BAD_STEP] = k; FINISH(l, st); continue; }
+      if (stl) { info[INFO_BAD_STEP] = k; ends[l] = stl; continue; }
       if (a->bound) {
         const double* b = a->bound + i * BOUND_SIZE;
         double J = b[BOUND_W_TENSION] * (L->Tmax > b[BOUND_T_FLOOR] ? L->Tmax : b[BOUND_T_FLOOR])
                  + b[BOUND_W_COMPRESSION] * (L->Cmax > b[BOUND_C_FLOOR] ? L->Cmax : b[BOUND_C_FLOOR]);
         if (J >= b[BOUND_J]) {
           info[INFO_BAD_STEP] = k; info[INFO_STEPS] = k + 1;
-          for (int64_t j = 0; j < nS; ++j) S[j * LANES + l] = Sn[j * LANES + l];
-          FINISH(l, ST_BOUND);
+          ends[l] = ST_BOUND; from_new[l] = 1;
           continue;
         }
       }
-      for (int64_t j = 0; j < nS; ++j) {
-        if (!isfinite(Sn[j * LANES + l])) { st = ST_NONFINITE; info[INFO_BAD_INDEX] = j; info[INFO_BAD_STEP] = k; break; }
+      if (bad[l]) {
+        for (int64_t j = 0; j < nS; ++j)
+          if (!isfinite(Sn[j * LANES + l])) { info[INFO_BAD_INDEX] = j; break; }
+        info[INFO_BAD_STEP] = k; ends[l] = ST_NONFINITE;
+        continue;
       }
-      if (st) { FINISH(l, st); continue; }
-      for (int64_t j = 0; j < nS; ++j) S[j * LANES + l] = Sn[j * LANES + l];
       L->k = k + 1;
       info[INFO_STEPS] = k + 1;
       done_steps++;
     }
+    /* the lanes that end: their final state, their status */
+    for (int l = 0; l < LANES; ++l) {
+      if (!ends[l]) continue;
+      const double* src = from_new[l] ? Sn : S;
+      int64_t i = lane[l].train;
+      for (int64_t j = 0; j < nS; ++j) a->S_out[i * nS + j] = src[j * LANES + l];
+      a->info[i * INFO_SIZE + INFO_RECORDS] = lane[l].nrec;
+      a->status[i] = ends[l];
+    }
+    { double* tmp = S; S = Sn; Sn = tmp; }      /* every lane's new state at once */
+    for (int l = 0; l < LANES; ++l)
+      if (ends[l]) LOAD(l);                     /* the next train, into the new state */
     if (a->progress && a->progress_every > 0 && done_steps >= next_tick) {
       next_tick = done_steps + a->progress_every;
       FTZ_PAUSE
