@@ -305,13 +305,40 @@ class LaneEmitter:
         def emit_all(lines):
             for line in lines:
                 emit(line)
+
+        # an elementwise value read only by the next instruction, itself elementwise over as
+        # many nonzeros, is not stored: its expression goes into that loop (the same
+        # operations per lane, in the same order)
+        fused: dict[int, tuple] = {}
+
+        def fusable(j, k, nn, operands):
+            """May value j (at k, computed from ``operands``: (pointer, storage) each) be
+            computed inside the next instruction's loop?"""
+            if k + 1 >= n:
+                return False
+            op_n, x_n, i_n, o_n = nodes[k + 1]
+            if op_n not in EXPR or x_n.nnz() != nn or j not in i_n:
+                return False
+            out_n = o_n[0]           # it writes its storage while reading j's operands: same place only
+            if any(base == out_n and ptr != W(out_n) for ptr, base in operands):
+                return False
+            if j in writes_of[k + 1]:          # the next instruction is its last reader
+                return True
+            for q in range(k + 2, n):
+                if j in reads_of[q]:
+                    return False
+                if j in writes_of[q]:
+                    break
+            return True
         for k, (op, x, i, o) in enumerate(nodes):
             outs_before = [w_ for w_ in o if w_ >= 0] if op != ca.OP_OUTPUT else []
             where = {j: R(j) for j in i if j >= 0}
             reads = {j: v[0] for j, v in where.items()}
+            fz = {j: fused.pop(j) for j in i if j in fused}
             for w_ in outs_before:
                 loc.pop(w_, None)
                 repeated.pop(w_, None)
+                fused.pop(w_, None)
             cur[0] = static_here(k, op, x, i)
             allocated.clear()
             if op == ca.OP_INPUT:
@@ -393,15 +420,23 @@ class LaneEmitter:
                 ops_, scal = [], []
                 for q, j in enumerate(i):
                     d = x.dep(q)
-                    if d.nnz() == nn and (d.sparsity() == x.sparsity() or nn == 1):
+                    if j in fz and fz[j][2] == nn:           # the previous op's value, not stored
+                        ops_.append(fz[j][0])
+                        scal += fz[j][1]
+                    elif d.nnz() == nn and (d.sparsity() == x.sparsity() or nn == 1):
                         ops_.append(f"LD({reads[j]} + e*LANES)")
                     elif d.nnz() == 1 and d.is_scalar():      # broadcast (read before any write)
-                        scal.append(f"const vd q{q} = LD({reads[j]});")
-                        ops_.append(f"q{q}")
+                        scal.append(f"const vd q{k}_{q} = LD({reads[j]});")
+                        ops_.append(f"q{k}_{q}")
                     else:
                         raise LanesUnsupported(f"{f.name()}: {_op_name(op)} of mismatched sparsity patterns")
-                emit(f"  {{ {' '.join(scal)} for (int e = 0; e < {nn}; ++e) "
-                     f"ST({D(o[0])} + e*LANES, {EXPR[op].format(*ops_)}); }}")
+                value = EXPR[op].format(*ops_)
+                if not cur[0] and fusable(o[0], k, nn, [where[j] for j in i] + [v for j in i if j in fz for v in fz[j][3]]):
+                    fused[o[0]] = (value, scal, nn, [where[j] for j in i if j not in fz]
+                                   + [v for j in i if j in fz for v in fz[j][3]])   # computed in the next loop
+                else:
+                    emit(f"  {{ {' '.join(scal)} for (int e = 0; e < {nn}; ++e) "
+                         f"ST({D(o[0])} + e*LANES, {value}); }}")
             else:
                 raise LanesUnsupported(f"{f.name()}: MX operation {_op_name(op)} has no lane version")
             for w_ in outs_before:
@@ -471,15 +506,15 @@ class LaneEmitter:
                     if key in zi:
                         trip.append((zi[key], k1, kk))
         lines = []
-        if dst != deps[0]:
-            lines.append(f"  VCOPY({dst}, {deps[0]}, {spz.nnz()});")
         if spx.is_dense() and spy.is_dense() and spz.is_dense():       # loops instead of tables
             nr, nk, nc = spx.size1(), spx.size2(), spy.size2()
             lines.append(f"  for (int i = 0; i < {nc}; ++i) for (int j = 0; j < {nr}; ++j) {{ "
-                         f"vd acc = LD({dst} + (j + i*{nr})*LANES); for (int k = 0; k < {nk}; ++k) "
+                         f"vd acc = LD({deps[0]} + (j + i*{nr})*LANES); for (int k = 0; k < {nk}; ++k) "
                          f"acc = acc + LD({deps[1]} + (j + k*{nr})*LANES)*LD({deps[2]} + (k + i*{nk})*LANES); "
                          f"ST({dst} + (j + i*{nr})*LANES, acc); }}")
             return lines
+        if dst != deps[0]:
+            lines.append(f"  VCOPY({dst}, {deps[0]}, {spz.nnz()});")
         if trip:
             to, tx, ty = table([t[0] for t in trip]), table([t[1] for t in trip]), table([t[2] for t in trip])
             lines.append(f"  for (int e = 0; e < {len(trip)}; ++e) ST({dst} + {to}[e]*LANES, LD({dst} + {to}[e]*LANES) "
