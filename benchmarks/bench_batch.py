@@ -65,7 +65,7 @@ def measure(label: str, d: dict, k: int, rounds: int, duration: float) -> dict:
         one = [sim.run(train=c) for c in cands]
         w1 = time.perf_counter() - t0
         t0 = time.perf_counter()
-        many = sim.run_many(cands)
+        many = sim.run_many(cands, batch=True)
         w2 = time.perf_counter() - t0
         same &= all(np.array_equal(a["F"], b["F"]) and np.array_equal(a.ext, b.ext) for a, b in zip(one, many))
         steps = sum(r.steps for r in one)

@@ -26,10 +26,10 @@ from pathlib import Path
 from worktree import ROOT, other_revision
 
 
-def run(tree: Path, cache: Path, objective: str, seed: int = 1) -> dict:
+def run(tree: Path, cache: Path, objective: str, seed: int = 1, workers: int = 2) -> dict:
     env = dict(os.environ, SYMTRAIN_CACHE=str(cache), PYTHONPATH=str(tree))
     cmd = [sys.executable, "-m", "symtrain.cli", "optimise", "--objective", objective,
-           "--manoeuvres", "start", "emergency_brake", "--seed", str(seed), "--workers", "2", "--json"]
+           "--manoeuvres", "start", "emergency_brake", "--seed", str(seed), "--workers", str(workers), "--json"]
     t0 = time.perf_counter()
     out = subprocess.run(cmd, env=env, cwd=tree, capture_output=True, text=True)
     wall = time.perf_counter() - t0
@@ -45,15 +45,17 @@ def main():
     ap.add_argument("rev", nargs="?", default="748d4cd")
     ap.add_argument("--objective", default="J2", choices=("J1", "J2"))
     ap.add_argument("--seeds", type=int, nargs="+", default=[1])
+    ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args()
     with other_revision(args.rev, "symtrain-bench-opt-") as (tmp, other):
         trees = {"this checkout": (ROOT, tmp / "cache-this"), args.rev: (other, tmp / "cache-other")}
         for tree, cache in trees.values():          # build the kernels; not timed
             run(tree, cache, args.objective)
         # the trees alternate seed by seed, so a slow spell of the machine hits both
-        reps = {seed: {name: run(tree, cache, args.objective, seed) for name, (tree, cache) in trees.items()}
+        reps = {seed: {name: run(tree, cache, args.objective, seed, args.workers)
+                       for name, (tree, cache) in trees.items()}
                 for seed in args.seeds}
-    print(f"reference train, {args.objective}, start + emergency brake, Z = 20, 2 workers (warm cache)\n")
+    print(f"reference train, {args.objective}, start + emergency brake, Z = 20, {args.workers} workers (warm cache)\n")
     print(f"   {'seed':<6}{'tree':<16}{'wall [s]':>10}{'iterations':>12}{'candidates':>12}{'dropped':>9}"
           f"{'s/candidate':>13}{'fitness':>14}")
     for seed, rs in reps.items():

@@ -172,7 +172,8 @@ def test_run_many_equals_run_and_keeps_the_simulators_train():
     rng = np.random.default_rng(3)
     trains = [train.with_payloads([0.0 if v.is_loco else rng.uniform(0, 1) * v.type.params["capacity"]
                                    for v in train.vehicles]) for _ in range(6)]
-    many = sim.run_many(trains, duration=3.0)
+    assert sim.run_many(trains[:2], duration=3.0, batch=False)[0].meta.get("lanes") is None
+    many = sim.run_many(trains, duration=3.0, batch=True)
     assert sim.train is train
     for tr, res in zip(trains, many):
         one = sim.run(duration=3.0, train=tr)

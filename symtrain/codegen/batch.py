@@ -33,6 +33,8 @@ from symtrain.codegen.lanes import LanesUnsupported, lane_source
 from symtrain.core.options import CompileOptions
 
 BATCH = Path(__file__).with_name("batch.c")
+BUILD_FROM = 8      # trains in one call from which compiling the batched kernel pays (bench_batch.py:
+                    # its build ~3 s is ~15 reference starts; a batched train saves ~0.13 s of 0.2 s)
 HEADER = "symtrain_batch.h"
 
 
@@ -218,4 +220,4 @@ class BatchKernel:
         return out
 
 
-__all__ = ["BatchKernel", "batch_bundle", "Lanes", "AVX2", "SSE2", "PORTABLE", "machine_lanes", "batch_options", "LanesUnsupported"]
+__all__ = ["BatchKernel", "BUILD_FROM", "batch_bundle", "Lanes", "AVX2", "SSE2", "PORTABLE", "machine_lanes", "batch_options", "LanesUnsupported"]

@@ -116,7 +116,7 @@ class Simulator:
     @property
     def batch(self):
         """The batched kernel of this structure (:class:`~symtrain.codegen.batch.BatchKernel`,
-        built on first use), or None where there is none (the VM backend, no compiler, a
+        compiled on first use), or None where there is none (the VM backend, no compiler, a
         black-box component): :meth:`run_many` then runs the trains one by one."""
         if not hasattr(self, "_batch"):
             self._batch = None
@@ -131,13 +131,16 @@ class Simulator:
         return self._batch
 
     def run_many(self, trains, duration: float | None = None, step: float | None = None,
-                 output_step: float | None = None, bounds=None, progress=None) -> list[Result]:
+                 output_step: float | None = None, bounds=None, progress=None, batch: bool | None = None) -> list[Result]:
         """:meth:`run` for several trains of this structure (``trains``: e.g. candidates of a
         composition optimisation, members of a population), ``K`` at a time in the SIMD
         lanes of :attr:`batch`.  ``bounds``: None, or one ``bound`` (see :meth:`run`) or None
         per train.  Each result is, bit for bit, what ``run(train=...)`` returns for that
         train (its ``wall`` is the batch's time shared by steps); the trains must share the
         step, duration and output step.  Without a batched kernel the trains run one by one.
+        ``batch``: True compiles the batched kernel if needed, False never uses it, None
+        (default) uses it if this simulator has it already or the call has at least
+        :data:`~symtrain.codegen.batch.BUILD_FROM` trains (then its build pays).
         A failed train raises :class:`SimulationError` as :meth:`run` does, naming it."""
         trains = list(trains)
         bounds = [None] * len(trains) if bounds is None else list(bounds)
@@ -148,7 +151,11 @@ class Simulator:
                 raise ValueError("a train of run_many has another structure: it needs its own Simulator")
         if not trains:
             return []
-        batch = self.batch if len(trains) > 1 else None
+        from symtrain.codegen.batch import BUILD_FROM
+        if len(trains) < 2 or batch is False:
+            batch = None
+        else:
+            batch = self.batch if (batch or len(trains) >= BUILD_FROM or hasattr(self, "_batch")) else None
         keyed = {(t.simulation.step, t.simulation.duration, t.simulation.output_step, t.simulation.stop_when_stopped)
                  for t in trains}
         if batch is None or len(keyed) > 1:

@@ -220,7 +220,8 @@ def _forces_batch(args) -> list:
             break
         train, _, sim = _train_of(raw, file, m, duration)
         bounds = [_bound(drop[0], drop[1], ltf[i], lcf[i], drop[2]) if drop is not None else None for i in idx]
-        results = sim.run_many([arranged(train, orders[i], fix_rear) for i in idx], bounds=bounds)
+        # hundreds of candidates over a search: the batched kernel's build pays
+        results = sim.run_many([arranged(train, orders[i], fix_rear) for i in idx], bounds=bounds, batch=True)
         for i, r in zip(idx, results):
             ltf[i] = max(ltf[i], float(r.max_tension.max()))
             lcf[i] = max(lcf[i], float(r.max_compression.max()))
