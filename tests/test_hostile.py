@@ -183,7 +183,7 @@ def test_failed_rows_are_counted_and_retried_on_request(tmp_path):
     real, real_group = study.run_one, study.run_group
     try:
         study.run_one = _failing          # the cause: a broken run (fork: workers see it)
-        study.run_group = lambda group: [_failing(t) for t in group]
+        study.run_group = _failing_group
         rep = study.run_study(spec, out, workers=1, progress=False)
     finally:
         study.run_one, study.run_group = real, real_group
@@ -192,6 +192,10 @@ def test_failed_rows_are_counted_and_retried_on_request(tmp_path):
     assert again.ran_now == 0 and again.failed == 2             # counted truthfully
     fixed = study.run_study(spec, out, workers=1, progress=False, retry_failed=True)
     assert fixed.ran_now == 2 and fixed.failed == 0
+
+
+def _failing_group(group):
+    return [_failing(t) for t in group]
 
 
 def _failing(task):

@@ -276,3 +276,26 @@ def test_hostile_series_files_are_refused_before_they_are_read(tmp_path):
         d["brake"] = {"model": "series", "file": name}
         with pytest.raises(InputError, match=msg):
             build(d, file=str(tmp_path / "train.yaml"))
+
+
+@requires_cc
+@pytest.mark.parametrize("manoeuvre", [{"kind": "start", "acceleration": "0.1 m/s2"},
+                                       {"kind": "emergency_brake", "initial_speed": "30 km/h"}])
+def test_a_run_without_brake_events_skips_the_solve_bit_for_bit(manoeuvre, monkeypatch):
+    """No brake event: the charged, released pipe is a fixed point, and the series is the
+    first sample repeated, on the chunk clock, equal to the full solve to the last bit;
+    with an event the full solve runs."""
+    import symtrain.simulation.brake as brake
+    d = train_dict([{"type": "E402B", "role": "lead"}, {"type": "Sgmmns", "payload": "70 %", "count": 6},
+                    {"type": "E402B", "role": "remote", "radio_delay": "1 s"}], manoeuvre=manoeuvre)
+    d["brake"] = {"model": "offline"}
+    train, cat = build(d)
+    real, taken = brake._released_throughout, []
+    monkeypatch.setattr(brake, "_released_throughout", lambda *a: taken.append(real(*a)) or taken[-1])
+    fast = solve_offline(train, cat, duration=12.0)
+    monkeypatch.setattr(brake, "_released_throughout", lambda *a: False)
+    full = solve_offline(train, cat, duration=12.0)
+    for a, b in ((fast.t, full.t), (fast.p_bc, full.p_bc), (fast.p_bp, full.p_bp)):
+        assert a.shape == b.shape and np.array_equal(a, b)
+    braking = bool(train.manoeuvre.brake_events)
+    assert (full.p_bc.max() > 1e5) == braking and taken == [not braking]

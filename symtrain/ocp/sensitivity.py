@@ -251,38 +251,48 @@ class ScaleDerivative:
                 for k, v in self.values.items()}
 
 
+CHUNK = 32      # probe runs per batched call (progress is reported after each)
+
+
 def scale_derivatives(train, catalogue, probes, simulator=None, progress=None) -> tuple[dict, list]:
     """The run outputs of ``train`` (the simulator's: exact laws) and their scale
     derivatives along each :class:`Probe`: runs of the same compiled kernel at
-    :data:`PROBE_FRACTIONS` of each side of the interval (a side of width 0 is left out).
-    ``progress(done, total)`` after each run."""
+    :data:`PROBE_FRACTIONS` of each side of the interval (a side of width 0 is left out),
+    run together in the SIMD lanes of the batched kernel (each run bit-identical to a run
+    alone).  ``progress(done, total)`` after every :data:`CHUNK` runs."""
+    from symtrain.codegen.batch import BUILD_FROM
     from symtrain.simulation.simulator import Simulator
     sim = simulator or Simulator(train, catalogue)
     pay0 = [v.payload for v in train.vehicles]
     plans = [sorted({0.0} | {f * (pr.hi if f > 0 else pr.lo) for f in PROBE_FRACTIONS}) for pr in probes]
     total, done = 1 + sum(len(o) - 1 for o in plans), [0]
 
-    def outputs(pr=None, d=0.0):
-        if pr is None:
-            res = sim.run(train=train)
-        elif pr.vehicle is not None:
-            pay = list(pay0)
-            pay[pr.vehicle] = pr.value + d
-            res = sim.run(train=train.with_payloads(pay))
-        else:
-            dP = np.zeros(sim.model.params.size)
-            dP[pr.entry] = d
-            res = sim.run(train=train, dP=dP)
-        done[0] += 1
+    runs = [(None, 0.0)] + [(pr, d) for pr, offs in zip(probes, plans) for d in offs if d != 0.0]
+    results = []
+    for first in range(0, len(runs), CHUNK):      # all of one structure: the batched kernel's lanes
+        trains, dPs = [], []
+        for pr, d in runs[first:first + CHUNK]:
+            dP = None
+            if pr is None:
+                tr = train
+            elif pr.vehicle is not None:
+                pay = list(pay0)
+                pay[pr.vehicle] = pr.value + d
+                tr = train.with_payloads(pay)
+            else:
+                tr = train
+                dP = np.zeros(sim.model.params.size)
+                dP[pr.entry] = d
+            trains.append(tr), dPs.append(dP)
+        results += [run_outputs(r) for r in sim.run_many(trains, dPs=dPs, batch=True if len(runs) >= BUILD_FROM else None)]
+        done[0] = len(results)
         if progress:
             progress(done[0], total)
-        return run_outputs(res)
-
-    f0 = outputs()
+    f0, at = results[0], {run: r for run, r in zip(runs[1:], results[1:])}
     out = []
     for pr, offs in zip(probes, plans):
-        runs = [f0 if d == 0.0 else outputs(pr, d) for d in offs]
-        out.append(ScaleDerivative(pr, tuple(offs), {k: np.array([r[k] for r in runs]) for k in f0}))
+        got = [f0 if d == 0.0 else at[(pr, d)] for d in offs]
+        out.append(ScaleDerivative(pr, tuple(offs), {k: np.array([r[k] for r in got]) for k in f0}))
     return f0, out
 
 

@@ -45,6 +45,20 @@ def _chunk_function(pm: PneumaticModel, compiled: bool):
     return lib.external("chunk")
 
 
+def _released_throughout(f, X0, Pp, h, T, train) -> bool:
+    """Is the state ``X0`` (pipe charged, brakes released) unchanged by a chunk started at
+    0, T/2 and T, with no brake event in the manoeuvre?  Without events the model depends on
+    time only through its (empty) command table, so the whole solution is then ``X0``."""
+    if train.manoeuvre.brake_events:
+        return False
+    for t in (0.0, 0.5 * T, T):
+        X = np.array(X0, float)
+        X[-1] = t
+        if not np.array_equal(np.asarray(f(X, Pp, h)).ravel()[:-1], X[:-1]):
+            return False
+    return True
+
+
 def solve_offline(train, cat, options: PneumaticOptions | None = None, duration: float | None = None,
                   compiled: bool = True, data: dict | None = None) -> BrakeSeries:
     """Integrate the pneumatics of ``train`` alone and return the pressure series.
@@ -62,6 +76,15 @@ def solve_offline(train, cat, options: PneumaticOptions | None = None, duration:
     b_bc, b_p = pm.states.blocks["BC"], pm.states.blocks["p"]
     ts, bc, bp = [0.0], [X[b_bc.slice()] - P_ATM], [X[b_p.slice()][::pm.nc] - P_ATM]
     w0 = time.perf_counter()
+    if _released_throughout(f, X, Pp, h, n * h * opts.chunk_steps, train):
+        # no brake event: the charged, released pipe is a fixed point of the chunk (checked,
+        # bit for bit, at the start, middle and end of the run), so every sample is the first
+        ts, t = [0.0], 0.0
+        for _ in range(n):
+            for _ in range(opts.chunk_steps):
+                t = t + h              # the chunk's clock, as it adds up
+            ts.append(t)
+        return BrakeSeries(np.array(ts), np.array(bc * (n + 1)), np.array(bp * (n + 1)), time.perf_counter() - w0)
     for _ in range(n):
         X = np.asarray(f(X, Pp, h)).ravel()
         ts.append(X[-1])

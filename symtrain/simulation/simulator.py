@@ -131,21 +131,24 @@ class Simulator:
         return self._batch
 
     def run_many(self, trains, duration: float | None = None, step: float | None = None,
-                 output_step: float | None = None, bounds=None, progress=None, batch: bool | None = None) -> list[Result]:
+                 output_step: float | None = None, bounds=None, progress=None, batch: bool | None = None,
+                 dPs=None) -> list[Result]:
         """:meth:`run` for several trains of this structure (``trains``: e.g. candidates of a
         composition optimisation, members of a population), ``K`` at a time in the SIMD
         lanes of :attr:`batch`.  ``bounds``: None, or one ``bound`` (see :meth:`run`) or None
         per train.  Each result is, bit for bit, what ``run(train=...)`` returns for that
         train (its ``wall`` is the batch's time shared by steps); the trains must share the
         step, duration and output step.  Without a batched kernel the trains run one by one.
-        ``batch``: True compiles the batched kernel if needed, False never uses it, None
+        ``dPs``: None, or per train None or a change of the packed runtime vector (the
+        ``dP`` of :meth:`run`).  ``batch``: True compiles the batched kernel if needed, False never uses it, None
         (default) uses it if this simulator has it already or the call has at least
         :data:`~symtrain.codegen.batch.BUILD_FROM` trains (then its build pays).
         A failed train raises :class:`SimulationError` as :meth:`run` does, naming it."""
         trains = list(trains)
         bounds = [None] * len(trains) if bounds is None else list(bounds)
-        if len(bounds) != len(trains):
-            raise ValueError(f"{len(trains)} trains but {len(bounds)} bounds")
+        dPs = [None] * len(trains) if dPs is None else list(dPs)
+        if len(bounds) != len(trains) or len(dPs) != len(trains):
+            raise ValueError(f"{len(trains)} trains but {len(bounds)} bounds and {len(dPs)} parameter changes")
         for tr in trains:
             if tr.structure() != self.model.structure:
                 raise ValueError("a train of run_many has another structure: it needs its own Simulator")
@@ -161,8 +164,8 @@ class Simulator:
         if batch is None or len(keyed) > 1:
             keep = self.train
             try:
-                return [self.run(duration, step, output_step, train=t, progress=progress, bound=b)
-                        for t, b in zip(trains, bounds)]
+                return [self.run(duration, step, output_step, train=t, progress=progress, bound=b, dP=d)
+                        for t, b, d in zip(trains, bounds, dPs)]
             finally:
                 self.train = keep
         sim = trains[0].simulation
@@ -172,14 +175,16 @@ class Simulator:
         nsteps = int(round(T / h))
         v_stop = STANDSTILL if sim.stop_when_stopped else 0.0
         S0s, Ps, delays, series, walls = [], [], [], [], []
-        for tr in trains:
+        for tr, dP in zip(trains, dPs):
             delay = delay_steps(tr, h)
             S0, P = pack(self.model, tr, self.catalogue)
+            if dP is not None:
+                P = P + np.asarray(dP, float)
             if tr.manoeuvre.settle > 0:
                 keep = self.train
                 self.train = tr
                 try:
-                    S0 = self.steady_state(h, delay)
+                    S0 = self.steady_state(h, delay, dP)
                 finally:
                     self.train = keep
             s, wall = offline_series(tr, self.catalogue, T, True)

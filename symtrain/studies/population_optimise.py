@@ -17,14 +17,16 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
 from symtrain.studies.optimise import Composition, _train_of, arranged
-from symtrain.studies.study import (StudySpec, claim, code_identity, dask_map, folder_population,
+from symtrain.studies.study import (StudySpec, _worker_init, claim, code_identity, dask_map, folder_population,
                                     population_digest, train_dict, write_json)
 
 
@@ -81,8 +83,10 @@ def optimise_population(spec: StudySpec, out, objective: str = "J1", fix_rear: b
     """Optimise the first ``trains`` trains of ``spec``'s population into folder ``out``;
     returns the statistics (also written to ``stats.json``).
 
-    Locally the trains run one after another, each GNA evaluating its candidates on a pool
-    of ``workers`` processes.  With a Dask ``scheduler`` address (or a ``client``) every
+    Locally, ``workers`` processes optimise as many trains at a time, each GNA in its
+    process (its candidates in the batched kernel's lanes: one GNA per core keeps the lanes
+    fuller than one GNA spread over the cores); a single train uses the ``workers`` for its
+    candidates.  With a Dask ``scheduler`` address (or a ``client``) every
     train is one task on the cluster (its candidates evaluated inside that worker), so a
     cluster of W workers optimises W trains at a time; the rows are written here as the
     tasks finish (a lost worker's train is retried), so an interrupted run resumes.
@@ -116,8 +120,20 @@ def optimise_population(spec: StudySpec, out, objective: str = "J1", fix_rear: b
         if on_train is not None:
             on_train(rec)
 
+    n_workers = workers or os.cpu_count() or 1
     if todo and (client is not None or scheduler is not None):
         dask_map(_optimise_task, todo, take, spec.source, scheduler, client)
+    elif len(todo) > 1 and n_workers > 1:
+        pool = ProcessPoolExecutor(max_workers=min(n_workers, len(todo)), initializer=_worker_init)
+        try:
+            for fut in as_completed([pool.submit(optimise_train, *task, 1) for task in todo]):
+                take(fut.result())
+        except BaseException:             # Ctrl-C or a failure: the workers stop at once
+            for proc in list(getattr(pool, "_processes", {}).values()):
+                proc.kill()
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
+        pool.shutdown(wait=True)
     else:
         for task in todo:
             take(optimise_train(*task, workers))
