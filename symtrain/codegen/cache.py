@@ -43,7 +43,7 @@ from typing import Callable
 import casadi as ca
 
 from symtrain.core.options import CompileOptions
-from symtrain.core.process import die_with_parent
+from symtrain.core.process import compiler_child
 
 STALE_SECONDS = 3600  # leftover temp folders older than this belong to dead builds
 LOCK_TIMEOUT = 900    # [s] waiting for another process's build of the same key
@@ -373,7 +373,7 @@ def _build(bundle: Bundle, key: str, folder: Path, options: CompileOptions) -> N
         # hidden by -fvisibility=hidden
         cmd = [options.compiler, *options.flags, "-DGCC_HASCLASSVISIBILITY", f"-I{tmp}",
                "-o", str(tmp / lib_name), *units, *bundle.link_flags(), "-lm"]
-        proc = subprocess.run(cmd, capture_output=True, text=True, preexec_fn=die_with_parent)
+        proc = subprocess.run(cmd, capture_output=True, text=True, preexec_fn=compiler_child)
         if proc.returncode != 0:
             raise BuildError(f"{bundle.label}: C compilation failed ({' '.join(cmd)}):\n{proc.stderr[-4000:]}")
         data = (tmp / lib_name).read_bytes()

@@ -46,13 +46,20 @@ def _read_only(path: Path) -> bool:
 
 def check_replaceable(folder) -> Path:
     """``folder`` as a Path if symtrain may write it (absent, or written by symtrain);
-    else :class:`NotOurs` (checked before a long computation as well as at the write)."""
+    else :class:`NotOurs` (checked before a long computation as well as at the write).
+    Checked under the writers' lock, so another symtrain process swapping the folder in
+    (it is absent for a moment) is not taken for a foreign folder."""
     folder = Path(folder)
-    exists = _usable(folder, "folder")
-    if exists and not (folder.is_dir() and (folder / MARKER).is_file()):
+    if _usable(folder, "folder"):
+        with _locked(folder.parent):
+            _ours_or_absent(folder)
+    return folder
+
+
+def _ours_or_absent(folder: Path) -> None:
+    if os.path.lexists(folder) and not (folder.is_dir() and (folder / MARKER).is_file()):
         raise NotOurs(f"{folder} exists and was not written by symtrain; not replacing it "
                       "(choose another output folder or remove it yourself)")
-    return folder
 
 
 def csv_rows(path, max_rows: int) -> list:
@@ -173,7 +180,7 @@ def replaced_folder(folder):
             yield tmp
             (tmp / MARKER).write_text("written by symtrain; replaced by its next run\n")
             with _locked(folder.parent):          # writers of one folder swap in turn (the last one wins)
-                check_replaceable(folder)
+                _ours_or_absent(folder)
                 if folder.exists():
                     old = Path(tempfile.mkdtemp(prefix=f".{folder.name}.old-{os.getpid()}-", dir=folder.parent))
                     os.replace(folder, old / "previous")

@@ -29,6 +29,14 @@ def die_with_parent(sig: int = signal.SIGKILL) -> None:
         os.kill(os.getpid(), sig)
 
 
+def compiler_child() -> None:
+    """``preexec_fn`` of a compiler: it dies with its parent, and a Ctrl-C (sent to the
+    whole process group) ends it and its passes, also when it was started by a study
+    worker, which ignores SIGINT (an ignored signal stays ignored across exec)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    die_with_parent()
+
+
 def _quiet_exit(signum, frame):
     os._exit(128 + signum)
 
