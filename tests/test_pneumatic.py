@@ -299,3 +299,29 @@ def test_a_run_without_brake_events_skips_the_solve_bit_for_bit(manoeuvre, monke
         assert a.shape == b.shape and np.array_equal(a, b)
     braking = bool(train.manoeuvre.brake_events)
     assert (full.p_bc.max() > 1e5) == braking and taken == [not braking]
+
+
+@requires_cc
+def test_the_offline_brake_solved_a_third_first_gives_the_same_runs(monkeypatch):
+    """A braking run to standstill first gets a third of its series; if it came to rest
+    within it, the run is that of the whole series to the last bit; if not (a short first
+    horizon here), it is repeated with the whole series.  The same through run_many."""
+    import symtrain.simulation.simulator as simulator
+    d = train_dict([{"type": "E402B", "role": "lead"}, {"type": "Sgmmns", "payload": "70 %", "count": 6}],
+                   manoeuvre={"kind": "emergency_brake", "initial_speed": "20 km/h"},
+                   simulation={"step": "5 ms", "duration": "60 s", "output_step": "0.1 s",
+                               "stop_when_stopped": True})
+    d["brake"] = {"model": "offline"}
+    train, cat = build(d)
+    sim = Simulator(train, cat)
+    trains = [train.with_payloads([0.0 if v.is_loco else f * v.type.params["capacity"] for v in train.vehicles])
+              for f in (0.2, 0.5, 0.9)]
+    staged = [sim.run(train=t) for t in trains] + sim.run_many(trains, batch=True)
+    monkeypatch.setattr(simulator, "FIRST_HORIZON", 0.05)          # 3 s: not at rest yet, repeated
+    repeated = [sim.run(train=t) for t in trains] + sim.run_many(trains, batch=True)
+    monkeypatch.setattr(simulator, "series_horizons", lambda tr, T, v: (T,))
+    whole = [sim.run(train=t) for t in trains] + sim.run_many(trains, batch=True)
+    assert all(r.stopped_early and r.t[-1] < 20.0 for r in staged)     # at rest within the first third
+    for a, b, c in zip(staged, repeated, whole):
+        for x, y in ((a, c), (b, c)):
+            assert np.array_equal(x["F"], y["F"]) and np.array_equal(x.ext, y.ext) and np.array_equal(x.t, y.t)

@@ -50,6 +50,32 @@ def offline_series(train: Train, catalogue: Catalogue, duration: float, compiled
     return (0.0, bs.t[1] - bs.t[0], np.hstack([bs.p_bc, bs.p_bp])), bs.wall
 
 
+FIRST_HORIZON = 1 / 3    # of a braking run's duration: the offline brake solved this far first
+
+
+def series_horizons(train: Train, duration: float, v_stop: float) -> tuple:
+    """How far the offline brake is solved for a run of ``duration``: a run that stops at
+    standstill (``v_stop`` > 0) first gets :data:`FIRST_HORIZON` of it (a train braking to a
+    stop is usually at rest well before the end), then, if it had not stopped within that,
+    the whole duration (the run is repeated).  Other runs: the whole duration."""
+    if train.brake.model is BrakeModel.OFFLINE and v_stop > 0:
+        return (FIRST_HORIZON * duration, duration)
+    return (duration,)
+
+
+def covered(out, series, h: float) -> bool:
+    """Did run ``out`` (step ``h``) end early (at standstill, at its bound, failing) before
+    it read the series past its second-to-last sample?  Then a longer series gives the same
+    run, bit for bit: the loop interpolates between the two samples around each step."""
+    if series is None:
+        return True
+    if out.status not in (Status.STOPPED, Status.BOUND, Status.RUNAWAY, Status.NONFINITE):
+        return False                            # it ran to the end (or why is unknown): the whole series
+    t0s, dts, arr = series
+    t_read = out.bad_step * h if out.bad_step >= 0 else (out.T[-1] if len(out.T) else 0.0)
+    return t_read <= t0s + (arr.shape[0] - 2) * dts
+
+
 class Simulator:
     """Simulate a :class:`Train`.
 
@@ -100,9 +126,15 @@ class Simulator:
         if tr.manoeuvre.settle > 0:
             S0 = self.steady_state(h, delay, dP)
         v_stop = STANDSTILL if sim.stop_when_stopped else 0.0
-        series, pneu_wall = offline_series(tr, self.catalogue, T, self.kernel.backend is Backend.COMPILED)
-        out = self.kernel.run(S0, P, 0.0, h, nsteps, stride, delay, v_stop=v_stop, series=series,
-                              progress=progress, bound=bound)
+        compiled = self.kernel.backend is Backend.COMPILED
+        pneu_wall = 0.0
+        for horizon in series_horizons(tr, T, v_stop):
+            series, wall = offline_series(tr, self.catalogue, horizon, compiled)
+            pneu_wall += wall
+            out = self.kernel.run(S0, P, 0.0, h, nsteps, stride, delay, v_stop=v_stop, series=series,
+                                  progress=progress, bound=bound)
+            if horizon == T or covered(out, series, h):
+                break
         if out.status not in (Status.OK, Status.STOPPED, Status.BOUND):
             raise SimulationError(self._describe_failure(out, h))
         res = Result.from_run(tr, self.model, out, h, self.kernel, P)
@@ -187,15 +219,21 @@ class Simulator:
                     S0 = self.steady_state(h, delay, dP)
                 finally:
                     self.train = keep
-            s, wall = offline_series(tr, self.catalogue, T, True)
+            horizons = series_horizons(tr, T, v_stop)
+            s, wall = offline_series(tr, self.catalogue, horizons[0], True)
             S0s.append(S0), Ps.append(P), delays.append(delay), series.append(s), walls.append(wall)
-        grids = {None if s is None else (s[0], s[1], s[2].shape) for s in series}
-        if len(grids) > 1:
-            raise ValueError("run_many: the trains' brake-pressure series have different time grids")
-        ser = None if series[0] is None else (series[0][0], series[0][1], np.stack([s[2] for s in series]))
-        B = np.array([NO_BOUND if b is None else b for b in bounds], dtype=float)
-        outs = batch.run(np.array(S0s), np.array(Ps), 0.0, h, nsteps, stride, np.array(delays), v_stop=v_stop,
-                         series=ser, bound=B, progress=progress)
+        outs = self._batched(batch, S0s, Ps, delays, series, h, nsteps, stride, v_stop, bounds, progress)
+        again = [i for i, (tr, out) in enumerate(zip(trains, outs))
+                 if len(series_horizons(tr, T, v_stop)) > 1 and not covered(out, series[i], h)]
+        for i in again:                         # not at rest within the first horizon: the whole run
+            series[i], wall = offline_series(trains[i], self.catalogue, T, True)
+            walls[i] += wall
+        if again:
+            redo = self._batched(batch, [S0s[i] for i in again], [Ps[i] for i in again], [delays[i] for i in again],
+                                 [series[i] for i in again], h, nsteps, stride, v_stop, [bounds[i] for i in again],
+                                 progress)
+            for i, out in zip(again, redo):
+                outs[i] = out
         results = []
         for tr, out, P, s, wall in zip(trains, outs, Ps, series, walls):
             if out.status not in (Status.OK, Status.STOPPED, Status.BOUND):
@@ -214,6 +252,17 @@ class Simulator:
                 res.meta["pneumatic_solve_s"] = wall
             results.append(res)
         return results
+
+    @staticmethod
+    def _batched(batch, S0s, Ps, delays, series, h, nsteps, stride, v_stop, bounds, progress):
+        """One call of the batched loop (trains whose series share one time grid)."""
+        grids = {None if s is None else (s[0], s[1], s[2].shape) for s in series}
+        if len(grids) > 1:
+            raise ValueError("run_many: the trains' brake-pressure series have different time grids")
+        ser = None if series[0] is None else (series[0][0], series[0][1], np.stack([s[2] for s in series]))
+        B = np.array([NO_BOUND if b is None else b for b in bounds], dtype=float)
+        return batch.run(np.array(S0s), np.array(Ps), 0.0, h, nsteps, stride, np.array(delays), v_stop=v_stop,
+                         series=ser, bound=B, progress=progress)
 
     def steady_state(self, h: float, delay: int, dP=None) -> np.ndarray:
         """The state of the train after running ``manoeuvre.settle`` seconds at its initial
