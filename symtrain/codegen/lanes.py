@@ -109,6 +109,7 @@ class LaneEmitter:
         self.prefix = prefix
         self.defs: list[str] = []
         self.names: dict[str, str] = {}
+        self.count = 0
         self.work: dict[str, int] = {}      # per lane (times K in C)
         self.static: dict[str, int] = {}    # hoisted values per lane (functions with hoist)
 
@@ -120,7 +121,8 @@ class LaneEmitter:
         key = f.serialize() + repr(broadcast) + repr(hoist)
         if key in self.names:
             return self.names[key]
-        name = f"{self.prefix}L{len(self.names)}_{''.join(c if c.isalnum() else '_' for c in f.name())[:40]}"
+        self.count += 1                      # unique also for a Function named while its callees are
+        name = f"{self.prefix}L{self.count}_{''.join(c if c.isalnum() else '_' for c in f.name())[:40]}"
         kind = f.class_name()
         if kind == "SXFunction":
             text, work = self._sx(f, name)
