@@ -196,7 +196,7 @@ def test_batched_gna_evaluation_equals_one_by_one():
     base = _forces(comp.job(orders[0]))[:2]
     drop = ("J2", base, 1.0)              # the baseline's fitness: worse candidates are dropped
     one = [_forces(comp.job(o, drop, comp._mans if comp.manoeuvres is None else comp.manoeuvres)) for o in orders]
-    job = (comp.raw, comp.file, orders, comp.fix_rear, tuple(comp.manoeuvres), comp.duration, drop)
+    job = (comp.raw, comp.file, orders, comp.fix_rear, tuple(comp.manoeuvres), comp.duration, drop, True)
     assert _forces_batch(job) == one
     assert any(not w for *_, w in one)                      # some were dropped at their bound
     assert [len(s) for s in _shares(list(range(7)), 3)] == [3, 2, 2]

@@ -92,6 +92,7 @@ def gna(fitness, n: int, rng: np.random.Generator, *, size: int = 20, iterations
 
 
 _PARSED: dict = {}
+BATCH_PAYS = 32     # candidates of a search from which its batched kernel is built
 J2_FLOOR = 1e3      # [N] J2 normaliser of a baseline force below it
 
 
@@ -210,7 +211,7 @@ def _forces_batch(args) -> list:
     candidates of each manoeuvre run together in the SIMD lanes of the batched kernel
     (:meth:`~symtrain.simulation.simulator.Simulator.run_many`), each with its own bound;
     the same values as :func:`_forces` of each, in order."""
-    raw, file, orders, fix_rear, manoeuvres, duration, drop = args
+    raw, file, orders, fix_rear, manoeuvres, duration, drop, batch = args
     n = len(orders)
     ltf, lcf = [0.0] * n, [0.0] * n
     alive, whole = [True] * n, [True] * n
@@ -220,8 +221,8 @@ def _forces_batch(args) -> list:
             break
         train, _, sim = _train_of(raw, file, m, duration)
         bounds = [_bound(drop[0], drop[1], ltf[i], lcf[i], drop[2]) if drop is not None else None for i in idx]
-        # hundreds of candidates over a search: the batched kernel's build pays
-        results = sim.run_many([arranged(train, orders[i], fix_rear) for i in idx], bounds=bounds, batch=True)
+        # ``batch``: the search is long enough for the batched kernel's build to pay
+        results = sim.run_many([arranged(train, orders[i], fix_rear) for i in idx], bounds=bounds, batch=batch)
         for i, r in zip(idx, results):
             ltf[i] = max(ltf[i], float(r.max_tension.max()))
             lcf[i] = max(lcf[i], float(r.max_compression.max()))
@@ -321,6 +322,9 @@ class Composition:
         other manoeuvres are not run (:func:`_forces`; the search and its result are the
         same, ``abandoned`` counts them)."""
         workers = workers or os.cpu_count() or 1
+        # a search of at least BATCH_PAYS candidates builds the batched kernel (its build, ~3 s,
+        # is repaid after ~25 candidates); a smaller one uses it only if it is there already
+        batch = True if size * (iterations + 1) >= BATCH_PAYS else None
         memo: dict = {}          # order -> fitness (of a dropped candidate: a lower bound)
         forces: dict = {}        # order -> (max tension, max compression) [N], complete or not
         from symtrain.core.process import quiet_worker
@@ -345,7 +349,8 @@ class Composition:
                 new = [o for o in dict.fromkeys(tuple(o) for o in orders) if o not in memo]
                 cut = (self.objective, (ltf0, lcf0), worse_than) if drop and worse_than is not None else None
                 shares = _shares(new, workers)
-                jobs = [(self.raw, self.file, [list(o) for o in share], self.fix_rear, mans, self.duration, cut)
+                jobs = [(self.raw, self.file, [list(o) for o in share], self.fix_rear, mans, self.duration, cut,
+                         batch)
                         for share in shares]
                 got = [v for part in pool.map(_forces_batch, jobs) for v in part] if new else []
                 for o, (ltf, lcf, whole) in zip(new, got):
