@@ -27,8 +27,8 @@ import numpy as np
 
 from symtrain.codegen import entry
 from symtrain.codegen.cache import Bundle, compile_bundle
-from symtrain.codegen.entry import BOUND_SIZE, EXT_SIZE, INFO_SIZE, Bound, Info, Status
-from symtrain.codegen.kernel import NO_BOUND, PROGRESS_EVERY, LoopSpec, RunOutput, STEP_IO, function_macros
+from symtrain.codegen.entry import EXT_SIZE, INFO_SIZE, Info, Status
+from symtrain.codegen.kernel import PROGRESS_EVERY, LoopSpec, RunOutput, STEP_IO, checked_bounds, function_macros
 from symtrain.codegen.lanes import LanesUnsupported, lane_source
 from symtrain.core.options import CompileOptions
 
@@ -176,31 +176,21 @@ class BatchKernel:
             arr = np.ascontiguousarray(arr, dtype=float)
             if arr.ndim != 3 or arr.shape[0] != n or arr.shape[2] != sp.series_size or arr.shape[1] < 1:
                 raise ValueError(f"series must be (trains, samples, {sp.series_size}), got {arr.shape}")
-        bound = np.array(NO_BOUND if bound is None else bound, dtype=float)
-        bound = np.ascontiguousarray(np.broadcast_to(bound, (n, BOUND_SIZE)))
-        if (bound[:, Bound.W_TENSION] < 0).any() or (bound[:, Bound.W_COMPRESSION] < 0).any() or np.isnan(bound).any():
-            raise ValueError("bound: expected (w_t >= 0, w_c >= 0, T0, C0, J) per train")
+        bound = checked_bounds(bound, (n,))
+        if sp.nC == 0:
+            raise LanesUnsupported("a train without couplers has nothing to batch")
         n_rec = nsteps // stride + 2
         buf = {"S_out": np.zeros((n, sp.nS)), "Y": np.zeros((n, n_rec, sp.nY)), "T": np.zeros((n, n_rec)),
                "ext": np.zeros((n, max(sp.nC, 1), EXT_SIZE)), "info": np.zeros((n, INFO_SIZE), dtype=np.int64),
                "status": np.zeros(n, dtype=np.int64)}
-        if sp.nC == 0:
-            raise LanesUnsupported("a train without couplers has nothing to batch")
         flat = arr.reshape(-1) if arr.size else np.zeros(1)
         with entry.interruptible() as interrupted:
-            def tick(done):
-                if progress is not None:
-                    try:
-                        progress(int(done))
-                    except Exception:          # a failing display never stops a run
-                        pass
-                return 1 if interrupted() else 0
             args = entry.fill(dict(
                 lanes=self.width, nS=sp.nS, nP=sp.nP, nC=sp.nC, nY=sp.nY, v_off=sp.v_offset, nv=sp.n_vehicles,
                 n_trains=n, S0=S0, P0=P, t0=t0, h=h, nsteps=nsteps, stride=stride, delay=delays,
                 F_runaway=F_runaway, v_stop=v_stop, series=flat, n_series=arr.shape[2], n_samp=arr.shape[1],
                 t0s=ts0, dts=dts, p_off=sp.series_offset, n_rec=n_rec, bound=bound,
-                progress=entry.PROGRESS(tick), progress_every=PROGRESS_EVERY, **buf), entry.BatchArgs, entry.BATCH_ARGS)
+                progress=entry.progress_tick(progress, interrupted), progress_every=PROGRESS_EVERY, **buf), entry.BatchArgs, entry.BATCH_ARGS)
             w0 = time.perf_counter()
             st = Status(self._run(args))
             wall = time.perf_counter() - w0

@@ -296,6 +296,19 @@ def c_dense() -> str:
         "}"])
 
 
+def progress_tick(progress, interrupted):
+    """The loop's :data:`PROGRESS` callback: ``progress(steps_done)`` if given (a failing
+    display never stops a run), and stop (nonzero) once ``interrupted()``."""
+    def tick(done):
+        if progress is not None:
+            try:
+                progress(int(done))
+            except Exception:
+                pass
+        return 1 if interrupted() else 0
+    return PROGRESS(tick)
+
+
 def c_tick() -> str:
     """``TICK(count)``, for a sweep over an argument struct ``a`` with ``progress`` and
     ``progress_every``, a ``status`` and a ``done:`` label: every ``progress_every`` steps of
@@ -503,6 +516,6 @@ __all__ = ["Status", "PROGRESS", "RUN_ARGS", "RunArgs", "ADJ_ARGS", "AdjArgs", "
            "BATCH_ARGS", "BatchArgs", "BATCH_STRUCT",
            "fill", "struct_entry", "interruptible", "remembered_interrupt", "without_interrupt_report",
            "INTERRUPTED", "record_and_raise",
-           "stop_on_interrupt", "call", "PROGRESS_FIELDS",
+           "stop_on_interrupt", "call", "progress_tick", "PROGRESS_FIELDS",
            "c_struct", "c_status", "c_tick", "c_dense", "STRUCT", "ADJ_STRUCT", "TAN_STRUCT", "SHOT_STRUCT", "PEAKS",
            "BOUND_SIZE", "Info", "Ext", "Bound", "INFO_SIZE", "EXT_SIZE", "c_indices", "bound_of"]

@@ -195,23 +195,13 @@ class Kernel:
             arr = np.ascontiguousarray(arr, dtype=float)
             if arr.ndim != 2 or arr.shape[1] != sp.series_size or arr.shape[0] < 1:
                 raise ValueError(f"series must have {sp.series_size} columns, got shape {arr.shape}")
-        bound = np.array(NO_BOUND if bound is None else bound, dtype=float)
-        if (bound.shape != (entry.BOUND_SIZE,) or bound[Bound.W_TENSION] < 0 or bound[Bound.W_COMPRESSION] < 0
-                or np.isnan(bound).any()):
-            raise ValueError("bound: expected (w_t >= 0, w_c >= 0, T0, C0, J)")
+        bound = checked_bounds(bound, ())
         if self.backend is not Backend.COMPILED:
             return _run_vm(sp, S0, P.copy(), t0, h, nsteps, stride, delay, F_runaway, v_stop, (ts0, dts, arr),
                            progress, bound)
         with entry.interruptible() as interrupted:
-            def tick(done):
-                if progress is not None:
-                    try:
-                        progress(int(done))
-                    except Exception:          # a failing display never stops a run
-                        pass
-                return 1 if interrupted() else 0
             out = self._run_compiled(S0, P, t0, h, nsteps, stride, delay, F_runaway, v_stop, ts0, dts, arr,
-                                     entry.PROGRESS(tick), bound)
+                                     entry.progress_tick(progress, interrupted), bound)
         return out          # (an interrupted run raised KeyboardInterrupt on leaving the block)
 
     def _run_compiled(self, S0, P, t0, h, nsteps, stride, delay, F_runaway, v_stop, ts0, dts, arr, tick, bound):
@@ -234,6 +224,18 @@ class Kernel:
         n = int(info[Info.RECORDS])
         return RunOutput(st, buf["T"][:n].copy(), buf["Y"][:n].copy(), buf["S_out"], buf["ext"][:sp.nC],
                          int(info[Info.STEPS]), int(info[Info.BAD_INDEX]), int(info[Info.BAD_STEP]), wall)
+
+
+def checked_bounds(bound, shape: tuple) -> np.ndarray:
+    """``bound`` (None: :data:`NO_BOUND`) as a C-contiguous array of ``shape`` rows of
+    :class:`Bound` entries (one row broadcast), checked: weights >= 0, no NaN."""
+    b = np.array(NO_BOUND if bound is None else bound, dtype=float)
+    if b.shape not in ((entry.BOUND_SIZE,), (*shape, entry.BOUND_SIZE)):
+        raise ValueError("bound: expected (w_t >= 0, w_c >= 0, T0, C0, J)")
+    b = np.ascontiguousarray(np.broadcast_to(b, (*shape, entry.BOUND_SIZE)))
+    if (b[..., Bound.W_TENSION] < 0).any() or (b[..., Bound.W_COMPRESSION] < 0).any() or np.isnan(b).any():
+        raise ValueError("bound: expected (w_t >= 0, w_c >= 0, T0, C0, J)")
+    return b
 
 
 def _series_at(t, ts0, dts, arr):
