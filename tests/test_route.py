@@ -278,3 +278,51 @@ def test_a_route_result_saves_plots_and_loads_back(tmp_path):
         assert np.array_equal(back.playback[k], v), k
     assert back.summary() == sol.summary() and back.report() == sol.report()
     assert back.history == sol.history and back.groups == sol.groups
+
+
+def test_a_resistance_term_added_to_the_vehicle_law_reaches_the_plan_and_the_simulator(monkeypatch):
+    """One law, one Function: the route plan's quasi-static train and the simulator's vehicle
+    both call ``Vehicle.resisted``.  A term added there (1 kN more resistance on every
+    vehicle) must appear in both: the plan's acceleration falls by N d / M_eq (M_eq between
+    the train's mass and 1.15 times it: the rotating masses) and each coupler passes on
+    its share: every vehicle's equivalent mass comes back from the couplers' changes), and
+    the simulator's sliding vehicle decelerates by exactly d / m_eq more."""
+    import casadi as ca
+
+    from symtrain.components._law import Law
+    from symtrain.components.vehicle import Vehicle
+    from symtrain.core.options import Smoothing
+
+    d = train_dict([{"type": "E402B", "role": "lead"}, {"type": "Sgmmns", "payload": "80 %", "count": 5}],
+                   track=TRACK)
+    train, cat = build(d)
+    before = quasi_static_forces(train, cat, 200.0, 10.0, 0.5)
+    original = Vehicle.resisted.__func__
+    extra = 1e3
+
+    def with_a_new_term(cls, law):
+        f = original(cls, law)
+        F, v, p = ca.SX.sym("F"), ca.SX.sym("v"), ca.SX.sym("p", len(cls.RUNTIME))
+        return ca.Function("vehicle_resisted", [F, v, p], [f(F=F, v=v, p=p)["F_net"] - extra],
+                           ["F", "v", "p"], ["F_net"])
+    monkeypatch.setattr(Vehicle, "resisted", classmethod(with_a_new_term))
+    after = quasi_static_forces(train, cat, 200.0, 10.0, 0.5)
+    n = len(train.vehicles)
+    da = after["a"] - before["a"]
+    assert da < 0
+    assert 1.0 <= n * extra / (-da * train.mass) <= 1.15
+    # each vehicle's share: F_c = sum_{j<=c} (T_j - R_j - m_eq,j a), so the increments of the
+    # change give every vehicle's equivalent mass back, each its own within the rotating share
+    dF = np.r_[0.0, after["F"] - before["F"], 0.0]
+    m_eq = (np.diff(dF) + extra) / -da
+    masses = np.array([v.mass for v in train.vehicles])
+    assert np.all(masses <= m_eq * (1 + 1e-9)) and np.all(m_eq <= 1.15 * masses)
+    # the simulator's law: a vehicle sliding at 10 m/s
+    law = Law(Smoothing())
+    p = np.ones(len(Vehicle.RUNTIME))
+    p[Vehicle.RUNTIME.index("inv_m_eq")] = 1 / 50e3
+    args = dict(v=10.0, F_front=0.0, F_rear=0.0, F_ext=0.0, p=p, h=1e-3, F_grade=0.0, F_coulomb=0.0)
+    a_new = float(Vehicle.function(law)(**args)["a"])
+    monkeypatch.undo()
+    a_old = float(Vehicle.function(law)(**args)["a"])
+    assert a_new - a_old == pytest.approx(-extra / 50e3, rel=1e-9)

@@ -193,6 +193,28 @@ class Vehicle(Component):
                            ["F_grade", "F_coulomb", "F_B", "p_bc_next", "bp_drop_next", "p_bc_used"])
 
     @classmethod
+    def resisted(cls, law: Law) -> ca.Function:
+        """The speed-dependent running resistance (Davis B and C terms), the one definition
+        the simulator (:meth:`function`) and the route plan's quasi-static train both call.
+
+        ``resisted(F, v, p) -> F_net``: a force ``F`` [N] net of the resistance,
+
+        .. math:: F_{net} = F - B v - C v |v|
+
+        with ``B`` = ``B_run`` [N s/m] (``davis_b`` m g) and ``C`` = ``C_run`` [N s^2/m^2]
+        (half the air density times the drag area).  The Coulomb-type terms (Davis A,
+        starting, curve and block forces) are :meth:`slow`'s ``F_coulomb``: they need the
+        implicit treatment of :meth:`function`.  (Written as "net of" so that the
+        simulator's arithmetic is the same operation for operation as before the law was
+        shared.)
+        """
+        F, v = ca.SX.sym("F"), ca.SX.sym("v")
+        p = ca.SX.sym("p", len(cls.RUNTIME))
+        q = dict(zip(cls.RUNTIME, ca.vertsplit(p)))
+        return ca.Function("vehicle_resisted", [F, v, p], [F - q["B_run"] * v - q["C_run"] * v * law.absv(v)],
+                           ["F", "v", "p"], ["F_net"])
+
+    @classmethod
     def function(cls, law: Law) -> ca.Function:
         """Per-vehicle dynamics, evaluated at every stage.
 
@@ -221,7 +243,7 @@ class Vehicle(Component):
         h = ca.SX.sym("h")
         F_grade, F_coul = ca.SX.sym("F_grade"), ca.SX.sym("F_coulomb")
         q = dict(zip(cls.RUNTIME, ca.vertsplit(p)))
-        F_o = Ff - Fr + Fx - q["B_run"] * v - q["C_run"] * v * law.absv(v) - F_grade
+        F_o = cls.resisted(law)(F=Ff - Fr + Fx, v=v, p=p)["F_net"] - F_grade
         z = v / (q["inv_m_eq"] * h) + F_o
         # smooth variant: a 100 N transition, so a stuck vehicle's breakaway has a gradient
         # (an optimiser starting from standstill sees that more effort moves the train)

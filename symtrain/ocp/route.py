@@ -515,7 +515,10 @@ def _node_function(model, tr, G, air: bool = False) -> ca.Function:
                                p_bc_ext=p_bc, p=veh, t=0, h=1e-3, track=ca.repmat(pb["track"], 1, N),
                                brake=ca.SX.zeros(2 * tc.brake_events, N))
     sgn = v / ca.sqrt(v * v + SPEED_EPS ** 2)
-    R = (q["B_run"] * v + q["C_run"] * v * ca.fabs(v) + sl["F_grade"] + sl["F_coulomb"] * sgn).T
+    # the Davis B, C terms: the vehicle's own law (exact: the plan's speed is >= 0; with the
+    # simulator's |v| the sum is the same number to the last bit)
+    running = -Vehicle.resisted(Law(Smoothing())).map(N, "serial")(F=zero, v=v * ca.SX.ones(1, N), p=veh)["F_net"]
+    R = (running + sl["F_grade"] + sl["F_coulomb"] * sgn).T
     u_l = ca.mtimes(ca.DM(G), Ug)
     loco = pb["loco"]
     ql = dict(zip(Locomotive.RUNTIME, ca.vertsplit(loco)))       # rows: (1, nL) each
