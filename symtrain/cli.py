@@ -554,38 +554,18 @@ def cmd_rig(args) -> int:
 
 def _rig_fit(args, entry, out) -> int:
     """``rig --fit loop.csv``: the coupler type's parameters fitted to a measured loop."""
-    import yaml
-
-    from symtrain.core.files import replaced_folder
     from symtrain.simulation import rig
     names = [n.strip() for n in args.params.split(",")] if args.params else None
     try:
         t, d, F = rig.read_loop(args.fit)
-        res = rig.fit(entry, t, d, F, names)
+        res = rig.fit(entry, t, d, F, names, source=args.fit)
     except OSError as err:
         raise Refused(f"{args.fit}: {err.strerror}")
     except ValueError as err:       # the file's own (they name it) or the fit's (e.g. scipy's)
         msg = str(err)
         raise Refused(f"{msg if msg.startswith(str(args.fit)) else f'--fit {args.fit}: {msg}'}")
-    summ = res.summary()
-    from symtrain.components.base import COUPLERS
-    from symtrain.input.units import in_unit
-    dims = {p.name: p.dimension for p in COUPLERS[entry.kind].PARAMS}
-    as_text = {k: in_unit(v, None, dims[k]) for k, v in res.values.items()}
-    fitted = {f"{args.coupler}_fitted": {"base": args.coupler,
-                                          "params": {k: (float(t) if dims[k] == "ratio" else t) for k, t in as_text.items()}}}
-    with replaced_folder(out) as tmp:
-        (tmp / "summary.json").write_text(json.dumps(summ, indent=1, default=float))
-        (tmp / "coupler_types.yaml").write_text(
-            "# fitted by symtrain rig --fit; paste under coupler_types: in a train file\n"
-            + yaml.safe_dump(fitted, sort_keys=False))
-        rig.plot_fit(t, d, F, res, tmp / "fit.png")
-    lines = [f"{args.coupler}: fitted to {args.fit} ({len(t)} samples, {res.evaluations} evaluations): "
-             f"residual RMS {res.rms / 1e3:.2f} kN ({100 * res.rms / res.peak:.2f} % of the peak; "
-             f"{res.rms_start / 1e3:.2f} kN with the catalogue values)"]
-    lines += [f"  {k}: {res.start[k]:.6g} -> {v:.6g}" for k, v in res.values.items()]
-    lines.append(f"  coupler_types entry and summary in {out}")
-    _emit(args, "\n".join(lines), dict(summ, results=str(out)))
+    res.save(out)
+    _emit(args, res.report() + f"\n  coupler_types entry and summary in {out}", dict(res.summary(), results=str(out)))
     return Exit.DONE
 
 

@@ -170,3 +170,35 @@ def test_rig_results_save_plot_and_load_back(tmp_path):
         for name in ("t", "delta", "ddelta", "F"):
             assert np.array_equal(getattr(back, name), getattr(res, name)), name
         assert back.summary() == res.summary() and back.report() == res.report()
+
+
+def test_a_fit_saves_plots_and_loads_back(tmp_path):
+    """rig --fit in the house pattern: the fit's folder holds the fitted type as a
+    coupler_types entry (its values, printed to 6 digits, read back to the fit's), the
+    measured history and the fitted law through it, the summary and the figure; it loads
+    back with the same arrays, summary, report and entry."""
+    import yaml
+
+    from symtrain.input.units import parse_quantity
+    e = CAT.couplers["uic_screw"]
+    meas = rig.drive(e, rig.cycle(0.04, 0.02), step=1e-2)
+    F = meas.F * 1.1 + 2e3                                  # "measured": stiffer, offset
+    res = rig.fit(e, meas.t, meas.delta, F, source="loop.csv")
+    folder = res.save(tmp_path / "fit")
+    assert sorted(p.name for p in folder.iterdir()) == [".symtrain", "coupler_types.yaml", "fit.png",
+                                                        "summary.json", "trajectory.npz"]
+    back = rig.FitResult.load(folder)
+    for name in ("t", "delta", "F_meas"):
+        assert np.array_equal(getattr(back, name), getattr(res, name)), name
+    assert back.summary() == res.summary() and back.report() == res.report()
+    assert dict(back.entry.params) == dict(res.entry.params) and back.kind == "uic_screw"
+    entry = yaml.safe_load((folder / "coupler_types.yaml").read_text())["uic_screw_fitted"]
+    assert entry["base"] == "uic_screw"
+    dims = {p.name: p.dimension for p in rig.COUPLERS["uic_screw"].PARAMS}
+    for k, v in res.values.items():
+        got = entry["params"][k]
+        assert (got if dims[k] == "ratio" else parse_quantity(got, dims[k])) == pytest.approx(v, rel=1e-5), k   # printed to 6 digits
+    with np.load(folder / "trajectory.npz") as z:
+        assert np.sqrt(np.mean((z["F_fitted"][1:] - z["F_meas"][1:]) ** 2)) == res.rms_exact
+    # the exact law's residual is reported beside the smooth one the fit minimised: near it, not it
+    assert res.rms_exact == pytest.approx(res.rms, rel=0.2) and res.rms_exact != res.rms

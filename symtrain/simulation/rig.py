@@ -456,9 +456,16 @@ def plot_loop(res: RigResult, path) -> None:
     return finish_figure(plt, fig, path)
 
 
-@dataclass(frozen=True)
-class FitResult:
-    """Catalogue parameters fitted to a measured force–deflection history."""
+@dataclass
+class FitResult(SavedResult):
+    """Catalogue parameters fitted to a measured force–deflection history, with the history
+    itself (``t`` [s], ``delta`` [m], ``F_meas`` [N]).  Saved as ``coupler_types.yaml`` (the
+    fitted type, ready to paste under ``coupler_types:``), ``trajectory.npz`` (the measured
+    history and the fitted law driven through it), ``summary.json`` and ``fit.png``."""
+
+    FIGURE = "fit.png"
+    SCALARS = ("coupler", "kind", "names", "start", "values", "params", "rms", "rms_start", "peak",
+               "evaluations", "status")
 
     coupler: str
     names: tuple            # the fitted physical parameters
@@ -470,11 +477,74 @@ class FitResult:
     evaluations: int
     status: str
     entry: object           # the coupler type with the fitted values
+    t: np.ndarray | None = None        # [s] the measured history
+    delta: np.ndarray | None = None    # [m]
+    F_meas: np.ndarray | None = None   # [N]
+    source: str = ""        # the measured loop's file, as named
+    F_fitted: np.ndarray | None = None  # [N] the fitted type's EXACT law driven through the measured deflections
+
+    @property
+    def rms_exact(self) -> float:
+        """[N] residual RMS of the exact law with the fitted values (what the simulator will do
+        with them; the fit itself minimises the smooth law's residual by default)."""
+        return float(np.sqrt(np.mean((self.F_fitted[1:] - self.F_meas[1:]) ** 2)))
+
+    @property
+    def kind(self) -> str:
+        return self.entry.kind
+
+    @property
+    def params(self) -> dict:
+        """Every parameter of the fitted type (SI)."""
+        return {k: float(v) for k, v in self.entry.params.items()}
 
     def summary(self) -> dict:
         return {"coupler": self.coupler, "fitted": self.values, "start": self.start, "rms_N": self.rms,
-                "rms_start_N": self.rms_start, "rms_relative": self.rms / self.peak if self.peak else float("nan"),
+                "rms_exact_N": self.rms_exact, "rms_start_N": self.rms_start, "rms_relative": self.rms / self.peak if self.peak else float("nan"),
                 "evaluations": self.evaluations, "status": self.status}
+
+    def report(self) -> str:
+        n = "" if self.t is None else f"{len(self.t)} samples, "
+        src = f" to {self.source}" if self.source else ""
+        lines = [f"{self.coupler}: fitted{src} ({n}{self.evaluations} evaluations): residual RMS "
+                 f"{self.rms / 1e3:.2f} kN ({100 * self.rms / self.peak:.2f} % of the peak; "
+                 f"{self.rms_start / 1e3:.2f} kN with the catalogue values); the exact law with the fitted "
+                 f"values: {self.rms_exact / 1e3:.2f} kN"]
+        return "\n".join(lines + [f"  {k}: {self.start[k]:.6g} -> {v:.6g}" for k, v in self.values.items()])
+
+    def coupler_types(self) -> str:
+        """The fitted type as a ``coupler_types:`` entry of a train file (YAML text, units as
+        the catalogue writes them), named ``<coupler>_fitted`` on the base ``<coupler>``."""
+        import yaml
+
+        from symtrain.input.units import in_unit
+        dims = {p.name: p.dimension for p in COUPLERS[self.kind].PARAMS}
+        text = {k: in_unit(v, None, dims[k]) for k, v in self.values.items()}
+        fitted = {f"{self.coupler}_fitted": {"base": self.coupler, "params": {
+            k: (float(t) if dims[k] == "ratio" else t) for k, t in text.items()}}}
+        return ("# fitted by symtrain rig --fit; paste under coupler_types: in a train file\n"
+                + yaml.safe_dump(fitted, sort_keys=False))
+
+    def plot(self, path):
+        return plot_fit(self.t, self.delta, self.F_meas, self, path)
+
+    def _files(self, tmp) -> None:
+        (tmp / "coupler_types.yaml").write_text(self.coupler_types())
+        np.savez_compressed(tmp / "trajectory.npz", t=self.t, delta=self.delta, F_meas=self.F_meas,
+                            F_fitted=self.F_fitted)
+
+    def _record(self) -> dict:
+        return {**super()._record(), "source": self.source}
+
+    @classmethod
+    def _from_saved(cls, folder, rec: dict, a: dict) -> "FitResult":
+        from types import MappingProxyType
+
+        from symtrain.input.catalogue import Entry
+        entry = Entry(rec["coupler"], rec["kind"], MappingProxyType(dict(rec["params"])))
+        return cls(rec["coupler"], tuple(rec["names"]), rec["start"], rec["values"], rec["rms"], rec["rms_start"],
+                   rec["peak"], rec["evaluations"], rec["status"], entry, a["t"], a["delta"], a["F_meas"],
+                   rec["source"], a["F_fitted"])
 
 
 DEFAULT_FIT = {"uic_screw": ("drawgear_preload", "drawgear_stiffness", "drawgear_hysteresis"),
@@ -529,7 +599,7 @@ def read_loop(path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return t, d, F
 
 
-def fit(entry, t, delta, F_meas, names=None, exact: bool = False) -> FitResult:
+def fit(entry, t, delta, F_meas, names=None, exact: bool = False, source: str = "") -> FitResult:
     """Least-squares fit of the physical parameters ``names`` of coupler type ``entry`` to
     a measured history (``t``, ``delta``, ``F_meas``): the rig drives the same law through
     the measured deflections (one step per sample), the residual is F_model - F_meas at
@@ -614,24 +684,30 @@ def fit(entry, t, delta, F_meas, names=None, exact: bool = False) -> FitResult:
     fitted = replace(entry, params=MappingProxyType({**base, **values}))
     rms = float(np.sqrt(np.mean((sol.fun * peak) ** 2)))
     return FitResult(entry.name, names, {k: float(base[k]) for k in names}, values, rms,
-                     float(np.sqrt(np.mean((r0 * peak) ** 2))), peak, count[0], sol.message, fitted)
+                     float(np.sqrt(np.mean((r0 * peak) ** 2))), peak, count[0], sol.message, fitted,
+                     t, delta, F_meas, str(source), exact_at_samples(fitted, t, delta))
+
+
+def exact_at_samples(entry, t, delta) -> np.ndarray:
+    """[N] coupler type ``entry``'s exact law driven through the deflections ``delta`` at
+    times ``t``, at those times."""
+    run = drive(entry, (t, delta), step=float(np.min(np.diff(t))))
+    return np.interp(t, run.t, run.F)
 
 
 def plot_fit(t, delta, F_meas, res: FitResult, path) -> None:
     """Measured and fitted loops (the fitted type driven through the measured deflections)."""
     plt = _pyplot()
-    model = drive(res.entry, (t, delta), step=float(np.min(np.diff(t))))
     fig, ax = plt.subplots(figsize=(7, 5))
     ax.plot(np.asarray(delta) * 1e3, np.asarray(F_meas) / 1e3, ".", ms=2, label="measured")
-    ax.plot(model.delta * 1e3, model.F / 1e3, lw=1, label="fitted (exact law)")
+    ax.plot(np.asarray(delta) * 1e3, res.F_fitted / 1e3, lw=1, label="fitted (exact law)")
     ax.set_xlabel("deflection [mm]")
     ax.set_ylabel("coupler force [kN]")
-    ax.set_title(f"{res.coupler}: residual RMS {res.rms / 1e3:.2f} kN", fontsize=10)
+    ax.set_title(f"{res.coupler}: residual RMS {res.rms / 1e3:.2f} kN (exact law {res.rms_exact / 1e3:.2f} kN)",
+                 fontsize=10)
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    return finish_figure(plt, fig, path)
 
 
 __all__ = ["cycle", "sine", "ramp", "drive", "impact", "fit", "read_loop", "RigResult", "ImpactResult",
