@@ -265,50 +265,22 @@ def _sensitivity_method(args):
 def _sensitivity_forward(args, train, cat, method, scale) -> int:
     """``sensitivity --wrt``: every run output and its derivatives with respect to the named
     parameters."""
-    from symtrain.ocp.sensitivity import TANGENT_OUTPUTS, Method, Response, tangents
+    from symtrain.ocp.sensitivity import tangents
     try:
         tg = tangents(train, cat, args.wrt, method, scale=scale, rel_scale=args.rel_scale, rho=args.rho)
     except ValueError as err:
         raise InputError(train.source, "--wrt", str(err)) from None
-    data = tg.summary()
-    per = data["per"]
-    what = {Method.SCALE: "the simulator's response averaged over each interval (runs of the exact laws)",
-            Method.LOCAL: "the exact map at the point (forward mode)",
-            Method.SMOOTH: "the SMOOTH model (forward mode; not the simulator's values)"}[tg.method]
-    lines = [f"{train.name}: run outputs and their derivatives, {tg.method.value}: {what}; "
-             f"{tg.wall:.2f} s (+ {tg.setup:.2f} s set-up)"]
-    for j, w in enumerate(tg.wrt):
-        iv = ""
-        if tg.method is Method.SCALE:
-            lo, hi = tg.intervals[j]
-            iv = f", over -{lo:.4g} .. +{hi:.4g}"
-        lines.append(f"  d / d {w}  (per {per[w]}{iv})")
-        for k, val in tg.values.items():
-            unit = TANGENT_OUTPUTS[k][0]
-            row = f"    {k:<24}{val:>14.6g} {unit:<4} {tg.derivatives[k][j]:>+14.6g} {unit} per {'kg' if per[w] == 'kg' else 'unit'}"
-            if tg.method is Method.SCALE:
-                r = tg.response[k][j]
-                m, p = tg.one_sided[k][j]
-                row += f"  {r.value}" + (f" (one-sided {m:+.4g} / {p:+.4g})" if r is not Response.ONE_SIDED else "")
-                row += f"  local {tg.local[k][j]:+.4g}"
-            lines.append(row)
-    for k, (t, c) in tg.where.items():
-        lines.append(f"  {k.replace('_', ' ')} at t = {t:.3f} s, coupler {c}")
-    lines.append("  the train stands at the end: distance = stopping distance" if tg.at_rest
-                 else "  the train is still moving at the end: distance is not a stopping distance")
+    text = tg.report()
     if args.out:
         tg.save(args.out)
-        lines.append(f"  values in {Path(args.out) / 'tangents.json'}")
-    _emit(args, "\n".join(lines), data)
+        text += f"\n  values and figure in {args.out}"
+    _emit(args, text, tg.summary())
     return Exit.DONE
 
 
 def cmd_sensitivity(args) -> int:
-    import numpy as np
-
     from symtrain.input.config import DEFAULT_TRAIN, load
-    from symtrain.model import model_for, pack
-    from symtrain.ocp.sensitivity import RUGGED, Method, Response, sensitivity, smooth_train
+    from symtrain.ocp.sensitivity import Method, sensitivity
     method, scale = _sensitivity_method(args)
     train, cat = load(Path(args.train) if args.train else DEFAULT_TRAIN)
     cap = max((v.type.params["capacity"] for v in train.vehicles if not v.is_loco), default=0.0)
@@ -333,51 +305,11 @@ def cmd_sensitivity(args) -> int:
     finally:
         if bar is not None:
             bar.close()
-    q = args.quantity.replace("_", " ")
-    if method is Method.SMOOTH:
-        lines = [f"{train.name}: SMOOTH model (for optimisation; not the simulator's values): smooth {q} "
-                 f"{s.value / 1e3:.2f} kN (its exact max {s.exact / 1e3:.2f} kN, smooth - exact <= "
-                 f"{s.gap_bound / 1e3:.2f} kN); adjoint {s.wall:.2f} s (+ {s.setup:.2f} s set-up)"]
-    elif method is Method.LOCAL:
-        lines = [f"{train.name}: {q} {s.value / 1e3:.2f} kN (the simulator's); derivatives of the exact map at the "
-                 f"point (adjoint, {s.wall:.2f} s + {s.setup:.2f} s set-up): rugged at the scale of a few kg, "
-                 f"see --method scale"]
-    else:
-        lines = [f"{train.name}: {q} {s.value / 1e3:.2f} kN (the simulator's); d/d(payload) over +-{s.scale:g} kg: "
-                 f"the response averaged over the interval, {s.simulations:.0f} runs of the exact laws "
-                 f"({s.wall:.1f} s + {s.setup:.1f} s set-up)"]
-    wag = [i for i, v in enumerate(train.vehicles) if not v.is_loco]
-    order = sorted(wag, key=lambda i: -abs(s.dJ_dpayload[i]))[:args.top]
-    lines.append(f"  largest d({q})/d(payload), kN per tonne:")
-    for i in order:
-        row = f"    {s.vehicles[i]:<12} {s.dJ_dpayload[i]:+10.4f}"     # N/kg == kN/t
-        if method is Method.SCALE:
-            m, p = s.one_sided[i]
-            row += (f" +- {s.spread[i]:.4f}  {s.response[i].value:<9} one-sided {m:+.4f} / {p:+.4f}  "
-                    f"local {s.local_dpayload[i]:+.4f}")
-        lines.append(row)
-    if method is Method.SCALE:
-        rugged = [s.vehicles[i] for i in wag if s.response[i] is Response.RUGGED]
-        one = [s.vehicles[i] for i in wag if s.response[i] is Response.ONE_SIDED]
-        lines.append(f"  rugged at +-{s.scale:g} kg (a half-interval slope departs from the interval's by more than "
-                     f"{2 * RUGGED:.0%}: the value is the interval's mean slope, not a local one): "
-                     + (", ".join(rugged) if rugged else "none"))
-        if one:
-            lines.append("  one-sided (empty or full wagon): " + ", ".join(one))
-    st = smooth_train(train) if method is Method.SMOOTH else train
-    P = pack(model_for(st.structure()), st, cat)[1]
-    lines.append("  largest runtime parameters by relative effect d J / d ln(p) [kN] ("
-                 + ("smooth model" if method is Method.SMOOTH else "local: the exact map at the point") + "):")
-    # component parameters only (geometry, placement and tables are not physical knobs here)
-    comp = np.array([b in ("veh", "loco", "driver") or b.startswith("cp_") for b, _, _ in s.names])
-    rel = np.where(comp, s.dJ_dP * P, 0.0)
-    for j in np.argsort(-np.abs(rel))[:args.top]:
-        b, e, inst = s.names[j]
-        lines.append(f"    {b}.{e} [{inst}]".ljust(44) + f"{rel[j] / 1e3:+10.3f}")
+    text = s.report(args.top)
     if args.out:
         s.save(args.out)
-        lines.append(f"  plot and values in {args.out}")
-    _emit(args, "\n".join(lines), s.summary())
+        text += f"\n  plot and values in {args.out}"
+    _emit(args, text, s.summary())
     return Exit.DONE
 
 

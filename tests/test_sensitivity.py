@@ -60,6 +60,27 @@ def test_the_default_derivative_is_the_simulators_response_over_the_scale(quanti
     assert s.simulations == 1 + 4 * 8
 
 
+@pytest.mark.parametrize("method", [Method.SCALE, Method.SMOOTH])
+def test_a_sensitivity_saves_plots_and_loads_back(method, tmp_path):
+    """The house pattern (core/saved.py): the folder (summary, arrays, figure) loads back with
+    the same arrays, summary and report; the report names what the numbers are (the
+    simulator's or the SMOOTH model's) and the relative effects are dJ/dP times P."""
+    tr, cat = train()
+    s = sensitivity(tr, cat, "max_tension", method)
+    folder = s.save(tmp_path / method.value)
+    assert sorted(q.name for q in folder.iterdir()) == [".symtrain", "sensitivity.png", "summary.json",
+                                                        "trajectory.npz"]
+    back = type(s).load(folder)
+    for name in ("dJ_dpayload", "dJ_dP", "P", "one_sided", "local_dpayload", "spread"):
+        a, b = getattr(s, name), getattr(back, name)
+        assert (a is None and b is None) or np.array_equal(a, b, equal_nan=True), name
+    assert back.summary() == s.summary() and back.report(5) == s.report(5)
+    assert ("SMOOTH model" in s.report()) == (method is Method.SMOOTH)
+    comp = np.array([b in ("veh", "loco", "driver") or b.startswith("cp_") for b, _, _ in s.names])
+    rel = s.relative_effects()
+    assert comp.any() and np.array_equal(rel[comp], (s.dJ_dP * s.P)[comp]) and not rel[~comp].any()
+
+
 def linear_train():
     """Linear couplings without slack, a moving start: the exact laws are smooth along the
     run, so the simulator's response is smooth in the payloads."""
@@ -355,16 +376,21 @@ def test_sensitivity_wrt_command(tmp_path):
     assert rep["outputs"]["distance"]["unit"] == "m" and rep["outputs"]["max_tension"]["unit"] == "N"
     assert all(len(o["derivatives"]) == 2 for o in rep["outputs"].values())
     assert rep["outputs"]["distance"]["derivatives"][0] > 0          # a heavier wagon stops later
-    assert json.loads((tmp_path / "o" / "tangents.json").read_text()) == rep
+    assert json.loads((tmp_path / "o" / "summary.json").read_text())["summary"] == rep
+    from symtrain.ocp.sensitivity import Tangents
+    back = Tangents.load(tmp_path / "o")          # the folder loads back: the same summary and report
+    assert back.summary() == rep and "d / d payload:wagon002" in back.report()
+    assert sorted(q.name for q in (tmp_path / "o").iterdir()) == [".symtrain", "summary.json", "tangents.png",
+                                                                  "trajectory.npz"]
     p = subprocess.run(cmd + ["--wrt", "payload:wagon02"], capture_output=True, text=True)
     assert p.returncode == 2 and p.stderr.count("\n") == 1 and "did you mean wagon002" in p.stderr
     # a folder symtrain did not write is refused before anything runs, and left alone
     (tmp_path / "mine").mkdir()
-    (tmp_path / "mine" / "tangents.json").write_text("my notes")
+    (tmp_path / "mine" / "summary.json").write_text("my notes")
     for extra in (["--wrt", "payload:wagon002"], []):
         p = subprocess.run(cmd + extra + ["--out", str(tmp_path / "mine")], capture_output=True, text=True)
         assert p.returncode == 2 and "not written by symtrain" in p.stderr, p.stderr
-    assert (tmp_path / "mine" / "tangents.json").read_text() == "my notes"
+    assert (tmp_path / "mine" / "summary.json").read_text() == "my notes"
     for bad in (["--scale", "-1 kg"], ["--scale", "3 m"], ["--rho", "nan"], ["--rel-scale", "2"]):
         p = subprocess.run(cmd + bad, capture_output=True, text=True)
         assert p.returncode == 2 and p.stderr.count("\n") == 1 and bad[0] in p.stderr, (bad, p.stderr)

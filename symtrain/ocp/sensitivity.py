@@ -42,7 +42,6 @@ the locomotive positions (a 0/1 selection) are not differentiable here.
 from __future__ import annotations
 
 import dataclasses
-import enum
 import time
 from dataclasses import dataclass
 
@@ -56,27 +55,14 @@ from symtrain.core.options import Smoothing
 from symtrain.core.outputs import STANDSTILL
 from symtrain.model import delay_steps, model_for, pack
 from symtrain.model.pack import payload_map
+from symtrain.ocp.sensitivity_result import (PAYLOAD, RUGGED, RUN_OUTPUTS, TANGENT_OUTPUTS,  # noqa: F401 (re-exported)
+                                            Method, Response, Sensitivity, Tangents, payload_vehicle)
 
 QUANTITIES = {"max_tension": 1.0, "max_compression": -1.0}
 
 
-class Method(str, enum.Enum):
-    """Which derivative (module docstring)."""
-    SCALE = "scale"     # of the simulator's response averaged over +- the scale (runs of the exact laws)
-    LOCAL = "local"     # of the exact discrete map at the point (adjoint / tangent of the exact laws)
-    SMOOTH = "smooth"   # of the smooth variant of every law (optimisation)
-
-
-class Response(str, enum.Enum):
-    """How the simulator's response looks at the scale of a ``scale`` derivative."""
-    SMOOTH = "smooth"         # the one-sided differences agree within 2 RUGGED |D|
-    RUGGED = "rugged"         # they do not: the derivative at this scale is not a local slope
-    ONE_SIDED = "one-sided"   # the parameter sits at a bound (an empty or full wagon): one side only
-
-
 DEFAULT_SCALE = 100.0    # [kg] half-width of the payload interval of a scale derivative
 DEFAULT_REL_SCALE = 0.01  # the same for a runtime entry, relative to its value
-RUGGED = 0.1             # |D+ - D-| / 2 beyond this share of |D|: rugged at that scale
 PEAK_RHO = 1e9           # log-sum-exp sharpness of the local (exact) peak: the argmax alone
                          # (weights exp(-1e4 per N) below the maximum)
 SMOOTH_RHO = 200.0       # of the smooth maximum (on F / F_ref)
@@ -175,14 +161,6 @@ class PayloadGradient:
 # scale derivatives: runs of the simulator the user runs
 
 # the outputs of a run that are differentiated: name -> (unit, what)
-RUN_OUTPUTS = {
-    "max_tension": ("N", "largest coupler tension over couplers and steps"),
-    "max_compression": ("N", "largest coupler compression, as a magnitude"),
-    "final_speed": ("m/s", "speed of the head at the end of the run"),
-    "distance": ("m", "distance run by the head; the stopping distance when the train stands at the end"),
-}
-
-
 def run_outputs(res) -> dict:
     """:data:`RUN_OUTPUTS` of a simulator :class:`~symtrain.simulation.results.Result` [SI]."""
     x, v = res["x"], res["v"]
@@ -296,18 +274,6 @@ def scale_derivatives(train, catalogue, probes, simulator=None, progress=None) -
     return f0, out
 
 
-PAYLOAD = "payload:"     # a parameter named payload:<vehicle>, per kg
-
-
-def payload_vehicle(name: str) -> str | None:
-    """The vehicle of a parameter named ``payload:<vehicle>``; None for a runtime entry."""
-    return name[len(PAYLOAD):] if name.startswith(PAYLOAD) else None
-
-
-def _finite_or_none(x) -> float | None:
-    return float(x) if np.isfinite(x) else None
-
-
 def _with_duration(train, duration: float | None):
     """``train`` run for ``duration`` seconds (None: its own)."""
     if duration is None or duration == train.simulation.duration:
@@ -332,94 +298,6 @@ def payload_probe(train, i: int, scale: float) -> Probe:
     return Probe(f"{PAYLOAD}{v.name}", v.payload, min(scale, v.payload), min(scale, max(cap - v.payload, 0.0)), vehicle=i)
 
 
-@dataclass
-class Sensitivity:
-    """A force peak of ``train``'s manoeuvre and its derivative with respect to every
-    vehicle's payload by ``method`` (SI: N, N/kg), and the local derivative with respect to
-    every runtime parameter (``dJ_dP``; the smooth model's for :attr:`Method.SMOOTH`)."""
-
-    quantity: str
-    method: Method
-    value: float                 # the peak [N]: the simulator's (scale, local) or the smooth maximum J (smooth)
-    dJ_dpayload: np.ndarray      # [N/kg] per vehicle (0 for locomotives), by ``method``
-    dJ_dP: np.ndarray            # [N per unit] per runtime parameter, by the adjoint (local or smooth)
-    names: list                  # (block, entry, instance) per runtime parameter
-    vehicles: list
-    wall: float                  # seconds: the runs and the sweep
-    setup: float = 0.0           # seconds: building (or loading) the compiled kernels, the maps
-    scale: float = 0.0           # [kg] half-width of the payload intervals (scale)
-    one_sided: np.ndarray | None = None     # (vehicles, 2): D-, D+ [N/kg] (scale; nan at a bound)
-    response: list | None = None            # per vehicle: Response (scale; None for locomotives)
-    local_dpayload: np.ndarray | None = None  # [N/kg] the exact map's derivative at the point (scale, local)
-    exact: float = float("nan")  # smooth: the exact max over the smooth run [N]
-    gap_bound: float = 0.0       # smooth: J - exact <= gap_bound [N]
-    simulations: float = 0.0     # cost in simulations of the same run (scale: runs; + the sweep)
-    train: str = ""              # the train's name
-    spread: np.ndarray | None = None        # [N/kg] scale: largest departure of a half-interval slope from D
-
-    def largest(self, n: int = 10) -> list[tuple[str, float]]:
-        """The ``n`` runtime parameters with the largest |dJ/dP| (local or smooth)."""
-        rows = [(f"{b}.{e}[{i}]", g) for (b, e, i), g in zip(self.names, self.dJ_dP) if g != 0.0]
-        return sorted(rows, key=lambda r: -abs(r[1]))[:n]
-
-    def summary(self) -> dict:
-        """JSON-ready: the peak, the method and scale, every vehicle's derivative [N/kg] with
-        its one-sided differences and verdict."""
-        rows = []
-        for i, name in enumerate(self.vehicles):
-            r = {"vehicle": name, "dJ_dpayload_N_per_kg": float(self.dJ_dpayload[i])}
-            if self.one_sided is not None:
-                r["one_sided_N_per_kg"] = [_finite_or_none(x) for x in self.one_sided[i]]
-                r["response"] = None if self.response[i] is None else self.response[i].value
-                r["spread_N_per_kg"] = _finite_or_none(self.spread[i])
-            if self.local_dpayload is not None:
-                r["local_N_per_kg"] = float(self.local_dpayload[i])
-            rows.append(r)
-        d = {"train": self.train, "quantity": self.quantity, "method": self.method.value, "value_N": self.value,
-             "scale_kg": self.scale, "simulations": self.simulations, "vehicles": rows}
-        if self.method is Method.SMOOTH:
-            d.update(exact_N=self.exact, gap_bound_N=self.gap_bound)
-        return d
-
-    def plot(self, path, is_loco=None):
-        """Bar chart of the derivative per vehicle (head = 0) [N/kg]: with the scale method
-        the one-sided differences as a range, rugged vehicles hatched, the local derivative
-        as dots."""
-        from symtrain.simulation.plots import _pyplot
-        plt = _pyplot()
-        n = len(self.vehicles)
-        fig, ax = plt.subplots(figsize=(9, 3.8))
-        rugged = [r is Response.RUGGED for r in (self.response or [None] * n)]
-        ax.bar(range(n), self.dJ_dpayload, color=["C3" if r else "C0" for r in rugged],
-               label=f"{self.method.value}" + (f" (+-{self.scale:g} kg)" if self.method is Method.SCALE else ""))
-        if self.one_sided is not None:
-            lo, hi = np.nanmin(self.one_sided, axis=1), np.nanmax(self.one_sided, axis=1)
-            ok = np.isfinite(lo)
-            ax.vlines(np.arange(n)[ok], lo[ok], hi[ok], color="k", lw=1, label="one-sided differences")
-        if self.local_dpayload is not None and self.method is Method.SCALE:
-            ax.plot(range(n), self.local_dpayload, "k.", ms=3, label="local (exact map at the point)")
-        ax.set_xlabel("vehicle (head = 0); red: rugged at this scale")
-        ax.set_ylabel(f"d {self.quantity.replace('_', ' ')} / d payload [N/kg]")
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
-        fig.tight_layout()
-        fig.savefig(path, dpi=120)
-        plt.close(fig)
-
-    def save(self, folder, plots: bool = True):
-        """``sensitivity_<quantity>.json`` (:meth:`summary`) and the plot, written as a whole
-        into ``folder`` (:func:`symtrain.core.files.replaced_folder`); returns the folder."""
-        import json
-        from pathlib import Path
-
-        from symtrain.core.files import replaced_folder
-        with replaced_folder(folder) as tmp:
-            (tmp / f"sensitivity_{self.quantity}.json").write_text(json.dumps(self.summary(), indent=1))
-            if plots:
-                self.plot(tmp / f"sensitivity_{self.quantity}.png")
-        return Path(folder)
-
-
 def sensitivity(train, catalogue, quantity: str = "max_tension", method: Method = Method.SCALE,
                 scale: float = DEFAULT_SCALE, rho: float | None = None, F_ref: float = 1e5,
                 duration: float | None = None, progress=None) -> Sensitivity:
@@ -442,12 +320,14 @@ def sensitivity(train, catalogue, quantity: str = "max_tension", method: Method 
     g, dP, dpay = pg()
     wall = time.perf_counter() - w0
     names, vehicles = parameter_names(pg.model, pg.train), [veh.name for veh in pg.train.vehicles]
+    point = dict(P=np.asarray(pg.P0, dtype=float).ravel(), is_loco=tuple(v.is_loco for v in pg.train.vehicles),
+                 train=train.name)
     if method is Method.SMOOTH:
         return Sensitivity(quantity, method, g.J, dpay, dP, names, vehicles, wall, setup, exact=g.max,
-                           gap_bound=F_ref * np.log(pg.n * pg.model.nC) / pg.rho, train=train.name)
+                           gap_bound=F_ref * np.log(pg.n * pg.model.nC) / pg.rho, **point)
     if method is Method.LOCAL:
         return Sensitivity(quantity, method, g.max, dpay, dP, names, vehicles, wall, setup, local_dpayload=dpay,
-                           train=train.name)
+                           **point)
     wag = [i for i, v in enumerate(train.vehicles) if not v.is_loco]
     f0, ders, t_set, t_run = _timed_scale_derivatives(train, catalogue, [payload_probe(train, i, scale) for i in wag],
                                                       progress)
@@ -459,7 +339,7 @@ def sensitivity(train, catalogue, quantity: str = "max_tension", method: Method 
         resp[i] = d.response(quantity)
     runs = 1 + sum(len(d.offsets) - 1 for d in ders)
     return Sensitivity(quantity, method, f0[quantity], D, dP, names, vehicles, wall, setup, scale, one, resp, dpay,
-                       simulations=runs, train=train.name, spread=spread)
+                       simulations=runs, spread=spread, **point)
 
 
 def smooth_peak(train, catalogue, quantity: str = "max_tension", rho: float = SMOOTH_RHO, F_ref: float = 1e5,
@@ -471,67 +351,6 @@ def smooth_peak(train, catalogue, quantity: str = "max_tension", rho: float = SM
 
 
 # the outputs of the tangent sweep: name -> (unit, what); the smooth maxima only for Method.SMOOTH
-TANGENT_OUTPUTS = {
-    "max_tension": ("N", "largest coupler tension over couplers and steps (derivative at the argmax)"),
-    "max_compression": ("N", "largest coupler compression, as a magnitude (derivative at the argmax)"),
-    "smooth_max_tension": ("N", "the log-sum-exp maximum of the adjoint"),
-    "smooth_max_compression": ("N", "the same for the compression"),
-    "final_speed": ("m/s", "speed of the head at the end of the run"),
-    "distance": ("m", "distance run by the head; the stopping distance when the train stands at the end"),
-}
-
-
-@dataclass
-class Tangents:
-    """Run outputs and their derivatives with respect to a few parameters by ``method``:
-    the scale derivative from runs of the simulator, or forward mode
-    (:mod:`symtrain.codegen.tangent`) of the exact (local) or the smooth laws."""
-
-    wrt: list                  # the parameters, as named ("payload:<vehicle>" or "<block>.<entry>[<instance>]")
-    values: dict               # output -> value [SI, TANGENT_OUTPUTS]: the simulator's (scale, local)
-    derivatives: dict          # output -> [d output / d parameter for each of wrt] by ``method``; per kg for
-                               # payloads, per SI unit of the runtime entry otherwise
-    at_rest: bool              # every vehicle below STANDSTILL at the end ("distance" is the stopping distance)
-    where: dict                # output -> (time [s], coupler name) of the exact peaks
-    wall: float                # seconds: the runs and the sweep
-    setup: float = 0.0         # seconds: building (or loading) the compiled kernels
-    method: Method = Method.LOCAL
-    intervals: list = None     # scale: (lo, hi) per parameter: the derivative over [p - lo, p + hi]
-    one_sided: dict = None     # scale: output -> [(D-, D+) per parameter] (nan at a bound)
-    response: dict = None      # scale: output -> [Response per parameter]
-    local: dict = None         # scale: output -> the exact map's derivatives at the point (forward mode)
-    train: str = ""            # the train's name
-
-    def summary(self) -> dict:
-        """JSON-ready, with every output's unit."""
-        outs = {}
-        for k, val in self.values.items():
-            o = {"value": val, "unit": TANGENT_OUTPUTS[k][0], "doc": TANGENT_OUTPUTS[k][1],
-                 "derivatives": [float(x) for x in self.derivatives[k]]}
-            if self.method is Method.SCALE:
-                o["one_sided"] = [[_finite_or_none(x) for x in pair] for pair in self.one_sided[k]]
-                o["response"] = [r.value for r in self.response[k]]
-                o["local"] = [float(x) for x in self.local[k]]
-            outs[k] = o
-        per = {w: "kg" if payload_vehicle(w) is not None else "unit of the runtime entry (SI)" for w in self.wrt}
-        d = {"train": self.train, "wrt": self.wrt, "per": per, "method": self.method.value, "at_rest": self.at_rest,
-             "outputs": outs,
-             "where": {k: {"t_s": t, "coupler": c} for k, (t, c) in self.where.items()}}
-        if self.method is Method.SCALE:
-            d["intervals"] = [list(map(float, iv)) for iv in self.intervals]
-        return d
-
-    def save(self, folder):
-        """``tangents.json`` (:meth:`summary`) written as a whole into ``folder``."""
-        import json
-        from pathlib import Path
-
-        from symtrain.core.files import replaced_folder
-        with replaced_folder(folder) as tmp:
-            (tmp / "tangents.json").write_text(json.dumps(self.summary(), indent=1))
-        return Path(folder)
-
-
 def _directions(wrt, model, train, catalogue, names: list, P) -> np.ndarray:
     """The parameter directions of ``wrt`` (rows of dP): a unit runtime entry, or the
     packing code's derivative with respect to a vehicle's payload [per kg]."""
@@ -615,11 +434,13 @@ def tangents(train, catalogue, wrt, method: Method = Method.SCALE, scale: float 
                 raise ValueError(f"{what}: need an interval > 0, got {x!r}")
     values, deriv, at_rest, where, wall, setup, P, names = _forward(
         train, catalogue, wrt, Method.SMOOTH if method is Method.SMOOTH else Method.LOCAL, rho, F_ref, duration)
-    if method is not Method.SCALE:
-        return Tangents(wrt, values, deriv, at_rest, where, wall, setup, method, train=train.name)
-    train = _with_duration(train, duration)
     labels = [f"{b}.{e}[{k}]" for b, e, k in names]
     vehicles = [v.name for v in train.vehicles]
+    at = [float(train.vehicles[vehicles.index(payload_vehicle(w))].payload) if payload_vehicle(w) is not None
+          else float(P[labels.index(w)]) for w in wrt]
+    if method is not Method.SCALE:
+        return Tangents(wrt, values, deriv, at_rest, where, wall, setup, method, train=train.name, at=at)
+    train = _with_duration(train, duration)
     probes = []
     for name in wrt:
         veh = payload_vehicle(name)
@@ -638,7 +459,7 @@ def tangents(train, catalogue, wrt, method: Method = Method.SCALE, scale: float 
     return Tangents(wrt, f0, {k: np.array([d.central[k] for d in ders]) for k in keys}, at_rest, where, wall, setup,
                     method, [(p.lo, p.hi) for p in probes],
                     {k: [(d.minus[k], d.plus[k]) for d in ders] for k in keys},
-                    {k: [d.response(k) for d in ders] for k in keys}, {k: deriv[k] for k in keys}, train.name)
+                    {k: [d.response(k) for d in ders] for k in keys}, {k: deriv[k] for k in keys}, train.name, at)
 
 
 __all__ = ["PAYLOAD", "payload_vehicle", "Method", "Response", "Probe", "ScaleDerivative", "Sensitivity", "PayloadGradient", "Tangents",
