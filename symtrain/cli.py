@@ -158,19 +158,23 @@ def _optimise_population(args) -> int:
 
 
 def cmd_optimise(args) -> int:
-    import yaml
     if args.study:
+        if args.results:
+            raise InputError("<command line>", "--results", "is one train's result folder; a study's is --out")
         return _optimise_population(args)
     if args.scheduler:
         raise InputError("<command line>", "--scheduler", "distributes a population: use it with --study")
     from symtrain.input.config import DEFAULT_TRAIN
     from symtrain.input.reader import read_yaml
-    from symtrain.studies.optimise import Composition, consist_of
+    from symtrain.studies.optimise import Composition
     from symtrain.core.files import check_replaceable_file, write_replaced_file
     path = Path(args.train) if args.train else DEFAULT_TRAIN
     raw = read_yaml(path)
     if args.out:
         check_replaceable_file(args.out)        # before the optimisation: a user's file is never replaced
+    if args.results:
+        from symtrain.core.files import check_replaceable
+        check_replaceable(args.results)         # and a folder symtrain did not write is refused before it
     try:
         prob = Composition(raw, str(path), objective=args.objective, fix_rear=args.fix_rear,
                            manoeuvres=tuple(args.manoeuvres) if args.manoeuvres else None)
@@ -192,26 +196,13 @@ def cmd_optimise(args) -> int:
     finally:
         if bar is not None:
             bar.close()
-    best = prob.arrange(res.best)
-    consist = consist_of(best)
-    locos = [k for k, v in enumerate(best.vehicles) if v.is_loco]
-    scen = ", ".join(args.manoeuvres) if args.manoeuvres else f"the file's manoeuvre ({prob.train.manoeuvre.name})"
-    _emit(args, f"{args.objective} over {scen}: baseline {res.baseline_fitness:.6g}, best {res.best_fitness:.6g} "
-                f"({100 * (res.best_fitness / res.baseline_fitness - 1):+.1f} %) after {res.iterations} iterations, "
-                f"{res.evaluations} evaluations ({res.abandoned} dropped before the end of their runs; "
-                f"GNA preset {method.preset.value}, Z = {res.size})\n"
-                "locomotives at " + ", ".join(f"{100 * k / (len(consist) - 1):.0f} %" for k in locos)
-                + " of the train (" + ", ".join(f"{best.vehicles[k].name}: {best.vehicles[k].role}" for k in locos) + ")",
-          {"objective": args.objective, "manoeuvres": args.manoeuvres or [prob.train.manoeuvre.name],
-           "baseline": res.baseline_fitness, "best": res.best_fitness, "iterations": res.iterations,
-           "evaluations": res.evaluations, "abandoned": res.abandoned, "locomotive_positions": locos,
-           "gna": method.record(), "population_size": res.size,
-           "consist": consist})
+    text = res.report()
+    if args.results:
+        res.save(args.results)
+        text += f"\nsummary, history, optimised train and figure in {args.results}"
+    _emit(args, text, res.summary())
     if args.out:
-        out = dict(raw)
-        tr = {k: v for k, v in (raw.get("train") or {}).items() if k not in ("generate", "consist")}
-        out["train"] = {"consist": consist, **tr}
-        write_replaced_file(args.out, yaml.safe_dump(out, sort_keys=False, allow_unicode=True))
+        write_replaced_file(args.out, res.train_file())
         if not args.json:
             print(_printable(f"optimised train written to {args.out}"))
     return Exit.DONE
@@ -631,6 +622,8 @@ def main(argv=None) -> int:
     op.add_argument("--seed", type=_count, help="GNA seed (default 0)")
     op.add_argument("--workers", type=_workers)
     op.add_argument("--out", help="write the optimised train as a YAML file (with --study: the result folder)")
+    op.add_argument("--results", help="result folder of one train's optimisation: summary, history, the optimised "
+                                      "train file and the figure")
     op.add_argument("--study", help="optimise every train of this study file's population instead")
     op.add_argument("--trains", type=_positive, help="with --study: only the first N trains")
     op.add_argument("--scheduler", help="with --study: a Dask scheduler address (tcp://host:8786); every "

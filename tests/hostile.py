@@ -378,7 +378,8 @@ COMMANDS = (
     ("optimise", ["optimise", "{f}", "--population", "2", "--iterations", "1", "--workers", "1",
                   "--out", "best.yaml"], (),
      [("--population", "n", True, 0), ("--iterations", "n", True, 0), ("--seed", "n", False, 0),
-      ("--workers", "n", True, 0), ("--out", "p", False, 0), ("--preset", "s", False, 0)]),
+      ("--workers", "n", True, 0), ("--out", "p", False, 0), ("--preset", "s", False, 0),
+      ("--results", "p", False, 0)]),
     ("optimise study", ["optimise", "--study", "study.yaml", "--trains", "1", "--population", "2",
                         "--iterations", "1", "--workers", "1"], STUDY_FILE,
      [("--trains", "n", True, 0), ("--study", "p", False, 0), ("--scheduler", "s", False, 0)]),
@@ -528,16 +529,22 @@ def _preload():
 
 
 def _out_root(argv, sandbox: Path) -> tuple:
-    """The --out the command was given, relative to the sandbox (a folder's contents or the
-    file itself): a new file there is the user's request."""
-    if "--out" not in argv[:-1]:
-        return ()
-    target = (sandbox / "work" / argv[argv.index("--out") + 1]).resolve()
-    try:
-        rel = str(target.relative_to(sandbox.resolve()))
-    except ValueError:
-        return ()
-    return (rel + "/", rel) if rel != "." else ("",)     # the sandbox itself: a new file anywhere in it
+    """The output paths the command was given (``--out``, ``--results``), relative to the
+    sandbox (a folder's contents or the file itself): a new file there is the user's request."""
+    roots = ()
+    for flag in OUTPUT_FLAGS:
+        if flag not in argv[:-1]:
+            continue
+        target = (sandbox / "work" / argv[argv.index(flag) + 1]).resolve()
+        try:
+            rel = str(target.relative_to(sandbox.resolve()))
+        except ValueError:
+            continue
+        roots += (rel + "/", rel) if rel != "." else ("",)     # the sandbox itself: a new file anywhere in it
+    return roots
+
+
+OUTPUT_FLAGS = ("--out", "--results")
 
 
 def attempt(argv: list[str], sandbox: Path, timeout: float = 120.0) -> Outcome:

@@ -120,9 +120,21 @@ def test_cli_optimise_writes_a_valid_train(tmp_path):
     f.write_text(yaml.safe_dump(d))
     p = subprocess.run([sys.executable, "-m", "symtrain.cli", "optimise", str(f), "--population", "4",
                         "--iterations", "1", "--manoeuvres", "emergency_brake", "--workers", "1",
-                        "--out", str(tmp_path / "best.yaml")], capture_output=True, text=True, timeout=600)
+                        "--out", str(tmp_path / "best.yaml"), "--results", str(tmp_path / "res")],
+                       capture_output=True, text=True, timeout=600)
     assert p.returncode == 0, p.stderr[-2000:]
     assert "baseline 1" in p.stdout
+    # the result folder (the house pattern) loads back: the same report, the same train file
+    from symtrain.studies.composition_result import CompositionResult
+    assert sorted(q.name for q in (tmp_path / "res").iterdir()) == [".symtrain", "optimise.png", "summary.json",
+                                                                    "train.yaml", "trajectory.npz"]
+    back = CompositionResult.load(tmp_path / "res")
+    assert back.report() in p.stdout
+    assert back.train_file() == (tmp_path / "res" / "train.yaml").read_text()
+    assert (tmp_path / "best.yaml").read_text().endswith(back.train_file())      # after symtrain's header line
+    assert back.summary()["population_size"] == 4 and len(back.search.history) == back.search.iterations + 1
+    assert sorted(back.mass_after) == pytest.approx(sorted(back.mass_before))     # the same vehicles, rearranged
+    assert back.search.best_fitness <= back.search.baseline_fitness
     chk = subprocess.run([sys.executable, "-m", "symtrain.cli", "check", str(tmp_path / "best.yaml")],
                          capture_output=True, text=True)
     assert chk.returncode == 0 and "8 vehicles" in chk.stdout

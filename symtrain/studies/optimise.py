@@ -26,6 +26,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from symtrain.studies.composition_result import CompositionResult
 from symtrain.studies.gna import GNAResult, GnaSettings, Neighbourhood, gna
 from symtrain.studies.study import DURATIONS, MANOEUVRES
 
@@ -257,11 +258,22 @@ class Composition:
                 o[a], o[b] = o[b], o[a]
         return o
 
-    def solve(self, method: GnaSettings = GnaSettings(), *, workers=None, progress=None, drop=True) -> GNAResult:
-        """The optimisation by ``method`` (see :meth:`run`)."""
-        return self.run(size=method.population_size(self.n), iterations=method.iterations, tol=method.tol,
-                        patience=method.patience, seed=method.seed, workers=workers, progress=progress, drop=drop,
-                        neighbourhood=method.neighbourhood, move=method.move, seed_baseline=method.seed_baseline)
+    def solve(self, method: GnaSettings = GnaSettings(), *, workers=None, progress=None,
+              drop=True) -> CompositionResult:
+        """The optimisation by ``method`` (the search: :meth:`run`), as a result that
+        reports, plots, writes the optimised train file and saves
+        (:class:`~symtrain.studies.composition_result.CompositionResult`)."""
+        res = self.run(size=method.population_size(self.n), iterations=method.iterations, tol=method.tol,
+                       patience=method.patience, seed=method.seed, workers=workers, progress=progress, drop=drop,
+                       neighbourhood=method.neighbourhood, move=method.move, seed_baseline=method.seed_baseline)
+        best = self.arrange(res.best)
+        return CompositionResult(
+            objective=self.objective, manoeuvres=list(self.manoeuvres or [self.train.manoeuvre.name]),
+            settings=method.record(), search=res, file=self.file, name=self.train.name,
+            before=consist_of(self.train), after=consist_of(best),
+            vehicles_before=[v.name for v in self.train.vehicles], vehicles_after=[v.name for v in best.vehicles],
+            mass_before=np.array([v.mass for v in self.train.vehicles]),
+            mass_after=np.array([v.mass for v in best.vehicles]), raw=self.raw)
 
     def run(self, *, size=20, iterations=100, tol=1e-4, patience=5, seed=0, workers=None,
             progress=None, drop=True, neighbourhood=Neighbourhood.SWAP_OR_MOVE, move=5,

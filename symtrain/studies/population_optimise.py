@@ -51,7 +51,7 @@ def optimise_train(raw: dict, train_id: int, key: str, objective: str, fix_rear:
     t0 = time.perf_counter()
     prob = Composition(raw, f"<train {train_id}>", objective=objective, fix_rear=fix_rear,
                        manoeuvres=tuple(manoeuvres), duration=duration)
-    res = prob.solve(gna, workers=workers)
+    res = prob.solve(gna, workers=workers).search
     (ltf0, lcf0), (ltf1, lcf1) = res.baseline_forces, res.best_forces
     before, after = prob.train, prob.arrange(res.best)
     return {"train_id": train_id, "key": key, "n_vehicles": len(before.vehicles),
