@@ -213,7 +213,7 @@ def test_gradient_through_the_pid_driver():
     assert s.dJ_dpayload[k] == pytest.approx(fd, rel=1e-4, abs=1e-4 * np.max(np.abs(s.dJ_dpayload)))
 
 
-def test_gradient_payload_distribution_lowers_the_exact_peak():
+def test_gradient_payload_distribution_lowers_the_exact_peak(tmp_path):
     """Adjoint gradients drive SLSQP to move cargo between wagons (total kept, within
     capacity); the exact re-simulation confirms the lower peak tension (distributed power:
     a remote locomotive at the tail, 1 s radio delay)."""
@@ -232,6 +232,14 @@ def test_gradient_payload_distribution_lowers_the_exact_peak():
     # (at least -3 % with the regularised-sign friction, -2.4 % with the stick-slip element, whose
     # locked draft gears transmit more of the start's pull)
     assert r.J_after < r.J_before and r.exact_after < 0.98 * r.exact_before
+    # the house pattern: the exact peaks are the simulator's, and the folder loads back
+    from symtrain.ocp.payload import PayloadResult
+    from symtrain.simulation.simulator import Simulator
+    assert r.exact_after == Simulator(tr.with_payloads(r.payload), cat).run().max_tension.max()
+    back = PayloadResult.load(r.save(tmp_path / "p"))
+    assert np.array_equal(back.payload, r.payload) and np.array_equal(back.payload_before, r.payload_before)
+    assert back.summary() == r.summary() and back.report() == r.report()
+    assert (tmp_path / "p" / "payloads.png").exists()
 
 
 

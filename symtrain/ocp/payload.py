@@ -6,20 +6,61 @@ cargo, redistributed), and the objective is the smooth maximum of the coupler fo
 couplers and the whole run (:func:`symtrain.ocp.sensitivity.sensitivity`), whose gradient
 with respect to all payloads costs one adjoint sweep.  SLSQP (scipy) solves the problem;
 the result is re-simulated with the exact (non-smooth) laws.
+
+Problem (:class:`PayloadProblem`, a description) -> method (:class:`GradientPayloads`, its
+settings) -> result (:class:`PayloadResult`: summary, report, plot, save and load).
 """
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass
 
 import numpy as np
 
+from symtrain.core.saved import SavedResult, finish_figure
 from symtrain.ocp.sensitivity import Method, PayloadGradient
 
 
+@dataclass(frozen=True)
+class PayloadProblem:
+    """Move cargo between ``train``'s wagons to lower the peak ``quantity`` (``max_tension``
+    or ``max_compression``) of its manoeuvre: the payloads within ``[0, capacity]``, their
+    total kept.  A description only (:meth:`solve` takes the method)."""
+
+    train: object
+    catalogue: object
+    quantity: str = "max_tension"
+
+    def solve(self, method: "GradientPayloads | None" = None) -> "PayloadResult":
+        return (method or GradientPayloads()).solve(self)
+
+
+@dataclass(frozen=True)
+class GradientPayloads:
+    """SLSQP (scipy) on the smooth peak (log-sum-exp of sharpness ``rho`` on F / ``F_ref``)
+    and its adjoint gradient, at most ``max_iterations``; the answer re-simulated with the
+    exact laws (the simulator's peak before and after)."""
+
+    rho: float = 200.0
+    F_ref: float = 1e5          # [N]
+    max_iterations: int = 30
+
+    def solve(self, prob: PayloadProblem) -> "PayloadResult":
+        return _slsqp(prob, self)
+
+
 @dataclass
-class PayloadResult:
-    payload: np.ndarray         # [kg] per vehicle (locomotives 0)
+class PayloadResult(SavedResult):
+    """The payloads [kg] per vehicle (locomotives 0) before and after, the smooth peak J
+    [N] the method minimised and the simulator's exact peak [N] before and after.  Saved as
+    ``summary.json``, ``trajectory.npz`` (the payloads) and ``payloads.png``."""
+
+    FIGURE = "payloads.png"
+    SCALARS = ("J_before", "J_after", "exact_before", "exact_after", "gradients", "iterations", "wall", "message",
+               "quantity", "vehicles", "method", "train")
+
+    payload: np.ndarray         # [kg] per vehicle after (locomotives 0)
     J_before: float             # smooth peak [N]
     J_after: float
     exact_before: float         # exact peak of the re-simulated run [N]
@@ -28,15 +69,77 @@ class PayloadResult:
     iterations: int
     wall: float
     message: str
+    payload_before: np.ndarray | None = None   # [kg] per vehicle
+    capacity: np.ndarray | None = None         # [kg] per vehicle (locomotives 0)
+    quantity: str = "max_tension"
+    vehicles: list = ()
+    method: dict | None = None                 # the method's settings
+    train: str = ""
+
+    @property
+    def change(self) -> float:
+        """The simulator's peak after over before, minus 1."""
+        return self.exact_after / self.exact_before - 1
+
+    def summary(self) -> dict:
+        return {"train": self.train, "quantity": self.quantity, "exact_before_N": self.exact_before,
+                "exact_after_N": self.exact_after, "change": self.change, "smooth_before_N": self.J_before,
+                "smooth_after_N": self.J_after, "gradients": self.gradients, "iterations": self.iterations,
+                "message": self.message, "method": self.method,
+                "payload_after_kg": {v: float(x) for v, x in zip(self.vehicles, self.payload)}}
+
+    def report(self) -> str:
+        q = self.quantity.replace("_", " ")
+        moved = np.abs(self.payload - self.payload_before) if self.payload_before is not None else self.payload * 0
+        return (f"{self.train}: {q} {self.exact_before / 1e3:.1f} -> {self.exact_after / 1e3:.1f} kN "
+                f"({100 * self.change:+.1f} %, the simulator's; the smooth peak minimised "
+                f"{self.J_before / 1e3:.1f} -> {self.J_after / 1e3:.1f} kN) after {self.iterations} iterations, "
+                f"{self.gradients} adjoint sweeps, {self.wall:.1f} s; {moved.sum() / 2e3:.1f} t of cargo moved "
+                f"({self.message})")
+
+    def plot(self, path):
+        """Payload per position before and after, with each wagon's capacity."""
+        from symtrain.simulation.plots import _pyplot
+        plt = _pyplot()
+        fig, ax = plt.subplots(figsize=(9, 3.8))
+        k = np.arange(len(self.payload))
+        if self.capacity is not None:
+            ax.bar(k, self.capacity / 1e3, color="0.9", label="capacity")
+        if self.payload_before is not None:
+            ax.step(k, self.payload_before / 1e3, where="mid", color="0.4", label="before")
+        ax.step(k, self.payload / 1e3, where="mid", color="C0", label="after")
+        ax.set_xlabel("vehicle (head = 0)")
+        ax.set_ylabel("payload [t]")
+        ax.set_title(f"{self.train}: {self.quantity.replace('_', ' ')} {100 * self.change:+.1f} % (exact re-run)",
+                     fontsize=9)
+        ax.legend(fontsize=8)
+        ax.grid(alpha=0.3)
+        return finish_figure(plt, fig, path)
+
+    def _files(self, tmp) -> None:
+        np.savez_compressed(tmp / "trajectory.npz", payload=self.payload, payload_before=self.payload_before,
+                            capacity=self.capacity)
+
+    @classmethod
+    def _from_saved(cls, folder, rec: dict, a: dict) -> "PayloadResult":
+        return cls(a["payload"], payload_before=a["payload_before"], capacity=a["capacity"],
+                   **{k: rec[k] for k in cls.SCALARS})
 
 
 def optimise_payloads(train, catalogue, quantity: str = "max_tension", rho: float = 200.0,
                       F_ref: float = 1e5, max_iterations: int = 30) -> PayloadResult:
     """Redistribute ``train``'s total payload over its wagons to minimise the smooth peak
-    ``quantity`` of its manoeuvre (see the module docstring)."""
+    ``quantity`` of its manoeuvre (see the module docstring): :class:`PayloadProblem` solved
+    by :class:`GradientPayloads`."""
+    return PayloadProblem(train, catalogue, quantity).solve(GradientPayloads(rho, F_ref, max_iterations))
+
+
+def _slsqp(prob: PayloadProblem, method: GradientPayloads) -> PayloadResult:
     from scipy.optimize import minimize
 
     from symtrain.simulation.simulator import Simulator
+    train, catalogue, quantity = prob.train, prob.catalogue, prob.quantity
+    rho, F_ref, max_iterations = method.rho, method.F_ref, method.max_iterations
     t0 = time.perf_counter()
     grad = PayloadGradient(train, catalogue, quantity, rho, F_ref, method=Method.SMOOTH)
     N = grad.model.N
@@ -75,7 +178,8 @@ def optimise_payloads(train, catalogue, quantity: str = "max_tension", rho: floa
         r = Simulator(train.with_payloads(payloads), catalogue).run()
         return float(r.max_tension.max() if quantity == "max_tension" else r.max_compression.max())
     return PayloadResult(best, J0, J1, exact(p0), exact(best), count[0], int(res.nit),
-                         time.perf_counter() - t0, str(res.message))
+                         time.perf_counter() - t0, str(res.message), p0, cap, quantity,
+                         [v.name for v in grad.train.vehicles], dataclasses.asdict(method), train.name)
 
 
-__all__ = ["PayloadResult", "optimise_payloads"]
+__all__ = ["PayloadProblem", "GradientPayloads", "PayloadResult", "optimise_payloads"]
