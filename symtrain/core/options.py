@@ -10,6 +10,8 @@ import enum
 import dataclasses
 from dataclasses import dataclass, field
 
+from symtrain.core.schemes import Scheme
+
 
 @dataclass(frozen=True)
 class Smoothing:
@@ -125,8 +127,8 @@ class Structure:
         Locomotives (their positions are runtime data).
     couplers : tuple of str
         Coupler class per interface (``n_vehicles - 1`` entries), e.g. ``"uic_screw"``.
-    scheme : str
-        Integration scheme name (see :mod:`symtrain.schemes`).
+    scheme : Scheme
+        Integration scheme (see :mod:`symtrain.core.schemes`; its name is accepted).
     smoothing : Smoothing
     tables : TableCapacity
     """
@@ -134,7 +136,7 @@ class Structure:
     n_vehicles: int
     n_locos: int
     couplers: tuple[str, ...]
-    scheme: str = "rk4"
+    scheme: Scheme = Scheme.RK4
     smoothing: Smoothing = field(default_factory=Smoothing)
     tables: TableCapacity = field(default_factory=TableCapacity)
     pneumatic: PneumaticOptions | None = None   # set: pneumatic brake coupled in the kernel

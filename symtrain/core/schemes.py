@@ -8,6 +8,7 @@ a lossless spring chain.
 """
 from __future__ import annotations
 
+import enum
 from dataclasses import dataclass
 
 import numpy as np
@@ -43,6 +44,19 @@ class SemiImplicitEuler:
     stages: int = 1
 
 
+class Scheme(str, enum.Enum):
+    """The integration schemes (a closed choice: the names of :data:`SCHEMES`)."""
+    EULER = "euler"
+    HEUN = "heun"
+    MIDPOINT = "midpoint"
+    RK3 = "rk3"
+    RK4 = "rk4"
+    SEMI_IMPLICIT_EULER = "semi_implicit_euler"
+
+    def __str__(self) -> str:
+        return self.value
+
+
 SCHEMES = {
     "euler": ButcherTableau("euler", ((0.0,),), (1.0,), (0.0,), 1),
     "heun": ButcherTableau("heun", ((0.0, 0.0), (1.0, 0.0)), (0.5, 0.5), (0.0, 1.0), 2),
@@ -55,10 +69,13 @@ SCHEMES = {
 }
 
 
-def get(name: str):
+assert set(SCHEMES) == {m.value for m in Scheme}      # one name per scheme, both ways
+
+
+def get(name: "Scheme | str"):
     try:
-        return SCHEMES[name]
-    except KeyError:
+        return SCHEMES[Scheme(name).value]
+    except ValueError:
         raise ValueError(f"unknown scheme {name!r}; expected one of {', '.join(SCHEMES)}") from None
 
 

@@ -18,7 +18,7 @@ from symtrain.core.outputs import NAMES as OUTPUT_NAMES, OUTPUTS
 from symtrain.input.catalogue import ADHESION_SETS, Catalogue
 from symtrain.core.errors import InputError
 from symtrain.core.options import COMPONENT_KINDS, Backend, BrakeModel, PneumaticOptions, Smoothing, TableCapacity
-from symtrain.core.schemes import SCHEMES
+from symtrain.core.schemes import SCHEMES, Scheme
 from symtrain.input.train import ROLES, BrakeSettings, Manoeuvre, Simulation, Track, Train, VehicleSpec
 from symtrain.input.generate import generate_consist, room_problem
 from symtrain.input.reader import read_yaml
@@ -561,7 +561,7 @@ def _simulation(file, raw, vehicles, remote_delays):
                          f"the recorded outputs may take at most {limits.MAX_RECORD_BYTES / 2 ** 30:g} GiB "
                          "(a longer output_step or a shorter duration)")
     times = s.qtys("pressure_plot_times", "time", ["1 s", "2 s", "5 s", "10 s", "20 s"], minimum=0.0)
-    return Simulation(scheme=s.choice("scheme", tuple(SCHEMES), "rk4"), step=step,
+    return Simulation(scheme=Scheme(s.choice("scheme", tuple(SCHEMES), Scheme.RK4.value)), step=step,
                       duration=duration, output_step=out, smoothing=_smoothing(s),
                       backend=Backend(s.choice("backend", tuple(b.value for b in Backend), Backend.COMPILED.value)),
                       stop_when_stopped=s.boolean("stop_when_stopped", False),

@@ -13,6 +13,7 @@ import numpy as np
 
 from symtrain.input.catalogue import Entry
 from symtrain.core.options import Backend, BrakeModel, PneumaticOptions, Smoothing, Structure, TableCapacity
+from symtrain.core.schemes import Scheme
 
 ROLES = ("lead", "multiple", "remote")
 
@@ -119,7 +120,7 @@ class BrakeSettings:
 class Simulation:
     """Numerical settings: scheme and step are structure or data as marked."""
 
-    scheme: str = "rk4"                 # structure
+    scheme: Scheme = Scheme.RK4         # structure
     step: float = 5e-3                  # data [s]
     duration: float = 60.0              # data [s]
     output_step: float = 0.1            # data [s]

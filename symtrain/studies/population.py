@@ -14,14 +14,14 @@ from pathlib import Path
 
 import numpy as np
 
-from symtrain.input.generate import draw_wagons
+from symtrain.input.generate import PayloadRule, draw_wagons
 
 
 @dataclass(frozen=True)
 class Rule:
     """How to draw a train (every field of the paper's validation rule, and more).
 
-    ``wagons``: {type: probability}; ``payload``: ("uniform", min, max) or ("choice", [f...]);
+    ``wagons``: {type: probability}; ``payload``: a :class:`~symtrain.input.generate.PayloadRule`;
     ``middle``: positions of extra remote locomotives as fractions of the wagon sequence.
     """
 
@@ -29,7 +29,7 @@ class Rule:
     wagons: tuple = (("Sgmmns", 1.0),)
     max_mass: float = 3200e3
     max_length: float = 1500.0
-    payload: tuple = ("uniform", 0.0, 1.0)
+    payload: PayloadRule = PayloadRule()
     head_locomotives: int = 2
     rear_locomotives: int = 1
     middle: tuple = ()

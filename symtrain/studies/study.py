@@ -45,7 +45,7 @@ from symtrain.core.limits import (MAX_COMMAND_DELAY, MAX_GNA_ITERATIONS, MAX_GNA
                                   MAX_VEHICLES)
 from symtrain.input.catalogue import Catalogue
 from symtrain.input.config import Node, parse
-from symtrain.input.generate import room_problem
+from symtrain.input.generate import PayloadDraw, PayloadRule, room_problem
 from symtrain.input.reader import read_yaml
 from symtrain.studies.gna import PRESETS, GnaSettings, Neighbourhood, Preset
 from symtrain.studies.population import Rule, generate_population, load_population, save_population
@@ -109,12 +109,12 @@ def parse_spec(raw, file="<study>") -> StudySpec:
         raise InputError(file, "population.locomotive", f"expected a locomotive type ({known}), got {loco!r}")
     pmin = pop.qty("payload_min", "ratio", 0.0, minimum=0.0, maximum=1.0)
     pmax = pop.qty("payload_max", "ratio", 1.0, minimum=pmin, maximum=1.0, what=" (payload_min)")
-    payload = ("uniform", pmin, pmax)
+    payload = PayloadRule(PayloadDraw.UNIFORM, low=pmin, high=pmax)
     if pop.has("payload_choice"):
         choices = pop.qtys("payload_choice", "ratio", minimum=0.0, maximum=1.0)
         if not choices:
             raise InputError(file, "population.payload_choice", "expected at least one payload")
-        payload = ("choice", choices)
+        payload = PayloadRule(PayloadDraw.CHOICE, choices=tuple(choices))
     rule = Rule(locomotive=loco, wagons=shares,
                 max_mass=pop.qty("max_mass", "mass", "3200 t", minimum=0.0, strict_min=True),
                 max_length=pop.qty("max_length", "length", "1500 m", minimum=0.0, strict_min=True),
