@@ -24,6 +24,7 @@ import numpy as np
 
 from symtrain.components._law import Law
 from symtrain.components.base import Param, clip, if_ge, positive
+from symtrain.core.layout import Column, Table
 
 LOAD_DEVICES = ("changeover", "proportional", "none")
 
@@ -63,10 +64,20 @@ def load_device_pressure(params, payload: float, mass: float) -> float:
     return if_ge(mass, p["empty_loaded_threshold"], p["bc_max_loaded"], p["bc_max_empty"])
 
 
+# the empirical brake's command table, read by commanded_drop: each event's time at the
+# source and the jump of the commanded reduction there (unused entries: no jump)
+BRAKE_EVENTS = Table("brake", (
+    Column("t", "s", "time of the event at the brake source"),
+    Column("d_reduction", "Pa", "change of the commanded brake-pipe reduction")),
+    overflow="{n} brake events, capacity {cap}")
+
+
 def commanded_drop(law: Law, t, t_signal, brake, cap):
     """Brake-pipe reduction commanded at the source, as seen at the vehicle [Pa]:
-    :math:`\\sum_j dp_j H(t - t_j - t_k)` (a step at each event, delayed by the arrival time)."""
-    t_ev, dp_ev = brake[0:cap], brake[cap:2 * cap]
+    :math:`\\sum_j dp_j H(t - t_j - t_k)` (a step at each event, delayed by the arrival time);
+    ``brake``: :data:`BRAKE_EVENTS` of capacity ``cap``."""
+    c = BRAKE_EVENTS.split(brake, cap)
+    t_ev, dp_ev = c["t"], c["d_reduction"]
     return ca.dot(dp_ev, law.step(t - t_ev - t_signal, 1e-3))
 
 

@@ -44,6 +44,7 @@ from symtrain.components._law import Law
 from symtrain.components.adhesion import hertz, kalker_c11, polach_force
 from symtrain.components.base import CURVE_POINTS, Component, Param, State, positive, vector
 from symtrain.components.vehicle import COMMON_PARAMS, G
+from symtrain.core.layout import Column, Table
 
 N_AXLES = 4
 # Largest step [s] at which the creep/body splitting is stable: a locomotive + 2 wagons
@@ -207,6 +208,20 @@ class Driver:
     RUNTIME = ("w_pid", "Kp", "Ki", "Kd", "Tf", "scale")
     STATES = (State("I", "m", 1.0, "integral of the speed error"),
               State("v_m", "m/s", 10.0, "the driver's filtered measurement of the lead speed"))
+    # the schedule, piecewise linear in time (pwl_time): padded by repeating the last point,
+    # so the padding adds zero-length segments that contribute nothing
+    PROFILE = Table("profile", (
+        Column("t", "s", "time of the point (non-decreasing)", pad="last"),
+        Column("v_ref", "m/s", "reference speed of the PID", pad="last"),
+        Column("u_ff", "-", "feed-forward command (speed tracking: scale * dv_ref/dt; "
+                           "else the command itself)", pad="last")),
+        overflow="{n} profile points, capacity {cap}")
+    # the line speed limit at the lead vehicle, as steps at section starts (first entry:
+    # the limit from -1e9 m); unused entries are zeros (a change of nothing)
+    LIMITS = Table("limits", (
+        Column("s_limit", "m", "start of a speed-limit section"),
+        Column("dv_limit", "m/s", "change of the limit at s_limit")),
+        overflow="{n} speed-limit sections, capacity {cap}")
 
     @classmethod
     def pack(cls, pid: bool, kp: float, ki: float, kd: float, tf: float, scale: float):
@@ -217,21 +232,22 @@ class Driver:
     def function(law: Law, cap: int, limit_cap: int) -> ca.Function:
         """``driver(v_lead, x_lead, t, I, v_m, h, p, profile, limits) -> (u, I_next, v_m_next, v_target)``.
 
-        ``limits``: line speed limits along the track for the lead vehicle's position,
-        ``limit_cap`` section starts ``s_k`` [m] and the change of the limit ``dv_k`` [m/s]
-        (first entry: the limit from -inf).  The target is ``min(v_ref(t), v_lim(x_lead))``;
-        the feed-forward is dropped where the limit governs.  (No braking curves: a lower
-        limit ahead is not anticipated.)
+        ``profile``: :attr:`PROFILE` of capacity ``cap``; ``limits``: :attr:`LIMITS` of
+        capacity ``limit_cap``, the line speed limits along the track for the lead
+        vehicle's position, section starts ``s_k`` [m] and the change of the limit
+        ``dv_k`` [m/s] (first entry: the limit from -inf).  The target is
+        ``min(v_ref(t), v_lim(x_lead))``; the feed-forward is dropped where the limit
+        governs.  (No braking curves: a lower limit ahead is not anticipated.)
         """
         v_lead, x_lead = ca.SX.sym("v_lead"), ca.SX.sym("x_lead")
         t, I, v_m, h = ca.SX.sym("t"), ca.SX.sym("I"), ca.SX.sym("v_m"), ca.SX.sym("h")
         p = ca.SX.sym("p", len(Driver.RUNTIME))
-        prof = ca.SX.sym("profile", 3 * cap)   # times, v_ref, u_ff
-        lim = ca.SX.sym("limits", 2 * limit_cap)
+        prof, lim = Driver.PROFILE.sym(cap), Driver.LIMITS.sym(limit_cap)
         q = dict(zip(Driver.RUNTIME, ca.vertsplit(p)))
-        tt, vr, uf = prof[0:cap], prof[cap:2 * cap], prof[2 * cap:3 * cap]
+        c, cl = Driver.PROFILE.split(prof, cap), Driver.LIMITS.split(lim, limit_cap)
+        tt, vr, uf = c["t"], c["v_ref"], c["u_ff"]
         v_ref = pwl_time(law, t, tt, vr, cap)
-        v_lim = ca.dot(lim[limit_cap:], law.step(x_lead - lim[:limit_cap], 1e-2))
+        v_lim = ca.dot(cl["dv_limit"], law.step(x_lead - cl["s_limit"], 1e-2))
         governs = law.step(v_ref - v_lim, 1e-3)
         v_target = law.fmin(v_ref, v_lim, 1e-3)
         u_ff = pwl_time(law, t, tt, uf, cap) * (1 - q["w_pid"] * governs)

@@ -54,6 +54,7 @@ import casadi as ca
 
 from symtrain.components._law import Law
 from symtrain.components.base import Param, State, vector
+from symtrain.core.layout import Column, Table
 
 # catalogue data (data/catalogue/pneumatic.yaml); see the classes for the meaning
 PARAMS = (
@@ -107,6 +108,16 @@ def orifice(law: Law, A, p_up, p_down, sqrt_RT):
 def flow(law: Law, A, p1, p2, sqrt_RT):
     """Signed mass flow from 1 to 2 [kg/s] through an orifice of area A."""
     return orifice(law, A, p1, p2, sqrt_RT) - orifice(law, A, p2, p1, sqrt_RT)
+
+
+# the command table of the coupled pneumatics, read by the distributors (EP mode) and the
+# brake valves: each event's time and the jumps of the reduction and of the emergency flag
+# there (unused entries: no jump)
+COMMANDS = Table("cmd", (
+    Column("t", "s", "time of the event at the brake source"),
+    Column("d_reduction", "Pa", "change of the commanded brake-pipe reduction"),
+    Column("d_emergency", "-", "change of the emergency flag (0/1)")),
+    overflow="{n} brake events, capacity {cap}")
 
 
 def table_step(law: Law, t, times, values, cap):
@@ -163,17 +174,19 @@ class Distributor:
         """``dist(p_bp, CR, AR, BC, ACC, p, t, h, g, cmd) -> (CR+, AR+, BC+, ACC+, m_out)``.
 
         ``m_out`` [kg/s] is the air taken from the pipe (AR charging + quick service);
-        ``g = (sqrt(RT), RT)``; ``cmd`` the command table (times, reductions) for EP mode.
+        ``g = (sqrt(RT), RT)``; ``cmd`` the command table :data:`COMMANDS` (of capacity
+        ``cap``), whose times and reductions EP mode follows.
         """
         pbp, CR, AR, BC, ACC = (ca.SX.sym(n) for n in ("p_bp", "CR", "AR", "BC", "ACC"))
         t, h = ca.SX.sym("t"), ca.SX.sym("h")
         p = ca.SX.sym("p", len(Distributor.RUNTIME))
         g = ca.SX.sym("g", 2)
-        cmd = ca.SX.sym("cmd", 3 * cap)
+        cmd = COMMANDS.sym(cap)
+        c = COMMANDS.split(cmd, cap)
         q = dict(zip(Distributor.RUNTIME, ca.vertsplit(p)))
         sRT, RT = g[0], g[1]
         d_pipe = CR - pbp
-        d_ep = table_step(law, t - q["t_ep"], cmd[:cap], cmd[cap:2 * cap], cap)
+        d_ep = table_step(law, t - q["t_ep"], c["t"], c["d_reduction"], cap)
         d = q["w_ep"] * d_ep + (1 - q["w_ep"]) * d_pipe
         a = q["has_brake"] * law.step(d - q["th"], 2e3)          # 0.02 bar switching band
         bc_g = BC - P_ATM
@@ -220,17 +233,19 @@ class BrakeValve:
     def function(law: Law, cap: int) -> ca.Function:
         """``valve(p_bp, ER, p, t, h, g, cmd) -> (ER+, m_in)``: air fed into the pipe [kg/s].
 
-        ``cmd``: times, reductions [Pa] and emergency flags of the command events.
+        ``cmd``: the command table :data:`COMMANDS` of capacity ``cap`` (times, reductions
+        [Pa] and emergency flags of the command events).
         """
         pbp, ER, t, h = ca.SX.sym("p_bp"), ca.SX.sym("ER"), ca.SX.sym("t"), ca.SX.sym("h")
         p = ca.SX.sym("p", len(BrakeValve.RUNTIME))
         g = ca.SX.sym("g", 2)
-        cmd = ca.SX.sym("cmd", 3 * cap)
+        cmd = COMMANDS.sym(cap)
+        c = COMMANDS.split(cmd, cap)
         q = dict(zip(BrakeValve.RUNTIME, ca.vertsplit(p)))
         sRT = g[0]
         tl = t - q["delay"]
-        red = table_step(law, tl, cmd[:cap], cmd[cap:2 * cap], cap)
-        em = law.clip01(table_step(law, tl, cmd[:cap], cmd[2 * cap:], cap))
+        red = table_step(law, tl, c["t"], c["d_reduction"], cap)
+        em = law.clip01(table_step(law, tl, c["t"], c["d_emergency"], cap))
         target = P_ATM + q["p_nom"] - red
         rate = law.fmin(law.ramp((target - ER) * 2.0 + q["r_app"]) - q["r_app"], q["r_rel"])
         ER_next = ER + h * rate * q["active"]

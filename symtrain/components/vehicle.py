@@ -40,7 +40,9 @@ import math
 
 from symtrain.components._law import Law
 from symtrain.components.base import Component, Param, State, positive, vector
-from symtrain.components.brake import LOAD_DEVICES, commanded_drop, distributor_target, load_device_pressure
+from symtrain.components.brake import (BRAKE_EVENTS, LOAD_DEVICES, commanded_drop, distributor_target,
+                                       load_device_pressure)
+from symtrain.core.layout import Column, Table
 
 G = 9.80665  # standard gravity [m/s^2]
 RHO_AIR = 1.225  # [kg/m^3] air density for the Davis C term
@@ -89,6 +91,15 @@ class Vehicle(Component):
     # advanced once per step (zero-order hold of the slow inputs)
     SLOW_STATES = (State("p_bc", "Pa", 1e5, "empirical brake-cylinder gauge pressure"),
                    State("bp_drop", "Pa", 1e5, "brake-pipe reduction seen by the distributor"))
+    # the track along the line, read by track_averages: piecewise-constant gradient and
+    # curve resistance as steps at section starts (first gradient entry from -1e9 m);
+    # unused entries are zeros (a change of nothing)
+    TRACK = Table("track", (
+        Column("s_grade", "m", "start of a gradient section", group="gradient"),
+        Column("d_grade", "-", "change of gradient at s_grade", group="gradient"),
+        Column("s_curve", "m", "start or end of a curve", group="curve"),
+        Column("d_curve", "-", "change of specific curve resistance at s_curve", group="curve")),
+        overflow="track {group} table has {n} entries, capacity {cap}")
     # Reciprocals are stored instead of the quantities: divisions are the costliest
     # operations left in a law that is evaluated for every vehicle at every stage.
     RUNTIME = (
@@ -173,8 +184,8 @@ class Vehicle(Component):
         pbc_ext = ca.SX.sym("p_bc_ext")
         t, h = ca.SX.sym("t"), ca.SX.sym("h")
         p = ca.SX.sym("p", len(cls.RUNTIME))
-        track = ca.SX.sym("track", 4 * track_cap)
-        brake = ca.SX.sym("brake", 2 * brake_cap)
+        track = cls.TRACK.sym(track_cap)
+        brake = BRAKE_EVENTS.sym(brake_cap)
         q = dict(zip(cls.RUNTIME, ca.vertsplit(p)))
         grade, curve = track_averages(law, x, q["inv_L"], track, track_cap)
         start = q["R_start"] * law.ramp(1 - law.absv(v) * q["inv_v_start"])
@@ -289,15 +300,15 @@ BLOCK_LAWS = {
 def track_averages(law: Law, x, inv_L, track, cap):
     """Gradient and curve resistance averaged over the vehicle [-].
 
-    ``track`` holds ``cap`` section starts ``s_k`` [m] with the *change* of gradient
-    ``di_k`` [-] at that point, then ``cap`` starts with the change of specific curve
-    resistance ``dw_k`` [-].  Unused entries have a zero change.  A vehicle with centre x
+    ``track`` is :attr:`Vehicle.TRACK` of capacity ``cap``: section starts ``s_k`` [m]
+    with the *change* of gradient ``di_k`` [-] at that point, and starts with the change
+    of specific curve resistance ``dw_k`` [-].  Unused entries have a zero change.  A vehicle with centre x
     and length L covers ``[x - L/2, x + L/2]``; the fraction beyond ``s_k`` is
     ``clip((x + L/2 - s_k)/L, 0, 1)``, so the average of a piecewise-constant profile is
     exact.
     """
-    s_i, d_i = track[0:cap], track[cap:2 * cap]
-    s_c, d_c = track[2 * cap:3 * cap], track[3 * cap:4 * cap]
+    c = Vehicle.TRACK.split(track, cap)
+    s_i, d_i, s_c, d_c = c["s_grade"], c["d_grade"], c["s_curve"], c["d_curve"]
     front = x + 0.5 / inv_L
     grade = ca.dot(d_i, law.clip01((front - s_i) * inv_L))
     curve = ca.dot(d_c, law.clip01((front - s_c) * inv_L))

@@ -41,6 +41,7 @@ import casadi as ca
 from symtrain.components import COUPLERS
 from symtrain.components.base import coupler_function
 from symtrain.components._law import Law
+from symtrain.components.brake import BRAKE_EVENTS
 from symtrain.components.locomotive import Driver, Locomotive
 from symtrain.components.pneumatic import P_ATM
 from symtrain.components.vehicle import Vehicle
@@ -103,9 +104,10 @@ class Model:
         pblocks = [("veh", len(Vehicle.RUNTIME), N), ("loco", len(Locomotive.RUNTIME), nL),
                    ("sel", N, nL), ("selT", nL, N), ("lead", N, 1), ("gap0", N - 1, 1)]
         pblocks += [(f"cp_{k}", len(COUPLERS[k].RUNTIME), len(self.groups[k])) for k in self.kinds]
-        pblocks += [("track", 4 * tc.track, 1), ("brake", 2 * tc.brake_events, 1),
-                    ("driver", len(Driver.RUNTIME), 1), ("profile", 3 * tc.profile, 1),
-                    ("limits", 2 * tc.limits, 1),
+        # the runtime tables, each of its owner's columns at the structure's capacity
+        pblocks += [("track", Vehicle.TRACK.size(tc.track), 1), ("brake", BRAKE_EVENTS.size(tc.brake_events), 1),
+                    ("driver", len(Driver.RUNTIME), 1), ("profile", Driver.PROFILE.size(tc.profile), 1),
+                    ("limits", Driver.LIMITS.size(tc.limits), 1),
                     # time-series inputs the C loop writes at every step: the cylinder and
                     # pipe gauge pressures of the offline pneumatic solution, per vehicle
                     ("series", N, 2, {"per": "vehicle", "unit": "Pa", "doc": "p_bc, p_bp (offline brake)"})]

@@ -9,7 +9,7 @@ import casadi as ca
 import numpy as np
 
 from symtrain.components import COUPLERS
-from symtrain.components.brake import load_device_pressure, signal_delays
+from symtrain.components.brake import BRAKE_EVENTS, load_device_pressure, signal_delays
 from symtrain.components.locomotive import Driver, Locomotive
 from symtrain.components.pneumatic import Distributor
 from symtrain.components.vehicle import Vehicle
@@ -60,6 +60,8 @@ def loco_vector(train: Train, cat: Catalogue) -> np.ndarray:
 
 
 def track_table(train: Train, cap: int) -> np.ndarray:
+    """:attr:`Vehicle.TRACK`: gradient changes (the first from -1e9 m) and curve
+    resistance steps (up at a curve's start, down at its end)."""
     tr = train.track
     sec = sorted(tr.gradient)
     s_i, d_i = [-1e9], [sec[0][1]]
@@ -71,38 +73,32 @@ def track_table(train: Train, cap: int) -> np.ndarray:
         w = curve_resistance(R, tr.curve_law)
         s_c += [a, b]
         d_c += [w, -w]
-    for arr_s, arr_d, what in ((s_i, d_i, "gradient"), (s_c, d_c, "curve")):
-        if len(arr_s) > cap:
-            raise ValueError(f"track {what} table has {len(arr_s)} entries, capacity {cap}")
-        arr_s += [0.0] * (cap - len(arr_s))
-        arr_d += [0.0] * (cap - len(arr_d))
-    return np.array(s_i + d_i + s_c + d_c)
+    return Vehicle.TRACK.pack(cap, s_grade=s_i, d_grade=d_i, s_curve=s_c, d_curve=d_c)
 
 
 NO_LIMIT = 1e3  # [m/s]: no speed limit
 
 
 def limit_table(train: Train, cap: int) -> np.ndarray:
-    """Section starts and changes of the line speed limit (first entry from -inf)."""
+    """:attr:`Driver.LIMITS`: section starts and changes of the line speed limit (first
+    entry from -inf)."""
     sec = sorted(train.track.speed_limits) or [(0.0, NO_LIMIT)]
     s, d = [-1e9], [sec[0][1]]
     for (s0, v0), (s1, v1) in zip(sec, sec[1:]):
         s.append(s1)
         d.append(v1 - v0)
-    if len(s) > cap:
-        raise ValueError(f"{len(s)} speed-limit sections, capacity {cap}")
-    return np.array(s + [0.0] * (cap - len(s)) + d + [0.0] * (cap - len(d)))
+    return Driver.LIMITS.pack(cap, s_limit=s, dv_limit=d)
 
 
 def brake_table(train: Train, cap: int) -> np.ndarray:
     ev = sorted(train.manoeuvre.brake_events)
-    return step_table([t for t, _ in ev], [[r for _, r in ev]], cap, "brake events")
+    return step_table(BRAKE_EVENTS, cap, [t for t, _ in ev], d_reduction=[r for _, r in ev])
 
 
 def profile_table(train: Train, cap: int, scale: float) -> np.ndarray:
-    """(t, v_ref, u_ff) columns.  In speed-tracking mode each segment of v_ref gets the
-    feed-forward ``scale * dv_ref/dt``, held constant over the segment (points doubled at
-    the joints 1 ms apart so the interpolation does not blend slopes)."""
+    """:attr:`Driver.PROFILE` (t, v_ref, u_ff).  In speed-tracking mode each segment of
+    v_ref gets the feed-forward ``scale * dv_ref/dt``, held constant over the segment
+    (points doubled at the joints 1 ms apart so the interpolation does not blend slopes)."""
     pr = sorted(train.manoeuvre.profile)
     if train.manoeuvre.pid:
         out = []
@@ -111,11 +107,8 @@ def profile_table(train: Train, cap: int, scale: float) -> np.ndarray:
             out += [(t0, v0, ff), (max(t0, t1 - 1e-3), v0 + (v1 - v0) * max(0.0, 1 - 1e-3 / max(t1 - t0, 1e-3)), ff)]
         out.append((pr[-1][0], pr[-1][1], 0.0))
         pr = out
-    if len(pr) > cap:
-        raise ValueError(f"{len(pr)} profile points, capacity {cap}")
-    pr = pr + [pr[-1]] * (cap - len(pr))
-    a = np.array(pr, dtype=float)
-    return np.concatenate([a[:, 0], a[:, 1], a[:, 2]])
+    t, v_ref, u_ff = zip(*pr)
+    return Driver.PROFILE.pack(cap, t=t, v_ref=v_ref, u_ff=u_ff)
 
 
 def initial_positions(train: Train) -> np.ndarray:
@@ -235,7 +228,7 @@ def payload_map(train: Train, cat: Catalogue, model: Model):
     entries[i_sc] = scale
     cap = model.structure.tables.profile
     for j in range(cap if train.manoeuvre.pid else 0):   # else the column is the command itself (profile_table)
-        i = blk["profile"].offset + 2 * cap + j
+        i = blk["profile"].offset + Driver.PROFILE.index("u_ff", cap, j)
         entries[i] = ca.if_else(scale_base != 0, Pb[i] * scale / scale_base, Pb[i])
     return ca.Function("params", [pay, Pb], [ca.vertcat(*entries)], ["payload", "P_base"], ["P"])
 

@@ -27,7 +27,7 @@ import yaml
 from symtrain.components._law import Law
 from symtrain.components.brake import load_device_pressure
 from symtrain.model.tables import air_brake
-from symtrain.components.pneumatic import P_ATM, PARAMS, R_AIR, BrakeValve, Distributor, Pipe
+from symtrain.components.pneumatic import COMMANDS, P_ATM, PARAMS, R_AIR, BrakeValve, Distributor, Pipe
 from symtrain.core.layout import Layout
 from symtrain.core.options import PneumaticOptions, Smoothing
 from symtrain.input.catalogue import BUNDLED, read_values
@@ -68,7 +68,7 @@ class PneumaticModel:
         self.params = Layout([("face", len(Pipe.FACE), M - 1), ("cell", M, 1),
                               ("dist", len(Distributor.RUNTIME), N),
                               ("valve", len(BrakeValve.RUNTIME), nL),
-                              ("sel", N, nL), ("selT", nL, N), ("g", 4, 1), ("cmd", 3 * events, 1)])
+                              ("sel", N, nL), ("selT", nL, N), ("g", 4, 1), ("cmd", COMMANDS.size(events), 1)])
 
     @cached_property
     def _fn(self):
@@ -159,8 +159,8 @@ def pack_pneumatics(pm: PneumaticModel, train, cat, data: dict | None = None):
     sel = loco_selection(train)
     ev = sorted(train.manoeuvre.brake_events)
     em_level = cat.brake["emergency_reduction"] - 1.0
-    cmd = step_table([t for t, _ in ev], [[r for _, r in ev], [1.0 if r >= em_level else 0.0 for _, r in ev]],
-                     pm.cap, "brake events")
+    cmd = step_table(COMMANDS, pm.cap, [t for t, _ in ev], d_reduction=[r for _, r in ev],
+                     d_emergency=[1.0 if r >= em_level else 0.0 for _, r in ev])
     Pp = pm.params.pack({"face": np.array(faces).T.reshape(2, pm.M - 1), "cell": RT / (A * dx),
                          "dist": np.array(dist).T, "valve": np.array(valves).T.reshape(len(BrakeValve.RUNTIME), nL),
                          "sel": sel, "selT": sel.T, "g": [A, RT, math.sqrt(RT), 0.0], "cmd": cmd})

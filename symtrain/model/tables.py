@@ -7,6 +7,8 @@ from typing import TYPE_CHECKING
 import casadi as ca
 import numpy as np
 
+from symtrain.core.layout import Table
+
 if TYPE_CHECKING:
     from symtrain.input.train import Train
 
@@ -35,20 +37,19 @@ def mapped(f: ca.Function, name: str, n: int, shared: tuple[str, ...]) -> ca.Fun
     return f.map(name, "serial", n, [f.index_in(s) for s in shared], [])
 
 
-def step_table(times, columns, cap: int, what: str) -> np.ndarray:
-    """Times and per-column *changes* of piecewise-constant commands, padded to ``cap``.
+def step_table(table: Table, cap: int, times, **levels) -> np.ndarray:
+    """``table`` of piecewise-constant commands: the event ``times`` in its first column
+    and, in each column named in ``levels``, the *changes* of that command's levels (from
+    zero before the first event); padded by the table's columns (zeros: no change).
 
     The kernels evaluate ``sum_j change_j H(t - t_j)``, so each column holds the jump at
-    each event; padding entries have zero change.
+    each event.
     """
-    if len(times) > cap:
-        raise ValueError(f"{len(times)} {what}, capacity {cap}")
-    pad = [0.0] * (cap - len(times))
-    out = list(times) + pad
-    for col in columns:
+    changes = {}
+    for name, col in levels.items():
         col = list(col)
-        out += [b - a for a, b in zip([0.0] + col[:-1], col)] + pad
-    return np.array(out)
+        changes[name] = [b - a for a, b in zip([0.0] + col[:-1], col)]
+    return table.pack(cap, **{table.columns[0].name: list(times)}, **changes)
 
 
 def loco_selection(train: Train) -> np.ndarray:

@@ -70,7 +70,7 @@ import numpy as np
 from symtrain.codegen.cache import CompilerMissing
 from symtrain.ocp.driving_result import DrivingSolution
 from symtrain.codegen.shooting import BLOCK
-from symtrain.components.locomotive import MAX_STABLE_STEP
+from symtrain.components.locomotive import MAX_STABLE_STEP, Driver
 from symtrain.components.vehicle import Vehicle
 from symtrain.core import limits
 from symtrain.model import model_for, pack
@@ -254,9 +254,8 @@ def horizon_functions(prob: DrivingProblem, model, G) -> tuple[ca.Function, ca.F
     v_l = ca.mtimes(pb["selT"], v) if model.nL else ca.MX(0, 1)
     power = ca.dot(r["F_dem"], v_l) if model.nL else 0
     x_lead, v_lead = ca.dot(pb["lead"], x), ca.dot(pb["lead"], v)
-    cap = model.structure.tables.limits
-    lim = pb["limits"]
-    v_lim = ca.dot(lim[cap:], ca.if_else(x_lead - lim[:cap] > 0, 1, 0))   # exact: data steps
+    lim = Driver.LIMITS.split(pb["limits"], model.structure.tables.limits)
+    v_lim = ca.dot(lim["dv_limit"], ca.if_else(x_lead - lim["s_limit"] > 0, 1, 0))   # exact: data steps
     terms = [rho * (F / T_max - 1), rho * (-F / C_max - 1),
              rho * (v_lead / v_lim - 1)]
     new = []
