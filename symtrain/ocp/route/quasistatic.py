@@ -8,6 +8,7 @@ import casadi as ca
 import numpy as np
 
 from symtrain.components._law import Law
+from symtrain.components.brake import BRAKE_EVENTS
 from symtrain.components.locomotive import N_AXLES, Locomotive, pwl_time
 from symtrain.components.vehicle import Vehicle
 from symtrain.core.layout import Layout
@@ -93,7 +94,7 @@ def _node_function(model, tr, G, air: bool = False) -> ca.Function:
     # model (empirical or pneumatic) the playback takes them from
     sl = slow.map(N, "serial")(x=(s - off).T, v=v * ca.SX.ones(1, N), p_bc=p_bc, bp_drop=zero,
                                p_bc_ext=p_bc, p=veh, t=0, h=1e-3, track=ca.repmat(pb["track"], 1, N),
-                               brake=ca.SX.zeros(2 * tc.brake_events, N))
+                               brake=ca.SX.zeros(BRAKE_EVENTS.size(tc.brake_events), N))
     sgn = v / ca.sqrt(v * v + SPEED_EPS ** 2)
     # the Davis B, C terms: the vehicle's own law (exact: the plan's speed is >= 0; with the
     # simulator's |v| the sum is the same number to the last bit)

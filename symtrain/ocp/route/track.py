@@ -7,6 +7,7 @@ import casadi as ca
 import numpy as np
 
 from symtrain.components._law import Law
+from symtrain.components.locomotive import Driver
 
 LIMIT_BLEND = 5.0    # [m] width of the speed-limit steps in the plan
 LIMIT_LEAD = 15.0    # [m] the plan sees a restriction this much earlier (and later at the rear)
@@ -16,7 +17,8 @@ LIMIT_SHARPNESS = 50.0  # [s/m] soft minimum of the line speed over the train: b
 def _speed_limit(law: Law, s, table, cap):
     """Line speed at the positions ``s`` (a column) from the pack's limit table, its steps
     blended over :data:`LIMIT_BLEND` metres by the (smooth) law's Heaviside."""
-    starts, changes = table[:cap], table[cap:]
+    col = Driver.LIMITS.split(table, cap)
+    starts, changes = col["s_limit"], col["dv_limit"]
     n = s.shape[0]
     return ca.mtimes(law.step(ca.repmat(s.T, cap, 1) - ca.repmat(starts, 1, n), LIMIT_BLEND).T, changes)
 
