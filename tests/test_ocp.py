@@ -236,3 +236,4 @@ def test_a_horizon_result_saves_plots_and_loads_back(tmp_path):
     for k, v in sol.exact.items():
         assert np.array_equal(back.exact[k], v), k
     assert back.summary() == sol.summary() and back.report() == sol.report() and back.groups == sol.groups
+    assert len(repr(back).splitlines()) == 1 and len(repr(back)) < 300

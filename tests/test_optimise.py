@@ -130,6 +130,7 @@ def test_cli_optimise_writes_a_valid_train(tmp_path):
                                                                     "train.yaml", "trajectory.npz"]
     back = CompositionResult.load(tmp_path / "res")
     assert back.report() in p.stdout
+    assert len(repr(back).splitlines()) == 1 and len(repr(back)) < 300
     assert back.train_file() == (tmp_path / "res" / "train.yaml").read_text()
     assert (tmp_path / "best.yaml").read_text().endswith(back.train_file())      # after symtrain's header line
     assert back.summary()["population_size"] == 4 and len(back.search.history) == back.search.iterations + 1

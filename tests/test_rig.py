@@ -170,6 +170,7 @@ def test_rig_results_save_plot_and_load_back(tmp_path):
         for name in ("t", "delta", "ddelta", "F"):
             assert np.array_equal(getattr(back, name), getattr(res, name)), name
         assert back.summary() == res.summary() and back.report() == res.report()
+        assert len(repr(back).splitlines()) == 1 and len(repr(back)) < 300
 
 
 def test_a_fit_saves_plots_and_loads_back(tmp_path):
@@ -192,6 +193,7 @@ def test_a_fit_saves_plots_and_loads_back(tmp_path):
         assert np.array_equal(getattr(back, name), getattr(res, name)), name
     assert back.summary() == res.summary() and back.report() == res.report()
     assert dict(back.entry.params) == dict(res.entry.params) and back.kind == "uic_screw"
+    assert repr(back).startswith("FitResult(uic_screw: fitted to loop.csv") and "\n" not in repr(back)
     entry = yaml.safe_load((folder / "coupler_types.yaml").read_text())["uic_screw_fitted"]
     assert entry["base"] == "uic_screw"
     dims = {p.name: p.dimension for p in rig.COUPLERS["uic_screw"].PARAMS}

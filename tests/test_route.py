@@ -278,6 +278,7 @@ def test_a_route_result_saves_plots_and_loads_back(tmp_path):
         assert np.array_equal(back.playback[k], v), k
     assert back.summary() == sol.summary() and back.report() == sol.report()
     assert back.history == sol.history and back.groups == sol.groups
+    assert len(repr(back).splitlines()) == 1 and len(repr(back)) < 300
 
 
 def test_a_resistance_term_added_to_the_vehicle_law_reaches_the_plan_and_the_simulator(monkeypatch):

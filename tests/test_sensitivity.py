@@ -75,6 +75,7 @@ def test_a_sensitivity_saves_plots_and_loads_back(method, tmp_path):
         a, b = getattr(s, name), getattr(back, name)
         assert (a is None and b is None) or np.array_equal(a, b, equal_nan=True), name
     assert back.summary() == s.summary() and back.report(5) == s.report(5)
+    assert len(repr(back).splitlines()) == 1 and len(repr(back)) < 300
     assert ("SMOOTH model" in s.report()) == (method is Method.SMOOTH)
     comp = np.array([b in ("veh", "loco", "driver") or b.startswith("cp_") for b, _, _ in s.names])
     rel = s.relative_effects()
@@ -239,6 +240,7 @@ def test_gradient_payload_distribution_lowers_the_exact_peak(tmp_path):
     back = PayloadResult.load(r.save(tmp_path / "p"))
     assert np.array_equal(back.payload, r.payload) and np.array_equal(back.payload_before, r.payload_before)
     assert back.summary() == r.summary() and back.report() == r.report()
+    assert len(repr(back).splitlines()) == 1 and len(repr(back)) < 300
     assert (tmp_path / "p" / "payloads.png").exists()
 
 

@@ -15,6 +15,11 @@ class SavedResult:
     FIGURE = "result.png"
     SCALARS: tuple = ()        # the result's scalar fields, kept in summary.json
 
+    def __repr__(self) -> str:
+        """One line: the class and the first line of its report (the arrays are not text;
+        the subclasses are ``@dataclass(repr=False)``, so this one is kept)."""
+        return f"{type(self).__name__}({self.report().splitlines()[0][:200]})"
+
     def _files(self, tmp: Path) -> None:          # pragma: no cover - interface
         """Write the result's own files into the temporary folder ``tmp``."""
         raise NotImplementedError

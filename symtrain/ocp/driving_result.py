@@ -19,7 +19,7 @@ from symtrain.core.saved import SavedResult, finish_figure, run_arrays
 _PLAN = ("t", "u", "v_lead", "x_lead", "F_max", "F_min")
 
 
-@dataclass
+@dataclass(repr=False)
 class DrivingSolution(SavedResult):
     FIGURE = "drive.png"
     SCALARS = ("energy", "success", "status", "objective", "iterations", "solve_seconds", "setup_seconds")

@@ -50,7 +50,7 @@ class GradientPayloads:
         return _slsqp(prob, self)
 
 
-@dataclass
+@dataclass(repr=False)
 class PayloadResult(SavedResult):
     """The payloads [kg] per vehicle (locomotives 0) before and after, the smooth peak J
     [N] the method minimised and the simulator's exact peak [N] before and after.  Saved as

@@ -21,7 +21,7 @@ from symtrain.core.saved import SavedResult, finish_figure, run_arrays
 
 
 
-@dataclass
+@dataclass(repr=False)
 class RouteSolution(SavedResult):
     FIGURE = "route.png"
     SCALARS = ("energy_plan", "success", "status", "iterations", "solve_seconds", "playback_seconds", "setup_seconds")

@@ -60,7 +60,7 @@ def _finite_or_none(x) -> float | None:
     return float(x) if np.isfinite(x) else None
 
 
-@dataclass
+@dataclass(repr=False)
 class Sensitivity(SavedResult):
     """A force peak of ``train``'s manoeuvre and its derivative with respect to every
     vehicle's payload by ``method`` (SI: N, N/kg), and the local derivative with respect to
@@ -202,7 +202,7 @@ class Sensitivity(SavedResult):
         return cls(**rec, **{k: a.get(k) for k in cls.ARRAYS})
 
 
-@dataclass
+@dataclass(repr=False)
 class Tangents(SavedResult):
     """Run outputs and their derivatives with respect to a few parameters by ``method``:
     the scale derivative from runs of the simulator, or forward mode

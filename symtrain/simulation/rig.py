@@ -93,7 +93,7 @@ def ramp(to: float, rate: float, start: float = 0.0) -> tuple[np.ndarray, np.nda
     return np.array([0.0, abs(to - start) / rate]), np.array([start, to])
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, repr=False)
 class RigResult(SavedResult):
     """A rig run: time [s], deflection [m], deflection rate [m/s], force [N].  Saved as
     ``history.csv`` (at most 20 000 rows), ``trajectory.npz`` (every step), ``summary.json``
@@ -287,7 +287,7 @@ def _specified(cls, phys: dict, p, t, d) -> tuple[dict | None, np.ndarray | None
              "ratio": (w_in - w_out) / w_in if w_in > 0 else float("nan"), "beta": beta}, mean)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, repr=False)
 class ImpactResult(SavedResult):
     """An impact on the rig; saved like :class:`RigResult` (the figure: ``impact.png``)."""
 
@@ -456,7 +456,7 @@ def plot_loop(res: RigResult, path) -> None:
     return finish_figure(plt, fig, path)
 
 
-@dataclass
+@dataclass(repr=False)
 class FitResult(SavedResult):
     """Catalogue parameters fitted to a measured force–deflection history, with the history
     itself (``t`` [s], ``delta`` [m], ``F_meas`` [N]).  Saved as ``coupler_types.yaml`` (the

@@ -17,7 +17,7 @@ from symtrain.studies.gna import GNAResult
 TRAIN_FILE = "train.yaml"     # the optimised train, in the result folder
 
 
-@dataclass
+@dataclass(repr=False)
 class CompositionResult(SavedResult):
     """The best arrangement of one train file's vehicles for ``objective`` over
     ``manoeuvres``.  ``before`` / ``after``: consist entries (the train file's YAML) of the
