@@ -178,3 +178,23 @@ def test_play_equals_the_host_driven_steps(monkeypatch):
     assert np.array_equal(a.state(), b.state())
     with pytest.raises(RuntimeError, match="BADARG"):
         a.play(u[:2], [model.outputs.size])
+
+
+def test_the_brake_tables_columns_reach_the_c_from_their_owners():
+    """The C adds a brake event as (t, d_reduction, d_emergency)[...] to each table: the
+    stepper takes the columns from the tables' owners (components/brake.py, pneumatic.py),
+    writes their counts into the header (the library tests above drive both tables through
+    SET_BRAKE), and refuses columns in another order."""
+    import dataclasses
+
+    from symtrain.components.brake import BRAKE_EVENTS
+    from symtrain.components.pneumatic import COMMANDS
+    d = yaml.safe_load(DEFAULT_TRAIN.read_text())
+    d["brake"] = {"model": "coupled"}
+    tr, _ = parse(d)
+    spec = stepper_of(model_for(tr.structure()))
+    assert spec.brake[2] == BRAKE_EVENTS.names and spec.pneumatic_cmd[2] == COMMANDS.names
+    with pytest.raises(ValueError, match="the C adds events"):
+        dataclasses.replace(spec, brake=(spec.brake[0], spec.brake[1], ("t", "d_emergency")))
+    with pytest.raises(ValueError, match="the C adds events"):
+        dataclasses.replace(spec, pneumatic_cmd=(0, 4, ("d_reduction", "t")))

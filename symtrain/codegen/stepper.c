@@ -120,11 +120,11 @@ SYMTRAIN_API int SYMTRAIN_SET_BRAKE(symtrain_stepper_mem* m, double reduction, i
   double d = reduction - m->reduction;
   double em = emergency ? 1.0 : 0.0;
   if (d == 0.0 && em == m->emergency) return ST_OK;
-  double ch[2] = {d, em - m->emergency};
-  int st = add_event(m->P + SYMTRAIN_BRAKE_OFF, SYMTRAIN_BRAKE_CAP, 2, m->t, ch, m->hold);
+  double ch[SYMTRAIN_EVENT_CHANGES] = {d, em - m->emergency};   /* stepper.py's EVENT_CHANGES */
+  int st = add_event(m->P + SYMTRAIN_BRAKE_OFF, SYMTRAIN_BRAKE_CAP, SYMTRAIN_BRAKE_COLS, m->t, ch, m->hold);
   if (st) return st;
 #if SYMTRAIN_PNEU_CMD_OFF >= 0
-  st = add_event(m->P + SYMTRAIN_PNEU_CMD_OFF, SYMTRAIN_PNEU_CMD_CAP, 3, m->t, ch, m->hold);
+  st = add_event(m->P + SYMTRAIN_PNEU_CMD_OFF, SYMTRAIN_PNEU_CMD_CAP, SYMTRAIN_PNEU_CMD_COLS, m->t, ch, m->hold);
   if (st) return st;
 #endif
   m->reduction = reduction;

@@ -8,6 +8,8 @@ import numpy as np
 
 from symtrain.codegen.kernel import NO_BOUND, Kernel, LoopSpec, Status
 from symtrain.codegen.stepper import StepperSpec
+from symtrain.components.brake import BRAKE_EVENTS
+from symtrain.components.pneumatic import COMMANDS
 from symtrain.core.errors import SimulationError
 from symtrain.core.options import Backend, BrakeModel, CompileOptions
 from symtrain.core.outputs import STANDSTILL
@@ -24,8 +26,9 @@ def stepper_of(model: Model) -> StepperSpec:
     p = model.params.blocks
     cmd = None
     if model.pneu is not None:
-        cmd = (p["pneu"].offset + model.pneu.params.blocks["cmd"].offset, model.pneu.cap)
-    return StepperSpec(model.step_io, model.output_io, brake=(p["brake"].offset, model.structure.tables.brake_events),
+        cmd = (p["pneu"].offset + model.pneu.params.blocks["cmd"].offset, model.pneu.cap, COMMANDS.names)
+    return StepperSpec(model.step_io, model.output_io,
+                       brake=(p["brake"].offset, model.structure.tables.brake_events, BRAKE_EVENTS.names),
                        pneumatic_cmd=cmd, link=model.links)
 
 
