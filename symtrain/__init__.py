@@ -12,10 +12,24 @@ Stages, each its own package, imports flowing one way: :mod:`symtrain.input` (de
 :mod:`symtrain.simulation` (run); :mod:`symtrain.ocp` and :mod:`symtrain.studies` build on
 them, :mod:`symtrain.core` and :mod:`symtrain.components` are shared by all.
 """
-from symtrain.input.config import DEFAULT_TRAIN, load, parse
-from symtrain.simulation.results import Result, load_result
-from symtrain.simulation.simulator import Simulator
-from symtrain.input.builder import TrainBuilder
-
 __version__ = "0.1.0"
-__all__ = ["DEFAULT_TRAIN", "load", "parse", "Result", "load_result", "Simulator", "TrainBuilder", "__version__"]
+
+# the public names, imported when first used (PEP 562): ``symtrain --help`` or a command that
+# never simulates need not import CasADi, scipy and the components
+_LAZY = {"DEFAULT_TRAIN": "symtrain.input.config", "load": "symtrain.input.config", "parse": "symtrain.input.config",
+         "Result": "symtrain.simulation.results", "load_result": "symtrain.simulation.results",
+         "Simulator": "symtrain.simulation.simulator", "TrainBuilder": "symtrain.input.builder"}
+__all__ = [*_LAZY, "__version__"]
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        import importlib
+        value = getattr(importlib.import_module(_LAZY[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'symtrain' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_LAZY))

@@ -33,8 +33,6 @@ import math
 from dataclasses import dataclass
 
 import casadi as ca
-from scipy.optimize import brentq
-from scipy.special import ellipe, ellipk
 
 from symtrain.components.base import Param, positive
 
@@ -94,6 +92,9 @@ def hertz(N: float, wheel_radius: float, rail_crown_radius: float, E: float = 21
         # R_eff = 1/(A+B) ... circular: a = (3 N R / 4 E*)^(1/3) with 1/R = 2A = A + B
         b = a
     else:
+        from scipy.optimize import brentq           # at use: scipy.optimize takes 0.6 s to import
+        from scipy.special import ellipe, ellipk
+
         def g(e):
             m = e * e
             K, Ee = ellipk(m), ellipe(m)
