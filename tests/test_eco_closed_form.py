@@ -35,7 +35,7 @@ import numpy as np
 import pytest
 
 from symtrain.ocp.pointmass import Curve, PointMassProblem, closed_form_level, solve
-from symtrain.ocp.route import RouteProblem, quasi_static, quasi_static_forces
+from symtrain.ocp.route import QuasiStaticCorrection, RouteProblem, quasi_static, quasi_static_forces
 
 from factories import build, train_dict
 
@@ -116,9 +116,8 @@ def test_the_route_plan_reaches_the_closed_form_optimum():
     assert cf["energy"] * (1 - 1e-4) <= pm.energy <= 1.005 * cf["energy"]
 
     # the planner, its defaults (knots every 10 s, 240 nodes, rate 0.05 /s, w_du 1e-3)
-    prob = RouteProblem(train, cat, distance=D, arrival=T, tension_max=2e6, compression_max=2e6, recovery=0.0,
-                        step=10e-3)
-    sol = quasi_static(prob)
+    prob = RouteProblem(train, cat, distance=D, arrival=T, tension_max=2e6, compression_max=2e6, recovery=0.0)
+    sol = quasi_static(prob, method=QuasiStaticCorrection(step=10e-3))
     assert sol.success, sol.history
     pb = sol.playback
     E = pb["energy"]
@@ -157,14 +156,14 @@ def test_a_timetable_window_against_the_point_mass_optimum_with_the_same_window(
     assert np.interp(1000.0, pm.s, pm.t) == pytest.approx(150.0, abs=1e-3)
     assert pm.energy > 1.01 * free.energy                      # ... and costs energy
     prob = RouteProblem(train, cat, distance=D, arrival=T, tension_max=2e6, compression_max=2e6, recovery=0.0,
-                        step=10e-3, windows=(window,))
-    sol = quasi_static(prob)
+                        windows=(window,))
+    sol = quasi_static(prob, method=QuasiStaticCorrection(step=10e-3))
     assert sol.success, sol.history
     pb = sol.playback
     plan_pass = passing_times(sol.t, sol.s - sol.s[0], [1000.0])[0]
     exact_pass = passing_times(pb["t"], pb["x_lead"] - pb["x_lead"][0], [1000.0])[0]
     assert plan_pass >= 150.0 - 1e-3
-    assert exact_pass >= 150.0 - prob.tolerance * T            # the playback keeps it within the tolerance
+    assert exact_pass >= 150.0 - QuasiStaticCorrection.tolerance * T            # the playback keeps it within the tolerance
     assert sol.history[-1]["exact_window_pass_s"] == [exact_pass]
     E = pb["energy"]
     assert pm.energy * (1 - 2e-3) <= E <= 1.03 * pm.energy, (E, pm.energy)
@@ -185,11 +184,11 @@ def test_an_intermediate_stop_against_the_point_mass_optimum_of_its_legs():
     # the command rate 1 /s (the default 0.05 /s, 20 s from coasting to full effort, costs a
     # 260 s leg +5.9 % against this point mass, which has no rate limit: measured)
     prob = RouteProblem(train, cat, distance=D, arrival=550.0, tension_max=2e6, compression_max=2e6, recovery=0.0,
-                        step=10e-3, rate_max=1.0, stops=((D / 2, 260.0, 290.0),))
+                        rate_max=1.0, stops=((D / 2, 260.0, 290.0),))
     legs = prob.legs()
     assert [(leg.distance, leg.arrival, t0, x0) for leg, t0, x0 in legs] == [(1500.0, 260.0, 0.0, 0.0),
                                                                              (1500.0, 260.0, 290.0, 1500.0)]
-    sol = quasi_static(prob)
+    sol = quasi_static(prob, method=QuasiStaticCorrection(step=10e-3))
     assert sol.success, sol.history[-1]
     pb, last = sol.playback, sol.history[-1]
     E = pb["energy"]

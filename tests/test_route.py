@@ -5,12 +5,14 @@ of its peak)."""
 import numpy as np
 import pytest
 
-from symtrain.ocp.route import RouteProblem, pid_reference, quasi_static, quasi_static_forces
+from symtrain.ocp.route import QuasiStaticCorrection, RouteProblem, pid_reference, quasi_static, quasi_static_forces
 from symtrain.simulation.simulator import Simulator
 
 from conftest import requires_cc
 from factories import build, train_dict
 
+# the tests' method: 12 command knots, 96 collocation segments, a 10 ms playback
+FAST = QuasiStaticCorrection(knots=12, nodes=96, step=10e-3)
 TRACK = {"gradient": [{"from": "-1 km", "value": "0 ‰"}, {"from": "600 m", "value": "6 ‰"}],
          "speed_limits": [{"from": "-1 km", "value": "50 km/h"}]}
 
@@ -41,12 +43,11 @@ def test_route_plan_with_binding_tension_limit_is_reproduced_by_the_exact_playba
                    manoeuvre={"kind": "start"}, simulation={"step": "10 ms", "duration": "10 s"}, track=TRACK)
     train, cat = build(d)
     L, T = 1500.0, 300.0
-    base = RouteProblem(train, cat, distance=L, arrival=T, knots=12, nodes=96, step=10e-3)
-    pid = pid_reference(base)
+    base = RouteProblem(train, cat, distance=L, arrival=T)
+    pid = pid_reference(base, step=FAST.step)
     lim = 0.8 * pid["F"].max()
-    prob = RouteProblem(train, cat, distance=L, arrival=T, knots=12, nodes=96, step=10e-3,
-                        tension_max=lim, compression_max=300e3)
-    sol = quasi_static(prob)
+    prob = RouteProblem(train, cat, distance=L, arrival=T, tension_max=lim, compression_max=300e3)
+    sol = quasi_static(prob, method=FAST)
     assert sol.success, sol.history
     last, pb = sol.history[-1], sol.playback
     assert last["plan_tension_N"] == pytest.approx(lim, rel=0.02)                  # binding
@@ -66,9 +67,9 @@ def test_a_time_weight_trades_energy_for_an_earlier_arrival():
                    manoeuvre={"kind": "start"}, simulation={"step": "10 ms", "duration": "10 s"}, track=TRACK)
     train, cat = build(d)
     L, T = 1500.0, 300.0
-    kw = dict(distance=L, arrival=T, knots=12, nodes=96, step=10e-3, tension_max=150e3, compression_max=150e3)
-    on_time = quasi_static(RouteProblem(train, cat, **kw))
-    fast = quasi_static(RouteProblem(train, cat, time_weight=5.0, **kw))
+    kw = dict(distance=L, arrival=T, tension_max=150e3, compression_max=150e3)
+    on_time = quasi_static(RouteProblem(train, cat, **kw), method=FAST)
+    fast = quasi_static(RouteProblem(train, cat, time_weight=5.0, **kw), method=FAST)
     assert on_time.success and fast.success, fast.history
     assert on_time.t[-1] == pytest.approx(T)
     assert fast.t[-1] < 0.95 * T                                                   # earlier
@@ -130,10 +131,10 @@ def test_the_air_brake_stops_a_train_the_ed_brake_alone_cannot_hold_within_the_c
                    manoeuvre={"kind": "start"}, simulation={"step": "10 ms", "duration": "10 s"}, track=DOWNHILL)
     train, cat = build(d)
     L, C = 1500.0, 60e3
-    kw = dict(distance=L, arrival=300.0, knots=12, nodes=96, step=10e-3, tension_max=150e3, compression_max=C)
-    ed_only = quasi_static(RouteProblem(train, cat, **kw))
+    kw = dict(distance=L, arrival=300.0, tension_max=150e3, compression_max=C)
+    ed_only = quasi_static(RouteProblem(train, cat, **kw), method=FAST)
     assert not ed_only.success
-    sol = quasi_static(RouteProblem(train, cat, air_brake=True, **kw))
+    sol = quasi_static(RouteProblem(train, cat, air_brake=True, **kw), method=FAST)
     assert sol.success, sol.history
     assert sol.air.max() > 0.1                                                     # applied
     pb, last, ag = sol.playback, sol.history[-1], sol.agreement
@@ -161,8 +162,8 @@ def test_a_restriction_shorter_than_the_train_holds_while_any_vehicle_is_in_it()
                    track={"speed_limits": [{"from": "-1 km", "value": "50 km/h"}, {"from": "700 m", "value": "30 km/h"},
                                            {"from": "760 m", "value": "50 km/h"}]})
     train, cat = build(d)
-    sol = quasi_static(RouteProblem(train, cat, distance=1500.0, arrival=300.0, knots=12, nodes=96, step=10e-3,
-                                    tension_max=300e3, compression_max=300e3))
+    sol = quasi_static(RouteProblem(train, cat, distance=1500.0, arrival=300.0, tension_max=300e3,
+                                    compression_max=300e3), method=FAST)
     assert sol.success, sol.history
     assert sol.agreement["speed"] <= 0.02
     x = sol.playback["x_lead"] - sol.playback["x_lead"][0]
@@ -207,9 +208,9 @@ def test_the_air_brake_with_a_free_run_time():
     d = train_dict([{"type": "E402B", "role": "lead"}, {"type": "Sgmmns", "payload": "80 %", "count": 7}],
                    manoeuvre={"kind": "start"}, simulation={"step": "10 ms", "duration": "10 s"}, track=DOWNHILL)
     train, cat = build(d)
-    kw = dict(distance=1500.0, arrival=300.0, knots=12, nodes=96, step=10e-3, tension_max=150e3, compression_max=60e3,
+    kw = dict(distance=1500.0, arrival=300.0, tension_max=150e3, compression_max=60e3,
               air_brake=True)
-    on_time, fast = quasi_static(RouteProblem(train, cat, **kw)), quasi_static(RouteProblem(train, cat, time_weight=5.0, **kw))
+    on_time, fast = quasi_static(RouteProblem(train, cat, **kw), method=FAST), quasi_static(RouteProblem(train, cat, time_weight=5.0, **kw), method=FAST)
     assert on_time.success and fast.success, fast.history
     assert fast.t[-1] < 0.9 * on_time.t[-1] and fast.air.max() > on_time.air.max()
     ag, pb = fast.agreement, fast.playback
@@ -245,8 +246,8 @@ def test_a_lower_ed_recovery_makes_the_plan_brake_less():
     d = train_dict([{"type": "E402B", "role": "lead"}, {"type": "Sgmmns", "payload": "80 %", "count": 7}],
                    manoeuvre={"kind": "start"}, simulation={"step": "10 ms", "duration": "10 s"}, track=TRACK)
     train, cat = build(d)
-    kw = dict(distance=1500.0, arrival=300.0, knots=12, nodes=96, step=10e-3)
-    full, none = (quasi_static(RouteProblem(train, cat, recovery=eta, **kw)) for eta in (1.0, 0.0))
+    kw = dict(distance=1500.0, arrival=300.0)
+    full, none = (quasi_static(RouteProblem(train, cat, recovery=eta, **kw), method=FAST) for eta in (1.0, 0.0))
     assert full.success and none.success
     for sol, eta in ((full, 1.0), (none, 0.0)):
         pb = sol.playback
@@ -266,8 +267,9 @@ def test_a_route_result_saves_plots_and_loads_back(tmp_path):
     import hostile
     train, cat = build(hostile.BASE)
     prob = RouteProblem(train, cat, distance=300.0, arrival=120.0)
-    sol = quasi_static(prob)
+    sol = prob.solve(QuasiStaticCorrection())
     assert sol.problem["train"] == "hostile" and sol.problem["distance_m"] == 300.0
+    assert sol.problem["method"] == QuasiStaticCorrection().for_problem(prob).record()     # knots 24, nodes 240
     folder = sol.save(tmp_path / "route")
     assert sorted(p.name for p in folder.iterdir()) == [".symtrain", "commands.csv", "rounds.json", "route.png",
                                                         "summary.json", "trajectory.npz"]

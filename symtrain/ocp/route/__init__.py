@@ -70,7 +70,7 @@ solved by IPOPT with a limited-memory Hessian by default.
 compared with the PID driver following a timetable speed profile on the same route
 (:func:`pid_reference`).
 
-**The package**, a file a job: :mod:`.problem` (the problem and its settings), :mod:`.track`
+**The package**, a file a job: :mod:`.problem` (the problem, and the method's settings: :class:`QuasiStaticCorrection`), :mod:`.track`
 (speed limits), :mod:`.air` (the plan's air brake), :mod:`.quasistatic` (the quasi-static
 train), :mod:`.nlp` (CasADi rewriting, the compiled NLP functions), :mod:`.transcription`
 (the NLP) and :mod:`.modifier` (the modifier-adaptation loop, the exact playback, the PID
@@ -82,12 +82,12 @@ from symtrain.ocp.route.modifier import (pid_reference, playback_route, problem_
 from symtrain.ocp.route.nlp import folded, nlp_functions
 from symtrain.ocp.route.problem import (AIR_STEP_WEIGHT, AIR_WEIGHT, E_REF, KNOT_SPACING, MAX_STOPS, MAX_WINDOWS,
                                         MIN_KNOTS, MIN_NODES, NODES_PER_KNOT, STOP_SPEED, W_DU, W_DU_AIR, Hessian,
-                                        RouteProblem)
+                                        QuasiStaticCorrection, RouteProblem)
 from symtrain.ocp.route.quasistatic import adhesion_limits, data_layout, quasi_static_forces, route_data
 from symtrain.ocp.route.track import held_until_rear, line_speed, passing_times, speed_excess
 from symtrain.ocp.route_result import RouteSolution
 
-__all__ = ["RouteProblem", "RouteSolution", "Hessian", "quasi_static", "passing_times", "playback_route",
+__all__ = ["RouteProblem", "QuasiStaticCorrection", "RouteSolution", "Hessian", "quasi_static", "passing_times", "playback_route",
            "pid_reference", "held_until_rear", "quasi_static_forces", "route_train", "problem_record",
            "line_speed", "speed_excess", "air_responses", "air_pressures", "air_reduction", "air_distributor",
            "adhesion_limits", "data_layout", "route_data", "folded", "nlp_functions",

@@ -12,7 +12,7 @@ import numpy as np
 from symtrain.input.config import table_capacity
 from symtrain.model import model_for, pack
 from symtrain.ocp.driving import play_commands
-from symtrain.ocp.route.problem import STOP_SPEED, RouteProblem
+from symtrain.ocp.route.problem import STOP_SPEED, QuasiStaticCorrection, RouteProblem
 from symtrain.ocp.route.quasistatic import route_data
 from symtrain.ocp.route.track import held_until_rear, passing_times, speed_excess
 from symtrain.ocp.route.transcription import _Transcription
@@ -35,20 +35,22 @@ def route_train(prob: RouteProblem, t_events=(), levels=()):
     return dataclasses.replace(tr, manoeuvre=man, tables=table_capacity(tr.track, man))
 
 
-def playback_route(prob: RouteProblem, t_knots, U, G, air=None, S0=None) -> dict:
+def playback_route(prob: RouteProblem, t_knots, U, G, air=None, S0=None, step: float | None = None) -> dict:
     """Commands linear between the knots (groups x knots) and, with ``air`` (one level per
     knot interval [x full service]), the air-brake steps at the knots, through the compiled
     stepping library with the exact laws (:func:`symtrain.ocp.driving.play_commands`) until
     the last knot, plus the times [s] and the group commands per step; ``energy`` counts
-    ``prob.recovery`` of the ED brake's energy as returned."""
-    n = int(round(t_knots[-1] / prob.step))
-    t = np.arange(n + 1) * prob.step
+    ``prob.recovery`` of the ED brake's energy as returned; ``step`` [s]: the exact model's
+    (default: :class:`QuasiStaticCorrection`'s)."""
+    step = QuasiStaticCorrection.step if step is None else step
+    n = int(round(t_knots[-1] / step))
+    t = np.arange(n + 1) * step
     Ut = np.array([np.interp(t, t_knots, U[g]) for g in range(U.shape[0])])   # (groups, steps)
     if air is not None and len(air):
         train = route_train(prob, t_knots[:-1], np.asarray(air) * prob.catalogue.brake["full_service_reduction"])
     else:
         train = route_train(prob)
-    out = play_commands(train, prob.catalogue, prob.step, G @ Ut, prob.recovery,
+    out = play_commands(train, prob.catalogue, step, G @ Ut, prob.recovery,
                         prob.start_state if S0 is None else S0)
     return dict(out, t=t, u=Ut)
 
@@ -74,13 +76,14 @@ def _window_extremes(pb, t_nodes, s_nodes):
 
 
 def pid_reference(prob: RouteProblem, accel: float = 0.1, decel: float = 0.1, extra: float = 60.0,
-                  rear_clears: bool = False):
+                  rear_clears: bool = False, step: float | None = None):
     """The PID driver of the train file on the same route, following a timetable speed
     profile: accelerate at ``accel``, cruise, brake at ``decel`` to stand at the target at
     the arrival time (the cruising speed solves distance = area); the driver also holds the
     line speed limit at the head — with ``rear_clears`` each limit until the rear has passed
     it, as the route plan must (:func:`held_until_rear`).  Runs ``extra`` seconds past the
-    arrival so the train can come to rest.  Returns the Result."""
+    arrival so the train can come to rest, at ``step`` [s] (default: :class:`QuasiStaticCorrection`'s).
+    Returns the Result."""
     from symtrain.simulation.simulator import Simulator
     L, T = prob.distance, prob.arrival
     c = 0.5 / accel + 0.5 / decel
@@ -96,22 +99,23 @@ def pid_reference(prob: RouteProblem, accel: float = 0.1, decel: float = 0.1, ex
         tr = dataclasses.replace(tr, track=dataclasses.replace(
             tr.track, speed_limits=held_until_rear(tr.track.speed_limits, length)))
     man = dataclasses.replace(tr.manoeuvre, pid=True, profile=prof, name="timetable")
-    sim = dataclasses.replace(tr.simulation, duration=T + extra, step=prob.step, output_step=max(prob.step, 0.05),
+    step = QuasiStaticCorrection.step if step is None else step
+    sim = dataclasses.replace(tr.simulation, duration=T + extra, step=step, output_step=max(step, 0.05),
                               outputs=("x", "v", "u"))   # what the plan reads, whatever the file records
     return Simulator(dataclasses.replace(tr, manoeuvre=man, simulation=sim, tables=table_capacity(tr.track, man)),
                      prob.catalogue).run()
 
 
-def _windows_kept(prob: RouteProblem, passed) -> bool:
+def _windows_kept(prob: RouteProblem, m: QuasiStaticCorrection, passed) -> bool:
     """Whether the exact run passed every window's position within its times, give or take
     ``tolerance`` x the arrival time."""
-    slack = prob.tolerance * prob.arrival
+    slack = m.tolerance * prob.arrival
     return all(np.isfinite(t) and lo - slack <= t <= hi + slack for t, (_, lo, hi) in zip(passed, prob.windows))
 
 
-def _stops_kept(prob: RouteProblem, legs, x_stop, v_stop) -> bool:
+def _stops_kept(prob: RouteProblem, m: QuasiStaticCorrection, legs, x_stop, v_stop) -> bool:
     """Each stop reached within ``tolerance`` x its leg's distance and at rest at its departure."""
-    return all(abs(x - st[0]) <= prob.tolerance * leg.distance and v <= ARRIVED_SPEED
+    return all(abs(x - st[0]) <= m.tolerance * leg.distance and v <= ARRIVED_SPEED
                for st, (leg, _, _), x, v in zip(prob.stops, legs, x_stop, v_stop))
 
 
@@ -120,12 +124,14 @@ def _stop_ramp(prob: RouteProblem, u_end, dwell: float) -> float:
     return min(float(np.max(np.abs(u_end))) / prob.rate_max, 0.5 * dwell)
 
 
-def _timetable(prob: RouteProblem, log=None, interrupted=lambda: False) -> RouteSolution:
+def _timetable(prob: RouteProblem, m: QuasiStaticCorrection, log=None, interrupted=lambda: False) -> RouteSolution:
     """The route with intermediate stops: each leg planned by :func:`quasi_static`, then the
     whole timetable as one exact run (at each stop the command ramped to zero at
     ``rate_max`` and held), checked like one leg plus each stop's position and rest."""
     t_setup = time.perf_counter()
     legs = list(prob.legs())
+    # each leg's knots and nodes by the defaults of its own arrival
+    methods = [dataclasses.replace(m, knots=None, nodes=None).for_problem(leg) for leg, _, _ in legs]
     sols, G = [], prob.group_matrix()[0]
     for i, (leg, t0, x0) in enumerate(legs):
         if i:   # the leg starts as the exact run left the train: its last leg, then standing at the stop
@@ -133,11 +139,12 @@ def _timetable(prob: RouteProblem, log=None, interrupted=lambda: False) -> Route
             ramp = _stop_ramp(prob, prev.u[-1], dwell)
             tk = np.array([0.0, ramp, dwell]) if ramp > 0 else np.array([0.0, dwell])
             Us = np.column_stack([prev.u[-1]] + [np.zeros(len(prev.u[-1]))] * (len(tk) - 1))
-            stand = playback_route(leg, tk, Us, G, S0=prev.playback["S_end"])
+            stand = playback_route(leg, tk, Us, G, S0=prev.playback["S_end"], step=m.step)
             leg = dataclasses.replace(leg, start_state=stand["S_end"])
             legs[i] = (leg, t0, x0)
         try:
-            sols.append(_plan(leg, None if log is None else (lambda row, i=i: log(dict(row, leg=i + 1))), interrupted))
+            sols.append(_plan(leg, methods[i], None if log is None else (lambda row, i=i: log(dict(row, leg=i + 1))),
+                              interrupted))
         except ValueError as err:
             raise ValueError(f"leg {i + 1}: {err}") from None
     tk, U = [], []
@@ -152,7 +159,7 @@ def _timetable(prob: RouteProblem, log=None, interrupted=lambda: False) -> Route
                 U.append(np.zeros((U[-1].shape[0], 1)))
     t_knots, Uall = np.concatenate(tk), np.hstack(U)
     t0 = time.perf_counter()
-    pb = playback_route(prob, t_knots, Uall, G)
+    pb = playback_route(prob, t_knots, Uall, G, step=m.step)
     t_play = time.perf_counter() - t0
     trs = smooth_train(route_train(prob))
     model = model_for(trs.structure())
@@ -160,7 +167,7 @@ def _timetable(prob: RouteProblem, log=None, interrupted=lambda: False) -> Route
     x0 = np.asarray(S0[model.states.blocks["x"].slice()]).ravel()
     off = x0[int(trs.lead)] - x0
     x = pb["x_lead"] - pb["x_lead"][0]
-    dep = [int(round(t / prob.step)) for t in (legs[i + 1][1] for i in range(len(prob.stops)))]
+    dep = [int(round(t / m.step)) for t in (legs[i + 1][1] for i in range(len(prob.stops)))]
     x_stop, v_stop = [float(x[k]) for k in dep], [float(abs(pb["v_lead"][k])) for k in dep]
     lasts = [sol.history[-1] for sol in sols]
     row = {"round": "timetable", "status": "; ".join(sorted({sol.status for sol in sols})),
@@ -178,15 +185,15 @@ def _timetable(prob: RouteProblem, log=None, interrupted=lambda: False) -> Route
            "exact_stop_m": x_stop, "exact_stop_departure_speed": v_stop}
     if log:
         log(row)
-    agree = (abs(row["exact_tension_N"] - row["plan_tension_N"]) <= prob.tolerance * prob.tension_max
-             and abs(row["exact_compression_N"] - row["plan_compression_N"]) <= prob.tolerance * prob.compression_max
-             and abs(row["exact_distance_m"] - prob.distance) <= prob.tolerance * prob.distance
-             and row["exact_final_speed"] <= ARRIVED_SPEED and row["exact_speed_excess"] <= prob.tolerance
-             and _windows_kept(prob, row["exact_window_pass_s"]) and _stops_kept(prob, legs, x_stop, v_stop))
+    agree = (abs(row["exact_tension_N"] - row["plan_tension_N"]) <= m.tolerance * prob.tension_max
+             and abs(row["exact_compression_N"] - row["plan_compression_N"]) <= m.tolerance * prob.compression_max
+             and abs(row["exact_distance_m"] - prob.distance) <= m.tolerance * prob.distance
+             and row["exact_final_speed"] <= ARRIVED_SPEED and row["exact_speed_excess"] <= m.tolerance
+             and _windows_kept(prob, m, row["exact_window_pass_s"]) and _stops_kept(prob, m, legs, x_stop, v_stop))
     done = all(sol.success for sol in sols) and agree
     status = row["status"] if done else (
         "; ".join(f"leg {i + 1}: {sol.status}" for i, sol in enumerate(sols) if not sol.success)
-        or f"the whole timetable's exact run differs from the legs' plans by more than {100 * prob.tolerance:g} %")
+        or f"the whole timetable's exact run differs from the legs' plans by more than {100 * m.tolerance:g} %")
     hist = [dict(r, leg=i + 1) for i, sol in enumerate(sols) for r in sol.history] + [row]
     cat = (lambda name: np.concatenate([getattr(sol, name) + (t0 if name == "t" else 0.0)
                                         for (_, t0, _), sol in zip(legs, sols)]))
@@ -199,20 +206,22 @@ def _timetable(prob: RouteProblem, log=None, interrupted=lambda: False) -> Route
                          (prob.tension_max, prob.compression_max), None)
 
 
-def quasi_static(prob: RouteProblem, log=None) -> RouteSolution:
-    """The plan of ``prob`` (:mod:`symtrain.ocp.route`; with stops leg by leg, :func:`_timetable`).
-    Ctrl-C ends it in KeyboardInterrupt, also when it comes during an IPOPT solve (which
-    CasADi would turn into a failed round and go on)."""
+def quasi_static(prob: RouteProblem, log=None, method: QuasiStaticCorrection | None = None) -> RouteSolution:
+    """The plan of ``prob`` by ``method`` (:mod:`symtrain.ocp.route`; with stops leg by leg,
+    :func:`_timetable`).  Ctrl-C ends it in KeyboardInterrupt, also when it comes during an
+    IPOPT solve (which CasADi would turn into a failed round and go on)."""
     from symtrain.codegen.entry import remembered_interrupt, without_interrupt_report
+    m = (method or QuasiStaticCorrection()).for_problem(prob)
     with without_interrupt_report(), remembered_interrupt() as interrupted:
-        sol = _timetable(prob, log, interrupted) if prob.stops else _plan(prob, log, interrupted)
-    return dataclasses.replace(sol, problem=problem_record(prob))
+        sol = _timetable(prob, m, log, interrupted) if prob.stops else _plan(prob, m, log, interrupted)
+    return dataclasses.replace(sol, problem=problem_record(prob, m))
 
 
-def problem_record(prob: RouteProblem) -> dict:
-    """The problem's figures a result keeps (plain data, SI): what its report, plot and
-    saved folder say about the route without the train or catalogue objects."""
-    return {"train": prob.train.name, "distance_m": float(prob.distance), "arrival_s": float(prob.arrival),
+def problem_record(prob: RouteProblem, method: QuasiStaticCorrection | None = None) -> dict:
+    """The problem's figures a result keeps (plain data, SI), and the method's settings:
+    what its report, plot and saved folder say about the route without the train or
+    catalogue objects."""
+    return {"method": (method or QuasiStaticCorrection()).for_problem(prob).record(), "train": prob.train.name, "distance_m": float(prob.distance), "arrival_s": float(prob.arrival),
             "tension_max_N": float(prob.tension_max), "compression_max_N": float(prob.compression_max),
             "recovery": float(prob.recovery), "time_weight": float(prob.time_weight),
             "groups": prob.groups.value, "air_brake": bool(prob.air_brake),
@@ -221,11 +230,11 @@ def problem_record(prob: RouteProblem) -> dict:
             "speed_limits": [[float(a), float(v)] for a, v in sorted(prob.train.track.speed_limits)]}
 
 
-def _plan(prob: RouteProblem, log=None, interrupted=lambda: False) -> RouteSolution:
+def _plan(prob: RouteProblem, m: QuasiStaticCorrection, log=None, interrupted=lambda: False) -> RouteSolution:
     t_setup = time.perf_counter()
     # the plan's data from the train as the route runs it (its brake signal delays and time
     # constants those of a service application; the event levels do not enter the plan)
-    M = prob.knots
+    M = m.knots
     trs = smooth_train(route_train(prob, *((prob.arrival * np.linspace(0, 1, M)[:-1], np.zeros(M - 1))
                                            if prob.air_brake else ())))
     model = model_for(trs.structure())
@@ -235,11 +244,11 @@ def _plan(prob: RouteProblem, log=None, interrupted=lambda: False) -> RouteSolut
     lead = int(trs.lead)
     off = x0[lead] - x0
     v0 = 0.0
-    tp = _Transcription(prob, model, trs, route_data(model, trs, P0, off))
+    tp = _Transcription(prob, m, model, trs, route_data(model, trs, P0, off))
     sh = tp.shapes
     K1, nC = sh["K"] + 1, sh["nC"]
     # the guess: the PID driver on a timetable profile of the same route
-    res = pid_reference(prob)
+    res = pid_reference(prob, step=m.step)
     tt = res.t
     s_g = np.interp(prob.arrival * tp.tn, tt, res["x"][:, lead])
     v_g = np.interp(prob.arrival * tp.tn, tt, res["v"][:, lead])
@@ -254,10 +263,10 @@ def _plan(prob: RouteProblem, log=None, interrupted=lambda: False) -> RouteSolut
     hist, iters, t_solve, t_play = [], 0, 0.0, 0.0
     lam = {}
     sol = None
-    for rnd in range(prob.corrections + 1):
+    for rnd in range(m.corrections + 1):
         stop = np.zeros(K1)
         stop[K1 - n_stop:] = 1.0
-        pd = dict(mods, s0=x0[lead], lim=[prob.tension_max, prob.compression_max, prob.rho],
+        pd = dict(mods, s0=x0[lead], lim=[prob.tension_max, prob.compression_max, m.rho],
                   stop=stop, **tp.phi, **tp.window_data())
         U_prev = tp.unpack(xg)[0]
         p = tp.p_layout.pack(dict(pd, U_prev=U_prev, w_prox=W_PROX if lam else 0.0))
@@ -280,7 +289,7 @@ def _plan(prob: RouteProblem, log=None, interrupted=lambda: False) -> RouteSolut
         F_qs, F_comp, E, F_tens = (np.array(ev["F_qs"]), np.array(ev["F_comp"]), float(ev["E"]),
                                    np.array(ev["F_tens"]))
         t0 = time.perf_counter()
-        pb = playback_route(prob, t_knots, U, tp.G, air=A)
+        pb = playback_route(prob, t_knots, U, tp.G, air=A, step=m.step)
         t_play += time.perf_counter() - t0
         Fmax, Fmin, vmax = _window_extremes(pb, t_nodes, s)
         row = {"round": rnd, "status": str(st.get("return_status")), "iterations": it,
@@ -298,12 +307,12 @@ def _plan(prob: RouteProblem, log=None, interrupted=lambda: False) -> RouteSolut
             log(row)
         sol = (U, A, s, v, F_tens, F_comp, E, pb, st, t_nodes, t_knots)
         ok = st.get("success", False)
-        agree = (abs(row["exact_tension_N"] - row["plan_tension_N"]) <= prob.tolerance * prob.tension_max
-                 and abs(row["exact_compression_N"] - row["plan_compression_N"]) <= prob.tolerance * prob.compression_max
-                 and abs(row["exact_distance_m"] - prob.distance) <= prob.tolerance * prob.distance
+        agree = (abs(row["exact_tension_N"] - row["plan_tension_N"]) <= m.tolerance * prob.tension_max
+                 and abs(row["exact_compression_N"] - row["plan_compression_N"]) <= m.tolerance * prob.compression_max
+                 and abs(row["exact_distance_m"] - prob.distance) <= m.tolerance * prob.distance
                  and row["exact_final_speed"] <= ARRIVED_SPEED
-                 and row["exact_speed_excess"] <= prob.tolerance
-                 and _windows_kept(prob, row["exact_window_pass_s"]))
+                 and row["exact_speed_excess"] <= m.tolerance
+                 and _windows_kept(prob, m, row["exact_window_pass_s"]))
         done = bool(ok and agree)
         if done and rnd > 0:
             break
@@ -321,7 +330,7 @@ def _plan(prob: RouteProblem, log=None, interrupted=lambda: False) -> RouteSolut
     U, A, s, v, F_tens, F_comp, E, pb, st, t_nodes, t_knots = sol
     status = str(st.get("return_status"))
     if st.get("success", False) and not done:
-        status += f"; plan and exact playback still differ by more than {100 * prob.tolerance:g} %"
+        status += f"; plan and exact playback still differ by more than {100 * m.tolerance:g} %"
     # success: IPOPT solved the last round *and* the exact playback reproduces it
     return RouteSolution(t_knots, U.T, tp.names, t_nodes, s, v, F_tens.T, F_comp.T, E, pb, hist, done,
                          status, iters, t_solve, t_play, setup,

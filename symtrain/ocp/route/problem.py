@@ -25,7 +25,7 @@ AIR_STEP_WEIGHT = 1.0  # weight of the air-brake level's steps (x full service, 
 # bound (0.05 /s: 20 s from 0 to full) finer knots change the energy by < 0.1 %
 # (benchmarks/bench_eco.py)
 KNOT_SPACING = 10.0  # [s]
-W_DU = 1e-3          # the command-change weight (RouteProblem.w_du)
+W_DU = 1e-3          # the command-change weight (QuasiStaticCorrection.w_du)
 W_DU_AIR = 1.0       # ... with the air brake as a decision: its steps and the commands together excite
                      # the couplers more than the modifiers follow (the descent tests did not converge in
                      # 6 rounds with 1e-3); the earlier default
@@ -46,23 +46,74 @@ class Hessian(str, enum.Enum):
 
 
 @dataclass(frozen=True)
+class QuasiStaticCorrection:
+    """The route plan's method (:func:`~symtrain.ocp.route.modifier.quasi_static`): the plan
+    on the quasi-static train, corrected by the exact playback's modifiers.
+
+    ``knots``: command knots (piecewise-linear commands; default one every
+    :data:`KNOT_SPACING` s of the problem's arrival, at least :data:`MIN_KNOTS`); ``nodes``:
+    collocation segments (default :data:`NODES_PER_KNOT` per knot interval, at least
+    :data:`MIN_NODES`); ``w_du``: weight of the command changes (per unit squared, against the
+    energy per :data:`E_REF`: 1e-3 makes a full-scale change worth 0.1 MJ, so it never shapes
+    a least-energy run; 1, the earlier default, held a level run at 40 % effort, 19 % above
+    the optimum; default :data:`W_DU`, :data:`W_DU_AIR` with the air brake as a decision);
+    ``step``: the playback step of the exact model [s]; ``corrections``: at most this many
+    playback/modifier rounds; ``tolerance``: relative agreement of plan and playback that
+    ends them; ``rho``: sharpness of the log-sum-exp over the couplers (on F / limit);
+    ``hessian``: IPOPT's ``"limited-memory"`` (default) or ``"exact"`` (the Lagrangian's
+    Hessian, compiled like the other NLP functions: on 10 vehicles 93 iterations and 0.5 s of
+    solve against 231 and 1.2 s, but its symbolic construction and build grow fast with the
+    train: on 54 vehicles it had not finished building after 90 s, when it was stopped, while
+    the whole limited-memory route solves in about 17 s).  A default left None is fixed for
+    a problem by :meth:`for_problem`.
+    """
+
+    knots: int | None = None
+    nodes: int | None = None
+    w_du: float | None = None
+    step: float = 5e-3
+    corrections: int = 6
+    tolerance: float = 0.02
+    rho: float = 400.0
+    hessian: Hessian = Hessian.LIMITED_MEMORY
+
+    def __post_init__(self):
+        try:
+            object.__setattr__(self, "hessian", Hessian(self.hessian))
+        except ValueError:
+            raise ValueError(f"hessian must be one of {', '.join(h.value for h in Hessian)}, "
+                             f"got {self.hessian!r}") from None
+        if self.step > MAX_STABLE_STEP:
+            raise ValueError(f"playback step {self.step * 1e3:g} ms above the stable {MAX_STABLE_STEP * 1e3:g} ms")
+
+    def for_problem(self, prob: "RouteProblem") -> "QuasiStaticCorrection":
+        """These settings with the defaults of ``prob`` filled in, checked against it."""
+        knots = self.knots
+        if knots is None:
+            knots = max(MIN_KNOTS, int(np.ceil(prob.arrival / KNOT_SPACING)) + 1)
+        nodes = self.nodes if self.nodes is not None else max(MIN_NODES, NODES_PER_KNOT * (knots - 1))
+        w_du = self.w_du if self.w_du is not None else (W_DU_AIR if prob.air_brake else W_DU)
+        if knots < 2 or nodes < knots:
+            raise ValueError("need knots >= 2 and nodes >= knots")
+        steps = prob.arrival / self.step
+        record = steps * len(prob.train.couplers) * 8           # the playback keeps every step's forces
+        if steps > limits.MAX_STEPS or record > limits.MAX_RECORD_BYTES:
+            raise ValueError(f"arrival {prob.arrival:g} s at {self.step * 1e3:g} ms: {steps:.3g} steps, "
+                             f"{record / 2 ** 30:.3g} GiB of forces; at most {limits.MAX_RECORD_BYTES / 2 ** 30:g} GiB")
+        return dataclasses.replace(self, knots=knots, nodes=nodes, w_du=w_du)
+
+    def record(self) -> dict:
+        """The settings as plain data (a result keeps them)."""
+        return {**dataclasses.asdict(self), "hessian": self.hessian.value}
+
+
+@dataclass(frozen=True)
 class RouteProblem:
     """Least-energy run to a stop ``distance`` [m] on at ``arrival`` [s] (:mod:`symtrain.ocp.route`).
 
-    ``knots``: command knots (piecewise-linear commands; default one every
-    :data:`KNOT_SPACING` s); ``nodes``: collocation segments (default :data:`NODES_PER_KNOT`
-    per knot interval); ``rate_max`` [1/s]; ``w_du``: weight of the command changes (per
-    unit squared, against the energy per :data:`E_REF`: 1e-3 makes a full-scale change worth
-    0.1 MJ, so it never shapes a least-energy run; 1, the earlier default, held a level run at
-    40 % effort, 19 % above the optimum); ``step``: the playback
-    step of the exact model [s]; ``corrections``: at most this many playback/modifier
-    rounds; ``tolerance``: relative agreement of plan and playback that ends them; ``rho``: sharpness
-    of the log-sum-exp over the couplers (on F / limit); ``hessian``: IPOPT's
-    ``"limited-memory"`` (default) or ``"exact"`` (the Lagrangian's Hessian, compiled like
-    the other NLP functions: on 10 vehicles 93 iterations and 0.5 s of solve against 231
-    and 1.2 s, but its symbolic construction and build grow fast with the train: on 54
-    vehicles it had not finished building after 90 s, when it was stopped, while the whole
-    limited-memory route solves in about 17 s).  ``air_brake``: the driver's brake valve is
+    ``rate_max`` [1/s]: the command rate bound.  (How the plan is computed — knots, nodes,
+    weights, the playback step, the rounds — is the method's: :class:`QuasiStaticCorrection`.)
+    ``air_brake``: the driver's brake valve is
     a decision too (service applications, :func:`~symtrain.ocp.route.air.air_pressures`).
     ``recovery``: the share of the ED brake's energy at the rims that counts as returned (1:
     all of it, the default; motor, converter and line losses and a line that cannot take it
@@ -92,15 +143,7 @@ class RouteProblem:
     tension_max: float = 400e3
     compression_max: float = 400e3
     groups: Groups = Groups.DISTRIBUTED
-    knots: int | None = None          # default: one every KNOT_SPACING seconds (at least MIN_KNOTS)
-    nodes: int | None = None          # default: NODES_PER_KNOT per knot interval (at least MIN_NODES)
     rate_max: float = 0.05
-    w_du: float | None = None         # default W_DU, or W_DU_AIR with the air brake as a decision
-    step: float = 5e-3
-    corrections: int = 6
-    tolerance: float = 0.02
-    rho: float = 400.0
-    hessian: Hessian = Hessian.LIMITED_MEMORY
     time_weight: float = 0.0
     air_brake: bool = False
     recovery: float = 1.0
@@ -114,31 +157,16 @@ class RouteProblem:
         tr = self.train
         object.__setattr__(self, "windows", tuple(tuple(float(x) for x in w) for w in self.windows))
         object.__setattr__(self, "stops", tuple(tuple(float(x) for x in w) for w in self.stops))
-        if self.knots is None and self.arrival > 0:
-            object.__setattr__(self, "knots", max(MIN_KNOTS, int(np.ceil(self.arrival / KNOT_SPACING)) + 1))
-        if self.w_du is None:
-            object.__setattr__(self, "w_du", W_DU_AIR if self.air_brake else W_DU)
-        if self.nodes is None and self.knots is not None:
-            object.__setattr__(self, "nodes", max(MIN_NODES, NODES_PER_KNOT * (self.knots - 1)))
         if not tr.couplers or not tr.locos:
             raise ValueError(f"{tr.source}: a route problem needs a locomotive and at least one coupler")
         if self.distance <= 0 or self.arrival <= 0:
             raise ValueError("distance and arrival time must be positive")
-        if self.step > MAX_STABLE_STEP:
-            raise ValueError(f"playback step {self.step * 1e3:g} ms above the stable {MAX_STABLE_STEP * 1e3:g} ms")
         if not 0.0 <= self.time_weight <= 1e3:
             raise ValueError("time_weight must be between 0 and 1000")
         if not 0.0 <= self.recovery <= 1.0:
             raise ValueError("recovery (the share of the ED brake's energy that counts as returned) must be "
                              "between 0 and 1")
         object.__setattr__(self, "groups", groups_of(self.groups))
-        try:
-            object.__setattr__(self, "hessian", Hessian(self.hessian))
-        except ValueError:
-            raise ValueError(f"hessian must be one of {', '.join(h.value for h in Hessian)}, "
-                             f"got {self.hessian!r}") from None
-        if self.knots < 2 or self.nodes < self.knots:
-            raise ValueError("need knots >= 2 and nodes >= knots")
         if self.distance / self.arrival * 3.6 > 300:
             raise ValueError(f"{self.distance:g} m in {self.arrival:g} s is not a train run")
         if len(self.windows) > MAX_WINDOWS:
@@ -153,11 +181,12 @@ class RouteProblem:
         if self.windows and self.time_weight > 0:
             raise ValueError("timetable windows need a fixed run time (time_weight 0)")
         self._check_stops()
-        steps = self.arrival / self.step
-        record = steps * len(tr.couplers) * 8           # the playback keeps every step's forces
-        if steps > limits.MAX_STEPS or record > limits.MAX_RECORD_BYTES:
-            raise ValueError(f"arrival {self.arrival:g} s at {self.step * 1e3:g} ms: {steps:.3g} steps, "
-                             f"{record / 2 ** 30:.3g} GiB of forces; at most {limits.MAX_RECORD_BYTES / 2 ** 30:g} GiB")
+
+    def solve(self, method: "QuasiStaticCorrection | None" = None, log=None):
+        """The plan by ``method`` (default: :class:`QuasiStaticCorrection` with its defaults):
+        a :class:`~symtrain.ocp.route_result.RouteSolution`."""
+        from symtrain.ocp.route.modifier import quasi_static
+        return quasi_static(self, log=log, method=method)
 
     def group_matrix(self):
         return group_matrix(self.train, self.groups)
@@ -204,8 +233,8 @@ class RouteProblem:
             train = dataclasses.replace(self.train, track=dataclasses.replace(
                 self.train.track, head_position=self.train.track.head_position + x0))
             try:
-                leg = dataclasses.replace(self, train=train, distance=x1 - x0, arrival=t1 - t0, knots=None,
-                                          nodes=None, windows=tuple(wins), stops=())
+                leg = dataclasses.replace(self, train=train, distance=x1 - x0, arrival=t1 - t0,
+                                          windows=tuple(wins), stops=())
             except ValueError as err:
                 raise ValueError(f"leg {i + 1} ({x0:g} to {x1:g} m, {t0:g} to {t1:g} s): {err}") from None
             out.append((leg, t0, x0))

@@ -11,7 +11,8 @@ from symtrain.core.layout import Layout
 from symtrain.model.tables import mapped
 from symtrain.ocp.route.air import AIR_SETTLED, _air_reduction_function, _air_response_function
 from symtrain.ocp.route.nlp import _subset, folded, nlp_functions
-from symtrain.ocp.route.problem import AIR_STEP_WEIGHT, AIR_WEIGHT, E_REF, STOP_SPEED, Hessian, RouteProblem
+from symtrain.ocp.route.problem import (AIR_STEP_WEIGHT, AIR_WEIGHT, E_REF, STOP_SPEED, Hessian, QuasiStaticCorrection,
+                                        RouteProblem)
 from symtrain.ocp.route.quasistatic import _node_function, data_layout
 
 MAX_ITER = 1000      # IPOPT iterations per round (about 0.02 s each on 54 vehicles in C)
@@ -33,11 +34,11 @@ class _Transcription:
     """The NLP of one problem's structure; the vehicle data and the modifiers are its
     parameters, so every correction round reuses it."""
 
-    def __init__(self, prob: RouteProblem, model, tr, data):
-        self.prob = prob
+    def __init__(self, prob: RouteProblem, m: QuasiStaticCorrection, model, tr, data):
+        self.prob, self.method = prob, m
         G, self.names = prob.group_matrix()
         self.G = G
-        nG, N, K, M = G.shape[1], model.N, prob.nodes, prob.knots
+        nG, N, K, M = G.shape[1], model.N, m.nodes, m.knots
         nC = N - 1
         free = prob.time_weight > 0
         # nodes and knots evenly spaced over the run time T (fixed at the arrival time, or a
@@ -119,7 +120,7 @@ class _Transcription:
         # W_PROX; 0 in the first round): with a flat energy (most of the braking energy
         # returned) the plan otherwise moves between rounds faster than the modifiers follow
         U_prev, w_prox = ca.MX.sym("U_prev", nG, M), ca.MX.sym("w_prox")
-        f = (E / E_REF + prob.w_du * ca.sumsqr(dU) + AIR_STEP_WEIGHT * dA + w_prox * ca.sumsqr(U - U_prev)
+        f = (E / E_REF + m.w_du * ca.sumsqr(dU) + AIR_STEP_WEIGHT * dA + w_prox * ca.sumsqr(U - U_prev)
              + prob.time_weight * Tn + AIR_WEIGHT * ca.sum1(A))
         # the constraints (:func:`_constraints`), block by block
         self.g_layout, g_bounds = _constraints(K, M, nG, model.nL, nL, nw)
@@ -148,13 +149,13 @@ class _Transcription:
                                  "win_x": win_x, "win_lo": win_lo, "win_hi": win_hi})
         self.shapes = dict(nG=nG, M=M, K=K, nC=nC, N=N)
         ipopt = {"print_level": 0, "sb": "yes", "max_iter": MAX_ITER, "tol": 1e-6, "mu_strategy": "adaptive",
-                 "linear_solver": "mumps", "hessian_approximation": prob.hessian.value, "limited_memory_max_history": 30}
+                 "linear_solver": "mumps", "hessian_approximation": m.hessian.value, "limited_memory_max_history": 30}
         ipopt.update(FLAT_STOP)
         # the correction rounds start from the previous round's primal-dual solution: a warm
         # start keeps IPOPT near it instead of pushing it back into the interior
         warm = dict(ipopt, warm_start_init_point="yes", warm_start_bound_push=1e-6,
                     warm_start_slack_bound_push=1e-6, warm_start_mult_bound_push=1e-6, mu_init=1e-5)
-        oracle, extra, self.compiled = nlp_functions(x, p, f, g, prob.hessian is Hessian.EXACT,
+        oracle, extra, self.compiled = nlp_functions(x, p, f, g, m.hessian is Hessian.EXACT,
                                                      dense_from=gl.blocks["win_lo"].offset)   # the windows, last
         self.solver = ca.nlpsol("route", "ipopt", oracle, dict(extra, ipopt=ipopt))
         self.warm_solver = ca.nlpsol("route_warm", "ipopt", oracle, dict(extra, ipopt=warm))
