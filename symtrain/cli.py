@@ -585,11 +585,8 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"error: {self.prog}: {_printable(message)} (see {self.prog} --help)\n")
 
 
-def main(argv=None) -> int:
-    from symtrain import __version__
-    ap = _Parser(prog="symtrain", description="Longitudinal dynamics of freight trains")
-    ap.add_argument("--version", action="version", version=f"symtrain {__version__}")
-    sub = ap.add_subparsers(dest="cmd", required=True)
+def _add_run(sub) -> None:
+    """The ``run`` command's arguments."""
     r = sub.add_parser("run", help="simulate a train file (default: the bundled reference train)")
     r.add_argument("train", nargs="?", help="YAML train file")
     r.add_argument("--json", action="store_true", help="print the summary as JSON")
@@ -598,6 +595,10 @@ def main(argv=None) -> int:
     r.add_argument("--no-save", action="store_true", help="print the summary only")
     r.add_argument("--backend", choices=tuple(b.value for b in Backend), help="override the file's backend")
     r.set_defaults(fn=cmd_run)
+
+
+def _add_study(sub) -> None:
+    """The ``study`` command's arguments."""
     st = sub.add_parser("study", help="run (or resume) a population study")
     st.add_argument("study", help="YAML study file")
     st.add_argument("--out", help="study folder (default symtrain-studies/<name>)")
@@ -606,6 +607,11 @@ def main(argv=None) -> int:
     st.add_argument("--no-progress", action="store_true")
     st.add_argument("--retry-failed", action="store_true", help="run the failed rows again")
     st.set_defaults(fn=cmd_study)
+    st.add_argument("--json", action="store_true", help="print the report as JSON")
+
+
+def _add_optimise(sub) -> None:
+    """The ``optimise`` command's arguments."""
     op = sub.add_parser("optimise", help="reorder wagons and place locomotives to reduce in-train forces (GNA)")
     op.add_argument("train", nargs="?", help="YAML train file (default: the reference train)")
     op.add_argument("--objective", choices=("J1", "J2"), default="J2",
@@ -629,6 +635,11 @@ def main(argv=None) -> int:
     op.add_argument("--scheduler", help="with --study: a Dask scheduler address (tcp://host:8786); every "
                                         "train is one task on the cluster")
     op.set_defaults(fn=cmd_optimise)
+    op.add_argument("--json", action="store_true", help="print the report as JSON")
+
+
+def _add_export(sub) -> None:
+    """The ``export`` command's arguments."""
     ex = sub.add_parser("export", help="write a standalone C bundle of a train (real-time targets)")
     ex.add_argument("train", nargs="?", help="YAML train file (default: the reference train)")
     ex.add_argument("--out", default="generated", help="parent folder (default: generated/)")
@@ -636,6 +647,11 @@ def main(argv=None) -> int:
                     help="run: whole-manoeuvre C bundle; lib: stepping library (real-time/HiL) with an "
                          "example host; fmu: FMI 2.0 co-simulation FMU")
     ex.set_defaults(fn=cmd_export)
+    ex.add_argument("--json", action="store_true", help="print the report as JSON")
+
+
+def _add_sensitivity(sub) -> None:
+    """The ``sensitivity`` command's arguments."""
     se = sub.add_parser("sensitivity", help="derivatives of the peak coupler force with respect to every payload "
                                              "(of the simulator's response over +- --scale); --wrt: of every run "
                                              "output with respect to a few parameters")
@@ -655,6 +671,11 @@ def main(argv=None) -> int:
                     help="forward mode instead: every run output (peaks, final speed, distance) differentiated "
                          "with respect to these parameters (payload:<vehicle> or <block>.<entry>[<instance>])")
     se.set_defaults(fn=cmd_sensitivity)
+    se.add_argument("--json", action="store_true", help="print the report as JSON")
+
+
+def _add_drive(sub) -> None:
+    """The ``drive`` command's arguments."""
     dr = sub.add_parser("drive", help="optimal commands under in-train force limits (smooth model, IPOPT)")
     dr.add_argument("train", nargs="?", help="YAML train file (default: the reference train)")
     dr.add_argument("--horizon", default="20 s")
@@ -685,9 +706,19 @@ def main(argv=None) -> int:
     dr.add_argument("--objective", choices=("speed", "energy"), default="speed")
     dr.add_argument("--out", help="result folder (default symtrain-out/<name>-drive; route mode <name>-route)")
     dr.set_defaults(fn=cmd_drive)
+    dr.add_argument("--json", action="store_true", help="print the report as JSON")
+
+
+def _add_check(sub) -> None:
+    """The ``check`` command's arguments."""
     c = sub.add_parser("check", help="validate a train file without simulating")
     c.add_argument("train")
     c.set_defaults(fn=cmd_check)
+    c.add_argument("--json", action="store_true", help="print the report as JSON")
+
+
+def _add_rig(sub) -> None:
+    """The ``rig`` command's arguments."""
     rg = sub.add_parser("rig", help="coupler test rig: prescribed deflection (cycle, sine, ramp) or impact")
     rg.add_argument("train", nargs="?", help="train file whose coupler types to use (default: the catalogue)")
     rg.add_argument("--coupler", required=True, help="coupler type name (catalogue or the file's coupler_types)")
@@ -709,8 +740,22 @@ def main(argv=None) -> int:
                     "and friction ratio)")
     rg.add_argument("--out", help="result folder (default symtrain-out/rig-<coupler>)")
     rg.set_defaults(fn=cmd_rig)
-    for p in (st, op, ex, c, se, dr, rg):
-        p.add_argument("--json", action="store_true", help="print the report as JSON")
+    rg.add_argument("--json", action="store_true", help="print the report as JSON")
+
+
+def parser() -> argparse.ArgumentParser:
+    """The command line: one ``_add_<command>`` per command."""
+    from symtrain import __version__
+    ap = _Parser(prog="symtrain", description="Longitudinal dynamics of freight trains")
+    ap.add_argument("--version", action="version", version=f"symtrain {__version__}")
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    for add in (_add_run, _add_study, _add_optimise, _add_export, _add_sensitivity, _add_drive, _add_check, _add_rig):
+        add(sub)
+    return ap
+
+
+def main(argv=None) -> int:
+    ap = parser()
     args = ap.parse_args(argv)
     warnings.showwarning = _one_line_warning
     from symtrain.components.base import load_plugins
