@@ -42,10 +42,18 @@ else:
 train, cat = parse(copy.deepcopy(d))
 steps = max(1, int(np.ceil(T / (N * 0.015))))
 t0 = time.perf_counter()
-prob = DrivingProblem(train, cat, horizon=T, intervals=N, steps=steps, tension_max=150e3, compression_max=300e3)
-sol = prob.solve()
+try:                            # the method object since a8551bb's successor; older trees: settings in the problem
+    from symtrain.ocp import SingleShooting
+    prob = DrivingProblem(train, cat, horizon=T, tension_max=150e3, compression_max=300e3)
+    method = SingleShooting(intervals=N, steps=steps)
+    sol = prob.solve(method)
+    play = lambda U: playback(prob, method, U)
+except ImportError:
+    prob = DrivingProblem(train, cat, horizon=T, intervals=N, steps=steps, tension_max=150e3, compression_max=300e3)
+    sol = prob.solve()
+    play = lambda U: playback(prob, U)
 total = time.perf_counter() - t0
-ex = getattr(sol, "exact", None) or playback(prob, sol.u.T)   # solve() includes it since aa1c344 (older trees: not)
+ex = getattr(sol, "exact", None) or play(sol.u.T)   # solve() includes it since aa1c344 (older trees: not)
 out = dict(status=sol.status, iterations=sol.iterations, setup=sol.setup_seconds, solve=sol.solve_seconds,
            total=total, F_exact=float(ex["F"].max()), v_end=float(ex["v_lead"][-1]), objective=float(sol.objective))
 if {reference}:
@@ -59,11 +67,11 @@ if {reference}:
         while hi - lo > 1e-3:
             mid = 0.5 * (lo + hi)
             U[0, k:] = mid
-            o = playback(prob, U)
+            o = play(U)
             F = o["F"][:(k + 1) * steps + 1]
             lo, hi = (mid, hi) if F.max() <= prob.tension_max and -F.min() <= prob.compression_max else (lo, mid)
         U[0, k:] = lo
-    o = playback(prob, U)
+    o = play(U)
     out.update(ref_v_end=float(o["v_lead"][-1]), ref_F=float(o["F"].max()), ref_u=U.ravel().tolist())
 print(json.dumps(out))
 """

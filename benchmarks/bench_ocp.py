@@ -31,7 +31,7 @@ sys.path.insert(0, str(ROOT))
 
 from symtrain import DEFAULT_TRAIN, Simulator, parse  # noqa: E402
 from symtrain.model.tables import loco_selection  # noqa: E402
-from symtrain.ocp import DrivingProblem  # noqa: E402
+from symtrain.ocp import DrivingProblem, SingleShooting  # noqa: E402
 
 
 def train_of(n: int):
@@ -70,9 +70,10 @@ def main():
         groups = "distributed" if len(train.locos) > 1 else "single"
         F_lim = limits[n]
         print(f"{n:>8} {'tension limit':<22}{F_lim / 1e3:.0f} kN")
-        base = dict(horizon=20.0, intervals=5, steps=267, tension_max=F_lim, compression_max=600e3, groups=groups)
+        base = dict(horizon=20.0, tension_max=F_lim, compression_max=600e3, groups=groups)
+        method = SingleShooting(intervals=5, steps=267)
         fast = DrivingProblem(train, cat, **base)
-        sol = fast.solve()
+        sol = fast.solve(method)
         ex = sol.exact                 # the exact playback solve() made
         dist = ex["x_lead"][-1] - ex["x_lead"][0]
         print(f"{n:>8} {'fastest under limit':<22}{sol.status:<26}{sol.iterations:>5}{sol.setup_seconds:>9.1f}"
@@ -80,7 +81,7 @@ def main():
               f"{ex['v_lead'][-1]:>7.2f}{dist:>8.1f}{ex['energy'] / 1e6:>10.2f}")
         eco = DrivingProblem(train, cat, **base, distance=float(sol.x_lead[-1] - sol.x_lead[0]),
                              w_energy=1.0, w_speed=0.0)
-        sol2 = eco.solve(guess=sol.u.T)
+        sol2 = eco.solve(method, guess=sol.u.T)
         ex2 = sol2.exact
         print(f"{n:>8} {'least energy, same d':<22}{sol2.status:<26}{sol2.iterations:>5}{sol2.setup_seconds:>9.1f}"
               f"{sol2.solve_seconds:>9.1f}{sol2.F_max.max() / 1e3:>10.1f}k{ex2['F'].max() / 1e3:>11.1f}k"

@@ -382,7 +382,7 @@ def cmd_drive(args) -> int:
 
     from symtrain.input.config import DEFAULT_TRAIN, load
     from symtrain.input.units import UnitError
-    from symtrain.ocp import DrivingProblem
+    from symtrain.ocp import DrivingProblem, SingleShooting
     train, cat = load(Path(args.train) if args.train else DEFAULT_TRAIN)
     if args.arrival is not None:
         return _drive_route(args, train, cat)
@@ -400,10 +400,10 @@ def cmd_drive(args) -> int:
         raise Refused(err) from None
     steps = max(1, int(np.ceil(T / (args.intervals * 0.015))))
     try:
-        prob = DrivingProblem(train, cat, horizon=T, intervals=args.intervals, steps=steps, tension_max=lim_t,
-                              compression_max=lim_c, distance=dist, stop=args.stop, groups=args.groups,
-                              w_energy=1.0 if args.objective == "energy" else 0.0,
+        prob = DrivingProblem(train, cat, horizon=T, tension_max=lim_t, compression_max=lim_c, distance=dist,
+                              stop=args.stop, groups=args.groups, w_energy=1.0 if args.objective == "energy" else 0.0,
                               w_speed=1.0 if args.objective == "speed" else 0.0)
+        method = SingleShooting(intervals=args.intervals, steps=steps).for_problem(prob)
     except ValueError as err:
         raise Refused(err) from None
     from symtrain.core.files import check_replaceable
@@ -411,7 +411,7 @@ def cmd_drive(args) -> int:
     # checked before the solve: a folder symtrain did not write is refused at once
     out = check_replaceable(Path(args.out) if args.out else Path("symtrain-out") / f"{slug(train.name)}-drive")
     try:
-        sol = prob.solve()
+        sol = prob.solve(method)
     except ValueError as err:
         raise Refused(err) from None
     if not sol.moved:       # IPOPT may stop at the smooth model's stationary point at rest

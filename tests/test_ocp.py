@@ -3,7 +3,7 @@ acceleration is the one that force allows (derived by hand)."""
 import numpy as np
 import pytest
 
-from symtrain.ocp import DrivingProblem
+from symtrain.ocp import DrivingProblem, SingleShooting
 
 from conftest import requires_cc
 from factories import NO_RESISTANCE, build, train_dict
@@ -18,9 +18,8 @@ def test_tension_limit_sets_the_acceleration():
                    manoeuvre={"kind": "custom", "initial_speed": "3 m/s", "profile": [{"t": "0 s", "command": 0}]})
     train, cat = build(d)
     F_lim = 60e3
-    prob = DrivingProblem(train, cat, horizon=8.0, intervals=8, steps=100, tension_max=F_lim,
-                          compression_max=200e3, w_u=1e-4, w_du=1e-4)
-    sol = prob.solve()
+    prob = DrivingProblem(train, cat, horizon=8.0, tension_max=F_lim, compression_max=200e3, w_u=1e-4, w_du=1e-4)
+    sol = prob.solve(SingleShooting(intervals=8, steps=100))
     assert sol.success, sol.status
     assert np.all(sol.F_max <= F_lim * 1.001)
     assert np.max(sol.F_max[2:]) > 0.97 * F_lim          # the limit binds
@@ -41,9 +40,8 @@ def test_twenty_vehicle_start_from_standstill_with_binding_tension_limit():
                    simulation={"step": "10 ms", "duration": "20 s", "output_step": "0.1 s"})
     train, cat = build(d)
     F_lim = 150e3
-    prob = DrivingProblem(train, cat, horizon=20.0, intervals=5, steps=267, tension_max=F_lim,
-                          compression_max=300e3)
-    sol = prob.solve()
+    prob = DrivingProblem(train, cat, horizon=20.0, tension_max=F_lim, compression_max=300e3)
+    sol = prob.solve(SingleShooting(intervals=5, steps=267))
     assert sol.success, sol.status
     assert sol.F_max.max() <= F_lim * 1.001 and sol.F_max.max() >= 0.97 * F_lim     # binding
     exact = sol.exact                          # the commands' playback with the exact laws
@@ -62,12 +60,13 @@ def _three_vehicle_horizon():
                    vehicle_types=vt,
                    manoeuvre={"kind": "custom", "initial_speed": "3 m/s", "profile": [{"t": "0 s", "command": 0}]})
     train, cat = build(d)
-    prob = DrivingProblem(train, cat, horizon=4.0, intervals=8, steps=40, tension_max=60e3, compression_max=200e3)
-    tr = prob.smooth_train()
+    prob = DrivingProblem(train, cat, horizon=4.0, tension_max=60e3, compression_max=200e3)
+    m = SingleShooting(intervals=8, steps=40)
+    tr = m.smooth_train(prob)
     model = model_for(tr.structure())
     S0, P = pack(model, tr, cat)
     G, _ = prob.group_matrix()
-    return prob, model, G, P, S0
+    return prob, m, model, G, P, S0
 
 
 def test_compiled_shooting_sweep_equals_the_casadi_horizon_and_finite_differences():
@@ -75,10 +74,10 @@ def test_compiled_shooting_sweep_equals_the_casadi_horizon_and_finite_difference
     starting at interval 4, in two threads and in one) against the same pieces as CasADi
     mapaccum Functions (the VM), and the Jacobian against central differences of the sweep."""
     from symtrain.ocp.driving import Horizon, _VMHorizon
-    prob, model, G, P, S0 = _three_vehicle_horizon()
-    hz, vm = Horizon(prob, model, G, P, S0), _VMHorizon(prob, model, G, P, S0)
+    prob, m, model, G, P, S0 = _three_vehicle_horizon()
+    hz, vm = Horizon(prob, m, model, G, P, S0), _VMHorizon(prob, m, model, G, P, S0)
     assert hz.sweep.spec.directions == 4
-    U = np.linspace(0.2, 0.6, prob.intervals)[None, :]
+    U = np.linspace(0.2, 0.6, m.intervals)[None, :]
     for a, b in zip(hz.values(U), vm.values(U)):
         np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-9)
     ja = hz.jacobian(U)
@@ -104,12 +103,12 @@ def _start_from_standstill(n_wagons=7, horizon=10.0, intervals=3):
                    manoeuvre={"kind": "start", "acceleration": "0.1 m/s2"})
     train, cat = build(d)
     steps = int(np.ceil(horizon / (intervals * 0.015)))
-    prob = DrivingProblem(train, cat, horizon=horizon, intervals=intervals, steps=steps,
-                          tension_max=60e3, compression_max=200e3)
-    tr = prob.smooth_train()
+    prob = DrivingProblem(train, cat, horizon=horizon, tension_max=60e3, compression_max=200e3)
+    m = SingleShooting(intervals=intervals, steps=steps)
+    tr = m.smooth_train(prob)
     model = model_for(tr.structure())
     S0, P = pack(model, tr, cat)
-    return prob, model, prob.group_matrix()[0], P, S0, int(tr.lead)
+    return prob, m, model, prob.group_matrix()[0], P, S0, int(tr.lead)
 
 
 def test_the_plan_is_smooth_at_the_optimisers_scale_on_the_reference_start():
@@ -126,12 +125,13 @@ def test_the_plan_is_smooth_at_the_optimisers_scale_on_the_reference_start():
     from symtrain.model import model_for, pack
     from symtrain.ocp.driving import PLAN_SMOOTHING, Horizon
     train, cat = parse(copy.deepcopy(yaml.safe_load(DEFAULT_TRAIN.read_text())))
-    prob = DrivingProblem(train, cat, horizon=24.0, intervals=2, steps=800, tension_max=150e3, compression_max=300e3)
-    assert prob.smoothing == PLAN_SMOOTHING
-    tr = prob.smooth_train()
+    prob = DrivingProblem(train, cat, horizon=24.0, tension_max=150e3, compression_max=300e3)
+    m = SingleShooting(intervals=2, steps=800)
+    assert m.smoothing == PLAN_SMOOTHING
+    tr = m.smooth_train(prob)
     model = model_for(tr.structure())
     S0, P = pack(model, tr, cat)
-    hz = Horizon(prob, model, prob.group_matrix()[0], P, S0)
+    hz = Horizon(prob, m, model, prob.group_matrix()[0], P, S0)
     vo = model.states.blocks["v"].offset + int(tr.lead)
     U = np.full((1, 2), 0.24)
     dg, dS, _ = hz.jacobian(U)
@@ -151,9 +151,9 @@ def test_the_guess_is_the_largest_constant_command_within_the_limits():
     """The guess moves the train and keeps every path constraint within GUESS_MARGIN of
     its limit; a command one bisection step higher does not."""
     from symtrain.ocp.driving import GUESS_BISECTIONS, GUESS_MARGIN, Horizon, _constant_guess
-    prob, model, G, P, S0, lead = _start_from_standstill()
-    hz = Horizon(prob, model, G, P, S0)
-    U0 = _constant_guess(hz, 1, prob.intervals)
+    prob, m, model, G, P, S0, lead = _start_from_standstill()
+    hz = Horizon(prob, m, model, G, P, S0)
+    U0 = _constant_guess(hz, 1, m.intervals)
     c = U0[0, 0]
     assert np.all(U0 == c) and 0 < c < 1
     assert np.max(hz.values(U0)[0]) <= GUESS_MARGIN - 1
@@ -165,11 +165,11 @@ def test_new_force_limits_reuse_the_compiled_sweep():
     """The limits are runtime data of the sweep: another tension limit, same library."""
     from dataclasses import replace
     from symtrain.ocp.driving import Horizon
-    prob, model, G, P, S0 = _three_vehicle_horizon()
-    a = Horizon(prob, model, G, P, S0)
-    b = Horizon(replace(prob, tension_max=30e3), model, G, P, S0)
+    prob, m, model, G, P, S0 = _three_vehicle_horizon()
+    a = Horizon(prob, m, model, G, P, S0)
+    b = Horizon(replace(prob, tension_max=30e3), m, model, G, P, S0)
     assert a.sweep.library.key == b.sweep.library.key
-    U = np.full((1, prob.intervals), 0.5)
+    U = np.full((1, m.intervals), 0.5)
     ga, gb = a.values(U)[0], b.values(U)[0]
     assert np.all(gb[0] > ga[0])          # the tension constraint tighter with the lower limit
     np.testing.assert_array_equal(ga[1], gb[1])
@@ -180,15 +180,17 @@ def test_new_force_limits_reuse_the_compiled_sweep():
                                           ("intervals", 0), ("w_du", -1.0), ("distance", -10.0),
                                           ("smoothing", 0.0), ("smoothing", 1.0)])
 def test_driving_problem_refuses_nonsense_before_building(field, value):
-    """Bounded and finite before anything is built or allocated (1e9 s: 6.7e10 steps)."""
+    """Bounded and finite before anything is built or allocated (1e9 s: 6.7e10 steps): the
+    problem's fields by the problem, the method's (intervals, smoothing) by the method, the
+    two together (the step, the playback's size) by the method for the problem."""
     d = train_dict([{"type": "E402B", "role": "lead"}, {"type": "Sgmmns", "payload": "50 %", "count": 2}])
     train, cat = build(d)
-    kw = dict(horizon=10.0, intervals=2, steps=100)
-    kw[field] = value
+    kw, mkw = dict(horizon=10.0), dict(intervals=2, steps=100)
+    (mkw if field in ("intervals", "steps", "smoothing", "rho") else kw)[field] = value
     if value == 1e9:
-        kw["steps"] = 5 * 10 ** 10                      # at 10 ms
+        mkw["steps"] = 5 * 10 ** 10                      # at 10 ms
     with pytest.raises(ValueError, match=field):
-        DrivingProblem(train, cat, **kw)
+        SingleShooting(**mkw).for_problem(DrivingProblem(train, cat, **kw))
 
 
 ROUTE = ["--arrival", "600 s", "--distance", "5 km"]
@@ -224,8 +226,8 @@ def test_a_horizon_result_saves_plots_and_loads_back(tmp_path):
     import hostile
     from symtrain.ocp.driving_result import DrivingSolution
     train, cat = build(hostile.BASE)
-    sol = DrivingProblem(train, cat, horizon=2.0, intervals=2, steps=67, tension_max=150e3,
-                         compression_max=300e3).solve()
+    sol = DrivingProblem(train, cat, horizon=2.0, tension_max=150e3,
+                         compression_max=300e3).solve(SingleShooting(intervals=2, steps=67))
     assert sol.exact["F"].shape[0] == 2 * 67 + 1 and sol.problem["tension_max_N"] == 150e3
     folder = sol.save(tmp_path / "drive")
     assert sorted(p.name for p in folder.iterdir()) == [".symtrain", "commands.csv", "drive.png", "summary.json",

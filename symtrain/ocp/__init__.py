@@ -1,4 +1,4 @@
 """Optimal control of the driving on the same symbolic train model (see :mod:`.driving`)."""
-from symtrain.ocp.driving import DrivingProblem, DrivingSolution
+from symtrain.ocp.driving import DrivingProblem, DrivingSolution, SingleShooting
 
-__all__ = ["DrivingProblem", "DrivingSolution"]
+__all__ = ["DrivingProblem", "SingleShooting", "DrivingSolution"]

@@ -130,8 +130,6 @@ class DrivingProblem:
         The train (rebuilt with every law smooth for the optimisation).
     horizon : float
         [s]
-    intervals, steps : int
-        Control intervals and fixed steps per interval (step = horizon / (intervals steps)).
     tension_max, compression_max : float
         In-train force limits [N] (compression as a positive number).
     distance : float or None
@@ -144,18 +142,14 @@ class DrivingProblem:
         speed weighted by mass, per 10 m/s; a reward), of the commands and of their changes.
     rate_max : float or None
         Command rate limit [1/s].
-    rho : float
-        Log-sum-exp sharpness of the path constraints.
-    smoothing : float
-        Transition width of the plan's smooth laws (:class:`~symtrain.core.options.Smoothing`,
-        metres for a gap; default :data:`PLAN_SMOOTHING`).
+
+    How it is solved — control intervals, steps, the path constraints' sharpness, the
+    plan's smoothing, IPOPT's options — is the method's: :class:`SingleShooting`.
     """
 
     train: object
     catalogue: object
     horizon: float
-    intervals: int = 20
-    steps: int = 50
     tension_max: float = 400e3
     compression_max: float = 400e3
     distance: float | None = None
@@ -166,15 +160,6 @@ class DrivingProblem:
     w_u: float = 1e-3
     w_du: float = 1e-2
     rate_max: float | None = None
-    rho: float = 400.0
-    smoothing: float = PLAN_SMOOTHING
-
-    @property
-    def step(self) -> float:
-        return self.horizon / (self.intervals * self.steps)
-
-    def smooth_train(self):
-        return smooth_train(self.train, self.smoothing)
 
     def group_matrix(self) -> tuple[np.ndarray, list]:
         return group_matrix(self.train, self.groups)
@@ -184,42 +169,82 @@ class DrivingProblem:
         if not self.train.couplers or not self.train.locos:
             raise ValueError(f"{self.train.source}: a driving problem needs a locomotive and at least one "
                              "coupler (in-train forces to limit)")
-        for name, low in (("horizon", 0.0), ("tension_max", 0.0), ("compression_max", 0.0), ("rho", 0.0)):
+        for name, low in (("horizon", 0.0), ("tension_max", 0.0), ("compression_max", 0.0)):
             x = getattr(self, name)
             if not (np.isfinite(x) and x > low):
                 raise ValueError(f"{name} {x!r}: expected a finite number > 0")
         for name in ("w_energy", "w_speed", "w_u", "w_du"):
             if not (np.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
                 raise ValueError(f"{name} {getattr(self, name)!r}: expected a finite number >= 0")
-        if not (np.isfinite(self.smoothing) and 0 < self.smoothing <= MAX_PLAN_SMOOTHING):
-            raise ValueError(f"smoothing {self.smoothing!r}: expected a width in (0, {MAX_PLAN_SMOOTHING:g}] m")
         if self.distance is not None and not (np.isfinite(self.distance) and self.distance >= 0):
             raise ValueError(f"distance {self.distance!r}: expected a finite length >= 0")
         if self.rate_max is not None and not (np.isfinite(self.rate_max) and self.rate_max > 0):
             raise ValueError(f"rate_max {self.rate_max!r}: expected a finite rate > 0")
-        if int(self.intervals) != self.intervals or int(self.steps) != self.steps or self.intervals < 1 or self.steps < 1:
-            raise ValueError(f"intervals {self.intervals!r}, steps {self.steps!r}: expected whole numbers >= 1")
-        if self.step > MAX_STABLE_STEP:
-            raise ValueError(f"step {self.step * 1e3:.1f} ms: with locomotives the slip splitting needs "
-                             f"<= {MAX_STABLE_STEP * 1e3:.0f} ms; raise `steps` or lower `intervals`")
-        n = self.intervals * self.steps
-        if n > limits.MAX_STEPS or n * len(self.train.couplers) * 8 > limits.MAX_RECORD_BYTES:
-            raise ValueError(f"horizon {self.horizon:g} s: {n:.3g} steps of {self.step * 1e3:.3g} ms, "
-                             f"{n * len(self.train.couplers) * 8 / 2 ** 30:.3g} GiB of coupler forces to play back; "
-                             f"at most {limits.MAX_RECORD_BYTES / 2 ** 30:g} GiB")
 
-    def solve(self, ipopt: dict | None = None, guess=None) -> DrivingSolution:
-        """The plan (:func:`single_shooting`) with its exact playback and the problem's figures."""
-        sol = single_shooting(self, ipopt, guess)
-        return replace(sol, exact=playback(self, sol.u.T), problem=self.record())
+    def solve(self, method: "SingleShooting | None" = None, guess=None) -> DrivingSolution:
+        """The plan by ``method`` (default :class:`SingleShooting`) with its exact playback
+        and the problem's and the method's figures."""
+        m = (method or SingleShooting()).for_problem(self)
+        sol = single_shooting(self, m, guess)
+        return replace(sol, exact=playback(self, m, sol.u.T), problem=self.record(m))
 
-    def record(self) -> dict:
-        """The problem's figures a result keeps (plain data, SI)."""
-        return {"train": self.train.name, "horizon_s": float(self.horizon), "intervals": int(self.intervals),
-                "steps": int(self.steps), "step_s": float(self.step), "tension_max_N": float(self.tension_max),
+    def record(self, method: "SingleShooting | None" = None) -> dict:
+        """The problem's figures a result keeps (plain data, SI), and the method's."""
+        m = (method or SingleShooting()).for_problem(self)
+        return {"train": self.train.name, "horizon_s": float(self.horizon), "intervals": int(m.intervals),
+                "steps": int(m.steps), "step_s": float(m.step(self)), "method": m.record(),
+                "tension_max_N": float(self.tension_max),
                 "compression_max_N": float(self.compression_max),
                 "distance_m": None if self.distance is None else float(self.distance), "stop": bool(self.stop),
                 "groups": self.groups.value, "w_energy": float(self.w_energy), "w_speed": float(self.w_speed)}
+
+
+@dataclass(frozen=True)
+class SingleShooting:
+    """The horizon problem's method (:func:`single_shooting`): ``intervals`` control
+    intervals of ``steps`` fixed steps each (step = horizon / (intervals steps)), the path
+    constraints a log-sum-exp of sharpness ``rho`` per interval, the plan's laws smooth over
+    ``smoothing`` (:class:`~symtrain.core.options.Smoothing`, metres for a gap; default
+    :data:`PLAN_SMOOTHING`), IPOPT with ``ipopt``'s options over the defaults."""
+
+    intervals: int = 20
+    steps: int = 50
+    rho: float = 400.0
+    smoothing: float = PLAN_SMOOTHING
+    ipopt: dict | None = None
+
+    def __post_init__(self):
+        if int(self.intervals) != self.intervals or int(self.steps) != self.steps or self.intervals < 1 or self.steps < 1:
+            raise ValueError(f"intervals {self.intervals!r}, steps {self.steps!r}: expected whole numbers >= 1")
+        if not (np.isfinite(self.rho) and self.rho > 0):
+            raise ValueError(f"rho {self.rho!r}: expected a finite number > 0")
+        if not (np.isfinite(self.smoothing) and 0 < self.smoothing <= MAX_PLAN_SMOOTHING):
+            raise ValueError(f"smoothing {self.smoothing!r}: expected a width in (0, {MAX_PLAN_SMOOTHING:g}] m")
+
+    def step(self, prob: DrivingProblem) -> float:
+        """[s] the fixed step on ``prob``'s horizon."""
+        return prob.horizon / (self.intervals * self.steps)
+
+    def smooth_train(self, prob: DrivingProblem):
+        """``prob``'s train with the plan's smooth laws."""
+        return smooth_train(prob.train, self.smoothing)
+
+    def for_problem(self, prob: DrivingProblem) -> "SingleShooting":
+        """These settings checked against ``prob`` (the step, the playback's size)."""
+        h = self.step(prob)
+        if h > MAX_STABLE_STEP:
+            raise ValueError(f"step {h * 1e3:.1f} ms: with locomotives the slip splitting needs "
+                             f"<= {MAX_STABLE_STEP * 1e3:.0f} ms; raise `steps` or lower `intervals`")
+        n = self.intervals * self.steps
+        if n > limits.MAX_STEPS or n * len(prob.train.couplers) * 8 > limits.MAX_RECORD_BYTES:
+            raise ValueError(f"horizon {prob.horizon:g} s: {n:.3g} steps of {h * 1e3:.3g} ms, "
+                             f"{n * len(prob.train.couplers) * 8 / 2 ** 30:.3g} GiB of coupler forces to play back; "
+                             f"at most {limits.MAX_RECORD_BYTES / 2 ** 30:g} GiB")
+        return self
+
+    def record(self) -> dict:
+        return {"intervals": int(self.intervals), "steps": int(self.steps), "rho": float(self.rho),
+                "smoothing_m": float(self.smoothing), "ipopt": dict(self.ipopt or {})}
 
 
 KS_START = -1e3     # the log-sum-exp running shift at an interval's start (any value below the terms)
@@ -227,7 +252,7 @@ KS_SUMS = 3         # path constraints aggregated per interval: tension, compres
 LIMIT_DATA = ("tension_max", "compression_max")     # runtime data of the horizon's step, after P
 
 
-def horizon_functions(prob: DrivingProblem, model, G) -> tuple[ca.Function, ca.Function]:
+def horizon_functions(prob: DrivingProblem, m: SingleShooting, model, G) -> tuple[ca.Function, ca.Function]:
     """The horizon's two pieces, written once (the compiled sweep and the VM reference
     :func:`horizon_function` both use them), over the augmented state
     ``X = (S, t, E, (m_i, s_i) for the KS sums)``:
@@ -240,7 +265,7 @@ def horizon_functions(prob: DrivingProblem, model, G) -> tuple[ca.Function, ca.F
     * ``node(X) -> (X_start, y)``: at an interval's end, ``y = (m_i + log s_i) / rho``
       (``<= 0`` guarantees the limit at every step of the interval) and the next start with
       the sums reset."""
-    nS, nG, rho = model.states.size, G.shape[1], prob.rho
+    nS, nG, rho = model.states.size, G.shape[1], m.rho
     nX = nS + 2 + 2 * KS_SUMS
     X, Uk, h = ca.MX.sym("X", nX), ca.MX.sym("U", nG), ca.MX.sym("h")
     Pa = ca.MX.sym("P", model.params.size + len(LIMIT_DATA))      # the model's parameters, then the limits
@@ -281,14 +306,14 @@ def ks_start() -> np.ndarray:
     return np.array([KS_START, 0.0] * KS_SUMS)
 
 
-def horizon_function(prob: DrivingProblem, model, G) -> ca.Function:
+def horizon_function(prob: DrivingProblem, m: SingleShooting, model, G) -> ca.Function:
     """``H(U[nG x N], P, S0) -> (g[3 x N], S_end, E, X_nodes)`` (``P``: :func:`horizon_data`): the whole horizon in
     CasADi (two nested ``mapaccum`` loops over :func:`horizon_functions`' pieces): the
     reference the compiled sweep is tested against, and the path without a compiler."""
-    step, node = horizon_functions(prob, model, G)
-    nS, nG, N, M = model.states.size, G.shape[1], prob.intervals, prob.steps
+    step, node = horizon_functions(prob, m, model, G)
+    nS, nG, N, M = model.states.size, G.shape[1], m.intervals, m.steps
     Xo, Uk, P = ca.MX.sym("Xo", step.size1_in("X")), ca.MX.sym("U", nG), ca.MX.sym("P", step.size1_in("P"))
-    hh = ca.MX(prob.step)
+    hh = ca.MX(m.step(prob))
     inner = ca.Function("ocp_step_h", [Xo, Uk, P], [step(Xo, Uk, P, hh)])
     end = inner.mapaccum("ocp_interval_steps", M)(Xo, Uk, P)[:, -1]
     nx = node(end)
@@ -307,14 +332,14 @@ class Horizon:
     the last point is remembered, so IPOPT's objective, constraints, gradient and Jacobian
     at one point cost one primal and one tangent sweep."""
 
-    def __init__(self, prob: DrivingProblem, model, G, P, S0):
+    def __init__(self, prob: DrivingProblem, m: SingleShooting, model, G, P, S0):
         from symtrain.codegen.shooting import ShootingSpec, ShootingSweep
-        step, node = horizon_functions(prob, model, G)
-        nU, workers = G.shape[1] * prob.intervals, min(2, os.cpu_count() or 1)
+        step, node = horizon_functions(prob, m, model, G)
+        nU, workers = G.shape[1] * m.intervals, min(2, os.cpu_count() or 1)
         # blocks of directions for the worker threads (the nominal step is recomputed per block)
         width = min(BLOCK, -(-nU // workers))
         self.sweep = ShootingSweep(ShootingSpec(step, node, directions=width, link=model.links), workers=workers)
-        self.nS, self.nG, self.N, self.M, self.h = model.states.size, G.shape[1], prob.intervals, prob.steps, prob.step
+        self.nS, self.nG, self.N, self.M, self.h = model.states.size, G.shape[1], m.intervals, m.steps, m.step(prob)
         self.P = horizon_data(prob, P)
         self.X0 = np.concatenate([np.ravel(np.asarray(S0, float)), [0.0, 0.0], ks_start()])
         nU = self.nG * self.N
@@ -445,11 +470,11 @@ class _ShootingJacobian(ca.Callback):
 class _VMHorizon:
     """:class:`Horizon`'s interface over the CasADi Functions (no C compiler)."""
 
-    def __init__(self, prob, model, G, P, S0):
-        self.H = horizon_function(prob, model, G)
+    def __init__(self, prob, m: SingleShooting, model, G, P, S0):
+        self.H = horizon_function(prob, m, model, G)
         self.dH = self.H.jacobian()
         self.P, self.S0 = ca.DM(horizon_data(prob, P)), ca.DM(S0)
-        self.nS, self.nG, self.N = model.states.size, G.shape[1], prob.intervals
+        self.nS, self.nG, self.N = model.states.size, G.shape[1], m.intervals
         self.interrupted = False
 
     guard = Horizon.guard
@@ -465,26 +490,26 @@ class _VMHorizon:
         return [d[f"jac_{k}_U"].full() for k in ("g", "S_end", "E")]
 
 
-def _check_guess_size(prob: DrivingProblem, model) -> None:
+def _check_guess_size(prob: DrivingProblem, m: SingleShooting, model) -> None:
     """The PID guess records every output at every step: refused before it allocates."""
-    n = prob.intervals * prob.steps + 2
+    n = m.intervals * m.steps + 2
     if n * model.outputs.size * 8 > limits.MAX_RECORD_BYTES:
         raise ValueError(f"horizon {prob.horizon:g} s: the guess's run would record "
                          f"{n * model.outputs.size * 8 / 2 ** 30:.3g} GiB; at most {limits.MAX_RECORD_BYTES / 2 ** 30:g} GiB")
 
 
-def _guess(prob: DrivingProblem, tr, cat, nG) -> np.ndarray:
+def _guess(prob: DrivingProblem, m: SingleShooting, tr, cat, nG) -> np.ndarray:
     """Per-interval mean of the PID driver's command of the train file's manoeuvre, scaled
     down if that run breaks the force limits (a moving, roughly feasible start: from a
     standstill the smooth stiction leaves little gradient at zero effort)."""
     from symtrain.simulation.simulator import Simulator
-    sim = replace(tr.simulation, duration=prob.horizon, step=prob.step, output_step=prob.step,
+    sim = replace(tr.simulation, duration=prob.horizon, step=m.step(prob), output_step=m.step(prob),
                   outputs=())          # every output (the command among them)
     res = Simulator(replace(tr, simulation=sim), cat).run()
     u = res["u"][:, 0]
     n = len(u) - 1
-    idx = np.minimum((np.arange(n) * prob.intervals) // max(n, 1), prob.intervals - 1)
-    per = np.array([u[:-1][idx == k].mean() if np.any(idx == k) else 0.0 for k in range(prob.intervals)])
+    idx = np.minimum((np.arange(n) * m.intervals) // max(n, 1), m.intervals - 1)
+    per = np.array([u[:-1][idx == k].mean() if np.any(idx == k) else 0.0 for k in range(m.intervals)])
     over = max(res.max_tension.max() / prob.tension_max, res.max_compression.max() / prob.compression_max)
     if over > 0.9:
         per = per * 0.9 / over
@@ -507,19 +532,21 @@ def _constant_guess(horizon, nG: int, N: int) -> np.ndarray:
     return np.full((nG, N), lo)
 
 
-def single_shooting(prob: DrivingProblem, ipopt: dict | None = None, guess=None) -> DrivingSolution:
+def single_shooting(prob: DrivingProblem, method: SingleShooting | None = None, guess=None) -> DrivingSolution:
+    """The plan of ``prob`` by single shooting (``method``'s settings; the module docstring)."""
     t_setup = time.perf_counter()
-    tr = prob.smooth_train()
+    sm = (method or SingleShooting()).for_problem(prob)
+    tr = sm.smooth_train(prob)
     model = model_for(tr.structure())
     if guess is None and prob.stop:
-        _check_guess_size(prob, model)
+        _check_guess_size(prob, sm, model)
     S0, P0 = pack(model, tr, prob.catalogue)
     G, names = prob.group_matrix()
-    nG, N, nS = G.shape[1], prob.intervals, model.states.size
+    nG, N, nS = G.shape[1], sm.intervals, model.states.size
     try:
-        horizon = Horizon(prob, model, G, P0, S0)
+        horizon = Horizon(prob, sm, model, G, P0, S0)
     except CompilerMissing:
-        horizon = _VMHorizon(prob, model, G, P0, S0)
+        horizon = _VMHorizon(prob, sm, model, G, P0, S0)
     shooting = _Shooting(horizon)
     U = ca.MX.sym("U", nG, N)
     g_path, S_end, E = shooting(U)
@@ -552,12 +579,12 @@ def single_shooting(prob: DrivingProblem, ipopt: dict | None = None, guess=None)
             "ipopt.mu_strategy": "adaptive", "ipopt.limited_memory_max_history": 20,
             # the log-sum-exp path constraints are sharp: accept 1e-4 (relative to the limits)
             "ipopt.acceptable_tol": 1e-4, "ipopt.acceptable_constr_viol_tol": 1e-4, "ipopt.acceptable_iter": 5}
-    opts.update(ipopt or {})
+    opts.update(sm.ipopt or {})
     solver = ca.nlpsol("driving", "ipopt", nlp, opts)
     if guess is not None:
         U0 = np.broadcast_to(guess, (nG, N))
     elif prob.stop:             # to rest at the horizon: the PID driver's run of the manoeuvre
-        U0 = _guess(prob, tr, prob.catalogue, nG)
+        U0 = _guess(prob, sm, tr, prob.catalogue, nG)
     else:
         U0 = _constant_guess(horizon, nG, N)
     setup = time.perf_counter() - t_setup
@@ -572,31 +599,31 @@ def single_shooting(prob: DrivingProblem, ipopt: dict | None = None, guess=None)
     Uv = np.array(r["x"]).reshape(nG, N, order="F")
     # the plan at the nodes and its force envelope per interval (smooth model, every step)
     Xn = horizon.values(Uv)[3]
-    env = _envelope(prob, model, tr, Uv, G, P0, S0)
+    env = _envelope(prob, sm, Uv, G)
     return DrivingSolution(np.linspace(0, prob.horizon, N + 1), Uv.T, names,
                            np.concatenate([[S0[vo]], Xn[vo, :]]), np.concatenate([[S0[xo]], Xn[xo, :]]),
                            env[0], env[1], float(Xn[nS + 1, -1]), bool(st.get("success", False)),
                            str(st.get("return_status")), float(r["f"]), int(st.get("iter_count", -1)), wall, setup)
 
 
-def _envelope(prob, model, tr, U, G, P, S0):
+def _envelope(prob, m: SingleShooting, U, G):
     """Largest tension and compression within each interval (plan, smooth model)."""
-    out = playback(prob, U, G, exact=False)
-    n = prob.steps
-    F = out["F"][:-1].reshape(prob.intervals, n, -1)
+    out = playback(prob, m, U, G, exact=False)
+    n = m.steps
+    F = out["F"][:-1].reshape(m.intervals, n, -1)
     return F.max(axis=(1, 2)), F.min(axis=(1, 2))
 
 
-def playback(prob: DrivingProblem, U, G=None, exact: bool = True) -> dict:
-    """The commands ``U`` (groups x intervals) through the compiled stepping library:
-    ``exact`` laws (the verification) or the smooth ones (the plan).  Returns per step the
-    coupler forces, the lead position and speed, and the energy."""
-    tr = prob.train if exact else prob.smooth_train()
+def playback(prob: DrivingProblem, m: SingleShooting, U, G=None, exact: bool = True) -> dict:
+    """The commands ``U`` (groups x ``m.intervals``) through the compiled stepping library
+    at ``m``'s step: ``exact`` laws (the verification) or the plan's smooth ones.  Returns
+    per step the coupler forces, the lead position and speed, and the energy."""
+    tr = prob.train if exact else m.smooth_train(prob)
     if G is None:
         G, _ = prob.group_matrix()
-    U = np.asarray(U, dtype=float).reshape(G.shape[1], prob.intervals)
-    ul = np.repeat(G @ U, prob.steps, axis=1)              # each interval's command, every step
-    return play_commands(tr, prob.catalogue, prob.step, np.hstack([ul, ul[:, -1:]]))
+    U = np.asarray(U, dtype=float).reshape(G.shape[1], m.intervals)
+    ul = np.repeat(G @ U, m.steps, axis=1)              # each interval's command, every step
+    return play_commands(tr, prob.catalogue, m.step(prob), np.hstack([ul, ul[:, -1:]]))
 
 
 def rim_energy(dt, F_dem, v_l, recovery: float = 1.0) -> dict:
@@ -643,5 +670,5 @@ def play_commands(train, catalogue, step: float, ul, recovery: float = 1.0, S0=N
             "energy_braking": E["braking"], "S_end": st.state()}
 
 
-__all__ = ["DrivingProblem", "DrivingSolution", "single_shooting", "playback", "play_commands", "group_matrix",
+__all__ = ["DrivingProblem", "SingleShooting", "DrivingSolution", "single_shooting", "playback", "play_commands", "group_matrix",
            "rim_energy"]
