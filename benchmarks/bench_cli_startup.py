@@ -10,14 +10,13 @@ caches do not enter.
 """
 from __future__ import annotations
 
-import argparse
 import os
 import statistics
 import subprocess
 import sys
 import time
 
-from worktree import ROOT, other_revision
+from worktree import revision_parser, side_by_side
 
 COMMANDS = {"symtrain --help": ["-m", "symtrain.cli", "--help"],
             "symtrain check (bundled train)": ["-m", "symtrain.cli", "check", "symtrain/data/trains/reference.yaml"],
@@ -32,12 +31,10 @@ def once(tree, argv) -> float:
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("rev", nargs="?", default="2ebe051")
+    ap = revision_parser(__doc__, "2ebe051")
     ap.add_argument("--reps", type=int, default=7)
     args = ap.parse_args()
-    with other_revision(args.rev, "symtrain-startup-") as (_, old):
-        trees = {args.rev: old, "this tree": ROOT}
+    with side_by_side(args.rev, "symtrain-startup-") as trees:
         times = {(n, c): [] for n in trees for c in COMMANDS}
         for c, argv in COMMANDS.items():
             for tree in trees.values():          # warm the file system and the byte-code caches

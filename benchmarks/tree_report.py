@@ -8,12 +8,11 @@ Static (``ast``): nothing is imported or run.  A function's length is its lines 
 """
 from __future__ import annotations
 
-import argparse
 import ast
 from collections import defaultdict
 from pathlib import Path
 
-from worktree import ROOT, other_revision
+from worktree import revision_parser, side_by_side
 
 
 def functions(tree: Path) -> list[tuple[int, str]]:
@@ -51,12 +50,10 @@ def files(tree: Path) -> list[tuple[int, str]]:
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("rev", nargs="?", default="2ebe051")
+    ap = revision_parser(__doc__, "2ebe051")
     ap.add_argument("--top", type=int, default=12)
     args = ap.parse_args()
-    with other_revision(args.rev, "symtrain-tree-") as (_, old):
-        trees = {args.rev: old, "this tree": ROOT}
+    with side_by_side(args.rev, "symtrain-tree-") as trees:
         st = {n: stages(t) for n, t in trees.items()}
         fn = {n: functions(t) for n, t in trees.items()}
         fl = {n: files(t) for n, t in trees.items()}

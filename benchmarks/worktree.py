@@ -11,6 +11,15 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 
 
+def revision_parser(doc: str, default: str):
+    """The command line of a side-by-side benchmark: the other revision ``rev`` (default
+    ``default``), described by the first line of the benchmark's ``doc``."""
+    import argparse
+    ap = argparse.ArgumentParser(description=doc.splitlines()[0])
+    ap.add_argument("rev", nargs="?", default=default)
+    return ap
+
+
 @contextlib.contextmanager
 def other_revision(rev: str, prefix: str):
     """``(tmp, tree)``: a scratch folder and ``rev`` checked out in it."""
@@ -23,3 +32,10 @@ def other_revision(rev: str, prefix: str):
     finally:
         subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(tree)], capture_output=True)
         shutil.rmtree(tmp, ignore_errors=True)
+
+
+@contextlib.contextmanager
+def side_by_side(rev: str, prefix: str):
+    """``{rev: its checkout, "this tree": ROOT}``, the checkout removed at the end."""
+    with other_revision(rev, prefix) as (_, tree):
+        yield {rev: tree, "this tree": ROOT}

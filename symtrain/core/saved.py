@@ -67,6 +67,16 @@ def run_arrays(arrays: dict, prefix: str) -> dict:
     return out
 
 
+def labelled(ax, xlabel: str, ylabel: str, title: str | None = None, fontsize: int = 9) -> None:
+    """An axes' labels, title, legend and grid, as every result's figure has them."""
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    if title:
+        ax.set_title(title, fontsize=fontsize)
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+
+
 def finish_figure(plt, fig, path) -> Path:
     """Lay out, write (110 dpi) and close ``fig``."""
     fig.tight_layout()
@@ -75,4 +85,4 @@ def finish_figure(plt, fig, path) -> Path:
     return Path(path)
 
 
-__all__ = ["SavedResult", "finish_figure", "run_arrays"]
+__all__ = ["SavedResult", "finish_figure", "labelled", "run_arrays"]

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from symtrain.core.saved import SavedResult, finish_figure
+from symtrain.core.saved import SavedResult, finish_figure, labelled
 from symtrain.ocp.sensitivity import Method, PayloadGradient
 
 
@@ -108,12 +108,8 @@ class PayloadResult(SavedResult):
         if self.payload_before is not None:
             ax.step(k, self.payload_before / 1e3, where="mid", color="0.4", label="before")
         ax.step(k, self.payload / 1e3, where="mid", color="C0", label="after")
-        ax.set_xlabel("vehicle (head = 0)")
-        ax.set_ylabel("payload [t]")
-        ax.set_title(f"{self.train}: {self.quantity.replace('_', ' ')} {100 * self.change:+.1f} % (exact re-run)",
-                     fontsize=9)
-        ax.legend(fontsize=8)
-        ax.grid(alpha=0.3)
+        labelled(ax, "vehicle (head = 0)", "payload [t]",
+                 f"{self.train}: {self.quantity.replace('_', ' ')} {100 * self.change:+.1f} % (exact re-run)")
         return finish_figure(plt, fig, path)
 
     def _files(self, tmp) -> None:

@@ -31,7 +31,7 @@ from symtrain.components._law import Law
 from symtrain.components.base import COUPLERS
 from symtrain.core import schemes
 from symtrain.core.options import Smoothing
-from symtrain.core.saved import SavedResult, finish_figure
+from symtrain.core.saved import SavedResult, finish_figure, labelled
 from symtrain.simulation.plots import _pyplot
 
 MAX_RIG_STEPS = 20_000_000    # one rig run (memory: a few doubles per step)
@@ -701,12 +701,8 @@ def plot_fit(t, delta, F_meas, res: FitResult, path) -> None:
     fig, ax = plt.subplots(figsize=(7, 5))
     ax.plot(np.asarray(delta) * 1e3, np.asarray(F_meas) / 1e3, ".", ms=2, label="measured")
     ax.plot(np.asarray(delta) * 1e3, res.F_fitted / 1e3, lw=1, label="fitted (exact law)")
-    ax.set_xlabel("deflection [mm]")
-    ax.set_ylabel("coupler force [kN]")
-    ax.set_title(f"{res.coupler}: residual RMS {res.rms / 1e3:.2f} kN (exact law {res.rms_exact / 1e3:.2f} kN)",
-                 fontsize=10)
-    ax.legend(fontsize=8)
-    ax.grid(alpha=0.3)
+    labelled(ax, "deflection [mm]", "coupler force [kN]",
+             f"{res.coupler}: residual RMS {res.rms / 1e3:.2f} kN (exact law {res.rms_exact / 1e3:.2f} kN)", fontsize=10)
     return finish_figure(plt, fig, path)
 
 
