@@ -267,7 +267,7 @@ def test_a_route_result_saves_plots_and_loads_back(tmp_path):
     import hostile
     train, cat = build(hostile.BASE)
     prob = RouteProblem(train, cat, distance=300.0, arrival=120.0)
-    sol = prob.solve(QuasiStaticCorrection())
+    sol = quasi_static(prob, method=QuasiStaticCorrection())
     assert sol.problem["train"] == "hostile" and sol.problem["distance_m"] == 300.0
     assert sol.problem["method"] == QuasiStaticCorrection().for_problem(prob).record()     # knots 24, nodes 240
     folder = sol.save(tmp_path / "route")

@@ -47,8 +47,9 @@ class Hessian(str, enum.Enum):
 
 @dataclass(frozen=True)
 class QuasiStaticCorrection:
-    """The route plan's method (:func:`~symtrain.ocp.route.modifier.quasi_static`): the plan
-    on the quasi-static train, corrected by the exact playback's modifiers.
+    """The route plan's method, solved by :func:`~symtrain.ocp.route.modifier.quasi_static`
+    (``quasi_static(problem, method=...)``): the plan on the quasi-static train, corrected
+    by the exact playback's modifiers.
 
     ``knots``: command knots (piecewise-linear commands; default one every
     :data:`KNOT_SPACING` s of the problem's arrival, at least :data:`MIN_KNOTS`); ``nodes``:
@@ -181,12 +182,6 @@ class RouteProblem:
         if self.windows and self.time_weight > 0:
             raise ValueError("timetable windows need a fixed run time (time_weight 0)")
         self._check_stops()
-
-    def solve(self, method: "QuasiStaticCorrection | None" = None, log=None):
-        """The plan by ``method`` (default: :class:`QuasiStaticCorrection` with its defaults):
-        a :class:`~symtrain.ocp.route_result.RouteSolution`."""
-        from symtrain.ocp.route.modifier import quasi_static
-        return quasi_static(self, log=log, method=method)
 
     def group_matrix(self):
         return group_matrix(self.train, self.groups)
