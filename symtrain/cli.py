@@ -328,7 +328,7 @@ def _drive_route(args, train, cat) -> int:
     """``drive --arrival``: the least-energy run to a stop ``--distance`` on at the arrival
     time over the train file's track (symtrain.ocp.route), checked by exact playback."""
     from symtrain.input.units import UnitError, parse_quantity
-    from symtrain.ocp.route import RouteProblem, quasi_static
+    from symtrain.ocp.route import QuasiStaticCorrection, RouteProblem, quasi_static
     from symtrain.simulation.export import slug
     try:
         T = _flag_quantity("--arrival", args.arrival, "time")
@@ -355,6 +355,7 @@ def _drive_route(args, train, cat) -> int:
         prob = RouteProblem(train, cat, distance=L, arrival=T, tension_max=lim_t, compression_max=lim_c,
                             groups=args.groups, time_weight=args.time_weight, air_brake=args.air_brake,
                             recovery=args.recovery, windows=windows, stops=stops)
+        method = QuasiStaticCorrection().for_problem(prob)      # its checks too, before the output folder
     except (UnitError, ValueError) as err:
         raise Refused(err) from None
     from symtrain.core.files import check_replaceable
@@ -368,7 +369,7 @@ def _drive_route(args, train, cat) -> int:
             print(f"  {leg}round {row['round']}: {row['status']}, plan max tension {row['plan_tension_N'] / 1e3:.1f} kN, "
                   f"exact {row['exact_tension_N'] / 1e3:.1f} kN", file=sys.stderr)
     try:
-        sol = quasi_static(prob, log=log)
+        sol = quasi_static(prob, log=log, method=method)
     except ValueError as err:        # e.g. no timetable the PID guess can follow
         raise Refused(err) from None
     sol.save(out)

@@ -270,6 +270,7 @@ def test_a_route_result_saves_plots_and_loads_back(tmp_path):
     sol = quasi_static(prob, method=QuasiStaticCorrection())
     assert sol.problem["train"] == "hostile" and sol.problem["distance_m"] == 300.0
     assert sol.problem["method"] == QuasiStaticCorrection().for_problem(prob).record()     # knots 24, nodes 240
+    assert sol.problem["method"]["knots"] == 24 and sol.problem["method"]["nodes"] == 240
     folder = sol.save(tmp_path / "route")
     assert sorted(p.name for p in folder.iterdir()) == [".symtrain", "commands.csv", "rounds.json", "route.png",
                                                         "summary.json", "trajectory.npz"]

@@ -193,8 +193,8 @@ def test_the_brake_tables_columns_reach_the_c_from_their_owners():
     d["brake"] = {"model": "coupled"}
     tr, _ = parse(d)
     spec = stepper_of(model_for(tr.structure()))
-    assert spec.brake[2] == BRAKE_EVENTS.names and spec.pneumatic_cmd[2] == COMMANDS.names
+    assert spec.brake.columns == BRAKE_EVENTS.names and spec.pneumatic_cmd.columns == COMMANDS.names
     with pytest.raises(ValueError, match="the C adds events"):
-        dataclasses.replace(spec, brake=(spec.brake[0], spec.brake[1], ("t", "d_emergency")))
+        dataclasses.replace(spec, brake=spec.brake._replace(columns=("t", "d_emergency")))
     with pytest.raises(ValueError, match="the C adds events"):
-        dataclasses.replace(spec, pneumatic_cmd=(0, 4, ("d_reduction", "t")))
+        dataclasses.replace(spec, pneumatic_cmd=spec.pneumatic_cmd._replace(columns=("d_reduction", "t")))

@@ -3,6 +3,7 @@ killed workers and interruptions lose no finished run, failures are recorded."""
 import csv
 import os
 import signal
+from pathlib import Path
 
 import pytest
 
@@ -144,3 +145,21 @@ def test_cli_study_on_a_scheduler_address(tmp_path):
     assert p.returncode == 0, p.stderr[-2000:]
     assert "3 runs (3 now, 0 already done), 0 failed" in p.stdout
     assert len(_table(tmp_path / "o")) == 3
+
+
+def test_a_study_folder_of_an_earlier_version_resumes_its_population():
+    """The population digest a study folder keeps does not depend on how the rule is held in
+    Python (the payload rule became a class after dec1cef): the digests of the example
+    studies are the ones dec1cef wrote (computed there), for the uniform and the choice
+    payload rules, so those folders resume instead of being refused."""
+    from dataclasses import replace
+
+    from symtrain.input.generate import PayloadDraw, PayloadRule
+    from symtrain.studies.study import load_spec, population_digest
+    root = Path(__file__).resolve().parents[1] / "examples"
+    assert population_digest(load_spec(root / "study_small.yaml")) == "944c32aa309fc03b35eff4ac3bf03c18"
+    assert population_digest(load_spec(root / "paper_population_2.yaml")) == "5d01d1024ede3ba524474b10303f3e84"
+    spec = load_spec(root / "study_small.yaml")
+    choice = replace(spec, rule=replace(spec.rule, payload=PayloadRule(PayloadDraw.CHOICE, choices=(0.0, 1.0))))
+    assert choice.rule.payload.record() == ("choice", [0.0, 1.0])       # dec1cef's tuple form
+    assert population_digest(choice) != population_digest(spec)

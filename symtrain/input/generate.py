@@ -22,10 +22,13 @@ def room_problem(max_length: float, shortest_wagon: float) -> str | None:
     return None
 
 
-class PayloadDraw(enum.Enum):
+class PayloadDraw(str, enum.Enum):
     """How a drawn wagon's payload is chosen (:class:`PayloadRule`)."""
     UNIFORM = "uniform"     # a fraction of the capacity uniform in [low, high]
     CHOICE = "choice"       # one of the fractions ``choices``, each as likely
+
+    def __str__(self) -> str:
+        return self.value
 
 
 @dataclass(frozen=True)
@@ -37,6 +40,14 @@ class PayloadRule:
     low: float = 0.0
     high: float = 1.0
     choices: tuple = ()
+
+    def record(self) -> tuple:
+        """The rule as plain data, in the form study folders have recorded it (their
+        population digest) since before the rule was a class: ``("uniform", low, high)``
+        or ``("choice", [fractions])``."""
+        if self.draw is PayloadDraw.UNIFORM:
+            return (self.draw.value, self.low, self.high)
+        return (self.draw.value, list(self.choices))
 
     def sample(self, rng: np.random.Generator) -> float:
         if self.draw is PayloadDraw.UNIFORM:

@@ -188,11 +188,11 @@ class DrivingProblem:
         sol = single_shooting(self, m, guess)
         return replace(sol, exact=playback(self, m, sol.u.T), problem=self.record(m))
 
-    def record(self, method: "SingleShooting | None" = None) -> dict:
-        """The problem's figures a result keeps (plain data, SI), and the method's."""
-        m = (method or SingleShooting()).for_problem(self)
-        return {"train": self.train.name, "horizon_s": float(self.horizon), "intervals": int(m.intervals),
-                "steps": int(m.steps), "step_s": float(m.step(self)), "method": m.record(),
+    def record(self, method: "SingleShooting") -> dict:
+        """The problem's figures a result keeps (plain data, SI), and the settings of the
+        ``method`` that solved it (with the step they make on this horizon)."""
+        return {"train": self.train.name, "horizon_s": float(self.horizon), "step_s": float(method.step(self)),
+                "method": method.record(),
                 "tension_max_N": float(self.tension_max),
                 "compression_max_N": float(self.compression_max),
                 "distance_m": None if self.distance is None else float(self.distance), "stop": bool(self.stop),

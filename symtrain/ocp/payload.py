@@ -78,8 +78,8 @@ class PayloadResult(SavedResult):
 
     @property
     def change(self) -> float:
-        """The simulator's peak after over before, minus 1."""
-        return self.exact_after / self.exact_before - 1
+        """The simulator's peak after over before, minus 1 (nan without a peak before)."""
+        return self.exact_after / self.exact_before - 1 if self.exact_before else float("nan")
 
     def summary(self) -> dict:
         return {"train": self.train, "quantity": self.quantity, "exact_before_N": self.exact_before,
@@ -112,14 +112,15 @@ class PayloadResult(SavedResult):
                  f"{self.train}: {self.quantity.replace('_', ' ')} {100 * self.change:+.1f} % (exact re-run)")
         return finish_figure(plt, fig, path)
 
+    ARRAYS = ("payload", "payload_before", "capacity")
+
     def _files(self, tmp) -> None:
-        np.savez_compressed(tmp / "trajectory.npz", payload=self.payload, payload_before=self.payload_before,
-                            capacity=self.capacity)
+        np.savez_compressed(tmp / "trajectory.npz", **{k: getattr(self, k) for k in self.ARRAYS
+                                                        if getattr(self, k) is not None})
 
     @classmethod
     def _from_saved(cls, folder, rec: dict, a: dict) -> "PayloadResult":
-        return cls(a["payload"], payload_before=a["payload_before"], capacity=a["capacity"],
-                   **{k: rec[k] for k in cls.SCALARS})
+        return cls(**{k: a.get(k) for k in cls.ARRAYS}, **{k: rec[k] for k in cls.SCALARS})
 
 
 def optimise_payloads(train, catalogue, quantity: str = "max_tension", rho: float = 200.0,
@@ -173,9 +174,11 @@ def _slsqp(prob: PayloadProblem, method: GradientPayloads) -> PayloadResult:
     def exact(payloads):
         r = Simulator(train.with_payloads(payloads), catalogue).run()
         return float(r.max_tension.max() if quantity == "max_tension" else r.max_compression.max())
-    return PayloadResult(best, J0, J1, exact(p0), exact(best), count[0], int(res.nit),
-                         time.perf_counter() - t0, str(res.message), p0, cap, quantity,
-                         [v.name for v in grad.train.vehicles], dataclasses.asdict(method), train.name)
+    return PayloadResult(payload=best, J_before=J0, J_after=J1, exact_before=exact(p0), exact_after=exact(best),
+                         gradients=count[0], iterations=int(res.nit), wall=time.perf_counter() - t0,
+                         message=str(res.message), payload_before=p0, capacity=cap, quantity=quantity,
+                         vehicles=[v.name for v in grad.train.vehicles], method=dataclasses.asdict(method),
+                         train=train.name)
 
 
 __all__ = ["PayloadProblem", "GradientPayloads", "PayloadResult", "optimise_payloads"]

@@ -160,7 +160,6 @@ class PayloadGradient:
 # ---------------------------------------------------------------------------------------
 # scale derivatives: runs of the simulator the user runs
 
-# the outputs of a run that are differentiated: name -> (unit, what)
 def run_outputs(res) -> dict:
     """:data:`RUN_OUTPUTS` of a simulator :class:`~symtrain.simulation.results.Result` [SI]."""
     x, v = res["x"], res["v"]
@@ -350,7 +349,6 @@ def smooth_peak(train, catalogue, quantity: str = "max_tension", rho: float = SM
         S0, P, 0.0, h, n, delay, QUANTITIES[quantity], rho, F_ref, backward=False).J
 
 
-# the outputs of the tangent sweep: name -> (unit, what); the smooth maxima only for Method.SMOOTH
 def _directions(wrt, model, train, catalogue, names: list, P) -> np.ndarray:
     """The parameter directions of ``wrt`` (rows of dP): a unit runtime entry, or the
     packing code's derivative with respect to a vehicle's payload [per kg]."""

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from symtrain.core.saved import SavedResult, finish_figure
+from symtrain.core.saved import SavedResult, finish_figure, labelled
 
 
 class Method(str, enum.Enum):
@@ -183,10 +183,8 @@ class Sensitivity(SavedResult):
             ax.vlines(np.arange(n)[ok], lo, hi, color="k", lw=1, label="one-sided differences")
         if self.local_dpayload is not None and self.method is Method.SCALE:
             ax.plot(range(n), self.local_dpayload, "k.", ms=3, label="local (exact map at the point)")
-        ax.set_xlabel("vehicle (head = 0); red: rugged at this scale")
-        ax.set_ylabel(f"d {self.quantity.replace('_', ' ')} / d payload [N/kg]")
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
+        labelled(ax, "vehicle (head = 0); red: rugged at this scale",
+                 f"d {self.quantity.replace('_', ' ')} / d payload [N/kg]")
         return finish_figure(plt, fig, path)
 
     def _files(self, tmp) -> None:

@@ -456,7 +456,7 @@ def plot_loop(res: RigResult, path) -> None:
     return finish_figure(plt, fig, path)
 
 
-@dataclass(repr=False)
+@dataclass(frozen=True, repr=False)
 class FitResult(SavedResult):
     """Catalogue parameters fitted to a measured force–deflection history, with the history
     itself (``t`` [s], ``delta`` [m], ``F_meas`` [N]).  Saved as ``coupler_types.yaml`` (the
@@ -542,9 +542,9 @@ class FitResult(SavedResult):
 
         from symtrain.input.catalogue import Entry
         entry = Entry(rec["coupler"], rec["kind"], MappingProxyType(dict(rec["params"])))
-        return cls(rec["coupler"], tuple(rec["names"]), rec["start"], rec["values"], rec["rms"], rec["rms_start"],
-                   rec["peak"], rec["evaluations"], rec["status"], entry, a["t"], a["delta"], a["F_meas"],
-                   rec["source"], a["F_fitted"])
+        own = ("coupler", "start", "values", "rms", "rms_start", "peak", "evaluations", "status", "source")
+        return cls(names=tuple(rec["names"]), entry=entry, t=a["t"], delta=a["delta"], F_meas=a["F_meas"],
+                   F_fitted=a["F_fitted"], **{k: rec[k] for k in own})
 
 
 DEFAULT_FIT = {"uic_screw": ("drawgear_preload", "drawgear_stiffness", "drawgear_hysteresis"),
@@ -683,9 +683,10 @@ def fit(entry, t, delta, F_meas, names=None, exact: bool = False, source: str = 
     values = {k: float(v) for k, v in zip(names, sol.x * scale)}
     fitted = replace(entry, params=MappingProxyType({**base, **values}))
     rms = float(np.sqrt(np.mean((sol.fun * peak) ** 2)))
-    return FitResult(entry.name, names, {k: float(base[k]) for k in names}, values, rms,
-                     float(np.sqrt(np.mean((r0 * peak) ** 2))), peak, count[0], sol.message, fitted,
-                     t, delta, F_meas, str(source), exact_at_samples(fitted, t, delta))
+    return FitResult(coupler=entry.name, names=names, start={k: float(base[k]) for k in names}, values=values,
+                     rms=rms, rms_start=float(np.sqrt(np.mean((r0 * peak) ** 2))), peak=peak, evaluations=count[0],
+                     status=sol.message, entry=fitted, t=t, delta=delta, F_meas=F_meas, source=str(source),
+                     F_fitted=exact_at_samples(fitted, t, delta))
 
 
 def exact_at_samples(entry, t, delta) -> np.ndarray:

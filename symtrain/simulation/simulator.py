@@ -7,7 +7,7 @@ from dataclasses import replace
 import numpy as np
 
 from symtrain.codegen.kernel import NO_BOUND, Kernel, LoopSpec, Status
-from symtrain.codegen.stepper import StepperSpec
+from symtrain.codegen.stepper import EventTable, StepperSpec
 from symtrain.components.brake import BRAKE_EVENTS
 from symtrain.components.pneumatic import COMMANDS
 from symtrain.core.errors import SimulationError
@@ -26,9 +26,9 @@ def stepper_of(model: Model) -> StepperSpec:
     p = model.params.blocks
     cmd = None
     if model.pneu is not None:
-        cmd = (p["pneu"].offset + model.pneu.params.blocks["cmd"].offset, model.pneu.cap, COMMANDS.names)
+        cmd = EventTable(p["pneu"].offset + model.pneu.params.blocks["cmd"].offset, model.pneu.cap, COMMANDS.names)
     return StepperSpec(model.step_io, model.output_io,
-                       brake=(p["brake"].offset, model.structure.tables.brake_events, BRAKE_EVENTS.names),
+                       brake=EventTable(p["brake"].offset, model.structure.tables.brake_events, BRAKE_EVENTS.names),
                        pneumatic_cmd=cmd, link=model.links)
 
 

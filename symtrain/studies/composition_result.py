@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from symtrain.core.saved import SavedResult, finish_figure
+from symtrain.core.saved import SavedResult, finish_figure, labelled
 from symtrain.studies.gna import GNAResult
 
 TRAIN_FILE = "train.yaml"     # the optimised train, in the result folder
@@ -27,7 +27,7 @@ class CompositionResult(SavedResult):
 
     FIGURE = "optimise.png"
     SCALARS = ("objective", "manoeuvres", "settings", "file", "name", "before", "after", "vehicles_before",
-               "vehicles_after", "raw")
+               "vehicles_after", "raw", "file_manoeuvre")
 
     objective: str
     manoeuvres: list            # the manoeuvres' names, in the problem's order
@@ -42,6 +42,7 @@ class CompositionResult(SavedResult):
     mass_before: np.ndarray     # [kg] per position
     mass_after: np.ndarray
     raw: dict                   # the train file's mapping (the optimised file keeps all but its consist)
+    file_manoeuvre: bool = False    # the manoeuvre is the train file's own (no standard ones named)
 
     @property
     def change(self) -> float:
@@ -56,14 +57,17 @@ class CompositionResult(SavedResult):
         """Positions (head = 0) of the locomotives in the best arrangement."""
         return self._locos(self.after)
 
+    def locomotive_places_pct(self) -> list:
+        """The same as per cent of the train (head 0, tail 100)."""
+        return [100 * k / max(len(self.after) - 1, 1) for k in self.locomotive_positions()]
+
     def summary(self) -> dict:
         s = self.search
-        n = len(self.after)
         out = {"objective": self.objective, "manoeuvres": list(self.manoeuvres), "baseline": s.baseline_fitness,
                "best": s.best_fitness, "change": self.change, "iterations": s.iterations,
                "evaluations": s.evaluations, "abandoned": s.abandoned,
                "locomotive_positions": self.locomotive_positions(),
-               "locomotive_places_pct": [100 * k / max(n - 1, 1) for k in self.locomotive_positions()],
+               "locomotive_places_pct": self.locomotive_places_pct(),
                "gna": self.settings, "population_size": s.size, "history": list(s.history),
                "consist": self.after}
         if s.baseline_forces:
@@ -73,13 +77,14 @@ class CompositionResult(SavedResult):
 
     def report(self) -> str:
         s = self.search
-        n = len(self.after)
         locos = self.locomotive_positions()
-        text = (f"{self.objective} over {', '.join(self.manoeuvres)}: baseline {s.baseline_fitness:.6g}, best "
+        over = (f"the file's manoeuvre ({self.manoeuvres[0]})" if self.file_manoeuvre
+                else ", ".join(self.manoeuvres))
+        text = (f"{self.objective} over {over}: baseline {s.baseline_fitness:.6g}, best "
                 f"{s.best_fitness:.6g} ({100 * self.change:+.1f} %) after {s.iterations} iterations, "
                 f"{s.evaluations} evaluations ({s.abandoned} dropped before the end of their runs; GNA preset "
                 f"{self.settings['preset']}, Z = {s.size})\n"
-                "locomotives at " + ", ".join(f"{100 * k / max(n - 1, 1):.0f} %" for k in locos)
+                "locomotives at " + ", ".join(f"{pct:.0f} %" for pct in self.locomotive_places_pct())
                 + " of the train (" + ", ".join(f"{self.vehicles_after[k]}: {self.after[k]['role']}" for k in locos)
                 + ")")
         if s.baseline_forces:
@@ -106,21 +111,15 @@ class CompositionResult(SavedResult):
         h = list(self.search.history)
         a1.plot(range(len(h)), h, "o-", ms=3, label="best so far")
         a1.axhline(self.search.baseline_fitness, color="0.5", lw=0.8, label="the file's order")
-        a1.legend(fontsize=8)
-        a1.set_xlabel("iteration (0: the first population)")
-        a1.set_ylabel(f"best {self.objective}")
-        a1.set_title(f"{self.name}: {self.objective} {100 * self.change:+.1f} % "
-                     f"(GNA preset {self.settings['preset']}, Z = {self.search.size})", fontsize=9)
-        a1.grid(alpha=0.3)
+        labelled(a1, "iteration (0: the first population)", f"best {self.objective}",
+                 f"{self.name}: {self.objective} {100 * self.change:+.1f} % "
+                 f"(GNA preset {self.settings['preset']}, Z = {self.search.size})")
         k = np.arange(len(self.mass_before))
         a2.step(k, self.mass_before / 1e3, where="mid", label="file's order", color="0.5")
         a2.step(k, self.mass_after / 1e3, where="mid", label="best", color="C0")
         for j in self._locos(self.after):
             a2.axvline(j, color="C3", lw=0.8)
-        a2.set_xlabel("position (head = 0); red: locomotives in the best order")
-        a2.set_ylabel("vehicle mass [t]")
-        a2.legend(fontsize=8)
-        a2.grid(alpha=0.3)
+        labelled(a2, "position (head = 0); red: locomotives in the best order", "vehicle mass [t]")
         return finish_figure(plt, fig, path)
 
     def _record(self) -> dict:

@@ -273,7 +273,7 @@ class Composition:
             before=consist_of(self.train), after=consist_of(best),
             vehicles_before=[v.name for v in self.train.vehicles], vehicles_after=[v.name for v in best.vehicles],
             mass_before=np.array([v.mass for v in self.train.vehicles]),
-            mass_after=np.array([v.mass for v in best.vehicles]), raw=self.raw)
+            mass_after=np.array([v.mass for v in best.vehicles]), raw=self.raw, file_manoeuvre=not self.manoeuvres)
 
     def run(self, *, size=20, iterations=100, tol=1e-4, patience=5, seed=0, workers=None,
             progress=None, drop=True, neighbourhood=Neighbourhood.SWAP_OR_MOVE, move=5,

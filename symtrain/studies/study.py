@@ -295,7 +295,10 @@ def run_key(run_input: dict) -> str:
 
 
 def population_digest(spec: StudySpec) -> str:
-    return hashlib.sha256(json.dumps({"rule": asdict(spec.rule), "size": spec.size, "seed": spec.seed},
+    """The population's identity (its rule, size and seed), which a study folder keeps: a
+    folder resumes only the population it drew."""
+    rule = {**asdict(spec.rule), "payload": spec.rule.payload.record()}
+    return hashlib.sha256(json.dumps({"rule": rule, "size": spec.size, "seed": spec.seed},
                                      sort_keys=True, default=str).encode()).hexdigest()[:32]
 
 

@@ -214,14 +214,16 @@ def quasi_static(prob: RouteProblem, log=None, method: QuasiStaticCorrection | N
     m = (method or QuasiStaticCorrection()).for_problem(prob)
     with without_interrupt_report(), remembered_interrupt() as interrupted:
         sol = _timetable(prob, m, log, interrupted) if prob.stops else _plan(prob, m, log, interrupted)
-    return dataclasses.replace(sol, problem=problem_record(prob, m))
+    # a timetable's legs take their knots and nodes by their own arrivals (_timetable)
+    used = dataclasses.replace(m, knots=None, nodes=None) if prob.stops else m
+    return dataclasses.replace(sol, problem=problem_record(prob, used))
 
 
-def problem_record(prob: RouteProblem, method: QuasiStaticCorrection | None = None) -> dict:
-    """The problem's figures a result keeps (plain data, SI), and the method's settings:
-    what its report, plot and saved folder say about the route without the train or
-    catalogue objects."""
-    return {"method": (method or QuasiStaticCorrection()).for_problem(prob).record(), "train": prob.train.name, "distance_m": float(prob.distance), "arrival_s": float(prob.arrival),
+def problem_record(prob: RouteProblem, method: QuasiStaticCorrection) -> dict:
+    """The problem's figures a result keeps (plain data, SI), and the settings of the
+    ``method`` that solved it: what its report, plot and saved folder say about the route
+    without the train or catalogue objects."""
+    return {"method": method.record(), "train": prob.train.name, "distance_m": float(prob.distance), "arrival_s": float(prob.arrival),
             "tension_max_N": float(prob.tension_max), "compression_max_N": float(prob.compression_max),
             "recovery": float(prob.recovery), "time_weight": float(prob.time_weight),
             "groups": prob.groups.value, "air_brake": bool(prob.air_brake),

@@ -104,7 +104,7 @@ class QuasiStaticCorrection:
         return dataclasses.replace(self, knots=knots, nodes=nodes, w_du=w_du)
 
     def record(self) -> dict:
-        """The settings as plain data (a result keeps them)."""
+        """The settings as plain data (a result keeps them; None: by each leg's arrival)."""
         return {**dataclasses.asdict(self), "hessian": self.hessian.value}
 
 
@@ -123,14 +123,14 @@ class RouteProblem:
     ``windows``: timetable points, ``((position [m], earliest [s], latest [s]), ...)``: the
     head passes ``position`` (from its start) between the two times (a point: earliest =
     latest); the plan's head position at the nodes, interpolated in time, is constrained,
-    and the exact playback's passing times are reported and checked within ``tolerance`` x
-    the arrival time.
+    and the exact playback's passing times are reported and checked within the method's
+    ``tolerance`` x the arrival time.
     ``stops``: intermediate stops of the timetable, ``((position [m], arrival [s], departure
     [s]), ...)``: the head stands at ``position`` (from its start) from ``arrival`` to
     ``departure``.  With the train at rest at a stop nothing but the couplers' rest state
     links one leg to the next, so the run is planned **leg by leg** (:meth:`legs`: each leg a
-    rest-to-rest problem with these settings, its track the same from the stop on; the leg's
-    knots and nodes by the defaults), in order, each leg's exact playbacks starting from the
+    rest-to-rest problem with these settings, its track the same from the stop on; the
+    method's knots and nodes by each leg's own arrival), in order, each leg's exact playbacks starting from the
     state the previous one left (its stop, then standing through the dwell: ``start_state``),
     and played back as **one** exact run (the commands of each leg, at the stop ramped to
     zero at ``rate_max`` and held there), whose peaks, stopping positions and speeds at each
