@@ -16,6 +16,7 @@ compares them on a braking manoeuvre.
 """
 from __future__ import annotations
 
+import functools
 import math
 from functools import cached_property
 from pathlib import Path
@@ -36,7 +37,17 @@ from symtrain.model.tables import loco_selection, mapped, step_table
 
 
 def pneumatic_data(file: Path = BUNDLED / "pneumatic.yaml") -> dict:
-    return read_values(yaml.safe_load(file.read_text()), PARAMS, file, "")[0]
+    """The pneumatic brake's catalogue values (SI), read once per process and file version
+    (a composition search packs the pneumatics of every candidate: reading and checking the
+    YAML was a third of an off-line brake's set-up)."""
+    st = Path(file).stat()
+    return dict(_pneumatic_data(str(file), st.st_mtime_ns, st.st_size))
+
+
+@functools.lru_cache(maxsize=8)
+def _pneumatic_data(file: str, mtime_ns: int, size: int) -> dict:
+    path = Path(file)
+    return read_values(yaml.safe_load(path.read_text()), PARAMS, path, "")[0]
 
 
 class PneumaticModel:

@@ -2,6 +2,7 @@
 cylinder pressures are fed to the train kernel as a time series."""
 from __future__ import annotations
 
+import functools
 import math
 import time
 from collections import OrderedDict
@@ -33,9 +34,17 @@ class BrakeSeries:
         return t
 
 
+@functools.lru_cache(maxsize=16)
+def _structure(n_vehicles: int, n_locos: int, options: PneumaticOptions, events: int) -> PneumaticModel:
+    """The pneumatic model of one structure, built once per process (its chunk Function
+    too): a composition search solves the pneumatics of many arrangements of one train."""
+    return PneumaticModel(n_vehicles, n_locos, options, events)
+
+
+@functools.lru_cache(maxsize=16)
 def _chunk_function(pm: PneumaticModel, compiled: bool):
     """The chunk Function, compiled to C through the one cache when a compiler exists
-    (else the CasADi VM evaluates it: correct, slower)."""
+    (else the CasADi VM evaluates it: correct, slower); kept per model (per process)."""
     f = pm.chunk
     if not compiled:
         return f
@@ -89,7 +98,7 @@ class OfflineSolve:
     def __init__(self, train, cat, options: PneumaticOptions | None = None, compiled: bool = True,
                  data: dict | None = None):
         self.opts = opts = options or PneumaticOptions()
-        pm = PneumaticModel(len(train.vehicles), len(train.locos), opts, train.tables.brake_events)
+        pm = _structure(len(train.vehicles), len(train.locos), opts, train.tables.brake_events)
         S0, self._Pp = pack_pneumatics(pm, train, cat, data)
         self._f = _chunk_function(pm, compiled)
         self._bc, self._p, self._nc = pm.states.blocks["BC"].slice(), pm.states.blocks["p"].slice(), pm.nc
