@@ -357,3 +357,30 @@ def test_trains_with_equal_pneumatic_inputs_share_one_solve():
     assert np.array_equal(alone.p_bc, shared.p_bc) and np.array_equal(alone.p_bp, shared.p_bp)
     # the empty setting caps that wagon's cylinder once it reaches 1.6 bar
     assert not np.array_equal(solve_offline(across, cat, duration=15.0).p_bc, a.until(15.0).p_bc)
+
+
+@requires_cc
+def test_offline_solves_in_simd_lanes_are_the_solves_one_by_one():
+    """Five trains of one structure (two lane groups of the machine's width 4 or 2), one of
+    them listed twice, advanced together in SIMD lanes (advance_together): every series
+    equals, bit for bit, the scalar solve of that train alone, over a first horizon and
+    continued to a second."""
+    from symtrain.simulation.brake import OfflineSolve, _lanes, advance_together
+    d = train_dict([{"type": "E402B", "role": "lead"}, {"type": "Sgmmns", "payload": "50 %", "count": 7}],
+                   manoeuvre={"kind": "emergency_brake", "initial_speed": "20 km/h"},
+                   simulation={"step": "5 ms", "duration": "10 s"})
+    d["brake"] = {"model": "offline"}
+    train, cat = build(d)
+    caps = [v.type.params["capacity"] if not v.is_loco else 0.0 for v in train.vehicles]
+    rng = np.random.default_rng(3)
+    trains = [train.with_payloads(list(rng.uniform(0, 1, len(caps)) * caps)) for _ in range(5)]
+    solves = [OfflineSolve(t, cat) for t in trains]
+    assert _lanes(solves[0]._pm) is not None and _lanes(solves[0]._pm).width >= 2
+    for horizon in (2.0, 6.5):
+        advance_together([(s, horizon) for s in solves] + [(solves[1], horizon)])
+        for t, s in zip(trains, solves):
+            alone, together = solve_offline(t, cat, duration=horizon), s.until(horizon)
+            assert alone.t.shape == together.t.shape and together.t[-1] >= horizon - 1e-9
+            for a, b in ((alone.t, together.t), (alone.p_bc, together.p_bc), (alone.p_bp, together.p_bp)):
+                assert np.array_equal(a, b)
+    assert solves[0].until(6.5).p_bc.max() > 1e5                       # the brakes applied

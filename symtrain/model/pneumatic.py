@@ -136,12 +136,20 @@ class PneumaticModel:
         return self.states.sym(Sp, "BC") - P_ATM
 
     @cached_property
+    def step_function(self) -> ca.Function:
+        """``pneu_step(X, Pp, h) -> X_next`` for X = [Sp; t]: one step of the off-line solve."""
+        X = ca.MX.sym("X", self.states.size + 1)
+        Pp, h = ca.MX.sym("Pp", self.params.size), ca.MX.sym("h")
+        Sp, t = X[:-1], X[-1]
+        return ca.Function("pneu_step", [X, Pp, h], [ca.vertcat(self.step(Sp, self.blocks(Pp), t, h), t + h)],
+                           ["X", "Pp", "h"], ["X_next"])
+
+    @cached_property
     def chunk(self) -> ca.Function:
         """``chunk(X, Pp, h) -> X_end`` for X = [Sp; t]: ``chunk_steps`` steps (mapaccum)."""
         X = ca.MX.sym("X", self.states.size + 1)
         Pp, h = ca.MX.sym("Pp", self.params.size), ca.MX.sym("h")
-        Sp, t = X[:-1], X[-1]
-        f = ca.Function("pneu_step", [X, Pp, h], [ca.vertcat(self.step(Sp, self.blocks(Pp), t, h), t + h)])
+        f = self.step_function
         acc = f.mapaccum("pneu_acc", self.opts.chunk_steps)
         out = acc(X, Pp, h)
         return ca.Function("pneu_chunk", [X, Pp, h], [out[:, -1]], ["X", "Pp", "h"], ["X_end"])

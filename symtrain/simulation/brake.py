@@ -11,6 +11,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from symtrain.codegen.cache import Bundle, CompilerMissing, compile_bundle
+from symtrain.codegen.lanes import LanesUnsupported
+from symtrain.codegen.pneumatic_lanes import ChunkLanes
 from symtrain.components.pneumatic import P_ATM
 from symtrain.core.options import PneumaticOptions
 from symtrain.model.pneumatic import PneumaticModel, pack_pneumatics
@@ -53,6 +55,16 @@ def _chunk_function(pm: PneumaticModel, compiled: bool):
     except CompilerMissing:
         return f
     return lib.external("chunk")
+
+
+@functools.lru_cache(maxsize=16)
+def _lanes(pm: PneumaticModel) -> ChunkLanes | None:
+    """The lane chunk of one structure (per process), or None where it cannot be built (no
+    compiler, an operation without a lane version): the solves then go one by one."""
+    try:
+        return ChunkLanes(pm.step_function, pm.opts.chunk_steps)
+    except (LanesUnsupported, CompilerMissing):
+        return None
 
 
 def _released_throughout(f, X0, Pp, h, T, train) -> bool:
@@ -100,6 +112,7 @@ class OfflineSolve:
         self.opts = opts = options or PneumaticOptions()
         pm = _structure(len(train.vehicles), len(train.locos), opts, train.tables.brake_events)
         S0, self._Pp = pack_pneumatics(pm, train, cat, data)
+        self._pm, self._compiled = pm, compiled
         self._f = _chunk_function(pm, compiled)
         self._bc, self._p, self._nc = pm.states.blocks["BC"].slice(), pm.states.blocks["p"].slice(), pm.nc
         self._X = np.concatenate([S0, [0.0]])
@@ -119,17 +132,35 @@ class OfflineSolve:
     def _gauge_bp(self, X):
         return X[self._p][::self._nc] - P_ATM
 
-    def until(self, duration: float) -> BrakeSeries:
-        """The series from 0 to at least ``duration`` [s] (``ceil(duration / chunk)`` chunks)."""
+    def _chunks(self, duration: float) -> int:
+        """The chunks a series to ``duration`` [s] needs; the fixed-point check (no brake
+        event: the charged, released pipe) made or extended to that horizon."""
         h, c = self.opts.step, self.opts.chunk_steps
         n = int(math.ceil(duration / (h * c)))
-        w0 = time.perf_counter()
         if self._released is None or (self._released and n * h * c > self._checked):
             self._released = _released_throughout(self._f, self._X, self._Pp, h, n * h * c, self._train)
             self._checked = n * h * c
             if not self._released:           # (not expected) integrate on from the released state
                 self._X = np.array(self._X, float)
                 self._X[-1] = self.ts[-1]
+        return n
+
+    def _append(self, X) -> None:
+        """The state ``X`` after one more chunk: the next sample."""
+        self.ts.append(X[-1])
+        self.bc.append(self._gauge_bc(X))
+        self.bp.append(self._gauge_bp(X))
+        self._X = X
+
+    def _check_finite(self) -> None:
+        if not np.all(np.isfinite(self._X)):
+            raise FloatingPointError("pneumatic solution diverged (non-finite pressure)")
+
+    def until(self, duration: float) -> BrakeSeries:
+        """The series from 0 to at least ``duration`` [s] (``ceil(duration / chunk)`` chunks)."""
+        h, c = self.opts.step, self.opts.chunk_steps
+        w0 = time.perf_counter()
+        n = self._chunks(duration)
         if self._released:
             # no brake event: the charged, released pipe is a fixed point of the chunk (checked,
             # bit for bit, at the start, middle and end of the first horizon asked for; the
@@ -143,18 +174,52 @@ class OfflineSolve:
                 self.bc.append(self.bc[0])
                 self.bp.append(self.bp[0])
         else:
-            X = self._X
             while len(self.ts) <= n:
-                X = np.asarray(self._f(X, self._Pp, h)).ravel()
-                self.ts.append(X[-1])
-                self.bc.append(self._gauge_bc(X))
-                self.bp.append(self._gauge_bp(X))
-            self._X = X
-            if not np.all(np.isfinite(X)):
-                raise FloatingPointError("pneumatic solution diverged (non-finite pressure)")
+                self._append(np.asarray(self._f(self._X, self._Pp, h)).ravel())
+            self._check_finite()
         self.wall += time.perf_counter() - w0
         k = n + 1
         return BrakeSeries(np.array(self.ts[:k]), np.array(self.bc[:k]), np.array(self.bp[:k]), self.wall)
+
+
+def advance_together(wanted) -> None:
+    """Each ``(solve, duration)`` of ``wanted`` extended to ``duration`` [s] as its
+    :meth:`OfflineSolve.until` would, the solves of one structure that need chunks advanced
+    together in the SIMD lanes of :class:`~symtrain.codegen.pneumatic_lanes.ChunkLanes`
+    (every lane the compiled scalar chunk bit for bit: the same series, sample for sample;
+    a solve listed twice, or shared by two trains, is advanced once).  What cannot go in
+    lanes (the VM, a structure without a lane version) is left to :meth:`~OfflineSolve.until`."""
+    need: dict[int, tuple] = {}
+    for solve, duration in wanted:
+        w0 = time.perf_counter()
+        n = solve._chunks(duration)
+        solve.wall += time.perf_counter() - w0
+        if not solve._released and solve._compiled and len(solve.ts) <= n:
+            n = max(n, need.get(id(solve), (solve, 0))[1])
+            need[id(solve)] = (solve, n)
+    groups: dict[int, list] = {}
+    for solve, n in need.values():
+        groups.setdefault(id(solve._pm), []).append((solve, n))
+    for group in groups.values():
+        lanes = _lanes(group[0][0]._pm)
+        if lanes is None:
+            continue
+        for first in range(0, len(group), lanes.width):
+            part = group[first:first + lanes.width]
+            w0 = time.perf_counter()
+            h = part[0][0].opts.step
+            while True:
+                live = [(s, n) for s, n in part if len(s.ts) <= n]
+                if not live:
+                    break
+                X = lanes.advance(np.array([s._X for s, _ in live]),
+                                  np.array([np.asarray(s._Pp, float).ravel() for s, _ in live]), h)
+                for (s, _), x in zip(live, X):
+                    s._append(x)
+            share = (time.perf_counter() - w0) / len(part)
+            for s, _ in part:
+                s.wall += share
+                s._check_finite()
 
 
 def solve_offline(train, cat, options: PneumaticOptions | None = None, duration: float | None = None,

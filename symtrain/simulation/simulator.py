@@ -16,7 +16,7 @@ from symtrain.core.outputs import STANDSTILL
 from symtrain.input.catalogue import Catalogue
 from symtrain.input.train import Train
 from symtrain.model import Model, delay_steps, model_for, pack
-from symtrain.simulation.brake import OfflineSolve
+from symtrain.simulation.brake import OfflineSolve, advance_together
 from symtrain.simulation.results import Result
 
 
@@ -54,7 +54,7 @@ def offline_series(train: Train, catalogue: Catalogue, duration: float, compiled
         return None, 0.0
     solver = solver or offline_solver(train, catalogue, compiled)
     before = solver.wall
-    bs = solver.until(duration + 1.0)
+    bs = solver.until(duration + SERIES_MARGIN)
     return (0.0, bs.t[1] - bs.t[0], np.hstack([bs.p_bc, bs.p_bp])), bs.wall - before
 
 
@@ -65,6 +65,7 @@ def offline_solver(train: Train, catalogue: Catalogue, compiled: bool = True) ->
     return OfflineSolve.of(train, catalogue, train.brake.pneumatic, compiled)
 
 
+SERIES_MARGIN = 1.0        # [s] an off-line series runs this far past the run it feeds
 HORIZONS = (1 / 5, 1 / 3)  # of a braking run's duration: the offline brake solved this far first, in turn
 
 
@@ -223,9 +224,14 @@ class Simulator:
         stride = max(1, int(round((output_step or sim.output_step) / h)))
         nsteps = int(round(T / h))
         v_stop = STANDSTILL if sim.stop_when_stopped else 0.0
-        S0s, Ps, delays, series, walls, solvers = [], [], [], [], [], []
+        S0s, Ps, delays, series, walls = [], [], [], [], []
         horizons = [series_horizons(tr, T, v_stop) for tr in trains]
-        for tr, dP in zip(trains, dPs):
+        solvers = [offline_solver(tr, self.catalogue, True) for tr in trains]
+        # the off-line solves of the first horizon together, in SIMD lanes (the same series);
+        # each train's solve seconds: its share of them
+        before = [sv.wall if sv is not None else 0.0 for sv in solvers]
+        advance_together([(sv, hz[0] + SERIES_MARGIN) for sv, hz in zip(solvers, horizons) if sv is not None])
+        for tr, dP, solver in zip(trains, dPs, solvers):
             delay = delay_steps(tr, h)
             S0, P = pack(self.model, tr, self.catalogue)
             if dP is not None:
@@ -237,8 +243,8 @@ class Simulator:
                     S0 = self.steady_state(h, delay, dP)
                 finally:
                     self.train = keep
-            solvers.append(offline_solver(tr, self.catalogue, True))
-            s, wall = offline_series(tr, self.catalogue, horizons[len(solvers) - 1][0], True, solvers[-1])
+            s, wall = offline_series(tr, self.catalogue, horizons[len(S0s)][0], True, solver)
+            wall = solver.wall - before[len(S0s)] if solver is not None else wall
             S0s.append(S0), Ps.append(P), delays.append(delay), series.append(s), walls.append(wall)
         outs = self._batched(batch, S0s, Ps, delays, series, h, nsteps, stride, v_stop, bounds, progress)
         for stage in range(1, max(map(len, horizons))):
@@ -246,9 +252,11 @@ class Simulator:
             again = [i for i, out in enumerate(outs) if len(horizons[i]) > stage and not covered(out, series[i], h)]
             if not again:
                 break
-            for i in again:
+            before = [solvers[i].wall if solvers[i] is not None else 0.0 for i in again]
+            advance_together([(solvers[i], horizons[i][stage] + SERIES_MARGIN) for i in again if solvers[i] is not None])
+            for i, w0 in zip(again, before):
                 series[i], wall = offline_series(trains[i], self.catalogue, horizons[i][stage], True, solvers[i])
-                walls[i] += wall
+                walls[i] += solvers[i].wall - w0 if solvers[i] is not None else wall
             redo = self._batched(batch, [S0s[i] for i in again], [Ps[i] for i in again], [delays[i] for i in again],
                                  [series[i] for i in again], h, nsteps, stride, v_stop, [bounds[i] for i in again],
                                  progress)
