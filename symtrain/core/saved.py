@@ -14,15 +14,24 @@ from symtrain.core.files import plain, replaced_folder
 class SavedResult:
     FIGURE = "result.png"
     SCALARS: tuple = ()        # the result's scalar fields, kept in summary.json
+    ARRAYS: tuple = ()         # its array fields, kept in trajectory.npz (those that are not None)
 
     def __repr__(self) -> str:
         """One line: the class and the first line of its report (the arrays are not text;
         the subclasses are ``@dataclass(repr=False)``, so this one is kept)."""
         return f"{type(self).__name__}({self.report().splitlines()[0][:200]})"
 
-    def _files(self, tmp: Path) -> None:          # pragma: no cover - interface
-        """Write the result's own files into the temporary folder ``tmp``."""
-        raise NotImplementedError
+    def _files(self, tmp: Path) -> None:
+        """Write the result's own files into the temporary folder ``tmp``: by default its
+        :attr:`ARRAYS` as ``trajectory.npz``."""
+        import numpy as np
+        np.savez_compressed(tmp / "trajectory.npz", **{k: getattr(self, k) for k in self.ARRAYS
+                                                        if getattr(self, k) is not None})
+
+    @classmethod
+    def _saved_arrays(cls, arrays: dict) -> dict:
+        """The :attr:`ARRAYS` of a loaded trajectory.npz by name (None where not saved)."""
+        return {k: arrays.get(k) for k in cls.ARRAYS}
 
     def _record(self) -> dict:
         """What summary.json keeps beside the summary (with the arrays, enough for ``load``)."""

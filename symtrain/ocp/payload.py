@@ -114,13 +114,9 @@ class PayloadResult(SavedResult):
 
     ARRAYS = ("payload", "payload_before", "capacity")
 
-    def _files(self, tmp) -> None:
-        np.savez_compressed(tmp / "trajectory.npz", **{k: getattr(self, k) for k in self.ARRAYS
-                                                        if getattr(self, k) is not None})
-
     @classmethod
     def _from_saved(cls, folder, rec: dict, a: dict) -> "PayloadResult":
-        return cls(**{k: a.get(k) for k in cls.ARRAYS}, **{k: rec[k] for k in cls.SCALARS})
+        return cls(**cls._saved_arrays(a), **{k: rec[k] for k in cls.SCALARS})
 
 
 def optimise_payloads(train, catalogue, quantity: str = "max_tension", rho: float = 200.0,

@@ -187,17 +187,13 @@ class Sensitivity(SavedResult):
                  f"d {self.quantity.replace('_', ' ')} / d payload [N/kg]")
         return finish_figure(plt, fig, path)
 
-    def _files(self, tmp) -> None:
-        np.savez_compressed(tmp / "trajectory.npz", **{k: getattr(self, k) for k in self.ARRAYS
-                                                        if getattr(self, k) is not None})
-
     @classmethod
     def _from_saved(cls, folder, rec: dict, a: dict) -> "Sensitivity":
         rec = {k: rec[k] for k in cls.SCALARS}
         rec.update(method=Method(rec["method"]), names=[tuple(n) for n in rec["names"]], is_loco=tuple(rec["is_loco"]),
                    response=None if rec["response"] is None else [None if r is None else Response(r)
                                                                   for r in rec["response"]])
-        return cls(**rec, **{k: a.get(k) for k in cls.ARRAYS})
+        return cls(**rec, **cls._saved_arrays(a))
 
 
 @dataclass(repr=False)
