@@ -228,7 +228,9 @@ class LaneEmitter:
         # found by looking ahead along the straight-line glue).  loc[j] = (C pointer, the work
         # value whose storage it points into, or None for the inputs).
         loc: dict[int, tuple] = {}
-        reads_of = [{j for j in i if j >= 0} for _, _, i, _ in nodes]
+        # (an input's "input" is the Function input's number, an output's "output" the
+        # Function output's: neither is a work value)
+        reads_of = [set() if op == ca.OP_INPUT else {j for j in i if j >= 0} for op, _, i, _ in nodes]
         writes_of = [set() if op == ca.OP_OUTPUT else {j for j in o if j >= 0} for op, _, _, o in nodes]
 
         def R(j):
@@ -332,6 +334,27 @@ class LaneEmitter:
                 if j in writes_of[q]:
                     break
             return True
+        # A call's output that is copied whole into an output of f, and read by nothing
+        # else, is written by the call into f's output directly (the caller's storage of
+        # that output is nobody's input); the copy is not emitted.
+        direct: dict[tuple, str] = {}       # (call instruction, work value) -> res pointer
+        direct_out: set[int] = set()        # output instructions with nothing to copy
+        for q, (op_q, x_q, i_q, o_q) in enumerate(nodes):
+            j = i_q[0] if op_q == ca.OP_OUTPUT else -1
+            if hoist is not None or j < 0 or seg[o_q[0]] != [0]:
+                continue
+            k_def = next((r for r in range(q - 1, -1, -1) if j in writes_of[r]), None)
+            if k_def is None or nodes[k_def][0] != ca.OP_CALL or any(
+                    j in reads_of[r] for r in range(k_def + 1, q)):
+                continue
+            later = next((r for r in range(q + 1, n) if j in reads_of[r] or j in writes_of[r]), None)
+            if later is not None and j in reads_of[later]:
+                continue
+            g_ = nodes[k_def][1].which_function()
+            if g_.nnz_out(nodes[k_def][3].index(j)) != f.nnz_out(o_q[0]):
+                continue
+            direct[(k_def, j)] = f"res[{o_q[0]}]"
+            direct_out.add(q)
         for k, (op, x, i, o) in enumerate(nodes):
             outs_before = [w_ for w_ in o if w_ >= 0] if op != ca.OP_OUTPUT else []
             where = {j: R(j) for j in i if j >= 0}
@@ -349,6 +372,8 @@ class LaneEmitter:
                 if hoist is not None and f.name_in(info["ind"]) in hoist:
                     lo, hi = hoist[f.name_in(info["ind"])]
                     p_input[o[0]] = (int(info["offset"]) - lo, int(info["offset"]) - hi)   # its dynamic run
+            elif op == ca.OP_OUTPUT and k in direct_out:
+                pass                      # the call wrote it there
             elif op == ca.OP_OUTPUT:      # now: the work value may be reused after it
                 at = int(x.info()["offset"])
                 ends = sorted(v for v in seg[o[0]] if v > at) + [f.nnz_out(o[0])]
@@ -407,7 +432,7 @@ class LaneEmitter:
                     else:
                         zero_used[0] = True
                         ins.append(f"(w + {zero}*LANES)")
-                outs = [D(w) if w >= 0 else f"(w + {sink}*LANES)" for w in o]
+                outs = [direct.get((k, w)) or D(w) if w >= 0 else f"(w + {sink}*LANES)" for w in o]
                 for j in range(g.n_out()):
                     if o[j] < 0 and g.nnz_out(j) > big:
                         raise LanesUnsupported(f"{f.name()}: an unused output larger than the sink")

@@ -80,16 +80,22 @@ def get(name: "Scheme | str"):
 
 
 def explicit_rk_step(tab: ButcherTableau, f, t, y, h):
-    """One explicit RK step ``y + h sum b_i k_i`` for ``f(t, y)`` (symbolic or numeric)."""
+    """One explicit RK step ``y + h sum b_i k_i`` for ``f(t, y)`` (symbolic or numeric).
+
+    ``y`` is a vector, or a dict of blocks: then ``f`` takes and returns dicts with the
+    same keys and every sum is formed block by block (the same operations per element, so
+    the same numbers, without concatenating a stage's state or derivative)."""
+    def axpy(a, c, b):          # a + c b, with c = h a_ij (or h b_i) formed once
+        return {n: a[n] + c * b[n] for n in a} if isinstance(a, dict) else a + c * b
     k = []
     for i in range(tab.stages):
         yi = y
         for j in range(i):
             if tab.A[i][j] != 0:
-                yi = yi + h * tab.A[i][j] * k[j]
+                yi = axpy(yi, h * tab.A[i][j], k[j])
         k.append(f(t + tab.c[i] * h, yi))
     out = y
     for i in range(tab.stages):
         if tab.b[i] != 0:
-            out = out + h * tab.b[i] * k[i]
+            out = axpy(out, h * tab.b[i], k[i])
     return out

@@ -54,6 +54,10 @@ from symtrain.model.tables import mapped, trimmed
 
 BP_NOMINAL = 5e5  # [Pa] gauge: brake-pipe pressure of the empirical model (output only)
 N_AXLES = len(Locomotive.STATES)
+# the train's MX Functions: common subexpressions merged (the same product or slice built
+# twice, e.g. the locomotives' speeds sel.T v read by the creep law before and after the
+# slip update and by the slip law, is evaluated once: the same operations, the same bits)
+MX_OPTIONS = {"cse": True}
 
 
 class Model:
@@ -194,8 +198,16 @@ class Model:
         w = pb["veh"][Vehicle.RUNTIME.index("w_ext"), :].T
         return w * pb["series"][:, 1] + (1 - w) * (BP_NOMINAL - self.states.sym(S, "bp_drop"))
 
-    def _couplers(self, x, v, S, pb):
-        """Coupler forces F (N-1), deflections and the coupler-state derivatives."""
+    def _mech(self, S) -> dict:
+        """The mechanical blocks (x, v, coupler states) of a state vector ``S``, by name:
+        the laws and the integration scheme work on these blocks, so a stage never
+        concatenates a state or a derivative (the step's C copies nothing per stage)."""
+        return {n: self.states.sym(S, n) for n in self.mech.blocks}
+
+    def _couplers(self, y, pb):
+        """Coupler forces F (N-1), deflections and the coupler-state derivatives for the
+        mechanical blocks ``y``."""
+        x, v = y["x"], y["v"]
         delta = x[:-1] - x[1:] - pb["gap0"]
         ddelta = v[:-1] - v[1:]
         parts, sdots = [None] * self.nC, {}
@@ -205,7 +217,7 @@ class Model:
             d = delta.T if whole else ca.horzcat(*[delta[i] for i in idx])
             dd = ddelta.T if whole else ca.horzcat(*[ddelta[i] for i in idx])
             ns = len(COUPLERS[k].STATES)
-            s = self.states.sym(S, f"cs_{k}") if ns else ca.MX(0, len(idx))
+            s = y[f"cs_{k}"] if ns else ca.MX(0, len(idx))
             r = self._fn[k](delta=d, ddelta=dd, s=s, p=pb[f"{k}.p"])
             F = r["F"]
             if whole:
@@ -218,11 +230,11 @@ class Model:
         F = parts[0] if len(parts) == 1 else ca.vertcat(*parts)
         return F, delta, sdots
 
-    def _vehicle(self, S, pb, F_ext, slow, h):
-        """Coupler and body forces; ``S`` needs only the mechanical block (x, v, coupler states)."""
-        x, v = self.states.sym(S, "x"), self.states.sym(S, "v")
+    def _vehicle(self, y, pb, F_ext, slow, h):
+        """Coupler and body forces for the mechanical blocks ``y`` (:meth:`_mech`)."""
+        x, v = y["x"], y["v"]
         if self.nC:
-            F, delta, sdots = self._couplers(x, v, S, pb)
+            F, delta, sdots = self._couplers(y, pb)
             z = ca.MX.zeros(1)
             Fpad = ca.vertcat(z, F, z)      # one copy; front/rear forces are views of it
             Ff, Fr = Fpad[:self.N], Fpad[1:]
@@ -245,14 +257,14 @@ class Model:
         Fl = self._fn["creep"](w=w, v=ca.mtimes(pb["selT"], v).T, p=pb["creep.p"])["F"].T
         return ca.mtimes(pb["sel"], Fl), Fl
 
-    def _derivative(self, r):
-        """d/dt of the mechanical block, assembled from its layout."""
-        return self.mech.stack({"x": r["v"], "v": r["a"], **{f"cs_{k}": sd for k, sd in r["sdots"].items()}})
+    def _derivative(self, r) -> dict:
+        """d/dt of the mechanical blocks, by block name (stacked by ``self.mech``)."""
+        return {"x": r["v"], "v": r["a"], **{f"cs_{k}": sd for k, sd in r["sdots"].items()}}
 
-    def _mech_rhs(self, y, w, pb, slow, h, F_add=None):
-        """Derivative of the mechanical block ``y`` with slips ``w`` and slow inputs frozen;
+    def _mech_rhs(self, y, w, pb, slow, h, F_add=None) -> dict:
+        """Derivative of the mechanical blocks ``y`` with slips ``w`` and slow inputs frozen;
         ``F_add``: external forces per vehicle (N) added to the creep forces."""
-        F_ext, _ = self._creep(w, pb, self.states.sym(y, "v"))
+        F_ext, _ = self._creep(w, pb, y["v"])
         if F_add is not None:
             F_ext = F_ext + F_add
         return self._derivative(self._vehicle(y, pb, F_ext, slow, h))
@@ -288,9 +300,9 @@ class Model:
         t, S, P = self._syms()
         h = ca.MX.sym("h")
         pb = self._blocks(P)
-        return ca.Function("rhs", [t, S, P, h], [self._mech_rhs(S, self.states.sym(S, "slip"), pb,
-                                                                 self._slow(t, 0, S, pb), h)],
-                           ["t", "S", "P", "h"], ["dS"])
+        return ca.Function("rhs", [t, S, P, h], [self.mech.stack(self._mech_rhs(self._mech(S), self.states.sym(S, "slip"),
+                                                                                pb, self._slow(t, 0, S, pb), h))],
+                           ["t", "S", "P", "h"], ["dS"], MX_OPTIONS)
 
     @cached_property
     def step(self) -> ca.Function:
@@ -305,7 +317,7 @@ class Model:
         ul = self._loco_command(pb, d["u"], u_del) if self.nL else None
         S_next, F = self._advance(t, S, pb, h, ul, d["next"])
         return ca.Function("step", [S, P, t, h, u_del], [S_next, d["u"], F],
-                           ["S", "P", "t", "h", "u_del"], ["S_next", "u", "F"])
+                           ["S", "P", "t", "h", "u_del"], ["S_next", "u", "F"], MX_OPTIONS)
 
     @cached_property
     def step_plan(self) -> ca.Function:
@@ -320,7 +332,7 @@ class Model:
         ul = self._loco_command(pb, u.T, u.T) if self.nL else None
         S_next, F, F_dem = self._advance(t, S, pb, h, ul, self._driver_held(S), demand=True)
         return ca.Function("step_plan", [S, P, t, h, u], [S_next, F, F_dem],
-                           ["S", "P", "t", "h", "u"], ["S_next", "F", "F_dem"])
+                           ["S", "P", "t", "h", "u"], ["S_next", "F", "F_dem"], MX_OPTIONS)
 
     @cached_property
     def step_io(self) -> ca.Function:
@@ -336,7 +348,7 @@ class Model:
         ul = self._loco_command(pb, u.T, u_del.T) if self.nL else None
         S_next, F = self._advance(t, S, pb, h, ul, self._driver_held(S), F_add=F_x)
         return ca.Function("step_io", [S, P, t, h, u, u_del, F_x], [S_next, F],
-                           ["S", "P", "t", "h", "u", "u_del", "F_ext"], ["S_next", "F"])
+                           ["S", "P", "t", "h", "u", "u_del", "F_ext"], ["S_next", "F"], MX_OPTIONS)
 
     @cached_property
     def output_io(self) -> ca.Function:
@@ -349,7 +361,7 @@ class Model:
         u_lead = ca.dot(ca.mtimes(pb["selT"], pb["lead"]), u) if self.nL else ca.MX(0)
         y = self._output_vector(t, S, pb, ul, u_lead, F_x)
         return ca.Function("output_io", [S, P, t, u, u_del, F_x], [y],
-                           ["S", "P", "t", "u", "u_del", "F_ext"], ["y"])
+                           ["S", "P", "t", "u", "u_del", "F_ext"], ["y"], MX_OPTIONS)
 
     def _advance(self, t, S, pb, h, u_locos, driver_next: dict, F_add=None, demand: bool = False):
         """One step of the splitting (see the module docstring) for given loco commands;
@@ -365,12 +377,12 @@ class Model:
         F_ext0, _ = self._creep(w, pb, v)
         if F_add is not None:
             F_ext0 = F_ext0 + F_add
-        r0 = self._vehicle(S, pb, F_ext0, slow, h)
+        mech = self._mech(S)
+        r0 = self._vehicle(mech, pb, F_ext0, slow, h)
         F_dem = ca.MX(0, 1)
         if self.nL:
             sl = self._slip(S, pb, v, r0["F_rest"], u_locos, h)
             w, F_dem = sl["w_next"], sl["F_dem"].T
-        mech = S[:self.n_mech]
         F_ext1, _ = self._creep(w, pb, v)
         if F_add is not None:
             F_ext1 = F_ext1 + F_add
@@ -380,12 +392,10 @@ class Model:
             return k1 if y is mech else self._mech_rhs(y, w, pb, slow, h, F_add)
 
         if isinstance(self.scheme, schemes.ButcherTableau):
-            mech_next = schemes.explicit_rk_step(self.scheme, f, t, mech, h)
+            parts = schemes.explicit_rk_step(self.scheme, f, t, mech, h)
         else:  # semi-implicit Euler: velocities and internal states first, then positions
-            N = self.N
-            rest = mech[N:] + h * k1[N:]
-            mech_next = ca.vertcat(mech[:N] + h * rest[:N], rest)
-        parts = {n: self.mech.sym(mech_next, n) for n in self.mech.blocks}
+            parts = {n: mech[n] + h * k1[n] for n in mech if n != "x"}
+            parts = {"x": mech["x"] + h * parts["v"], **parts}
         self._project(parts, pb)
         parts.update(p_bc=slow["p_bc_next"].T, bp_drop=slow["bp_drop_next"].T, slip=w, **driver_next)
         if self.pneu is not None:
@@ -403,7 +413,7 @@ class Model:
         d = self._driver(t, S, pb, 0)
         ul = self._loco_command(pb, d["u"], u_del) if self.nL else None
         y = self._output_vector(t, S, pb, ul, d["u"])
-        return ca.Function("output", [S, P, t, u_del], [y], ["S", "P", "t", "u_del"], ["y"])
+        return ca.Function("output", [S, P, t, u_del], [y], ["S", "P", "t", "u_del"], ["y"], MX_OPTIONS)
 
     def _output_vector(self, t, S, pb, u_locos, u_out, F_add=None):
         """The recorded outputs at (t, S) for locomotive commands ``u_locos``."""
@@ -413,7 +423,7 @@ class Model:
         F_ext, Fl = self._creep(st.sym(S, "slip"), pb, v)
         if F_add is not None:
             F_ext = F_ext + F_add
-        r = self._vehicle(S, pb, F_ext, slow, 1.0)   # (h only scales the stick force: unused here)
+        r = self._vehicle(self._mech(S), pb, F_ext, slow, 1.0)   # (h only scales the stick force: unused here)
         d = self._driver(t, S, pb, 0)
         if self.nL:
             F_dem = self._slip(S, pb, v, r["F_rest"], u_locos, 0)["F_dem"].T
