@@ -49,7 +49,10 @@ def _every_op_functions():
            "OP_AND": ca.logic_and(a > 0, b > 0), "OP_OR": ca.logic_or(a > 0, b > 0),
            "OP_FMOD": ca.fmod(a, b), "OP_FMIN": ca.fmin(a, b), "OP_FMAX": ca.fmax(a, b),
            "OP_COPYSIGN": ca.copysign(a, b), "OP_IF_ELSE_ZERO": ca.if_else(a > b, a * y, 0)}
-    outs = [e * y + 0.5 for e in list(one.values()) + list(two.values())]
+    # divisions by constants: a power of two is a multiplication by its reciprocal in the
+    # lane C (exact), other constants and a subnormal reciprocal stay divisions
+    by_const = [a / 2, b / -0.25, a / 3, a / 2.0 ** 1023, b / 2.0 ** -1000]
+    outs = [e * y + 0.5 for e in list(one.values()) + list(two.values()) + by_const]
     law = ca.Function("law", [x, y], [ca.vertcat(*outs)], ["x", "y"], ["z"])
     n = 5
     X, Y = ca.MX.sym("X", 2 * n), ca.MX.sym("Y", n)
@@ -100,6 +103,16 @@ def test_lanes_equal_casadi_bit_for_bit(tmp_path, K, hoist):
             want = np.array(ref[j].nonzeros())
             same = (got[j][:, lane] == want) | (np.isnan(got[j][:, lane]) & np.isnan(want))
             assert same.all(), (lane, f.name_out(j), np.nonzero(~same)[0][:5])
+
+
+def test_a_division_by_a_power_of_two_is_its_reciprocal_product():
+    """x / 2^k and x * 2^-k round the same quotient (the lane C multiplies): only powers of
+    two with a normal reciprocal qualify."""
+    from symtrain.codegen.lanes import _exact_reciprocal
+    assert [_exact_reciprocal(c) for c in (2.0, -4.0, 0.5, 1.0, 2.0 ** -1022)] == [0.5, -0.25, 2.0, 1.0, 2.0 ** 1022]
+    assert [_exact_reciprocal(c) for c in (3.0, 0.0, -0.0, float("inf"), float("nan"), 2.0 ** 1023, None)] == [None] * 7
+    src = lane_source({"f": ca.Function("f", [x := ca.SX.sym("x")], [x / 2, x / 3])}, "t_")
+    assert "*SPLAT((0.5))" in src and "/" in src.split("*SPLAT((0.5))")[1]
 
 
 def test_an_operation_without_a_lane_version_is_refused():

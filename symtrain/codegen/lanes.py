@@ -87,6 +87,17 @@ def _real(v: float) -> str:
     return f"({float(v)!r})"
 
 
+def _exact_reciprocal(c) -> float | None:
+    """1/c if ``c`` is a power of two whose reciprocal is a normal double (then x/c and
+    x*(1/c) round the same quotient: equal to the bit), else None."""
+    if c is None or not math.isfinite(c) or c == 0:
+        return None
+    m, e = math.frexp(abs(c))                  # |c| = m 2^e, m in [0.5, 1)
+    if m != 0.5 or not -1021 <= 1 - e <= 1023:
+        return None
+    return math.copysign(math.ldexp(1.0, 1 - e), c)
+
+
 def _op_name(op) -> str:
     return _OPS.get(op, str(op))
 
@@ -142,15 +153,24 @@ class LaneEmitter:
         nw = max(f.sz_w(), 1)
         out = [f"static void {name}(const double* const* arg, double* const* res, double* w)", "{",
                "  (void)w;", f"  vd {', '.join(f'a{j}' for j in range(nw))};"]
+        const: dict[int, float] = {}          # registers holding a constant now
         for k in range(f.n_instructions()):
             op = f.instruction_id(k)
             i, o = f.instruction_input(k), f.instruction_output(k)
+            recip = _exact_reciprocal(const.get(i[1])) if op == ca.OP_DIV else None
+            if op != ca.OP_OUTPUT:
+                const.pop(o[0], None)          # (read above before it is overwritten)
             if op == ca.OP_INPUT:
                 out.append(f"  a{o[0]} = LD(arg[{i[0]}] + {i[1]}*LANES);")
             elif op == ca.OP_OUTPUT:
                 out.append(f"  ST(res[{o[0]}] + {o[1]}*LANES, a{i[0]});")
             elif op == ca.OP_CONST:
-                out.append(f"  a{o[0]} = SPLAT({_real(f.instruction_constant(k))});")
+                const[o[0]] = f.instruction_constant(k)
+                out.append(f"  a{o[0]} = SPLAT({_real(const[o[0]])});")
+            elif recip is not None:
+                # x / 2^k is x * 2^-k to the bit (one rounding of the same quotient); a
+                # division costs several multiplications' time
+                out.append(f"  a{o[0]} = (a{i[0]}*SPLAT({_real(recip)}));")
             elif op in EXPR:
                 out.append(f"  a{o[0]} = {EXPR[op].format(*(f'a{j}' for j in i))};")
             else:
