@@ -105,6 +105,37 @@ def test_lanes_equal_casadi_bit_for_bit(tmp_path, K, hoist):
             assert same.all(), (lane, f.name_out(j), np.nonzero(~same)[0][:5])
 
 
+def test_a_product_with_a_fixed_matrix_sums_each_lanes_nonzeros_bit_for_bit(tmp_path):
+    """z + A y with A fixed per train (hoisted, like the locomotive selection): the lane C
+    sums, per lane, A's nonzeros only (found by the prep function); the products 0 y it
+    leaves out change nothing, so each lane equals CasADi's dense sum to the bit (also with
+    signed zeros in y, a row of zeros and a different pattern in every lane)."""
+    from symtrain.codegen.lanes import SPARSE_FROM
+    nk, K = SPARSE_FROM + 4, 4
+    P, y = ca.MX.sym("P", 2 + 3 * nk), ca.MX.sym("y", nk)      # A: a block of the parameters
+    A = ca.reshape(P[2:], 3, nk)
+    f = ca.Function("sel", [P, y], [ca.mtimes(A, y) + P[0], ca.mtimes(A.T, ca.DM([1.0, -2.0, 0.5]))],
+                    ["P", "y"], ["Ay", "ATc"])
+    hoist = {"P": (0, 2)}                      # P[0], P[1] change from step to step
+    assert "ix[0]" in lane_source({"sel": f}, "t_", {"sel": hoist})
+    rng = np.random.default_rng(3)
+    a = np.zeros((K, 3, nk))
+    for lane in range(K):                       # a 0/1 selection, a sparse and a dense matrix
+        a[lane, 0, rng.integers(nk)] = 1.0
+        a[lane, 1, rng.choice(nk, 3, replace=False)] = rng.uniform(-2, 2, 3)
+        if lane % 2:
+            a[lane, 2] = rng.uniform(-1, 1, nk)
+    yv = rng.uniform(-5, 5, (K, nk))
+    yv[:, :3] = [0.0, -0.0, -0.0]
+    ins = [np.hstack([rng.uniform(-1, 1, (K, 2)), a.transpose(0, 2, 1).reshape(K, -1)]), yv]   # A column-major
+    got = _lane_call(f, K, ins, tmp_path, "sel", hoist)
+    for lane in range(K):
+        ref = f.call([ca.DM(f.sparsity_in(j), ins[j][lane]) for j in range(f.n_in())])
+        for j in range(f.n_out()):
+            want = np.array(ref[j].nonzeros())
+            assert np.array_equal(got[j][:, lane], want) and np.array_equal(np.signbit(got[j][:, lane]), np.signbit(want))
+
+
 def test_a_division_by_a_power_of_two_is_its_reciprocal_product():
     """x / 2^k and x * 2^-k round the same quotient (the lane C multiplies): only powers of
     two with a normal reciprocal qualify."""

@@ -430,6 +430,23 @@ class LaneEmitter:
                     loc[o[0]] = (f"({reads[i[d0]]} + {src[0][1]}*LANES)", where[i[d0]][1])
                 else:
                     emit_all(self._gather(D(o[0]), [reads[j] if j >= 0 else None for j in i], src, table))
+            elif op == ca.OP_MTIMES and not cur[0] and _per_lane_sparse(x) and stat.get(i[1], False) \
+                    and i[1] not in p_input and reads[i[1]].lstrip("(").startswith(("arg[", "st ")):
+                # z + A y with A fixed for a train (e.g. the 0/1 locomotive selection): each
+                # lane sums only its train's nonzeros of A, found once per train by the prep
+                # function (the dense sum adds products 0 y, which change nothing: z = 0)
+                nr, nk, nc = x.dep(1).size1(), x.dep(1).size2(), x.dep(2).size2()
+                at = f"(st + {spos[0]}*LANES)"
+                spos[0] += nr * (nk + 1)
+                A, z, y, dst = reads[i[1]], reads[i[0]], reads[i[2]], D(o[0])
+                prep.append(f"  for (int j = 0; j < {nr}; ++j) for (int l = 0; l < LANES; ++l) {{ int c = 0; "
+                            f"for (int k = 0; k < {nk}; ++k) if ({A}[(j + k*{nr})*LANES + l] != 0.0) "
+                            f"{at}[(j*{nk + 1} + 1 + c++)*LANES + l] = k; {at}[j*{nk + 1}*LANES + l] = c; }}")
+                emit(f"  for (int i = 0; i < {nc}; ++i) for (int j = 0; j < {nr}; ++j) for (int l = 0; l < LANES; ++l) {{ "
+                     f"const double* ix = {at} + j*{nk + 1}*LANES + l; double acc = {z}[(j + i*{nr})*LANES + l]; "
+                     f"for (int c = 0; c < (int)ix[0]; ++c) {{ int k = (int)ix[(1 + c)*LANES]; "
+                     f"acc = acc + {A}[(j + k*{nr})*LANES + l]*{y}[(k + i*{nk})*LANES + l]; }} "
+                     f"{dst}[(j + i*{nr})*LANES + l] = acc; }}")
             elif op == ca.OP_MTIMES:
                 emit_all(self._mtimes(x, [reads[j] for j in i], D(o[0]), table))
             elif op == ca.OP_DOT:
@@ -567,6 +584,17 @@ class LaneEmitter:
             lines.append(f"  for (int e = 0; e < {len(trip)}; ++e) ST({dst} + {to}[e]*LANES, LD({dst} + {to}[e]*LANES) "
                          f"+ LD({deps[1]} + {tx}[e]*LANES)*LD({deps[2]} + {ty}[e]*LANES));")
         return lines
+
+
+SPARSE_FROM = 16     # inner dimension from which a per-lane sparse product pays
+
+
+def _per_lane_sparse(x: ca.MX) -> bool:
+    """Is ``x`` = z + A y a product worth summing per lane over A's nonzeros: every
+    operand dense, z zero, A's inner dimension at least :data:`SPARSE_FROM`?"""
+    z, A, y = (x.dep(q) for q in range(3))
+    return (all(d.sparsity().is_dense() for d in (z, A, y)) and z.is_zero()
+            and A.size2() >= SPARSE_FROM)
 
 
 def _slice(d: dict) -> range:
