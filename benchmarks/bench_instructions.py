@@ -55,7 +55,7 @@ print(json.dumps({{"steps": res[0].steps, "lanes": sim.batch.width, "vehicles": 
 
 _LINE = re.compile(r"-- line (\d+) -")
 _COUNT = re.compile(r"\s*([\d,]+|\.)\s(.*)")
-_DEF = re.compile(r"\s*(?:static |VISIBLE )?(?:inline )?(?:vd|void) (\w+)\(")
+_DEF = re.compile(r"\s*(?:static |VISIBLE )?(?:inline )?(?:__attribute__\(\(\w+\)\) )?(?:vd|void) (\w+)\(")
 # lane functions by the law they evaluate (the emitter names them <prefix>L<n>_<Function name>)
 _LAWS = (("coupler", re.compile(r"uic_screw|coupler|buffer|hook|dac|cp_")),
          ("slow vehicle (track, brake)", re.compile(r"vehicle_slow|vehicles_slow")),

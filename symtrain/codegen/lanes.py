@@ -151,7 +151,10 @@ class LaneEmitter:
     # -- an SX Function: one local of K doubles per work register -------------------------
     def _sx(self, f: ca.Function, name: str):
         nw = max(f.sz_w(), 1)
-        out = [f"static void {name}(const double* const* arg, double* const* res, double* w)", "{",
+        # inlined into its callers (a map's loop over instances): the argument pointers
+        # become the loop's running offsets instead of arrays filled per instance
+        out = [f"static inline __attribute__((always_inline)) void {name}(const double* const* arg, "
+               "double* const* res, double* w)", "{",
                "  (void)w;", f"  vd {', '.join(f'a{j}' for j in range(nw))};"]
         const: dict[int, float] = {}          # registers holding a constant now
         for k in range(f.n_instructions()):
