@@ -153,6 +153,8 @@ def main():
     keys = sorted(set(a["laws"]) | set(b["laws"]), key=lambda k: -a["laws"].get(k, 0))
     for k in keys:
         x, y = a["laws"].get(k, 0.0), b["laws"].get(k, 0.0)
+        if max(x, y) < 1:
+            continue                      # (stray lines outside the laws: below one per step)
         print(f"{k:40s} {x:12.0f} {y:12.0f} {y / x if x else float('nan'):7.3f}")
     sa, sb = sum(a["laws"].values()), sum(b["laws"].values())
     print(f"{'all lane functions':40s} {sa:12.0f} {sb:12.0f} {sb / sa:7.3f}")
