@@ -109,13 +109,14 @@ def test_a_product_with_a_fixed_matrix_sums_each_lanes_nonzeros_bit_for_bit(tmp_
     """z + A y with A fixed per train (hoisted, like the locomotive selection): the lane C
     sums, per lane, A's nonzeros only (found by the prep function); the products 0 y it
     leaves out change nothing, so each lane equals CasADi's dense sum to the bit (also with
-    signed zeros in y, a row of zeros and a different pattern in every lane)."""
+    signed zeros in y, a row of zeros and a different pattern in every lane); a lane whose
+    y holds an inf or a NaN takes the dense sum (0 inf is NaN)."""
     from symtrain.codegen.lanes import SPARSE_FROM
     nk, K = SPARSE_FROM + 4, 4
     P, y = ca.MX.sym("P", 2 + 3 * nk), ca.MX.sym("y", nk)      # A: a block of the parameters
     A = ca.reshape(P[2:], 3, nk)
-    f = ca.Function("sel", [P, y], [ca.mtimes(A, y) + P[0], ca.mtimes(A.T, ca.DM([1.0, -2.0, 0.5]))],
-                    ["P", "y"], ["Ay", "ATc"])
+    f = ca.Function("sel", [P, y], [ca.mtimes(A, y), ca.mtimes(A.T, ca.DM([1.0, -2.0, 0.5])), P[0] * y[0]],
+                    ["P", "y"], ["Ay", "ATc", "dyn"])
     hoist = {"P": (0, 2)}                      # P[0], P[1] change from step to step
     assert "ix[0]" in lane_source({"sel": f}, "t_", {"sel": hoist})
     rng = np.random.default_rng(3)
@@ -127,20 +128,25 @@ def test_a_product_with_a_fixed_matrix_sums_each_lanes_nonzeros_bit_for_bit(tmp_
             a[lane, 2] = rng.uniform(-1, 1, nk)
     yv = rng.uniform(-5, 5, (K, nk))
     yv[:, :3] = [0.0, -0.0, -0.0]
+    yv[0] = -0.0                               # every product -0: the sum stays +0
+    yv[2, 7], yv[3, 11] = np.inf, np.nan       # non-finite speeds: NaN rows, as the dense sum
     ins = [np.hstack([rng.uniform(-1, 1, (K, 2)), a.transpose(0, 2, 1).reshape(K, -1)]), yv]   # A column-major
     got = _lane_call(f, K, ins, tmp_path, "sel", hoist)
     for lane in range(K):
         ref = f.call([ca.DM(f.sparsity_in(j), ins[j][lane]) for j in range(f.n_in())])
         for j in range(f.n_out()):
             want = np.array(ref[j].nonzeros())
-            assert np.array_equal(got[j][:, lane], want) and np.array_equal(np.signbit(got[j][:, lane]), np.signbit(want))
+            assert np.array_equal(got[j][:, lane], want, equal_nan=True), (lane, j)
+            assert np.array_equal(np.signbit(got[j][:, lane]), np.signbit(want)), (lane, j)
+    assert np.isnan(got[0][:, 2]).any() and np.isnan(got[0][:, 3]).all()
 
 
 def test_a_division_by_a_power_of_two_is_its_reciprocal_product():
     """x / 2^k and x * 2^-k round the same quotient (the lane C multiplies): only powers of
     two with a normal reciprocal qualify."""
     from symtrain.codegen.lanes import _exact_reciprocal
-    assert [_exact_reciprocal(c) for c in (2.0, -4.0, 0.5, 1.0, 2.0 ** -1022)] == [0.5, -0.25, 2.0, 1.0, 2.0 ** 1022]
+    assert [_exact_reciprocal(c) for c in (2.0, -4.0, 0.5, 1.0, 2.0 ** -1022, 2.0 ** 1022)] == \
+        [0.5, -0.25, 2.0, 1.0, 2.0 ** 1022, 2.0 ** -1022]
     assert [_exact_reciprocal(c) for c in (3.0, 0.0, -0.0, float("inf"), float("nan"), 2.0 ** 1023, None)] == [None] * 7
     src = lane_source({"f": ca.Function("f", [x := ca.SX.sym("x")], [x / 2, x / 3])}, "t_")
     assert "*SPLAT((0.5))" in src and "/" in src.split("*SPLAT((0.5))")[1]

@@ -93,7 +93,7 @@ def _exact_reciprocal(c) -> float | None:
     if c is None or not math.isfinite(c) or c == 0:
         return None
     m, e = math.frexp(abs(c))                  # |c| = m 2^e, m in [0.5, 1)
-    if m != 0.5 or not -1021 <= 1 - e <= 1023:
+    if m != 0.5 or not -1022 <= 1 - e <= 1023:
         return None
     return math.copysign(math.ldexp(1.0, 1 - e), c)
 
@@ -437,7 +437,9 @@ class LaneEmitter:
                     and i[1] not in p_input and reads[i[1]].lstrip("(").startswith(("arg[", "st ")):
                 # z + A y with A fixed for a train (e.g. the 0/1 locomotive selection): each
                 # lane sums only its train's nonzeros of A, found once per train by the prep
-                # function (the dense sum adds products 0 y, which change nothing: z = 0)
+                # function.  The dense sum's products 0 y change nothing while z = +0 and y is
+                # finite (a running sum from +0 is never -0); a lane whose y is not finite
+                # (the sum of its y is not) takes the dense sum, NaN for NaN.
                 nr, nk, nc = x.dep(1).size1(), x.dep(1).size2(), x.dep(2).size2()
                 at = f"(st + {spos[0]}*LANES)"
                 spos[0] += nr * (nk + 1)
@@ -445,11 +447,15 @@ class LaneEmitter:
                 prep.append(f"  for (int j = 0; j < {nr}; ++j) for (int l = 0; l < LANES; ++l) {{ int c = 0; "
                             f"for (int k = 0; k < {nk}; ++k) if ({A}[(j + k*{nr})*LANES + l] != 0.0) "
                             f"{at}[(j*{nk + 1} + 1 + c++)*LANES + l] = k; {at}[j*{nk + 1}*LANES + l] = c; }}")
-                emit(f"  for (int i = 0; i < {nc}; ++i) for (int j = 0; j < {nr}; ++j) for (int l = 0; l < LANES; ++l) {{ "
-                     f"const double* ix = {at} + j*{nk + 1}*LANES + l; double acc = {z}[(j + i*{nr})*LANES + l]; "
+                emit(f"  for (int i = 0; i < {nc}; ++i) {{ vd s = ZERO; "
+                     f"for (int k = 0; k < {nk}; ++k) s = s + LD({y} + (k + i*{nk})*LANES); "
+                     f"for (int j = 0; j < {nr}; ++j) for (int l = 0; l < LANES; ++l) {{ "
+                     f"double acc = {z}[(j + i*{nr})*LANES + l]; "
+                     f"if (s[l] - s[l] == 0.0) {{ const double* ix = {at} + j*{nk + 1}*LANES + l; "
                      f"for (int c = 0; c < (int)ix[0]; ++c) {{ int k = (int)ix[(1 + c)*LANES]; "
-                     f"acc = acc + {A}[(j + k*{nr})*LANES + l]*{y}[(k + i*{nk})*LANES + l]; }} "
-                     f"{dst}[(j + i*{nr})*LANES + l] = acc; }}")
+                     f"acc = acc + {A}[(j + k*{nr})*LANES + l]*{y}[(k + i*{nk})*LANES + l]; }} }} "
+                     f"else for (int k = 0; k < {nk}; ++k) acc = acc + {A}[(j + k*{nr})*LANES + l]*{y}[(k + i*{nk})*LANES + l]; "
+                     f"{dst}[(j + i*{nr})*LANES + l] = acc; }} }}")
             elif op == ca.OP_MTIMES:
                 emit_all(self._mtimes(x, [reads[j] for j in i], D(o[0]), table))
             elif op == ca.OP_DOT:
@@ -594,10 +600,12 @@ SPARSE_FROM = 16     # inner dimension from which a per-lane sparse product pays
 
 def _per_lane_sparse(x: ca.MX) -> bool:
     """Is ``x`` = z + A y a product worth summing per lane over A's nonzeros: every
-    operand dense, z zero, A's inner dimension at least :data:`SPARSE_FROM`?"""
+    operand dense, z a constant +0, A's inner dimension at least :data:`SPARSE_FROM`?"""
     z, A, y = (x.dep(q) for q in range(3))
-    return (all(d.sparsity().is_dense() for d in (z, A, y)) and z.is_zero()
-            and A.size2() >= SPARSE_FROM)
+    if not (all(d.sparsity().is_dense() for d in (z, A, y)) and A.size2() >= SPARSE_FROM
+            and z.is_constant() and z.is_zero()):
+        return False
+    return not np.signbit(np.array(ca.evalf(z).nonzeros(), float)).any()       # +0, not -0
 
 
 def _slice(d: dict) -> range:

@@ -239,14 +239,16 @@ def table_capacity(track, man) -> TableCapacity:
     """The table sizes of a track and a manoeuvre.  They are structure (they shape the
     kernel): rounded up to powers of two so that similar files share a kernel.
 
-    The track and brake-event tables are read by every vehicle at every step (a padding
-    entry costs as much as a used one: about 12 instructions per vehicle and step for a
-    track entry), so their smallest size is 2: a straight, level line and a single brake
-    command read 4 track and 2 event entries, not 16 and 4.  Padding entries change
-    nothing (zero changes), so a result does not depend on the capacity to the bit."""
+    The track table is read by every vehicle at every step (a padding entry costs as
+    much as a used one: about 12 instructions per vehicle and step), so its smallest size
+    is 2: a straight, level line reads 4 entries, not 16.  Padding entries change nothing
+    (zero changes), so a result does not depend on the capacity to the bit.  The
+    brake-event table keeps at least 4 entries: the stepper and the FMU add brake commands
+    to it at run time (``stepper.c``), and a route plan's rounds differ in their number of
+    air-brake steps, which should not each make a new kernel."""
     return TableCapacity(track=_cap(2 * len(track.curves), len(track.gradient) + 1, base=2),
                          profile=_cap(2 * len(man.profile) + 1, base=8),
-                         brake_events=_cap(len(man.brake_events), base=2),
+                         brake_events=_cap(len(man.brake_events), base=4),
                          limits=_cap(len(track.speed_limits), base=4))
 
 
