@@ -124,6 +124,7 @@ class OfflineSolve:
         self._released = None            # known only once asked (it needs the horizon)
         self._checked = 0.0              # the horizon the fixed point was checked to
         self.ts, self.bc, self.bp = [0.0], [self._gauge_bc(self._X)], [self._gauge_bp(self._X)]
+        self._arrays = None              # (t, p_bc, p_bp) stacked so far (read-only), see _series
         self.wall = 0.0
 
     def _gauge_bc(self, X):
@@ -178,8 +179,21 @@ class OfflineSolve:
                 self._append(np.asarray(self._f(self._X, self._Pp, h)).ravel())
             self._check_finite()
         self.wall += time.perf_counter() - w0
-        k = n + 1
-        return BrakeSeries(np.array(self.ts[:k]), np.array(self.bc[:k]), np.array(self.bp[:k]), self.wall)
+        return BrakeSeries(*self._series(n + 1), self.wall)
+
+    def _series(self, k: int) -> tuple:
+        """The first ``k`` samples as arrays (t, p_bc, p_bp): the samples only grow, so the
+        arrays stacked for an earlier call are extended by the new samples, not stacked
+        again from the lists (a candidate's solve is asked for at every horizon stage).
+        Read-only views: every series of this solve shares them."""
+        have = 0 if self._arrays is None else len(self._arrays[0])
+        if have < k:
+            new = (np.array(self.ts[have:k]), np.array(self.bc[have:k]), np.array(self.bp[have:k]))
+            arrays = new if self._arrays is None else tuple(np.concatenate([a, b]) for a, b in zip(self._arrays, new))
+            for a in arrays:
+                a.flags.writeable = False
+            self._arrays = arrays
+        return tuple(a[:k] for a in self._arrays)
 
 
 def advance_together(wanted) -> None:
