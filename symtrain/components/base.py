@@ -208,9 +208,14 @@ def vector(names: tuple[str, ...], values: dict):
     with a symbolic input, e.g. the payload an FMU takes as a parameter) an SX column.
     """
     vals = [values[n] for n in names]
-    if any(isinstance(v, (ca.SX, ca.MX)) for v in vals):
+    # (by exact type, in C: packing runs for every vehicle of every candidate; a subclass
+    # of SX would not pass float() below silently)
+    if not _SYMBOLIC.isdisjoint(map(type, vals)):
         return ca.vertcat(*vals)
-    return np.array([float(v) for v in vals], dtype=float)
+    return np.array(list(map(float, vals)), dtype=float)
+
+
+_SYMBOLIC = frozenset((ca.SX, ca.MX))
 
 
 def symbolic(x) -> bool:
