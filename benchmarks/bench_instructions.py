@@ -57,7 +57,8 @@ _LINE = re.compile(r"-- line (\d+) -")
 _COUNT = re.compile(r"\s*([\d,]+|\.)\s(.*)")
 _DEF = re.compile(r"\s*(?:static |VISIBLE )?(?:inline )?(?:__attribute__\(\(\w+\)\) )?(?:vd|void) (\w+)\(")
 # lane functions by the law they evaluate (the emitter names them <prefix>L<n>_<Function name>)
-_LAWS = (("coupler", re.compile(r"uic_screw|coupler|buffer|hook|dac|cp_")),
+_LAWS = (("pneumatic brake (distributors, pipe; off-line lanes)", re.compile(r"distributor|bp_face|pneu|brake_valve|valves")),
+         ("coupler", re.compile(r"uic_screw|coupler|buffer|hook|dac|cp_")),
          ("slow vehicle (track, brake)", re.compile(r"vehicle_slow|vehicles_slow")),
          ("vehicle", re.compile(r"vehicle")),
          ("locomotive (creep, slip)", re.compile(r"loco|creep|slip|v_exp|v_atan|v_tanh|v_sqrt")),
