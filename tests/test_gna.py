@@ -135,6 +135,27 @@ def test_optimise_section_of_a_study_file():
     assert err.value.path == "optimise"
 
 
+def test_a_folders_rows_are_those_its_last_run_names(tmp_path):
+    """rows/ may keep row files the last run did not use (an older code's key, a train
+    beyond a smaller run): load_rows (and so an export) returns the rows stats.json names."""
+    from symtrain.studies.population_optimise import export_rows, load_rows, statistics
+    rows = tmp_path / "rows"
+    rows.mkdir()
+    row = {"ltf_before_kN": 400.0, "ltf_after_kN": 170.0, "lcf_before_kN": 200.0, "lcf_after_kN": 150.0,
+           "iterations": 10, "evaluations": 500, "n_vehicles": 50, "wall_s": 1.0}
+    for i, key in ((0, "new"), (1, "old"), (2, "new")):
+        (rows / f"{i:05d}.json").write_text(json.dumps({**row, "train_id": i, "key": key, "ltf_after_kN": 160.0 + i}))
+    (tmp_path / "stats.json").write_text(json.dumps({"rows": [[0, "new"], [1, "new"]]}))   # train 1 not recomputed yet
+    assert [(r["train_id"], r["key"]) for r in load_rows(tmp_path)] == [(0, "new")]
+    out = tmp_path / "stored"
+    out.mkdir()
+    export_rows(tmp_path, out)
+    assert [r["train_id"] for r in load_rows(out)] == [0]
+    assert statistics(load_rows(out))["trains"] == 1
+    (tmp_path / "stats.json").unlink()                # a folder without a finished run: every file
+    assert len(load_rows(tmp_path)) == 3
+
+
 def test_stored_samples_recompute_from_their_rows():
     """Every sample kept in docs/results with its rows: its stats.json is the statistics of
     those rows (nothing in the figures or the tutorial's table comes from elsewhere)."""

@@ -133,7 +133,8 @@ def optimise_population(spec: StudySpec, out, objective: str = "J1", fix_rear: b
             take(optimise_train(*task, workers))
     rows = [done[row.train_id] for row in population[:trains] if row.train_id in done]
     stats = statistics(rows)
-    stats.update(objective=objective, fix_rear=fix_rear, manoeuvres=list(spec.manoeuvres), gna=gna.record())
+    stats.update(objective=objective, fix_rear=fix_rear, manoeuvres=list(spec.manoeuvres), gna=gna.record(),
+                 rows=[[r["train_id"], r["key"]] for r in rows])      # which row files these are
     write_json(out, "stats.json", stats)
     if rows:
         plot_population(rows, out, objective)
@@ -177,10 +178,22 @@ ROWS_FILE = "rows.jsonl"     # every row of a sample in one file (docs/results: 
 
 def load_rows(folder) -> list[dict]:
     """The rows of an optimisation folder, in train order: its ``rows/`` files, or the
-    :data:`ROWS_FILE` a stored sample keeps (:func:`export_rows`)."""
+    :data:`ROWS_FILE` a stored sample keeps (:func:`export_rows`).
+
+    A folder's ``rows/`` may also hold rows its last run did not use (another code
+    version's, computed again since or not yet; trains beyond a smaller ``trains``): only
+    the rows its ``stats.json`` names (train and key) are its rows, so an export never
+    mixes in stale ones."""
     folder = Path(folder)
     if (folder / "rows").is_dir():
         rows = [json.loads(p.read_text()) for p in (folder / "rows").glob("*.json")]
+        try:
+            named = json.loads((folder / "stats.json").read_text()).get("rows")
+        except (OSError, ValueError):
+            named = None
+        if named is not None:
+            keep = {(int(i), k) for i, k in named}
+            rows = [r for r in rows if (r.get("train_id"), r.get("key")) in keep]
     else:
         rows = [json.loads(line) for line in (folder / ROWS_FILE).read_text().splitlines() if line.strip()]
     return sorted(rows, key=lambda r: r["train_id"])
