@@ -167,13 +167,14 @@ class OfflineSolve:
             # bit for bit, at the start, middle and end of the first horizon asked for; the
             # model depends on time only through its empty command table), so every sample is
             # the first
-            t = self.ts[-1]
-            while len(self.ts) <= n:
-                for _ in range(c):
-                    t = t + h              # the chunk's clock, as it adds up
-                self.ts.append(t)
-                self.bc.append(self.bc[0])
-                self.bp.append(self.bp[0])
+            m = n + 1 - len(self.ts)
+            if m > 0:
+                # the chunk's clock as it adds up, h after h (add.accumulate sums in order:
+                # the same numbers as the loop t = t + h), every c-th value a sample
+                clock = np.add.accumulate(np.concatenate([[self.ts[-1]], np.full(m * c, h)]))
+                self.ts.extend(clock[c::c].tolist())
+                self.bc.extend([self.bc[0]] * m)
+                self.bp.extend([self.bp[0]] * m)
         else:
             while len(self.ts) <= n:
                 self._append(np.asarray(self._f(self._X, self._Pp, h)).ravel())
@@ -188,7 +189,11 @@ class OfflineSolve:
         Read-only views: every series of this solve shares them."""
         have = 0 if self._arrays is None else len(self._arrays[0])
         if have < k:
-            new = (np.array(self.ts[have:k]), np.array(self.bc[have:k]), np.array(self.bp[have:k]))
+            if self._released:             # every sample the first: repeated in C, not stacked
+                new = (np.array(self.ts[have:k]), np.repeat(self.bc[0][None, :], k - have, axis=0),
+                       np.repeat(self.bp[0][None, :], k - have, axis=0))
+            else:
+                new = (np.array(self.ts[have:k]), np.array(self.bc[have:k]), np.array(self.bp[have:k]))
             arrays = new if self._arrays is None else tuple(np.concatenate([a, b]) for a, b in zip(self._arrays, new))
             for a in arrays:
                 a.flags.writeable = False
