@@ -40,11 +40,6 @@ LIGHT_T, LOADED_T = 10.0, 40.0       # payload classes [t]
 TIMES = (2.0, 4.0, 6.0, 8.0, 10.0, 12.0, 14.0)
 
 
-def masses(train) -> np.ndarray:
-    return np.array([v.type.params["mass"] if v.is_loco else v.type.params["tare"] + v.payload
-                     for v in train.vehicles])
-
-
 def histories(raw, train, route):
     tr, cat = parse(run_input(raw, train, "emergency_brake", route), "<stop>")
     res = Simulator(tr, cat).run()
@@ -70,7 +65,7 @@ def main(argv=None):
     # the coupler of the largest compression with the off-line brake (the harder stop)
     F0 = runs[ROUTES[0]][1]["F"]
     k = int(np.argmin(F0.min(axis=0)))
-    M = masses(train)
+    M = np.array([v.mass for v in train.vehicles])      # [kg] (Vehicle.mass)
     Ma, Mb = M[:k + 1].sum(), M[k + 1:].sum()
     red = Ma * Mb / (Ma + Mb)
     n = len(train.vehicles)

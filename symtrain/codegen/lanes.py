@@ -362,7 +362,7 @@ class LaneEmitter:
         # that output is nobody's input); the copy is not emitted.
         direct: dict[tuple, str] = {}       # (call instruction, work value) -> res pointer
         direct_out: set[int] = set()        # output instructions with nothing to copy
-        for q, (op_q, x_q, i_q, o_q) in enumerate(nodes):
+        for q, (op_q, _, i_q, o_q) in enumerate(nodes):
             j = i_q[0] if op_q == ca.OP_OUTPUT else -1
             if hoist is not None or j < 0 or seg[o_q[0]] != [0]:
                 continue
@@ -373,8 +373,8 @@ class LaneEmitter:
             later = next((r for r in range(q + 1, n) if j in reads_of[r] or j in writes_of[r]), None)
             if later is not None and j in reads_of[later]:
                 continue
-            g_ = nodes[k_def][1].which_function()
-            if g_.nnz_out(nodes[k_def][3].index(j)) != f.nnz_out(o_q[0]):
+            callee = nodes[k_def][1].which_function()
+            if callee.nnz_out(nodes[k_def][3].index(j)) != f.nnz_out(o_q[0]):
                 continue
             direct[(k_def, j)] = f"res[{o_q[0]}]"
             direct_out.add(q)
