@@ -133,9 +133,14 @@ def _profile(tree: Path, tmp: Path, study: Path, manoeuvre: str, seconds: float)
 def main():
     ap = revision_parser(__doc__, "HEAD~1")
     ap.add_argument("--seconds", type=float, default=1.0)
-    ap.add_argument("--manoeuvre", default="start")
+    ap.add_argument("--manoeuvre", default="start", choices=("start", "emergency_brake"))
     ap.add_argument("--functions", action="store_true", help="also list every lane function")
     args = ap.parse_args()
+    if not 0.01 <= args.seconds <= 60:                 # (NaN fails too)
+        ap.error(f"--seconds {args.seconds}: expected 0.01 to 60 s of the manoeuvre (callgrind runs ~50x slower)")
+    if subprocess.run(["git", "-C", str(Path(__file__).resolve().parents[1]), "rev-parse", "--verify", "--quiet",
+                       f"{args.rev}^{{commit}}"], capture_output=True).returncode:
+        ap.error(f"{args.rev}: not a revision of this repository")
     if shutil.which("valgrind") is None or shutil.which("callgrind_annotate") is None:
         sys.exit("bench_instructions: needs valgrind (apt-get install valgrind)")
     tmp = Path(tempfile.mkdtemp(prefix="symtrain-instructions-"))

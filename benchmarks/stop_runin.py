@@ -54,7 +54,12 @@ def main(argv=None):
     spec = load_spec(ROOT / "examples" / "paper_population_2.yaml")
     folder = sorted((ROOT / "docs" / "results").glob("sample*-paper-population-2-J1-rear"),
                     key=lambda p: int(p.name.split("-")[0][len("sample"):]))[-1]
-    row = {r["train_id"]: r for r in load_rows(folder)}[a.train]
+    rows = {r["train_id"]: r for r in load_rows(folder)}
+    if a.train not in rows:
+        ap.error(f"--train {a.train}: {folder.name} has the trains {min(rows)} to {max(rows)}")
+    if a.out.exists() and not a.out.is_dir():
+        ap.error(f"--out {a.out}: not a folder")
+    row = rows[a.train]
     raw = _raw(spec, generate_population(spec.rule, a.train + 1, spec.seed, Catalogue())[a.train])
     base, _ = parse(copy.deepcopy(raw), "<stop>")
     train = arranged(base, row["order"], True)
