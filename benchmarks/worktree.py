@@ -25,9 +25,9 @@ def other_revision(rev: str, prefix: str):
     """``(tmp, tree)``: a scratch folder and ``rev`` checked out in it."""
     tmp = Path(tempfile.mkdtemp(prefix=prefix))
     tree = tmp / "tree"
-    subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(tree), rev],
-                   check=True, capture_output=True)
     try:
+        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(tree), rev],
+                       check=True, capture_output=True)
         yield tmp, tree
     finally:
         subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(tree)], capture_output=True)
