@@ -384,3 +384,12 @@ def test_offline_solves_in_simd_lanes_are_the_solves_one_by_one():
             for a, b in ((alone.t, together.t), (alone.p_bc, together.p_bc), (alone.p_bp, together.p_bp)):
                 assert np.array_equal(a, b)
     assert solves[0].until(6.5).p_bc.max() > 1e5                       # the brakes applied
+    # different horizons in one group: the lanes that need fewer chunks leave the call first
+    fresh = [OfflineSolve(t, cat) for t in trains]
+    horizons = (1.0, 7.3, 3.05, 0.05, 5.0)
+    advance_together(list(zip(fresh, horizons)))
+    for t, s, horizon in zip(trains, fresh, horizons):
+        assert len(s.ts) == int(np.ceil(horizon / (s.opts.step * s.opts.chunk_steps) - 1e-9)) + 1
+        alone, together = solve_offline(t, cat, duration=horizon), s.until(horizon)
+        for a, b in ((alone.t, together.t), (alone.p_bc, together.p_bc), (alone.p_bp, together.p_bp)):
+            assert np.array_equal(a, b)

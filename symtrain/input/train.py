@@ -8,6 +8,7 @@ A :class:`Train` is what the YAML file says, resolved against the catalogue and 
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 
 import numpy as np
 
@@ -174,10 +175,11 @@ class Train:
         """Each coupling's label, ``<front vehicle>-<rear vehicle>``, head first."""
         return [f"{a.name}-{b.name}" for a, b in zip(self.vehicles[:-1], self.vehicles[1:])]
 
-    @property
-    def locos(self) -> list[int]:
-        """Indices of the locomotives, head first (the lead one is among them)."""
-        return [i for i, v in enumerate(self.vehicles) if v.is_loco]
+    @cached_property
+    def locos(self) -> tuple[int, ...]:
+        """Indices of the locomotives, head first (the lead one is among them); found once
+        per train (the vehicles are a tuple: a train is immutable; packing asks often)."""
+        return tuple(i for i, v in enumerate(self.vehicles) if v.is_loco)
 
     @property
     def lead(self) -> int:

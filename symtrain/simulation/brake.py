@@ -153,6 +153,14 @@ class OfflineSolve:
         self.bp.append(self._gauge_bp(X))
         self._X = X
 
+    def _extend(self, Xs) -> None:
+        """The states ``Xs`` (chunks x states) after as many more chunks: the next samples,
+        each as :meth:`_append` makes it."""
+        self.ts.extend(Xs[:, -1].tolist())
+        self.bc.extend(Xs[:, self._bc] - P_ATM)
+        self.bp.extend(Xs[:, self._p][:, ::self._nc] - P_ATM)
+        self._X = Xs[-1].copy()
+
     def _check_finite(self) -> None:
         if not np.all(np.isfinite(self._X)):
             raise FloatingPointError("pneumatic solution diverged (non-finite pressure)")
@@ -231,10 +239,13 @@ def advance_together(wanted) -> None:
                 live = [(s, n) for s, n in part if len(s.ts) <= n]
                 if not live:
                     break
+                # every live lane on by the chunks the first of them to be done needs (one
+                # call; each lane's states are its own, whatever the other lanes do)
+                m = min(n + 1 - len(s.ts) for s, n in live)
                 X = lanes.advance(np.array([s._X for s, _ in live]),
-                                  np.array([np.asarray(s._Pp, float).ravel() for s, _ in live]), h)
-                for (s, _), x in zip(live, X):
-                    s._append(x)
+                                  np.array([np.asarray(s._Pp, float).ravel() for s, _ in live]), h, m)
+                for j, (s, _) in enumerate(live):
+                    s._extend(X[:, j])
             share = (time.perf_counter() - w0) / len(part)
             for s, _ in part:
                 s.wall += share
