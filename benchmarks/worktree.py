@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import shutil
+import signal
 import subprocess
 import tempfile
 from pathlib import Path
@@ -22,7 +23,11 @@ def revision_parser(doc: str, default: str):
 
 @contextlib.contextmanager
 def other_revision(rev: str, prefix: str):
-    """``(tmp, tree)``: a scratch folder and ``rev`` checked out in it."""
+    """``(tmp, tree)``: a scratch folder and ``rev`` checked out in it.  Both are removed
+    also when the benchmark is stopped by SIGTERM (``kill``), as by Ctrl-C."""
+    def stop(signum, frame):
+        raise SystemExit(128 + signum)
+    old = signal.signal(signal.SIGTERM, stop)
     tmp = Path(tempfile.mkdtemp(prefix=prefix))
     tree = tmp / "tree"
     try:
@@ -32,6 +37,7 @@ def other_revision(rev: str, prefix: str):
     finally:
         subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(tree)], capture_output=True)
         shutil.rmtree(tmp, ignore_errors=True)
+        signal.signal(signal.SIGTERM, old)
 
 
 @contextlib.contextmanager
