@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import shutil
 import signal
+import threading
 import subprocess
 import tempfile
 from pathlib import Path
@@ -24,20 +25,31 @@ def revision_parser(doc: str, default: str):
 @contextlib.contextmanager
 def other_revision(rev: str, prefix: str):
     """``(tmp, tree)``: a scratch folder and ``rev`` checked out in it.  Both are removed
-    also when the benchmark is stopped by SIGTERM (``kill``), as by Ctrl-C."""
+    also when the benchmark is stopped by SIGTERM (``kill``), as by Ctrl-C (in the main
+    thread, where a signal handler can be set; a second SIGTERM during the clean-up is
+    ignored so that the clean-up finishes)."""
     def stop(signum, frame):
         raise SystemExit(128 + signum)
-    old = signal.signal(signal.SIGTERM, stop)
-    tmp = Path(tempfile.mkdtemp(prefix=prefix))
-    tree = tmp / "tree"
+    main = threading.current_thread() is threading.main_thread()
+    old = signal.getsignal(signal.SIGTERM) if main else None
+    tmp = None
     try:
+        if main:
+            signal.signal(signal.SIGTERM, stop)
+        tmp = Path(tempfile.mkdtemp(prefix=prefix))
+        tree = tmp / "tree"
         subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(tree), rev],
                        check=True, capture_output=True)
         yield tmp, tree
     finally:
-        subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(tree)], capture_output=True)
-        shutil.rmtree(tmp, ignore_errors=True)
-        signal.signal(signal.SIGTERM, old)
+        if main:
+            signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        if tmp is not None:
+            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(tmp / "tree")],
+                           capture_output=True)
+            shutil.rmtree(tmp, ignore_errors=True)
+        if main:
+            signal.signal(signal.SIGTERM, old if old is not None else signal.SIG_DFL)
 
 
 @contextlib.contextmanager

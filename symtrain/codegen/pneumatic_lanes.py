@@ -12,6 +12,7 @@ Functions only.
 from __future__ import annotations
 
 import ctypes
+import operator
 from functools import cached_property
 
 import casadi as ca
@@ -80,7 +81,7 @@ class ChunkLanes:
         x nP) after each of ``chunks`` chunks, at step ``h`` [s]: (chunks, trains, nX).
         Empty lanes repeat the last train."""
         X, P = np.atleast_2d(np.asarray(X, float)), np.atleast_2d(np.asarray(P, float))
-        k, K, chunks = X.shape[0], self.width, int(chunks)
+        k, K, chunks = X.shape[0], self.width, operator.index(chunks)
         if not 0 < k <= K or X.shape != (k, self.nX) or P.shape != (k, self.nP):
             raise ValueError(f"expected 1..{K} trains of {self.nX} states and {self.nP} parameters")
         if chunks < 1:
