@@ -164,6 +164,8 @@ def test_stored_samples_recompute_from_their_rows():
     root = Path(__file__).resolve().parents[1] / "docs" / "results"
     samples = [p.parent for p in root.glob(f"*/{ROWS_FILE}")]
     assert samples                                  # the paper preset's samples keep their rows
+    # and no sample is stored without them (its statistics could not be recomputed)
+    assert sorted(p.parent for p in root.glob("sample*/stats.json")) == sorted(samples)
     for folder in samples:
         stored = json.loads((folder / "stats.json").read_text())
         again = statistics(load_rows(folder))
