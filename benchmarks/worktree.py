@@ -5,9 +5,9 @@ from __future__ import annotations
 import contextlib
 import shutil
 import signal
-import threading
 import subprocess
 import tempfile
+import threading
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent

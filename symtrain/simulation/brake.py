@@ -128,10 +128,12 @@ class OfflineSolve:
         self.wall = 0.0
 
     def _gauge_bc(self, X):
-        return X[self._bc] - P_ATM
+        """Brake-cylinder gauge pressures [Pa] of a state ``X`` (or of each row of a stack)."""
+        return X[..., self._bc] - P_ATM
 
     def _gauge_bp(self, X):
-        return X[self._p][::self._nc] - P_ATM
+        """Pipe gauge pressures [Pa] at each distributor's cell, as :meth:`_gauge_bc`."""
+        return X[..., self._p][..., ::self._nc] - P_ATM
 
     def _chunks(self, duration: float) -> int:
         """The chunks a series to ``duration`` [s] needs; the fixed-point check (no brake
@@ -146,19 +148,11 @@ class OfflineSolve:
                 self._X[-1] = self.ts[-1]
         return n
 
-    def _append(self, X) -> None:
-        """The state ``X`` after one more chunk: the next sample."""
-        self.ts.append(X[-1])
-        self.bc.append(self._gauge_bc(X))
-        self.bp.append(self._gauge_bp(X))
-        self._X = X
-
     def _extend(self, Xs) -> None:
-        """The states ``Xs`` (chunks x states) after as many more chunks: the next samples,
-        each as :meth:`_append` makes it."""
+        """The states ``Xs`` (chunks x states) after as many more chunks: the next samples."""
         self.ts.extend(Xs[:, -1].tolist())
-        self.bc.extend(Xs[:, self._bc] - P_ATM)
-        self.bp.extend(Xs[:, self._p][:, ::self._nc] - P_ATM)
+        self.bc.extend(self._gauge_bc(Xs))
+        self.bp.extend(self._gauge_bp(Xs))
         self._X = Xs[-1].copy()
 
     def _check_finite(self) -> None:
@@ -185,7 +179,7 @@ class OfflineSolve:
                 self.bp.extend([self.bp[0]] * m)
         else:
             while len(self.ts) <= n:
-                self._append(np.asarray(self._f(self._X, self._Pp, h)).ravel())
+                self._extend(np.asarray(self._f(self._X, self._Pp, h)).reshape(1, -1))
             self._check_finite()
         self.wall += time.perf_counter() - w0
         return BrakeSeries(*self._series(n + 1), self.wall)
