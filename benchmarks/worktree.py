@@ -38,8 +38,11 @@ def other_revision(rev: str, prefix: str):
             signal.signal(signal.SIGTERM, stop)
         tmp = Path(tempfile.mkdtemp(prefix=prefix))
         tree = tmp / "tree"
-        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(tree), rev],
-                       check=True, capture_output=True)
+        got = subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(tree), rev],
+                             capture_output=True, text=True)
+        if got.returncode:
+            raise SystemExit(f"{rev}: cannot be checked out beside this tree "
+                             f"({(got.stderr.strip().splitlines() or ['git worktree add failed'])[-1]})")
         yield tmp, tree
     finally:
         if main:
