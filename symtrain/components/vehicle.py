@@ -141,7 +141,6 @@ class Vehicle(Component):
             phi = payload / p["capacity"] if p["capacity"] > 0 else 0.0
             lam = p["rotating_mass_factor_empty"] + phi * (p["rotating_mass_factor_loaded"] - p["rotating_mass_factor_empty"])
             cda = p["drag_area_empty"] + phi * (p["drag_area_loaded"] - p["drag_area_empty"])
-        mode = "emergency" if emergency else "service"
         d = dict(
             m=m, inv_m_eq=1.0 / (m * (1 + lam)), inv_L=1.0 / p["length"],
             A_run=p["davis_a"] * m * G + p["davis_a_axle"] * p["axles"],
@@ -154,10 +153,20 @@ class Vehicle(Component):
             K_d=brake["distributor_gain"],
             inv_tau_fill=3.0 / brake[f"fill_time_{brake_mode}"],         # 95 % in t95
             inv_tau_rel=math.log(3.8 / 0.4) / brake[f"release_time_{brake_mode}"],
-            t_signal=t_signal,
-            inv_tau_bp=1.0 / (brake[f"bp_tau0_{mode}"] + brake[f"bp_tau_per_m_{mode}"] * source_distance),
-            has_brake=1.0 if has_brake else 0.0, w_ext=1.0 if external_brake else 0.0)
+            has_brake=1.0 if has_brake else 0.0, w_ext=1.0 if external_brake else 0.0,
+            **cls.signal(brake, emergency, t_signal, source_distance))
         return vector(cls.RUNTIME, d)
+
+    SIGNAL = ("t_signal", "inv_tau_bp")    # the entries that depend on the vehicle's place
+
+    @staticmethod
+    def signal(brake: dict, emergency: bool, t_signal, source_distance) -> dict:
+        """The runtime entries :attr:`SIGNAL` of :meth:`pack`: the brake signal's arrival
+        delay [s] and the local brake pipe's rate [1/s] at the pipe distance [m] to the
+        nearest brake source (numbers or arrays, one entry per vehicle)."""
+        mode = "emergency" if emergency else "service"
+        return dict(t_signal=t_signal,
+                    inv_tau_bp=1.0 / (brake[f"bp_tau0_{mode}"] + brake[f"bp_tau_per_m_{mode}"] * source_distance))
 
     @classmethod
     def slow(cls, law: Law, track_cap: int, brake_cap: int) -> ca.Function:

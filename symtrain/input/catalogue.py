@@ -32,12 +32,29 @@ VEHICLE_PARAMS = {"wagon": WAGON_PARAMS, "locomotive": LOCOMOTIVE_PARAMS}
 
 @dataclass(frozen=True)
 class Entry:
-    """A named set of SI parameters with the source of each."""
+    """A named set of SI parameters with the source of each.
+
+    Immutable: the parameters are a read-only copy taken at construction, so an entry can
+    key a cache by value (:func:`symtrain.core.memo.memo`).  Entries compare and hash by
+    value (name, kind, parameters); the hash is computed once.
+    """
 
     name: str
     kind: str
     params: MappingProxyType
     sources: MappingProxyType = field(default_factory=lambda: MappingProxyType({}))
+
+    def __post_init__(self):
+        # a private copy: nobody holds the mapping behind it, so the values cannot change
+        object.__setattr__(self, "params", MappingProxyType(dict(self.params)))
+        object.__setattr__(self, "sources", MappingProxyType(dict(self.sources)))
+
+    def __hash__(self):
+        h = self.__dict__.get("_hash")
+        if h is None:           # (unhashable values, e.g. a list, raise TypeError here)
+            h = hash((self.name, self.kind, tuple(self.params.items())))
+            object.__setattr__(self, "_hash", h)
+        return h
 
 
 def read_values(raw, spec: tuple[Param, ...], file, path: str, *, partial: bool = False) -> tuple[dict, dict]:

@@ -17,6 +17,7 @@ from symtrain.input.catalogue import Catalogue
 from symtrain.model.assembly import Model
 from symtrain.model.pneumatic import pack_pneumatics, pneumatic_data
 from symtrain.model.tables import air_brake, loco_selection, step_table
+from symtrain.core.memo import memo, value_key
 from symtrain.core.options import BrakeModel
 from symtrain.input.train import Train
 
@@ -30,12 +31,51 @@ def curve_resistance(radius: float, law: str) -> float:
     return 0.500 / (radius - 30.0)
 
 
+# The columns of the runtime vector that belong to one vehicle, locomotive or coupling,
+# kept per argument values: an optimiser's candidates rearrange the same vehicles, so most
+# are packed before (the entries that depend on a vehicle's place are set per train).
+
+@memo
+def _vehicle_column(entry, payload, is_loco, brake, brake_mode, emergency, external, has_brake):
+    # (the place's entries, Vehicle.SIGNAL, are those of the lead vehicle here: set per train)
+    return Vehicle.pack(entry.params, payload, is_loco, dict(brake), brake_mode, emergency, 0.0, 0.0, external,
+                        has_brake)
+
+
+@memo
+def _loco_column(entry, adhesion, contact, remote):
+    return Locomotive.pack(entry.params, dict(adhesion), dict(contact), remote)
+
+
+@memo
+def _coupler_column(entry):
+    return COUPLERS[entry.kind].pack(dict(entry.params))
+
+
+@memo
+def _rest_deflection(entry):
+    return COUPLERS[entry.kind].rest_deflection(dict(entry.params))
+
+
+@memo
+def _coupler_states(entry, delta0):
+    return COUPLERS[entry.kind].initial_states(dict(entry.params), delta0)
+
+
+_SIGNAL_ROWS = [Vehicle.RUNTIME.index(n) for n in Vehicle.SIGNAL]
+
+
 def vehicle_vector(train: Train, cat: Catalogue, delays: np.ndarray, dist: np.ndarray) -> np.ndarray:
+    """:attr:`Vehicle.RUNTIME` x vehicles: :meth:`Vehicle.pack` of every vehicle."""
     external = train.brake.model is not BrakeModel.EMPIRICAL
-    cols = [Vehicle.pack(v.type.params, v.payload, v.is_loco, cat.brake, v.brake_mode,
-                         train.manoeuvre.emergency, delays[k], dist[k], external, air_brake(train, v))
-            for k, v in enumerate(train.vehicles)]
-    return np.array(cols).T
+    brake, emergency = value_key(cat.brake), train.manoeuvre.emergency
+    veh = np.array([_vehicle_column(v.type, v.payload, v.is_loco, brake, v.brake_mode, emergency, external,
+                                    air_brake(train, v))
+                    for v in train.vehicles]).T
+    signal = Vehicle.signal(cat.brake, emergency, np.asarray(delays, dtype=float),
+                            np.asarray(dist, dtype=float))
+    veh[_SIGNAL_ROWS] = [signal[n] for n in Vehicle.SIGNAL]
+    return veh
 
 
 def delay_steps(train: Train, step: float) -> int:
@@ -54,8 +94,9 @@ def delayed(veh, step: float) -> bool:
 
 
 def loco_vector(train: Train, cat: Catalogue) -> np.ndarray:
-    cols = [Locomotive.pack(train.vehicles[i].type.params, cat.adhesion[train.adhesion], cat.contact,
-                            delayed(train.vehicles[i], train.simulation.step)) for i in train.locos]
+    adhesion, contact = value_key(cat.adhesion[train.adhesion]), value_key(cat.contact)
+    cols = [_loco_column(train.vehicles[i].type, adhesion, contact, delayed(train.vehicles[i], train.simulation.step))
+            for i in train.locos]
     return np.array(cols).T.reshape(len(Locomotive.RUNTIME), len(train.locos))
 
 
@@ -118,7 +159,7 @@ def initial_positions(train: Train) -> np.ndarray:
     x[0] = train.track.head_position - train.vehicles[0].length / 2
     gaps = train.initial_gaps or (0.0,) * len(train.couplers)
     for i, c in enumerate(train.couplers):
-        d0 = COUPLERS[c.kind].rest_deflection(dict(c.params)) + gaps[i]
+        d0 = _rest_deflection(c) + gaps[i]
         x[i + 1] = x[i] - 0.5 * (train.vehicles[i].length + train.vehicles[i + 1].length) - d0
     return x
 
@@ -163,7 +204,7 @@ def pack(model: Model, train: Train, cat: Catalogue) -> tuple[np.ndarray, np.nda
         S_pneu, values["pneu"] = pack_pneumatics(model.pneu, train, cat)
     for k in model.kinds:
         idx = model.groups[k]
-        values[f"cp_{k}"] = np.array([COUPLERS[k].pack(dict(train.couplers[i].params)) for i in idx]).T
+        values[f"cp_{k}"] = np.array([_coupler_column(train.couplers[i]) for i in idx]).T
     P = model.params.pack(values)
     v0 = [m.initial_speed if v.initial_speed is None else v.initial_speed for v in train.vehicles]
     # every state starts at zero (brakes released, no slip, relaxed Maxwell elements, empty
@@ -175,7 +216,7 @@ def pack(model: Model, train: Train, cat: Catalogue) -> tuple[np.ndarray, np.nda
     delta0 = x0[:-1] - x0[1:] - values["gap0"]
     for k in model.kinds:
         if COUPLERS[k].STATES:
-            S[f"cs_{k}"] = np.array([COUPLERS[k].initial_states(dict(train.couplers[i].params), delta0[i])
+            S[f"cs_{k}"] = np.array([_coupler_states(train.couplers[i], float(delta0[i]))
                                      for i in model.groups[k]]).T
     if S_pneu is not None:
         S["pneu"] = S_pneu
