@@ -14,7 +14,8 @@ from symtrain.components.vehicle import Vehicle
 from symtrain.core.memo import memo
 from symtrain.core.options import BrakeModel
 from symtrain.input.catalogue import Entry
-from symtrain.model.pack import brake_signals, delayed, pack
+from symtrain.model.pack import (_coupler_column, _coupler_states, _loco_column, _rest_deflection, _vehicle_column,
+                                 brake_signals, delayed, pack)
 from symtrain.model.tables import air_brake
 from symtrain.studies.optimise import arranged
 
@@ -65,31 +66,57 @@ def test_rearranged_candidates_pack_as_their_components_define(reference):
         assert got[2].keys() == want[2].keys() and all(np.array_equal(got[2][k], want[2][k]) for k in want[2])
 
 
-def test_a_changed_input_is_not_met_by_a_stale_result(reference):
-    """The cache keys on values: another payload, another catalogue brake value or another
-    vehicle type with the same name give new columns."""
-    train, cat, model = reference
-    _, P0 = pack(model, train, cat)
+def _fresh():
+    """Forget every kept column (the next pack computes all of them anew)."""
+    for f in (_vehicle_column, _loco_column, _coupler_column, _rest_deflection, _coupler_states):
+        f.cache_clear()
+
+
+def _changes(train, cat):
+    """(label, change) for every input a kept column depends on; ``change()`` edits one
+    value, keeping every name, and returns (the train to pack, undo or None)."""
     i = next(k for k, v in enumerate(train.vehicles) if not v.is_loco)
-    heavier = replace(train, vehicles=tuple(replace(v, payload=v.payload + 1000.0) if k == i else v
-                                            for k, v in enumerate(train.vehicles)))
-    veh = lambda P: _block(model, P, "veh")
-    m = Vehicle.RUNTIME.index("m")
-    assert veh(pack(model, heavier, cat)[1])[m, i] == veh(P0)[m, i] + 1000.0
-    w = train.vehicles[i]
-    stiffer = Entry(w.type.name, w.type.kind, {**w.type.params, "length": w.type.params["length"] * 1.01})
-    other = replace(train, vehicles=tuple(replace(v, type=stiffer) if k == i else v
-                                          for k, v in enumerate(train.vehicles)))
-    L = Vehicle.RUNTIME.index("inv_L")
-    assert veh(pack(model, other, cat)[1])[L, i] == 1.0 / stiffer.params["length"]
-    old = cat.brake["bp_tau0_emergency"]
-    try:
-        cat.brake["bp_tau0_emergency"] = old * 2
-        changed = veh(pack(model, train, cat)[1])
-    finally:
-        cat.brake["bp_tau0_emergency"] = old
-    assert not np.array_equal(changed, veh(P0))
-    assert np.array_equal(veh(pack(model, train, cat)[1]), veh(P0))
+    w, c0 = train.vehicles[i], train.couplers[0]
+
+    def vehicle(new):
+        return replace(train, vehicles=tuple(new if j == i else v for j, v in enumerate(train.vehicles))), None
+
+    def catalogue(d, key):
+        old = d[key]
+        d[key] = old * 1.1
+        return train, lambda: d.__setitem__(key, old)
+
+    longer = Entry(w.type.name, w.type.kind, {**w.type.params, "length": w.type.params["length"] * 1.01})
+    stiffer = Entry(c0.name, c0.kind, {**c0.params, "buffer_stiffness": c0.params["buffer_stiffness"] * 1.1})
+    return [("payload", lambda: vehicle(replace(w, payload=w.payload + 1000.0))),
+            ("vehicle type, same name", lambda: vehicle(replace(w, type=longer))),
+            ("coupler type, same name", lambda: (replace(train, couplers=(stiffer,) + train.couplers[1:]), None)),
+            ("initial gap", lambda: (replace(train, initial_gaps=(0.01,) + (0.0,) * (len(train.couplers) - 1)), None)),
+            ("catalogue brake", lambda: catalogue(cat.brake, "distributor_gain")),
+            ("adhesion set", lambda: catalogue(cat.adhesion[train.adhesion], "mu0")),
+            ("wheel-rail contact", lambda: catalogue(cat.contact, "youngs_modulus"))]
+
+
+def test_a_changed_input_is_not_met_by_a_stale_result(reference):
+    """Right after the unchanged train was packed (its columns kept), a train with one
+    input changed packs exactly as with nothing kept (whole P and S0), and differently
+    from the unchanged one."""
+    train, cat, model = reference
+    base = pack(model, train, cat)
+    for label, change in _changes(train, cat):
+        pack(model, train, cat)
+        other, undo = change()
+        try:
+            kept = pack(model, other, cat)
+            _fresh()
+            anew = pack(model, other, cat)
+        finally:
+            if undo is not None:
+                undo()
+        assert all(np.array_equal(a, b) for a, b in zip(kept, anew)), label
+        assert not all(np.array_equal(a, b) for a, b in zip(kept, base)), label
+    _fresh()
+    assert all(np.array_equal(a, b) for a, b in zip(pack(model, train, cat), base))
 
 
 def test_an_entry_is_a_private_read_only_copy():
@@ -97,6 +124,8 @@ def test_an_entry_is_a_private_read_only_copy():
     e = Entry("x", "wagon", params)
     params["a"] = 2.0                       # the caller's dict changes; the entry does not
     assert e.params["a"] == 1.0 and hash(e) == hash(Entry("x", "wagon", {"a": 1.0}))
+    a, b = Entry("x", "wagon", {"a": 1.0, "b": 2.0}), Entry("x", "wagon", {"b": 2.0, "a": 1.0})
+    assert a == b and hash(a) == hash(b)              # equal in any order, so one hash
     with pytest.raises(TypeError):
         e.params["a"] = 3.0
 
@@ -113,3 +142,18 @@ def test_memo_calls_through_for_unhashable_arguments_and_returns_read_only():
     assert calls == [1.0] and a is b and not a.flags.writeable
     f([1.0]), f([1.0])                  # a list cannot be a key: computed each time
     assert len(calls) == 3
+
+
+def test_the_coupler_class_of_a_kind_is_part_of_the_key(reference, monkeypatch):
+    """A kind bound to another class (a test's or a notebook's monkeypatch) packs with it."""
+    train, cat, model = reference
+    pack(model, train, cat)
+    kind = train.couplers[0].kind
+
+    class Zero(COUPLERS[kind]):
+        @classmethod
+        def pack(cls, phys):
+            return np.zeros(len(cls.RUNTIME))
+
+    monkeypatch.setitem(COUPLERS, kind, Zero)
+    assert not _block(model, pack(model, train, cat)[1], f"cp_{kind}").any()

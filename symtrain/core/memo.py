@@ -34,8 +34,9 @@ def memo(fn):
     argument values.  An unhashable argument (e.g. a list a user put into a parameter)
     calls ``fn`` through, uncached.  Results are returned read-only (:func:`frozen`).
 
-    Keys compare as Python values compare: 0.0 and -0.0 are one key (every function cached
-    here gives the same result for both), NaN never matches (always recomputed).
+    Keys compare as Python values compare: 0.0 and -0.0 are one key, so a result computed
+    for one may carry the other zero's sign where it passes a zero through (numerically
+    equal); a NaN matches only the same NaN object.
     """
     store: dict = {}
 

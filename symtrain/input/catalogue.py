@@ -52,7 +52,7 @@ class Entry:
     def __hash__(self):
         h = self.__dict__.get("_hash")
         if h is None:           # (unhashable values, e.g. a list, raise TypeError here)
-            h = hash((self.name, self.kind, tuple(self.params.items())))
+            h = hash((self.name, self.kind, frozenset(self.params.items())))   # (equal in any order)
             object.__setattr__(self, "_hash", h)
         return h
 

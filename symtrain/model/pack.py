@@ -47,19 +47,20 @@ def _loco_column(entry, adhesion, contact, remote):
     return Locomotive.pack(entry.params, dict(adhesion), dict(contact), remote)
 
 
+# (the coupler class is part of the key: the class registered for a kind may be replaced)
 @memo
-def _coupler_column(entry):
-    return COUPLERS[entry.kind].pack(dict(entry.params))
-
-
-@memo
-def _rest_deflection(entry):
-    return COUPLERS[entry.kind].rest_deflection(dict(entry.params))
+def _coupler_column(cls, entry):
+    return cls.pack(dict(entry.params))
 
 
 @memo
-def _coupler_states(entry, delta0):
-    return COUPLERS[entry.kind].initial_states(dict(entry.params), delta0)
+def _rest_deflection(cls, entry):
+    return cls.rest_deflection(dict(entry.params))
+
+
+@memo
+def _coupler_states(cls, entry, delta0):
+    return cls.initial_states(dict(entry.params), delta0)
 
 
 _SIGNAL_ROWS = [Vehicle.RUNTIME.index(n) for n in Vehicle.SIGNAL]
@@ -159,7 +160,7 @@ def initial_positions(train: Train) -> np.ndarray:
     x[0] = train.track.head_position - train.vehicles[0].length / 2
     gaps = train.initial_gaps or (0.0,) * len(train.couplers)
     for i, c in enumerate(train.couplers):
-        d0 = _rest_deflection(c) + gaps[i]
+        d0 = _rest_deflection(COUPLERS[c.kind], c) + gaps[i]
         x[i + 1] = x[i] - 0.5 * (train.vehicles[i].length + train.vehicles[i + 1].length) - d0
     return x
 
@@ -204,7 +205,7 @@ def pack(model: Model, train: Train, cat: Catalogue) -> tuple[np.ndarray, np.nda
         S_pneu, values["pneu"] = pack_pneumatics(model.pneu, train, cat)
     for k in model.kinds:
         idx = model.groups[k]
-        values[f"cp_{k}"] = np.array([_coupler_column(train.couplers[i]) for i in idx]).T
+        values[f"cp_{k}"] = np.array([_coupler_column(COUPLERS[k], train.couplers[i]) for i in idx]).T
     P = model.params.pack(values)
     v0 = [m.initial_speed if v.initial_speed is None else v.initial_speed for v in train.vehicles]
     # every state starts at zero (brakes released, no slip, relaxed Maxwell elements, empty
@@ -216,7 +217,7 @@ def pack(model: Model, train: Train, cat: Catalogue) -> tuple[np.ndarray, np.nda
     delta0 = x0[:-1] - x0[1:] - values["gap0"]
     for k in model.kinds:
         if COUPLERS[k].STATES:
-            S[f"cs_{k}"] = np.array([_coupler_states(train.couplers[i], float(delta0[i]))
+            S[f"cs_{k}"] = np.array([_coupler_states(COUPLERS[k], train.couplers[i], float(delta0[i]))
                                      for i in model.groups[k]]).T
     if S_pneu is not None:
         S["pneu"] = S_pneu

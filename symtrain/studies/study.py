@@ -394,10 +394,16 @@ def _row(task: Task, res) -> dict:
 
 
 def run_group(tasks) -> list[dict]:
-    """Simulate runs of one structure together (the batched kernel's lanes:
+    """The rows of ``tasks`` (runs of one structure, a job of :func:`jobs_of`), batch by
+    batch of :func:`groups_of`: each manoeuvre's runs together.  Never raises."""
+    return [row for batch in groups_of(list(tasks)) for row in _run_batch(batch)]
+
+
+def _run_batch(tasks) -> list[dict]:
+    """Simulate runs of one structure and manoeuvre together (the batched kernel's lanes:
     :meth:`~symtrain.simulation.simulator.Simulator.run_many`); the rows are those of
-    :func:`run_one` (the same forces, bit for bit), each ``run_time_s`` the group's time
-    shared by simulated steps.  If any run of the group fails, or the trains turn out to be
+    :func:`run_one` (the same forces, bit for bit), each ``run_time_s`` the batch's time
+    shared by simulated steps.  If any run of the batch fails, or the trains turn out to be
     of different structures, each run is done alone by :func:`run_one`, so every failure is
     its own row.  Never raises."""
     tasks = list(tasks)
@@ -443,6 +449,25 @@ def groups_of(todo: list, size: int = GROUP_MAX) -> list[tuple]:
     return out
 
 
+def jobs_of(todo: list, size: int) -> list[tuple]:
+    """``todo`` (sorted so that runs of one structure are neighbours) in jobs for the
+    workers: the runs of one vehicle count and variant, every manoeuvre (they share the
+    structure's kernels), at most ``size`` each.  One job per structure means that workers
+    starting together build different kernels: with one job per manoeuvre, two workers
+    took the two manoeuvres of one structure, and one waited while the other compiled."""
+    out, cur, key = [], [], None
+    for t in todo:
+        k = (t.row.n_vehicles, t.variant)
+        if cur and (k != key or len(cur) >= size):
+            out.append(tuple(cur))
+            cur = []
+        cur.append(t)
+        key = k
+    if cur:
+        out.append(tuple(cur))
+    return out
+
+
 def _worker_init() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)    # the parent stops the study, not a worker
     die_with_parent()
@@ -455,8 +480,8 @@ def _died(task: Task, attempts: int) -> dict:
 
 
 def _run_local(todo, workers, take) -> int:
-    """Run ``todo`` (groups of tasks, :func:`groups_of`) on a process pool, ``take(row)``
-    for each row of a finished group; a group whose worker died is run again (up to
+    """Run ``todo`` (jobs of tasks, :func:`jobs_of`) on a process pool, ``take(row)``
+    for each row of a finished job; a job whose worker died is run again (up to
     ``MAX_ATTEMPTS``), on a new pool.  Returns how many runs were retried."""
     attempts: dict = {}
     retried = 0
@@ -551,7 +576,7 @@ def run_study(spec: StudySpec, out, *, scheduler: str | None = None, workers: in
     already = len(tasks) - len(todo)
     stale = sum(t.run_id in present for t in todo)
     # similar structures next to each other: a worker then reuses its in-memory kernel
-    todo.sort(key=lambda t: (t.row.n_vehicles, t.settings.get("coupler", ""), t.manoeuvre, t.run_id))
+    todo.sort(key=lambda t: (t.row.n_vehicles, t.settings.get("coupler", ""), t.variant, t.manoeuvre, t.run_id))
     if max_runs is not None:
         todo = todo[:max_runs]
     t0 = time.perf_counter()
@@ -574,7 +599,9 @@ def run_study(spec: StudySpec, out, *, scheduler: str | None = None, workers: in
             on_row(row)
 
     try:
-        groups = groups_of(todo, max(1, min(GROUP_MAX, -(-len(todo) // max(1, workers or os.cpu_count() or 1)))))
+        # a job per structure, split where it exceeds a worker's share (so every worker has work)
+        groups = jobs_of(todo, max(1, -(-len(todo) // max(1, workers or os.cpu_count() or 1))))
+        groups.sort(key=len, reverse=True)       # the longest first: the last jobs are short
         if client is not None or scheduler is not None:
             dask_map(run_group, groups, lambda rows: [take(r) for r in rows], spec.source, scheduler, client)
         elif todo:
