@@ -232,6 +232,24 @@ def test_run_many_equals_run_and_keeps_the_simulators_train():
         assert np.array_equal(res.t, one.t) and res.steps == one.steps
 
 
+def test_a_lazy_simulator_runs_batches_without_its_scalar_kernel():
+    """``eager=False``: trains that all run in the lanes never compile the scalar kernel;
+    a single run compiles it then, and every result equals the eager simulator's."""
+    train, cat = _wagons_train()
+    rng = np.random.default_rng(4)
+    trains = [train.with_payloads([0.0 if v.is_loco else rng.uniform(0, 1) * v.type.params["capacity"]
+                                   for v in train.vehicles]) for _ in range(5)]
+    lazy, eager = Simulator(train, cat, eager=False), Simulator(train, cat)
+    assert lazy.kernel.library is None and eager.kernel.library is not None
+    many = lazy.run_many(trains, duration=3.0, batch=True)
+    assert lazy.kernel.library is None and many[0].meta["lanes"] == machine_lanes().width
+    for tr, res in zip(trains, many):
+        one = eager.run(duration=3.0, train=tr)
+        assert np.array_equal(res["F"], one["F"]) and np.array_equal(res.ext, one.ext)
+    alone = lazy.run(duration=3.0, train=trains[0])
+    assert lazy.kernel.library is not None and np.array_equal(alone["F"], many[0]["F"])
+
+
 def test_batched_gna_evaluation_equals_one_by_one():
     import yaml
 

@@ -24,7 +24,7 @@ import casadi as ca
 import numpy as np
 
 from symtrain.codegen import entry
-from symtrain.codegen.cache import Bundle, CompilerMissing, compile_bundle
+from symtrain.codegen.cache import Bundle, CompilerMissing, compile_bundle, compiler_identity
 from symtrain.codegen.entry import EXT_SIZE, INFO_SIZE, Bound, Ext, Info, Status
 from symtrain.core.options import Backend, CompileOptions
 
@@ -146,25 +146,37 @@ class Kernel:
     spec : LoopSpec
     backend : Backend
     options : CompileOptions
+    eager : bool
+        Build (or load) the library now; False: at the first :meth:`run` (a caller that may
+        run everything in the batched kernel then never compiles this one).  Without a
+        compiler the VM is chosen at once either way.
     """
 
     def __init__(self, spec: LoopSpec, backend: Backend = Backend.COMPILED,
-                 options: CompileOptions = CompileOptions()):
+                 options: CompileOptions = CompileOptions(), eager: bool = True):
         self.spec, self.options = spec, options
         self.key = spec.bundle.key(options)
         self.backend = backend
         self.compiled_now, self.build_seconds = False, 0.0
         self.library = None
         if backend is Backend.COMPILED:
-            try:
-                self.library = compile_bundle(spec.bundle, options)
-            except CompilerMissing as err:
-                warnings.warn(f"{err}; falling back to the CasADi VM (much slower)", RuntimeWarning,
-                              stacklevel=2)
-                self.backend = Backend.VM
-            else:
-                self.compiled_now, self.build_seconds = self.library.built_now, self.library.build_seconds
-                self._run = entry.struct_entry(self.library, "run", entry.RunArgs)
+            if not compiler_identity(options.compiler):
+                self._to_vm(CompilerMissing(f"C compiler {options.compiler!r} not found"))
+            elif eager:
+                self._build()
+
+    def _to_vm(self, err):
+        warnings.warn(f"{err}; falling back to the CasADi VM (much slower)", RuntimeWarning, stacklevel=3)
+        self.backend = Backend.VM
+
+    def _build(self):
+        try:
+            self.library = compile_bundle(self.spec.bundle, self.options)
+        except CompilerMissing as err:
+            self._to_vm(err)
+        else:
+            self.compiled_now, self.build_seconds = self.library.built_now, self.library.build_seconds
+            self._run = entry.struct_entry(self.library, "run", entry.RunArgs)
 
     @property
     def folder(self) -> Path | None:
@@ -196,6 +208,8 @@ class Kernel:
             if arr.ndim != 2 or arr.shape[1] != sp.series_size or arr.shape[0] < 1:
                 raise ValueError(f"series must have {sp.series_size} columns, got shape {arr.shape}")
         bound = checked_bounds(bound, ())
+        if self.backend is Backend.COMPILED and self.library is None:
+            self._build()
         if self.backend is not Backend.COMPILED:
             return _run_vm(sp, S0, P.copy(), t0, h, nsteps, stride, delay, F_runaway, v_stop, (ts0, dts, arr),
                            progress, bound)

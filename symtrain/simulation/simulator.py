@@ -104,15 +104,19 @@ class Simulator:
     backend : Backend, optional
         Defaults to the train file's choice.
     options : CompileOptions
+    eager : bool
+        Compile (or load) the scalar kernel now (``setup_seconds`` includes it); False: at
+        its first run, so trains that all run in the batched kernel (:meth:`run_many`)
+        never compile it.
     """
 
     def __init__(self, train: Train, catalogue: Catalogue, backend: Backend | None = None,
-                 options: CompileOptions = CompileOptions()):
+                 options: CompileOptions = CompileOptions(), eager: bool = True):
         self.train, self.catalogue = train, catalogue
         backend = backend or train.simulation.backend
         t0 = time.perf_counter()
         self.model = model_for(train.structure())
-        self.kernel = Kernel(loop_of(self.model), backend, options)
+        self.kernel = Kernel(loop_of(self.model), backend, options, eager)
         self.setup_seconds = time.perf_counter() - t0
 
     def run(self, duration: float | None = None, step: float | None = None,

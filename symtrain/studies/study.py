@@ -418,7 +418,7 @@ def _run_batch(tasks) -> list[dict]:
         trains = [tr for tr, _ in parsed]
         if len({tr.structure() for tr in trains}) != 1:
             raise ValueError("different structures")
-        results = Simulator(*parsed[0]).run_many(trains)
+        results = Simulator(*parsed[0], eager=False).run_many(trains)     # (batched: no scalar kernel)
         rows = [_row(t, r) for t, r in zip(tasks, results)]
     except Exception:           # each run alone: its own error row, or its result
         return [run_one(t) for t in tasks]
