@@ -601,7 +601,10 @@ def run_study(spec: StudySpec, out, *, scheduler: str | None = None, workers: in
     try:
         # a job per structure, split where it exceeds a worker's share (so every worker has work)
         groups = jobs_of(todo, max(1, -(-len(todo) // max(1, workers or os.cpu_count() or 1))))
-        groups.sort(key=len, reverse=True)       # the longest first: the last jobs are short
+        # the longest first (the last jobs are short); among equal ones a variant's vehicle
+        # counts in turn, so that workers starting together rarely need one vehicle count's
+        # shared kernels (the off-line brake's) at once
+        groups.sort(key=lambda job: (-len(job), job[0].variant, job[0].row.n_vehicles))
         if client is not None or scheduler is not None:
             dask_map(run_group, groups, lambda rows: [take(r) for r in rows], spec.source, scheduler, client)
         elif todo:
