@@ -97,6 +97,32 @@ def test_runs_of_one_structure_together_give_the_rows_of_runs_alone(tmp_path):
             assert {k: row[k] for k in fields} == {k: alone[k] for k in fields}
 
 
+def test_a_job_is_one_structure_every_manoeuvre_and_its_rows_are_the_runs_alone(tmp_path):
+    """jobs_of: every task once, in order, one vehicle count and variant per job, at most
+    ``size``; a job spanning both manoeuvres (unsorted too) gives each run's own row."""
+    from symtrain.studies.study import Task, folder_population, jobs_of, run_group, run_key, run_one, train_dict
+    spec = parse_spec(dict(SPEC, population={"size": 4, "seed": 5, "max_mass": "900 t", "max_length": "400 m"},
+                           manoeuvres=["start", "emergency_brake"]))
+    pop = folder_population(spec, tmp_path, tmp_path / "study.json")
+    v = spec.variants["detailed"]
+    tasks = [Task(f"r{r.train_id}-{m}", r, m, "detailed", v, spec.simulation,
+                  run_key(train_dict(r, m, v, spec.simulation))) for r in pop for m in spec.manoeuvres]
+    tasks.sort(key=lambda t: (t.row.n_vehicles, t.manoeuvre))
+    for size in (1, 3, 100):
+        jobs = jobs_of(tasks, size)
+        assert [t for j in jobs for t in j] == tasks and all(len(j) <= size for j in jobs)
+        assert all(len({(t.row.n_vehicles, t.variant) for t in j}) == 1 for j in jobs)
+    job = max(jobs_of(tasks, 100), key=len)
+    assert len({t.manoeuvre for t in job}) == 2
+    fields = ("status", "max_tension_kN", "max_compression_kN", "compression_time_s", "stopping_distance_m")
+    for order in (job, job[::-1]):
+        rows = run_group(order)
+        assert [r["run_id"] for r in rows] == [t.run_id for t in order]
+        for t, row in zip(order, rows):
+            alone = run_one(t)
+            assert row["status"] == "ok" and {k: row[k] for k in fields} == {k: alone[k] for k in fields}
+
+
 def test_failed_run_is_recorded_and_the_study_goes_on(tmp_path):
     spec = dict(SPEC, variants={"ok": {"coupler": "uic_screw"}}, compare=[], manoeuvres=["start"])
     spec["simulation"] = {"duration": "8 s", "step": "0.3 s", "output_step": "0.3 s"}   # blows up

@@ -171,12 +171,13 @@ class Kernel:
 
     def _build(self):
         try:
-            self.library = compile_bundle(self.spec.bundle, self.options)
+            lib = compile_bundle(self.spec.bundle, self.options)
         except CompilerMissing as err:
             self._to_vm(err)
         else:
-            self.compiled_now, self.build_seconds = self.library.built_now, self.library.build_seconds
-            self._run = entry.struct_entry(self.library, "run", entry.RunArgs)
+            self.compiled_now, self.build_seconds = lib.built_now, lib.build_seconds
+            self._run = entry.struct_entry(lib, "run", entry.RunArgs)
+            self.library = lib          # last: a run that sees the library finds its entry point
 
     @property
     def folder(self) -> Path | None:

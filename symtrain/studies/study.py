@@ -377,6 +377,8 @@ def folder_population(spec: StudySpec, out: Path, meta_file: Path) -> list:
 
 
 GROUP_MAX = 16      # runs per batch of one structure (a few lane fills; workers share the rest)
+JOB_MAX = 2 * GROUP_MAX   # runs per job of a worker: both manoeuvres' batches of a structure; a
+                          # job's rows are written when it ends, so Ctrl-C loses at most this many
 
 
 def _row(task: Task, res) -> dict:
@@ -599,12 +601,20 @@ def run_study(spec: StudySpec, out, *, scheduler: str | None = None, workers: in
             on_row(row)
 
     try:
-        # a job per structure, split where it exceeds a worker's share (so every worker has work)
-        groups = jobs_of(todo, max(1, -(-len(todo) // max(1, workers or os.cpu_count() or 1))))
-        # the longest first (the last jobs are short); among equal ones a variant's vehicle
-        # counts in turn, so that workers starting together rarely need one vehicle count's
-        # shared kernels (the off-line brake's) at once
-        groups.sort(key=lambda job: (-len(job), job[0].variant, job[0].row.n_vehicles))
+        # a job per structure, split where it exceeds a worker's share (so every worker has
+        # work) or JOB_MAX
+        share = -(-len(todo) // max(1, workers or os.cpu_count() or 1))
+        groups = jobs_of(todo, max(1, min(JOB_MAX, share)))
+        # the longest first (the last jobs are short); among equal ones the pieces of one
+        # structure apart and a variant's vehicle counts in turn, so that workers starting
+        # together rarely need the same kernels (or one vehicle count's off-line brake) at once
+        piece: dict = {}
+        order = {}
+        for job in groups:
+            k = (job[0].row.n_vehicles, job[0].variant)
+            piece[k] = piece.get(k, -1) + 1
+            order[id(job)] = (-len(job), piece[k], job[0].variant, job[0].row.n_vehicles)
+        groups.sort(key=lambda job: order[id(job)])
         if client is not None or scheduler is not None:
             dask_map(run_group, groups, lambda rows: [take(r) for r in rows], spec.source, scheduler, client)
         elif todo:
