@@ -782,9 +782,9 @@ def main(argv=None) -> int:
     finally:
         if before is signal.default_int_handler:
             signal.signal(signal.SIGINT, before)
-    if INTERRUPTED.is_set():                  # a layer below swallowed it and finished the work
+    if INTERRUPTED.is_set() and code != Exit.INTERRUPTED:   # a layer below swallowed it and finished
         print("interrupted (the results were complete and are kept)", file=sys.stderr)
-        return Exit.INTERRUPTED
+        return Exit.INTERRUPTED                 # (a command that said it was interrupted has said so)
     return code
 
 
