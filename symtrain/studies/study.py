@@ -434,21 +434,26 @@ def _run_batch(tasks) -> list[dict]:
     return rows
 
 
+def _runs_of(todo: list, key, size: int) -> list[tuple]:
+    """``todo`` cut into tuples of neighbours with one ``key(task)``, at most ``size`` each."""
+    out, cur, last = [], [], None
+    for t in todo:
+        k = key(t)
+        if cur and (k != last or len(cur) >= size):
+            out.append(tuple(cur))
+            cur = []
+        cur.append(t)
+        last = k
+    if cur:
+        out.append(tuple(cur))
+    return out
+
+
 def groups_of(todo: list, size: int = GROUP_MAX) -> list[tuple]:
     """``todo`` (sorted so that runs of one structure are neighbours) in groups of runs that
     share the vehicle count, manoeuvre and variant (hence, but for the study's own
     settings, the structure: :func:`run_group` checks it), at most ``size`` each."""
-    out, cur, key = [], [], None
-    for t in todo:
-        k = (t.row.n_vehicles, t.manoeuvre, t.variant)
-        if cur and (k != key or len(cur) >= size):
-            out.append(tuple(cur))
-            cur = []
-        cur.append(t)
-        key = k
-    if cur:
-        out.append(tuple(cur))
-    return out
+    return _runs_of(todo, lambda t: (t.row.n_vehicles, t.manoeuvre, t.variant), size)
 
 
 def jobs_of(todo: list, size: int) -> list[tuple]:
@@ -457,17 +462,7 @@ def jobs_of(todo: list, size: int) -> list[tuple]:
     structure's kernels), at most ``size`` each.  One job per structure means that workers
     starting together build different kernels: with one job per manoeuvre, two workers
     took the two manoeuvres of one structure, and one waited while the other compiled."""
-    out, cur, key = [], [], None
-    for t in todo:
-        k = (t.row.n_vehicles, t.variant)
-        if cur and (k != key or len(cur) >= size):
-            out.append(tuple(cur))
-            cur = []
-        cur.append(t)
-        key = k
-    if cur:
-        out.append(tuple(cur))
-    return out
+    return _runs_of(todo, lambda t: (t.row.n_vehicles, t.variant), size)
 
 
 def _worker_init() -> None:
