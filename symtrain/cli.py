@@ -756,6 +756,17 @@ def parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    code = _main(argv)
+    if code == Exit.INTERRUPTED and argv is None:
+        # the command line's process is ending: a second Ctrl-C (a terminal's repeat, or
+        # ``timeout`` signalling the process and its group) must not break the process
+        # pool's join at exit into an "Exception ignored ... KeyboardInterrupt" traceback
+        import signal
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    return code
+
+
+def _main(argv) -> int:
     ap = parser()
     args = ap.parse_args(argv)
     warnings.showwarning = _one_line_warning
