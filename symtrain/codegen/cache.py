@@ -211,14 +211,19 @@ def builds() -> int:
     return _STATS["builds"]
 
 
+def require_compiler(options: CompileOptions) -> None:
+    """Raise :class:`CompilerMissing` if ``options.compiler`` is not there."""
+    if not compiler_identity(options.compiler):
+        raise CompilerMissing(f"C compiler {options.compiler!r} not found")
+
+
 def compile_bundle(bundle: Bundle, options: CompileOptions = CompileOptions()) -> Library:
     """The library of ``bundle``: from memory, from a verified cache entry, or built now.
 
     Raises :class:`CompilerMissing` without a compiler and :class:`BuildError` if the
     compiler fails.
     """
-    if not compiler_identity(options.compiler):
-        raise CompilerMissing(f"C compiler {options.compiler!r} not found")
+    require_compiler(options)
     key = bundle.key(options)
     lib = _LOADED.get(key)
     if lib is not None:
@@ -393,5 +398,5 @@ def _build(bundle: Bundle, key: str, folder: Path, options: CompileOptions) -> N
         shutil.rmtree(tmp, ignore_errors=True)
 
 
-__all__ = ["Bundle", "Library", "compile_bundle", "builds", "cache_dir", "compiler_identity",
+__all__ = ["Bundle", "Library", "compile_bundle", "require_compiler", "builds", "cache_dir", "compiler_identity",
            "prefix_of", "CompilerMissing", "BuildError"]

@@ -24,7 +24,7 @@ import casadi as ca
 import numpy as np
 
 from symtrain.codegen import entry
-from symtrain.codegen.cache import Bundle, CompilerMissing, compile_bundle, compiler_identity
+from symtrain.codegen.cache import Bundle, CompilerMissing, compile_bundle, require_compiler
 from symtrain.codegen.entry import EXT_SIZE, INFO_SIZE, Bound, Ext, Info, Status
 from symtrain.core.options import Backend, CompileOptions
 
@@ -160,24 +160,22 @@ class Kernel:
         self.compiled_now, self.build_seconds = False, 0.0
         self.library = None
         if backend is Backend.COMPILED:
-            if not compiler_identity(options.compiler):
-                self._to_vm(CompilerMissing(f"C compiler {options.compiler!r} not found"))
-            elif eager:
-                self._build()
-
-    def _to_vm(self, err):
-        warnings.warn(f"{err}; falling back to the CasADi VM (much slower)", RuntimeWarning, stacklevel=3)
-        self.backend = Backend.VM
+            try:
+                require_compiler(options)
+            except CompilerMissing as err:
+                warnings.warn(f"{err}; falling back to the CasADi VM (much slower)", RuntimeWarning,
+                              stacklevel=2)
+                self.backend = Backend.VM
+            else:
+                if eager:
+                    self._build()
 
     def _build(self):
-        try:
-            lib = compile_bundle(self.spec.bundle, self.options)
-        except CompilerMissing as err:
-            self._to_vm(err)
-        else:
-            self.compiled_now, self.build_seconds = lib.built_now, lib.build_seconds
-            self._run = entry.struct_entry(lib, "run", entry.RunArgs)
-            self.library = lib          # last: a run that sees the library finds its entry point
+        """Compile or load the library (the compiler is there: checked on construction)."""
+        lib = compile_bundle(self.spec.bundle, self.options)
+        self.compiled_now, self.build_seconds = lib.built_now, lib.build_seconds
+        self._run = entry.struct_entry(lib, "run", entry.RunArgs)
+        self.library = lib          # last: a run that sees the library finds its entry point
 
     @property
     def folder(self) -> Path | None:

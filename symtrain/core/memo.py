@@ -22,9 +22,7 @@ def frozen(x):
         x = x.view()
         x.flags.writeable = False
         return x
-    if isinstance(x, list):
-        return tuple(frozen(e) for e in x)
-    if isinstance(x, tuple):
+    if isinstance(x, (list, tuple)):
         return tuple(frozen(e) for e in x)
     return x
 

@@ -465,6 +465,20 @@ def jobs_of(todo: list, size: int) -> list[tuple]:
     return _runs_of(todo, lambda t: (t.row.n_vehicles, t.variant), size)
 
 
+def _dispatch_order(jobs: list) -> list:
+    """``jobs`` in the order they go to the workers: the longest first (the last jobs are
+    short); among equal ones the pieces of one structure apart and a variant's vehicle
+    counts in turn, so that workers starting together rarely need the same kernels (or one
+    vehicle count's off-line brake) at once."""
+    pieces: dict = {}
+    ranked = []
+    for job in jobs:
+        t = job[0]
+        piece = pieces[t.row.n_vehicles, t.variant] = pieces.get((t.row.n_vehicles, t.variant), -1) + 1
+        ranked.append(((-len(job), piece, t.variant, t.row.n_vehicles), job))
+    return [job for _, job in sorted(ranked, key=lambda r: r[0])]
+
+
 def _worker_init() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)    # the parent stops the study, not a worker
     die_with_parent()
@@ -599,17 +613,7 @@ def run_study(spec: StudySpec, out, *, scheduler: str | None = None, workers: in
         # a job per structure, split where it exceeds a worker's share (so every worker has
         # work) or JOB_MAX
         share = -(-len(todo) // max(1, workers or os.cpu_count() or 1))
-        groups = jobs_of(todo, max(1, min(JOB_MAX, share)))
-        # the longest first (the last jobs are short); among equal ones the pieces of one
-        # structure apart and a variant's vehicle counts in turn, so that workers starting
-        # together rarely need the same kernels (or one vehicle count's off-line brake) at once
-        piece: dict = {}
-        order = {}
-        for job in groups:
-            k = (job[0].row.n_vehicles, job[0].variant)
-            piece[k] = piece.get(k, -1) + 1
-            order[id(job)] = (-len(job), piece[k], job[0].variant, job[0].row.n_vehicles)
-        groups.sort(key=lambda job: order[id(job)])
+        groups = _dispatch_order(jobs_of(todo, max(1, min(JOB_MAX, share))))
         if client is not None or scheduler is not None:
             dask_map(run_group, groups, lambda rows: [take(r) for r in rows], spec.source, scheduler, client)
         elif todo:
