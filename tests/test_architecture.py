@@ -134,7 +134,7 @@ def test_key_ignores_runtime_data():
 # ----------------------------------------------------------------- corrupt cache entries
 def _fresh_kernel(train):
     cache._LOADED.clear()                      # as a new process would
-    return Kernel(loop_of(model_for(train.structure())))
+    return Kernel(loop_of(model_for(train.structure())), laws=False)     # the entry built below
 
 
 def _entry_built_elsewhere(train):

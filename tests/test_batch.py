@@ -6,7 +6,9 @@
   loop's records, extremes, final state, steps and status (bound, standstill, runaway),
   with more trains than lanes (refills), fewer, different radio delays;
 * the GNA's batched candidate evaluation returns what the one-by-one evaluation returns;
-* the instruction set and width are part of the compiled artefact's identity.
+* the instruction set and width are part of the compiled artefact's identity;
+* one train with its component laws in lanes (``Kernel(laws=True)``, the default) gives
+  the scalar loop's runs to the bit, manoeuvre for manoeuvre and status for status.
 """
 from __future__ import annotations
 
@@ -58,21 +60,29 @@ def _every_op_functions():
     X, Y = ca.MX.sym("X", 2 * n), ca.MX.sym("Y", n)
     M = ca.MX.sym("M", ca.Sparsity.banded(n, 1))
     z = law.map(n, "serial")(ca.reshape(X, 2, n), ca.reshape(Y, 1, n))
+    # a map with a shared input (CasADi wraps it in an MX Function that repeats it)
+    zs = law.map("law_shared", "serial", n, [1], [])(ca.reshape(X, 2, n), Y[2])
     sel = ca.vertcat(X[1:7], X[[0, 3, 3, 9]], ca.reshape(X, 5, 2)[1:3, :].T.reshape((-1, 1)))
     prod = ca.mtimes(M, Y[::-1]) + ca.mtimes(ca.DM.rand(3, n), Y) [0] * Y
-    glue = ca.vertcat(ca.vec(z[3:40:4, :]), sel * 2.0, prod, ca.dot(X[:n], Y),
+    glue = ca.vertcat(ca.vec(z[3:40:4, :]), ca.vec(zs[5:40:7, :]), sel * 2.0, prod, ca.dot(X[:n], Y),
                       ca.vec(ca.repmat(Y[:2], 1, 3)), ca.horzcat(Y[:2], X[:2]).T.reshape((-1, 1)), ca.DM([1.5, -0.0, 3]))
     f = ca.Function("glue", [X, Y, M], [glue, z[:, 0]], ["X", "Y", "M"], ["g", "z0"])
     return law, f, one.keys() | two.keys()
 
 
-def _lane_call(f, K, inputs, tmp_path, name, hoist=None):
-    src = lane_source({name: f}, "t_", hoist and {name: hoist})
-    c, so = tmp_path / f"{name}.c", tmp_path / f"{name}.so"
-    c.write_text(src)
+def _lane_call(f, K, inputs, tmp_path, name, hoist=None, laws=0):
+    """``f`` over ``K`` lanes (``laws`` > 1: K = 1, its maps' laws ``laws`` instances at a
+    time, in a translation unit of their own)."""
+    src = lane_source({name: f}, "t_", hoist and {name: hoist}, laws)
+    units = src if isinstance(src, dict) else {"glue": src}
+    cs = []
+    for part, text in units.items():
+        cs.append(tmp_path / f"{name}_{part}.c")
+        cs[-1].write_text(text)
+    so = tmp_path / f"{name}.so"
     lanes = machine_lanes()
     opts = batch_options(CompileOptions(), lanes)
-    subprocess.run(["cc", *opts.flags[:-1], f"-DLANES={K}", "-o", str(so), str(c), "-lm"], check=True)
+    subprocess.run(["cc", *opts.flags[:-1], f"-DLANES={K}", "-o", str(so), *map(str, cs), "-lm"], check=True)
     lib = ctypes.CDLL(str(so))
     getattr(lib, f"t_{name}_lanes_work").restype = ctypes.c_long
     work = np.zeros(getattr(lib, f"t_{name}_lanes_work")() + 1)
@@ -87,16 +97,20 @@ def _lane_call(f, K, inputs, tmp_path, name, hoist=None):
     return [r.reshape(-1, K) for r in resv]
 
 
-@pytest.mark.parametrize("K, hoist", [(4, None), (2, None), (4, {"X": (0, 2)}), (4, {"M": (0, 0)})])
-def test_lanes_equal_casadi_bit_for_bit(tmp_path, K, hoist):
-    """(with ``hoist``: what depends on X but its first two nonzeros, or on all of M, is
-    computed once by the prep function)"""
+@pytest.mark.parametrize("K, hoist, laws", [(4, None, 0), (2, None, 0), (4, {"X": (0, 2)}, 0), (4, {"M": (0, 0)}, 0),
+                                            (1, None, 4), (1, {"X": (0, 2)}, 4), (1, {"Y": (0, 0)}, 4),
+                                            (1, {"Y": (0, 0)}, 2)])
+def test_lanes_equal_casadi_bit_for_bit(tmp_path, K, hoist, laws):
+    """(with ``hoist``: what depends on X but its first two nonzeros, or on all of M or Y,
+    is computed once by the prep function; with ``laws``: one train, the maps' five
+    instances ``laws`` at a time, the last block filled up, the fixed inputs put into
+    lanes by the prep function, also through the shared-input map's MX Function)"""
     law, f, used = _every_op_functions()
     assert {n for n in used if hasattr(ca, n)} <= {n for n in dir(ca) if n.startswith("OP_") and getattr(ca, n) in EXPR}
     rng = np.random.default_rng(7)
     ins = [rng.uniform(-3, 3, (K, f.nnz_in(j))) for j in range(f.n_in())]
     ins[0][0, :4] = [0.0, -0.0, np.nan, np.inf]           # signed zero, NaN and inf through every law
-    got = _lane_call(f, K, ins, tmp_path, "glue", hoist)
+    got = _lane_call(f, K, ins, tmp_path, "glue", hoist, laws)
     for lane in range(K):
         ref = f.call([ca.DM(f.sparsity_in(j), ins[j][lane]) for j in range(f.n_in())])
         for j in range(f.n_out()):
@@ -178,7 +192,7 @@ def _assert_same(o, r):
 @pytest.mark.parametrize("n_trains", [1, 3, 11])
 def test_batched_runs_equal_scalar_runs_status_for_status(n_trains):
     train, cat = _wagons_train()
-    sim = Simulator(train, cat)
+    sim = Simulator(train, cat, laws=False)     # CasADi's scalar step
     bk = BatchKernel(loop_of(sim.model))
     rng = np.random.default_rng(n_trains)
     h, nsteps, stride = 0.005, 1600, 20
@@ -204,7 +218,7 @@ def test_batched_runs_equal_scalar_runs_status_for_status(n_trains):
 
 def test_batched_runaway_and_standstill_statuses_equal_scalar():
     train, cat = _wagons_train(remote=False)
-    sim = Simulator(train, cat)
+    sim = Simulator(train, cat, laws=False)     # CasADi's scalar step
     bk = BatchKernel(loop_of(sim.model))
     S0, P = pack(sim.model, train, cat)
     # standstill: nothing pulls and the train starts at rest; runaway: a low force limit
@@ -218,7 +232,7 @@ def test_batched_runaway_and_standstill_statuses_equal_scalar():
 
 def test_run_many_equals_run_and_keeps_the_simulators_train():
     train, cat = _wagons_train()
-    sim = Simulator(train, cat)
+    sim = Simulator(train, cat, laws=False)     # CasADi's scalar step
     rng = np.random.default_rng(3)
     trains = [train.with_payloads([0.0 if v.is_loco else rng.uniform(0, 1) * v.type.params["capacity"]
                                    for v in train.vehicles]) for _ in range(6)]
@@ -239,7 +253,7 @@ def test_a_lazy_simulator_runs_batches_without_its_scalar_kernel():
     rng = np.random.default_rng(4)
     trains = [train.with_payloads([0.0 if v.is_loco else rng.uniform(0, 1) * v.type.params["capacity"]
                                    for v in train.vehicles]) for _ in range(5)]
-    lazy, eager = Simulator(train, cat, eager=False), Simulator(train, cat)
+    lazy, eager = Simulator(train, cat, eager=False), Simulator(train, cat, laws=False)
     assert lazy.kernel.library is None and eager.kernel.library is not None
     many = lazy.run_many(trains, duration=3.0, batch=True)
     assert lazy.kernel.library is None and many[0].meta["lanes"] == machine_lanes().width
@@ -276,3 +290,48 @@ def test_the_instruction_set_is_part_of_the_identity():
     keys = {lanes.name: bundle.key(batch_options(CompileOptions(), lanes)) for lanes in (AVX2, SSE2)}
     assert keys["avx2"] != keys["sse2"]
     assert "-DLANES=4" in batch_options(CompileOptions(), AVX2).flags
+
+
+def _sims(d):
+    train, cat = build(d)
+    return Simulator(train, cat, laws=False), Simulator(train, cat)
+
+
+@pytest.mark.parametrize("case", ["start", "emergency brake, off-line pipe", "heun, dac couplers", "smooth laws",
+                                  "standstill", "runaway"])
+def test_one_train_with_its_laws_in_lanes_equals_the_scalar_kernel(case):
+    """``Simulator(laws=True)`` (the default) against CasADi's scalar step: the whole
+    result, record for record, the extremes, steps and status."""
+    consist = [{"type": "E402B", "role": "lead"}, {"type": "Sgmmns", "payload": "70 %", "count": 6},
+               {"type": "Sgmmns", "payload": "5 %", "count": 2}, {"type": "E402B", "role": "remote", "radio_delay": "0.4 s"}]
+    sim = {"step": "5 ms", "duration": "6 s", "output_step": "0.05 s"}
+    man = {"kind": "start", "acceleration": "0.1 m/s2"}
+    kw = {}
+    if case == "emergency brake, off-line pipe":
+        man = {"kind": "emergency_brake", "initial_speed": "60 km/h"}
+    elif case == "heun, dac couplers":
+        sim["scheme"] = "heun"
+        kw["train_extra"] = {"coupler": "dac"}
+    elif case == "smooth laws":
+        sim["smoothing"] = True
+    d = train_dict(consist, manoeuvre=man, simulation=sim)
+    for k, v in kw.get("train_extra", {}).items():
+        d["train"][k] = v
+    scalar, lanes = _sims(d)
+    assert scalar.kernel.lanes is None and lanes.kernel.lanes is not None
+    if case in ("standstill", "runaway"):
+        S0, P = pack(scalar.model, scalar.train, scalar.catalogue)
+        kw = dict(v_stop=0.05) if case == "standstill" else dict(F_runaway=2e3)
+        P = P.copy()
+        ref = scalar.kernel.run(S0, P, 0.0, 0.005, 600, 10, 0, **kw)
+        got = lanes.kernel.run(S0, P, 0.0, 0.005, 600, 10, 0, **kw)
+        assert ref.status is (Status.STOPPED if case == "standstill" else Status.RUNAWAY)
+        _assert_same(got, ref)
+        return
+    a, b = scalar.run(), lanes.run()
+    assert a.meta["braking"] == (case == "emergency brake, off-line pipe")
+    assert a.steps == b.steps and np.array_equal(a.t, b.t)
+    assert np.array_equal(a.ext, b.ext)
+    for name in a.data:
+        assert np.array_equal(a.data[name], b.data[name], equal_nan=True), name
+    assert b.meta["kernel"] == lanes.kernel.key[:16] != a.meta["kernel"]

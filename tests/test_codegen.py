@@ -31,8 +31,9 @@ def kernel_key(structure, options):
     return loop_of(model_for(structure)).bundle.key(options)
 
 
-def kernel(train):
-    return Kernel(loop_of(model_for(train.structure())))
+def kernel(train, laws: bool = False):
+    """The train's kernel: CasADi's scalar step (``laws``: the one-train lane kernel)."""
+    return Kernel(loop_of(model_for(train.structure())), laws=laws)
 
 
 def small(**kw):
@@ -97,14 +98,15 @@ def test_radio_delay_is_exact():
     assert remote_on - lead_on == pytest.approx(0.020, abs=1e-9)
 
 
-def test_cache_miss_then_hit(fresh_cache):
+@pytest.mark.parametrize("laws", [False, True])
+def test_cache_miss_then_hit(fresh_cache, laws):
     train, cat = build(small())
-    k1 = kernel(train)
+    k1 = kernel(train, laws)
     assert k1.compiled_now and k1.library.path.exists()
     manifest = json.loads((k1.folder / "manifest.json").read_text())
     assert manifest["key"] == k1.key and manifest["casadi"] == ca.__version__
     cache._LOADED.clear()                          # as a new process would
-    k2 = kernel(train)
+    k2 = kernel(train, laws)
     assert not k2.compiled_now and k2.key == k1.key
     assert not any(p.name.startswith("tmp-") for p in fresh_cache.iterdir())
 
@@ -144,14 +146,15 @@ def test_population_reuses_one_compiled_kernel(fresh_cache):
     assert len(set(results)) == 3           # the data did reach the kernel
 
 
-def test_exported_symbols_are_prefixed(fresh_cache):
+@pytest.mark.parametrize("laws", [False, True])
+def test_exported_symbols_are_prefixed(fresh_cache, laws):
     train, _ = build(small())
-    k = kernel(train)
+    k = kernel(train, laws)
     out = subprocess.run(["nm", "-D", "--defined-only", str(k.library.path)],
                          capture_output=True, text=True, check=True).stdout
     names = [line.split()[-1] for line in out.splitlines() if line.strip()]
     exported = [n for n in names if not n.startswith("_")]
-    assert k.library.prefix + "run" in exported
+    assert k.library.prefix + ("run_batch" if laws else "run") in exported
     assert all(n.startswith(k.library.prefix) for n in exported), exported
 
 

@@ -28,7 +28,7 @@ import numpy as np
 from symtrain.codegen import entry
 from symtrain.codegen.cache import Bundle, compile_bundle
 from symtrain.codegen.entry import EXT_SIZE, INFO_SIZE, Info, Status
-from symtrain.codegen.kernel import PROGRESS_EVERY, LoopSpec, RunOutput, STEP_IO, checked_bounds, function_macros
+from symtrain.codegen.loop import PROGRESS_EVERY, LoopSpec, RunOutput, STEP_IO, checked_bounds, function_macros
 from symtrain.codegen.lanes import LanesUnsupported, lane_source
 from symtrain.core.options import CompileOptions
 
@@ -46,6 +46,7 @@ class Lanes:
     name: str
     width: int
     flags: tuple[str, ...]
+    laws: int = 0        # > 1: within each train, a map's law evaluated this many instances at a time
 
 
 # x86-64: AVX2 (+FMA, unused: -ffp-contract=off) with whole 256-bit loads; the baseline SSE2
@@ -76,6 +77,15 @@ def machine_lanes() -> Lanes:
     except OSError:
         flags = set()
     return AVX2 if {"avx2", "fma"} <= flags else SSE2
+
+
+@lru_cache(maxsize=None)
+def law_lanes() -> Lanes:
+    """The lanes of one train's component laws: one train (``width`` 1: the step's glue in
+    plain doubles, which the compiler vectorises over nonzeros), each map's law evaluated
+    :func:`machine_lanes` ``.width`` instances at a time."""
+    m = machine_lanes()
+    return Lanes(f"{m.name}-laws", 1, m.flags, laws=m.width)
 
 
 def batch_options(options: CompileOptions, lanes: Lanes) -> CompileOptions:
@@ -111,7 +121,7 @@ def batch_header(step):
     return header
 
 
-def batch_bundle(spec: LoopSpec) -> Bundle:
+def batch_bundle(spec: LoopSpec, laws: int = 0) -> Bundle:
     """What the batched kernel compiles: the lane step, CasADi's scalar output function and
     ``batch.c`` (the lanes' instruction set and width come with the compile options)."""
     step = spec.step
@@ -120,7 +130,14 @@ def batch_bundle(spec: LoopSpec) -> Bundle:
     hoist = {"step": {"P": (spec.series_offset, spec.series_offset + spec.series_size)}}
     return Bundle("batched train kernel", (("output", spec.output),), sources=(BATCH,),
                   header=batch_header(step), header_name=HEADER, exports=("run_batch", "step_lanes"),
-                  generated=lambda prefix: {f"{prefix}lanes.c": lane_source({"step": step}, prefix, hoist)})
+                  generated=lambda prefix: _lane_files(prefix, step, hoist, laws))
+
+
+def _lane_files(prefix: str, step, hoist: dict, laws: int) -> dict[str, str]:
+    src = lane_source({"step": step}, prefix, hoist, laws)
+    if isinstance(src, str):
+        return {f"{prefix}lanes.c": src}
+    return {f"{prefix}lanes.c": src["glue"], f"{prefix}laws.c": src["laws"]}
 
 
 class BatchKernel:
@@ -146,7 +163,7 @@ class BatchKernel:
 
     @cached_property
     def bundle(self) -> Bundle:
-        return batch_bundle(self.spec)
+        return batch_bundle(self.spec, self.lanes.laws)
 
     @property
     def width(self) -> int:
@@ -210,4 +227,4 @@ class BatchKernel:
         return out
 
 
-__all__ = ["BatchKernel", "BUILD_FROM", "batch_bundle", "Lanes", "AVX2", "SSE2", "PORTABLE", "machine_lanes", "batch_options", "LanesUnsupported"]
+__all__ = ["BatchKernel", "BUILD_FROM", "batch_bundle", "Lanes", "AVX2", "SSE2", "PORTABLE", "machine_lanes", "law_lanes", "batch_options", "LanesUnsupported"]

@@ -361,6 +361,25 @@ def sweep_stale(root: Path) -> None:
             pass
 
 
+def _compiled(bundle: Bundle, cmds: list) -> None:
+    """Run the compiler commands ``cmds`` side by side; a failure raises :class:`BuildError`
+    with the first failed command's messages.  Interrupted, the compilers are ended."""
+    procs = []
+    try:
+        for c in cmds:
+            procs.append(subprocess.Popen(c, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                          preexec_fn=compiler_child))
+        done = [p.communicate() for p in procs]
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+    for c, p, (_, err) in zip(cmds, procs, done):
+        if p.returncode != 0:
+            raise BuildError(f"{bundle.label}: C compilation failed ({' '.join(c)}):\n{err[-4000:]}")
+
+
 def _build(bundle: Bundle, key: str, folder: Path, options: CompileOptions) -> None:
     root = folder.parent
     sweep_stale(root)
@@ -378,9 +397,17 @@ def _build(bundle: Bundle, key: str, folder: Path, options: CompileOptions) -> N
         # hidden by -fvisibility=hidden
         cmd = [options.compiler, *options.flags, "-DGCC_HASCLASSVISIBILITY", f"-I{tmp}",
                "-o", str(tmp / lib_name), *units, *bundle.link_flags(), "-lm"]
-        proc = subprocess.run(cmd, capture_output=True, text=True, preexec_fn=compiler_child)
-        if proc.returncode != 0:
-            raise BuildError(f"{bundle.label}: C compilation failed ({' '.join(cmd)}):\n{proc.stderr[-4000:]}")
+        if len(units) == 1:
+            _compiled(bundle, [cmd])
+        else:
+            # each translation unit compiled at once in its own process (the machine's
+            # cores), then linked: the same objects as one command compiling them in turn
+            objs = [u[:-2] + ".o" for u in units]
+            flags = [f for f in options.flags if f != "-shared"]
+            _compiled(bundle, [[options.compiler, *flags, "-DGCC_HASCLASSVISIBILITY", f"-I{tmp}", "-c", u, "-o", o]
+                               for u, o in zip(units, objs)])
+            cmd = [options.compiler, *options.flags, "-o", str(tmp / lib_name), *objs, *bundle.link_flags(), "-lm"]
+            _compiled(bundle, [cmd])
         data = (tmp / lib_name).read_bytes()
         info = {"key": key, "label": bundle.label, "prefix": prefix, "library": lib_name,
                 "sha256": hashlib.sha256(data).hexdigest(), "size": len(data),

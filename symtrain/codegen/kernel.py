@@ -13,129 +13,20 @@ compiled == VM test.  It is slow by design.
 from __future__ import annotations
 
 import ctypes
-import re
 import time
 import warnings
-from dataclasses import dataclass
-from functools import cached_property
 from pathlib import Path
 
-import casadi as ca
 import numpy as np
 
 from symtrain.codegen import entry
-from symtrain.codegen.cache import Bundle, CompilerMissing, compile_bundle, require_compiler
+from symtrain.codegen.batch import BatchKernel, law_lanes
+from symtrain.codegen.cache import CompilerMissing, compile_bundle, require_compiler
 from symtrain.codegen.entry import EXT_SIZE, INFO_SIZE, Bound, Ext, Info, Status
+from symtrain.codegen.lanes import LanesUnsupported
+from symtrain.codegen.loop import (NO_BOUND, PROGRESS_EVERY, ROLES, RUNNER, STEP_IO, OUTPUT_IO, LoopSpec, RunOutput,  # noqa: F401
+                                   checked_bounds, function_macros, loop_header)
 from symtrain.core.options import Backend, CompileOptions
-
-RUNNER = Path(__file__).with_name("runner.c")
-NO_BOUND = tuple(np.inf if b is Bound.J else 0.0 for b in Bound)   # Kernel.run's bound that never stops a run
-PROGRESS_EVERY = 2000   # steps between the loop's progress calls (~30 ms of the reference train)
-ROLES = ("step", "output")
-# the named inputs and outputs runner.c uses (by the generated STEP_IN_<name> macros)
-STEP_IO = (("S", "P", "t", "h", "u_del"), ("S_next", "u", "F"))
-OUTPUT_IO = (("S", "P", "t", "u_del"), ("y",))
-
-
-@dataclass(frozen=True, eq=False)
-class LoopSpec:
-    """What the loop needs to know of a model.
-
-    ``step(S, P, t, h, u_del) -> (S_next, u, F)`` and ``output(S, P, t, u_del) -> y``
-    (inputs and outputs by these names); the speeds of the ``n_vehicles`` vehicles start
-    at ``v_offset`` in S; time-series inputs are written into ``P[series_offset:
-    series_offset + series_size]``.  Sizes of S, P, F and y come from the Functions.
-    """
-
-    step: ca.Function
-    output: ca.Function
-    v_offset: int
-    n_vehicles: int
-    series_offset: int
-    series_size: int
-    link: tuple = ()          # black-box libraries the Functions call
-
-    def __post_init__(self):
-        for f, (ins, outs) in ((self.step, STEP_IO), (self.output, OUTPUT_IO)):
-            if tuple(f.name_in()) != ins or tuple(f.name_out()) != outs:
-                raise ValueError(f"{f.name()}: expected inputs {ins} and outputs {outs}, "
-                                 f"got {tuple(f.name_in())} -> {tuple(f.name_out())}")
-        if not 0 <= self.v_offset <= self.nS - self.n_vehicles:
-            raise ValueError("speed block outside the state")
-        if not 0 <= self.series_offset <= self.nP - self.series_size:
-            raise ValueError("series block outside the parameters")
-
-    @property
-    def nS(self) -> int:
-        return self.step.size1_in("S")
-
-    @property
-    def nP(self) -> int:
-        return self.step.size1_in("P")
-
-    @property
-    def nC(self) -> int:
-        return self.step.size1_out("F")
-
-    @property
-    def nY(self) -> int:
-        return self.output.size1_out("y")
-
-    @cached_property
-    def bundle(self) -> Bundle:
-        return Bundle("train kernel", (("step", self.step), ("output", self.output)),
-                      sources=(RUNNER,), header=loop_header, exports=("run",), link=tuple(self.link))
-
-
-_IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
-
-
-def function_macros(prefix: str, functions: dict, roles) -> list[str]:
-    """C macros naming each generated Function ``<ROLE>`` (and its ``_WORK``, ``_SPARSITY_IN``,
-    ``_SPARSITY_OUT``), their prototypes, and the position of every named input and output
-    (``<ROLE>_IN_<name>``, ``<ROLE>_OUT_<name>``), from the Functions themselves."""
-    lines = ["#ifndef casadi_real", "#define casadi_real double", "#endif",
-             "#ifndef casadi_int", "#define casadi_int long long int", "#endif"]
-    for role in roles:
-        f, up = functions[role], role.upper()
-        for what in ("", "_work", "_sparsity_in", "_sparsity_out"):
-            lines.append(f"#define {up}{what.upper()} {prefix}{role}{what}")
-        lines += [f"int {up}(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);",
-                  f"int {up}_WORK(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);",
-                  f"const casadi_int* {up}_SPARSITY_IN(casadi_int i);",
-                  f"const casadi_int* {up}_SPARSITY_OUT(casadi_int i);"]
-        for kind, names in (("IN", f.name_in()), ("OUT", f.name_out())):
-            for i, n in enumerate(names):
-                if not _IDENT.match(n):
-                    raise ValueError(f"{role}: {n!r} is not a C identifier")
-                lines.append(f"#define {up}_{kind}_{n} {i}")
-    return lines
-
-
-def loop_header(prefix: str, functions: dict) -> str:
-    """``symtrain_loop.h``: status codes, the argument struct, the prefixed names and the
-    position of every named input/output of the step and output Functions."""
-    lines = ["/* generated by symtrain (codegen/kernel.py): do not edit */",
-             "#ifndef SYMTRAIN_LOOP_H", "#define SYMTRAIN_LOOP_H", "#include <stdint.h>",
-             entry.c_status(), entry.c_flush_denormals(), entry.c_struct(), entry.c_indices()]
-    lines += function_macros(prefix, functions, ROLES) + [entry.c_dense()]
-    lines += [f"#define RUN {prefix}run", f"int RUN(const {entry.STRUCT}* a);", "#endif", ""]
-    return "\n".join(lines)
-
-
-@dataclass
-class RunOutput:
-    """Raw result of one run (SI).  ``status`` is a :class:`Status`."""
-
-    status: Status
-    T: np.ndarray       # (n_rec,) record times [s]
-    Y: np.ndarray       # (n_rec, nY) outputs
-    S_final: np.ndarray
-    ext: np.ndarray     # (nC, 4) max, t_max, min, t_min of coupler forces
-    steps: int
-    bad_index: int      # state index (or nS + coupler) of a failure, -1 if none
-    bad_step: int
-    wall: float         # seconds spent in the loop
 
 
 class Kernel:
@@ -150,13 +41,21 @@ class Kernel:
         Build (or load) the library now; False: at the first :meth:`run` (a caller that may
         run everything in the batched kernel then never compiles this one).  Without a
         compiler the VM is chosen at once either way.
+    laws : bool
+        Compiled runs step the mapped component laws (couplers, vehicles, locomotives)
+        :attr:`~symtrain.codegen.batch.Lanes.laws` instances at a time in SIMD lanes: the
+        batched loop of one train (:func:`~symtrain.codegen.batch.law_lanes`), whose runs are
+        this loop's to the bit.  False, or a model the lane emitter cannot write (a black-box
+        component, no coupler): CasADi's generated step with ``runner.c``.
     """
 
     def __init__(self, spec: LoopSpec, backend: Backend = Backend.COMPILED,
-                 options: CompileOptions = CompileOptions(), eager: bool = True):
+                 options: CompileOptions = CompileOptions(), eager: bool = True, laws: bool = True):
         self.spec, self.options = spec, options
-        self.key = spec.bundle.key(options)
+        self._key = None
         self.backend = backend
+        self.laws = bool(laws) and not spec.link and spec.nC > 0
+        self.lanes = None           # the one-train lane kernel, once built (laws)
         self.compiled_now, self.build_seconds = False, 0.0
         self.library = None
         if backend is Backend.COMPILED:
@@ -170,8 +69,27 @@ class Kernel:
                 if eager:
                     self._build()
 
+    @property
+    def key(self) -> str:
+        """The identity of what runs: the lane kernel's once it is built, else the scalar
+        library's (the hash of its generated code, loop, compiler and flags)."""
+        if self.lanes is not None:
+            return self.lanes.key
+        if self._key is None:
+            self._key = self.spec.bundle.key(self.options)
+        return self._key
+
     def _build(self):
         """Compile or load the library (the compiler is there: checked on construction)."""
+        if self.laws:
+            try:
+                lanes = BatchKernel(self.spec, self.options, law_lanes())
+            except LanesUnsupported:
+                self.laws = False
+            else:
+                self.compiled_now, self.build_seconds = lanes.compiled_now, lanes.build_seconds
+                self.lanes, self.library = lanes, lanes.library     # last: a run then finds it
+                return
         lib = compile_bundle(self.spec.bundle, self.options)
         self.compiled_now, self.build_seconds = lib.built_now, lib.build_seconds
         self._run = entry.struct_entry(lib, "run", entry.RunArgs)
@@ -212,6 +130,9 @@ class Kernel:
         if self.backend is not Backend.COMPILED:
             return _run_vm(sp, S0, P.copy(), t0, h, nsteps, stride, delay, F_runaway, v_stop, (ts0, dts, arr),
                            progress, bound)
+        if self.lanes is not None:          # the same loop over one train, its laws in lanes
+            return self.lanes.run(S0[None], P[None], t0, h, nsteps, stride, delay, F_runaway, v_stop,
+                                  None if series is None else (ts0, dts, arr[None]), progress, bound[None])[0]
         with entry.interruptible() as interrupted:
             out = self._run_compiled(S0, P, t0, h, nsteps, stride, delay, F_runaway, v_stop, ts0, dts, arr,
                                      entry.progress_tick(progress, interrupted), bound)
@@ -237,18 +158,6 @@ class Kernel:
         n = int(info[Info.RECORDS])
         return RunOutput(st, buf["T"][:n].copy(), buf["Y"][:n].copy(), buf["S_out"], buf["ext"][:sp.nC],
                          int(info[Info.STEPS]), int(info[Info.BAD_INDEX]), int(info[Info.BAD_STEP]), wall)
-
-
-def checked_bounds(bound, shape: tuple) -> np.ndarray:
-    """``bound`` (None: :data:`NO_BOUND`) as a C-contiguous array of ``shape`` rows of
-    :class:`Bound` entries (one row broadcast), checked: weights >= 0, no NaN."""
-    b = np.array(NO_BOUND if bound is None else bound, dtype=float)
-    if b.shape not in ((entry.BOUND_SIZE,), (*shape, entry.BOUND_SIZE)):
-        raise ValueError("bound: expected (w_t >= 0, w_c >= 0, T0, C0, J)")
-    b = np.ascontiguousarray(np.broadcast_to(b, (*shape, entry.BOUND_SIZE)))
-    if (b[..., Bound.W_TENSION] < 0).any() or (b[..., Bound.W_COMPRESSION] < 0).any() or np.isnan(b).any():
-        raise ValueError("bound: expected (w_t >= 0, w_c >= 0, T0, C0, J)")
-    return b
 
 
 def _series_at(t, ts0, dts, arr):

@@ -44,10 +44,10 @@ _EXPR = {
     "OP_NEG": "(-{0})", "OP_TWICE": "(SPLAT(2.)*{0})", "OP_INV": "(SPLAT(1.)/{0})", "OP_SQ": "({0}*{0})",
     "OP_LT": "B2D({0}<{1})", "OP_LE": "B2D({0}<={1})", "OP_EQ": "B2D({0}=={1})", "OP_NE": "B2D({0}!={1})",
     "OP_NOT": "B2D({0}==ZERO)", "OP_AND": "B2D(({0}!=ZERO)&({1}!=ZERO))", "OP_OR": "B2D(({0}!=ZERO)|({1}!=ZERO))",
-    "OP_IF_ELSE_ZERO": "((vd)(({0}!=ZERO)&(vl)({1})))",
+    "OP_IF_ELSE_ZERO": "IFZ({0}!=ZERO, {1})",
     "OP_FMIN": "SEL(({0}<{1})|({1}!={1}), {0}, {1})", "OP_FMAX": "SEL(({0}>{1})|({1}!={1}), {0}, {1})",
     "OP_SIGN": "SEL({0}<ZERO, SPLAT(-1.), SEL({0}>ZERO, SPLAT(1.), {0}))",
-    "OP_FABS": "((vd)((vl)({0})&ABS_BITS))", "OP_COPYSIGN": "((vd)(((vl)({0})&ABS_BITS)|((vl)({1})&~ABS_BITS)))",
+    "OP_FABS": "VABS({0})", "OP_COPYSIGN": "VCOPYSIGN({0}, {1})",
 }
 _CALL1 = {"OP_EXP": "exp", "OP_LOG": "log", "OP_SQRT": "sqrt", "OP_SIN": "sin", "OP_COS": "cos", "OP_TAN": "tan",
           "OP_ASIN": "asin", "OP_ACOS": "acos", "OP_ATAN": "atan", "OP_SINH": "sinh", "OP_COSH": "cosh",
@@ -58,25 +58,50 @@ _EXPR.update({k: f"v_{c}({{0}})" for k, c in _CALL1.items()})
 _EXPR.update({k: f"v_{c}({{0}},{{1}})" for k, c in _CALL2.items()})
 EXPR = {getattr(ca, n): e for n, e in _EXPR.items() if hasattr(ca, n)}
 
+# The value type and its operations.  LANES > 1: GCC/Clang vector extensions (comparisons
+# give masks of all-one bits, selected and converted bitwise).  LANES == 1 (one train, its
+# component laws in lanes of their own translation unit): plain doubles, so the compiler
+# vectorises the glue's loops over nonzeros (a one-element vector type stops it); the same
+# IEEE operations, and fabs/copysign are the same bit operations.
 PRELUDE = "\n".join([
     "#include <math.h>", "#include <string.h>",
     "#ifndef LANES", '#error "LANES (the lane width) must be defined"', "#endif",
     '#define VISIBLE __attribute__((visibility("default")))',
     "#define LOOP for (int l = 0; l < LANES; ++l)",
+    "#if LANES == 1",
+    "typedef double vd;",
+    "#define LD(p) (*(const double*)(p))",
+    "#define ST(p, v) (*(double*)(p) = (v))",
+    "#define SPLAT(c) ((double)(c))",
+    "#define LANE(v, l) (v)",
+    "#define B2D(m) ((m) ? 1.0 : 0.0)",
+    "#define SEL(m, a, b) ((m) ? (a) : (b))",
+    "#define IFZ(m, x) ((m) ? (x) : 0.0)",
+    "#define VABS(x) fabs(x)",
+    "#define VCOPYSIGN(x, y) copysign((x), (y))",
+    *sorted({f"static inline vd v_{c}(vd x) {{ return {c}(x); }}" for c in _CALL1.values()}),
+    *sorted({f"static inline vd v_{c}(vd x, vd y) {{ return {c}(x, y); }}" for c in _CALL2.values()}),
+    "#else",
     "typedef double vd __attribute__((vector_size(8*LANES)));                /* K doubles */",
     "typedef double vdu __attribute__((vector_size(8*LANES), aligned(8)));   /* unaligned */",
     "typedef long long vl __attribute__((vector_size(8*LANES)));             /* masks */",
     "#define LD(p) (*(const vdu*)(p))",
     "#define ST(p, v) (*(vdu*)(p) = (v))",
     "static inline vd SPLAT(double c) { vd r; LOOP r[l] = c; return r; }",
-    "#define ZERO SPLAT(0.)",
-    "#define VCOPY(dst, src, n) do { for (int e_ = 0; e_ < (n); ++e_) ST((dst) + e_*LANES, LD((src) + e_*LANES)); } while (0)",
+    "#define LANE(v, l) ((v)[l])",
     "#define B2D(m) ((vd)((m)&(vl)SPLAT(1.)))                 /* a mask as 0/1 */",
     "#define SEL(m, a, b) ((vd)(((m)&(vl)(a))|(~(m)&(vl)(b))))  /* m ? a : b per lane */",
+    "#define IFZ(m, x) ((vd)((m)&(vl)(x)))",
     "#define ABS_BITS (~(vl)SPLAT(-0.))",
+    "#define VABS(x) ((vd)((vl)(x)&ABS_BITS))",
+    "#define VCOPYSIGN(x, y) ((vd)(((vl)(x)&ABS_BITS)|((vl)(y)&~ABS_BITS)))",
     *sorted({f"static inline vd v_{c}(vd x) {{ vd r; LOOP r[l] = {c}(x[l]); return r; }}" for c in _CALL1.values()}),
     *sorted({f"static inline vd v_{c}(vd x, vd y) {{ vd r; LOOP r[l] = {c}(x[l], y[l]); return r; }}"
-             for c in _CALL2.values()}), ""])
+             for c in _CALL2.values()}),
+    "#endif",
+    "#define ZERO SPLAT(0.)",
+    "#define VCOPY(dst, src, n) do { for (int e_ = 0; e_ < (n); ++e_) ST((dst) + e_*LANES, LD((src) + e_*LANES)); } while (0)",
+    ""])
 
 
 def _real(v: float) -> str:
@@ -116,20 +141,25 @@ class LaneEmitter:
     ``work(name)`` doubles of scratch.
     """
 
-    def __init__(self, prefix: str):
+    def __init__(self, prefix: str, laws: int = 0):
         self.prefix = prefix
+        # laws > 1: a map of an SX law evaluates ``laws`` instances at a time in lanes (one
+        # train's couplers, vehicles, ...), the law and the map's block loop written into a
+        # translation unit of their own (``self.block``, compiled at that width)
+        self.laws = laws
+        self.block = LaneEmitter(f"{prefix}I", 0) if laws > 1 else None
         self.defs: list[str] = []
         self.names: dict[str, str] = {}
         self.count = 0
         self.work: dict[str, int] = {}      # per lane (times K in C)
         self.static: dict[str, int] = {}    # hoisted values per lane (functions with hoist)
 
-    def function(self, f: ca.Function, broadcast: tuple = (), hoist: dict | None = None) -> str:
+    def function(self, f: ca.Function, broadcast: tuple = (), hoist: dict | None = None, blocked: tuple = ()) -> str:
         """The lane function of ``f``; for a map, ``broadcast``: the inputs every instance
         reads whole (one copy instead of a repmat: no per-instance offset).  ``hoist`` (an
         MX Function): see :meth:`_mx`; the function then takes ``const double* st`` last,
         filled by ``<name>_prep(arg, st, w)`` (``self.static[name]`` doubles per lane)."""
-        key = f.serialize() + repr(broadcast) + repr(hoist)
+        key = f.serialize() + repr(broadcast) + repr(hoist) + repr(blocked)
         if key in self.names:
             return self.names[key]
         self.count += 1                      # unique also for a Function named while its callees are
@@ -140,7 +170,7 @@ class LaneEmitter:
         elif kind == "MXFunction":
             text, work = self._mx(f, name, hoist)
         elif kind == "Map":
-            text, work = self._map(f, name, broadcast)
+            text, work = self._map(f, name, broadcast, blocked)
         else:
             raise LanesUnsupported(f"{f.name()}: a {kind} Function has no lane version")
         self.names[key] = name
@@ -182,10 +212,9 @@ class LaneEmitter:
         return "\n".join(out), 0
 
     # -- a map: the inner Function called once per instance -------------------------------
-    def _map(self, f: ca.Function, name: str, broadcast: tuple = ()):
+    def _map(self, f: ca.Function, name: str, broadcast: tuple = (), blocked: tuple = ()):
         info = f.info()
         inner, n = info["f"], int(info["n"])
-        g = self.function(inner)
         ni, no = inner.n_in(), inner.n_out()
         for j in range(ni):
             if f.nnz_in(j) != n * inner.nnz_in(j):
@@ -193,6 +222,9 @@ class LaneEmitter:
         for j in range(no):
             if f.nnz_out(j) != n * inner.nnz_out(j):
                 raise LanesUnsupported(f"{f.name()}: output {j} is not {n} stacked instances")
+        if self.blocks(f):
+            return self._block_map(f, name, inner, n, broadcast, blocked)
+        g = self.function(inner)
         out = [f"static void {name}(const double* const* arg, double* const* res, double* w)", "{",
                f"  const double* a[{max(ni, 1)}]; double* r[{max(no, 1)}];",
                f"  for (int k = 0; k < {n}; ++k) {{"]
@@ -201,6 +233,81 @@ class LaneEmitter:
         out += [f"    r[{j}] = res[{j}] + (long)k*{inner.nnz_out(j)}*LANES;" for j in range(no)]
         out += [f"    {g}(a, r, w);", "  }", "}"]
         return "\n".join(out), self.work[g]
+
+    def blocks(self, f: ca.Function) -> bool:
+        """Is ``f`` a map this emitter evaluates a block of instances at a time?"""
+        return (self.block is not None and f.class_name() == "Map" and int(f.info()["n"]) > 1
+                and f.info()["f"].class_name() == "SXFunction")
+
+    def _block_map(self, f: ca.Function, name: str, inner: ca.Function, n: int, broadcast: tuple,
+                   blocked: tuple = ()):
+        """A map over ``n`` instances of the SX law ``inner``, ``self.laws`` instances at a
+        time: the caller's values are one wide (instance k's nonzero e of input j at
+        ``arg[j][k*nnz + e]``); each block of instances is copied into lanes (the last block
+        filled up with its last instance, whose extra results are not copied back), the law
+        evaluated once over the lanes, and its results copied back.  Each instance performs
+        the law's operations in CasADi's order, so its results are the scalar law's to the
+        bit.  The block loop and the law are in the block translation unit (``self.block``,
+        compiled with ``LANES`` = ``self.laws``); here only the declaration.  ``blocked``:
+        the inputs the caller passes already in lanes (see :meth:`block_layout`: the
+        parameters, arranged once per train), read in place."""
+        blk = self.block
+        g = blk.function(inner)
+        K = self.laws
+        ni, no = inner.n_in(), inner.n_out()
+        nin = [inner.nnz_in(j) for j in range(ni)]
+        nout = [inner.nnz_out(j) for j in range(no)]
+        offs, at = [], 0
+        for j, m in enumerate(nin + nout):     # lane buffers in w, K doubles per nonzero
+            offs.append(at)
+            at += 0 if j in blocked else m
+        sig = f"void {name}(const double* const* arg, double* const* res, double* w)"
+        body = [f"{sig}", "{",
+                f"  const double* a[{max(ni, 1)}] = {{{', '.join('0' if j in blocked else f'w + {offs[j]}*LANES' for j in range(ni)) or '0'}}};",
+                f"  double* r[{max(no, 1)}] = {{{', '.join(f'w + {offs[ni + j]}*LANES' for j in range(no)) or '0'}}};",
+                f"  double* wi = w + {at}*LANES;"]
+        for j in broadcast:                      # read whole by every instance: one copy per lane
+            body.append(f"  for (int e = 0; e < {nin[j]}; ++e) ST(w + ({offs[j]} + e)*LANES, SPLAT(arg[{j}][e]));")
+        body += [f"  for (int k0 = 0; k0 < {n}; k0 += LANES) {{",
+                 f"    const int m = {n} - k0 < LANES ? {n} - k0 : LANES;"]
+        for j in range(ni):
+            if j in blocked:
+                body.append(f"    a[{j}] = arg[{j}] + (long)k0*{nin[j]};")
+            if j in broadcast or j in blocked or not nin[j]:
+                continue
+            # each nonzero's lanes built in registers and stored as one vector (the law loads
+            # it whole: scalar stores under a vector load would stall store forwarding)
+            ptrs = [f"s{l}" for l in range(K)]
+            body.append("    { " + " ".join(f"const double* s{l} = arg[{j}] + (long)(k0 + ({l} < m ? {l} : m - 1))*{nin[j]};"
+                                             for l in range(K))
+                        + f" for (int e = 0; e < {nin[j]}; ++e) ST(w + ({offs[j]} + e)*LANES, "
+                        f"((vd){{{', '.join(p + '[e]' for p in ptrs)}}})); }}")
+        body.append(f"    {g}(a, r, wi);")
+        for j in range(no):
+            if not nout[j]:
+                continue
+            # each nonzero read back as one vector, its lanes stored per instance
+            body.append("    if (m == LANES) { " + " ".join(f"double* d{l} = res[{j}] + (long)(k0 + {l})*{nout[j]};" for l in range(K))
+                        + f" for (int e = 0; e < {nout[j]}; ++e) {{ const vd v = LD(w + ({offs[ni + j]} + e)*LANES); "
+                        + " ".join(f"d{l}[e] = v[{l}];" for l in range(K)) + " } } else "
+                        f"for (int l = 0; l < m; ++l) {{ double* d = res[{j}] + (long)(k0 + l)*{nout[j]}; "
+                        f"const double* s = w + {offs[ni + j]}*LANES + l; for (int e = 0; e < {nout[j]}; ++e) d[e] = s[e*LANES]; }}")
+        body += ["  }", "}"]
+        blk.defs.append("\n".join(body))
+        # the caller's work units are its own lanes' (one double each): K per lane buffer
+        return sig + ";", K * (at + blk.work[g])
+
+    def block_layout(self, f: ca.Function, j: int, src: str, dst: str) -> tuple[str, int]:
+        """C copying input ``j`` of the block map ``f`` from the caller's layout (``src``:
+        instance k's nonzero e at ``src[k*nnz + e]``) into lanes at ``dst`` (block b's
+        nonzero e of lane l at ``dst[(b*nnz + e)*K + l]``, the last block filled up with the
+        last instance), and the doubles ``dst`` needs."""
+        n, m, K = int(f.info()["n"]), f.info()["f"].nnz_in(j), self.laws
+        nb = -(-n // K)
+        line = (f"  {{ const double* s = {src}; double* d = {dst}; for (int k = 0; k < {nb * K}; ++k) {{ "
+                f"const double* sk = s + (long)(k < {n} ? k : {n - 1})*{m}; "
+                f"for (int e = 0; e < {m}; ++e) d[((long)(k/{K})*{m} + e)*{K} + k%{K}] = sk[e]; }} }}")
+        return line, nb * K * m
 
     # -- an MX Function: its glue, with every work value K wide ----------------------------
     def _mx(self, f: ca.Function, name: str, hoist: dict | None = None):
@@ -301,7 +408,15 @@ class LaneEmitter:
         p_input: dict[int, tuple] = {}          # slot -> (dynamic run) of a hoisted input
         cur, allocated, prep, spos = [False], {}, [], [0]
 
+        def static_input(x):
+            """Is the input read by ``x`` (an OP_INPUT) unchanged from step to step (a
+            hoisted input with an empty dynamic run)?"""
+            run = (hoist or {}).get(f.name_in(x.info()["ind"]))
+            return run is not None and run[0] >= run[1]
+
         def static_here(k, op, x, i):
+            if hoist is not None and op == ca.OP_INPUT:
+                return static_input(x)
             if hoist is None or op in (ca.OP_INPUT, ca.OP_OUTPUT):
                 return False
             if op == ca.OP_CONST:
@@ -392,7 +507,7 @@ class LaneEmitter:
             if op == ca.OP_INPUT:
                 info = x.info()
                 loc[o[0]] = (f"(arg[{info['ind']}] + {int(info['offset'])}*LANES)", None)
-                if hoist is not None and f.name_in(info["ind"]) in hoist:
+                if hoist is not None and f.name_in(info["ind"]) in hoist and not static_input(x):
                     lo, hi = hoist[f.name_in(info["ind"])]
                     p_input[o[0]] = (int(info["offset"]) - lo, int(info["offset"]) - hi)   # its dynamic run
             elif op == ca.OP_OUTPUT and k in direct_out:
@@ -451,7 +566,7 @@ class LaneEmitter:
                      f"for (int k = 0; k < {nk}; ++k) s = s + LD({y} + (k + i*{nk})*LANES); "
                      f"for (int j = 0; j < {nr}; ++j) for (int l = 0; l < LANES; ++l) {{ "
                      f"double acc = {z}[(j + i*{nr})*LANES + l]; "
-                     f"if (s[l] - s[l] == 0.0) {{ const double* ix = {at} + j*{nk + 1}*LANES + l; "
+                     f"if (LANE(s, l) - LANE(s, l) == 0.0) {{ const double* ix = {at} + j*{nk + 1}*LANES + l; "
                      f"for (int c = 0; c < (int)ix[0]; ++c) {{ int k = (int)ix[(1 + c)*LANES]; "
                      f"acc = acc + {A}[(j + k*{nr})*LANES + l]*{y}[(k + i*{nk})*LANES + l]; }} }} "
                      f"else for (int k = 0; k < {nk}; ++k) acc = acc + {A}[(j + k*{nr})*LANES + l]*{y}[(k + i*{nk})*LANES + l]; "
@@ -469,11 +584,30 @@ class LaneEmitter:
                 g = x.which_function()
                 if set(o) & set(i) - {-1}:
                     raise LanesUnsupported(f"{f.name()}: a call in place")
-                c = self.function(g, tuple(j for j, w_ in enumerate(i) if w_ in repeated and w_ >= 0))
+                bcast = tuple(j for j, w_ in enumerate(i) if w_ in repeated and w_ >= 0)
+                # a block map's inputs fixed for the train (parameters): put into lanes once
+                # per train, by the prep function, not at every call
+                blocked = tuple(j for j, w_ in enumerate(i) if w_ >= 0 and j not in bcast and stat.get(w_, False)
+                                and w_ not in p_input) if hoist is not None and self.blocks(g) else ()
+                # an MX Function called with inputs fixed for the train (a map of shared
+                # inputs wraps its map so): those inputs hoisted in it too, its prep called
+                # from this one's with its own static storage
+                nested = None
+                if hoist is not None and self.block is not None and g.class_name() == "MXFunction":
+                    fixed = [w_ >= 0 and stat.get(w_, False) and w_ not in p_input for w_ in i]
+                    if any(fixed):
+                        nested = {g.name_in(j): (0, 0) if fixed[j] else (0, g.nnz_in(j)) for j in range(g.n_in())}
+                c = self.function(g, bcast, hoist=nested, blocked=blocked)
                 callees.append(c)
                 ins = []
                 for j, w in enumerate(i):
-                    if w >= 0:
+                    if j in blocked:
+                        at = f"(st + {spos[0]}*LANES)"
+                        line, nbl = self.block_layout(g, j, reads[w], at)
+                        prep.append(line)
+                        spos[0] += nbl
+                        ins.append(at)
+                    elif w >= 0:
                         ins.append(reads[w])
                     else:
                         zero_used[0] = True
@@ -485,9 +619,16 @@ class LaneEmitter:
                 for j in range(g.n_in()):
                     if i[j] < 0 and g.nnz_in(j) > big:
                         raise LanesUnsupported(f"{f.name()}: a missing input larger than the zero block")
+                call_st = ""
+                if c in self.static:               # a nested hoisted MX Function
+                    at = f"(st + {spos[0]}*LANES)"
+                    spos[0] += self.static[c]
+                    prep.append(f"  {{ const double* a[{max(len(ins), 1)}] = {{{', '.join(ins) or '0'}}}; "
+                                f"{c}_prep(a, {at}, w + {pos}*LANES); }}")
+                    call_st = f", {at}"
                 emit(f"  {{ const double* a[{max(len(ins), 1)}] = {{{', '.join(ins) or '0'}}}; "
                             f"double* r[{max(len(outs), 1)}] = {{{', '.join(outs) or '0'}}}; "
-                            f"{c}(a, r, w + {pos}*LANES); }}")
+                            f"{c}(a, r, w + {pos}*LANES{call_st}); }}")
             elif op in EXPR:
                 nn = x.nnz()
                 ops_, scal = [], []
@@ -647,7 +788,8 @@ def _sources(x: ca.MX) -> list:
     return res
 
 
-def lane_source(functions: dict[str, ca.Function], prefix: str, hoist: dict | None = None) -> str:
+def lane_source(functions: dict[str, ca.Function], prefix: str, hoist: dict | None = None,
+                laws: int = 0) -> dict[str, str] | str:
     """C defining, for each ``role: Function``:
 
     * ``void <prefix><role>_lanes(const double* const* arg, double* const* res, double* w,
@@ -658,7 +800,7 @@ def lane_source(functions: dict[str, ca.Function], prefix: str, hoist: dict | No
       outside the dynamic runs, before the Function;
     * ``long <prefix><role>_lanes_work(void)`` and ``long <prefix><role>_lanes_static(void)``:
       the doubles of ``w`` and ``st`` they need (``LANES`` times the per-lane sizes)."""
-    em = LaneEmitter(f"{prefix}_")
+    em = LaneEmitter(f"{prefix}_", laws)
     heads = []
     for role, f in functions.items():
         h = (hoist or {}).get(role)
@@ -671,7 +813,13 @@ def lane_source(functions: dict[str, ca.Function], prefix: str, hoist: dict | No
                   f"VISIBLE long {prefix}{role}_lanes_work(void) {{ return (long){max(em.work[c], 1)}*LANES; }}",
                   f"VISIBLE long {prefix}{role}_lanes_static(void) "
                   f"{{ return (long){max(em.static.get(c, 0), 1)}*LANES; }}"]
-    return "\n".join(["/* generated by symtrain (codegen/lanes.py): do not edit */", PRELUDE] + em.defs + heads) + "\n"
+    text = "\n".join(["/* generated by symtrain (codegen/lanes.py): do not edit */", PRELUDE] + em.defs + heads) + "\n"
+    if em.block is None:
+        return text
+    block = "\n".join(["/* generated by symtrain (codegen/lanes.py): the component laws of one train, "
+                       f"{laws} instances at a time: do not edit */", "#undef LANES", f"#define LANES {laws}",
+                       PRELUDE] + em.block.defs) + "\n"
+    return {"glue": text, "laws": block}
 
 
 __all__ = ["LaneEmitter", "LanesUnsupported", "lane_source", "EXPR"]

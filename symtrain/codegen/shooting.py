@@ -27,7 +27,7 @@ import numpy as np
 from symtrain.codegen import entry
 from symtrain.codegen.cache import Bundle, compile_bundle
 from symtrain.codegen.entry import Status
-from symtrain.codegen.kernel import PROGRESS_EVERY, function_macros
+from symtrain.codegen.loop import PROGRESS_EVERY, function_macros
 from symtrain.codegen.tangent import forward
 from symtrain.core.options import CompileOptions
 

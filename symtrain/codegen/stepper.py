@@ -21,7 +21,7 @@ import numpy as np
 from symtrain.codegen import entry
 from symtrain.codegen.cache import Bundle, compile_bundle
 from symtrain.codegen.entry import Status
-from symtrain.codegen.kernel import function_macros
+from symtrain.codegen.loop import function_macros
 from symtrain.core.options import CompileOptions
 
 STEPPER = Path(__file__).with_name("stepper.c")

@@ -18,7 +18,7 @@ import numpy as np
 from symtrain.codegen import entry
 from symtrain.codegen.cache import Bundle, compile_bundle
 from symtrain.codegen.entry import PEAKS, Status
-from symtrain.codegen.kernel import PROGRESS_EVERY, STEP_IO, function_macros
+from symtrain.codegen.loop import PROGRESS_EVERY, STEP_IO, function_macros
 from symtrain.core.options import CompileOptions
 
 TANGENT = Path(__file__).with_name("tangent.c")

@@ -339,7 +339,7 @@ def export_fmu(train, catalogue, out_dir) -> Path:
     """
     from symtrain.codegen.cache import Bundle
     from symtrain.codegen.fmu import Variable, build_fmu, model_description
-    from symtrain.codegen.kernel import function_macros
+    from symtrain.codegen.loop import function_macros
     from symtrain.codegen.stepper import API, STEPPER
 
     if train.brake.model.fed:

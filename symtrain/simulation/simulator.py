@@ -108,15 +108,19 @@ class Simulator:
         Compile (or load) the scalar kernel now (``setup_seconds`` includes it); False: at
         its first run, so trains that all run in the batched kernel (:meth:`run_many`)
         never compile it.
+    laws : bool
+        Compiled runs evaluate the component laws several instances at a time in SIMD lanes
+        (:class:`~symtrain.codegen.kernel.Kernel`'s ``laws``; the same results to the bit);
+        False: CasADi's generated scalar step.
     """
 
     def __init__(self, train: Train, catalogue: Catalogue, backend: Backend | None = None,
-                 options: CompileOptions = CompileOptions(), eager: bool = True):
+                 options: CompileOptions = CompileOptions(), eager: bool = True, laws: bool = True):
         self.train, self.catalogue = train, catalogue
         backend = backend or train.simulation.backend
         t0 = time.perf_counter()
         self.model = model_for(train.structure())
-        self.kernel = Kernel(loop_of(self.model), backend, options, eager)
+        self.kernel = Kernel(loop_of(self.model), backend, options, eager, laws)
         self.setup_seconds = time.perf_counter() - t0
 
     def run(self, duration: float | None = None, step: float | None = None,
