@@ -254,7 +254,7 @@ def run_one(task: Task) -> dict:
     builds_before = builds()
     try:
         train, cat = parse(train_dict(row, manoeuvre, variant, simulation), f"<{rid}>")
-        out.update(_row(task, Simulator(train, cat).run()))
+        out.update(_row(task, Simulator(train, cat, laws=STUDY_LAWS).run()))
     except Exception as err:  # recorded, the study goes on
         out.update(status="error", error=f"{type(err).__name__}: {err}"[:2000],
                    traceback=traceback.format_exc()[-4000:])
@@ -377,6 +377,11 @@ def folder_population(spec: StudySpec, out: Path, meta_file: Path) -> list:
 
 
 GROUP_MAX = 16      # runs per batch of one structure (a few lane fills; workers share the rest)
+# A study's runs of one structure that do not fill a batch are few, so their kernel's build
+# is most of their cost: CasADi's scalar step (one C unit, ~1.4 s of CPU) rather than the
+# one-train lane kernel (four units, ~5 s: bench_study_compare.py, study_small cold 0.48 of
+# 2ebe051 with it, 0.32 without; warm 0.15 and 0.19).  The same forces to the bit either way.
+STUDY_LAWS = False
 JOB_MAX = 2 * GROUP_MAX   # runs per job of a worker: both manoeuvres' batches of a structure; a
                           # job's rows are written when it ends, so Ctrl-C loses at most this many
 
@@ -420,7 +425,7 @@ def _run_batch(tasks) -> list[dict]:
         trains = [tr for tr, _ in parsed]
         if len({tr.structure() for tr in trains}) != 1:
             raise ValueError("different structures")
-        results = Simulator(*parsed[0], eager=False).run_many(trains)     # (batched: no scalar kernel)
+        results = Simulator(*parsed[0], eager=False, laws=STUDY_LAWS).run_many(trains)   # (batched: no scalar kernel)
         rows = [_row(t, r) for t, r in zip(tasks, results)]
     except Exception:           # each run alone: its own error row, or its result
         return [run_one(t) for t in tasks]
