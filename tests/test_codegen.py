@@ -328,3 +328,20 @@ def test_trimmed_stage_functions_equal_the_full_ones():
         for a, b, c in zip(f.call(args), f.call(other), g.call(short)):
             assert np.array_equal(np.array(a), np.array(c)) and np.array_equal(np.array(b), np.array(c))
     assert cut >= 2          # the vehicle stage reads 3 of its 26 rows, the projection 8 of 20
+
+
+def test_a_lane_kernel_that_does_not_compile_falls_back_to_the_scalar_step(fresh_cache, monkeypatch):
+    """(a compiler without GCC's vector extensions): a warning, then CasADi's scalar step."""
+    import symtrain.codegen.kernel as kmod
+
+    def refuse(*_a, **_k):
+        raise cache.BuildError("batched train kernel: C compilation failed (cc ...):\nerror: vector_size")
+    monkeypatch.setattr(kmod, "BatchKernel", refuse)
+    train, cat = build(small())
+    with pytest.warns(RuntimeWarning, match="lane kernel did not compile"):
+        sim = Simulator(train, cat)
+    assert sim.kernel.lanes is None and not sim.kernel.laws
+    res = sim.run()
+    assert res.meta["kernel"] == kernel_key(train.structure(), CompileOptions())[:16]
+    monkeypatch.undo()
+    assert np.array_equal(res.ext, Simulator(train, cat).run().ext)

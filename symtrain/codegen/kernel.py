@@ -21,7 +21,7 @@ import numpy as np
 
 from symtrain.codegen import entry
 from symtrain.codegen.batch import BatchKernel, law_lanes
-from symtrain.codegen.cache import CompilerMissing, compile_bundle, require_compiler
+from symtrain.codegen.cache import BuildError, CompilerMissing, compile_bundle, require_compiler
 from symtrain.codegen.entry import EXT_SIZE, INFO_SIZE, Bound, Ext, Info, Status
 from symtrain.codegen.lanes import LanesUnsupported
 from symtrain.codegen.loop import (NO_BOUND, PROGRESS_EVERY, ROLES, RUNNER, STEP_IO, OUTPUT_IO, LoopSpec, RunOutput,  # noqa: F401
@@ -85,6 +85,10 @@ class Kernel:
             try:
                 lanes = BatchKernel(self.spec, self.options, law_lanes())
             except LanesUnsupported:
+                self.laws = False
+            except BuildError as err:       # (e.g. a compiler without GCC's vector extensions)
+                warnings.warn(f"the lane kernel did not compile ({str(err).splitlines()[0][:300]}); "
+                              "running CasADi's scalar step", RuntimeWarning, stacklevel=3)
                 self.laws = False
             else:
                 self.compiled_now, self.build_seconds = lanes.compiled_now, lanes.build_seconds
