@@ -62,9 +62,12 @@ def _every_op_functions():
     z = law.map(n, "serial")(ca.reshape(X, 2, n), ca.reshape(Y, 1, n))
     # a map with a shared input (CasADi wraps it in an MX Function that repeats it)
     zs = law.map("law_shared", "serial", n, [1], [])(ca.reshape(X, 2, n), Y[2])
+    # the law called once, not mapped: with laws in lanes it is written at the glue's
+    # width (LANES == 1: plain doubles), every operation through the scalar macros
+    zd = ca.vertcat(law(X[5:7], Y[1]), law(-X[5:7], Y[1]))      # (both signs: X[:4] holds the specials)
     sel = ca.vertcat(X[1:7], X[[0, 3, 3, 9]], ca.reshape(X, 5, 2)[1:3, :].T.reshape((-1, 1)))
     prod = ca.mtimes(M, Y[::-1]) + ca.mtimes(ca.DM.rand(3, n), Y) [0] * Y
-    glue = ca.vertcat(ca.vec(z[3:40:4, :]), ca.vec(zs[5:40:7, :]), sel * 2.0, prod, ca.dot(X[:n], Y),
+    glue = ca.vertcat(ca.vec(z[3:40:4, :]), ca.vec(zs[5:40:7, :]), zd, sel * 2.0, prod, ca.dot(X[:n], Y),
                       ca.vec(ca.repmat(Y[:2], 1, 3)), ca.horzcat(Y[:2], X[:2]).T.reshape((-1, 1)), ca.DM([1.5, -0.0, 3]))
     f = ca.Function("glue", [X, Y, M], [glue, z[:, 0]], ["X", "Y", "M"], ["g", "z0"])
     return law, f, one.keys() | two.keys()
