@@ -56,6 +56,9 @@ def _every_op_functions():
     by_const = [a / 2, b / -0.25, a / 3, a / 2.0 ** 1023, b / 2.0 ** -1000]
     outs = [e * y + 0.5 for e in list(one.values()) + list(two.values()) + by_const]
     law = ca.Function("law", [x, y], [ca.vertcat(*outs)], ["x", "y"], ["z"])
+    # the operations' own values (signed zeros kept: compared bit for bit)
+    raw = ca.Function("raw", [x, y], [ca.vertcat(*list(one.values()), *list(two.values()), *by_const)],
+                      ["x", "y"], ["z"])
     n = 5
     X, Y = ca.MX.sym("X", 2 * n), ca.MX.sym("Y", n)
     M = ca.MX.sym("M", ca.Sparsity.banded(n, 1))
@@ -64,10 +67,12 @@ def _every_op_functions():
     zs = law.map("law_shared", "serial", n, [1], [])(ca.reshape(X, 2, n), Y[2])
     # the law called once, not mapped: with laws in lanes it is written at the glue's
     # width (LANES == 1: plain doubles), every operation through the scalar macros
-    zd = ca.vertcat(law(X[5:7], Y[1]), law(-X[5:7], Y[1]))      # (both signs: X[:4] holds the specials)
+    zd = ca.vertcat(law(X[5:7], Y[1]), law(-X[5:7], Y[1]),        # (both signs: X[:4] holds the specials)
+                    raw(X[:2], Y[1]), raw(X[2:4], Y[1]), raw(-X[:2], Y[1]))
+    zr = raw.map(n, "serial")(ca.reshape(X, 2, n), ca.reshape(Y, 1, n))
     sel = ca.vertcat(X[1:7], X[[0, 3, 3, 9]], ca.reshape(X, 5, 2)[1:3, :].T.reshape((-1, 1)))
     prod = ca.mtimes(M, Y[::-1]) + ca.mtimes(ca.DM.rand(3, n), Y) [0] * Y
-    glue = ca.vertcat(ca.vec(z[3:40:4, :]), ca.vec(zs[5:40:7, :]), zd, sel * 2.0, prod, ca.dot(X[:n], Y),
+    glue = ca.vertcat(ca.vec(z[3:40:4, :]), ca.vec(zs[5:40:7, :]), zd, ca.vec(zr), sel * 2.0, prod, ca.dot(X[:n], Y),
                       ca.vec(ca.repmat(Y[:2], 1, 3)), ca.horzcat(Y[:2], X[:2]).T.reshape((-1, 1)), ca.DM([1.5, -0.0, 3]))
     f = ca.Function("glue", [X, Y, M], [glue, z[:, 0]], ["X", "Y", "M"], ["g", "z0"])
     return law, f, one.keys() | two.keys()
@@ -77,6 +82,9 @@ def _lane_call(f, K, inputs, tmp_path, name, hoist=None, laws=0):
     """``f`` over ``K`` lanes (``laws`` > 1: K = 1, its maps' laws ``laws`` instances at a
     time, in a translation unit of their own)."""
     src = lane_source({name: f}, "t_", hoist and {name: hoist}, laws)
+    assert isinstance(src, dict) == (laws > 1)
+    if laws > 1:              # the maps' laws in blocks of instances, in their own unit
+        assert "k0 += LANES" in src["laws"] and f"#define LANES {laws}" in src["laws"]
     units = src if isinstance(src, dict) else {"glue": src}
     cs = []
     for part, text in units.items():
@@ -96,8 +104,35 @@ def _lane_call(f, K, inputs, tmp_path, name, hoist=None, laws=0):
     getattr(lib, f"t_{name}_lanes_static").restype = ctypes.c_long
     st = np.zeros(getattr(lib, f"t_{name}_lanes_static")())
     getattr(lib, f"t_{name}_lanes_prep")(A, st.ctypes.data_as(ctypes.c_void_p), work.ctypes.data_as(ctypes.c_void_p))
+    work[:] = np.nan                      # the step reads nothing the prep left in its scratch
     getattr(lib, f"t_{name}_lanes")(A, R, work.ctypes.data_as(ctypes.c_void_p), st.ctypes.data_as(ctypes.c_void_p))
-    return [r.reshape(-1, K) for r in resv]
+    return [r.reshape(-1, K) for r in resv], src
+
+
+def _casadi_c(f, tmp_path, lanes_in):
+    """``f`` through CasADi's generated C (what the scalar kernel compiles, with its flags
+    but the symbols' visibility), once per lane of ``lanes_in`` (one array per input, rows
+    = lanes): the outputs as ``_lane_call`` gives them."""
+    cg = ca.CodeGenerator(f"ref_{f.name()}.c", {"with_header": False})
+    cg.add(f)
+    cg.generate(str(tmp_path) + "/")
+    so = tmp_path / f"ref_{f.name()}.so"
+    flags = [x for x in CompileOptions().flags if not x.startswith("-fvisibility")]
+    subprocess.run(["cc", *flags, "-o", str(so), str(tmp_path / f"ref_{f.name()}.c"), "-lm"], check=True)
+    lib = ctypes.CDLL(str(so))
+    n_w = f.sz_w()
+    outs = [np.zeros((f.nnz_out(j), lanes_in[0].shape[0])) for j in range(f.n_out())]
+    for lane in range(lanes_in[0].shape[0]):
+        argv = [np.ascontiguousarray(v[lane], dtype=float) for v in lanes_in]
+        resv = [np.zeros(f.nnz_out(j)) for j in range(f.n_out())]
+        A = (ctypes.c_void_p * max(f.sz_arg(), 1))(*[v.ctypes.data for v in argv])
+        R = (ctypes.c_void_p * max(f.sz_res(), 1))(*[v.ctypes.data for v in resv])
+        iw = (ctypes.c_longlong * max(f.sz_iw(), 1))()
+        w = np.zeros(max(n_w, 1))
+        assert getattr(lib, f.name())(A, R, iw, w.ctypes.data_as(ctypes.c_void_p), 0) == 0
+        for j in range(f.n_out()):
+            outs[j][:, lane] = resv[j]
+    return outs
 
 
 @pytest.mark.parametrize("K, hoist, laws", [(4, None, 0), (2, None, 0), (4, {"X": (0, 2)}, 0), (4, {"M": (0, 0)}, 0),
@@ -113,13 +148,24 @@ def test_lanes_equal_casadi_bit_for_bit(tmp_path, K, hoist, laws):
     rng = np.random.default_rng(7)
     ins = [rng.uniform(-3, 3, (K, f.nnz_in(j))) for j in range(f.n_in())]
     ins[0][0, :4] = [0.0, -0.0, np.nan, np.inf]           # signed zero, NaN and inf through every law
-    got = _lane_call(f, K, ins, tmp_path, "glue", hoist, laws)
+    got, src = _lane_call(f, K, ins, tmp_path, "glue", hoist, laws)
+    if laws > 1 and hoist == {"Y": (0, 0)}:
+        # Y fixed: the maps' Y put into lanes once by the prep function and read in place,
+        # and the shared-input map's MX Function hoisted with a prep of its own
+        assert "a[1] = arg[1] + (long)k0*1;" in src["laws"] and "_prep(a, (st + " in src["glue"]
+    # against CasADi's generated C (the scalar kernel's code) bit for bit, -0.0 is not 0.0;
+    # against CasADi's VM by value (its fmin/fmax of +0 and -0 return the first operand,
+    # glibc's, which the generated C calls, the second)
+    c_ref = _casadi_c(f, tmp_path, ins)
     for lane in range(K):
         ref = f.call([ca.DM(f.sparsity_in(j), ins[j][lane]) for j in range(f.n_in())])
         for j in range(f.n_out()):
-            want = np.array(ref[j].nonzeros())
-            same = (got[j][:, lane] == want) | (np.isnan(got[j][:, lane]) & np.isnan(want))
+            want, g = np.array(ref[j].nonzeros()), np.ascontiguousarray(got[j][:, lane])
+            same = (g == want) | (np.isnan(g) & np.isnan(want))
             assert same.all(), (lane, f.name_out(j), np.nonzero(~same)[0][:5])
+            c = np.ascontiguousarray(c_ref[j][:, lane])
+            same = (g.view(np.int64) == c.view(np.int64)) | (np.isnan(g) & np.isnan(c))
+            assert same.all(), (lane, f.name_out(j), np.nonzero(~same)[0][:5], g[~same][:3], c[~same][:3])
 
 
 def test_a_product_with_a_fixed_matrix_sums_each_lanes_nonzeros_bit_for_bit(tmp_path):
@@ -148,7 +194,7 @@ def test_a_product_with_a_fixed_matrix_sums_each_lanes_nonzeros_bit_for_bit(tmp_
     yv[0] = -0.0                               # every product -0: the sum stays +0
     yv[2, 7], yv[3, 11] = np.inf, np.nan       # non-finite speeds: NaN rows, as the dense sum
     ins = [np.hstack([rng.uniform(-1, 1, (K, 2)), a.transpose(0, 2, 1).reshape(K, -1)]), yv]   # A column-major
-    got = _lane_call(f, K, ins, tmp_path, "sel", hoist)
+    got, _ = _lane_call(f, K, ins, tmp_path, "sel", hoist)
     for lane in range(K):
         ref = f.call([ca.DM(f.sparsity_in(j), ins[j][lane]) for j in range(f.n_in())])
         for j in range(f.n_out()):
@@ -301,7 +347,7 @@ def _sims(d):
 
 
 @pytest.mark.parametrize("case", ["start", "emergency brake, off-line pipe", "heun, dac couplers", "smooth laws",
-                                  "standstill", "runaway"])
+                                  "standstill", "runaway", "bound, progress"])
 def test_one_train_with_its_laws_in_lanes_equals_the_scalar_kernel(case):
     """``Simulator(laws=True)`` (the default) against CasADi's scalar step: the whole
     result, record for record, the extremes, steps and status."""
@@ -322,14 +368,24 @@ def test_one_train_with_its_laws_in_lanes_equals_the_scalar_kernel(case):
         d["train"][k] = v
     scalar, lanes = _sims(d)
     assert scalar.kernel.lanes is None and lanes.kernel.lanes is not None
-    if case in ("standstill", "runaway"):
+    if case in ("standstill", "runaway", "bound, progress"):
         S0, P = pack(scalar.model, scalar.train, scalar.catalogue)
-        kw = dict(v_stop=0.05) if case == "standstill" else dict(F_runaway=2e3)
-        P = P.copy()
-        ref = scalar.kernel.run(S0, P, 0.0, 0.005, 600, 10, 0, **kw)
-        got = lanes.kernel.run(S0, P, 0.0, 0.005, 600, 10, 0, **kw)
-        assert ref.status is (Status.STOPPED if case == "standstill" else Status.RUNAWAY)
-        _assert_same(got, ref)
+        ticks = {"scalar": [], "lanes": []}
+        kw = {"standstill": dict(v_stop=0.05), "runaway": dict(F_runaway=2e3),
+              "bound, progress": dict(bound=bound_of(w_tension=1.0, w_compression=0.5, t_floor=0.0, c_floor=0.0,
+                                                     j=6.0e4))}[case]
+        ref = scalar.kernel.run(S0, P, 0.0, 0.005, 5000, 10, 80, progress=ticks["scalar"].append, **kw)
+        got = lanes.kernel.run(S0, P, 0.0, 0.005, 5000, 10, 80, progress=ticks["lanes"].append, **kw)
+        assert ref.status is {"standstill": Status.STOPPED, "runaway": Status.RUNAWAY,
+                              "bound, progress": Status.BOUND}[case]
+        _assert_same(got, ref)                  # (records, extremes, final state, steps, status)
+        assert ticks["lanes"] == ticks["scalar"]
+        if case == "bound, progress":           # and a whole run's progress calls
+            ticks = {"scalar": [], "lanes": []}
+            ref = scalar.kernel.run(S0, P, 0.0, 0.005, 5000, 10, 80, progress=ticks["scalar"].append)
+            got = lanes.kernel.run(S0, P, 0.0, 0.005, 5000, 10, 80, progress=ticks["lanes"].append)
+            _assert_same(got, ref)
+            assert ticks["lanes"] == ticks["scalar"] == [2000, 4000]
         return
     a, b = scalar.run(), lanes.run()
     assert a.meta["braking"] == (case == "emergency brake, off-line pipe")

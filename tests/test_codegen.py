@@ -334,14 +334,48 @@ def test_a_lane_kernel_that_does_not_compile_falls_back_to_the_scalar_step(fresh
     """(a compiler without GCC's vector extensions): a warning, then CasADi's scalar step."""
     import symtrain.codegen.kernel as kmod
 
+    tried = []
+
     def refuse(*_a, **_k):
+        tried.append(1)
         raise cache.BuildError("batched train kernel: C compilation failed (cc ...):\nerror: vector_size")
     monkeypatch.setattr(kmod, "BatchKernel", refuse)
+    monkeypatch.setattr(kmod, "_LANES_REFUSED", set())      # (the refusal is remembered per process)
     train, cat = build(small())
     with pytest.warns(RuntimeWarning, match="lane kernel did not compile"):
         sim = Simulator(train, cat)
     assert sim.kernel.lanes is None and not sim.kernel.laws
     res = sim.run()
     assert res.meta["kernel"] == kernel_key(train.structure(), CompileOptions())[:16]
+    again = Simulator(train, cat)                          # not tried again, no second warning
+    assert tried == [1] and again.kernel.lanes is None and again.kernel.key == sim.kernel.key
     monkeypatch.undo()
     assert np.array_equal(res.ext, Simulator(train, cat).run().ext)
+
+
+def test_a_lock_timeout_is_not_taken_for_a_compiler_refusal(fresh_cache, monkeypatch):
+    import symtrain.codegen.kernel as kmod
+
+    def busy(*_a, **_k):
+        raise cache.BuildTimeout("waited 600 s for ...: another process is still building this kernel")
+    monkeypatch.setattr(kmod, "BatchKernel", busy)
+    monkeypatch.setattr(kmod, "_LANES_REFUSED", set())
+    train, cat = build(small())
+    with pytest.raises(cache.BuildTimeout):
+        Simulator(train, cat)
+    assert not kmod._LANES_REFUSED
+
+
+@pytest.mark.parametrize("laws", [False, True])
+def test_a_lazy_kernel_names_what_it_will_run(fresh_cache, laws):
+    """The key before the build (the run's ``meta["kernel"]`` of a lazy simulator) is the
+    built library's; the cache entry holds no object files."""
+    train, _ = build(small())
+    k = Kernel(loop_of(model_for(train.structure())), eager=False, laws=laws)
+    before = k.key
+    k._build()
+    assert k.key == before == k.library.key
+    assert not list(k.folder.glob("*.o"))
+    manifest = json.loads((k.folder / "manifest.json").read_text())
+    units = len(list(k.folder.glob("*.c")))                  # (4 with the laws, 2 without)
+    assert units == (4 if laws else 2) and len(manifest["compile"]) == units

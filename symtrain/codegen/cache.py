@@ -60,6 +60,10 @@ class BuildError(RuntimeError):
     """The C compiler rejected the generated code."""
 
 
+class BuildTimeout(BuildError):
+    """Another process held a kernel's build lock too long (it is still building, or hangs)."""
+
+
 def cache_dir() -> Path:
     env = os.environ.get("SYMTRAIN_CACHE")
     if env:
@@ -338,7 +342,7 @@ def locked(path: Path, timeout: float = LOCK_TIMEOUT):
                 break
             except BlockingIOError:
                 if time.monotonic() - t0 > timeout:
-                    raise BuildError(f"waited {timeout:g} s for {path}: another process is still "
+                    raise BuildTimeout(f"waited {timeout:g} s for {path}: another process is still "
                                      "building this kernel (or hangs); try again later") from None
                 time.sleep(0.05)
         try:
@@ -397,22 +401,28 @@ def _build(bundle: Bundle, key: str, folder: Path, options: CompileOptions) -> N
         # hidden by -fvisibility=hidden
         cmd = [options.compiler, *options.flags, "-DGCC_HASCLASSVISIBILITY", f"-I{tmp}",
                "-o", str(tmp / lib_name), *units, *bundle.link_flags(), "-lm"]
+        compile_cmds = []
         if len(units) == 1:
             _compiled(bundle, [cmd])
         else:
-            # each translation unit compiled at once in its own process (the machine's
-            # cores), then linked: the same objects as one command compiling them in turn
+            # the translation units compiled side by side (at most one per core), then
+            # linked: the same objects as one command compiling them in turn
             objs = [u[:-2] + ".o" for u in units]
             flags = [f for f in options.flags if f != "-shared"]
-            _compiled(bundle, [[options.compiler, *flags, "-DGCC_HASCLASSVISIBILITY", f"-I{tmp}", "-c", u, "-o", o]
-                               for u, o in zip(units, objs)])
+            compile_cmds = [[options.compiler, *flags, "-DGCC_HASCLASSVISIBILITY", f"-I{tmp}", "-c", u, "-o", o]
+                            for u, o in zip(units, objs)]
+            cores = max(1, os.cpu_count() or 1)
+            for first in range(0, len(compile_cmds), cores):
+                _compiled(bundle, compile_cmds[first:first + cores])
             cmd = [options.compiler, *options.flags, "-o", str(tmp / lib_name), *objs, *bundle.link_flags(), "-lm"]
             _compiled(bundle, [cmd])
+            for o in objs:                 # (linked into the library: not part of the entry)
+                os.unlink(o)
         data = (tmp / lib_name).read_bytes()
         info = {"key": key, "label": bundle.label, "prefix": prefix, "library": lib_name,
                 "sha256": hashlib.sha256(data).hexdigest(), "size": len(data),
                 "casadi": ca.__version__, "compiler": compiler_identity(options.compiler),
-                "flags": list(options.flags), "command": cmd,
+                "flags": list(options.flags), "command": cmd, "compile": compile_cmds,
                 "roles": [r for r, _ in bundle.functions] + list(bundle.exports)}
         (tmp / MANIFEST).write_text(json.dumps(info, indent=1))
         umask = os.umask(0)
@@ -426,4 +436,4 @@ def _build(bundle: Bundle, key: str, folder: Path, options: CompileOptions) -> N
 
 
 __all__ = ["Bundle", "Library", "compile_bundle", "require_compiler", "builds", "cache_dir", "compiler_identity",
-           "prefix_of", "CompilerMissing", "BuildError"]
+           "prefix_of", "CompilerMissing", "BuildError", "BuildTimeout"]

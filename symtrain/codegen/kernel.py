@@ -1,10 +1,13 @@
 """Compile stage: a :class:`Kernel` runs the fixed-step loop of one model.
 
 It sees CasADi Functions and a few offsets (:class:`LoopSpec`), never a train or a YAML
-file.  ``Backend.COMPILED``: the ``step`` and ``output`` Functions are generated as C and
-compiled with the hand-written loop ``runner.c`` into one library through the one cache
-(:func:`symtrain.codegen.cache.compile_bundle`), and the loop is called through ctypes
-with one argument struct (:mod:`symtrain.codegen.entry`).
+file.  ``Backend.COMPILED``: by default (``laws=True``) the step is written as C with its
+mapped component laws in SIMD lanes and run by the batched loop ``batch.c`` at width 1
+(:mod:`symtrain.codegen.batch`); with ``laws=False``, or where the lane emitter cannot write
+the model, CasADi generates the ``step`` and ``output`` Functions as C, compiled with the
+hand-written loop ``runner.c``.  Either way one library through the one cache
+(:func:`symtrain.codegen.cache.compile_bundle`), called through ctypes with one argument
+struct (:mod:`symtrain.codegen.entry`), and the same results to the bit.
 
 ``Backend.VM``: the same loop in Python over CasADi's virtual machine.  It exists as a
 fallback when no C compiler is available (with a warning) and as the reference for the
@@ -20,13 +23,16 @@ from pathlib import Path
 import numpy as np
 
 from symtrain.codegen import entry
-from symtrain.codegen.batch import BatchKernel, law_lanes
-from symtrain.codegen.cache import BuildError, CompilerMissing, compile_bundle, require_compiler
+from symtrain.codegen.batch import BatchKernel, batch_bundle, batch_options, law_lanes
+from symtrain.codegen.cache import BuildError, BuildTimeout, CompilerMissing, compile_bundle, require_compiler
 from symtrain.codegen.entry import EXT_SIZE, INFO_SIZE, Bound, Ext, Info, Status
 from symtrain.codegen.lanes import LanesUnsupported
 from symtrain.codegen.loop import (NO_BOUND, PROGRESS_EVERY, ROLES, RUNNER, STEP_IO, OUTPUT_IO, LoopSpec, RunOutput,  # noqa: F401
                                    checked_bounds, function_macros, loop_header)
 from symtrain.core.options import Backend, CompileOptions
+
+
+_LANES_REFUSED: set = set()       # compile options whose compiler rejected a lane kernel (this process)
 
 
 class Kernel:
@@ -52,7 +58,7 @@ class Kernel:
     def __init__(self, spec: LoopSpec, backend: Backend = Backend.COMPILED,
                  options: CompileOptions = CompileOptions(), eager: bool = True, laws: bool = True):
         self.spec, self.options = spec, options
-        self._key = None
+        self._key = self._lane_key = None
         self.backend = backend
         self.laws = bool(laws) and not spec.link and spec.nC > 0
         self.lanes = None           # the one-train lane kernel, once built (laws)
@@ -71,24 +77,40 @@ class Kernel:
 
     @property
     def key(self) -> str:
-        """The identity of what runs: the lane kernel's once it is built, else the scalar
-        library's (the hash of its generated code, loop, compiler and flags)."""
+        """The identity of what runs (the hash of its generated code, loop, compiler and
+        flags): the lane kernel's while the laws are in lanes (also before it is built),
+        else the scalar library's."""
         if self.lanes is not None:
             return self.lanes.key
+        if self.laws and self.backend is Backend.COMPILED and self.options not in _LANES_REFUSED:
+            if self._lane_key is None:
+                try:
+                    lanes = law_lanes()
+                    self._lane_key = batch_bundle(self.spec, lanes.laws).key(batch_options(self.options, lanes))
+                except LanesUnsupported:
+                    self.laws = False
+            if self.laws:
+                return self._lane_key
         if self._key is None:
             self._key = self.spec.bundle.key(self.options)
         return self._key
 
     def _build(self):
         """Compile or load the library (the compiler is there: checked on construction)."""
+        if self.laws and self.options in _LANES_REFUSED:
+            self.laws = False
         if self.laws:
             try:
                 lanes = BatchKernel(self.spec, self.options, law_lanes())
             except LanesUnsupported:
                 self.laws = False
+            except BuildTimeout:
+                raise
             except BuildError as err:       # (e.g. a compiler without GCC's vector extensions)
                 warnings.warn(f"the lane kernel did not compile ({str(err).splitlines()[0][:300]}); "
-                              "running CasADi's scalar step", RuntimeWarning, stacklevel=3)
+                              "running CasADi's scalar step (and so for these compile options from now on "
+                              "in this process)", RuntimeWarning, stacklevel=3)
+                _LANES_REFUSED.add(self.options)
                 self.laws = False
             else:
                 self.compiled_now, self.build_seconds = lanes.compiled_now, lanes.build_seconds

@@ -520,6 +520,7 @@ class LaneEmitter:
                 v = np.array(ca.evalf(x).nonzeros() if x.nnz() else [], float)
                 if v.size != x.nnz():
                     raise LanesUnsupported(f"{f.name()}: a constant without its nonzeros")
+                v = np.where(v == 0.0, 0.0, v)     # -0 as +0: CasADi's generated C writes it "0."
                 if v.size and np.all(v == v[0]) and not np.signbit(v[0]):
                     emit(f"  {{ double* o = {D(o[0])}; for (int e = 0; e < {v.size}*LANES; ++e) "
                                 f"o[e] = {_real(v[0])}; }}")
@@ -743,10 +744,9 @@ def _per_lane_sparse(x: ca.MX) -> bool:
     """Is ``x`` = z + A y a product worth summing per lane over A's nonzeros: every
     operand dense, z a constant +0, A's inner dimension at least :data:`SPARSE_FROM`?"""
     z, A, y = (x.dep(q) for q in range(3))
-    if not (all(d.sparsity().is_dense() for d in (z, A, y)) and A.size2() >= SPARSE_FROM
-            and z.is_constant() and z.is_zero()):
-        return False
-    return not np.signbit(np.array(ca.evalf(z).nonzeros(), float)).any()       # +0, not -0
+    # (a constant -0 is +0 in CasADi's generated C, and so in the lane C: see the constants)
+    return (all(d.sparsity().is_dense() for d in (z, A, y)) and A.size2() >= SPARSE_FROM
+            and z.is_constant() and z.is_zero())
 
 
 def _slice(d: dict) -> range:

@@ -4,7 +4,7 @@
 
     <prefix>gen.c       CasADi-generated step and output functions (prefixed symbols)
     symtrain_loop.h     generated: argument struct, status codes, prefixed names
-    runner.c            the fixed-step loop (the same file the Python kernel compiles)
+    runner.c            the fixed-step loop (the one the Python kernel compiles with laws=False)
     symtrain_kernel.h   generated: sizes and defaults of this train's kernel
     S0.bin, P.bin       initial state and parameters (float64, little endian)
     layout.json         names and offsets of the state, parameter and output blocks

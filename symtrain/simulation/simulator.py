@@ -105,8 +105,8 @@ class Simulator:
         Defaults to the train file's choice.
     options : CompileOptions
     eager : bool
-        Compile (or load) the scalar kernel now (``setup_seconds`` includes it); False: at
-        its first run, so trains that all run in the batched kernel (:meth:`run_many`)
+        Compile (or load) the single-run kernel now (``setup_seconds`` includes it); False:
+        at its first run, so trains that all run in the batched kernel (:meth:`run_many`)
         never compile it.
     laws : bool
         Compiled runs evaluate the component laws several instances at a time in SIMD lanes

@@ -378,7 +378,7 @@ def folder_population(spec: StudySpec, out: Path, meta_file: Path) -> list:
 
 GROUP_MAX = 16      # runs per batch of one structure (a few lane fills; workers share the rest)
 # A study's runs of one structure that do not fill a batch are few, so their kernel's build
-# is most of their cost: CasADi's scalar step (one C unit, ~1.4 s of CPU) rather than the
+# is most of their cost: CasADi's scalar step (two C units, ~1.5 s of CPU) rather than the
 # one-train lane kernel (four units, ~5 s: bench_study_compare.py, study_small cold 0.48 of
 # 2ebe051 with it, 0.32 without; warm 0.15 and 0.19).  The same forces to the bit either way.
 STUDY_LAWS = False
