@@ -20,7 +20,7 @@ import os
 import platform
 import time
 from dataclasses import dataclass
-from functools import cached_property, lru_cache
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -140,6 +140,12 @@ def _lane_files(prefix: str, step, hoist: dict, laws: int) -> dict[str, str]:
     return {f"{prefix}lanes.c": src["glue"], f"{prefix}laws.c": src["laws"]}
 
 
+def lane_build(spec: LoopSpec, options: CompileOptions, lanes: Lanes) -> tuple[Bundle, CompileOptions]:
+    """What the lane kernel of ``spec`` over ``lanes`` compiles, and with which options: its
+    identity is ``bundle.key(options)``."""
+    return batch_bundle(spec, lanes.laws), batch_options(options, lanes)
+
+
 class BatchKernel:
     """The batched time loop of one :class:`LoopSpec` (compiled; there is no VM variant:
     without a compiler callers run trains one by one on the scalar kernel's VM fallback).
@@ -155,15 +161,11 @@ class BatchKernel:
         if tuple(spec.step.name_in()) != STEP_IO[0] or tuple(spec.step.name_out()) != STEP_IO[1]:
             raise ValueError("the step Function's inputs and outputs are not the loop's")
         self.spec, self.lanes = spec, lanes or machine_lanes()
-        self.options = batch_options(options, self.lanes)
+        self.bundle, self.options = lane_build(spec, options, self.lanes)
         self.library = compile_bundle(self.bundle, self.options)
         self.key = self.library.key
         self.compiled_now, self.build_seconds = self.library.built_now, self.library.build_seconds
         self._run = entry.struct_entry(self.library, "run_batch", entry.BatchArgs)
-
-    @cached_property
-    def bundle(self) -> Bundle:
-        return batch_bundle(self.spec, self.lanes.laws)
 
     @property
     def width(self) -> int:
@@ -227,4 +229,4 @@ class BatchKernel:
         return out
 
 
-__all__ = ["BatchKernel", "BUILD_FROM", "batch_bundle", "Lanes", "AVX2", "SSE2", "PORTABLE", "machine_lanes", "law_lanes", "batch_options", "LanesUnsupported"]
+__all__ = ["BatchKernel", "BUILD_FROM", "batch_bundle", "Lanes", "AVX2", "SSE2", "PORTABLE", "machine_lanes", "law_lanes", "lane_build", "batch_options", "LanesUnsupported"]

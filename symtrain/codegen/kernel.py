@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from symtrain.codegen import entry
-from symtrain.codegen.batch import BatchKernel, batch_bundle, batch_options, law_lanes
+from symtrain.codegen.batch import BatchKernel, lane_build, law_lanes
 from symtrain.codegen.cache import BuildError, BuildTimeout, CompilerMissing, compile_bundle, require_compiler
 from symtrain.codegen.entry import EXT_SIZE, INFO_SIZE, Bound, Ext, Info, Status
 from symtrain.codegen.lanes import LanesUnsupported
@@ -82,11 +82,11 @@ class Kernel:
         else the scalar library's."""
         if self.lanes is not None:
             return self.lanes.key
-        if self.laws and self.backend is Backend.COMPILED and self.options not in _LANES_REFUSED:
+        if self._wants_lanes() and self.backend is Backend.COMPILED:
             if self._lane_key is None:
                 try:
-                    lanes = law_lanes()
-                    self._lane_key = batch_bundle(self.spec, lanes.laws).key(batch_options(self.options, lanes))
+                    bundle, options = lane_build(self.spec, self.options, law_lanes())
+                    self._lane_key = bundle.key(options)
                 except LanesUnsupported:
                     self.laws = False
             if self.laws:
@@ -95,11 +95,15 @@ class Kernel:
             self._key = self.spec.bundle.key(self.options)
         return self._key
 
-    def _build(self):
-        """Compile or load the library (the compiler is there: checked on construction)."""
+    def _wants_lanes(self) -> bool:
+        """Are the laws (still) to be in lanes: asked for, and not refused by this compiler?"""
         if self.laws and self.options in _LANES_REFUSED:
             self.laws = False
-        if self.laws:
+        return self.laws
+
+    def _build(self):
+        """Compile or load the library (the compiler is there: checked on construction)."""
+        if self._wants_lanes():
             try:
                 lanes = BatchKernel(self.spec, self.options, law_lanes())
             except LanesUnsupported:

@@ -414,6 +414,11 @@ class LaneEmitter:
             run = (hoist or {}).get(f.name_in(x.info()["ind"]))
             return run is not None and run[0] >= run[1]
 
+        def fixed(j):
+            """Is work value ``j`` fixed for the train (computed by the prep function, not
+            a hoisted input's changing run)?"""
+            return j >= 0 and stat.get(j, False) and j not in p_input
+
         def static_here(k, op, x, i):
             if hoist is not None and op == ca.OP_INPUT:
                 return static_input(x)
@@ -549,8 +554,8 @@ class LaneEmitter:
                     loc[o[0]] = (f"({reads[i[d0]]} + {src[0][1]}*LANES)", where[i[d0]][1])
                 else:
                     emit_all(self._gather(D(o[0]), [reads[j] if j >= 0 else None for j in i], src, table))
-            elif op == ca.OP_MTIMES and not cur[0] and _per_lane_sparse(x) and stat.get(i[1], False) \
-                    and i[1] not in p_input and reads[i[1]].lstrip("(").startswith(("arg[", "st ")):
+            elif op == ca.OP_MTIMES and not cur[0] and _per_lane_sparse(x) and fixed(i[1]) \
+                    and reads[i[1]].lstrip("(").startswith(("arg[", "st ")):
                 # z + A y with A fixed for a train (e.g. the 0/1 locomotive selection): each
                 # lane sums only its train's nonzeros of A, found once per train by the prep
                 # function.  The dense sum's products 0 y change nothing while z = +0 and y is
@@ -588,16 +593,16 @@ class LaneEmitter:
                 bcast = tuple(j for j, w_ in enumerate(i) if w_ in repeated and w_ >= 0)
                 # a block map's inputs fixed for the train (parameters): put into lanes once
                 # per train, by the prep function, not at every call
-                blocked = tuple(j for j, w_ in enumerate(i) if w_ >= 0 and j not in bcast and stat.get(w_, False)
-                                and w_ not in p_input) if hoist is not None and self.blocks(g) else ()
+                blocked = tuple(j for j, w_ in enumerate(i) if j not in bcast and fixed(w_)) \
+                    if hoist is not None and self.blocks(g) else ()
                 # an MX Function called with inputs fixed for the train (a map of shared
                 # inputs wraps its map so): those inputs hoisted in it too, its prep called
                 # from this one's with its own static storage
                 nested = None
                 if hoist is not None and self.block is not None and g.class_name() == "MXFunction":
-                    fixed = [w_ >= 0 and stat.get(w_, False) and w_ not in p_input for w_ in i]
-                    if any(fixed):
-                        nested = {g.name_in(j): (0, 0) if fixed[j] else (0, g.nnz_in(j)) for j in range(g.n_in())}
+                    fixed_in = [fixed(w_) for w_ in i]
+                    if any(fixed_in):
+                        nested = {g.name_in(j): (0, 0) if fixed_in[j] else (0, g.nnz_in(j)) for j in range(g.n_in())}
                 c = self.function(g, bcast, hoist=nested, blocked=blocked)
                 callees.append(c)
                 ins = []
